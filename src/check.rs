@@ -1,0 +1,328 @@
+//! What "solved" means (SPEC §7), measured on an evaluation grid over `Ω`
+//! that is not the training set, and in closed loop on the real plant.
+
+use serde::{Deserialize, Serialize};
+
+use crate::design::spec_initial_offsets;
+use crate::mlp::{hessian_channel, Order, Workspace};
+use crate::model::TrainedModel;
+use crate::sim::{distance, simulate_baseline, simulate_neural, SimConfig, Trajectory};
+
+/// Thresholds of SPEC §7.
+pub const MATCHING_TOLERANCE: f64 = 1e-2;
+pub const GRADIENT_TOLERANCE: f64 = 1e-3;
+pub const FINAL_STATE_TOLERANCE: f64 = 1e-2;
+
+/// Settings of a check.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CheckConfig {
+    /// Grid points per state coordinate (odd, so a centred `x*` is on it).
+    pub grid_per_axis: usize,
+    pub sim: SimConfig,
+    /// Initial conditions as offsets in fractions of `Ω`'s half-widths.
+    pub initial_offsets: Vec<Vec<f64>>,
+}
+
+impl CheckConfig {
+    pub fn default_for(n: usize) -> Self {
+        Self {
+            grid_per_axis: if n == 1 { 61 } else { 13 },
+            sim: SimConfig {
+                t_end_s: if n == 1 { 20.0 } else { 30.0 },
+                ..SimConfig::default()
+            },
+            initial_offsets: spec_initial_offsets(n),
+        }
+    }
+}
+
+/// One closed-loop run of the check, neural and baseline.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClosedLoopCase {
+    pub x0: Vec<f64>,
+    pub final_error: f64,
+    pub settling_time_s: Option<f64>,
+    pub baseline_final_error: f64,
+    pub baseline_settling_time_s: Option<f64>,
+    pub peak_torque: f64,
+    pub baseline_peak_torque: f64,
+    pub blew_up: bool,
+    pub passed: bool,
+}
+
+/// Every SPEC §7 metric.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CheckReport {
+    pub grid_points: usize,
+    /// RMS of the matching residual over RMS of `∂H/∂p`.
+    pub matching_relative_rms: f64,
+    pub grad_norm_at_star: f64,
+    /// Distance (per coordinate, in grid cells) of the grid minimiser of
+    /// `H_d` from `x*`.
+    pub minimiser_offset_cells: f64,
+    pub minimiser: Vec<f64>,
+    /// `H_d(x) > H_d(x*)` at every other grid point.
+    pub strict_minimum: bool,
+    /// Grid points where `H_d(x) ≤ H_d(x*)` (x* excluded).
+    pub points_not_above_star: usize,
+    pub hessian_min_eig_at_star: f64,
+    /// Fraction of the grid where `∇²H_d ⪰ 0` (reported, not required).
+    pub psd_fraction: f64,
+    pub closed_loop: Vec<ClosedLoopCase>,
+    pub matching_ok: bool,
+    pub equilibrium_ok: bool,
+    pub lyapunov_ok: bool,
+    pub closed_loop_ok: bool,
+    pub passed: bool,
+}
+
+/// Evaluation grid: `per_axis` points per coordinate spanning `Ω`.
+pub fn evaluation_grid(model: &TrainedModel, per_axis: usize) -> Vec<f64> {
+    let lo = model.design.domain.lower();
+    let hi = model.design.domain.upper();
+    let d = lo.len();
+    let total = per_axis.pow(d as u32);
+    let mut x = Vec::with_capacity(total * d);
+    for index in 0..total {
+        let mut rest = index;
+        for i in 0..d {
+            let step = rest % per_axis;
+            rest /= per_axis;
+            let t = step as f64 / (per_axis - 1) as f64;
+            x.push(lo[i] + t * (hi[i] - lo[i]));
+        }
+    }
+    x
+}
+
+/// Chunked evaluation of `H_d` and its derivatives over many points.
+pub struct GridValues {
+    pub h_d: Vec<f64>,
+    /// `points × 2n`.
+    pub h_d_grad: Vec<f64>,
+    /// `∂H/∂x` of the plant, `points × 2n`.
+    pub h_grad: Vec<f64>,
+    /// Smallest eigenvalue of `∇²H_d` (if requested).
+    pub hess_min_eig: Vec<f64>,
+}
+
+pub fn grid_values(model: &TrainedModel, x: &[f64], with_hessian: bool) -> GridValues {
+    let d = 2 * model.dof();
+    let points = x.len() / d;
+    let (theta_h, _) = model.nets.split(&model.theta);
+    let order = if with_hessian {
+        Order::Hessian
+    } else {
+        Order::Gradient
+    };
+    let mut ws = Workspace::default();
+    let mut values = GridValues {
+        h_d: Vec::with_capacity(points),
+        h_d_grad: Vec::with_capacity(points * d),
+        h_grad: Vec::with_capacity(points * d),
+        hess_min_eig: vec![],
+    };
+    const CHUNK: usize = 2048;
+    let mut hess = nalgebra::DMatrix::zeros(d, d);
+    for start in (0..points).step_by(CHUNK) {
+        let end = (start + CHUNK).min(points);
+        let chunk = &x[start * d..end * d];
+        let count = end - start;
+        model.nets.h_a.forward(theta_h, chunk, order, &mut ws);
+        for k in 0..count {
+            let e = model.system.plant().energy(&chunk[k * d..(k + 1) * d]);
+            values.h_d.push(e.h + ws.out[k]);
+            for j in 0..d {
+                values
+                    .h_d_grad
+                    .push(e.h_grad[j] + ws.out[(1 + j) * count + k]);
+                values.h_grad.push(e.h_grad[j]);
+            }
+            if with_hessian {
+                for i in 0..d {
+                    for j in 0..d {
+                        hess[(i, j)] =
+                            e.h_hess[(i, j)] + ws.out[hessian_channel(d, i, j) * count + k];
+                    }
+                }
+                values
+                    .hess_min_eig
+                    .push(hess.clone().symmetric_eigenvalues().min());
+            }
+        }
+    }
+    values
+}
+
+/// Runs every SPEC §7 check.
+pub fn check(model: &TrainedModel, config: &CheckConfig) -> CheckReport {
+    let n = model.dof();
+    let d = 2 * n;
+    let design = &model.design;
+    let x_star = design.x_star();
+    let grid = evaluation_grid(model, config.grid_per_axis);
+    let values = grid_values(model, &grid, true);
+    let points = values.h_d.len();
+
+    // Matching RMS over the grid.
+    let a = design.interconnection();
+    let mut residual_sq = 0.0;
+    let mut reference_sq = 0.0;
+    for k in 0..points {
+        for i in 0..n {
+            let mut r = -values.h_grad[k * d + n + i];
+            for j in 0..n {
+                r += a[(i, j)] * values.h_d_grad[k * d + n + j];
+            }
+            residual_sq += r * r;
+            reference_sq += values.h_grad[k * d + n + i].powi(2);
+        }
+    }
+    let matching_relative_rms = (residual_sq / reference_sq.max(1e-300)).sqrt();
+
+    let mut evaluator = model.evaluator();
+    let star = evaluator.desired_energy(&x_star);
+    let grad_norm_at_star = star.h_d_grad.norm();
+    let hessian_min_eig_at_star = star.h_d_hess.clone().symmetric_eigenvalues().min();
+
+    // Minimiser over grid ∪ {x*}, and strictness of the minimum.
+    let cell: Vec<f64> = design
+        .domain
+        .half_width()
+        .iter()
+        .map(|h| 2.0 * h / (config.grid_per_axis - 1) as f64)
+        .collect();
+    let mut min_value = star.h_d;
+    let mut minimiser = x_star.clone();
+    let mut points_not_above_star = 0;
+    for k in 0..points {
+        let x = &grid[k * d..(k + 1) * d];
+        let on_star = x
+            .iter()
+            .zip(&x_star)
+            .zip(&cell)
+            .all(|((v, s), c)| (v - s).abs() < 1e-9 * c.max(1.0));
+        if !on_star && values.h_d[k] <= star.h_d {
+            points_not_above_star += 1;
+        }
+        if values.h_d[k] < min_value {
+            min_value = values.h_d[k];
+            minimiser = x.to_vec();
+        }
+    }
+    let minimiser_offset_cells = minimiser
+        .iter()
+        .zip(&x_star)
+        .zip(&cell)
+        .map(|((m, s), c)| (m - s).abs() / c)
+        .fold(0.0, f64::max);
+    let psd_fraction =
+        values.hess_min_eig.iter().filter(|&&m| m >= -1e-9).count() as f64 / points.max(1) as f64;
+
+    // Closed loop from the SPEC initial conditions, neural and baseline.
+    let closed_loop: Vec<ClosedLoopCase> = config
+        .initial_offsets
+        .iter()
+        .map(|offset| {
+            let x0 = design.state_from_offset(offset);
+            let neural = simulate_neural(&mut evaluator, &x0, &config.sim);
+            let baseline = simulate_baseline(&model.system, design, &x0, &config.sim);
+            closed_loop_case(x0, &neural, &baseline, &x_star)
+        })
+        .collect();
+
+    let matching_ok = matching_relative_rms < MATCHING_TOLERANCE;
+    let equilibrium_ok =
+        grad_norm_at_star < GRADIENT_TOLERANCE && minimiser_offset_cells <= 1.0 + 1e-9;
+    let lyapunov_ok = points_not_above_star == 0 && hessian_min_eig_at_star > 0.0;
+    let closed_loop_ok = closed_loop.iter().all(|c| c.passed);
+    CheckReport {
+        grid_points: points,
+        matching_relative_rms,
+        grad_norm_at_star,
+        minimiser_offset_cells,
+        minimiser,
+        strict_minimum: points_not_above_star == 0,
+        points_not_above_star,
+        hessian_min_eig_at_star,
+        psd_fraction,
+        closed_loop,
+        matching_ok,
+        equilibrium_ok,
+        lyapunov_ok,
+        closed_loop_ok,
+        passed: matching_ok && equilibrium_ok && lyapunov_ok && closed_loop_ok,
+    }
+}
+
+fn closed_loop_case(
+    x0: Vec<f64>,
+    neural: &Trajectory,
+    baseline: &Trajectory,
+    x_star: &[f64],
+) -> ClosedLoopCase {
+    let final_error = neural
+        .final_state()
+        .filter(|_| neural.failure.is_none())
+        .map_or(f64::INFINITY, |x| distance(x, x_star));
+    let baseline_final_error = baseline
+        .final_state()
+        .filter(|_| baseline.failure.is_none())
+        .map_or(f64::INFINITY, |x| distance(x, x_star));
+    ClosedLoopCase {
+        x0,
+        final_error,
+        settling_time_s: neural.settling_time(x_star, FINAL_STATE_TOLERANCE),
+        baseline_final_error,
+        baseline_settling_time_s: baseline.settling_time(x_star, FINAL_STATE_TOLERANCE),
+        peak_torque: neural.peak_torque(),
+        baseline_peak_torque: baseline.peak_torque(),
+        blew_up: neural.failure.is_some(),
+        passed: final_error < FINAL_STATE_TOLERANCE,
+    }
+}
+
+impl CheckReport {
+    /// One line per criterion, for the CLI.
+    pub fn lines(&self) -> Vec<String> {
+        let mark = |ok: bool| if ok { "PASS" } else { "FAIL" };
+        let fmt_t = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("{t:.2} s"));
+        let mut lines = vec![
+            format!(
+                "{} matching: relative RMS {:.3e} (< {MATCHING_TOLERANCE:.0e}) over {} grid points",
+                mark(self.matching_ok),
+                self.matching_relative_rms,
+                self.grid_points
+            ),
+            format!(
+                "{} equilibrium: |∇H_d(x*)| = {:.3e} (< {GRADIENT_TOLERANCE:.0e}); grid minimiser {:.2} cells from x*",
+                mark(self.equilibrium_ok),
+                self.grad_norm_at_star,
+                self.minimiser_offset_cells
+            ),
+            format!(
+                "{} lyapunov: strict minimum at x* ({} grid points not above it); min eig ∇²H_d(x*) = {:.3e}; ∇²H_d ⪰ 0 on {:.1}% of the grid",
+                mark(self.lyapunov_ok),
+                self.points_not_above_star,
+                self.hessian_min_eig_at_star,
+                100.0 * self.psd_fraction
+            ),
+        ];
+        for case in &self.closed_loop {
+            lines.push(format!(
+                "{} closed loop from {:?}: |x(T)-x*| = {:.2e}, settles in {} (baseline {:.2e}, {}), peak |u| {:.2} N·m (baseline {:.2}){}",
+                mark(case.passed),
+                case.x0.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+                case.final_error,
+                fmt_t(case.settling_time_s),
+                case.baseline_final_error,
+                fmt_t(case.baseline_settling_time_s),
+                case.peak_torque,
+                case.baseline_peak_torque,
+                if case.blew_up { " — simulation blew up" } else { "" }
+            ));
+        }
+        lines.push(format!("{} overall", mark(self.passed)));
+        lines
+    }
+}

@@ -1,0 +1,591 @@
+//! The Neural IDA-PBC loss (SPEC §4) with its exact gradient.
+//!
+//! Parameters are one flat vector `θ = [θ_Ha | θ_R2]`. Plant energies at the
+//! collocation points are fixed between resamplings, so they are computed
+//! once per point set; each evaluation then runs the `H_a` network (value,
+//! gradient and, where a residual needs it, Hessian channels) and the `R2`
+//! network (value) forward, forms every residual per point, and runs the
+//! networks' adjoints with the per-point sensitivities.
+
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+use crate::design::{Design, ResidualPoints};
+use crate::eig::{fd_spectrum, symmetric_spectrum};
+use crate::mlp::{channel_count, hessian_channel, hessian_pairs, Mlp, Order, Workspace};
+use crate::plant::System;
+
+/// `ε` in `R2 = L Lᵀ + ε I`.
+pub const R2_EPSILON: f64 = 1e-3;
+
+/// Every residual of SPEC §4, reported separately.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct LossTerms {
+    pub damping: f64,
+    pub harmonic: f64,
+    /// `damping + harmonic`.
+    pub transient: f64,
+    pub eq: f64,
+    pub lyap: f64,
+    pub matching: f64,
+    pub comp: f64,
+    /// `transient + eq + lyap + matching + λ comp`.
+    pub total: f64,
+}
+
+impl LossTerms {
+    pub fn is_finite(&self) -> bool {
+        self.total.is_finite()
+            && [
+                self.damping,
+                self.harmonic,
+                self.eq,
+                self.lyap,
+                self.matching,
+                self.comp,
+            ]
+            .iter()
+            .all(|v| v.is_finite())
+    }
+}
+
+/// Multipliers of each residual in the total (1 by default; `comp` is
+/// further multiplied by `λ`). Tests switch all but one off to check each
+/// residual's gradient alone; the explorer lets a student do the same.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TermWeights {
+    pub damping: f64,
+    pub harmonic: f64,
+    pub eq: f64,
+    pub lyap: f64,
+    pub matching: f64,
+    pub comp: f64,
+}
+
+impl Default for TermWeights {
+    fn default() -> Self {
+        Self {
+            damping: 1.0,
+            harmonic: 1.0,
+            eq: 1.0,
+            lyap: 1.0,
+            matching: 1.0,
+            comp: 1.0,
+        }
+    }
+}
+
+impl TermWeights {
+    /// Only one residual switched on.
+    pub fn only(name: &str) -> Self {
+        let mut w = Self {
+            damping: 0.0,
+            harmonic: 0.0,
+            eq: 0.0,
+            lyap: 0.0,
+            matching: 0.0,
+            comp: 0.0,
+        };
+        match name {
+            "damping" => w.damping = 1.0,
+            "harmonic" => w.harmonic = 1.0,
+            "eq" => w.eq = 1.0,
+            "lyap" => w.lyap = 1.0,
+            "matching" => w.matching = 1.0,
+            "comp" => w.comp = 1.0,
+            _ => {}
+        }
+        w
+    }
+}
+
+/// Shape and scaling of the two networks.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NetworkConfig {
+    /// Hidden layer widths (the paper: 3 × 20).
+    pub hidden: Vec<usize>,
+    /// Scale inputs from `Ω` to `[-1, 1]` in training (folded on export).
+    pub scale_inputs: bool,
+    /// Output scale of `H_a` in training (folded on export).
+    pub h_a_output_scale: f64,
+}
+
+impl Default for NetworkConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![20, 20, 20],
+            scale_inputs: true,
+            h_a_output_scale: 10.0,
+        }
+    }
+}
+
+/// The `H_a` and `R2` networks and the layout of `θ`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Networks {
+    pub h_a: Mlp,
+    pub r2: Mlp,
+}
+
+impl Networks {
+    pub fn new(n: usize, config: &NetworkConfig, design: &Design) -> Self {
+        let d = 2 * n;
+        let mut sizes = vec![d];
+        sizes.extend(&config.hidden);
+        let mut h_a_sizes = sizes.clone();
+        h_a_sizes.push(1);
+        let mut r2_sizes = sizes;
+        r2_sizes.push(n * (n + 1) / 2);
+        let mut h_a = Mlp::new(h_a_sizes);
+        let mut r2 = Mlp::new(r2_sizes);
+        if config.scale_inputs {
+            let center = design.domain.center();
+            let scale: Vec<f64> = design.domain.half_width().iter().map(|h| 1.0 / h).collect();
+            for net in [&mut h_a, &mut r2] {
+                net.input_center = center.clone();
+                net.input_scale = scale.clone();
+            }
+        }
+        h_a.output_scale = config.h_a_output_scale;
+        Self { h_a, r2 }
+    }
+    pub fn dof(&self) -> usize {
+        self.h_a.input_dim() / 2
+    }
+    pub fn param_count(&self) -> usize {
+        self.h_a.param_count() + self.r2.param_count()
+    }
+    /// `(θ_Ha, θ_R2)`.
+    pub fn split<'a>(&self, theta: &'a [f64]) -> (&'a [f64], &'a [f64]) {
+        theta.split_at(self.h_a.param_count())
+    }
+    pub fn split_mut<'a>(&self, theta: &'a mut [f64]) -> (&'a mut [f64], &'a mut [f64]) {
+        theta.split_at_mut(self.h_a.param_count())
+    }
+    /// Glorot initialisation of both networks from one seed.
+    pub fn init(&self, seed: u64) -> Vec<f64> {
+        let mut rng = crate::mlp::seeded_rng(seed);
+        let mut theta = self.h_a.glorot_init(&mut rng);
+        theta.extend(self.r2.glorot_init(&mut rng));
+        theta
+    }
+}
+
+/// `R2 = L Lᵀ + ε I` from the network output `o` (L filled row by row).
+pub fn r2_from_output(o: &[f64], n: usize) -> DMatrix<f64> {
+    let l = lower_from_output(o, n);
+    &l * l.transpose() + DMatrix::identity(n, n) * R2_EPSILON
+}
+
+fn lower_from_output(o: &[f64], n: usize) -> DMatrix<f64> {
+    let mut l = DMatrix::zeros(n, n);
+    let mut idx = 0;
+    for i in 0..n {
+        for j in 0..=i {
+            l[(i, j)] = o[idx];
+            idx += 1;
+        }
+    }
+    l
+}
+
+/// Adjoint of [`r2_from_output`]: `L̄ = (R̄ + R̄ᵀ) L`, read back row by row.
+fn r2_output_adjoint(o: &[f64], n: usize, r2_adj: &DMatrix<f64>, o_adj: &mut [f64]) {
+    let l = lower_from_output(o, n);
+    let l_adj = (r2_adj + r2_adj.transpose()) * l;
+    let mut idx = 0;
+    for i in 0..n {
+        for j in 0..=i {
+            o_adj[idx] += l_adj[(i, j)];
+            idx += 1;
+        }
+    }
+}
+
+/// Points with the plant's exact energy at each, fixed between resamplings.
+#[derive(Clone, Debug, Default)]
+pub struct PointSet {
+    /// `points × 2n`, row-major.
+    pub x: Vec<f64>,
+    pub h: Vec<f64>,
+    /// `points × 2n`.
+    pub h_grad: Vec<f64>,
+    /// `points × 2n × 2n`.
+    pub h_hess: Vec<f64>,
+}
+
+impl PointSet {
+    pub fn new(system: &System, x: Vec<f64>) -> Self {
+        let d = 2 * system.dof();
+        let points = x.len() / d;
+        let mut set = PointSet {
+            h: Vec::with_capacity(points),
+            h_grad: Vec::with_capacity(points * d),
+            h_hess: Vec::with_capacity(points * d * d),
+            x,
+        };
+        for k in 0..points {
+            let e = system.plant().energy(&set.x[k * d..(k + 1) * d]);
+            set.h.push(e.h);
+            set.h_grad.extend(e.h_grad.iter());
+            for i in 0..d {
+                for j in 0..d {
+                    set.h_hess.push(e.h_hess[(i, j)]);
+                }
+            }
+        }
+        set
+    }
+    pub fn len(&self) -> usize {
+        self.h.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.h.is_empty()
+    }
+}
+
+/// Uniform random collocation points in `Ω` from a seed.
+pub fn sample_domain(design: &Design, points: usize, seed: u64) -> Vec<f64> {
+    let mut rng = crate::mlp::seeded_rng(seed ^ 0x9e37_79b9_7f4a_7c15);
+    let (lo, hi) = (design.domain.lower(), design.domain.upper());
+    let mut x = Vec::with_capacity(points * lo.len());
+    for _ in 0..points {
+        for i in 0..lo.len() {
+            x.push(lo[i] + (hi[i] - lo[i]) * crate::mlp::uniform01(&mut rng));
+        }
+    }
+    x
+}
+
+/// Per-evaluation buffers for one point set.
+#[derive(Clone, Debug, Default)]
+struct SetBuffers {
+    ws: Workspace,
+    out_adj: Vec<f64>,
+    order: Option<Order>,
+}
+
+/// The loss of one design on one set of collocation points.
+#[derive(Clone, Debug)]
+pub struct Loss {
+    pub system: System,
+    pub design: Design,
+    pub nets: Networks,
+    pub term_weights: TermWeights,
+    /// `A = I + J1`.
+    a: DMatrix<f64>,
+    colloc: PointSet,
+    zero_p: Option<PointSet>,
+    star: PointSet,
+    colloc_buf: SetBuffers,
+    zero_p_buf: SetBuffers,
+    star_buf: SetBuffers,
+    r2_buf: SetBuffers,
+}
+
+impl Loss {
+    /// A loss on the given collocation points (`points × 2n`).
+    pub fn new(system: System, design: Design, nets: Networks, colloc_x: Vec<f64>) -> Self {
+        let a = design.interconnection();
+        let mut loss = Self {
+            colloc: PointSet::default(),
+            zero_p: None,
+            star: PointSet::new(&system, design.x_star()),
+            system,
+            design,
+            nets,
+            term_weights: TermWeights::default(),
+            a,
+            colloc_buf: SetBuffers::default(),
+            zero_p_buf: SetBuffers::default(),
+            star_buf: SetBuffers::default(),
+            r2_buf: SetBuffers::default(),
+        };
+        loss.set_points(colloc_x);
+        loss
+    }
+
+    /// Replaces the collocation points (resampling).
+    pub fn set_points(&mut self, colloc_x: Vec<f64>) {
+        let n = self.system.dof();
+        let needs_zero_p = self.design.comp_points == ResidualPoints::ZeroMomentum
+            || self.design.lyap_points == ResidualPoints::ZeroMomentum;
+        self.zero_p = needs_zero_p.then(|| {
+            let mut x0 = colloc_x.clone();
+            for row in x0.chunks_mut(2 * n) {
+                row[n..].iter_mut().for_each(|p| *p = 0.0);
+            }
+            PointSet::new(&self.system, x0)
+        });
+        self.colloc = PointSet::new(&self.system, colloc_x);
+    }
+
+    pub fn points(&self) -> &PointSet {
+        &self.colloc
+    }
+
+    /// Orders each point set's forward pass needs.
+    fn orders(&self) -> (Order, Order) {
+        let colloc = if self.design.lyap_points == ResidualPoints::Collocation {
+            Order::Hessian
+        } else {
+            Order::Gradient
+        };
+        let zero_p = if self.design.lyap_points == ResidualPoints::ZeroMomentum {
+            Order::Hessian
+        } else {
+            Order::Gradient
+        };
+        (colloc, zero_p)
+    }
+
+    /// Evaluates every residual and, if `grad` is given, writes `∂L/∂θ`
+    /// into it (overwriting).
+    pub fn evaluate(&mut self, theta: &[f64], grad: Option<&mut [f64]>) -> LossTerms {
+        let n = self.system.dof();
+        let d = 2 * n;
+        let (theta_h, theta_r) = self.nets.split(theta);
+        let want_grad = grad.is_some();
+        let (colloc_order, zero_p_order) = self.orders();
+
+        self.nets.h_a.forward(
+            theta_h,
+            &self.colloc.x,
+            colloc_order,
+            &mut self.colloc_buf.ws,
+        );
+        self.colloc_buf.order = Some(colloc_order);
+        if let Some(zero_p) = &self.zero_p {
+            self.nets
+                .h_a
+                .forward(theta_h, &zero_p.x, zero_p_order, &mut self.zero_p_buf.ws);
+            self.zero_p_buf.order = Some(zero_p_order);
+        }
+        self.nets.h_a.forward(
+            theta_h,
+            &self.star.x,
+            Order::Gradient,
+            &mut self.star_buf.ws,
+        );
+        self.nets
+            .r2
+            .forward(theta_r, &self.colloc.x, Order::Value, &mut self.r2_buf.ws);
+
+        for buf in [
+            &mut self.colloc_buf,
+            &mut self.zero_p_buf,
+            &mut self.star_buf,
+            &mut self.r2_buf,
+        ] {
+            buf.out_adj.clear();
+            buf.out_adj.resize(buf.ws.out.len(), 0.0);
+        }
+
+        let points = self.colloc.len();
+        let inv_n = 1.0 / points as f64;
+        let mut terms = LossTerms::default();
+        let w = self.term_weights;
+
+        // Transient: spectrum of F_d at every collocation point.
+        let r2_outputs = n * (n + 1) / 2;
+        let damping = self.system.damping().clone();
+        let mut b = DMatrix::zeros(n, n);
+        for k in 0..points {
+            let o = &self.r2_buf.ws.out[k * r2_outputs..(k + 1) * r2_outputs];
+            let r2 = r2_from_output(o, n);
+            b.copy_from(&(&damping + &r2 - &self.design.j2));
+            let Some(spectrum) = fd_spectrum(&self.a, &b) else {
+                terms.damping = f64::NAN;
+                continue;
+            };
+            let mut b_adj = DMatrix::<f64>::zeros(n, n);
+            let im_norm = spectrum
+                .eigenvalues
+                .iter()
+                .map(|l| l.im * l.im)
+                .sum::<f64>()
+                .sqrt();
+            terms.harmonic += inv_n * im_norm;
+            for (l, dl) in spectrum.eigenvalues.iter().zip(&spectrum.d_eig_d_b) {
+                let hinge = self.design.c + l.re;
+                if hinge > 0.0 {
+                    terms.damping += inv_n * hinge;
+                    for (idx, dv) in dl.iter().enumerate() {
+                        b_adj[(idx / n, idx % n)] += w.damping * inv_n * dv.re;
+                    }
+                }
+                if im_norm > 0.0 {
+                    for (idx, dv) in dl.iter().enumerate() {
+                        b_adj[(idx / n, idx % n)] += w.harmonic * inv_n * l.im / im_norm * dv.im;
+                    }
+                }
+            }
+            if want_grad {
+                // B = D + R2 - J2, so R̄2 = B̄.
+                let o_adj = &mut self.r2_buf.out_adj[k * r2_outputs..(k + 1) * r2_outputs];
+                r2_output_adjoint(o, n, &b_adj, o_adj);
+            }
+        }
+        terms.transient = terms.damping + terms.harmonic;
+
+        // Equilibrium at x* and positivity of H_d over Ω.
+        {
+            let star_out = &self.star_buf.ws.out;
+            let h_d = self.star.h[0] + star_out[0];
+            terms.eq += h_d * h_d;
+            self.star_buf.out_adj[0] += w.eq * 2.0 * h_d;
+            for j in 0..d {
+                let g = self.star.h_grad[j] + star_out[1 + j];
+                terms.eq += g * g;
+                self.star_buf.out_adj[1 + j] += w.eq * 2.0 * g;
+            }
+            for k in 0..points {
+                let h_d = self.colloc.h[k] + self.colloc_buf.ws.out[k];
+                if h_d < 0.0 {
+                    terms.eq -= inv_n * h_d;
+                    self.colloc_buf.out_adj[k] -= w.eq * inv_n;
+                }
+            }
+        }
+
+        // Matching: (I + J1) ∂H_d/∂p - ∂H/∂p at every collocation point.
+        for k in 0..points {
+            let mut residual = [0.0; 2];
+            for i in 0..n {
+                let mut r = -self.colloc.h_grad[k * d + n + i];
+                for j in 0..n {
+                    let dh_d_dp = self.colloc.h_grad[k * d + n + j]
+                        + self.colloc_buf.ws.out[(1 + n + j) * points + k];
+                    r += self.a[(i, j)] * dh_d_dp;
+                }
+                residual[i] = r;
+                terms.matching += inv_n * r * r;
+            }
+            for j in 0..n {
+                let mut adj = 0.0;
+                for i in 0..n {
+                    adj += self.a[(i, j)] * residual[i];
+                }
+                self.colloc_buf.out_adj[(1 + n + j) * points + k] += w.matching * 2.0 * inv_n * adj;
+            }
+        }
+
+        // Complementary: G_d (q - q*) - ∂H_d/∂q.
+        {
+            let (set, buf) = match self.design.comp_points {
+                ResidualPoints::Collocation => (&self.colloc, &mut self.colloc_buf),
+                ResidualPoints::ZeroMomentum => match &self.zero_p {
+                    Some(set) => (set, &mut self.zero_p_buf),
+                    None => (&self.colloc, &mut self.colloc_buf),
+                },
+            };
+            for k in 0..points {
+                for i in 0..n {
+                    let mut target = 0.0;
+                    for j in 0..n {
+                        target +=
+                            self.design.g_d[(i, j)] * (set.x[k * d + j] - self.design.q_star[j]);
+                    }
+                    let dh_d_dq = set.h_grad[k * d + i] + buf.ws.out[(1 + i) * points + k];
+                    let s = target - dh_d_dq;
+                    terms.comp += inv_n * s * s;
+                    buf.out_adj[(1 + i) * points + k] -=
+                        w.comp * 2.0 * inv_n * s * self.design.lambda;
+                }
+            }
+        }
+
+        // Lyapunov: eigenvalues of ∇²H_d at least c.
+        {
+            let (set, buf) = match self.design.lyap_points {
+                ResidualPoints::Collocation => (&self.colloc, &mut self.colloc_buf),
+                ResidualPoints::ZeroMomentum => match &self.zero_p {
+                    Some(set) => (set, &mut self.zero_p_buf),
+                    None => (&self.colloc, &mut self.colloc_buf),
+                },
+            };
+            let mut hess = DMatrix::zeros(d, d);
+            for k in 0..points {
+                for i in 0..d {
+                    for j in 0..d {
+                        hess[(i, j)] = set.h_hess[(k * d + i) * d + j]
+                            + buf.ws.out[hessian_channel(d, i, j) * points + k];
+                    }
+                }
+                let Some((mu, vectors)) = symmetric_spectrum(&hess) else {
+                    terms.lyap = f64::NAN;
+                    continue;
+                };
+                for (i, &m) in mu.iter().enumerate() {
+                    let hinge = self.design.c - m;
+                    if hinge <= 0.0 {
+                        continue;
+                    }
+                    terms.lyap += inv_n * hinge;
+                    // ∂μ/∂H = v vᵀ; each stored pair (a ≤ b) is two entries
+                    // of the symmetric matrix when a ≠ b.
+                    let v = vectors.column(i);
+                    for (a, bb) in hessian_pairs(d) {
+                        let mult = if a == bb { 1.0 } else { 2.0 };
+                        buf.out_adj[hessian_channel(d, a, bb) * points + k] -=
+                            w.lyap * inv_n * mult * v[a] * v[bb];
+                    }
+                }
+            }
+        }
+
+        terms.total = w.damping * terms.damping
+            + w.harmonic * terms.harmonic
+            + w.eq * terms.eq
+            + w.lyap * terms.lyap
+            + w.matching * terms.matching
+            + w.comp * self.design.lambda * terms.comp;
+
+        if let Some(grad) = grad {
+            grad.iter_mut().for_each(|g| *g = 0.0);
+            let (grad_h, grad_r) = self.nets.split_mut(grad);
+            let (theta_h, theta_r) = self.nets.split(theta);
+            let h_a = &self.nets.h_a;
+            h_a.backward(
+                theta_h,
+                &mut self.colloc_buf.ws,
+                &self.colloc_buf.out_adj,
+                grad_h,
+            );
+            if self.zero_p.is_some() {
+                h_a.backward(
+                    theta_h,
+                    &mut self.zero_p_buf.ws,
+                    &self.zero_p_buf.out_adj,
+                    grad_h,
+                );
+            }
+            h_a.backward(
+                theta_h,
+                &mut self.star_buf.ws,
+                &self.star_buf.out_adj,
+                grad_h,
+            );
+            self.nets
+                .r2
+                .backward(theta_r, &mut self.r2_buf.ws, &self.r2_buf.out_adj, grad_r);
+        }
+        terms
+    }
+
+    /// Number of channels carried per collocation point (for flop counts).
+    pub fn channels(&self) -> (usize, usize) {
+        let d = 2 * self.system.dof();
+        let (colloc, zero_p) = self.orders();
+        (
+            channel_count(colloc, d),
+            if self.zero_p.is_some() {
+                channel_count(zero_p, d)
+            } else {
+                0
+            },
+        )
+    }
+}

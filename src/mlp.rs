@@ -1,0 +1,646 @@
+//! Tanh multilayer perceptrons with exact input derivatives (SPEC §3).
+//!
+//! One batched forward pass propagates, for every point, the value, the
+//! input Jacobian and the input Hessian ("channels") through the layers;
+//! each layer is a single GEMM over all channels and points. The reverse
+//! pass is its exact adjoint and yields the gradient of any loss of those
+//! outputs with respect to every weight. No AD crate does this fast enough
+//! on wasm32 (see ARCHITECTURE.md), hence the hand-derived kernel; it is
+//! tested against num-dual and finite differences.
+
+use rand_chacha::rand_core::{RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// How many input derivatives a forward pass carries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Order {
+    /// Value only.
+    Value,
+    /// Value and input gradient.
+    Gradient,
+    /// Value, input gradient and input Hessian.
+    Hessian,
+}
+
+/// Number of channels (value, gradient components, Hessian pairs `j ≤ k`).
+pub fn channel_count(order: Order, input_dim: usize) -> usize {
+    match order {
+        Order::Value => 1,
+        Order::Gradient => 1 + input_dim,
+        Order::Hessian => 1 + input_dim + input_dim * (input_dim + 1) / 2,
+    }
+}
+
+/// Hessian pairs `(j, k)`, `j ≤ k`, in channel order.
+pub fn hessian_pairs(input_dim: usize) -> Vec<(usize, usize)> {
+    let mut pairs = Vec::new();
+    for j in 0..input_dim {
+        for k in j..input_dim {
+            pairs.push((j, k));
+        }
+    }
+    pairs
+}
+
+/// Channel index of Hessian entry `(j, k)` (either order).
+pub fn hessian_channel(input_dim: usize, j: usize, k: usize) -> usize {
+    let (a, b) = if j <= k { (j, k) } else { (k, j) };
+    // Rows before `a` hold d + (d-1) + … + (d-a+1) pairs.
+    1 + input_dim + a * (2 * input_dim + 1 - a) / 2 + (b - a)
+}
+
+/// Layer sizes and the affine input/output scaling used in training.
+///
+/// The network computes `out = output_scale · N(θ; (x - input_center) ⊙ input_scale)`.
+/// On export the scaling is folded into the first and last layers
+/// ([`Mlp::folded_layers`]) so files hold plain weights on unscaled `x`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Mlp {
+    /// `[input, hidden…, output]`.
+    pub sizes: Vec<usize>,
+    pub input_center: Vec<f64>,
+    pub input_scale: Vec<f64>,
+    pub output_scale: f64,
+}
+
+/// One dense layer, weight `out × in` row-major.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Layer {
+    pub weight: Vec<Vec<f64>>,
+    pub bias: Vec<f64>,
+}
+
+impl Mlp {
+    /// A plain network (no scaling).
+    pub fn new(sizes: Vec<usize>) -> Self {
+        let d = sizes[0];
+        Self {
+            sizes,
+            input_center: vec![0.0; d],
+            input_scale: vec![1.0; d],
+            output_scale: 1.0,
+        }
+    }
+    pub fn input_dim(&self) -> usize {
+        self.sizes[0]
+    }
+    pub fn output_dim(&self) -> usize {
+        self.sizes[self.sizes.len() - 1]
+    }
+    pub fn layer_count(&self) -> usize {
+        self.sizes.len() - 1
+    }
+    /// Number of weights and biases.
+    pub fn param_count(&self) -> usize {
+        self.sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum()
+    }
+    /// Offset of layer `l`'s weight block in the flat parameter vector;
+    /// its bias follows the weights.
+    fn layer_offset(&self, layer: usize) -> usize {
+        self.sizes[..=layer]
+            .windows(2)
+            .map(|w| w[0] * w[1] + w[1])
+            .sum()
+    }
+
+    /// Glorot-uniform weights, zero biases, from a seeded ChaCha8 stream
+    /// (portable: the same numbers natively and on wasm32).
+    pub fn glorot_init(&self, rng: &mut ChaCha8Rng) -> Vec<f64> {
+        let mut params = Vec::with_capacity(self.param_count());
+        for w in self.sizes.windows(2) {
+            let (fan_in, fan_out) = (w[0], w[1]);
+            let limit = (6.0 / (fan_in + fan_out) as f64).sqrt();
+            for _ in 0..fan_in * fan_out {
+                params.push(limit * (2.0 * uniform01(rng) - 1.0));
+            }
+            params.extend(std::iter::repeat_n(0.0, fan_out));
+        }
+        params
+    }
+
+    /// Layers with the input and output scaling folded in, so that they
+    /// compute the same function of the unscaled input.
+    pub fn folded_layers(&self, params: &[f64]) -> Vec<Layer> {
+        let last = self.layer_count() - 1;
+        (0..self.layer_count())
+            .map(|l| {
+                let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
+                let off = self.layer_offset(l);
+                let mut weight: Vec<Vec<f64>> = (0..n_out)
+                    .map(|o| params[off + o * n_in..off + (o + 1) * n_in].to_vec())
+                    .collect();
+                let mut bias = params[off + n_in * n_out..off + n_in * n_out + n_out].to_vec();
+                if l == 0 {
+                    for (row, b) in weight.iter_mut().zip(bias.iter_mut()) {
+                        for (j, w) in row.iter_mut().enumerate() {
+                            *w *= self.input_scale[j];
+                            *b -= *w * self.input_center[j];
+                        }
+                    }
+                }
+                if l == last {
+                    for (row, b) in weight.iter_mut().zip(bias.iter_mut()) {
+                        row.iter_mut().for_each(|w| *w *= self.output_scale);
+                        *b *= self.output_scale;
+                    }
+                }
+                Layer { weight, bias }
+            })
+            .collect()
+    }
+
+    /// The plain network and flat parameters that a list of layers defines.
+    pub fn from_layers(layers: &[Layer]) -> Result<(Self, Vec<f64>), String> {
+        if layers.is_empty() {
+            return Err("a network needs at least one layer".into());
+        }
+        let mut sizes = vec![];
+        let mut params = vec![];
+        for (l, layer) in layers.iter().enumerate() {
+            let n_out = layer.weight.len();
+            if n_out == 0 {
+                return Err(format!("layer {l}: weight has no rows"));
+            }
+            let n_in = layer.weight[0].len();
+            if n_in == 0 {
+                return Err(format!("layer {l}: weight has no columns"));
+            }
+            if let Some(prev) = sizes.last() {
+                if *prev != n_in {
+                    return Err(format!(
+                        "layer {l}: weight has {n_in} columns but the previous layer has {prev} outputs"
+                    ));
+                }
+            } else {
+                sizes.push(n_in);
+            }
+            if layer.weight.iter().any(|row| row.len() != n_in) {
+                return Err(format!("layer {l}: weight rows have different lengths"));
+            }
+            if layer.bias.len() != n_out {
+                return Err(format!(
+                    "layer {l}: bias has {} entries but weight has {n_out} rows",
+                    layer.bias.len()
+                ));
+            }
+            for row in &layer.weight {
+                params.extend_from_slice(row);
+            }
+            params.extend_from_slice(&layer.bias);
+            sizes.push(n_out);
+        }
+        if let Some(bad) = params.iter().find(|v| !v.is_finite()) {
+            return Err(format!("a weight is not a finite number ({bad})"));
+        }
+        Ok((Mlp::new(sizes), params))
+    }
+}
+
+/// A uniform draw in `[0, 1)` with 53 random bits.
+pub fn uniform01(rng: &mut ChaCha8Rng) -> f64 {
+    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// A seeded generator; one place so every module draws the same way.
+pub fn seeded_rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}
+
+/// Buffers of one batched pass, reused across steps (no allocation inside
+/// a training step once sized).
+#[derive(Clone, Debug, Default)]
+pub struct Workspace {
+    order_channels: usize,
+    points: usize,
+    /// Scaled inputs, `points × d`.
+    input: Vec<f64>,
+    /// Per hidden layer: pre-activations, `(channels·points) × width`.
+    pre: Vec<Vec<f64>>,
+    /// Per hidden layer: activations and their derivative channels.
+    act: Vec<Vec<f64>>,
+    /// Network outputs, `(channels·points) × outputs`, output scale applied.
+    pub out: Vec<f64>,
+    /// Adjoint scratch, two buffers of the widest layer.
+    adj_a: Vec<f64>,
+    adj_b: Vec<f64>,
+}
+
+impl Workspace {
+    pub fn points(&self) -> usize {
+        self.points
+    }
+    pub fn channels(&self) -> usize {
+        self.order_channels
+    }
+}
+
+/// `C = α·A·B + β·C` on strided row/column layouts (matrixmultiply),
+/// with the extents checked so the unsafe call cannot read out of bounds.
+#[allow(clippy::too_many_arguments)]
+fn gemm(
+    m: usize,
+    k: usize,
+    n: usize,
+    alpha: f64,
+    a: &[f64],
+    (rsa, csa): (usize, usize),
+    b: &[f64],
+    (rsb, csb): (usize, usize),
+    beta: f64,
+    c: &mut [f64],
+    (rsc, csc): (usize, usize),
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    let extent = |rows: usize, cols: usize, rs: usize, cs: usize| {
+        if rows == 0 || cols == 0 {
+            0
+        } else {
+            (rows - 1) * rs + (cols - 1) * cs + 1
+        }
+    };
+    assert!(extent(m, k, rsa, csa) <= a.len());
+    assert!(extent(k, n, rsb, csb) <= b.len());
+    assert!(extent(m, n, rsc, csc) <= c.len());
+    // SAFETY: every index the kernel touches lies inside the extents checked
+    // above; `c` does not alias `a` or `b` (distinct borrows).
+    unsafe {
+        matrixmultiply::dgemm(
+            m,
+            k,
+            n,
+            alpha,
+            a.as_ptr(),
+            rsa as isize,
+            csa as isize,
+            b.as_ptr(),
+            rsb as isize,
+            csb as isize,
+            beta,
+            c.as_mut_ptr(),
+            rsc as isize,
+            csc as isize,
+        );
+    }
+}
+
+fn resize(buffer: &mut Vec<f64>, len: usize) {
+    buffer.clear();
+    buffer.resize(len, 0.0);
+}
+
+impl Mlp {
+    /// Forward pass over `x` (`points × d`, row-major, unscaled) carrying
+    /// the channels of `order`. Results are in `ws.out`; read them with
+    /// [`Workspace::out`] indexing `(channel · points + k) · outputs + o`.
+    pub fn forward(&self, params: &[f64], x: &[f64], order: Order, ws: &mut Workspace) {
+        let d = self.input_dim();
+        let points = x.len() / d;
+        let channels = channel_count(order, d);
+        let pairs = if order == Order::Hessian {
+            hessian_pairs(d)
+        } else {
+            vec![]
+        };
+        let hidden = self.layer_count() - 1;
+        ws.order_channels = channels;
+        ws.points = points;
+        ws.pre.resize(hidden, Vec::new());
+        ws.act.resize(hidden, Vec::new());
+
+        resize(&mut ws.input, points * d);
+        for k in 0..points {
+            for j in 0..d {
+                ws.input[k * d + j] = (x[k * d + j] - self.input_center[j]) * self.input_scale[j];
+            }
+        }
+        let rows = channels * points;
+        for l in 0..hidden {
+            let (n_in, width) = (self.sizes[l], self.sizes[l + 1]);
+            let off = self.layer_offset(l);
+            let weight = &params[off..off + n_in * width];
+            let bias = &params[off + n_in * width..off + n_in * width + width];
+            let mut pre = std::mem::take(&mut ws.pre[l]);
+            resize(&mut pre, rows * width);
+            if l == 0 {
+                // Value rows: x̃ Wᵀ; derivative rows are constants of W.
+                gemm(
+                    points,
+                    d,
+                    width,
+                    1.0,
+                    &ws.input,
+                    (d, 1),
+                    weight,
+                    (1, n_in),
+                    0.0,
+                    &mut pre[..points * width],
+                    (width, 1),
+                );
+                if channels > 1 {
+                    for j in 0..d {
+                        let block = &mut pre[(1 + j) * points * width..(2 + j) * points * width];
+                        for k in 0..points {
+                            for u in 0..width {
+                                block[k * width + u] = weight[u * n_in + j] * self.input_scale[j];
+                            }
+                        }
+                    }
+                }
+            } else {
+                gemm(
+                    rows,
+                    n_in,
+                    width,
+                    1.0,
+                    &ws.act[l - 1],
+                    (n_in, 1),
+                    weight,
+                    (1, n_in),
+                    0.0,
+                    &mut pre,
+                    (width, 1),
+                );
+            }
+            for k in 0..points {
+                for u in 0..width {
+                    pre[k * width + u] += bias[u];
+                }
+            }
+            let mut act = std::mem::take(&mut ws.act[l]);
+            resize(&mut act, rows * width);
+            tanh_channels(&pre, &mut act, points * width, d, channels, &pairs);
+            ws.pre[l] = pre;
+            ws.act[l] = act;
+        }
+        // Linear output layer.
+        let (n_in, n_out) = (self.sizes[hidden], self.sizes[hidden + 1]);
+        let off = self.layer_offset(hidden);
+        let weight = &params[off..off + n_in * n_out];
+        let bias = &params[off + n_in * n_out..off + n_in * n_out + n_out];
+        resize(&mut ws.out, rows * n_out);
+        let last_input: &[f64] = if hidden == 0 {
+            &ws.input
+        } else {
+            &ws.act[hidden - 1]
+        };
+        if hidden == 0 && channels > 1 {
+            // A network without hidden layers is affine; not used by the
+            // tool, refused here rather than given wrong derivatives.
+            panic_free_fill_nan(&mut ws.out);
+            return;
+        }
+        gemm(
+            rows,
+            n_in,
+            n_out,
+            self.output_scale,
+            last_input,
+            (n_in, 1),
+            weight,
+            (1, n_in),
+            0.0,
+            &mut ws.out,
+            (n_out, 1),
+        );
+        for k in 0..points {
+            for o in 0..n_out {
+                ws.out[k * n_out + o] += self.output_scale * bias[o];
+            }
+        }
+    }
+
+    /// Reverse pass: given `out_adjoint` (same layout as `ws.out`, the
+    /// derivative of the loss with respect to each output), adds the
+    /// derivative with respect to every parameter into `param_grad`.
+    pub fn backward(
+        &self,
+        params: &[f64],
+        ws: &mut Workspace,
+        out_adjoint: &[f64],
+        param_grad: &mut [f64],
+    ) {
+        let d = self.input_dim();
+        let points = ws.points;
+        let channels = ws.order_channels;
+        let rows = channels * points;
+        let pairs = if channels > 1 + d {
+            hessian_pairs(d)
+        } else {
+            vec![]
+        };
+        let hidden = self.layer_count() - 1;
+        if hidden == 0 {
+            return;
+        }
+
+        // Output layer: W̄ = s·Ōᵀ A, b̄ = s·Σ Ō_value, Ā = s·Ō W.
+        let (n_in, n_out) = (self.sizes[hidden], self.sizes[hidden + 1]);
+        let off = self.layer_offset(hidden);
+        let scale = self.output_scale;
+        gemm(
+            n_out,
+            rows,
+            n_in,
+            scale,
+            out_adjoint,
+            (1, n_out),
+            &ws.act[hidden - 1],
+            (n_in, 1),
+            1.0,
+            &mut param_grad[off..off + n_in * n_out],
+            (n_in, 1),
+        );
+        for k in 0..points {
+            for o in 0..n_out {
+                param_grad[off + n_in * n_out + o] += scale * out_adjoint[k * n_out + o];
+            }
+        }
+        let mut act_adj = std::mem::take(&mut ws.adj_a);
+        let mut pre_adj = std::mem::take(&mut ws.adj_b);
+        resize(&mut act_adj, rows * n_in);
+        gemm(
+            rows,
+            n_out,
+            n_in,
+            scale,
+            out_adjoint,
+            (n_out, 1),
+            &params[off..off + n_in * n_out],
+            (n_in, 1),
+            0.0,
+            &mut act_adj,
+            (n_in, 1),
+        );
+
+        for l in (0..hidden).rev() {
+            let (n_in, width) = (self.sizes[l], self.sizes[l + 1]);
+            let off = self.layer_offset(l);
+            resize(&mut pre_adj, rows * width);
+            tanh_channels_adjoint(
+                &ws.pre[l],
+                &ws.act[l],
+                &act_adj,
+                &mut pre_adj,
+                points * width,
+                d,
+                channels,
+                &pairs,
+            );
+            let (w_grad, b_grad) =
+                param_grad[off..off + n_in * width + width].split_at_mut(n_in * width);
+            for k in 0..points {
+                for u in 0..width {
+                    b_grad[u] += pre_adj[k * width + u];
+                }
+            }
+            if l == 0 {
+                // Value rows against x̃; derivative rows against the
+                // constant input Jacobian diag(input_scale).
+                gemm(
+                    width,
+                    points,
+                    d,
+                    1.0,
+                    &pre_adj[..points * width],
+                    (1, width),
+                    &ws.input,
+                    (d, 1),
+                    1.0,
+                    w_grad,
+                    (n_in, 1),
+                );
+                if channels > 1 {
+                    for j in 0..d {
+                        let block = &pre_adj[(1 + j) * points * width..(2 + j) * points * width];
+                        for u in 0..width {
+                            let mut sum = 0.0;
+                            for k in 0..points {
+                                sum += block[k * width + u];
+                            }
+                            w_grad[u * n_in + j] += self.input_scale[j] * sum;
+                        }
+                    }
+                }
+            } else {
+                gemm(
+                    width,
+                    rows,
+                    n_in,
+                    1.0,
+                    &pre_adj,
+                    (1, width),
+                    &ws.act[l - 1],
+                    (n_in, 1),
+                    1.0,
+                    w_grad,
+                    (n_in, 1),
+                );
+                resize(&mut act_adj, rows * n_in);
+                gemm(
+                    rows,
+                    width,
+                    n_in,
+                    1.0,
+                    &pre_adj,
+                    (width, 1),
+                    &params[off..off + n_in * width],
+                    (n_in, 1),
+                    0.0,
+                    &mut act_adj,
+                    (n_in, 1),
+                );
+            }
+        }
+        ws.adj_a = act_adj;
+        ws.adj_b = pre_adj;
+    }
+}
+
+fn panic_free_fill_nan(buffer: &mut [f64]) {
+    buffer.iter_mut().for_each(|v| *v = f64::NAN);
+}
+
+/// Applies `tanh` to the value rows and propagates the derivative channels:
+/// `a_j = s1 z_j`, `a_jk = s1 z_jk + s2 z_j z_k` with `s1 = 1 - t²`,
+/// `s2 = -2 t s1`. `block` is `points × width`, the size of one channel.
+fn tanh_channels(
+    pre: &[f64],
+    act: &mut [f64],
+    block: usize,
+    d: usize,
+    channels: usize,
+    pairs: &[(usize, usize)],
+) {
+    for i in 0..block {
+        let t = pre[i].tanh();
+        act[i] = t;
+        if channels == 1 {
+            continue;
+        }
+        let s1 = 1.0 - t * t;
+        let s2 = -2.0 * t * s1;
+        for j in 0..d {
+            let idx = (1 + j) * block + i;
+            act[idx] = s1 * pre[idx];
+        }
+        for (p, &(a, b)) in pairs.iter().enumerate() {
+            let idx = (1 + d + p) * block + i;
+            let za = pre[(1 + a) * block + i];
+            let zb = pre[(1 + b) * block + i];
+            act[idx] = s1 * pre[idx] + s2 * za * zb;
+        }
+    }
+}
+
+/// Exact adjoint of [`tanh_channels`]: from the activations' adjoint to
+/// the pre-activations' adjoint.
+#[allow(clippy::too_many_arguments)]
+fn tanh_channels_adjoint(
+    pre: &[f64],
+    act: &[f64],
+    act_adj: &[f64],
+    pre_adj: &mut [f64],
+    block: usize,
+    d: usize,
+    channels: usize,
+    pairs: &[(usize, usize)],
+) {
+    for i in 0..block {
+        let t = act[i];
+        let s1 = 1.0 - t * t;
+        if channels == 1 {
+            pre_adj[i] = s1 * act_adj[i];
+            continue;
+        }
+        let s2 = -2.0 * t * s1;
+        let mut s1_adj = 0.0;
+        let mut s2_adj = 0.0;
+        for j in 0..d {
+            let idx = (1 + j) * block + i;
+            s1_adj += act_adj[idx] * pre[idx];
+            pre_adj[idx] = s1 * act_adj[idx];
+        }
+        for (p, &(a, b)) in pairs.iter().enumerate() {
+            let idx = (1 + d + p) * block + i;
+            let ia = (1 + a) * block + i;
+            let ib = (1 + b) * block + i;
+            let h_adj = act_adj[idx];
+            s1_adj += h_adj * pre[idx];
+            s2_adj += h_adj * pre[ia] * pre[ib];
+            pre_adj[idx] = s1 * h_adj;
+            pre_adj[ia] += s2 * h_adj * pre[ib];
+            pre_adj[ib] += s2 * h_adj * pre[ia];
+        }
+        // dt/dz = s1; ds1/dt = -2t; ds2/dt = -2 + 6t².
+        let t_adj = act_adj[i] - 2.0 * t * s1_adj + (6.0 * t * t - 2.0) * s2_adj;
+        pre_adj[i] = s1 * t_adj;
+    }
+}
+
+/// Reads one network output from a workspace after [`Mlp::forward`].
+pub fn output(ws: &Workspace, outputs: usize, channel: usize, point: usize, o: usize) -> f64 {
+    ws.out[(channel * ws.points + point) * outputs + o]
+}

@@ -1,0 +1,221 @@
+//! The hand-derived kernel against an independent AD (num-dual) and the
+//! loss gradient against central finite differences, per residual.
+
+use nalgebra::{DVector, Dyn};
+use neural_ida_pbc::design::{Design, ResidualPoints};
+use neural_ida_pbc::loss::{sample_domain, Loss, NetworkConfig, Networks, TermWeights};
+use neural_ida_pbc::mlp::{hessian_channel, Layer, Mlp, Order, Workspace};
+use neural_ida_pbc::plant::System;
+use num_dual::{hessian, DualNum};
+
+/// The MLP written plainly over any dual number type.
+fn mlp_generic<T: DualNum<f64> + Clone>(layers: &[Layer], x: &[T]) -> Vec<T> {
+    let mut a: Vec<T> = x.to_vec();
+    for (l, layer) in layers.iter().enumerate() {
+        let mut z: Vec<T> = layer
+            .weight
+            .iter()
+            .zip(&layer.bias)
+            .map(|(row, b)| {
+                let mut sum = T::from(*b);
+                for (w, ai) in row.iter().zip(&a) {
+                    sum += ai.clone() * *w;
+                }
+                sum
+            })
+            .collect();
+        if l + 1 < layers.len() {
+            z = z.into_iter().map(|v| v.tanh()).collect();
+        }
+        a = z;
+    }
+    a
+}
+
+fn relative_error(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1.0)
+}
+
+#[test]
+fn kernel_value_gradient_hessian_match_num_dual() {
+    for d in [2usize, 4] {
+        let mut mlp = Mlp::new(vec![d, 7, 5, 6, 1]);
+        mlp.input_center = (0..d).map(|j| 0.3 * j as f64 - 0.2).collect();
+        mlp.input_scale = (0..d).map(|j| 0.5 + 0.25 * j as f64).collect();
+        mlp.output_scale = 3.0;
+        let mut rng = neural_ida_pbc::mlp::seeded_rng(7);
+        let mut params = mlp.glorot_init(&mut rng);
+        // Non-zero biases so every term of the kernel is exercised.
+        for p in params.iter_mut() {
+            *p += 0.1 * (neural_ida_pbc::mlp::uniform01(&mut rng) - 0.5);
+        }
+        let layers = mlp.folded_layers(&params);
+        let points = 5;
+        let x: Vec<f64> = (0..points * d)
+            .map(|i| ((i * 37 % 17) as f64 / 17.0 - 0.5) * 3.0)
+            .collect();
+        let mut ws = Workspace::default();
+        mlp.forward(&params, &x, Order::Hessian, &mut ws);
+        for k in 0..points {
+            let xk = DVector::from_column_slice(&x[k * d..(k + 1) * d]);
+            let (value, grad, hess) = hessian(
+                |v: DVector<num_dual::Dual2Vec<f64, f64, Dyn>>| {
+                    let input: Vec<_> = v.iter().cloned().collect();
+                    mlp_generic(&layers, &input)[0].clone()
+                },
+                xk,
+            );
+            assert!(relative_error(ws.out[k], value) < 1e-12, "value");
+            for j in 0..d {
+                let ours = ws.out[(1 + j) * points + k];
+                assert!(
+                    relative_error(ours, grad[j]) < 1e-10,
+                    "grad {j}: {ours} vs {}",
+                    grad[j]
+                );
+                for i in 0..d {
+                    let ours = ws.out[hessian_channel(d, i, j) * points + k];
+                    assert!(
+                        relative_error(ours, hess[(i, j)]) < 1e-10,
+                        "hess {i},{j}: {ours} vs {}",
+                        hess[(i, j)]
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// The plant's energy, written independently over dual numbers.
+fn energy_generic<T: DualNum<f64> + Clone>(system: &System, x: &[T]) -> T {
+    match system {
+        System::Pendulum(p) => {
+            let m = p.m * p.l * p.l;
+            x[1].clone() * x[1].clone() * (0.5 / m)
+                + (-x[0].clone().cos() + 1.0) * (p.m * p.g * p.l)
+        }
+        System::DoublePendulum(p) => {
+            let m11 = (p.m1 + p.m2) * p.l1 * p.l1;
+            let m22 = p.m2 * p.l2 * p.l2;
+            let m12 = (x[0].clone() - x[1].clone()).cos() * (p.m2 * p.l1 * p.l2);
+            let det = -m12.clone() * m12.clone() + m11 * m22;
+            let (p1, p2) = (x[2].clone(), x[3].clone());
+            // pᵀ M⁻¹ p with M⁻¹ = adj(M)/det
+            let quad = (p1.clone() * p1.clone() * m22 - p1 * p2.clone() * m12 * 2.0
+                + p2.clone() * p2 * m11)
+                / det;
+            quad * 0.5
+                + (-x[0].clone().cos() + 1.0) * ((p.m1 + p.m2) * p.g * p.l1)
+                + (-x[1].clone().cos() + 1.0) * (p.m2 * p.g * p.l2)
+        }
+    }
+}
+
+#[test]
+fn plant_energy_derivatives_match_num_dual() {
+    for system in [System::pendulum(), System::double_pendulum()] {
+        let d = 2 * system.dof();
+        for s in 0..6 {
+            let x: Vec<f64> = (0..d)
+                .map(|i| 0.7 * (s as f64 + 1.0) * (i as f64 + 0.5) % 3.0 - 1.2)
+                .collect();
+            let e = system.plant().energy(&x);
+            let (value, grad, hess) = hessian(
+                |v: DVector<num_dual::Dual2Vec<f64, f64, Dyn>>| {
+                    let input: Vec<_> = v.iter().cloned().collect();
+                    energy_generic(&system, &input)
+                },
+                DVector::from_column_slice(&x),
+            );
+            assert!(relative_error(e.h, value) < 1e-12);
+            for i in 0..d {
+                assert!(
+                    relative_error(e.h_grad[i], grad[i]) < 1e-11,
+                    "{} grad {i}",
+                    system.name()
+                );
+                for j in 0..d {
+                    assert!(
+                        relative_error(e.h_hess[(i, j)], hess[(i, j)]) < 1e-11,
+                        "{} hess {i},{j}: {} vs {}",
+                        system.name(),
+                        e.h_hess[(i, j)],
+                        hess[(i, j)]
+                    );
+                }
+            }
+            let g = system.plant().energy_grad(&x);
+            for i in 0..d {
+                assert!(relative_error(g[i], grad[i]) < 1e-11);
+            }
+        }
+    }
+}
+
+/// A small loss whose hinges are all active or all inactive, so central
+/// differences see a smooth function.
+fn small_loss(system: System, term: &str, points: ResidualPoints) -> (Loss, Vec<f64>) {
+    let mut design = Design::default_for(&system);
+    design.comp_points = points;
+    design.lyap_points = points;
+    design.lambda = 1.3;
+    design.c = match term {
+        "damping" => 6.0, // every Re σ(F_d) above -6: all hinges active
+        "lyap" => 80.0,   // every Hessian eigenvalue below 80
+        _ => 0.4,
+    };
+    let config = NetworkConfig {
+        hidden: vec![9, 8, 7],
+        scale_inputs: true,
+        h_a_output_scale: 2.0,
+    };
+    let nets = Networks::new(system.dof(), &config, &design);
+    let theta = nets.init(11);
+    let x = sample_domain(&design, 10, 3);
+    let mut loss = Loss::new(system, design, nets, x);
+    loss.term_weights = TermWeights::only(term);
+    (loss, theta)
+}
+
+#[test]
+fn loss_gradient_matches_central_differences_for_every_residual() {
+    for system in [System::pendulum(), System::double_pendulum()] {
+        for points in [ResidualPoints::Collocation, ResidualPoints::ZeroMomentum] {
+            for term in ["damping", "harmonic", "eq", "lyap", "matching", "comp"] {
+                let (mut loss, theta) = small_loss(system.clone(), term, points);
+                let mut grad = vec![0.0; theta.len()];
+                let base = loss.evaluate(&theta, Some(&mut grad));
+                assert!(
+                    base.total > 0.0,
+                    "{} {term}: residual is zero, test is vacuous",
+                    system.name()
+                );
+                let h = 1e-6;
+                let mut worst: f64 = 0.0;
+                let mut scale: f64 = 0.0;
+                let mut fd = vec![0.0; theta.len()];
+                for i in 0..theta.len() {
+                    let mut plus = theta.clone();
+                    plus[i] += h;
+                    let mut minus = theta.clone();
+                    minus[i] -= h;
+                    let f_plus = loss.evaluate(&plus, None).total;
+                    let f_minus = loss.evaluate(&minus, None).total;
+                    fd[i] = (f_plus - f_minus) / (2.0 * h);
+                    scale = scale.max(fd[i].abs());
+                }
+                for i in 0..theta.len() {
+                    worst = worst.max((grad[i] - fd[i]).abs());
+                }
+                let rel = worst / scale.max(1e-300);
+                assert!(scale > 0.0, "{} {term}: zero gradient", system.name());
+                assert!(
+                    rel <= 1e-6,
+                    "{} {:?} {term}: gradient relative error {rel:.2e} (scale {scale:.2e})",
+                    system.name(),
+                    points
+                );
+            }
+        }
+    }
+}
