@@ -15,3 +15,10 @@ pub mod plant;
 pub mod sim;
 pub mod trainer;
 pub mod weights;
+pub mod bench;
+
+#[cfg(feature = "cli")]
+pub mod figures;
+
+#[cfg(feature = "gui")]
+pub mod app;
