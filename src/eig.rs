@@ -8,30 +8,37 @@
 //! At a repeated eigenvalue `p'(λ) = 0` and the derivative does not exist;
 //! there the documented subgradient is zero for that eigenvalue.
 
-use nalgebra::{Complex, DMatrix, Matrix2, Matrix4, SymmetricEigen};
+use nalgebra::{Complex, Matrix2, Matrix4, SymmetricEigen};
 
 /// Relative size of `|p'(λ)|` under which an eigenvalue counts as repeated.
 const REPEATED_ROOT_TOLERANCE: f64 = 1e-7;
 
-/// Eigenvalues of `F_d` and `∂λ_i/∂B` (n × n, row-major) for each.
-#[derive(Clone, Debug, Default)]
+/// Eigenvalues of `F_d` and `∂λ_i/∂B` for each, for `n ∈ {1, 2}`
+/// (fixed-size so the per-point work does not allocate).
+#[derive(Clone, Copy, Debug, Default)]
 pub struct FdSpectrum {
-    pub eigenvalues: Vec<Complex<f64>>,
+    /// Number of eigenvalues, `2n`.
+    pub count: usize,
+    pub eigenvalues: [Complex<f64>; 4],
     /// `d_eig_d_b[i][a * n + b] = ∂λ_i/∂B_ab`.
-    pub d_eig_d_b: Vec<Vec<Complex<f64>>>,
+    pub d_eig_d_b: [[Complex<f64>; 4]; 4],
 }
 
-/// Spectrum of `F_d` for `n ∈ {1, 2}` given `A = I + J1` and `B`; `None`
-/// when the inputs are not finite or the QR iteration does not converge.
-pub fn fd_spectrum(a: &DMatrix<f64>, b: &DMatrix<f64>) -> Option<FdSpectrum> {
-    let n = a.nrows();
+/// Spectrum of `F_d` given `A = I + J1`, `B` and `K = AᵀA` (the top-left
+/// `n × n` blocks are used); `None` when the inputs are not finite or the
+/// QR iteration does not converge.
+pub fn fd_spectrum(
+    n: usize,
+    a: &Matrix2<f64>,
+    b: &Matrix2<f64>,
+    k: &Matrix2<f64>,
+) -> Option<FdSpectrum> {
     if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
         return None;
     }
-    let k = a.transpose() * a;
     match n {
         1 => Some(spectrum_1(b[(0, 0)], k[(0, 0)])),
-        2 => spectrum_2(a, b, &k),
+        2 => spectrum_2(a, b, k),
         _ => None,
     }
 }
@@ -39,7 +46,12 @@ pub fn fd_spectrum(a: &DMatrix<f64>, b: &DMatrix<f64>) -> Option<FdSpectrum> {
 fn spectrum_1(b: f64, k: f64) -> FdSpectrum {
     // λ² + bλ + k = 0
     let disc = b * b - 4.0 * k;
-    let (eigenvalues, derivs) = if disc < 0.0 {
+    let zero = Complex::new(0.0, 0.0);
+    let mut out = FdSpectrum {
+        count: 2,
+        ..FdSpectrum::default()
+    };
+    if disc < 0.0 {
         let omega = 0.5 * (-disc).sqrt();
         let l1 = Complex::new(-0.5 * b, omega);
         let l2 = l1.conj();
@@ -52,30 +64,28 @@ fn spectrum_1(b: f64, k: f64) -> FdSpectrum {
                 -l / denom
             }
         };
-        (vec![l1, l2], vec![vec![d(l1)], vec![d(l2)]])
+        out.eigenvalues = [l1, l2, zero, zero];
+        out.d_eig_d_b[0][0] = d(l1);
+        out.d_eig_d_b[1][0] = d(l2);
     } else {
         let root = disc.sqrt();
         let l1 = 0.5 * (-b + root);
         let l2 = 0.5 * (-b - root);
         // ∂λ±/∂b = -1/2 ± b/(2√disc); at √disc = 0 the mean (-1/2) of the
-        // one-sided limits' real parts is used.
+        // one-sided limits is used.
         let (d1, d2) = if root <= REPEATED_ROOT_TOLERANCE * (b.abs() + 1.0) {
             (-0.5, -0.5)
         } else {
             (-0.5 + 0.5 * b / root, -0.5 - 0.5 * b / root)
         };
-        (
-            vec![Complex::new(l1, 0.0), Complex::new(l2, 0.0)],
-            vec![vec![Complex::new(d1, 0.0)], vec![Complex::new(d2, 0.0)]],
-        )
-    };
-    FdSpectrum {
-        eigenvalues,
-        d_eig_d_b: derivs,
+        out.eigenvalues = [Complex::new(l1, 0.0), Complex::new(l2, 0.0), zero, zero];
+        out.d_eig_d_b[0][0] = Complex::new(d1, 0.0);
+        out.d_eig_d_b[1][0] = Complex::new(d2, 0.0);
     }
+    out
 }
 
-fn spectrum_2(a: &DMatrix<f64>, b: &DMatrix<f64>, k: &DMatrix<f64>) -> Option<FdSpectrum> {
+fn spectrum_2(a: &Matrix2<f64>, b: &Matrix2<f64>, k: &Matrix2<f64>) -> Option<FdSpectrum> {
     let mut fd = Matrix4::<f64>::zeros();
     for i in 0..2 {
         for j in 0..2 {
@@ -85,46 +95,66 @@ fn spectrum_2(a: &DMatrix<f64>, b: &DMatrix<f64>, k: &DMatrix<f64>) -> Option<Fd
         }
     }
     let schur = nalgebra::Schur::try_new(fd, 1e-14, 500)?;
-    let eigenvalues: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
-    let b_c =
-        Matrix2::new(b[(0, 0)], b[(0, 1)], b[(1, 0)], b[(1, 1)]).map(|v| Complex::new(v, 0.0));
-    let k_c =
-        Matrix2::new(k[(0, 0)], k[(0, 1)], k[(1, 0)], k[(1, 1)]).map(|v| Complex::new(v, 0.0));
+    let eigenvalues = schur.complex_eigenvalues();
+    let b_c = b.map(|v| Complex::new(v, 0.0));
+    let k_c = k.map(|v| Complex::new(v, 0.0));
     let scale = 1.0 + b.amax() + k.amax().sqrt();
-    let one = Complex::new(1.0, 0.0);
-    let d_eig_d_b = eigenvalues
-        .iter()
-        .map(|&l| {
-            let q = Matrix2::identity() * (l * l) + b_c * l + k_c;
-            let adj = Matrix2::new(q[(1, 1)], -q[(0, 1)], -q[(1, 0)], q[(0, 0)]);
-            let dq = Matrix2::identity() * (l * 2.0) + b_c;
-            let dp = (adj * dq).trace();
-            // |p'| ~ scale³ for well-separated roots.
-            if dp.norm() <= REPEATED_ROOT_TOLERANCE * scale.powi(3) {
-                vec![Complex::new(0.0, 0.0); 4]
-            } else {
-                let factor = -l / dp;
-                vec![
-                    factor * adj[(0, 0)] * one,
-                    factor * adj[(1, 0)],
-                    factor * adj[(0, 1)],
-                    factor * adj[(1, 1)],
-                ]
-            }
-        })
-        .collect();
-    Some(FdSpectrum {
-        eigenvalues,
-        d_eig_d_b,
-    })
+    let mut out = FdSpectrum {
+        count: 4,
+        ..FdSpectrum::default()
+    };
+    for (i, &l) in eigenvalues.iter().enumerate() {
+        out.eigenvalues[i] = l;
+        let q = Matrix2::identity() * (l * l) + b_c * l + k_c;
+        let adj = Matrix2::new(q[(1, 1)], -q[(0, 1)], -q[(1, 0)], q[(0, 0)]);
+        let dq = Matrix2::identity() * (l * 2.0) + b_c;
+        let dp = (adj * dq).trace();
+        // |p'| ~ scale³ for well-separated roots; below the tolerance the
+        // root is repeated and its zero subgradient is used.
+        if dp.norm() > REPEATED_ROOT_TOLERANCE * scale.powi(3) {
+            let factor = -l / dp;
+            out.d_eig_d_b[i] = [
+                factor * adj[(0, 0)],
+                factor * adj[(1, 0)],
+                factor * adj[(0, 1)],
+                factor * adj[(1, 1)],
+            ];
+        }
+    }
+    Some(out)
 }
 
-/// Eigenvalues `μ_i` and unit eigenvectors of a symmetric matrix (2n × 2n);
-/// `∂μ_i/∂H = v_i v_iᵀ`. `None` if not finite or not converged.
-pub fn symmetric_spectrum(h: &DMatrix<f64>) -> Option<(Vec<f64>, DMatrix<f64>)> {
+/// Eigenvalues `μ_i` and unit eigenvectors (columns) of the symmetric
+/// top-left `d × d` block of `h`, `d ∈ {2, 4}`; `∂μ_i/∂H = v_i v_iᵀ`.
+/// `None` if not finite or not converged.
+pub fn symmetric_spectrum(d: usize, h: &Matrix4<f64>) -> Option<([f64; 4], Matrix4<f64>)> {
     if h.iter().any(|v| !v.is_finite()) {
         return None;
     }
-    let eig = SymmetricEigen::try_new(h.clone(), 1e-15, 500)?;
-    Some((eig.eigenvalues.iter().copied().collect(), eig.eigenvectors))
+    match d {
+        2 => {
+            // Closed form for [[a, b], [b, c]].
+            let (a, b, c) = (h[(0, 0)], h[(0, 1)], h[(1, 1)]);
+            let mean = 0.5 * (a + c);
+            let half_diff = 0.5 * (a - c);
+            let radius = half_diff.hypot(b);
+            let mut vectors = Matrix4::zeros();
+            // Eigenvector of the larger eigenvalue: angle θ with
+            // tan 2θ = 2b/(a - c).
+            let theta = 0.5 * b.atan2(half_diff);
+            let (sin, cos) = theta.sin_cos();
+            vectors[(0, 0)] = cos;
+            vectors[(1, 0)] = sin;
+            vectors[(0, 1)] = -sin;
+            vectors[(1, 1)] = cos;
+            Some(([mean + radius, mean - radius, 0.0, 0.0], vectors))
+        }
+        4 => {
+            let eig = SymmetricEigen::try_new(*h, 1e-15, 500)?;
+            let mut values = [0.0; 4];
+            values.copy_from_slice(eig.eigenvalues.as_slice());
+            Some((values, eig.eigenvectors))
+        }
+        _ => None,
+    }
 }

@@ -7,7 +7,7 @@
 //! network (value) forward, forms every residual per point, and runs the
 //! networks' adjoints with the per-point sensitivities.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Matrix2, Matrix4};
 use serde::{Deserialize, Serialize};
 
 use crate::design::{Design, ResidualPoints};
@@ -191,17 +191,16 @@ fn lower_from_output(o: &[f64], n: usize) -> DMatrix<f64> {
     l
 }
 
-/// Adjoint of [`r2_from_output`]: `L̄ = (R̄ + R̄ᵀ) L`, read back row by row.
-fn r2_output_adjoint(o: &[f64], n: usize, r2_adj: &DMatrix<f64>, o_adj: &mut [f64]) {
-    let l = lower_from_output(o, n);
-    let l_adj = (r2_adj + r2_adj.transpose()) * l;
+fn lower_fixed(o: &[f64], n: usize) -> Matrix2<f64> {
+    let mut l = Matrix2::zeros();
     let mut idx = 0;
     for i in 0..n {
         for j in 0..=i {
-            o_adj[idx] += l_adj[(i, j)];
+            l[(i, j)] = o[idx];
             idx += 1;
         }
     }
+    l
 }
 
 /// Points with the plant's exact energy at each, fixed between resamplings.
@@ -276,6 +275,12 @@ pub struct Loss {
     pub term_weights: TermWeights,
     /// `A = I + J1`.
     a: DMatrix<f64>,
+    /// `A`, `AᵀA`, `J2` and `D` in fixed-size form for the per-point work.
+    a_fixed: Matrix2<f64>,
+    k_fixed: Matrix2<f64>,
+    j2_fixed: Matrix2<f64>,
+    damping_fixed: Matrix2<f64>,
+    pairs: Vec<(usize, usize)>,
     colloc: PointSet,
     zero_p: Option<PointSet>,
     star: PointSet,
@@ -289,7 +294,20 @@ impl Loss {
     /// A loss on the given collocation points (`points × 2n`).
     pub fn new(system: System, design: Design, nets: Networks, colloc_x: Vec<f64>) -> Self {
         let a = design.interconnection();
+        let n = system.dof();
+        let fixed = |m: &DMatrix<f64>| {
+            Matrix2::from_fn(|i, j| if i < n && j < n { m[(i, j)] } else { 0.0 })
+        };
+        let a_fixed = fixed(&a);
+        let k_fixed = a_fixed.transpose() * a_fixed;
+        let j2_fixed = fixed(&design.j2);
+        let damping_fixed = fixed(system.damping());
         let mut loss = Self {
+            a_fixed,
+            k_fixed,
+            j2_fixed,
+            damping_fixed,
+            pairs: hessian_pairs(2 * n),
             colloc: PointSet::default(),
             zero_p: None,
             star: PointSet::new(&system, design.x_star()),
@@ -390,42 +408,50 @@ impl Loss {
 
         // Transient: spectrum of F_d at every collocation point.
         let r2_outputs = n * (n + 1) / 2;
-        let damping = self.system.damping().clone();
-        let mut b = DMatrix::zeros(n, n);
         for k in 0..points {
             let o = &self.r2_buf.ws.out[k * r2_outputs..(k + 1) * r2_outputs];
-            let r2 = r2_from_output(o, n);
-            b.copy_from(&(&damping + &r2 - &self.design.j2));
-            let Some(spectrum) = fd_spectrum(&self.a, &b) else {
+            let lower = lower_fixed(o, n);
+            let mut r2 = lower * lower.transpose();
+            for i in 0..n {
+                r2[(i, i)] += R2_EPSILON;
+            }
+            let b = self.damping_fixed + r2 - self.j2_fixed;
+            let Some(spectrum) = fd_spectrum(n, &self.a_fixed, &b, &self.k_fixed) else {
                 terms.damping = f64::NAN;
                 continue;
             };
-            let mut b_adj = DMatrix::<f64>::zeros(n, n);
-            let im_norm = spectrum
-                .eigenvalues
-                .iter()
-                .map(|l| l.im * l.im)
-                .sum::<f64>()
-                .sqrt();
+            let mut b_adj = Matrix2::<f64>::zeros();
+            let eigenvalues = &spectrum.eigenvalues[..spectrum.count];
+            let im_norm = eigenvalues.iter().map(|l| l.im * l.im).sum::<f64>().sqrt();
             terms.harmonic += inv_n * im_norm;
-            for (l, dl) in spectrum.eigenvalues.iter().zip(&spectrum.d_eig_d_b) {
+            for (l, dl) in eigenvalues.iter().zip(&spectrum.d_eig_d_b) {
                 let hinge = self.design.c + l.re;
+                let mut re_weight = 0.0;
                 if hinge > 0.0 {
                     terms.damping += inv_n * hinge;
-                    for (idx, dv) in dl.iter().enumerate() {
-                        b_adj[(idx / n, idx % n)] += w.damping * inv_n * dv.re;
-                    }
+                    re_weight = w.damping * inv_n;
                 }
-                if im_norm > 0.0 {
-                    for (idx, dv) in dl.iter().enumerate() {
-                        b_adj[(idx / n, idx % n)] += w.harmonic * inv_n * l.im / im_norm * dv.im;
-                    }
+                // ‖Im σ‖ has the zero subgradient at Im σ = 0.
+                let im_weight = if im_norm > 0.0 {
+                    w.harmonic * inv_n * l.im / im_norm
+                } else {
+                    0.0
+                };
+                for idx in 0..n * n {
+                    b_adj[(idx / n, idx % n)] += re_weight * dl[idx].re + im_weight * dl[idx].im;
                 }
             }
             if want_grad {
-                // B = D + R2 - J2, so R̄2 = B̄.
+                // B = D + R2 - J2, so R̄2 = B̄; then L̄ = (R̄ + R̄ᵀ) L.
+                let l_adj = (b_adj + b_adj.transpose()) * lower;
                 let o_adj = &mut self.r2_buf.out_adj[k * r2_outputs..(k + 1) * r2_outputs];
-                r2_output_adjoint(o, n, &b_adj, o_adj);
+                let mut idx = 0;
+                for i in 0..n {
+                    for j in 0..=i {
+                        o_adj[idx] += l_adj[(i, j)];
+                        idx += 1;
+                    }
+                }
             }
         }
         terms.transient = terms.damping + terms.harmonic;
@@ -506,7 +532,7 @@ impl Loss {
                     None => (&self.colloc, &mut self.colloc_buf),
                 },
             };
-            let mut hess = DMatrix::zeros(d, d);
+            let mut hess = Matrix4::<f64>::zeros();
             for k in 0..points {
                 for i in 0..d {
                     for j in 0..d {
@@ -514,11 +540,11 @@ impl Loss {
                             + buf.ws.out[hessian_channel(d, i, j) * points + k];
                     }
                 }
-                let Some((mu, vectors)) = symmetric_spectrum(&hess) else {
+                let Some((mu, vectors)) = symmetric_spectrum(d, &hess) else {
                     terms.lyap = f64::NAN;
                     continue;
                 };
-                for (i, &m) in mu.iter().enumerate() {
+                for (i, &m) in mu[..d].iter().enumerate() {
                     let hinge = self.design.c - m;
                     if hinge <= 0.0 {
                         continue;
@@ -527,9 +553,9 @@ impl Loss {
                     // ∂μ/∂H = v vᵀ; each stored pair (a ≤ b) is two entries
                     // of the symmetric matrix when a ≠ b.
                     let v = vectors.column(i);
-                    for (a, bb) in hessian_pairs(d) {
+                    for (p, &(a, bb)) in self.pairs.iter().enumerate() {
                         let mult = if a == bb { 1.0 } else { 2.0 };
-                        buf.out_adj[hessian_channel(d, a, bb) * points + k] -=
+                        buf.out_adj[(1 + d + p) * points + k] -=
                             w.lyap * inv_n * mult * v[a] * v[bb];
                     }
                 }

@@ -4,13 +4,14 @@
 //! browser frame can run a few and hand control back.
 
 use std::cell::RefCell;
+use std::rc::Rc;
 
 use argmin::core::{CostFunction, Error, Gradient, IterState, Problem, Solver, State};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::quasinewton::LBFGS;
 use serde::{Deserialize, Serialize};
 
-use crate::loss::{Loss, LossTerms};
+use crate::loss::{Loss, LossTerms, TermWeights};
 
 /// Adam hyper-parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -65,21 +66,44 @@ impl Adam {
     }
 }
 
-/// The loss as an argmin problem. argmin's traits take `&self`, the loss
-/// reuses buffers, hence the `RefCell` (single-threaded by construction).
+/// The loss as an argmin problem. argmin's traits take `&self` and the
+/// loss reuses buffers, hence the `RefCell`; it is shared (`Rc`) with the
+/// trainer because argmin drops its problem when a line search fails.
+///
+/// L-BFGS works on `θ_Ha` alone: the loss separates into the transient
+/// residual (a function of `θ_R2` only, with unbounded derivatives at
+/// critical damping that break line searches) and the rest (a function of
+/// `θ_Ha` only), so the `R2` weights are held at `theta_r2` and trained by
+/// Adam alongside.
 pub struct LossProblem {
-    pub loss: RefCell<Loss>,
+    pub loss: Rc<RefCell<Loss>>,
+    pub theta_r2: Vec<f64>,
+}
+
+impl LossProblem {
+    fn full(&self, theta_h: &[f64]) -> Vec<f64> {
+        let mut theta = theta_h.to_vec();
+        theta.extend_from_slice(&self.theta_r2);
+        theta
+    }
+}
+
+/// The part of the loss that depends on `θ_Ha`.
+pub fn energy_part(terms: &LossTerms, weights: &TermWeights) -> f64 {
+    terms.total - weights.damping * terms.damping - weights.harmonic * terms.harmonic
 }
 
 impl CostFunction for LossProblem {
     type Param = Vec<f64>;
     type Output = f64;
-    fn cost(&self, theta: &Self::Param) -> Result<f64, Error> {
-        let total = self.loss.borrow_mut().evaluate(theta, None).total;
+    fn cost(&self, theta_h: &Self::Param) -> Result<f64, Error> {
+        let mut loss = self.loss.borrow_mut();
+        let terms = loss.evaluate(&self.full(theta_h), None);
+        let cost = energy_part(&terms, &loss.term_weights);
         // A NaN inside a line search would poison its bracketing; report
         // an infinite cost so the search backs off instead.
-        Ok(if total.is_finite() {
-            total
+        Ok(if cost.is_finite() {
+            cost
         } else {
             f64::INFINITY
         })
@@ -89,9 +113,11 @@ impl CostFunction for LossProblem {
 impl Gradient for LossProblem {
     type Param = Vec<f64>;
     type Gradient = Vec<f64>;
-    fn gradient(&self, theta: &Self::Param) -> Result<Vec<f64>, Error> {
+    fn gradient(&self, theta_h: &Self::Param) -> Result<Vec<f64>, Error> {
+        let theta = self.full(theta_h);
         let mut grad = vec![0.0; theta.len()];
-        self.loss.borrow_mut().evaluate(theta, Some(&mut grad));
+        self.loss.borrow_mut().evaluate(&theta, Some(&mut grad));
+        grad.truncate(theta_h.len());
         Ok(grad)
     }
 }
@@ -178,11 +204,4 @@ impl Lbfgs {
         let state = self.state.as_ref()?;
         Some((state.get_param()?, state.get_cost()))
     }
-}
-
-/// Helper for callers: evaluate the loss terms at `theta`.
-pub fn terms_at(problem: &Problem<LossProblem>, theta: &[f64]) -> Option<LossTerms> {
-    let op = problem.problem.as_ref()?;
-    let terms = op.loss.borrow_mut().evaluate(theta, None);
-    Some(terms)
 }

@@ -4,6 +4,9 @@
 //! deterministic for a seed; a non-finite loss or gradient reverts to the
 //! last finite weights and halves the learning rate.
 
+use std::cell::RefCell;
+use std::rc::Rc;
+
 use argmin::core::Problem;
 use serde::{Deserialize, Serialize};
 use web_time::{Duration, Instant};
@@ -118,11 +121,15 @@ pub struct Trainer {
     pub config: TrainConfig,
     pub warnings: Vec<DesignWarning>,
     nets: Networks,
+    loss: Rc<RefCell<Loss>>,
     problem: Problem<LossProblem>,
     theta: Vec<f64>,
     grad: Vec<f64>,
     last_finite: Vec<f64>,
     adam: Adam,
+    /// Adam moments of the R2 weights while L-BFGS runs on H_a.
+    adam_r2: Adam,
+    failed_restarts: u32,
     learning_rate: f64,
     lbfgs: Option<Lbfgs>,
     pub phase: Phase,
@@ -158,17 +165,26 @@ impl Trainer {
         design.validate(&system)?;
         let warnings = design.warnings(&system);
         let x = sample_domain(&design, config.points, config.seed);
-        let loss = Loss::new(system.clone(), design.clone(), nets.clone(), x);
+        let loss = Rc::new(RefCell::new(Loss::new(
+            system.clone(),
+            design.clone(),
+            nets.clone(),
+            x,
+        )));
         let problem = Problem::new(LossProblem {
-            loss: std::cell::RefCell::new(loss),
+            loss: loss.clone(),
+            theta_r2: vec![],
         });
         let len = theta.len();
         let mut trainer = Self {
             warnings,
+            loss,
             problem,
             grad: vec![0.0; len],
             last_finite: theta.clone(),
             adam: Adam::new(len),
+            adam_r2: Adam::default(),
+            failed_restarts: 0,
             learning_rate: config.adam.learning_rate,
             lbfgs: None,
             phase: Phase::Adam,
@@ -193,11 +209,17 @@ impl Trainer {
     }
 
     fn loss(&self) -> std::cell::RefMut<'_, Loss> {
-        // The problem is only taken out inside argmin calls, which return it.
-        match self.problem.problem.as_ref() {
-            Some(op) => op.loss.borrow_mut(),
-            None => unreachable_problem(),
-        }
+        self.loss.borrow_mut()
+    }
+
+    /// A fresh argmin problem over the shared loss (argmin loses its own
+    /// when a line search fails).
+    fn fresh_problem(&self) -> Problem<LossProblem> {
+        let (_, theta_r2) = self.nets.split(&self.theta);
+        Problem::new(LossProblem {
+            loss: self.loss.clone(),
+            theta_r2: theta_r2.to_vec(),
+        })
     }
 
     fn evaluate_current(&mut self) -> LossTerms {
@@ -246,10 +268,13 @@ impl Trainer {
         self.warnings = design.warnings(&self.system);
         self.design = design.clone();
         let x = sample_domain(&design, self.config.points, self.config.seed);
-        let loss = Loss::new(self.system.clone(), design, self.nets.clone(), x);
-        self.problem = Problem::new(LossProblem {
-            loss: std::cell::RefCell::new(loss),
-        });
+        self.loss = Rc::new(RefCell::new(Loss::new(
+            self.system.clone(),
+            design,
+            self.nets.clone(),
+            x,
+        )));
+        self.problem = self.fresh_problem();
         self.restart_optimiser();
         self.last_terms = self.evaluate_current();
         Ok(())
@@ -273,16 +298,21 @@ impl Trainer {
     }
 
     fn start_lbfgs(&mut self, why: &str) {
+        self.problem = self.fresh_problem();
+        let theta_h = self.nets.split(&self.theta).0.to_vec();
+        if self.phase != Phase::Lbfgs {
+            self.adam_r2 = Adam::new(self.nets.r2.param_count());
+        }
         match Lbfgs::start(
             &mut self.problem,
-            self.theta.clone(),
+            theta_h,
             self.config.schedule.lbfgs_memory,
         ) {
             Ok(run) => {
                 self.lbfgs_base = self.lbfgs_iterations;
                 self.lbfgs = Some(run);
                 self.phase = Phase::Lbfgs;
-                self.event(format!("switched to L-BFGS ({why})"));
+                self.event(format!("L-BFGS on the H_a weights, Adam on R2 ({why})"));
             }
             Err(e) => {
                 self.event(e);
@@ -422,38 +452,69 @@ impl Trainer {
             self.phase = Phase::Done;
             return false;
         };
+        if self.problem.problem.is_none() {
+            self.problem = self.fresh_problem();
+        }
+        let n_h = self.nets.h_a.param_count();
+        let before = self.loss_of_energy_part();
         let more = run.step(&mut self.problem);
-        if run.iterations > 0 || !more {
-            if let Some((param, cost)) = run.current() {
-                if cost.is_finite() && param.iter().all(|v| v.is_finite()) {
-                    self.theta.clone_from(param);
-                    self.last_finite.clone_from(param);
-                } else {
-                    self.theta.clone_from(&self.last_finite);
-                }
+        if let Some((param, cost)) = run.current() {
+            if cost.is_finite() && param.iter().all(|v| v.is_finite()) {
+                self.theta[..n_h].copy_from_slice(param);
             }
         }
         self.lbfgs_iterations = self.lbfgs_base + run.iterations;
-        let terms = self.evaluate_current();
+
+        // Adam on R2 with the gradient at the new point (the evaluation is
+        // needed for the history anyway).
+        let theta = self.theta.clone();
+        let mut grad = std::mem::take(&mut self.grad);
+        let terms = self.loss().evaluate(&theta, Some(&mut grad));
+        if terms.is_finite() && grad.iter().all(|g| g.is_finite()) {
+            self.last_finite.clone_from(&self.theta);
+            let lr = self.learning_rate;
+            self.adam_r2
+                .update(&self.config.adam, lr, &mut self.theta[n_h..], &grad[n_h..]);
+            if let Some(op) = self.problem.problem.as_mut() {
+                op.theta_r2.copy_from_slice(&self.theta[n_h..]);
+            }
+        } else {
+            self.theta.clone_from(&self.last_finite);
+        }
+        self.grad = grad;
         self.record(terms);
+
         let limit = self.lbfgs_iterations >= self.config.schedule.max_lbfgs_iterations;
-        if !more || limit {
-            let why = run
-                .finished
-                .clone()
-                .unwrap_or_else(|| "iteration limit".to_string());
-            self.event(format!("training finished: {why}"));
+        if limit {
+            self.event("training finished: L-BFGS iteration limit".into());
             self.phase = Phase::Done;
-            self.lbfgs = Some(run);
             return false;
+        }
+        if !more {
+            // Line searches fail near the loss's kinks; a restart with
+            // fresh curvature memory starts from steepest descent again.
+            let after = self.loss_of_energy_part();
+            let progressed = after < before * (1.0 - 1e-9);
+            self.failed_restarts = if progressed {
+                0
+            } else {
+                self.failed_restarts + 1
+            };
+            let why = run.finished.clone().unwrap_or_default();
+            if self.failed_restarts >= 3 {
+                self.event(format!("training finished: {why}"));
+                self.phase = Phase::Done;
+                return false;
+            }
+            self.start_lbfgs(&format!("restart after: {why}"));
+            return self.phase == Phase::Lbfgs;
         }
         self.lbfgs = Some(run);
         true
     }
-}
 
-#[cold]
-fn unreachable_problem() -> ! {
-    // Only reachable through a bug in argmin's take/return of the problem.
-    std::process::abort()
+    fn loss_of_energy_part(&self) -> f64 {
+        let weights = self.loss().term_weights;
+        crate::optim::energy_part(&self.last_terms, &weights)
+    }
 }
