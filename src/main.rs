@@ -18,7 +18,11 @@ use neural_ida_pbc::trainer::{Phase, Schedule, TrainConfig, Trainer};
 use neural_ida_pbc::weights;
 
 #[derive(Parser)]
-#[command(name = "nidapbc", version, about = "Neural IDA-PBC: learn energy-shaping controllers with physics-informed neural networks")]
+#[command(
+    name = "nidapbc",
+    version,
+    about = "Neural IDA-PBC: learn energy-shaping controllers with physics-informed neural networks"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -81,6 +85,15 @@ struct TrainArgs {
     lr: Option<f64>,
     #[arg(long, value_enum, default_value = "fast")]
     schedule: ScheduleArg,
+    /// Adam steps at most before L-BFGS takes over.
+    #[arg(long)]
+    max_adam_steps: Option<u64>,
+    /// L-BFGS iterations at most.
+    #[arg(long)]
+    max_lbfgs_iterations: Option<u64>,
+    /// Resample the collocation points every this many Adam steps.
+    #[arg(long)]
+    resample_every: Option<u64>,
     /// Hidden layer widths, e.g. 20,20,20.
     #[arg(long, value_delimiter = ',')]
     hidden: Option<Vec<usize>>,
@@ -166,12 +179,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Check { weights, json } => {
             let model = read_weights(&weights)?;
             let report = check(&model, &CheckConfig::default_for(model.dof()));
-            for line in report.lines() {
-                println!("{line}");
-            }
+            let mut text = report.lines().join("\n");
             if json {
-                println!("{}", serde_json::to_string(&report)?);
+                text.push('\n');
+                text.push_str(&serde_json::to_string(&report)?);
             }
+            print_stdout(&text);
             Ok(if report.passed {
                 ExitCode::SUCCESS
             } else {
@@ -180,10 +193,10 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Figures { weights, out } => {
             let model = read_weights(&weights)?;
-            let written = neural_ida_pbc::figures::write_figures(&model, &out).map_err(anyhow::Error::msg)?;
-            for path in written {
-                println!("{}", path.display());
-            }
+            let written =
+                neural_ida_pbc::figures::write_figures(&model, &out).map_err(anyhow::Error::msg)?;
+            let list: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
+            print_stdout(&list.join("\n"));
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench { json, quick } => {
@@ -192,6 +205,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Gui => gui(),
     }
+}
+
+/// Prints to stdout; a closed pipe (`| head`) is not an error.
+fn print_stdout(text: &str) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{text}").and_then(|_| out.flush());
 }
 
 #[cfg(feature = "gui")]
@@ -206,8 +225,10 @@ fn gui() -> Result<ExitCode> {
 }
 
 fn read_weights(path: &PathBuf) -> Result<TrainedModel> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    weights::from_json(&text).with_context(|| format!("{} is not a usable weights file", path.display()))
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    weights::from_json(&text)
+        .with_context(|| format!("{} is not a usable weights file", path.display()))
 }
 
 /// The design and training configuration the arguments describe.
@@ -268,6 +289,16 @@ fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)> {
         config.schedule = Schedule::paper();
         config.adam.learning_rate = 1e-3;
     }
+    if let Some(steps) = args.max_adam_steps {
+        config.schedule.max_adam_steps = steps;
+        config.schedule.min_adam_steps = config.schedule.min_adam_steps.min(steps);
+    }
+    if let Some(iterations) = args.max_lbfgs_iterations {
+        config.schedule.max_lbfgs_iterations = iterations;
+    }
+    if let Some(every) = args.resample_every {
+        config.schedule.resample_every = every;
+    }
     if let Some(points) = args.points {
         if points == 0 {
             bail!("--points must be positive");
@@ -316,7 +347,8 @@ fn train(args: TrainArgs) -> Result<()> {
     report_progress(&trainer, start.elapsed().as_secs_f64());
     let model = trainer.model();
     let json = weights::to_json(&model);
-    std::fs::write(&args.out, json).with_context(|| format!("cannot write {}", args.out.display()))?;
+    std::fs::write(&args.out, json)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
     eprintln!(
         "wrote {} ({} Adam steps + {} L-BFGS iterations, {:.1} s)",
         args.out.display(),
@@ -366,7 +398,9 @@ fn simulate_to_csv(
         record_every: 1,
     };
     let initial_states: Vec<Vec<f64>> = match x0 {
-        Some(text) => vec![vector_from_text(text, 2 * n).map_err(|e| anyhow::anyhow!("--x0: {e}"))?],
+        Some(text) => {
+            vec![vector_from_text(text, 2 * n).map_err(|e| anyhow::anyhow!("--x0: {e}"))?]
+        }
         None => CheckConfig::default_for(n)
             .initial_offsets
             .iter()

@@ -1,0 +1,114 @@
+//! The `nidapbc` binary end to end: a shortened pendulum training passes
+//! SPEC §7 through `check`, `simulate` brings both controllers to x*, and
+//! bad input gives a clear message and a non-zero exit.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn nidapbc() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_nidapbc"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("nidapbc-test-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+#[test]
+fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
+    let dir = temp_dir("train");
+    let weights = dir.join("pendulum-j1-1.json");
+    // The paper's pendulum case J1 = 1.0, shortened for CI: 256 points,
+    // 1000 Adam steps then 1000 L-BFGS iterations (see README for the full runs).
+    let train = nidapbc()
+        .args(["train", "--system", "pendulum", "--j1", "1.0", "--points", "256"])
+        .args(["--max-adam-steps", "1000", "--max-lbfgs-iterations", "1000"])
+        .arg("--out")
+        .arg(&weights)
+        .output()
+        .expect("run train");
+    let stderr = String::from_utf8_lossy(&train.stderr);
+    assert!(train.status.success(), "train failed: {stderr}");
+    assert!(stderr.contains("matching"), "no progress report: {stderr}");
+
+    let check = nidapbc()
+        .arg("check")
+        .arg("--weights")
+        .arg(&weights)
+        .output()
+        .expect("run check");
+    let stdout = String::from_utf8_lossy(&check.stdout);
+    assert!(check.status.success(), "check failed:\n{stdout}");
+    assert!(stdout.contains("PASS overall"), "{stdout}");
+    assert_eq!(stdout.lines().filter(|l| l.starts_with("PASS closed loop")).count(), 8);
+
+    // simulate: neural and baseline from the same state, the real plant.
+    let csv = dir.join("traj.csv");
+    let sim = nidapbc()
+        .args(["simulate", "--x0", "[0.3, 1.0]", "--t-end", "15"])
+        .arg("--weights")
+        .arg(&weights)
+        .arg("--out")
+        .arg(&csv)
+        .output()
+        .expect("run simulate");
+    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+    let text = std::fs::read_to_string(&csv).expect("csv");
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("controller,ic,t_s,q1,p1,u1,h_d"));
+    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(String::from).collect()).collect();
+    for controller in ["neural", "baseline"] {
+        let last = rows
+            .iter()
+            .rev()
+            .find(|r| r[0] == controller)
+            .expect("rows for each controller");
+        let q: f64 = last[3].parse().expect("q");
+        let p: f64 = last[4].parse().expect("p");
+        assert!(
+            (q - std::f64::consts::FRAC_PI_2).abs() < 1e-2 && p.abs() < 1e-2,
+            "{controller} ends at ({q}, {p})"
+        );
+        assert_eq!(rows.iter().filter(|r| r[0] == controller).count(), 1501);
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_input_gives_clear_errors_and_exit_status() {
+    let dir = temp_dir("bad");
+    let out = dir.join("w.json");
+    let singular = nidapbc()
+        .args(["train", "--system", "pendulum", "--j1", "-1", "--out"])
+        .arg(&out)
+        .output()
+        .expect("run");
+    assert!(!singular.status.success());
+    let stderr = String::from_utf8_lossy(&singular.stderr);
+    assert!(stderr.contains("I + J1 is singular"), "{stderr}");
+    assert!(!out.exists(), "an infeasible design must not write a file");
+
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, r#"{"format": "something-else", "version": 1}"#).expect("write");
+    let check = nidapbc().arg("check").arg("--weights").arg(&bad).output().expect("run");
+    assert_eq!(check.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&check.stderr);
+    assert!(stderr.contains("not a neural-ida-pbc weights file"), "{stderr}");
+
+    let missing = nidapbc()
+        .args(["check", "--weights", "/nonexistent/w.json"])
+        .output()
+        .expect("run");
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("cannot read"));
+
+    let bad_matrix = nidapbc()
+        .args(["train", "--system", "double-pendulum", "--j1", "[[1,2]]", "--out"])
+        .arg(&out)
+        .output()
+        .expect("run");
+    assert!(!bad_matrix.status.success());
+    assert!(String::from_utf8_lossy(&bad_matrix.stderr).contains("--j1"));
+    std::fs::remove_dir_all(&dir).ok();
+}
