@@ -224,6 +224,8 @@ pub struct Workspace {
     /// Adjoint scratch, two buffers of the widest layer.
     adj_a: Vec<f64>,
     adj_b: Vec<f64>,
+    /// Elementwise scratch (`s1`, `s2` and their adjoints), one block each.
+    scratch: [Vec<f64>; 4],
 }
 
 impl Workspace {
@@ -371,7 +373,8 @@ impl Mlp {
             }
             let mut act = std::mem::take(&mut ws.act[l]);
             resize(&mut act, rows * width);
-            tanh_channels(&pre, &mut act, points * width, d, channels, &pairs);
+            let [s1, s2, _, _] = &mut ws.scratch;
+            tanh_channels(&pre, &mut act, points * width, d, channels, &pairs, s1, s2);
             ws.pre[l] = pre;
             ws.act[l] = act;
         }
@@ -488,6 +491,7 @@ impl Mlp {
                 d,
                 channels,
                 &pairs,
+                &mut ws.scratch,
             );
             let (w_grad, b_grad) =
                 param_grad[off..off + n_in * width + width].split_at_mut(n_in * width);
@@ -513,14 +517,17 @@ impl Mlp {
                     (n_in, 1),
                 );
                 if channels > 1 {
+                    let mut sums = vec![0.0; width];
                     for j in 0..d {
+                        sums.iter_mut().for_each(|s| *s = 0.0);
                         let block = &pre_adj[(1 + j) * points * width..(2 + j) * points * width];
-                        for u in 0..width {
-                            let mut sum = 0.0;
-                            for k in 0..points {
-                                sum += block[k * width + u];
+                        for row in block.chunks_exact(width) {
+                            for (s, v) in sums.iter_mut().zip(row) {
+                                *s += v;
                             }
-                            w_grad[u * n_in + j] += self.input_scale[j] * sum;
+                        }
+                        for (u, s) in sums.iter().enumerate() {
+                            w_grad[u * n_in + j] += self.input_scale[j] * s;
                         }
                     }
                 }
@@ -566,6 +573,8 @@ fn panic_free_fill_nan(buffer: &mut [f64]) {
 /// Applies `tanh` to the value rows and propagates the derivative channels:
 /// `a_j = s1 z_j`, `a_jk = s1 z_jk + s2 z_j z_k` with `s1 = 1 - t²`,
 /// `s2 = -2 t s1`. `block` is `points × width`, the size of one channel.
+/// Each pass runs over contiguous channel blocks so the compiler vectorises.
+#[allow(clippy::too_many_arguments)]
 fn tanh_channels(
     pre: &[f64],
     act: &mut [f64],
@@ -573,25 +582,54 @@ fn tanh_channels(
     d: usize,
     channels: usize,
     pairs: &[(usize, usize)],
+    s1: &mut Vec<f64>,
+    s2: &mut Vec<f64>,
 ) {
-    for i in 0..block {
-        let t = pre[i].tanh();
-        act[i] = t;
-        if channels == 1 {
-            continue;
+    let (act_value, act_rest) = act.split_at_mut(block);
+    for (t, z) in act_value.iter_mut().zip(&pre[..block]) {
+        *t = z.tanh();
+    }
+    if channels == 1 {
+        return;
+    }
+    resize(s1, block);
+    resize(s2, block);
+    for ((t, s1), s2) in act_value.iter().zip(s1.iter_mut()).zip(s2.iter_mut()) {
+        *s1 = 1.0 - t * t;
+        *s2 = -2.0 * t * *s1;
+    }
+    let pre_block = |c: usize| &pre[c * block..(c + 1) * block];
+    let mut out_blocks = act_rest.chunks_exact_mut(block);
+    for j in 0..d {
+        if let Some(out) = out_blocks.next() {
+            for ((o, s), z) in out.iter_mut().zip(s1.iter()).zip(pre_block(1 + j)) {
+                *o = s * z;
+            }
         }
-        let s1 = 1.0 - t * t;
-        let s2 = -2.0 * t * s1;
-        for j in 0..d {
-            let idx = (1 + j) * block + i;
-            act[idx] = s1 * pre[idx];
+    }
+    for (p, &(a, b)) in pairs.iter().enumerate() {
+        if let Some(out) = out_blocks.next() {
+            let zp = pre_block(1 + d + p);
+            let (za, zb) = (pre_block(1 + a), pre_block(1 + b));
+            for i in 0..block {
+                out[i] = s1[i] * zp[i] + s2[i] * za[i] * zb[i];
+            }
         }
-        for (p, &(a, b)) in pairs.iter().enumerate() {
-            let idx = (1 + d + p) * block + i;
-            let za = pre[(1 + a) * block + i];
-            let zb = pre[(1 + b) * block + i];
-            act[idx] = s1 * pre[idx] + s2 * za * zb;
-        }
+    }
+}
+
+/// Two distinct mutable blocks of a list of blocks.
+fn two_blocks<'a>(
+    blocks: &'a mut [&mut [f64]],
+    i: usize,
+    j: usize,
+) -> (&'a mut [f64], &'a mut [f64]) {
+    if i < j {
+        let (lo, hi) = blocks.split_at_mut(j);
+        (&mut *lo[i], &mut *hi[0])
+    } else {
+        let (lo, hi) = blocks.split_at_mut(i);
+        (&mut *hi[0], &mut *lo[j])
     }
 }
 
@@ -607,36 +645,65 @@ fn tanh_channels_adjoint(
     d: usize,
     channels: usize,
     pairs: &[(usize, usize)],
+    scratch: &mut [Vec<f64>; 4],
 ) {
+    let t = &act[..block];
+    if channels == 1 {
+        for ((out, adj), t) in pre_adj[..block].iter_mut().zip(&act_adj[..block]).zip(t) {
+            *out = (1.0 - t * t) * adj;
+        }
+        return;
+    }
+    let [s1, s2, s1_adj, s2_adj] = scratch;
+    for buffer in [&mut *s1, &mut *s2, &mut *s1_adj, &mut *s2_adj] {
+        resize(buffer, block);
+    }
     for i in 0..block {
-        let t = act[i];
-        let s1 = 1.0 - t * t;
-        if channels == 1 {
-            pre_adj[i] = s1 * act_adj[i];
-            continue;
+        s1[i] = 1.0 - t[i] * t[i];
+        s2[i] = -2.0 * t[i] * s1[i];
+    }
+    let pre_block = |c: usize| &pre[c * block..(c + 1) * block];
+    let adj_block = |c: usize| &act_adj[c * block..(c + 1) * block];
+    let mut blocks: Vec<&mut [f64]> = pre_adj.chunks_exact_mut(block).collect();
+    for j in 0..d {
+        let (z, h) = (pre_block(1 + j), adj_block(1 + j));
+        let out = &mut *blocks[1 + j];
+        for i in 0..block {
+            s1_adj[i] += h[i] * z[i];
+            out[i] = s1[i] * h[i];
         }
-        let s2 = -2.0 * t * s1;
-        let mut s1_adj = 0.0;
-        let mut s2_adj = 0.0;
-        for j in 0..d {
-            let idx = (1 + j) * block + i;
-            s1_adj += act_adj[idx] * pre[idx];
-            pre_adj[idx] = s1 * act_adj[idx];
+    }
+    for (p, &(a, b)) in pairs.iter().enumerate() {
+        let (zp, h) = (pre_block(1 + d + p), adj_block(1 + d + p));
+        let (za, zb) = (pre_block(1 + a), pre_block(1 + b));
+        {
+            let out = &mut *blocks[1 + d + p];
+            for i in 0..block {
+                s1_adj[i] += h[i] * zp[i];
+                s2_adj[i] += h[i] * za[i] * zb[i];
+                out[i] = s1[i] * h[i];
+            }
         }
-        for (p, &(a, b)) in pairs.iter().enumerate() {
-            let idx = (1 + d + p) * block + i;
-            let ia = (1 + a) * block + i;
-            let ib = (1 + b) * block + i;
-            let h_adj = act_adj[idx];
-            s1_adj += h_adj * pre[idx];
-            s2_adj += h_adj * pre[ia] * pre[ib];
-            pre_adj[idx] = s1 * h_adj;
-            pre_adj[ia] += s2 * h_adj * pre[ib];
-            pre_adj[ib] += s2 * h_adj * pre[ia];
+        if a == b {
+            let out = &mut *blocks[1 + a];
+            for i in 0..block {
+                out[i] += 2.0 * s2[i] * h[i] * za[i];
+            }
+        } else {
+            let (out_a, out_b) = two_blocks(&mut blocks, 1 + a, 1 + b);
+            for i in 0..block {
+                let common = s2[i] * h[i];
+                out_a[i] += common * zb[i];
+                out_b[i] += common * za[i];
+            }
         }
-        // dt/dz = s1; ds1/dt = -2t; ds2/dt = -2 + 6t².
-        let t_adj = act_adj[i] - 2.0 * t * s1_adj + (6.0 * t * t - 2.0) * s2_adj;
-        pre_adj[i] = s1 * t_adj;
+    }
+    // dt/dz = s1; ds1/dt = -2t; ds2/dt = -2 + 6t².
+    let value_adj = adj_block(0);
+    let out = &mut *blocks[0];
+    for i in 0..block {
+        let t_adj = value_adj[i] - 2.0 * t[i] * s1_adj[i] + (6.0 * t[i] * t[i] - 2.0) * s2_adj[i];
+        out[i] = s1[i] * t_adj;
     }
 }
 
