@@ -483,6 +483,12 @@ impl Trainer {
         }
         self.grad = grad;
         self.record(terms);
+        // R2 sits in a narrow band near critical damping where its residual
+        // has unbounded slope: keep shrinking Adam's step so it settles.
+        let schedule = &self.config.schedule;
+        if more && schedule.decay_every > 0 && self.lbfgs_iterations % schedule.decay_every == 0 {
+            self.learning_rate *= schedule.lr_decay;
+        }
 
         let limit = self.lbfgs_iterations >= self.config.schedule.max_lbfgs_iterations;
         if limit {

@@ -22,7 +22,9 @@ fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
     // The paper's pendulum case J1 = 1.0, shortened for CI: 256 points,
     // 1000 Adam steps then 1000 L-BFGS iterations (see README for the full runs).
     let train = nidapbc()
-        .args(["train", "--system", "pendulum", "--j1", "1.0", "--points", "256"])
+        .args([
+            "train", "--system", "pendulum", "--j1", "1.0", "--points", "256",
+        ])
         .args(["--max-adam-steps", "1000", "--max-lbfgs-iterations", "1000"])
         .arg("--out")
         .arg(&weights)
@@ -41,7 +43,13 @@ fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
     let stdout = String::from_utf8_lossy(&check.stdout);
     assert!(check.status.success(), "check failed:\n{stdout}");
     assert!(stdout.contains("PASS overall"), "{stdout}");
-    assert_eq!(stdout.lines().filter(|l| l.starts_with("PASS closed loop")).count(), 8);
+    assert_eq!(
+        stdout
+            .lines()
+            .filter(|l| l.starts_with("PASS closed loop"))
+            .count(),
+        8
+    );
 
     // simulate: neural and baseline from the same state, the real plant.
     let csv = dir.join("traj.csv");
@@ -53,11 +61,17 @@ fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
         .arg(&csv)
         .output()
         .expect("run simulate");
-    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
     let text = std::fs::read_to_string(&csv).expect("csv");
     let mut lines = text.lines();
     assert_eq!(lines.next(), Some("controller,ic,t_s,q1,p1,u1,h_d"));
-    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(String::from).collect()).collect();
+    let rows: Vec<Vec<String>> = lines
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
     for controller in ["neural", "baseline"] {
         let last = rows
             .iter()
@@ -91,10 +105,18 @@ fn bad_input_gives_clear_errors_and_exit_status() {
 
     let bad = dir.join("bad.json");
     std::fs::write(&bad, r#"{"format": "something-else", "version": 1}"#).expect("write");
-    let check = nidapbc().arg("check").arg("--weights").arg(&bad).output().expect("run");
+    let check = nidapbc()
+        .arg("check")
+        .arg("--weights")
+        .arg(&bad)
+        .output()
+        .expect("run");
     assert_eq!(check.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&check.stderr);
-    assert!(stderr.contains("not a neural-ida-pbc weights file"), "{stderr}");
+    assert!(
+        stderr.contains("not a neural-ida-pbc weights file"),
+        "{stderr}"
+    );
 
     let missing = nidapbc()
         .args(["check", "--weights", "/nonexistent/w.json"])
@@ -104,11 +126,39 @@ fn bad_input_gives_clear_errors_and_exit_status() {
     assert!(String::from_utf8_lossy(&missing.stderr).contains("cannot read"));
 
     let bad_matrix = nidapbc()
-        .args(["train", "--system", "double-pendulum", "--j1", "[[1,2]]", "--out"])
+        .args([
+            "train",
+            "--system",
+            "double-pendulum",
+            "--j1",
+            "[[1,2]]",
+            "--out",
+        ])
         .arg(&out)
         .output()
         .expect("run");
     assert!(!bad_matrix.status.success());
     assert!(String::from_utf8_lossy(&bad_matrix.stderr).contains("--j1"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn same_seed_gives_byte_identical_files_from_the_binary() {
+    let dir = temp_dir("seed");
+    let run = |name: &str, seed: &str| {
+        let out = dir.join(name);
+        let status = nidapbc()
+            .args(["train", "--system", "double-pendulum", "--points", "64", "--max-steps", "40"])
+            .args(["--max-adam-steps", "30", "--seed", seed, "--out"])
+            .arg(&out)
+            .output()
+            .expect("run train");
+        assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+        std::fs::read(out).expect("weights")
+    };
+    let first = run("a.json", "5");
+    let second = run("b.json", "5");
+    assert!(first == second, "two runs with seed 5 differ");
+    assert!(run("c.json", "6") != first, "seed 6 gave the same file as seed 5");
     std::fs::remove_dir_all(&dir).ok();
 }
