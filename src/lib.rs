@@ -4,6 +4,7 @@
 //! This crate's core (everything but `app`) has no UI and no I/O: callers
 //! hand it data. See ARCHITECTURE.md for the data flow.
 
+pub mod bench;
 pub mod check;
 pub mod design;
 pub mod eig;
@@ -15,7 +16,6 @@ pub mod plant;
 pub mod sim;
 pub mod trainer;
 pub mod weights;
-pub mod bench;
 
 #[cfg(feature = "cli")]
 pub mod figures;

@@ -479,20 +479,19 @@ impl Loss {
         // Matching: (I + J1) ∂H_d/∂p - ∂H/∂p at every collocation point.
         for k in 0..points {
             let mut residual = [0.0; 2];
-            for i in 0..n {
-                let mut r = -self.colloc.h_grad[k * d + n + i];
+            for (i, r) in residual.iter_mut().enumerate().take(n) {
+                *r = -self.colloc.h_grad[k * d + n + i];
                 for j in 0..n {
                     let dh_d_dp = self.colloc.h_grad[k * d + n + j]
                         + self.colloc_buf.ws.out[(1 + n + j) * points + k];
-                    r += self.a[(i, j)] * dh_d_dp;
+                    *r += self.a[(i, j)] * dh_d_dp;
                 }
-                residual[i] = r;
-                terms.matching += inv_n * r * r;
+                terms.matching += inv_n * *r * *r;
             }
             for j in 0..n {
                 let mut adj = 0.0;
-                for i in 0..n {
-                    adj += self.a[(i, j)] * residual[i];
+                for (i, r) in residual.iter().enumerate().take(n) {
+                    adj += self.a[(i, j)] * r;
                 }
                 self.colloc_buf.out_adj[(1 + n + j) * points + k] += w.matching * 2.0 * inv_n * adj;
             }

@@ -101,6 +101,8 @@ struct TrainArgs {
     out: PathBuf,
 }
 
+// Parsed once per process; the size difference does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
     /// Train H_a and R_a for a design and write the weights file.
@@ -264,9 +266,9 @@ fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)> {
     if let Some(text) = &args.q_star {
         design.q_star = vector_from_text(text, n).map_err(|e| anyhow::anyhow!("--q-star: {e}"))?;
         let half = design.domain.half_width();
-        for i in 0..n {
-            design.domain.q_min[i] = design.q_star[i] - half[i];
-            design.domain.q_max[i] = design.q_star[i] + half[i];
+        for (i, (q, h)) in design.q_star.iter().zip(half).enumerate().take(n) {
+            design.domain.q_min[i] = q - h;
+            design.domain.q_max[i] = q + h;
         }
     }
     if let Some(text) = &args.p_max {

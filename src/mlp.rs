@@ -408,9 +408,9 @@ impl Mlp {
             &mut ws.out,
             (n_out, 1),
         );
-        for k in 0..points {
-            for o in 0..n_out {
-                ws.out[k * n_out + o] += self.output_scale * bias[o];
+        for row in ws.out[..points * n_out].chunks_exact_mut(n_out) {
+            for (v, b) in row.iter_mut().zip(bias) {
+                *v += self.output_scale * b;
             }
         }
     }

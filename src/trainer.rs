@@ -381,7 +381,7 @@ impl Trainer {
         let schedule = self.config.schedule.clone();
         if schedule.resample_every > 0
             && self.adam_steps > 0
-            && self.adam_steps % schedule.resample_every == 0
+            && self.adam_steps.is_multiple_of(schedule.resample_every)
         {
             self.resample_count += 1;
             let seed = self
@@ -418,7 +418,7 @@ impl Trainer {
         self.adam_steps += 1;
         self.record(terms);
 
-        if schedule.decay_every > 0 && self.adam_steps % schedule.decay_every == 0 {
+        if schedule.decay_every > 0 && self.adam_steps.is_multiple_of(schedule.decay_every) {
             self.learning_rate *= schedule.lr_decay;
         }
         // Convergence test for the switch: relative improvement of the best
@@ -426,7 +426,7 @@ impl Trainer {
         if terms.total < self.best_in_window.1 {
             self.best_in_window = (self.adam_steps, terms.total);
         }
-        if schedule.window > 0 && self.adam_steps % schedule.window == 0 {
+        if schedule.window > 0 && self.adam_steps.is_multiple_of(schedule.window) {
             let improvement = (self.window_start_loss - self.best_in_window.1)
                 / self.window_start_loss.abs().max(1e-300);
             let stalled = self.window_start_loss.is_finite()
@@ -486,7 +486,7 @@ impl Trainer {
         // R2 sits in a narrow band near critical damping where its residual
         // has unbounded slope: keep shrinking Adam's step so it settles.
         let schedule = &self.config.schedule;
-        if more && schedule.decay_every > 0 && self.lbfgs_iterations % schedule.decay_every == 0 {
+        if more && schedule.decay_every > 0 && self.lbfgs_iterations.is_multiple_of(schedule.decay_every) {
             self.learning_rate *= schedule.lr_decay;
         }
 
