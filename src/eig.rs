@@ -38,9 +38,49 @@ pub fn fd_spectrum(
     }
     match n {
         1 => Some(spectrum_1(b[(0, 0)], k[(0, 0)])),
+        2 if is_scalar(k) && (b[(0, 1)] - b[(1, 0)]).abs() <= 1e-14 * (1.0 + b.amax()) => {
+            Some(spectrum_2_decoupled(b, k[(0, 0)]))
+        }
         2 => spectrum_2(a, b, k),
         _ => None,
     }
+}
+
+fn is_scalar(k: &Matrix2<f64>) -> bool {
+    let tol = 1e-14 * (1.0 + k.amax());
+    k[(0, 1)].abs() <= tol && k[(1, 0)].abs() <= tol && (k[(0, 0)] - k[(1, 1)]).abs() <= tol
+}
+
+/// `AᵀA = kI` and `B` symmetric (every scalar `J1` with `J2 = 0`, the
+/// paper's cases): `F_d` decouples along the eigenvectors `u_i` of `B` into
+/// `λ² + β_i λ + k = 0`, so `∂λ/∂B = (∂λ/∂β_i) u_i u_iᵀ`. This stays exact
+/// when `B ∝ I` makes every eigenvalue of `F_d` double, where the general
+/// formula has no derivative at all.
+fn spectrum_2_decoupled(b: &Matrix2<f64>, k: f64) -> FdSpectrum {
+    let mut padded = Matrix4::zeros();
+    padded.fixed_view_mut::<2, 2>(0, 0).copy_from(b);
+    let mut out = FdSpectrum {
+        count: 4,
+        ..FdSpectrum::default()
+    };
+    let Some((betas, vectors)) = symmetric_spectrum(2, &padded) else {
+        return out;
+    };
+    for axis in 0..2 {
+        let scalar = spectrum_1(betas[axis], k);
+        let u = [vectors[(0, axis)], vectors[(1, axis)]];
+        for root in 0..2 {
+            let slot = 2 * axis + root;
+            out.eigenvalues[slot] = scalar.eigenvalues[root];
+            let d_beta = scalar.d_eig_d_b[root][0];
+            for row in 0..2 {
+                for col in 0..2 {
+                    out.d_eig_d_b[slot][row * 2 + col] = d_beta * (u[row] * u[col]);
+                }
+            }
+        }
+    }
+    out
 }
 
 fn spectrum_1(b: f64, k: f64) -> FdSpectrum {

@@ -154,8 +154,18 @@ fn plant_energy_derivatives_match_num_dual() {
 
 /// A small loss whose hinges are all active or all inactive, so central
 /// differences see a smooth function.
-fn small_loss(system: System, term: &str, points: ResidualPoints) -> (Loss, Vec<f64>) {
+fn small_loss(
+    system: System,
+    term: &str,
+    points: ResidualPoints,
+    general_interconnection: bool,
+) -> (Loss, Vec<f64>) {
     let mut design = Design::default_for(&system);
+    if general_interconnection && system.dof() == 2 {
+        // Not a multiple of I, and J2 ≠ 0: the general eigenvalue path.
+        design.j1 = nalgebra::DMatrix::from_row_slice(2, 2, &[-0.4, 0.2, 0.1, 0.3]);
+        design.j2 = nalgebra::DMatrix::from_row_slice(2, 2, &[0.0, 0.3, -0.3, 0.0]);
+    }
     design.comp_points = points;
     design.lyap_points = points;
     design.lambda = 1.3;
@@ -180,9 +190,13 @@ fn small_loss(system: System, term: &str, points: ResidualPoints) -> (Loss, Vec<
 #[test]
 fn loss_gradient_matches_central_differences_for_every_residual() {
     for system in [System::pendulum(), System::double_pendulum()] {
-        for points in [ResidualPoints::Collocation, ResidualPoints::ZeroMomentum] {
+        for (points, general) in [
+            (ResidualPoints::Collocation, false),
+            (ResidualPoints::ZeroMomentum, false),
+            (ResidualPoints::ZeroMomentum, true),
+        ] {
             for term in ["damping", "harmonic", "eq", "lyap", "matching", "comp"] {
-                let (mut loss, theta) = small_loss(system.clone(), term, points);
+                let (mut loss, theta) = small_loss(system.clone(), term, points, general);
                 let mut grad = vec![0.0; theta.len()];
                 let base = loss.evaluate(&theta, Some(&mut grad));
                 assert!(
@@ -211,11 +225,64 @@ fn loss_gradient_matches_central_differences_for_every_residual() {
                 assert!(scale > 0.0, "{} {term}: zero gradient", system.name());
                 assert!(
                     rel <= 1e-6,
-                    "{} {:?} {term}: gradient relative error {rel:.2e} (scale {scale:.2e})",
+                    "{} {:?} general={general} {term}: gradient relative error {rel:.2e} (scale {scale:.2e})",
                     system.name(),
                     points
                 );
             }
         }
+    }
+}
+
+/// At `R2 ∝ I` every eigenvalue of the double pendulum's `F_d` is double;
+/// the derivative of a symmetric function of them still exists and must be
+/// right (the decoupled path), not the zero subgradient.
+#[test]
+fn fd_spectrum_derivative_at_double_eigenvalues() {
+    use nalgebra::Matrix2;
+    use neural_ida_pbc::eig::fd_spectrum;
+    let a = Matrix2::identity() * 0.5;
+    let k = a.transpose() * a;
+    let sum_of_slow = |b: &Matrix2<f64>| {
+        let s = fd_spectrum(2, &a, b, &k).expect("spectrum");
+        // the two slowest real eigenvalues (one per mode)
+        let mut re: Vec<f64> = s.eigenvalues[..4].iter().map(|l| l.re).collect();
+        re.sort_by(|x, y| y.total_cmp(x));
+        re[0] + re[1]
+    };
+    let b = Matrix2::identity() * 1.2;
+    let s = fd_spectrum(2, &a, &b, &k).expect("spectrum");
+    let slow = -0.6 + (0.36f64 - 0.25).sqrt();
+    let mut re: Vec<f64> = s.eigenvalues[..4].iter().map(|l| l.re).collect();
+    re.sort_by(|x, y| y.total_cmp(x));
+    assert!(
+        (re[0] - slow).abs() < 1e-12 && (re[1] - slow).abs() < 1e-12,
+        "{re:?}"
+    );
+    // Analytic derivative of the two slow eigenvalues with respect to B.
+    let mut analytic = Matrix2::<f64>::zeros();
+    for i in 0..4 {
+        if (s.eigenvalues[i].re - slow).abs() < 1e-9 {
+            for idx in 0..4 {
+                analytic[(idx / 2, idx % 2)] += s.d_eig_d_b[i][idx].re;
+            }
+        }
+    }
+    assert!(
+        analytic.amax() > 0.1,
+        "zero derivative at a double eigenvalue"
+    );
+    let h = 1e-6;
+    for (r, c) in [(0, 0), (1, 1)] {
+        let mut plus = b;
+        plus[(r, c)] += h;
+        let mut minus = b;
+        minus[(r, c)] -= h;
+        let fd = (sum_of_slow(&plus) - sum_of_slow(&minus)) / (2.0 * h);
+        assert!(
+            (fd - analytic[(r, c)]).abs() < 1e-6,
+            "({r},{c}): {fd} vs {}",
+            analytic[(r, c)]
+        );
     }
 }
