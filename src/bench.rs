@@ -233,7 +233,7 @@ pub fn step_flops_per_point(loss: &Loss) -> f64 {
         flops += mlp_flops_per_point(&loss.nets.h_a, order_for_channels(zero_p, d), true);
     }
     flops += mlp_flops_per_point(&loss.nets.r2, Order::Value, true);
-    let points = loss.points().len().max(1) as f64;
+    let points = loss.point_count().max(1) as f64;
     flops + ADAM_FLOPS_PER_WEIGHT * loss.nets.param_count() as f64 / points
 }
 

@@ -266,13 +266,15 @@ struct SetBuffers {
     order: Option<Order>,
 }
 
-/// The loss of one design on one set of collocation points.
+/// The loss over one block of collocation points. Blocks keep each
+/// layer's channel buffers inside the caches (measured: the per-point cost
+/// of a step at 1,024 points in one block was 2.5× that at 256).
 #[derive(Clone, Debug)]
-pub struct Loss {
-    pub system: System,
-    pub design: Design,
-    pub nets: Networks,
-    pub term_weights: TermWeights,
+struct ChunkLoss {
+    system: System,
+    design: Design,
+    nets: Networks,
+    term_weights: TermWeights,
     /// `A = I + J1`.
     a: DMatrix<f64>,
     /// `A`, `AᵀA`, `J2` and `D` in fixed-size form for the per-point work.
@@ -290,9 +292,8 @@ pub struct Loss {
     r2_buf: SetBuffers,
 }
 
-impl Loss {
-    /// A loss on the given collocation points (`points × 2n`).
-    pub fn new(system: System, design: Design, nets: Networks, colloc_x: Vec<f64>) -> Self {
+impl ChunkLoss {
+    fn new(system: System, design: Design, nets: Networks, colloc_x: Vec<f64>) -> Self {
         let a = design.interconnection();
         let n = system.dof();
         let fixed = |m: &DMatrix<f64>| {
@@ -325,8 +326,7 @@ impl Loss {
         loss
     }
 
-    /// Replaces the collocation points (resampling).
-    pub fn set_points(&mut self, colloc_x: Vec<f64>) {
+    fn set_points(&mut self, colloc_x: Vec<f64>) {
         let n = self.system.dof();
         let needs_zero_p = self.design.comp_points == ResidualPoints::ZeroMomentum
             || self.design.lyap_points == ResidualPoints::ZeroMomentum;
@@ -338,10 +338,6 @@ impl Loss {
             PointSet::new(&self.system, x0)
         });
         self.colloc = PointSet::new(&self.system, colloc_x);
-    }
-
-    pub fn points(&self) -> &PointSet {
-        &self.colloc
     }
 
     /// Orders each point set's forward pass needs.
@@ -359,9 +355,17 @@ impl Loss {
         (colloc, zero_p)
     }
 
-    /// Evaluates every residual and, if `grad` is given, writes `∂L/∂θ`
-    /// into it (overwriting).
-    pub fn evaluate(&mut self, theta: &[f64], grad: Option<&mut [f64]>) -> LossTerms {
+    /// Adds this block's share of every residual (each mean taken over
+    /// `1 / inv_n` points in all) to `terms`, and of `∂L/∂θ` to `grad`;
+    /// `include_star` adds the terms evaluated at `x*` (once per loss).
+    fn evaluate_into(
+        &mut self,
+        theta: &[f64],
+        grad: Option<&mut [f64]>,
+        inv_n: f64,
+        include_star: bool,
+        terms: &mut LossTerms,
+    ) {
         let n = self.system.dof();
         let d = 2 * n;
         let (theta_h, theta_r) = self.nets.split(theta);
@@ -381,12 +385,14 @@ impl Loss {
                 .forward(theta_h, &zero_p.x, zero_p_order, &mut self.zero_p_buf.ws);
             self.zero_p_buf.order = Some(zero_p_order);
         }
-        self.nets.h_a.forward(
-            theta_h,
-            &self.star.x,
-            Order::Gradient,
-            &mut self.star_buf.ws,
-        );
+        if include_star {
+            self.nets.h_a.forward(
+                theta_h,
+                &self.star.x,
+                Order::Gradient,
+                &mut self.star_buf.ws,
+            );
+        }
         self.nets
             .r2
             .forward(theta_r, &self.colloc.x, Order::Value, &mut self.r2_buf.ws);
@@ -402,8 +408,6 @@ impl Loss {
         }
 
         let points = self.colloc.len();
-        let inv_n = 1.0 / points as f64;
-        let mut terms = LossTerms::default();
         let w = self.term_weights;
 
         // Transient: spectrum of F_d at every collocation point.
@@ -454,18 +458,18 @@ impl Loss {
                 }
             }
         }
-        terms.transient = terms.damping + terms.harmonic;
-
         // Equilibrium at x* and positivity of H_d over Ω.
         {
-            let star_out = &self.star_buf.ws.out;
-            let h_d = self.star.h[0] + star_out[0];
-            terms.eq += h_d * h_d;
-            self.star_buf.out_adj[0] += w.eq * 2.0 * h_d;
-            for j in 0..d {
-                let g = self.star.h_grad[j] + star_out[1 + j];
-                terms.eq += g * g;
-                self.star_buf.out_adj[1 + j] += w.eq * 2.0 * g;
+            if include_star {
+                let star_out = &self.star_buf.ws.out;
+                let h_d = self.star.h[0] + star_out[0];
+                terms.eq += h_d * h_d;
+                self.star_buf.out_adj[0] += w.eq * 2.0 * h_d;
+                for j in 0..d {
+                    let g = self.star.h_grad[j] + star_out[1 + j];
+                    terms.eq += g * g;
+                    self.star_buf.out_adj[1 + j] += w.eq * 2.0 * g;
+                }
             }
             for k in 0..points {
                 let h_d = self.colloc.h[k] + self.colloc_buf.ws.out[k];
@@ -561,15 +565,7 @@ impl Loss {
             }
         }
 
-        terms.total = w.damping * terms.damping
-            + w.harmonic * terms.harmonic
-            + w.eq * terms.eq
-            + w.lyap * terms.lyap
-            + w.matching * terms.matching
-            + w.comp * self.design.lambda * terms.comp;
-
         if let Some(grad) = grad {
-            grad.iter_mut().for_each(|g| *g = 0.0);
             let (grad_h, grad_r) = self.nets.split_mut(grad);
             let (theta_h, theta_r) = self.nets.split(theta);
             let h_a = &self.nets.h_a;
@@ -587,30 +583,112 @@ impl Loss {
                     grad_h,
                 );
             }
-            h_a.backward(
-                theta_h,
-                &mut self.star_buf.ws,
-                &self.star_buf.out_adj,
-                grad_h,
-            );
+            if include_star {
+                h_a.backward(
+                    theta_h,
+                    &mut self.star_buf.ws,
+                    &self.star_buf.out_adj,
+                    grad_h,
+                );
+            }
             self.nets
                 .r2
                 .backward(theta_r, &mut self.r2_buf.ws, &self.r2_buf.out_adj, grad_r);
         }
+    }
+}
+
+/// Collocation points per block.
+pub const CHUNK_POINTS: usize = 256;
+
+/// The loss of one design on one set of collocation points.
+#[derive(Clone, Debug)]
+pub struct Loss {
+    pub system: System,
+    pub design: Design,
+    pub nets: Networks,
+    pub term_weights: TermWeights,
+    chunks: Vec<ChunkLoss>,
+    point_count: usize,
+}
+
+impl Loss {
+    /// A loss on the given collocation points (`points × 2n`).
+    pub fn new(system: System, design: Design, nets: Networks, colloc_x: Vec<f64>) -> Self {
+        let mut loss = Self {
+            system,
+            design,
+            nets,
+            term_weights: TermWeights::default(),
+            chunks: vec![],
+            point_count: 0,
+        };
+        loss.set_points(colloc_x);
+        loss
+    }
+
+    /// Replaces the collocation points (resampling).
+    pub fn set_points(&mut self, colloc_x: Vec<f64>) {
+        let d = 2 * self.system.dof();
+        self.point_count = colloc_x.len() / d;
+        self.chunks = colloc_x
+            .chunks(CHUNK_POINTS * d)
+            .map(|x| {
+                ChunkLoss::new(
+                    self.system.clone(),
+                    self.design.clone(),
+                    self.nets.clone(),
+                    x.to_vec(),
+                )
+            })
+            .collect();
+    }
+
+    pub fn point_count(&self) -> usize {
+        self.point_count
+    }
+
+    /// Evaluates every residual and, if `grad` is given, writes `∂L/∂θ`
+    /// into it (overwriting). Blocks are summed in a fixed order, so the
+    /// result is deterministic.
+    pub fn evaluate(&mut self, theta: &[f64], mut grad: Option<&mut [f64]>) -> LossTerms {
+        if let Some(g) = grad.as_deref_mut() {
+            g.iter_mut().for_each(|v| *v = 0.0);
+        }
+        let inv_n = 1.0 / self.point_count.max(1) as f64;
+        let mut terms = LossTerms::default();
+        for (index, chunk) in self.chunks.iter_mut().enumerate() {
+            chunk.term_weights = self.term_weights;
+            chunk.evaluate_into(theta, grad.as_deref_mut(), inv_n, index == 0, &mut terms);
+        }
+        let w = self.term_weights;
+        terms.transient = terms.damping + terms.harmonic;
+        terms.total = w.damping * terms.damping
+            + w.harmonic * terms.harmonic
+            + w.eq * terms.eq
+            + w.lyap * terms.lyap
+            + w.matching * terms.matching
+            + w.comp * self.design.lambda * terms.comp;
         terms
     }
 
-    /// Number of channels carried per collocation point (for flop counts).
+    /// Number of channels carried per collocation point (for flop counts):
+    /// at the collocation points and at their `p = 0` copies (0 if none).
     pub fn channels(&self) -> (usize, usize) {
-        let d = 2 * self.system.dof();
-        let (colloc, zero_p) = self.orders();
-        (
-            channel_count(colloc, d),
-            if self.zero_p.is_some() {
-                channel_count(zero_p, d)
-            } else {
-                0
-            },
-        )
+        match self.chunks.first() {
+            Some(chunk) => {
+                let d = 2 * self.system.dof();
+                let (colloc, zero_p) = chunk.orders();
+                (
+                    channel_count(colloc, d),
+                    if chunk.zero_p.is_some() {
+                        channel_count(zero_p, d)
+                    } else {
+                        0
+                    },
+                )
+            }
+            None => (0, 0),
+        }
     }
 }

@@ -286,3 +286,49 @@ fn fd_spectrum_derivative_at_double_eigenvalues() {
         );
     }
 }
+
+/// More points than one block (`CHUNK_POINTS`): values and gradients add up
+/// across blocks, and `x*` terms are counted once.
+#[test]
+fn blocked_loss_matches_central_differences() {
+    let system = System::double_pendulum();
+    let design = Design::default_for(&system);
+    let config = NetworkConfig {
+        hidden: vec![8, 8],
+        scale_inputs: true,
+        h_a_output_scale: 2.0,
+    };
+    let nets = Networks::new(2, &config, &design);
+    let theta = nets.init(5);
+    let points = neural_ida_pbc::loss::CHUNK_POINTS * 2 + 17;
+    let x = sample_domain(&design, points, 9);
+    let mut loss = Loss::new(system.clone(), design.clone(), nets.clone(), x.clone());
+    let mut grad = vec![0.0; theta.len()];
+    let terms = loss.evaluate(&theta, Some(&mut grad));
+    // The same residuals from the blocks evaluated as separate losses.
+    let d = 4;
+    let mut weighted_matching = 0.0;
+    for block in x.chunks(neural_ida_pbc::loss::CHUNK_POINTS * d) {
+        let mut part = Loss::new(system.clone(), design.clone(), nets.clone(), block.to_vec());
+        let share = (block.len() / d) as f64 / points as f64;
+        weighted_matching += share * part.evaluate(&theta, None).matching;
+    }
+    assert!((terms.matching - weighted_matching).abs() < 1e-12 * weighted_matching.max(1.0));
+    let h = 1e-6;
+    let mut worst: f64 = 0.0;
+    let mut scale: f64 = 0.0;
+    for i in (0..theta.len()).step_by(7) {
+        let mut plus = theta.clone();
+        plus[i] += h;
+        let mut minus = theta.clone();
+        minus[i] -= h;
+        let fd = (loss.evaluate(&plus, None).total - loss.evaluate(&minus, None).total) / (2.0 * h);
+        worst = worst.max((fd - grad[i]).abs());
+        scale = scale.max(fd.abs());
+    }
+    assert!(
+        worst / scale <= 1e-5,
+        "relative error {:.2e}",
+        worst / scale
+    );
+}
