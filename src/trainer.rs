@@ -150,7 +150,21 @@ impl Trainer {
     pub fn new(system: System, design: Design, config: TrainConfig) -> Result<Self, DesignError> {
         design.validate(&system)?;
         let nets = Networks::new(system.dof(), &config.net, &design);
-        let theta = nets.init(config.seed);
+        let mut theta = nets.init(config.seed);
+        // Start R2 near critical damping of F_d (r = 2a for J1 = (a-1)I),
+        // where the transient residual wants it: from Glorot's R2 ~ 0 the
+        // band it may end in reaches up to heavily overdamped (slow) loops.
+        let n = system.dof();
+        let critical = 2.0 * design.transient_bound();
+        let outputs = n * (n + 1) / 2;
+        let bias_start = theta.len() - outputs;
+        let mut idx = 0;
+        for i in 0..n {
+            for j in 0..=i {
+                theta[bias_start + idx] = if i == j { critical.sqrt() } else { 0.0 };
+                idx += 1;
+            }
+        }
         Self::with_weights(system, design, config, nets, theta)
     }
 
@@ -486,7 +500,10 @@ impl Trainer {
         // R2 sits in a narrow band near critical damping where its residual
         // has unbounded slope: keep shrinking Adam's step so it settles.
         let schedule = &self.config.schedule;
-        if more && schedule.decay_every > 0 && self.lbfgs_iterations.is_multiple_of(schedule.decay_every) {
+        if more
+            && schedule.decay_every > 0
+            && self.lbfgs_iterations.is_multiple_of(schedule.decay_every)
+        {
             self.learning_rate *= schedule.lr_decay;
         }
 

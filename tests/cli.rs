@@ -20,12 +20,12 @@ fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
     let dir = temp_dir("train");
     let weights = dir.join("pendulum-j1-1.json");
     // The paper's pendulum case J1 = 1.0, shortened for CI: 256 points,
-    // 1000 Adam steps then 1000 L-BFGS iterations (see README for the full runs).
+    // 1000 Adam steps then 2500 L-BFGS iterations (see README for the full runs).
     let train = nidapbc()
         .args([
             "train", "--system", "pendulum", "--j1", "1.0", "--points", "256",
         ])
-        .args(["--max-adam-steps", "1000", "--max-lbfgs-iterations", "1000"])
+        .args(["--max-adam-steps", "1000", "--max-lbfgs-iterations", "2500"])
         .arg("--out")
         .arg(&weights)
         .output()
@@ -148,17 +148,32 @@ fn same_seed_gives_byte_identical_files_from_the_binary() {
     let run = |name: &str, seed: &str| {
         let out = dir.join(name);
         let status = nidapbc()
-            .args(["train", "--system", "double-pendulum", "--points", "64", "--max-steps", "40"])
+            .args([
+                "train",
+                "--system",
+                "double-pendulum",
+                "--points",
+                "64",
+                "--max-steps",
+                "40",
+            ])
             .args(["--max-adam-steps", "30", "--seed", seed, "--out"])
             .arg(&out)
             .output()
             .expect("run train");
-        assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+        assert!(
+            status.status.success(),
+            "{}",
+            String::from_utf8_lossy(&status.stderr)
+        );
         std::fs::read(out).expect("weights")
     };
     let first = run("a.json", "5");
     let second = run("b.json", "5");
     assert!(first == second, "two runs with seed 5 differ");
-    assert!(run("c.json", "6") != first, "seed 6 gave the same file as seed 5");
+    assert!(
+        run("c.json", "6") != first,
+        "seed 6 gave the same file as seed 5"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

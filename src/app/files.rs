@@ -1,0 +1,153 @@
+//! Files and sharing: export the weights (a download in the browser, a save
+//! dialog natively), import them (file picker, drag and drop), and the
+//! design as a link. A bad file leaves the current model as it was.
+
+use egui::{Context, Ui};
+
+use super::share::SharedDesign;
+use super::state::{ExplorerState, IncomingFile, Level};
+
+/// Default file name of an export.
+pub const EXPORT_FILE_NAME: &str = "nidapbc-weights.json";
+
+pub fn files_ui(ui: &mut Ui, state: &mut ExplorerState) {
+    ui.heading("Files");
+    ui.horizontal_wrapped(|ui| {
+        if ui.button("Export weights").clicked() {
+            export(state);
+        }
+        if ui.button("Import weights…").clicked() {
+            open_picker(state);
+        }
+        if ui.button("Share link").clicked() {
+            share(ui.ctx(), state);
+        }
+    });
+    ui.small("Or drop a weights file (.json) anywhere on the window.");
+}
+
+fn export(state: &mut ExplorerState) {
+    let Some(text) = state.export_weights() else {
+        state.notice(Level::Error, "Nothing to export: no model yet".into());
+        return;
+    };
+    #[cfg(target_arch = "wasm32")]
+    match super::web::download(EXPORT_FILE_NAME, &text) {
+        Ok(()) => state.notice(Level::Info, format!("Downloaded {EXPORT_FILE_NAME}")),
+        Err(e) => state.notice(Level::Error, format!("Download failed: {e}")),
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        let _ = text;
+        state.session.dialogs.save_path = Some(EXPORT_FILE_NAME.to_string());
+    }
+}
+
+fn open_picker(state: &mut ExplorerState) {
+    #[cfg(target_arch = "wasm32")]
+    if let Err(e) = super::web::pick_file(state.session.inbox.clone()) {
+        state.notice(Level::Error, format!("Could not open the file picker: {e}"));
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        state.session.dialogs.open_path = Some(String::new());
+    }
+}
+
+fn share(ctx: &Context, state: &mut ExplorerState) {
+    let fragment = SharedDesign::from_settings(&state.settings).to_fragment();
+    #[cfg(target_arch = "wasm32")]
+    let link = super::web::set_fragment(&fragment).unwrap_or_else(|_| format!("#{fragment}"));
+    #[cfg(not(target_arch = "wasm32"))]
+    let link = format!("#{fragment}");
+    ctx.copy_text(link);
+    state.notice(
+        Level::Info,
+        "Link to this design copied to the clipboard (and set in the address bar)".into(),
+    );
+}
+
+/// Native save/open dialogs (paths typed in), and dropped files.
+pub fn dialogs_ui(ctx: &Context, state: &mut ExplorerState) {
+    take_dropped_files(ctx, state);
+    if let Some(mut path) = state.session.dialogs.save_path.take() {
+        let mut open = true;
+        let mut done = false;
+        egui::Window::new("Save weights")
+            .collapsible(false)
+            .anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0])
+            .open(&mut open)
+            .show(ctx, |ui| {
+                ui.label("File to write (SPEC §8 JSON):");
+                ui.text_edit_singleline(&mut path);
+                if ui.button("Save").clicked() {
+                    done = true;
+                }
+            });
+        if done {
+            let text = state.session.last_export.clone().unwrap_or_default();
+            match std::fs::write(&path, text) {
+                Ok(()) => state.notice(Level::Info, format!("Saved {path}")),
+                Err(e) => state.notice(Level::Error, format!("Could not write {path}: {e}")),
+            }
+        } else if open {
+            state.session.dialogs.save_path = Some(path);
+        }
+    }
+    if let Some(mut path) = state.session.dialogs.open_path.take() {
+        let mut open = true;
+        let mut done = false;
+        egui::Window::new("Import weights")
+            .collapsible(false)
+            .anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0])
+            .open(&mut open)
+            .show(ctx, |ui| {
+                ui.label("Weights file to read:");
+                ui.text_edit_singleline(&mut path);
+                if ui.button("Open").clicked() {
+                    done = true;
+                }
+            });
+        if done {
+            let contents = std::fs::read_to_string(&path).map_err(|e| e.to_string());
+            state.session.inbox.borrow_mut().push(IncomingFile {
+                name: path,
+                contents,
+            });
+        } else if open {
+            state.session.dialogs.open_path = Some(path);
+        }
+    }
+}
+
+fn take_dropped_files(ctx: &Context, state: &mut ExplorerState) {
+    let dropped = ctx.input(|i| i.raw.dropped_files.clone());
+    for file in dropped {
+        let name = file.path().file_name().map_or_else(
+            || "the dropped file".to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            let contents = file
+                .bytes()
+                .and_then(|b| String::from_utf8(b).map_err(|e| e.to_string()));
+            state
+                .session
+                .inbox
+                .borrow_mut()
+                .push(IncomingFile { name, contents });
+        }
+        #[cfg(target_arch = "wasm32")]
+        {
+            let inbox = state.session.inbox.clone();
+            wasm_bindgen_futures::spawn_local(async move {
+                let contents = file
+                    .bytes_async()
+                    .await
+                    .and_then(|b| String::from_utf8(b).map_err(|e| e.to_string()));
+                inbox.borrow_mut().push(IncomingFile { name, contents });
+            });
+        }
+    }
+}

@@ -1,0 +1,262 @@
+//! The energy landscape: `H_d` (or where matching / the Lyapunov condition
+//! fail) over a 2-D slice, with `x*`, closed-loop trajectories and the
+//! animated pendulums' current states drawn over it.
+
+use egui::{Color32, ColorImage, TextureHandle, TextureOptions, Ui};
+use egui_plot::{Legend, Line, MarkerShape, Plot, PlotImage, PlotPoint, PlotPoints, Points};
+
+use super::analysis::{LandscapeMap, MAP_RESOLUTION};
+use super::state::{ExplorerState, MapKind, Slice};
+
+/// The texture of the last map drawn, rebuilt when the map changes.
+#[derive(Default)]
+pub struct LandscapeView {
+    texture: Option<TextureHandle>,
+    drawn: Option<(u64, MapKind, (usize, usize), u64)>,
+    /// Colour scale of the last image: (min, max) of what was mapped.
+    scale: (f64, f64),
+}
+
+pub fn landscape_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut LandscapeView) {
+    let n = state.dof();
+    let cell = ui.max_rect();
+    ui.horizontal_wrapped(|ui| {
+        ui.strong("Landscape");
+        let kinds = [
+            (MapKind::Energy, "H_d"),
+            (MapKind::Matching, "matching residual"),
+            (MapKind::Lyapunov, "Lyapunov λ_min(Hess H_d)"),
+        ];
+        for (kind, label) in kinds {
+            ui.selectable_value(&mut state.settings.map_kind, kind, label);
+        }
+        if n > 1 {
+            let before = state.settings.slice;
+            egui::ComboBox::from_id_salt("slice")
+                .selected_text(state.settings.slice.label())
+                .show_ui(ui, |ui| {
+                    for slice in [Slice::Q1Q2, Slice::Q1P1, Slice::Q2P2] {
+                        ui.selectable_value(&mut state.settings.slice, slice, slice.label());
+                    }
+                });
+            if before != state.settings.slice {
+                state.session.analysis.refresh_map();
+            }
+        }
+    });
+    let Some(map) = state.session.analysis.map.as_ref() else {
+        ui.label("Computing the landscape…");
+        return;
+    };
+    let kind = state.settings.map_kind;
+    let key = (map.at_step, kind, map.axes, map_identity(map));
+    if view.drawn != Some(key) || view.texture.is_none() {
+        let (image, scale) = image_from_map(map, kind);
+        match view.texture.as_mut() {
+            Some(texture) => texture.set(image, TextureOptions::LINEAR),
+            None => {
+                view.texture = Some(ui.ctx().load_texture(
+                    "landscape",
+                    image,
+                    TextureOptions::LINEAR,
+                ));
+            }
+        }
+        view.drawn = Some(key);
+        view.scale = scale;
+    }
+    let names = axis_names(n, map.axes);
+    ui.small(format!(
+        "{} at step {} · colour {:.3} (dark) … {:.3} (bright){}",
+        match kind {
+            MapKind::Energy => "H_d",
+            MapKind::Matching => "log10 |matching residual|",
+            MapKind::Lyapunov => "λ_min(Hess H_d), red where < 0",
+        },
+        map.at_step,
+        view.scale.0,
+        view.scale.1,
+        if n > 1 {
+            format!(" · slice {}", state.settings.slice.label())
+        } else {
+            String::new()
+        }
+    ));
+    let center = PlotPoint::new(
+        0.5 * (map.x_range.0 + map.x_range.1),
+        0.5 * (map.y_range.0 + map.y_range.1),
+    );
+    let size = egui::vec2(
+        (map.x_range.1 - map.x_range.0) as f32,
+        (map.y_range.1 - map.y_range.0) as f32,
+    );
+    let texture_id = view.texture.as_ref().map(TextureHandle::id);
+    let animation = &state.session.animation;
+    let (a, b) = map.axes;
+    let live: Vec<(Vec<f64>, Color32, &str)> = [
+        (
+            &animation.neural.x,
+            Color32::from_rgb(255, 80, 60),
+            "neural (live)",
+        ),
+        (
+            &animation.baseline.x,
+            Color32::from_gray(230),
+            "baseline (live)",
+        ),
+    ]
+    .into_iter()
+    .filter(|(x, _, _)| x.len() == 2 * n)
+    .map(|(x, c, name)| (x.clone(), c, name))
+    .collect();
+    Plot::new("landscape_plot")
+        .width(cell.width())
+        .height((cell.bottom() - ui.cursor().top()).max(80.0))
+        .legend(Legend::default().position(egui_plot::Corner::LeftTop))
+        .x_axis_label(names.0)
+        .y_axis_label(names.1)
+        .allow_scroll(false)
+        .default_x_bounds(map.x_range.0, map.x_range.1)
+        .default_y_bounds(map.y_range.0, map.y_range.1)
+        .show(ui, |plot_ui| {
+            if let Some(id) = texture_id {
+                plot_ui.image(PlotImage::new("map", id, center, size));
+            }
+            for (k, path) in map.trajectories.iter().enumerate() {
+                let points: PlotPoints = path.iter().copied().collect();
+                let name = if k == 0 { "closed loop (neural)" } else { "" };
+                plot_ui.line(
+                    Line::new(name, points)
+                        .color(Color32::from_rgba_unmultiplied(255, 255, 255, 200))
+                        .width(1.2),
+                );
+                if let Some(first) = path.first() {
+                    plot_ui.points(
+                        Points::new("", vec![*first])
+                            .color(Color32::WHITE)
+                            .radius(2.5),
+                    );
+                }
+            }
+            plot_ui.points(
+                Points::new("x*", vec![map.x_star])
+                    .shape(MarkerShape::Cross)
+                    .radius(7.0)
+                    .color(Color32::from_rgb(255, 220, 0)),
+            );
+            for (x, color, name) in &live {
+                plot_ui.points(
+                    Points::new(*name, vec![[x[a], x[b]]])
+                        .radius(4.0)
+                        .filled(true)
+                        .color(*color),
+                );
+            }
+        });
+}
+
+/// A cheap fingerprint of the map's data (a new job with the same step,
+/// e.g. after a slice change, must redraw).
+fn map_identity(map: &LandscapeMap) -> u64 {
+    let sum: f64 = map.h_d.iter().step_by(97).sum();
+    sum.to_bits() ^ (map.trajectories.len() as u64)
+}
+
+fn axis_names(n: usize, axes: (usize, usize)) -> (String, String) {
+    let name = |i: usize| {
+        if n == 1 {
+            if i == 0 {
+                "q (rad)".to_string()
+            } else {
+                "p (N·m·s)".to_string()
+            }
+        } else if i < n {
+            format!("q{} (rad)", i + 1)
+        } else {
+            format!("p{} (N·m·s)", i - n + 1)
+        }
+    };
+    (name(axes.0), name(axes.1))
+}
+
+fn image_from_map(map: &LandscapeMap, kind: MapKind) -> (ColorImage, (f64, f64)) {
+    let res = MAP_RESOLUTION;
+    let (values, colour): (Vec<f64>, fn(f64) -> Color32) = match kind {
+        MapKind::Energy => {
+            // Relative to H_d(x*) on a square-root scale so the well shows.
+            (map.h_d.clone(), viridis)
+        }
+        MapKind::Matching => (
+            map.matching.iter().map(|v| v.max(1e-12).log10()).collect(),
+            magma,
+        ),
+        MapKind::Lyapunov => (map.lyap_min_eig.clone(), viridis),
+    };
+    let finite = values.iter().copied().filter(|v| v.is_finite());
+    let min = finite.clone().fold(f64::INFINITY, f64::min);
+    let max = finite.fold(f64::NEG_INFINITY, f64::max);
+    let span = (max - min).max(1e-12);
+    let positive_max = max.max(1e-12);
+    let mut pixels = Vec::with_capacity(res * res * 4);
+    for row in (0..res).rev() {
+        for col in 0..res {
+            let v = values.get(row * res + col).copied().unwrap_or(f64::NAN);
+            let c = if !v.is_finite() {
+                Color32::from_gray(40)
+            } else {
+                match kind {
+                    MapKind::Energy => colour(((v - min) / span).sqrt()),
+                    MapKind::Matching => colour((v - min) / span),
+                    MapKind::Lyapunov if v < 0.0 => {
+                        let t = (v / min.min(-1e-12)).clamp(0.0, 1.0);
+                        Color32::from_rgb((150.0 + 105.0 * t) as u8, 40, 40)
+                    }
+                    MapKind::Lyapunov => colour((v / positive_max).clamp(0.0, 1.0)),
+                }
+            };
+            pixels.extend_from_slice(&[c.r(), c.g(), c.b(), 255]);
+        }
+    }
+    (
+        ColorImage::from_rgba_unmultiplied([res, res], &pixels),
+        (min, max),
+    )
+}
+
+fn lerp_stops(stops: &[[f32; 3]], t: f64) -> Color32 {
+    let t = t.clamp(0.0, 1.0) as f32 * (stops.len() - 1) as f32;
+    let i = (t.floor() as usize).min(stops.len() - 2);
+    let f = t - i as f32;
+    let mix = |k: usize| stops[i][k] + (stops[i + 1][k] - stops[i][k]) * f;
+    Color32::from_rgb(
+        (mix(0) * 255.0) as u8,
+        (mix(1) * 255.0) as u8,
+        (mix(2) * 255.0) as u8,
+    )
+}
+
+fn viridis(t: f64) -> Color32 {
+    lerp_stops(
+        &[
+            [0.267, 0.005, 0.329],
+            [0.229, 0.322, 0.546],
+            [0.128, 0.567, 0.551],
+            [0.369, 0.789, 0.383],
+            [0.993, 0.906, 0.144],
+        ],
+        t,
+    )
+}
+
+fn magma(t: f64) -> Color32 {
+    lerp_stops(
+        &[
+            [0.001, 0.000, 0.014],
+            [0.317, 0.071, 0.485],
+            [0.716, 0.215, 0.475],
+            [0.987, 0.536, 0.382],
+            [0.987, 0.991, 0.750],
+        ],
+        t,
+    )
+}

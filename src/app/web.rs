@@ -1,0 +1,200 @@
+//! The browser side: starting eframe's web runner on the page's canvas, the
+//! JS surface (`status()`, `export_weights()`, `load_preset()`), downloads,
+//! the file picker and the design in the URL fragment.
+
+use std::cell::RefCell;
+
+use wasm_bindgen::closure::Closure;
+use wasm_bindgen::{JsCast, JsValue};
+
+use super::share::SharedDesign;
+use super::state::{ExplorerState, Inbox, IncomingFile, Level, Preset, PRESETS};
+use super::ExplorerApp;
+
+thread_local! {
+    static RUNNER: RefCell<Option<eframe::WebRunner>> = const { RefCell::new(None) };
+}
+
+const CANVAS_ID: &str = "the_canvas_id";
+
+/// Starts the app on the page's canvas.
+pub fn start() {
+    eframe::WebLogger::init(log::LevelFilter::Warn).ok();
+    let runner = eframe::WebRunner::new();
+    RUNNER.with(|cell| *cell.borrow_mut() = Some(runner.clone()));
+    wasm_bindgen_futures::spawn_local(async move {
+        let canvas = web_sys::window()
+            .and_then(|w| w.document())
+            .and_then(|d| d.get_element_by_id(CANVAS_ID))
+            .and_then(|e| e.dyn_into::<web_sys::HtmlCanvasElement>().ok());
+        let Some(canvas) = canvas else {
+            show_error("the page has no canvas with id the_canvas_id");
+            return;
+        };
+        let result = runner
+            .start(
+                canvas,
+                eframe::WebOptions::default(),
+                Box::new(|cc| Ok(Box::new(ExplorerApp::new(cc)))),
+            )
+            .await;
+        match result {
+            Ok(()) => hide_loading(),
+            Err(e) => show_error(&format!("the explorer failed to start: {e:?}")),
+        }
+    });
+}
+
+fn hide_loading() {
+    if let Some(el) = web_sys::window()
+        .and_then(|w| w.document())
+        .and_then(|d| d.get_element_by_id("loading"))
+    {
+        el.remove();
+    }
+}
+
+fn show_error(message: &str) {
+    if let Some(el) = web_sys::window()
+        .and_then(|w| w.document())
+        .and_then(|d| d.get_element_by_id("loading"))
+    {
+        el.set_text_content(Some(message));
+    }
+}
+
+/// Runs `f` on the app's state if the app is running and not busy.
+fn with_state<T>(f: impl FnOnce(&mut ExplorerState) -> T) -> Option<T> {
+    RUNNER.with(|cell| {
+        let runner = cell.borrow();
+        let mut app = runner.as_ref()?.app_mut::<ExplorerApp>()?;
+        Some(f(&mut app.state))
+    })
+}
+
+pub fn status() -> String {
+    with_state(|state| state.status_json())
+        .unwrap_or_else(|| r#"{"error":"the app is not running yet"}"#.to_string())
+}
+
+pub fn export_weights() -> String {
+    with_state(|state| state.export_weights().unwrap_or_default()).unwrap_or_default()
+}
+
+pub fn load_preset(name: &str) -> String {
+    let Some(preset) = Preset::find(name) else {
+        let names: Vec<&str> = PRESETS.iter().map(|p| p.id).collect();
+        return format!(
+            "unknown preset '{name}' (expected one of {})",
+            names.join(", ")
+        );
+    };
+    match with_state(|state| state.load_preset(&preset)) {
+        Some(()) => String::new(),
+        None => "the app is not running yet".to_string(),
+    }
+}
+
+pub fn set_training(running: bool) -> bool {
+    with_state(|state| state.settings.running = running).is_some()
+}
+
+pub fn preset_names() -> String {
+    let names: Vec<&str> = PRESETS.iter().map(|p| p.id).collect();
+    serde_json::to_string(&names).unwrap_or_default()
+}
+
+/// Applies a design from `#design=…`, if the URL has one.
+pub fn apply_shared_link(state: &mut ExplorerState) {
+    let Some(hash) = web_sys::window().and_then(|w| w.location().hash().ok()) else {
+        return;
+    };
+    match SharedDesign::from_fragment(&hash) {
+        Ok(Some(shared)) => {
+            shared.apply_to(&mut state.settings);
+            state.rebuild_trainer(None);
+            state.notice(Level::Info, "Design loaded from the link".into());
+        }
+        Ok(None) => {}
+        Err(message) => state.notice(Level::Error, message),
+    }
+}
+
+/// Puts the fragment in the address bar; returns the full link.
+pub fn set_fragment(fragment: &str) -> Result<String, String> {
+    let window = web_sys::window().ok_or("no window")?;
+    let location = window.location();
+    let base = format!(
+        "{}{}",
+        location.origin().map_err(js_error)?,
+        location.pathname().map_err(js_error)?
+    );
+    let link = format!("{base}#{fragment}");
+    window
+        .history()
+        .map_err(js_error)?
+        .replace_state_with_url(&JsValue::NULL, "", Some(&link))
+        .map_err(js_error)?;
+    Ok(link)
+}
+
+fn js_error(e: JsValue) -> String {
+    e.as_string().unwrap_or_else(|| format!("{e:?}"))
+}
+
+/// Offers `text` as a file download.
+pub fn download(file_name: &str, text: &str) -> Result<(), String> {
+    let document = web_sys::window()
+        .and_then(|w| w.document())
+        .ok_or("no document")?;
+    let parts = js_sys::Array::new();
+    parts.push(&JsValue::from_str(text));
+    let options = web_sys::BlobPropertyBag::new();
+    options.set_type("application/json");
+    let blob =
+        web_sys::Blob::new_with_str_sequence_and_options(&parts, &options).map_err(js_error)?;
+    let url = web_sys::Url::create_object_url_with_blob(&blob).map_err(js_error)?;
+    let anchor: web_sys::HtmlAnchorElement = document
+        .create_element("a")
+        .map_err(js_error)?
+        .dyn_into()
+        .map_err(|_| "not an anchor".to_string())?;
+    anchor.set_href(&url);
+    anchor.set_download(file_name);
+    anchor.click();
+    web_sys::Url::revoke_object_url(&url).map_err(js_error)?;
+    Ok(())
+}
+
+/// Opens the browser's file picker; the chosen file arrives in `inbox`.
+pub fn pick_file(inbox: Inbox) -> Result<(), String> {
+    let document = web_sys::window()
+        .and_then(|w| w.document())
+        .ok_or("no document")?;
+    let input: web_sys::HtmlInputElement = document
+        .create_element("input")
+        .map_err(js_error)?
+        .dyn_into()
+        .map_err(|_| "not an input".to_string())?;
+    input.set_type("file");
+    input.set_accept(".json,application/json");
+    let picked = input.clone();
+    let on_change = Closure::once(move || {
+        let Some(file) = picked.files().and_then(|files| files.get(0)) else {
+            return;
+        };
+        let name = file.name();
+        let promise = file.text();
+        wasm_bindgen_futures::spawn_local(async move {
+            let contents = wasm_bindgen_futures::JsFuture::from(promise)
+                .await
+                .map_err(js_error)
+                .and_then(|v| v.as_string().ok_or_else(|| "not text".to_string()));
+            inbox.borrow_mut().push(IncomingFile { name, contents });
+        });
+    });
+    input.set_onchange(Some(on_change.as_ref().unchecked_ref()));
+    on_change.forget();
+    input.click();
+    Ok(())
+}

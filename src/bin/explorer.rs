@@ -1,0 +1,57 @@
+//! The explorer's own binary: the entry point Trunk builds for the browser
+//! (wasm32) and a native window elsewhere. On wasm it also exports the small
+//! JS surface (`status()`, `export_weights()`, `load_preset(name)`) that
+//! Trunk's loader exposes as `window.wasmBindings`.
+
+#[cfg(not(target_arch = "wasm32"))]
+fn main() -> std::process::ExitCode {
+    match neural_ida_pbc::app::run_native() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(target_arch = "wasm32")]
+fn main() {
+    neural_ida_pbc::app::web::start();
+}
+
+#[cfg(target_arch = "wasm32")]
+mod js {
+    use wasm_bindgen::prelude::wasm_bindgen;
+
+    /// Training status as JSON: steps, elapsed_s, fps, system, design, loss, …
+    #[wasm_bindgen]
+    pub fn status() -> String {
+        neural_ida_pbc::app::web::status()
+    }
+
+    /// The current weights as a SPEC §8 JSON document (the same as the download).
+    #[wasm_bindgen]
+    pub fn export_weights() -> String {
+        neural_ida_pbc::app::web::export_weights()
+    }
+
+    /// Applies one of the paper's presets and restarts training. Returns an
+    /// empty string on success, else the error message.
+    #[wasm_bindgen]
+    pub fn load_preset(name: &str) -> String {
+        neural_ida_pbc::app::web::load_preset(name)
+    }
+
+    /// Starts (`true`) or pauses (`false`) training; `false` if the app is
+    /// not running yet.
+    #[wasm_bindgen]
+    pub fn set_training(running: bool) -> bool {
+        neural_ida_pbc::app::web::set_training(running)
+    }
+
+    /// The names `load_preset` accepts, as a JSON list.
+    #[wasm_bindgen]
+    pub fn preset_names() -> String {
+        neural_ida_pbc::app::web::preset_names()
+    }
+}

@@ -1,0 +1,168 @@
+// Headless-Chromium test of the explorer served from dist/.
+//
+//   node explorer.test.mjs http://127.0.0.1:PORT/ [screenshot.png]
+//
+// Checks that the canvas draws (not a blank page) and, through
+// window.wasmBindings.status(), that training advances and the total loss
+// falls within a bounded time. Prints the measurements (start-up time, fps
+// while training, steps/s) and a closing "N passed, N failed" line.
+
+import { chromium } from 'playwright-core';
+import { mkdtempSync, rmSync, writeFileSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { inflateSync } from 'node:zlib';
+
+const url = process.argv[2];
+const screenshotPath = process.argv[3];
+const TRAIN_SECONDS = Number(process.env.TRAIN_SECONDS || 20);
+const START_TIMEOUT_MS = 60_000;
+
+if (!url) {
+  console.error('usage: node explorer.test.mjs URL [screenshot.png]');
+  process.exit(2);
+}
+
+const results = [];
+function check(name, ok, detail = '') {
+  results.push({ name, ok });
+  console.log(`${ok ? 'PASS' : 'FAIL'} ${name}${detail ? `: ${detail}` : ''}`);
+}
+
+/// Fraction of non-zero bytes in a PNG's decoded (filtered) scanlines: a
+/// uniform image filters to almost all zeros.
+function pngBusyFraction(png) {
+  let offset = 8;
+  const idat = [];
+  while (offset < png.length) {
+    const length = png.readUInt32BE(offset);
+    const type = png.toString('ascii', offset + 4, offset + 8);
+    if (type === 'IDAT') idat.push(png.subarray(offset + 8, offset + 8 + length));
+    offset += 12 + length;
+  }
+  const raw = inflateSync(Buffer.concat(idat));
+  let busy = 0;
+  for (const byte of raw) if (byte !== 0) busy += 1;
+  return busy / raw.length;
+}
+
+const userDataDir = mkdtempSync(join(tmpdir(), 'nidapbc-chromium-'));
+let context;
+try {
+  context = await chromium.launchPersistentContext(userDataDir, {
+    executablePath: '/usr/bin/chromium',
+    headless: true,
+    viewport: { width: 1440, height: 900 },
+    args: [
+      '--headless',
+      '--no-sandbox',
+      '--disable-gpu',
+      '--disable-quic',
+      '--no-first-run',
+      '--disable-background-networking',
+      '--disable-component-update',
+      '--disable-sync',
+    ],
+  });
+  const page = context.pages()[0] ?? (await context.newPage());
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(String(e)));
+  page.on('console', (m) => {
+    if (m.type() === 'error') errors.push(m.text());
+  });
+
+  const t0 = Date.now();
+  await page.goto(url, { waitUntil: 'load' });
+  // Start-up: until the app answers status() with a running trainer.
+  await page.waitForFunction(
+    () => {
+      try {
+        const s = JSON.parse(window.wasmBindings.status());
+        return typeof s.steps === 'number';
+      } catch {
+        return false;
+      }
+    },
+    null,
+    { timeout: START_TIMEOUT_MS, polling: 100 },
+  );
+  const startupMs = Date.now() - t0;
+  const status = async () => JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+  const first = await status();
+  check('the app starts and status() answers', true, `${startupMs} ms to first status`);
+  for (const key of ['steps', 'elapsed_s', 'fps', 'system', 'design', 'loss']) {
+    check(`status() has ${key}`, key in first);
+  }
+  for (const key of ['damping', 'harmonic', 'eq', 'lyap', 'matching', 'comp', 'total']) {
+    check(`status().loss has ${key}`, typeof first.loss?.[key] === 'number');
+  }
+
+  // Let it train, sampling fps and steps/s.
+  const samples = [];
+  for (let s = 0; s < TRAIN_SECONDS; s += 1) {
+    await page.waitForTimeout(1000);
+    samples.push(await status());
+  }
+  const last = samples[samples.length - 1];
+  const wallS = TRAIN_SECONDS;
+  check('training advances', last.steps > first.steps + 20, `${first.steps} -> ${last.steps} steps`);
+  check(
+    'the total loss falls',
+    last.loss.total < 0.5 * first.loss.total,
+    `${first.loss.total.toExponential(3)} -> ${last.loss.total.toExponential(3)}`,
+  );
+  const fpsSamples = samples.slice(2).map((s) => s.fps);
+  const fps = fpsSamples.reduce((a, b) => a + b, 0) / Math.max(1, fpsSamples.length);
+  const stepsPerS = (last.steps - samples[1].steps) / (wallS - 2);
+  // Headless Chromium rasterises WebGL in software (SwiftShader): the frame
+  // rate here is far below a real browser's, so only require that frames come.
+  check('frames keep coming while training', fps > 2, `${fps.toFixed(1)} fps`);
+
+  // Frame rate with training paused: what drawing alone costs.
+  await page.evaluate(() => window.wasmBindings.set_training(false));
+  await page.waitForTimeout(3000);
+  const idle = await status();
+  console.log(`fps with training paused: ${idle.fps.toFixed(1)}; frame_ms ${JSON.stringify(idle.frame_ms)}`);
+  await page.evaluate(() => window.wasmBindings.set_training(true));
+
+  const png = await page.screenshot();
+  const busy = pngBusyFraction(png);
+  check('the canvas draws (not blank)', busy > 0.02, `${(100 * busy).toFixed(1)}% busy bytes`);
+  if (screenshotPath) {
+    writeFileSync(screenshotPath, png);
+    console.log(`screenshot: ${screenshotPath}`);
+  }
+
+  // export_weights() gives a SPEC §8 document; load_preset() switches.
+  const exported = JSON.parse(await page.evaluate(() => window.wasmBindings.export_weights()));
+  check('export_weights() returns a neural-ida-pbc file', exported.format === 'neural-ida-pbc');
+  const presetError = await page.evaluate(() => window.wasmBindings.load_preset('pendulum_j1_1.0'));
+  const afterPreset = await status();
+  check(
+    'load_preset() applies a preset and restarts training',
+    presetError === '' && afterPreset.j1[0][0] === 1 && afterPreset.steps < last.steps,
+    presetError,
+  );
+  const unknown = await page.evaluate(() => window.wasmBindings.load_preset('nope'));
+  check('load_preset() refuses an unknown name with a message', unknown.includes('unknown preset'));
+  check('no page errors', errors.length === 0, errors.slice(0, 3).join(' | '));
+
+  const measurements = {
+    startup_ms: startupMs,
+    fps_while_training: Number(fps.toFixed(1)),
+    steps_per_s: Number(stepsPerS.toFixed(1)),
+    steps_after_s: { seconds: wallS, steps: last.steps },
+    frame_ms: last.frame_ms,
+    loss_total: { first: first.loss.total, last: last.loss.total },
+  };
+  console.log(`measurements: ${JSON.stringify(measurements)}`);
+} catch (e) {
+  check('browser test ran to the end', false, String(e));
+} finally {
+  if (context) await context.close();
+  rmSync(userDataDir, { recursive: true, force: true });
+}
+
+const failed = results.filter((r) => !r.ok).length;
+console.log(`${results.length - failed} passed, ${failed} failed`);
+process.exit(failed === 0 ? 0 : 1);

@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# The explorer in a real browser: builds it with `trunk build --release`,
+# serves dist/ on 127.0.0.1 (bounded lifetime, always stopped), and runs the
+# Playwright test in headless Debian Chromium. Installs what is missing:
+# chromium (apt), playwright-core (npm), the wasm tools (scripts/web-tools.sh).
+#   SCREENSHOT=assets/screenshot.png bash tests/browser/run.sh   # also saves a screenshot
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+ROOT="$(pwd)"
+export PATH="$HOME/.cargo/bin:$PATH"
+
+if [ ! -x /usr/bin/chromium ]; then
+    echo "installing Debian chromium"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+fi
+if [ ! -d tests/browser/node_modules/playwright-core ]; then
+    echo "installing playwright-core (no browser download)"
+    (cd tests/browser && PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm install --no-audit --no-fund --silent)
+fi
+# shellcheck source=scripts/web-tools.sh
+source scripts/web-tools.sh
+install_web_tools
+
+build_start=$(date +%s)
+trunk build --release
+echo "trunk build --release took $(( $(date +%s) - build_start )) s"
+wasm_file=$(ls dist/*.wasm | head -1)
+wasm_bytes=$(stat -c %s "$wasm_file")
+gzip_bytes=$(gzip -9 -c "$wasm_file" | wc -c)
+echo "wasm size: $wasm_bytes bytes ($(( wasm_bytes / 1024 )) KiB; gzip -9: $(( gzip_bytes / 1024 )) KiB)"
+
+port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1]); s.close()')
+# The server lives at most 10 minutes whatever happens to this script.
+timeout 600 python3 -m http.server "$port" --bind 127.0.0.1 --directory dist >/tmp/nidapbc-http.log 2>&1 &
+server_pid=$!
+stop_server() { kill "$server_pid" 2>/dev/null || true; wait "$server_pid" 2>/dev/null || true; }
+trap stop_server EXIT
+for _ in $(seq 1 50); do
+    if python3 -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:$port/')" 2>/dev/null; then
+        break
+    fi
+    sleep 0.2
+done
+
+screenshot="${SCREENSHOT:-}"
+if [ -n "$screenshot" ]; then
+    screenshot="$ROOT/$screenshot"
+fi
+node tests/browser/explorer.test.mjs "http://127.0.0.1:$port/" $screenshot

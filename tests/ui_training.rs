@@ -1,0 +1,140 @@
+//! UI tests of the explorer's training controls, driven by widget labels.
+#![cfg(feature = "gui")]
+
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+use neural_ida_pbc::app::{ExplorerApp, Settings};
+
+fn harness(settings: Settings) -> Harness<'static, ExplorerApp> {
+    Harness::builder()
+        .with_size(egui::vec2(1400.0, 900.0))
+        .with_accessibility_check(false)
+        .build_ui_state(
+            |ui, app: &mut ExplorerApp| app.ui_root(ui),
+            ExplorerApp::from_settings(settings),
+        )
+}
+
+fn paused() -> Settings {
+    Settings {
+        running: false,
+        train_budget_ms: 4.0,
+        ..Settings::default()
+    }
+}
+
+fn slider<'h>(harness: &'h Harness<'_, ExplorerApp>, label: &'h str) -> egui_kittest::Node<'h> {
+    harness.get_by_role_and_label(egui::accesskit::Role::Slider, label)
+}
+
+fn steps(harness: &Harness<'_, ExplorerApp>) -> u64 {
+    harness
+        .state()
+        .state
+        .session
+        .trainer
+        .as_ref()
+        .map_or(0, |t| t.steps())
+}
+
+fn total_loss(harness: &Harness<'_, ExplorerApp>) -> f64 {
+    harness
+        .state()
+        .state
+        .session
+        .trainer
+        .as_ref()
+        .map_or(f64::NAN, |t| t.last_terms.total)
+}
+
+#[test]
+fn training_advances_and_the_loss_falls() {
+    let mut harness = harness(paused());
+    harness.run_steps(2);
+    assert_eq!(steps(&harness), 0, "paused at start");
+    let initial = total_loss(&harness);
+
+    harness.get_by_label("Train").click();
+    harness.run_steps(40);
+    let after = steps(&harness);
+    assert!(after >= 40, "one step per frame at least, got {after}");
+    assert!(harness.state().state.settings.running);
+    let trained = total_loss(&harness);
+    assert!(
+        trained < 0.8 * initial,
+        "loss should fall: {initial:.4e} -> {trained:.4e}"
+    );
+
+    harness.get_by_label("Pause").click();
+    harness.run_steps(2);
+    let paused_at = steps(&harness);
+    harness.run_steps(3);
+    assert_eq!(steps(&harness), paused_at, "no training while paused");
+
+    harness.get_by_label("Step").click();
+    harness.run_steps(1);
+    assert_eq!(steps(&harness), paused_at + 1, "a single step");
+
+    harness.get_by_label("Reset").click();
+    harness.run_steps(1);
+    assert_eq!(steps(&harness), 0, "reset re-initialises");
+    assert_eq!(total_loss(&harness), initial, "same seed, same start");
+}
+
+#[test]
+fn a_slider_change_reaches_the_trainer() {
+    let mut harness = harness(paused());
+    harness.run_steps(1);
+    slider(&harness, "c").set_value_accesskit(0.3);
+    harness.run_steps(2);
+    let app = harness.state();
+    assert_eq!(app.state.settings.design.c, 0.3);
+    let trainer = app.state.session.trainer.as_ref().expect("trainer");
+    assert_eq!(trainer.design.c, 0.3, "the trainer trains the new design");
+
+    slider(&harness, "J1").set_value_accesskit(1.0);
+    harness.run_steps(2);
+    let trainer = harness
+        .state()
+        .state
+        .session
+        .trainer
+        .as_ref()
+        .expect("trainer");
+    assert_eq!(trainer.design.j1[(0, 0)], 1.0);
+}
+
+#[test]
+fn an_infeasible_design_is_refused_with_a_message() {
+    let mut harness = harness(paused());
+    harness.run_steps(1);
+    slider(&harness, "J1").set_value_accesskit(-1.0);
+    harness.run_steps(2);
+    let state = &harness.state().state;
+    let error = state.session.design_error.clone().expect("refused");
+    assert!(error.contains("I + J1 is singular"), "{error}");
+    let trainer = state.session.trainer.as_ref().expect("old trainer kept");
+    assert_eq!(trainer.design.j1[(0, 0)], -0.5);
+    assert!(harness.query_by_label_contains("Refused").is_some());
+}
+
+#[test]
+fn presets_switch_system_and_design() {
+    let mut harness = harness(paused());
+    harness.run_steps(1);
+    harness
+        .get_by_label("Double pendulum, J1 = diag(1.0), c = 0.15")
+        .click();
+    harness.run_steps(2);
+    let state = &harness.state().state;
+    assert_eq!(state.settings.system.dof(), 2);
+    assert_eq!(state.settings.design.c, 0.15);
+    assert_eq!(state.settings.design.j1[(1, 1)], 1.0);
+    let status: serde_json::Value =
+        serde_json::from_str(&state.status_json()).expect("status is JSON");
+    assert_eq!(status["system"], "double_pendulum");
+    assert!(status["loss"]["total"].as_f64().is_some());
+    for key in ["steps", "elapsed_s", "fps", "design"] {
+        assert!(!status[key].is_null(), "status has {key}");
+    }
+}
