@@ -82,7 +82,7 @@ impl TrainConfig {
                 max_adam_steps: if n == 1 { 3000 } else { 10_000 },
                 switch_tolerance: 1e-2,
                 window: 250,
-                max_lbfgs_iterations: if n == 1 { 2000 } else { 4000 },
+                max_lbfgs_iterations: if n == 1 { 2000 } else { 12_000 },
                 lbfgs_memory: 20,
                 resample_every: 0,
                 lr_decay: 0.7,
