@@ -54,4 +54,21 @@ mod js {
     pub fn preset_names() -> String {
         neural_ida_pbc::app::web::preset_names()
     }
+
+    /// The training-step benchmark of `nidapbc bench`, run in this browser:
+    /// one JSON row per line (both systems, N = 256 and 1024; blocks the
+    /// page for a few seconds).
+    #[wasm_bindgen]
+    pub fn bench() -> String {
+        use neural_ida_pbc::plant::System;
+        let mut rows = Vec::new();
+        for system in [System::pendulum(), System::double_pendulum()] {
+            for points in [256, 1024] {
+                rows.push(
+                    neural_ida_pbc::bench::step_benchmark(&system, points, 15).to_json_line(),
+                );
+            }
+        }
+        rows.join("\n")
+    }
 }

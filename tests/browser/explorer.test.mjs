@@ -145,6 +145,16 @@ try {
   );
   const unknown = await page.evaluate(() => window.wasmBindings.load_preset('nope'));
   check('load_preset() refuses an unknown name with a message', unknown.includes('unknown preset'));
+  // The step benchmark of `nidapbc bench`, in wasm (numbers reported, not asserted).
+  const benchRows = (await page.evaluate(() => window.wasmBindings.bench()))
+    .split('\n')
+    .filter((line) => line.length > 0)
+    .map((line) => JSON.parse(line));
+  check(
+    'bench() runs the step benchmark in the browser',
+    benchRows.length === 4 && benchRows.every((r) => r.bench === 'step' && r.ms_per_step > 0),
+    benchRows.map((r) => `${r.system} N=${r.points}: ${r.ms_per_step.toFixed(2)} ms`).join(', '),
+  );
   check('no page errors', errors.length === 0, errors.slice(0, 3).join(' | '));
 
   const measurements = {
@@ -154,6 +164,7 @@ try {
     steps_after_s: { seconds: wallS, steps: last.steps },
     frame_ms: last.frame_ms,
     loss_total: { first: first.loss.total, last: last.loss.total },
+    wasm_step_ms: Object.fromEntries(benchRows.map((r) => [`${r.system}_${r.points}`, r.ms_per_step])),
   };
   console.log(`measurements: ${JSON.stringify(measurements)}`);
 } catch (e) {
