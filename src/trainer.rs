@@ -79,7 +79,7 @@ impl TrainConfig {
             },
             schedule: Schedule {
                 min_adam_steps: 500,
-                max_adam_steps: if n == 1 { 3000 } else { 10_000 },
+                max_adam_steps: if n == 1 { 3000 } else { 2000 },
                 switch_tolerance: 1e-2,
                 window: 250,
                 max_lbfgs_iterations: if n == 1 { 2000 } else { 12_000 },
