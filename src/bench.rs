@@ -226,15 +226,15 @@ fn order_for_channels(channels: usize, d: usize) -> Order {
 /// Flops per collocation point of one training step of `loss` (networks
 /// forward and backward over every pass; Adam amortised over the points).
 pub fn step_flops_per_point(loss: &Loss) -> f64 {
-    let d = 2 * loss.system.dof();
+    let d = 2 * loss.system().dof();
     let (colloc, zero_p) = loss.channels();
-    let mut flops = mlp_flops_per_point(&loss.nets.h_a, order_for_channels(colloc, d), true);
+    let mut flops = mlp_flops_per_point(&loss.nets().h_a, order_for_channels(colloc, d), true);
     if zero_p > 0 {
-        flops += mlp_flops_per_point(&loss.nets.h_a, order_for_channels(zero_p, d), true);
+        flops += mlp_flops_per_point(&loss.nets().h_a, order_for_channels(zero_p, d), true);
     }
-    flops += mlp_flops_per_point(&loss.nets.r2, Order::Value, true);
+    flops += mlp_flops_per_point(&loss.nets().r2, Order::Value, true);
     let points = loss.point_count().max(1) as f64;
-    flops + ADAM_FLOPS_PER_WEIGHT * loss.nets.param_count() as f64 / points
+    flops + ADAM_FLOPS_PER_WEIGHT * loss.nets().param_count() as f64 / points
 }
 
 /// Adam: two moment updates, two bias corrections, a square root, a

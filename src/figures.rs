@@ -794,6 +794,15 @@ fn draw_legend<DB: DrawingBackend>(
     Ok(())
 }
 
+/// The subscript of joint `i` in labels (`q₁`), none for one joint (`q`).
+fn joint_subscript(n: usize, i: usize) -> String {
+    if n == 1 {
+        String::new()
+    } else {
+        subscript(i + 1)
+    }
+}
+
 fn legend_width(n: usize) -> u32 {
     if n == 1 {
         230
@@ -816,13 +825,7 @@ fn draw_trajectories<DB: DrawingBackend>(
     let (plots, legend) = body.split_horizontally(body.dim_in_pixel().0 - legend_width(n));
     draw_legend(&legend, data)?;
     let panels = plots.split_evenly((2, n));
-    let sub = |i: usize| {
-        if n == 1 {
-            String::new()
-        } else {
-            subscript(i + 1)
-        }
-    };
+    let sub = |i: usize| joint_subscript(n, i);
     for i in 0..n {
         let q_star = data.q_star[i];
         draw_time_panel(
@@ -860,13 +863,7 @@ fn draw_control_energy<DB: DrawingBackend>(
     draw_legend(&legend, data)?;
     let (top, bottom) = plots.split_vertically(plots.dim_in_pixel().1 / 2);
     let torque_panels = top.split_evenly((1, n));
-    let sub = |i: usize| {
-        if n == 1 {
-            String::new()
-        } else {
-            subscript(i + 1)
-        }
-    };
+    let sub = |i: usize| joint_subscript(n, i);
     for (i, panel) in torque_panels.iter().enumerate() {
         draw_time_panel(
             panel,

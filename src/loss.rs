@@ -175,20 +175,17 @@ impl Networks {
 
 /// `R2 = L Lᵀ + ε I` from the network output `o` (L filled row by row).
 pub fn r2_from_output(o: &[f64], n: usize) -> DMatrix<f64> {
-    let l = lower_from_output(o, n);
-    &l * l.transpose() + DMatrix::identity(n, n) * R2_EPSILON
+    let r2 = r2_from_lower(&lower_fixed(o, n), n);
+    DMatrix::from_fn(n, n, |i, j| r2[(i, j)])
 }
 
-fn lower_from_output(o: &[f64], n: usize) -> DMatrix<f64> {
-    let mut l = DMatrix::zeros(n, n);
-    let mut idx = 0;
+/// `L Lᵀ + ε I` on the top-left `n × n` block.
+fn r2_from_lower(lower: &Matrix2<f64>, n: usize) -> Matrix2<f64> {
+    let mut r2 = lower * lower.transpose();
     for i in 0..n {
-        for j in 0..=i {
-            l[(i, j)] = o[idx];
-            idx += 1;
-        }
+        r2[(i, i)] += R2_EPSILON;
     }
-    l
+    r2
 }
 
 fn lower_fixed(o: &[f64], n: usize) -> Matrix2<f64> {
@@ -263,7 +260,6 @@ pub fn sample_domain(design: &Design, points: usize, seed: u64) -> Vec<f64> {
 struct SetBuffers {
     ws: Workspace,
     out_adj: Vec<f64>,
-    order: Option<Order>,
 }
 
 /// The loss over one block of collocation points. Blocks keep each
@@ -378,12 +374,10 @@ impl ChunkLoss {
             colloc_order,
             &mut self.colloc_buf.ws,
         );
-        self.colloc_buf.order = Some(colloc_order);
         if let Some(zero_p) = &self.zero_p {
             self.nets
                 .h_a
                 .forward(theta_h, &zero_p.x, zero_p_order, &mut self.zero_p_buf.ws);
-            self.zero_p_buf.order = Some(zero_p_order);
         }
         if include_star {
             self.nets.h_a.forward(
@@ -415,10 +409,7 @@ impl ChunkLoss {
         for k in 0..points {
             let o = &self.r2_buf.ws.out[k * r2_outputs..(k + 1) * r2_outputs];
             let lower = lower_fixed(o, n);
-            let mut r2 = lower * lower.transpose();
-            for i in 0..n {
-                r2[(i, i)] += R2_EPSILON;
-            }
+            let r2 = r2_from_lower(&lower, n);
             let b = self.damping_fixed + r2 - self.j2_fixed;
             let Some(spectrum) = fd_spectrum(n, &self.a_fixed, &b, &self.k_fixed) else {
                 terms.damping = f64::NAN;
@@ -604,9 +595,11 @@ pub const CHUNK_POINTS: usize = 256;
 /// The loss of one design on one set of collocation points.
 #[derive(Clone, Debug)]
 pub struct Loss {
-    pub system: System,
-    pub design: Design,
-    pub nets: Networks,
+    // Private: every block holds its own copy, which a caller's edit here
+    // would silently leave stale. Change the design through a new `Loss`.
+    system: System,
+    design: Design,
+    nets: Networks,
     pub term_weights: TermWeights,
     chunks: Vec<ChunkLoss>,
     point_count: usize,
@@ -642,6 +635,16 @@ impl Loss {
                 )
             })
             .collect();
+    }
+
+    pub fn system(&self) -> &System {
+        &self.system
+    }
+    pub fn design(&self) -> &Design {
+        &self.design
+    }
+    pub fn nets(&self) -> &Networks {
+        &self.nets
     }
 
     pub fn point_count(&self) -> usize {

@@ -75,8 +75,11 @@ impl Evaluator {
         h_a.iter()
             .enumerate()
             .map(|(k, v)| {
-                let e = self.model.system.plant().energy(&x[k * d..(k + 1) * d]);
-                e.h + v
+                self.model
+                    .system
+                    .plant()
+                    .hamiltonian(&x[k * d..(k + 1) * d])
+                    + v
             })
             .collect()
     }
@@ -174,7 +177,7 @@ pub fn baseline_energy(system: &System, design: &Design, x: &[f64]) -> f64 {
     let n = system.dof();
     let (q, _) = x.split_at(n);
     let plant = system.plant();
-    let kinetic = plant.energy(x).h - plant.potential(q);
+    let kinetic = plant.hamiltonian(x) - plant.potential(q);
     let q_err = DVector::from_fn(n, |i, _| q[i] - design.q_star[i]);
     kinetic + 0.5 * q_err.dot(&(&design.g_d * &q_err))
 }

@@ -105,6 +105,18 @@ pub trait MechanicalSystem {
         xdot
     }
 
+    /// `H` only (cheaper than [`MechanicalSystem::energy`]).
+    fn hamiltonian(&self, x: &[f64]) -> f64 {
+        let n = self.dof();
+        let (q, p) = x.split_at(n);
+        let p = DVector::from_column_slice(p);
+        let m_inv = self
+            .mass_matrix(q)
+            .try_inverse()
+            .unwrap_or_else(|| DMatrix::from_element(n, n, f64::NAN));
+        0.5 * p.dot(&(m_inv * &p)) + self.potential(q)
+    }
+
     /// `∇H` only (cheaper than [`MechanicalSystem::energy`]).
     fn energy_grad(&self, x: &[f64]) -> DVector<f64> {
         let n = self.dof();

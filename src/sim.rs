@@ -159,7 +159,7 @@ pub fn simulate_neural(evaluator: &mut Evaluator, x0: &[f64], config: &SimConfig
         |x| evaluator.control(x),
         |x| {
             let h_a = energy_eval.h_a_values(x)[0];
-            system.plant().energy(x).h + h_a
+            system.plant().hamiltonian(x) + h_a
         },
     )
 }
