@@ -2,7 +2,7 @@
 //! the time to a working controller (issue 4).
 //!
 //! The measuring functions are pure computation timed with `web_time`, no
-//! I/O and no threads, so the same code runs natively and on wasm32 (the
+//! I/O, so the same code runs natively and on wasm32 (the
 //! explorer can call them from the browser). Only [`run`] prints.
 //!
 //! # Floating-point operation count
@@ -53,8 +53,9 @@
 //! 16; Intel AVX-512 server cores and Zen 5: 32), times the clock reported
 //! as `cpu MHz` (under a hypervisor the nominal TSC clock; a core that
 //! boosts higher has a higher real peak, so the % shown is an upper bound).
-//! The step kernel is single-threaded (`matrixmultiply` without threads), so
-//! its % of peak is given against one core.
+//! Natively the loss blocks run on a rayon pool: step rows are measured on
+//! one thread and on every core, and their % of peak is of the cores used.
+//! GEMMs are the `gemm` crate's, single-threaded inside each block.
 
 use serde::Serialize;
 use web_time::Instant;
@@ -95,6 +96,10 @@ pub struct BenchRow {
     pub case: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub points: Option<usize>,
+    /// Threads the step ran on (natively the loss blocks run on a rayon
+    /// pool; wasm32 is single-threaded).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub threads: Option<usize>,
     /// Median over the repeats, ms (for `control`: per RK4 step).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ms_per_step: Option<f64>,
@@ -129,6 +134,7 @@ impl BenchRow {
             system: system.name().to_string(),
             case: None,
             points: None,
+            threads: None,
             ms_per_step: None,
             us_per_point: None,
             gflops: None,
@@ -499,7 +505,7 @@ pub fn run(json: bool, quick: bool) -> Result<(), String> {
         }
         None => println!("# CPU: peak unknown (no /proc/cpuinfo); % of peak not shown"),
     }
-    println!("# f64 throughout; the step kernel is single-threaded: % of peak is of one core");
+    println!("# f64 throughout; % of peak is of the cores a row used (its `threads`)");
     println!(
         "# flop counts: GEMMs of every channel forward and backward + tanh-channel work + Adam (see src/bench.rs)"
     );
@@ -517,9 +523,14 @@ pub fn run(json: bool, quick: bool) -> Result<(), String> {
     print_header();
     for system in &systems {
         for &points in &sizes {
-            let probe = step_benchmark(system, points, 1);
-            let repeats = repeats_for(probe.ms_per_step.unwrap_or(1.0) * 1e-3, budget_s);
-            emit(step_benchmark(system, points, repeats), &mut rows);
+            for threads in thread_counts() {
+                let row = on_threads(threads, || {
+                    let probe = step_benchmark(system, points, 1);
+                    let repeats = repeats_for(probe.ms_per_step.unwrap_or(1.0) * 1e-3, budget_s);
+                    step_benchmark(system, points, repeats)
+                });
+                emit(row, &mut rows);
+            }
         }
     }
     for system in &systems {
@@ -565,10 +576,41 @@ pub const SOLVE_CHECK_EVERY: u64 = 250;
 /// Wall-time cap of one solve benchmark, s.
 pub const SOLVE_CAP_S: f64 = 300.0;
 
+/// Thread counts the step rows are measured at: one, and every core.
+fn thread_counts() -> Vec<usize> {
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        let all = rayon::current_num_threads();
+        if all > 1 {
+            return vec![1, all];
+        }
+    }
+    vec![1]
+}
+
+/// Runs `body` on a pool of `threads` threads and labels its row so.
+fn on_threads(threads: usize, body: impl FnOnce() -> BenchRow + Send) -> BenchRow {
+    #[cfg(not(target_arch = "wasm32"))]
+    let mut row = match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
+        Ok(pool) => pool.install(body),
+        Err(_) => body(),
+    };
+    #[cfg(target_arch = "wasm32")]
+    let mut row = body();
+    row.threads = Some(threads);
+    row
+}
+
 fn step_ratio(rows: &[BenchRow], system: &str) -> Option<f64> {
+    let threads = thread_counts().last().copied();
     let ms = |points: usize| {
         rows.iter()
-            .find(|r| r.bench == BenchKind::Step && r.system == system && r.points == Some(points))
+            .find(|r| {
+                r.bench == BenchKind::Step
+                    && r.system == system
+                    && r.points == Some(points)
+                    && r.threads == threads
+            })
             .and_then(|r| r.ms_per_step)
     };
     Some(ms(4096)? / ms(1024)?)
@@ -576,11 +618,12 @@ fn step_ratio(rows: &[BenchRow], system: &str) -> Option<f64> {
 
 fn print_header() {
     println!(
-        "{:<8} {:<16} {:<15} {:>6} {:>10} {:>9} {:>9} {:>8} {:>7} {:>8}",
+        "{:<8} {:<16} {:<15} {:>6} {:>7} {:>10} {:>9} {:>9} {:>8} {:>7} {:>8}",
         "bench",
         "system",
         "case",
         "N",
+        "threads",
         "ms/step",
         "µs/point",
         "flop/pt",
@@ -620,7 +663,9 @@ fn print_row(row: &BenchRow, peak: Option<&PeakEstimate>) {
         BenchKind::Solve => "solve",
     };
     let percent = match (row.gflops, peak) {
-        (Some(g), Some(p)) => Some(100.0 * g / p.per_core_gflops()),
+        (Some(g), Some(p)) => {
+            Some(100.0 * g / (p.per_core_gflops() * row.threads.unwrap_or(1) as f64))
+        }
         _ => None,
     };
     let case = if row.bench == BenchKind::Control {
@@ -629,11 +674,12 @@ fn print_row(row: &BenchRow, peak: Option<&PeakEstimate>) {
         "-"
     };
     println!(
-        "{:<8} {:<16} {:<15} {:>6} {} {} {} {} {} {:>8}",
+        "{:<8} {:<16} {:<15} {:>6} {:>7} {} {} {} {} {} {:>8}",
         kind,
         row.system,
         case,
         row.points.map_or("-".into(), |p| p.to_string()),
+        row.threads.map_or("-".into(), |t| t.to_string()),
         opt(row.ms_per_step, 10, 4),
         opt(row.us_per_point, 9, 3),
         opt(row.flops_per_point, 9, 0),

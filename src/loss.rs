@@ -286,6 +286,10 @@ struct ChunkLoss {
     zero_p_buf: SetBuffers,
     star_buf: SetBuffers,
     r2_buf: SetBuffers,
+    /// This block's share of the loss and its gradient, summed by
+    /// [`Loss::evaluate`] in block order.
+    partial: LossTerms,
+    partial_grad: Vec<f64>,
 }
 
 impl ChunkLoss {
@@ -317,6 +321,8 @@ impl ChunkLoss {
             zero_p_buf: SetBuffers::default(),
             star_buf: SetBuffers::default(),
             r2_buf: SetBuffers::default(),
+            partial: LossTerms::default(),
+            partial_grad: vec![],
         };
         loss.set_points(colloc_x);
         loss
@@ -590,7 +596,7 @@ impl ChunkLoss {
 }
 
 /// Collocation points per block.
-pub const CHUNK_POINTS: usize = 256;
+pub const CHUNK_POINTS: usize = 128;
 
 /// The loss of one design on one set of collocation points.
 #[derive(Clone, Debug)]
@@ -652,17 +658,55 @@ impl Loss {
     }
 
     /// Evaluates every residual and, if `grad` is given, writes `∂L/∂θ`
-    /// into it (overwriting). Blocks are summed in a fixed order, so the
-    /// result is deterministic.
-    pub fn evaluate(&mut self, theta: &[f64], mut grad: Option<&mut [f64]>) -> LossTerms {
-        if let Some(g) = grad.as_deref_mut() {
-            g.iter_mut().for_each(|v| *v = 0.0);
-        }
+    /// into it (overwriting). Blocks run in parallel natively (rayon) and
+    /// one after another on wasm32; each writes its own partial sums, which
+    /// are added in block order, so the result is bit-for-bit the same
+    /// whatever the number of threads.
+    pub fn evaluate(&mut self, theta: &[f64], grad: Option<&mut [f64]>) -> LossTerms {
         let inv_n = 1.0 / self.point_count.max(1) as f64;
+        let term_weights = self.term_weights;
+        let grad_len = grad.as_ref().map(|g| g.len());
+        let evaluate_block = |(index, chunk): (usize, &mut ChunkLoss)| {
+            chunk.term_weights = term_weights;
+            let mut partial = LossTerms::default();
+            let mut partial_grad = std::mem::take(&mut chunk.partial_grad);
+            let block_grad = grad_len.map(|len| {
+                partial_grad.clear();
+                partial_grad.resize(len, 0.0);
+                &mut partial_grad[..]
+            });
+            chunk.evaluate_into(theta, block_grad, inv_n, index == 0, &mut partial);
+            chunk.partial = partial;
+            chunk.partial_grad = partial_grad;
+        };
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            use rayon::prelude::*;
+            self.chunks
+                .par_iter_mut()
+                .enumerate()
+                .for_each(evaluate_block);
+        }
+        #[cfg(target_arch = "wasm32")]
+        self.chunks.iter_mut().enumerate().for_each(evaluate_block);
+
         let mut terms = LossTerms::default();
-        for (index, chunk) in self.chunks.iter_mut().enumerate() {
-            chunk.term_weights = self.term_weights;
-            chunk.evaluate_into(theta, grad.as_deref_mut(), inv_n, index == 0, &mut terms);
+        for chunk in &self.chunks {
+            let part = &chunk.partial;
+            terms.damping += part.damping;
+            terms.harmonic += part.harmonic;
+            terms.eq += part.eq;
+            terms.lyap += part.lyap;
+            terms.matching += part.matching;
+            terms.comp += part.comp;
+        }
+        if let Some(grad) = grad {
+            grad.iter_mut().for_each(|v| *v = 0.0);
+            for chunk in &self.chunks {
+                for (g, part) in grad.iter_mut().zip(&chunk.partial_grad) {
+                    *g += part;
+                }
+            }
         }
         let w = self.term_weights;
         terms.transient = terms.damping + terms.harmonic;

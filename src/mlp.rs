@@ -237,7 +237,8 @@ impl Workspace {
     }
 }
 
-/// `C = α·A·B + β·C` on strided row/column layouts (matrixmultiply),
+/// `C = α·A·B + β·C` on strided row/column layouts (the `gemm` crate: 1.6–2×
+/// faster than matrixmultiply on these tall 20-wide products, measured),
 /// with the extents checked so the unsafe call cannot read out of bounds.
 #[allow(clippy::too_many_arguments)]
 fn gemm(
@@ -269,28 +270,41 @@ fn gemm(
     // SAFETY: every index the kernel touches lies inside the extents checked
     // above; `c` does not alias `a` or `b` (distinct borrows).
     unsafe {
-        matrixmultiply::dgemm(
+        gemm::gemm(
             m,
-            k,
             n,
-            alpha,
-            a.as_ptr(),
-            rsa as isize,
-            csa as isize,
-            b.as_ptr(),
-            rsb as isize,
-            csb as isize,
-            beta,
+            k,
             c.as_mut_ptr(),
-            rsc as isize,
             csc as isize,
+            rsc as isize,
+            beta != 0.0,
+            a.as_ptr(),
+            csa as isize,
+            rsa as isize,
+            b.as_ptr(),
+            csb as isize,
+            rsb as isize,
+            beta,
+            alpha,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
         );
     }
 }
 
+/// Zeroed buffer of `len` (for buffers that are accumulated into).
 fn resize(buffer: &mut Vec<f64>, len: usize) {
     buffer.clear();
     buffer.resize(len, 0.0);
+}
+
+/// Buffer of `len` with stale contents, for buffers that are overwritten
+/// whole: zeroing them was 35 % of the forward pass (perf).
+fn set_len(buffer: &mut Vec<f64>, len: usize) {
+    buffer.resize(len, 0.0);
+    buffer.truncate(len);
 }
 
 impl Mlp {
@@ -312,7 +326,7 @@ impl Mlp {
         ws.pre.resize(hidden, Vec::new());
         ws.act.resize(hidden, Vec::new());
 
-        resize(&mut ws.input, points * d);
+        set_len(&mut ws.input, points * d);
         for k in 0..points {
             for j in 0..d {
                 ws.input[k * d + j] = (x[k * d + j] - self.input_center[j]) * self.input_scale[j];
@@ -325,7 +339,7 @@ impl Mlp {
             let weight = &params[off..off + n_in * width];
             let bias = &params[off + n_in * width..off + n_in * width + width];
             let mut pre = std::mem::take(&mut ws.pre[l]);
-            resize(&mut pre, rows * width);
+            set_len(&mut pre, rows * width);
             if l == 0 {
                 // Value rows: x̃ Wᵀ; derivative rows are constants of W.
                 gemm(
@@ -341,6 +355,10 @@ impl Mlp {
                     &mut pre[..points * width],
                     (width, 1),
                 );
+                // An affine layer's input Hessian is zero.
+                if channels > 1 + d {
+                    pre[(1 + d) * points * width..].fill(0.0);
+                }
                 if channels > 1 {
                     for j in 0..d {
                         let block = &mut pre[(1 + j) * points * width..(2 + j) * points * width];
@@ -372,7 +390,7 @@ impl Mlp {
                 }
             }
             let mut act = std::mem::take(&mut ws.act[l]);
-            resize(&mut act, rows * width);
+            set_len(&mut act, rows * width);
             let [s1, s2, _, _] = &mut ws.scratch;
             tanh_channels(&pre, &mut act, points * width, d, channels, &pairs, s1, s2);
             ws.pre[l] = pre;
@@ -383,7 +401,7 @@ impl Mlp {
         let off = self.layer_offset(hidden);
         let weight = &params[off..off + n_in * n_out];
         let bias = &params[off + n_in * n_out..off + n_in * n_out + n_out];
-        resize(&mut ws.out, rows * n_out);
+        set_len(&mut ws.out, rows * n_out);
         let last_input: &[f64] = if hidden == 0 {
             &ws.input
         } else {
@@ -463,7 +481,7 @@ impl Mlp {
         }
         let mut act_adj = std::mem::take(&mut ws.adj_a);
         let mut pre_adj = std::mem::take(&mut ws.adj_b);
-        resize(&mut act_adj, rows * n_in);
+        set_len(&mut act_adj, rows * n_in);
         gemm(
             rows,
             n_out,
@@ -481,7 +499,7 @@ impl Mlp {
         for l in (0..hidden).rev() {
             let (n_in, width) = (self.sizes[l], self.sizes[l + 1]);
             let off = self.layer_offset(l);
-            resize(&mut pre_adj, rows * width);
+            set_len(&mut pre_adj, rows * width);
             tanh_channels_adjoint(
                 &ws.pre[l],
                 &ws.act[l],
@@ -545,7 +563,7 @@ impl Mlp {
                     w_grad,
                     (n_in, 1),
                 );
-                resize(&mut act_adj, rows * n_in);
+                set_len(&mut act_adj, rows * n_in);
                 gemm(
                     rows,
                     width,
@@ -586,14 +604,12 @@ fn tanh_channels(
     s2: &mut Vec<f64>,
 ) {
     let (act_value, act_rest) = act.split_at_mut(block);
-    for (t, z) in act_value.iter_mut().zip(&pre[..block]) {
-        *t = z.tanh();
-    }
+    tanh_into(&pre[..block], act_value);
     if channels == 1 {
         return;
     }
-    resize(s1, block);
-    resize(s2, block);
+    set_len(s1, block);
+    set_len(s2, block);
     for ((t, s1), s2) in act_value.iter().zip(s1.iter_mut()).zip(s2.iter_mut()) {
         *s1 = 1.0 - t * t;
         *s2 = -2.0 * t * *s1;
@@ -611,25 +627,102 @@ fn tanh_channels(
         if let Some(out) = out_blocks.next() {
             let zp = pre_block(1 + d + p);
             let (za, zb) = (pre_block(1 + a), pre_block(1 + b));
-            for i in 0..block {
-                out[i] = s1[i] * zp[i] + s2[i] * za[i] * zb[i];
+            for ((out, (s1, s2)), (zp, (za, zb))) in out
+                .iter_mut()
+                .zip(s1.iter().zip(s2.iter()))
+                .zip(zp.iter().zip(za.iter().zip(zb)))
+            {
+                *out = s1 * zp + s2 * za * zb;
             }
         }
     }
 }
 
-/// Two distinct mutable blocks of a list of blocks.
-fn two_blocks<'a>(
-    blocks: &'a mut [&mut [f64]],
-    i: usize,
-    j: usize,
-) -> (&'a mut [f64], &'a mut [f64]) {
+/// `tanh` of every element of `z` into `t`.
+///
+/// glibc's scalar `tanh` (through `expm1`) was 40 % of a training step
+/// (perf). This one is branch-free, so the compiler vectorises the loop, and
+/// is the same arithmetic on every target (no libm difference between the
+/// native and the wasm build). Accurate to a few ulp (tested against `std`).
+pub fn tanh_into(z: &[f64], t: &mut [f64]) {
+    // The default x86-64 target has only SSE2; the same loop compiled for
+    // AVX2 runs on 4 lanes. No FMA contraction either way (Rust never
+    // fuses), so both paths give bit-identical results.
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is present (checked just above).
+        unsafe { tanh_into_avx2(z, t) };
+        return;
+    }
+    tanh_into_portable(z, t);
+}
+
+fn tanh_into_portable(z: &[f64], t: &mut [f64]) {
+    for (t, &z) in t.iter_mut().zip(z) {
+        *t = tanh_branch_free(z);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn tanh_into_avx2(z: &[f64], t: &mut [f64]) {
+    for (t, &z) in t.iter_mut().zip(z) {
+        *t = tanh_branch_free(z);
+    }
+}
+
+/// `tanh z = sign(z)·e/(e + 2)` with `e = expm1(2|z|)`; `expm1` by
+/// Cody–Waite range reduction `2|z| = n ln2 + r`, `|r| ≤ ln2/2`, and a
+/// degree-13 Taylor polynomial (truncation below 1e-17 relative).
+#[inline(always)]
+pub fn tanh_branch_free(z: f64) -> f64 {
+    // tanh(20) rounds to 1; the comparison keeps NaN a NaN.
+    let a = z.abs();
+    let a = if a > 20.0 { 20.0 } else { a };
+    let x = 2.0 * a;
+    // Round-to-nearest n by the 1.5·2⁵² trick; its low bits are n itself.
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    // fdlibm's split of ln 2: n·LN2_HI is exact for the n used here.
+    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+    let shifted = x * std::f64::consts::LOG2_E + ROUND;
+    let n = shifted - ROUND;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    // expm1(r) = r + r²(1/2! + r(1/3! + … r/13!)).
+    const C: [f64; 12] = [
+        1.0 / 2.0,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5_040.0,
+        1.0 / 40_320.0,
+        1.0 / 362_880.0,
+        1.0 / 3_628_800.0,
+        1.0 / 39_916_800.0,
+        1.0 / 479_001_600.0,
+        1.0 / 6_227_020_800.0,
+    ];
+    let mut poly = C[11];
+    for c in C[..11].iter().rev() {
+        poly = poly * r + c;
+    }
+    let expm1_r = r + r * r * poly;
+    // 2ⁿ from the integer n (0 ≤ n ≤ 58) in the low bits of `shifted`.
+    let n_int = shifted.to_bits().wrapping_sub(ROUND.to_bits());
+    let scale = f64::from_bits((n_int << 52).wrapping_add(1.0f64.to_bits()));
+    let expm1_x = scale * expm1_r + (scale - 1.0);
+    (expm1_x / (expm1_x + 2.0)).copysign(z)
+}
+
+/// Channel blocks `i ≠ j` (each `block` long) of `buffer`, both mutable.
+fn two_blocks(buffer: &mut [f64], block: usize, i: usize, j: usize) -> (&mut [f64], &mut [f64]) {
+    let (lo, hi) = buffer.split_at_mut(i.max(j) * block);
+    let (low, high) = (&mut lo[i.min(j) * block..][..block], &mut hi[..block]);
     if i < j {
-        let (lo, hi) = blocks.split_at_mut(j);
-        (&mut *lo[i], &mut *hi[0])
+        (low, high)
     } else {
-        let (lo, hi) = blocks.split_at_mut(i);
-        (&mut *hi[0], &mut *lo[j])
+        (high, low)
     }
 }
 
@@ -655,55 +748,78 @@ fn tanh_channels_adjoint(
         return;
     }
     let [s1, s2, s1_adj, s2_adj] = scratch;
-    for buffer in [&mut *s1, &mut *s2, &mut *s1_adj, &mut *s2_adj] {
-        resize(buffer, block);
-    }
-    for i in 0..block {
-        s1[i] = 1.0 - t[i] * t[i];
-        s2[i] = -2.0 * t[i] * s1[i];
+    set_len(s1, block);
+    set_len(s2, block);
+    resize(s1_adj, block);
+    resize(s2_adj, block);
+    // Every loop below runs over slices of exactly `block`, written as
+    // zips, so bounds checks vanish and the compiler vectorises them
+    // (indexed through the scratch Vecs they stayed scalar: perf).
+    let (s1, s2) = (&mut s1[..], &mut s2[..]);
+    let (s1_adj, s2_adj) = (&mut s1_adj[..], &mut s2_adj[..]);
+    for ((s1, s2), t) in s1.iter_mut().zip(s2.iter_mut()).zip(t) {
+        *s1 = 1.0 - t * t;
+        *s2 = -2.0 * t * *s1;
     }
     let pre_block = |c: usize| &pre[c * block..(c + 1) * block];
     let adj_block = |c: usize| &act_adj[c * block..(c + 1) * block];
-    let mut blocks: Vec<&mut [f64]> = pre_adj.chunks_exact_mut(block).collect();
     for j in 0..d {
         let (z, h) = (pre_block(1 + j), adj_block(1 + j));
-        let out = &mut *blocks[1 + j];
-        for i in 0..block {
-            s1_adj[i] += h[i] * z[i];
-            out[i] = s1[i] * h[i];
+        let out = &mut pre_adj[(1 + j) * block..(2 + j) * block];
+        for (((out, s1_adj), s1), (h, z)) in out
+            .iter_mut()
+            .zip(s1_adj.iter_mut())
+            .zip(s1.iter())
+            .zip(h.iter().zip(z))
+        {
+            *s1_adj += h * z;
+            *out = s1 * h;
         }
     }
     for (p, &(a, b)) in pairs.iter().enumerate() {
         let (zp, h) = (pre_block(1 + d + p), adj_block(1 + d + p));
         let (za, zb) = (pre_block(1 + a), pre_block(1 + b));
+        let out = &mut pre_adj[(1 + d + p) * block..(2 + d + p) * block];
+        for ((((out, s1_adj), s2_adj), s1), ((h, zp), (za, zb))) in out
+            .iter_mut()
+            .zip(s1_adj.iter_mut())
+            .zip(s2_adj.iter_mut())
+            .zip(s1.iter())
+            .zip(h.iter().zip(zp).zip(za.iter().zip(zb)))
         {
-            let out = &mut *blocks[1 + d + p];
-            for i in 0..block {
-                s1_adj[i] += h[i] * zp[i];
-                s2_adj[i] += h[i] * za[i] * zb[i];
-                out[i] = s1[i] * h[i];
-            }
+            *s1_adj += h * zp;
+            *s2_adj += h * za * zb;
+            *out = s1 * h;
         }
         if a == b {
-            let out = &mut *blocks[1 + a];
-            for i in 0..block {
-                out[i] += 2.0 * s2[i] * h[i] * za[i];
+            let out = &mut pre_adj[(1 + a) * block..(2 + a) * block];
+            for ((out, s2), (h, za)) in out.iter_mut().zip(s2.iter()).zip(h.iter().zip(za)) {
+                *out += 2.0 * s2 * h * za;
             }
         } else {
-            let (out_a, out_b) = two_blocks(&mut blocks, 1 + a, 1 + b);
-            for i in 0..block {
-                let common = s2[i] * h[i];
-                out_a[i] += common * zb[i];
-                out_b[i] += common * za[i];
+            let (out_a, out_b) = two_blocks(pre_adj, block, 1 + a, 1 + b);
+            for (((out_a, out_b), s2), (h, (za, zb))) in out_a
+                .iter_mut()
+                .zip(out_b.iter_mut())
+                .zip(s2.iter())
+                .zip(h.iter().zip(za.iter().zip(zb)))
+            {
+                let common = s2 * h;
+                *out_a += common * zb;
+                *out_b += common * za;
             }
         }
     }
     // dt/dz = s1; ds1/dt = -2t; ds2/dt = -2 + 6t².
     let value_adj = adj_block(0);
-    let out = &mut *blocks[0];
-    for i in 0..block {
-        let t_adj = value_adj[i] - 2.0 * t[i] * s1_adj[i] + (6.0 * t[i] * t[i] - 2.0) * s2_adj[i];
-        out[i] = s1[i] * t_adj;
+    let out = &mut pre_adj[..block];
+    for ((out, (s1, t)), (value_adj, (s1_adj, s2_adj))) in out
+        .iter_mut()
+        .zip(s1.iter().zip(t))
+        .zip(value_adj.iter().zip(s1_adj.iter().zip(s2_adj.iter())))
+    {
+        let t_adj = value_adj - 2.0 * t * s1_adj + (6.0 * t * t - 2.0) * s2_adj;
+        *out = s1 * t_adj;
     }
 }
 

@@ -332,3 +332,70 @@ fn blocked_loss_matches_central_differences() {
         worst / scale
     );
 }
+
+#[test]
+fn branch_free_tanh_matches_std_to_a_few_ulp() {
+    use neural_ida_pbc::mlp::{tanh_branch_free, tanh_into};
+    let ulps = |a: f64, b: f64| (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs();
+    let mut worst = 0;
+    // Dense over where pre-activations live, and out to saturation.
+    for i in -400_000..=400_000 {
+        let z = i as f64 * 6.25e-5 + 1e-7;
+        let (ours, reference) = (tanh_branch_free(z), z.tanh());
+        assert!(
+            (ours - reference).abs() <= 1e-15 * reference.abs().max(1e-300),
+            "z = {z}: {ours} vs {reference}"
+        );
+        worst = worst.max(ulps(ours, reference));
+    }
+    for z in [
+        1e-300, 1e-12, 1e-5, 0.3465, 0.3466, 0.7, 5.0, 19.9, 20.0, 25.0, 700.0, 1e300,
+    ] {
+        for z in [z, -z] {
+            worst = worst.max(ulps(tanh_branch_free(z), z.tanh()));
+        }
+    }
+    eprintln!("worst error {worst} ulp");
+    assert!(worst <= 4, "worst error {worst} ulp");
+    assert_eq!(tanh_branch_free(f64::INFINITY), 1.0);
+    assert_eq!(tanh_branch_free(f64::NEG_INFINITY), -1.0);
+    assert!(tanh_branch_free(f64::NAN).is_nan(), "a NaN must stay a NaN");
+    assert!(tanh_branch_free(-0.0).is_sign_negative());
+    let z: Vec<f64> = (0..37).map(|i| i as f64 * 0.37 - 6.0).collect();
+    let mut t = vec![0.0; z.len()];
+    tanh_into(&z, &mut t);
+    assert!(t.iter().zip(&z).all(|(t, z)| *t == tanh_branch_free(*z)));
+}
+
+#[test]
+fn parallel_loss_is_bit_identical_whatever_the_thread_count() {
+    use neural_ida_pbc::loss::CHUNK_POINTS;
+    let system = System::double_pendulum();
+    let design = Design::default_for(&system);
+    let nets = Networks::new(system.dof(), &NetworkConfig::default(), &design);
+    let theta = nets.init(5);
+    // Several blocks, the last one partial.
+    let x = sample_domain(&design, 5 * CHUNK_POINTS + 17, 9);
+    let evaluate_on = |threads: usize| {
+        let mut loss = Loss::new(system.clone(), design.clone(), nets.clone(), x.clone());
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a thread pool");
+        let mut grad = vec![0.0; theta.len()];
+        let terms = pool.install(|| loss.evaluate(&theta, Some(&mut grad)));
+        (terms, grad)
+    };
+    let (terms_1, grad_1) = evaluate_on(1);
+    assert!(terms_1.is_finite() && terms_1.total > 0.0);
+    for threads in [2, 3] {
+        let (terms, grad) = evaluate_on(threads);
+        assert_eq!(terms, terms_1, "{threads} threads");
+        assert!(
+            grad.iter()
+                .zip(&grad_1)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{threads} threads: gradient differs"
+        );
+    }
+}
