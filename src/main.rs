@@ -94,6 +94,16 @@ struct TrainArgs {
     /// Resample the collocation points every this many Adam steps.
     #[arg(long)]
     resample_every: Option<u64>,
+    /// Resample the points and restart L-BFGS every this many iterations.
+    #[arg(long)]
+    lbfgs_resample_every: Option<u64>,
+    /// Draw collocation points from Ω widened by this fraction of its
+    /// half-width on every side.
+    #[arg(long)]
+    sample_margin: Option<f64>,
+    /// L-BFGS memory (pairs kept).
+    #[arg(long)]
+    lbfgs_memory: Option<usize>,
     /// Hidden layer widths, e.g. 20,20,20.
     #[arg(long, value_delimiter = ',')]
     hidden: Option<Vec<usize>>,
@@ -297,6 +307,15 @@ fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)> {
     }
     if let Some(iterations) = args.max_lbfgs_iterations {
         config.schedule.max_lbfgs_iterations = iterations;
+    }
+    if let Some(every) = args.lbfgs_resample_every {
+        config.schedule.lbfgs_resample_every = every;
+    }
+    if let Some(margin) = args.sample_margin {
+        config.sample_margin = margin;
+    }
+    if let Some(memory) = args.lbfgs_memory {
+        config.schedule.lbfgs_memory = memory.max(1);
     }
     if let Some(every) = args.resample_every {
         config.schedule.resample_every = every;

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use web_time::{Duration, Instant};
 
 use crate::design::{Design, DesignError, DesignWarning};
-use crate::loss::{sample_domain, Loss, LossTerms, NetworkConfig, Networks};
+use crate::loss::{sample_domain_with_margin, Loss, LossTerms, NetworkConfig, Networks};
 use crate::model::{TrainedModel, TrainingRecord};
 use crate::optim::{Adam, AdamConfig, Lbfgs, LossProblem};
 use crate::plant::System;
@@ -33,6 +33,11 @@ pub struct Schedule {
     pub lbfgs_memory: usize,
     /// Draw fresh collocation points every this many Adam steps (0: never).
     pub resample_every: u64,
+    /// Draw fresh points every this many L-BFGS iterations and restart
+    /// L-BFGS on them (0: never): a fixed set lets L-BFGS overfit it (the
+    /// training residual falls while the grid's stalls).
+    #[serde(default)]
+    pub lbfgs_resample_every: u64,
     /// Multiply the learning rate by this every `decay_every` Adam steps.
     pub lr_decay: f64,
     pub decay_every: u64,
@@ -49,6 +54,7 @@ impl Schedule {
             max_lbfgs_iterations: 5000,
             lbfgs_memory: 10,
             resample_every: 0,
+            lbfgs_resample_every: 0,
             lr_decay: 1.0,
             decay_every: 1000,
         }
@@ -59,6 +65,10 @@ impl Schedule {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
     pub points: usize,
+    /// Collocation points are drawn from `Ω` widened by this fraction of
+    /// its half-width on every side (see [`sample_domain_with_margin`]).
+    #[serde(default)]
+    pub sample_margin: f64,
     pub seed: u64,
     pub net: NetworkConfig,
     pub adam: AdamConfig,
@@ -71,6 +81,7 @@ impl TrainConfig {
         let n = system.dof();
         Self {
             points: if n == 1 { 512 } else { 1024 },
+            sample_margin: 0.0,
             seed: 0,
             net: NetworkConfig::default(),
             adam: AdamConfig {
@@ -85,6 +96,7 @@ impl TrainConfig {
                 max_lbfgs_iterations: if n == 1 { 2000 } else { 12_000 },
                 lbfgs_memory: 20,
                 resample_every: 0,
+                lbfgs_resample_every: 0,
                 lr_decay: 0.7,
                 decay_every: 500,
             },
@@ -178,7 +190,8 @@ impl Trainer {
     ) -> Result<Self, DesignError> {
         design.validate(&system)?;
         let warnings = design.warnings(&system);
-        let x = sample_domain(&design, config.points, config.seed);
+        let x =
+            sample_domain_with_margin(&design, config.points, config.seed, config.sample_margin);
         let loss = Rc::new(RefCell::new(Loss::new(
             system.clone(),
             design.clone(),
@@ -281,7 +294,12 @@ impl Trainer {
         design.validate(&self.system)?;
         self.warnings = design.warnings(&self.system);
         self.design = design.clone();
-        let x = sample_domain(&design, self.config.points, self.config.seed);
+        let x = sample_domain_with_margin(
+            &design,
+            self.config.points,
+            self.config.seed,
+            self.config.sample_margin,
+        );
         self.loss = Rc::new(RefCell::new(Loss::new(
             self.system.clone(),
             design,
@@ -397,13 +415,7 @@ impl Trainer {
             && self.adam_steps > 0
             && self.adam_steps.is_multiple_of(schedule.resample_every)
         {
-            self.resample_count += 1;
-            let seed = self
-                .config
-                .seed
-                .wrapping_add(self.resample_count.wrapping_mul(7919));
-            let x = sample_domain(&self.design, self.config.points, seed);
-            self.loss().set_points(x);
+            self.resample();
         }
         let theta = self.theta.clone();
         let mut grad = std::mem::take(&mut self.grad);
@@ -461,6 +473,22 @@ impl Trainer {
         }
     }
 
+    /// Fresh collocation points from the next seed of this run's stream.
+    fn resample(&mut self) {
+        self.resample_count += 1;
+        let seed = self
+            .config
+            .seed
+            .wrapping_add(self.resample_count.wrapping_mul(7919));
+        let x = sample_domain_with_margin(
+            &self.design,
+            self.config.points,
+            seed,
+            self.config.sample_margin,
+        );
+        self.loss().set_points(x);
+    }
+
     fn lbfgs_step(&mut self) -> bool {
         let Some(mut run) = self.lbfgs.take() else {
             self.phase = Phase::Done;
@@ -512,6 +540,16 @@ impl Trainer {
             self.event("training finished: L-BFGS iteration limit".into());
             self.phase = Phase::Done;
             return false;
+        }
+        let every = self.config.schedule.lbfgs_resample_every;
+        if every > 0
+            && self.lbfgs_iterations > self.lbfgs_base
+            && self.lbfgs_iterations.is_multiple_of(every)
+        {
+            self.resample();
+            self.failed_restarts = 0;
+            self.start_lbfgs("fresh collocation points");
+            return self.phase == Phase::Lbfgs;
         }
         if !more {
             // Line searches fail near the loss's kinks; a restart with

@@ -138,3 +138,27 @@ fn presets_switch_system_and_design() {
         assert!(!status[key].is_null(), "status has {key}");
     }
 }
+
+#[test]
+fn slow_frames_get_a_longer_training_budget() {
+    use neural_ida_pbc::app::state::{ExplorerState, SLOW_FRAME_BUDGET_MS};
+    let mut state = ExplorerState::new(Settings {
+        train_budget_ms: 2.0,
+        ..Settings::default()
+    });
+    // A frame that took 200 ms (software rendering): training may take as
+    // long as the rest of the frame, capped.
+    state.tick(0.2);
+    let slow = state.session.meters.train_ms;
+    assert!(
+        slow >= SLOW_FRAME_BUDGET_MS,
+        "trained {slow:.1} ms on a slow frame"
+    );
+    // Switched off, the same frame keeps the 2 ms budget (one step may
+    // overrun it, but not by the 38 ms the adaptation would add).
+    state.settings.adapt_to_slow_frames = false;
+    let before = state.session.trainer.as_ref().map_or(0, |t| t.steps());
+    state.tick(0.2);
+    let after = state.session.trainer.as_ref().map_or(0, |t| t.steps());
+    assert!(after > before, "training still advances");
+}

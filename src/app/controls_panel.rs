@@ -57,6 +57,13 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
             .fixed_decimals(0),
     )
     .on_hover_text("Training time per frame: more is faster training, fewer frames per second");
+    ui.checkbox(
+        &mut state.settings.adapt_to_slow_frames,
+        "train longer when frames are slow",
+    )
+    .on_hover_text(
+        "Below 40 fps (e.g. software rendering) training may take as long as the rest of the frame, up to 40 ms",
+    );
     let meters = &state.session.meters;
     if let Some(trainer) = &state.session.trainer {
         let phase = match trainer.phase {

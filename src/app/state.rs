@@ -128,6 +128,11 @@ pub enum MapKind {
     Lyapunov,
 }
 
+/// Frames slower than this (below 40 fps) count as slow.
+pub const SLOW_FRAME_S: f64 = 0.025;
+/// Training time per frame at most on slow frames, ms.
+pub const SLOW_FRAME_BUDGET_MS: f64 = 40.0;
+
 /// Everything the user chose; persisted by eframe and shared in the URL.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -137,6 +142,9 @@ pub struct Settings {
     pub config: TrainConfig,
     /// Training time per frame, ms.
     pub train_budget_ms: f64,
+    /// On slow frames, let training take as long as the rest of the frame
+    /// (see [`SLOW_FRAME_BUDGET_MS`]).
+    pub adapt_to_slow_frames: bool,
     /// Whether training runs every frame.
     pub running: bool,
     pub slice: Slice,
@@ -165,6 +173,7 @@ impl Settings {
             design,
             config,
             train_budget_ms: 8.0,
+            adapt_to_slow_frames: true,
             running: true,
             slice: Slice::Q1Q2,
             map_kind: MapKind::Energy,
@@ -568,18 +577,32 @@ impl ExplorerState {
         }
     }
 
+    /// This frame's training time, ms. Where drawing is slow (software
+    /// WebGL: 150 ms a frame measured in headless Chromium) a fixed 8 ms
+    /// would leave training 5 % of the wall time; on frames slower than
+    /// [`SLOW_FRAME_S`] training may take as long as the rest of the frame
+    /// took, up to [`SLOW_FRAME_BUDGET_MS`], so the UI still answers.
+    fn train_budget_ms(&self, frame_dt_s: f64) -> f64 {
+        let base = self.settings.train_budget_ms.clamp(0.5, 100.0);
+        if !self.settings.adapt_to_slow_frames || frame_dt_s < SLOW_FRAME_S {
+            return base;
+        }
+        let rest_ms = (frame_dt_s * 1000.0 - self.session.meters.train_ms).max(0.0);
+        base.max(rest_ms.min(SLOW_FRAME_BUDGET_MS))
+    }
+
     /// Per-frame work: train within the budget, advance the analyses and
     /// the animation. `frame_dt_s` is the wall time since the last frame.
     pub fn tick(&mut self, frame_dt_s: f64) {
         self.drain_inbox();
         let mut steps = 0;
+        let budget = self.train_budget_ms(frame_dt_s);
         let start = Instant::now();
         if self.settings.running && self.session.design_error.is_none() {
             if let Some(trainer) = self.session.trainer.as_mut() {
                 if trainer.is_done() {
                     self.settings.running = false;
                 } else {
-                    let budget = self.settings.train_budget_ms.clamp(0.5, 100.0);
                     steps = trainer.run_for(Duration::from_secs_f64(budget / 1000.0));
                 }
             }

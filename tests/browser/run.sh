@@ -31,8 +31,8 @@ gzip_bytes=$(gzip -9 -c "$wasm_file" | wc -c)
 echo "wasm size: $wasm_bytes bytes ($(( wasm_bytes / 1024 )) KiB; gzip -9: $(( gzip_bytes / 1024 )) KiB)"
 
 port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1]); s.close()')
-# The server lives at most 10 minutes whatever happens to this script.
-timeout 600 python3 -m http.server "$port" --bind 127.0.0.1 --directory dist >/tmp/nidapbc-http.log 2>&1 &
+# The server lives at most 15 minutes whatever happens to this script.
+timeout 900 python3 -m http.server "$port" --bind 127.0.0.1 --directory dist >/tmp/nidapbc-http.log 2>&1 &
 server_pid=$!
 stop_server() { kill "$server_pid" 2>/dev/null || true; wait "$server_pid" 2>/dev/null || true; }
 trap stop_server EXIT
@@ -48,3 +48,9 @@ if [ -n "$screenshot" ]; then
     screenshot="$ROOT/$screenshot"
 fi
 node tests/browser/explorer.test.mjs "http://127.0.0.1:$port/" $screenshot
+
+# The pendulum preset J1 = 1.0 trained in the browser until the native
+# checker passes SPEC §7 on its exported weights (a real outcome, timed).
+cargo build --quiet --bin nidapbc
+NIDAPBC="${CARGO_TARGET_DIR:-$ROOT/target}/debug/nidapbc" CAP_S="${TIME_TO_CHECK_CAP_S:-300}" \
+    node tests/browser/time_to_check.mjs "http://127.0.0.1:$port/"

@@ -1,0 +1,98 @@
+// How long the explorer takes, in a real browser, to train the pendulum
+// preset J1 = 1.0 until `nidapbc check` passes on its exported weights.
+//
+//   NIDAPBC=path/to/nidapbc node time_to_check.mjs http://127.0.0.1:PORT/
+//
+// Loads the preset, exports the weights every CHECK_EVERY_S seconds of
+// wall time and runs the native checker on the file (SPEC §7); stops at
+// the first pass or after CAP_S. Prints one "time to check:" JSON line and
+// exits 0 only if the check passed.
+
+import { chromium } from 'playwright-core';
+import { execFileSync } from 'node:child_process';
+import { mkdtempSync, rmSync, writeFileSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+
+const url = process.argv[2];
+const checker = process.env.NIDAPBC;
+const CHECK_EVERY_S = Number(process.env.CHECK_EVERY_S || 5);
+const CAP_S = Number(process.env.CAP_S || 300);
+if (!url || !checker) {
+  console.error('usage: NIDAPBC=path/to/nidapbc node time_to_check.mjs URL');
+  process.exit(2);
+}
+
+const work = mkdtempSync(join(tmpdir(), 'nidapbc-ttc-'));
+let context;
+let passed = false;
+try {
+  context = await chromium.launchPersistentContext(join(work, 'profile'), {
+    executablePath: '/usr/bin/chromium',
+    headless: true,
+    viewport: { width: 1440, height: 900 },
+    args: [
+      '--headless',
+      '--no-sandbox',
+      '--disable-gpu',
+      '--disable-quic',
+      '--no-first-run',
+      '--disable-background-networking',
+      '--disable-component-update',
+      '--disable-sync',
+    ],
+  });
+  const page = context.pages()[0] ?? (await context.newPage());
+  await page.goto(url, { waitUntil: 'load' });
+  await page.waitForFunction(
+    () => {
+      try {
+        return typeof JSON.parse(window.wasmBindings.status()).steps === 'number';
+      } catch {
+        return false;
+      }
+    },
+    null,
+    { timeout: 60_000, polling: 100 },
+  );
+  const error = await page.evaluate(() => window.wasmBindings.load_preset('pendulum_j1_1.0'));
+  if (error) throw new Error(`load_preset: ${error}`);
+  const t0 = Date.now();
+  const weights = join(work, 'weights.json');
+  let last = {};
+  let checks = 0;
+  let fpsSum = 0;
+  while ((Date.now() - t0) / 1000 < CAP_S) {
+    await page.waitForTimeout(CHECK_EVERY_S * 1000);
+    const status = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+    writeFileSync(weights, await page.evaluate(() => window.wasmBindings.export_weights()));
+    checks += 1;
+    fpsSum += status.fps;
+    let verdict = '';
+    try {
+      verdict = execFileSync(checker, ['check', '--weights', weights], { encoding: 'utf8' });
+      passed = true;
+    } catch (e) {
+      verdict = String(e.stdout || e.message);
+    }
+    last = {
+      wall_s: Number(((Date.now() - t0) / 1000).toFixed(1)),
+      training_s: Number(status.elapsed_s.toFixed(2)),
+      steps: status.steps,
+      phase: status.phase,
+      fps: Number(status.fps.toFixed(1)),
+      matching: (verdict.match(/matching[^\n]*/) || [''])[0].trim(),
+    };
+    console.log(`check ${checks}: ${passed ? 'PASSED' : 'not yet'} ${JSON.stringify(last)}`);
+    if (passed) break;
+  }
+  console.log(
+    `time to check: ${JSON.stringify({ passed, ...last, mean_fps: Number((fpsSum / Math.max(1, checks)).toFixed(1)) })}`,
+  );
+} catch (e) {
+  console.log(`time to check: failed to run: ${e}`);
+} finally {
+  if (context) await context.close();
+  rmSync(work, { recursive: true, force: true });
+}
+process.exit(passed ? 0 : 1);
