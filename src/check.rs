@@ -56,6 +56,10 @@ pub struct CheckReport {
     pub grid_points: usize,
     /// RMS of the matching residual over RMS of `∂H/∂p`.
     pub matching_relative_rms: f64,
+    /// The same over the grid points inside `Ω` (no coordinate on a face):
+    /// where the residual lives (reported, not required).
+    #[serde(default)]
+    pub matching_interior_relative_rms: f64,
     pub grad_norm_at_star: f64,
     /// Distance (per coordinate, in grid cells) of the grid minimiser of
     /// `H_d` from `x*`.
@@ -166,19 +170,33 @@ pub fn check(model: &TrainedModel, config: &CheckConfig) -> CheckReport {
 
     // Matching RMS over the grid.
     let a = design.interconnection();
+    let (lower, upper) = (design.domain.lower(), design.domain.upper());
     let mut residual_sq = 0.0;
     let mut reference_sq = 0.0;
+    let (mut interior_residual_sq, mut interior_reference_sq) = (0.0, 0.0);
     for k in 0..points {
+        let x = &grid[k * d..(k + 1) * d];
+        let on_face = (0..d).any(|i| {
+            let tolerance = 1e-9 * (upper[i] - lower[i]).abs().max(1.0);
+            (x[i] - lower[i]).abs() <= tolerance || (x[i] - upper[i]).abs() <= tolerance
+        });
         for i in 0..n {
             let mut r = -values.h_grad[k * d + n + i];
             for j in 0..n {
                 r += a[(i, j)] * values.h_d_grad[k * d + n + j];
             }
+            let reference = values.h_grad[k * d + n + i].powi(2);
             residual_sq += r * r;
-            reference_sq += values.h_grad[k * d + n + i].powi(2);
+            reference_sq += reference;
+            if !on_face {
+                interior_residual_sq += r * r;
+                interior_reference_sq += reference;
+            }
         }
     }
     let matching_relative_rms = (residual_sq / reference_sq.max(1e-300)).sqrt();
+    let matching_interior_relative_rms =
+        (interior_residual_sq / interior_reference_sq.max(1e-300)).sqrt();
 
     let mut evaluator = model.evaluator();
     let star = evaluator.desired_energy(&x_star);
@@ -239,6 +257,7 @@ pub fn check(model: &TrainedModel, config: &CheckConfig) -> CheckReport {
     CheckReport {
         grid_points: points,
         matching_relative_rms,
+        matching_interior_relative_rms,
         grad_norm_at_star,
         minimiser_offset_cells,
         minimiser,
@@ -289,10 +308,11 @@ impl CheckReport {
         let fmt_t = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("{t:.2} s"));
         let mut lines = vec![
             format!(
-                "{} matching: relative RMS {:.3e} (< {MATCHING_TOLERANCE:.0e}) over {} grid points",
+                "{} matching: relative RMS {:.3e} (< {MATCHING_TOLERANCE:.0e}) over {} grid points ({:.3e} inside Ω, off its faces)",
                 mark(self.matching_ok),
                 self.matching_relative_rms,
-                self.grid_points
+                self.grid_points,
+                self.matching_interior_relative_rms
             ),
             format!(
                 "{} equilibrium: |∇H_d(x*)| = {:.3e} (< {GRADIENT_TOLERANCE:.0e}); grid minimiser {:.2} cells from x*",

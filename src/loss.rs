@@ -244,33 +244,62 @@ impl PointSet {
 
 /// Uniform random collocation points in `Ω` from a seed.
 pub fn sample_domain(design: &Design, points: usize, seed: u64) -> Vec<f64> {
-    sample_domain_with_margin(design, points, seed, 0.0)
+    sample_domain_with(design, points, seed, &Sampling::default())
 }
 
-/// Uniform random points in `Ω` widened on every side by `margin` times
-/// its half-width. Training a little beyond `Ω` puts its faces inside the
-/// fitted region: measured on the double pendulum, 91 % of the §7 grid's
-/// matching residual sat on the faces of `Ω` (where a uniform sample of
-/// the interior is thin), its interior being 3× more accurate.
-pub fn sample_domain_with_margin(
+/// Where collocation points are drawn.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Sampling {
+    /// `Ω` is widened on every side by this fraction of its half-width.
+    /// Training a little beyond `Ω` puts its faces inside the fitted
+    /// region: measured on the double pendulum, 91 % of the §7 grid's
+    /// matching residual sat on the faces of `Ω`, where a uniform sample
+    /// of the interior is thin.
+    pub margin: f64,
+    /// Fraction of the points whose coordinates follow the arcsine
+    /// (Chebyshev) density instead of the uniform one: more points near
+    /// the faces, edges and corners of the box.
+    pub edge_fraction: f64,
+}
+
+/// Random collocation points from a seed, drawn as `sampling` says.
+pub fn sample_domain_with(
     design: &Design,
     points: usize,
     seed: u64,
-    margin: f64,
+    sampling: &Sampling,
 ) -> Vec<f64> {
     let mut rng = crate::mlp::seeded_rng(seed ^ 0x9e37_79b9_7f4a_7c15);
     let (lo, hi) = (design.domain.lower(), design.domain.upper());
-    let margin = if margin.is_finite() {
-        margin.max(0.0)
+    let clean = |v: f64| {
+        if v.is_finite() {
+            v.clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
+    };
+    let margin = if sampling.margin.is_finite() {
+        sampling.margin.max(0.0)
     } else {
         0.0
     };
+    let edge_fraction = clean(sampling.edge_fraction);
     let mut x = Vec::with_capacity(points * lo.len());
     for _ in 0..points {
+        // With no edge fraction no draw is spent, so the uniform stream
+        // stays the one earlier versions drew.
+        let arcsine = edge_fraction > 0.0 && crate::mlp::uniform01(&mut rng) < edge_fraction;
         for i in 0..lo.len() {
             let widen = 0.5 * (hi[i] - lo[i]) * margin;
             let (lo, hi) = (lo[i] - widen, hi[i] + widen);
-            x.push(lo + (hi - lo) * crate::mlp::uniform01(&mut rng));
+            let u = crate::mlp::uniform01(&mut rng);
+            let t = if arcsine {
+                0.5 * (1.0 - (std::f64::consts::PI * u).cos())
+            } else {
+                u
+            };
+            x.push(lo + (hi - lo) * t);
         }
     }
     x

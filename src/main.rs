@@ -101,6 +101,10 @@ struct TrainArgs {
     /// half-width on every side.
     #[arg(long)]
     sample_margin: Option<f64>,
+    /// Fraction of collocation points drawn with the arcsine density
+    /// (denser near the faces of Ω).
+    #[arg(long)]
+    edge_fraction: Option<f64>,
     /// L-BFGS memory (pairs kept).
     #[arg(long)]
     lbfgs_memory: Option<usize>,
@@ -312,7 +316,10 @@ fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)> {
         config.schedule.lbfgs_resample_every = every;
     }
     if let Some(margin) = args.sample_margin {
-        config.sample_margin = margin;
+        config.sampling.margin = margin;
+    }
+    if let Some(fraction) = args.edge_fraction {
+        config.sampling.edge_fraction = fraction;
     }
     if let Some(memory) = args.lbfgs_memory {
         config.schedule.lbfgs_memory = memory.max(1);

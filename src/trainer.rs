@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use web_time::{Duration, Instant};
 
 use crate::design::{Design, DesignError, DesignWarning};
-use crate::loss::{sample_domain_with_margin, Loss, LossTerms, NetworkConfig, Networks};
+use crate::loss::{sample_domain_with, Loss, LossTerms, NetworkConfig, Networks, Sampling};
 use crate::model::{TrainedModel, TrainingRecord};
 use crate::optim::{Adam, AdamConfig, Lbfgs, LossProblem};
 use crate::plant::System;
@@ -65,10 +65,9 @@ impl Schedule {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
     pub points: usize,
-    /// Collocation points are drawn from `Ω` widened by this fraction of
-    /// its half-width on every side (see [`sample_domain_with_margin`]).
+    /// Where collocation points are drawn (see [`Sampling`]).
     #[serde(default)]
-    pub sample_margin: f64,
+    pub sampling: Sampling,
     pub seed: u64,
     pub net: NetworkConfig,
     pub adam: AdamConfig,
@@ -81,9 +80,26 @@ impl TrainConfig {
         let n = system.dof();
         Self {
             points: if n == 1 { 512 } else { 1024 },
-            sample_margin: 0.0,
+            // Double pendulum, measured (seed 0, J1 = diag(-0.5), 14,000
+            // steps): 3×20 on Ω 1.43 %; +10 % margin 1.06 %; 3×32 0.97 %;
+            // + half the points denser near the faces 0.83 % (SPEC bar 1 %).
+            sampling: if n == 1 {
+                Sampling::default()
+            } else {
+                Sampling {
+                    margin: 0.1,
+                    edge_fraction: 0.5,
+                }
+            },
             seed: 0,
-            net: NetworkConfig::default(),
+            net: if n == 1 {
+                NetworkConfig::default()
+            } else {
+                NetworkConfig {
+                    hidden: vec![32, 32, 32],
+                    ..NetworkConfig::default()
+                }
+            },
             adam: AdamConfig {
                 learning_rate: 1e-2,
                 ..AdamConfig::default()
@@ -190,8 +206,7 @@ impl Trainer {
     ) -> Result<Self, DesignError> {
         design.validate(&system)?;
         let warnings = design.warnings(&system);
-        let x =
-            sample_domain_with_margin(&design, config.points, config.seed, config.sample_margin);
+        let x = sample_domain_with(&design, config.points, config.seed, &config.sampling);
         let loss = Rc::new(RefCell::new(Loss::new(
             system.clone(),
             design.clone(),
@@ -294,11 +309,11 @@ impl Trainer {
         design.validate(&self.system)?;
         self.warnings = design.warnings(&self.system);
         self.design = design.clone();
-        let x = sample_domain_with_margin(
+        let x = sample_domain_with(
             &design,
             self.config.points,
             self.config.seed,
-            self.config.sample_margin,
+            &self.config.sampling,
         );
         self.loss = Rc::new(RefCell::new(Loss::new(
             self.system.clone(),
@@ -480,11 +495,11 @@ impl Trainer {
             .config
             .seed
             .wrapping_add(self.resample_count.wrapping_mul(7919));
-        let x = sample_domain_with_margin(
+        let x = sample_domain_with(
             &self.design,
             self.config.points,
             seed,
-            self.config.sample_margin,
+            &self.config.sampling,
         );
         self.loss().set_points(x);
     }

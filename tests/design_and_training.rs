@@ -164,3 +164,72 @@ fn blown_up_simulation_is_reported_not_panicked() {
     );
     assert!(traj.settling_time(&[0.0, 0.0], 1e-2).is_none());
 }
+
+#[test]
+fn sampling_margin_and_edge_density_do_what_they_say() {
+    use neural_ida_pbc::loss::{sample_domain, sample_domain_with, Sampling};
+    let system = System::double_pendulum();
+    let design = Design::default_for(&system);
+    let (lower, upper) = (design.domain.lower(), design.domain.upper());
+    let d = lower.len();
+    let count = 4000;
+    // Defaults are the plain uniform stream of Ω.
+    assert_eq!(
+        sample_domain_with(&design, count, 7, &Sampling::default()),
+        sample_domain(&design, count, 7)
+    );
+    let fraction_near_faces = |x: &[f64], band: f64| {
+        let near = x
+            .chunks(d)
+            .filter(|p| {
+                (0..d).any(|i| {
+                    let w = upper[i] - lower[i];
+                    p[i] < lower[i] + band * w || p[i] > upper[i] - band * w
+                })
+            })
+            .count();
+        near as f64 / count as f64
+    };
+    let widened = sample_domain_with(
+        &design,
+        count,
+        7,
+        &Sampling {
+            margin: 0.1,
+            edge_fraction: 0.0,
+        },
+    );
+    let mut outside = 0;
+    for p in widened.chunks(d) {
+        for i in 0..d {
+            let widen = 0.05 * (upper[i] - lower[i]);
+            assert!(p[i] >= lower[i] - widen && p[i] <= upper[i] + widen);
+        }
+        outside += usize::from((0..d).any(|i| p[i] < lower[i] || p[i] > upper[i]));
+    }
+    // Each coordinate leaves Ω with probability 0.1/1.1; in 4-D about 30 %.
+    let share = outside as f64 / count as f64;
+    assert!(
+        (0.2..0.4).contains(&share),
+        "{share} of the points outside Ω"
+    );
+
+    let uniform = sample_domain(&design, count, 7);
+    let edges = sample_domain_with(
+        &design,
+        count,
+        7,
+        &Sampling {
+            margin: 0.0,
+            edge_fraction: 1.0,
+        },
+    );
+    assert!(edges
+        .chunks(d)
+        .all(|p| (0..d).all(|i| p[i] >= lower[i] && p[i] <= upper[i])));
+    let (u, e) = (
+        fraction_near_faces(&uniform, 0.05),
+        fraction_near_faces(&edges, 0.05),
+    );
+    assert!(e > 1.5 * u, "near the faces: arcsine {e}, uniform {u}");
+}
