@@ -7,7 +7,7 @@
 // falls within a bounded time. Prints the measurements (start-up time, fps
 // while training, steps/s) and a closing "N passed, N failed" line.
 
-import { chromium } from 'playwright-core';
+import { launchChromium, waitForApp } from './chromium.mjs';
 import { mkdtempSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
@@ -49,21 +49,7 @@ function pngBusyFraction(png) {
 const userDataDir = mkdtempSync(join(tmpdir(), 'nidapbc-chromium-'));
 let context;
 try {
-  context = await chromium.launchPersistentContext(userDataDir, {
-    executablePath: '/usr/bin/chromium',
-    headless: true,
-    viewport: { width: 1440, height: 900 },
-    args: [
-      '--headless',
-      '--no-sandbox',
-      '--disable-gpu',
-      '--disable-quic',
-      '--no-first-run',
-      '--disable-background-networking',
-      '--disable-component-update',
-      '--disable-sync',
-    ],
-  });
+  context = await launchChromium(userDataDir);
   const page = context.pages()[0] ?? (await context.newPage());
   const errors = [];
   page.on('pageerror', (e) => errors.push(String(e)));
@@ -74,18 +60,7 @@ try {
   const t0 = Date.now();
   await page.goto(url, { waitUntil: 'load' });
   // Start-up: until the app answers status() with a running trainer.
-  await page.waitForFunction(
-    () => {
-      try {
-        const s = JSON.parse(window.wasmBindings.status());
-        return typeof s.steps === 'number';
-      } catch {
-        return false;
-      }
-    },
-    null,
-    { timeout: START_TIMEOUT_MS, polling: 100 },
-  );
+  await waitForApp(page, START_TIMEOUT_MS);
   const startupMs = Date.now() - t0;
   const status = async () => JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
   const first = await status();

@@ -8,7 +8,7 @@
 // the first pass or after CAP_S. Prints one "time to check:" JSON line and
 // exits 0 only if the check passed.
 
-import { chromium } from 'playwright-core';
+import { launchChromium, waitForApp } from './chromium.mjs';
 import { execFileSync } from 'node:child_process';
 import { mkdtempSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
@@ -27,34 +27,10 @@ const work = mkdtempSync(join(tmpdir(), 'nidapbc-ttc-'));
 let context;
 let passed = false;
 try {
-  context = await chromium.launchPersistentContext(join(work, 'profile'), {
-    executablePath: '/usr/bin/chromium',
-    headless: true,
-    viewport: { width: 1440, height: 900 },
-    args: [
-      '--headless',
-      '--no-sandbox',
-      '--disable-gpu',
-      '--disable-quic',
-      '--no-first-run',
-      '--disable-background-networking',
-      '--disable-component-update',
-      '--disable-sync',
-    ],
-  });
+  context = await launchChromium(join(work, 'profile'));
   const page = context.pages()[0] ?? (await context.newPage());
   await page.goto(url, { waitUntil: 'load' });
-  await page.waitForFunction(
-    () => {
-      try {
-        return typeof JSON.parse(window.wasmBindings.status()).steps === 'number';
-      } catch {
-        return false;
-      }
-    },
-    null,
-    { timeout: 60_000, polling: 100 },
-  );
+  await waitForApp(page, 60_000);
   const error = await page.evaluate(() => window.wasmBindings.load_preset('pendulum_j1_1.0'));
   if (error) throw new Error(`load_preset: ${error}`);
   const t0 = Date.now();
