@@ -5,8 +5,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::design::spec_initial_offsets;
 use crate::mlp::{hessian_channel, Order, Workspace};
-use crate::model::TrainedModel;
-use crate::sim::{distance, simulate_baseline, simulate_neural, SimConfig, Trajectory};
+use crate::model::{baseline_control, baseline_energy, Evaluator, TrainedModel};
+use crate::sim::{distance, neural_energy, SimConfig, Simulation, Trajectory};
 
 /// Thresholds of SPEC §7.
 pub const MATCHING_TOLERANCE: f64 = 1e-2;
@@ -160,117 +160,248 @@ pub fn grid_values(model: &TrainedModel, x: &[f64], with_hessian: bool) -> GridV
 
 /// Runs every SPEC §7 check.
 pub fn check(model: &TrainedModel, config: &CheckConfig) -> CheckReport {
-    let n = model.dof();
-    let d = 2 * n;
-    let design = &model.design;
-    let x_star = design.x_star();
-    let grid = evaluation_grid(model, config.grid_per_axis);
-    let values = grid_values(model, &grid, true);
-    let points = values.h_d.len();
+    let mut job = CheckJob::new(model.clone(), config.clone());
+    while !job.advance() {}
+    job.finish()
+}
 
-    // Matching RMS over the grid.
-    let a = design.interconnection();
-    let (lower, upper) = (design.domain.lower(), design.domain.upper());
-    let mut residual_sq = 0.0;
-    let mut reference_sq = 0.0;
-    let (mut interior_residual_sq, mut interior_reference_sq) = (0.0, 0.0);
-    for k in 0..points {
-        let x = &grid[k * d..(k + 1) * d];
-        let on_face = (0..d).any(|i| {
-            let tolerance = 1e-9 * (upper[i] - lower[i]).abs().max(1.0);
-            (x[i] - lower[i]).abs() <= tolerance || (x[i] - upper[i]).abs() <= tolerance
-        });
-        for i in 0..n {
-            let mut r = -values.h_grad[k * d + n + i];
-            for j in 0..n {
-                r += a[(i, j)] * values.h_d_grad[k * d + n + j];
-            }
-            let reference = values.h_grad[k * d + n + i].powi(2);
-            residual_sq += r * r;
-            reference_sq += reference;
-            if !on_face {
-                interior_residual_sq += r * r;
-                interior_reference_sq += reference;
-            }
+/// Grid points evaluated per piece of a `CheckJob`.
+const GRID_PIECE_POINTS: usize = 96;
+/// Integration steps per piece of a `CheckJob`.
+const SIM_PIECE_STEPS: usize = 10;
+
+/// The SPEC §7 check as a job that advances one small piece at a time, so
+/// the explorer can run it within a frame budget. `check` runs the same
+/// job to the end, so both report identical numbers.
+pub struct CheckJob {
+    model: TrainedModel,
+    config: CheckConfig,
+    evaluator: Evaluator,
+    energy_evaluator: Evaluator,
+    grid: Vec<f64>,
+    /// Grid points done.
+    cursor: usize,
+    residual_sq: f64,
+    reference_sq: f64,
+    interior_residual_sq: f64,
+    interior_reference_sq: f64,
+    star_h_d: f64,
+    grad_norm_at_star: f64,
+    hessian_min_eig_at_star: f64,
+    min_value: f64,
+    minimiser: Vec<f64>,
+    points_not_above_star: usize,
+    psd_count: usize,
+    /// Neural and baseline run per initial condition.
+    runs: Vec<(Simulation, Simulation)>,
+    /// Initial condition being simulated.
+    run_cursor: usize,
+}
+
+impl CheckJob {
+    pub fn new(model: TrainedModel, config: CheckConfig) -> Self {
+        let grid = evaluation_grid(&model, config.grid_per_axis);
+        let x_star = model.design.x_star();
+        let mut evaluator = model.evaluator();
+        let star = evaluator.desired_energy(&x_star);
+        let runs = config
+            .initial_offsets
+            .iter()
+            .map(|offset| {
+                let x0 = model.design.state_from_offset(offset);
+                (
+                    Simulation::new(&x0, &config.sim),
+                    Simulation::new(&x0, &config.sim),
+                )
+            })
+            .collect();
+        Self {
+            energy_evaluator: evaluator.clone(),
+            evaluator,
+            grid,
+            cursor: 0,
+            residual_sq: 0.0,
+            reference_sq: 0.0,
+            interior_residual_sq: 0.0,
+            interior_reference_sq: 0.0,
+            star_h_d: star.h_d,
+            grad_norm_at_star: star.h_d_grad.norm(),
+            hessian_min_eig_at_star: star.h_d_hess.clone().symmetric_eigenvalues().min(),
+            min_value: star.h_d,
+            minimiser: x_star,
+            points_not_above_star: 0,
+            psd_count: 0,
+            runs,
+            run_cursor: 0,
+            model,
+            config,
         }
     }
-    let matching_relative_rms = (residual_sq / reference_sq.max(1e-300)).sqrt();
-    let matching_interior_relative_rms =
-        (interior_residual_sq / interior_reference_sq.max(1e-300)).sqrt();
 
-    let mut evaluator = model.evaluator();
-    let star = evaluator.desired_energy(&x_star);
-    let grad_norm_at_star = star.h_d_grad.norm();
-    let hessian_min_eig_at_star = star.h_d_hess.clone().symmetric_eigenvalues().min();
+    pub fn model(&self) -> &TrainedModel {
+        &self.model
+    }
 
-    // Minimiser over grid ∪ {x*}, and strictness of the minimum.
-    let cell: Vec<f64> = design
-        .domain
-        .half_width()
-        .iter()
-        .map(|h| 2.0 * h / (config.grid_per_axis - 1) as f64)
-        .collect();
-    let mut min_value = star.h_d;
-    let mut minimiser = x_star.clone();
-    let mut points_not_above_star = 0;
-    for k in 0..points {
-        let x = &grid[k * d..(k + 1) * d];
-        let on_star = x
+    fn grid_points(&self) -> usize {
+        self.grid.len() / (2 * self.model.dof())
+    }
+
+    /// Grid cell widths per coordinate.
+    fn cell(&self) -> Vec<f64> {
+        let per_axis = self.config.grid_per_axis;
+        self.model
+            .design
+            .domain
+            .half_width()
+            .iter()
+            .map(|h| 2.0 * h / (per_axis - 1) as f64)
+            .collect()
+    }
+
+    /// Work done, in [0, 1] (the grid counts for 30 %, the runs for 70 %).
+    pub fn progress(&self) -> f64 {
+        let grid_part = self.cursor as f64 / self.grid_points().max(1) as f64;
+        let runs_part = self
+            .runs
+            .iter()
+            .map(|(neural, baseline)| 0.5 * (neural.progress() + baseline.progress()))
+            .sum::<f64>()
+            / self.runs.len().max(1) as f64;
+        0.3 * grid_part + 0.7 * runs_part
+    }
+
+    /// Does one piece of work; returns whether the job is finished.
+    pub fn advance(&mut self) -> bool {
+        if self.cursor < self.grid_points() {
+            self.advance_grid();
+            return false;
+        }
+        let Some((neural, baseline)) = self.runs.get_mut(self.run_cursor) else {
+            return true;
+        };
+        let system = &self.model.system;
+        if !neural.is_finished() {
+            let (control, energy) = (&mut self.evaluator, &mut self.energy_evaluator);
+            neural.advance(
+                system,
+                SIM_PIECE_STEPS,
+                |x| control.control(x),
+                |x| neural_energy(energy, x),
+            );
+        } else if !baseline.is_finished() {
+            let design = &self.model.design;
+            baseline.advance(
+                system,
+                SIM_PIECE_STEPS,
+                |x| baseline_control(system, design, x),
+                |x| baseline_energy(system, design, x),
+            );
+        } else {
+            self.run_cursor += 1;
+        }
+        self.run_cursor >= self.runs.len()
+    }
+
+    fn advance_grid(&mut self) {
+        let n = self.model.dof();
+        let d = 2 * n;
+        let end = (self.cursor + GRID_PIECE_POINTS).min(self.grid_points());
+        let chunk = &self.grid[self.cursor * d..end * d];
+        let values = grid_values(&self.model, chunk, true);
+        let design = &self.model.design;
+        let a = design.interconnection();
+        let (lower, upper) = (design.domain.lower(), design.domain.upper());
+        let x_star = design.x_star();
+        let cell = self.cell();
+        for (k, x) in chunk.chunks_exact(d).enumerate() {
+            // Matching residual (I + J1) ∂H_d/∂p − ∂H/∂p.
+            let on_face = (0..d).any(|i| {
+                let tolerance = 1e-9 * (upper[i] - lower[i]).abs().max(1.0);
+                (x[i] - lower[i]).abs() <= tolerance || (x[i] - upper[i]).abs() <= tolerance
+            });
+            for i in 0..n {
+                let mut r = -values.h_grad[k * d + n + i];
+                for j in 0..n {
+                    r += a[(i, j)] * values.h_d_grad[k * d + n + j];
+                }
+                let reference = values.h_grad[k * d + n + i].powi(2);
+                self.residual_sq += r * r;
+                self.reference_sq += reference;
+                if !on_face {
+                    self.interior_residual_sq += r * r;
+                    self.interior_reference_sq += reference;
+                }
+            }
+            // Minimiser over grid ∪ {x*}, and strictness of the minimum.
+            let on_star = x
+                .iter()
+                .zip(&x_star)
+                .zip(&cell)
+                .all(|((v, s), c)| (v - s).abs() < 1e-9 * c.max(1.0));
+            if !on_star && values.h_d[k] <= self.star_h_d {
+                self.points_not_above_star += 1;
+            }
+            if values.h_d[k] < self.min_value {
+                self.min_value = values.h_d[k];
+                self.minimiser = x.to_vec();
+            }
+            if values.hess_min_eig.get(k).is_some_and(|m| *m >= -1e-9) {
+                self.psd_count += 1;
+            }
+        }
+        self.cursor = end;
+    }
+
+    /// The report; call once `advance` has returned `true` (earlier, the
+    /// unfinished parts count as failed).
+    pub fn finish(self) -> CheckReport {
+        let x_star = self.model.design.x_star();
+        let points = self.grid_points();
+        let matching_relative_rms = (self.residual_sq / self.reference_sq.max(1e-300)).sqrt();
+        let matching_interior_relative_rms =
+            (self.interior_residual_sq / self.interior_reference_sq.max(1e-300)).sqrt();
+        let minimiser_offset_cells = self
+            .minimiser
             .iter()
             .zip(&x_star)
-            .zip(&cell)
-            .all(|((v, s), c)| (v - s).abs() < 1e-9 * c.max(1.0));
-        if !on_star && values.h_d[k] <= star.h_d {
-            points_not_above_star += 1;
+            .zip(&self.cell())
+            .map(|((m, s), c)| (m - s).abs() / c)
+            .fold(0.0, f64::max);
+        let closed_loop: Vec<ClosedLoopCase> = self
+            .runs
+            .iter()
+            .map(|(neural, baseline)| {
+                let x0 = neural.trajectory().x.first().cloned().unwrap_or_default();
+                let finished = neural.is_finished() && baseline.is_finished();
+                let mut case =
+                    closed_loop_case(x0, neural.trajectory(), baseline.trajectory(), &x_star);
+                case.passed &= finished;
+                case
+            })
+            .collect();
+        let matching_ok = matching_relative_rms < MATCHING_TOLERANCE;
+        let equilibrium_ok =
+            self.grad_norm_at_star < GRADIENT_TOLERANCE && minimiser_offset_cells <= 1.0 + 1e-9;
+        let lyapunov_ok = self.points_not_above_star == 0 && self.hessian_min_eig_at_star > 0.0;
+        let closed_loop_ok = closed_loop.iter().all(|c| c.passed);
+        CheckReport {
+            grid_points: points,
+            matching_relative_rms,
+            matching_interior_relative_rms,
+            grad_norm_at_star: self.grad_norm_at_star,
+            minimiser_offset_cells,
+            minimiser: self.minimiser,
+            strict_minimum: self.points_not_above_star == 0,
+            points_not_above_star: self.points_not_above_star,
+            hessian_min_eig_at_star: self.hessian_min_eig_at_star,
+            psd_fraction: self.psd_count as f64 / points.max(1) as f64,
+            closed_loop,
+            matching_ok,
+            equilibrium_ok,
+            lyapunov_ok,
+            closed_loop_ok,
+            passed: matching_ok && equilibrium_ok && lyapunov_ok && closed_loop_ok,
         }
-        if values.h_d[k] < min_value {
-            min_value = values.h_d[k];
-            minimiser = x.to_vec();
-        }
-    }
-    let minimiser_offset_cells = minimiser
-        .iter()
-        .zip(&x_star)
-        .zip(&cell)
-        .map(|((m, s), c)| (m - s).abs() / c)
-        .fold(0.0, f64::max);
-    let psd_fraction =
-        values.hess_min_eig.iter().filter(|&&m| m >= -1e-9).count() as f64 / points.max(1) as f64;
-
-    // Closed loop from the SPEC initial conditions, neural and baseline.
-    let closed_loop: Vec<ClosedLoopCase> = config
-        .initial_offsets
-        .iter()
-        .map(|offset| {
-            let x0 = design.state_from_offset(offset);
-            let neural = simulate_neural(&mut evaluator, &x0, &config.sim);
-            let baseline = simulate_baseline(&model.system, design, &x0, &config.sim);
-            closed_loop_case(x0, &neural, &baseline, &x_star)
-        })
-        .collect();
-
-    let matching_ok = matching_relative_rms < MATCHING_TOLERANCE;
-    let equilibrium_ok =
-        grad_norm_at_star < GRADIENT_TOLERANCE && minimiser_offset_cells <= 1.0 + 1e-9;
-    let lyapunov_ok = points_not_above_star == 0 && hessian_min_eig_at_star > 0.0;
-    let closed_loop_ok = closed_loop.iter().all(|c| c.passed);
-    CheckReport {
-        grid_points: points,
-        matching_relative_rms,
-        matching_interior_relative_rms,
-        grad_norm_at_star,
-        minimiser_offset_cells,
-        minimiser,
-        strict_minimum: points_not_above_star == 0,
-        points_not_above_star,
-        hessian_min_eig_at_star,
-        psd_fraction,
-        closed_loop,
-        matching_ok,
-        equilibrium_ok,
-        lyapunov_ok,
-        closed_loop_ok,
-        passed: matching_ok && equilibrium_ok && lyapunov_ok && closed_loop_ok,
     }
 }
 

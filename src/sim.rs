@@ -93,74 +93,145 @@ pub fn distance(a: &[f64], b: &[f64]) -> f64 {
 /// State magnitude beyond which a run counts as blown up.
 const BLOW_UP_NORM: f64 = 1e6;
 
+/// A closed-loop run that can be advanced a few steps at a time (the
+/// explorer spreads the SPEC §7 check over frames). Running it in pieces
+/// gives exactly the trajectory of one `simulate` call.
+#[derive(Clone, Debug)]
+pub struct Simulation {
+    x: DVector<f64>,
+    /// Index of the next step to take (its state is `x`).
+    step: usize,
+    steps: usize,
+    config: SimConfig,
+    trajectory: Trajectory,
+    finished: bool,
+}
+
+impl Simulation {
+    pub fn new(x0: &[f64], config: &SimConfig) -> Self {
+        Self {
+            x: DVector::from_column_slice(x0),
+            step: 0,
+            steps: (config.t_end_s / config.dt_s).round().max(0.0) as usize,
+            config: config.clone(),
+            trajectory: Trajectory::default(),
+            finished: false,
+        }
+    }
+
+    pub fn is_finished(&self) -> bool {
+        self.finished
+    }
+
+    /// Fraction of the horizon simulated, in [0, 1].
+    pub fn progress(&self) -> f64 {
+        if self.finished {
+            1.0
+        } else {
+            self.step as f64 / (self.steps + 1) as f64
+        }
+    }
+
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.trajectory
+    }
+
+    pub fn into_trajectory(self) -> Trajectory {
+        self.trajectory
+    }
+
+    /// Takes up to `max_steps` RK4 steps of the real plant under `control`;
+    /// `energy` gives the desired energy to record. Returns whether the run
+    /// has finished (horizon reached or blown up).
+    pub fn advance(
+        &mut self,
+        system: &System,
+        max_steps: usize,
+        mut control: impl FnMut(&[f64]) -> DVector<f64>,
+        mut energy: impl FnMut(&[f64]) -> f64,
+    ) -> bool {
+        let plant = system.plant();
+        let limit = self.config.torque_limit;
+        let mut input = |x: &[f64]| {
+            let mut u = control(x);
+            if let Some(limit) = limit {
+                u.iter_mut().for_each(|v| *v = v.clamp(-limit, limit));
+            }
+            u
+        };
+        let every = self.config.record_every.max(1);
+        let dt = self.config.dt_s;
+        let mut taken = 0;
+        while !self.finished && taken < max_steps {
+            let step = self.step;
+            let t = step as f64 * dt;
+            let x = &mut self.x;
+            let u = input(x.as_slice());
+            let finite = x.iter().chain(u.iter()).all(|v| v.is_finite());
+            if !finite || x.amax() > BLOW_UP_NORM {
+                self.trajectory.failure = Some(SimFailure::BlewUp { t_s: t });
+                self.finished = true;
+                break;
+            }
+            if step.is_multiple_of(every) || step == self.steps {
+                self.trajectory.t_s.push(t);
+                self.trajectory.x.push(x.as_slice().to_vec());
+                self.trajectory.u.push(u.as_slice().to_vec());
+                self.trajectory.h_d.push(energy(x.as_slice()));
+            }
+            if step == self.steps {
+                self.finished = true;
+                break;
+            }
+            let field =
+                |x: &DVector<f64>, u: &DVector<f64>| plant.dynamics(x.as_slice(), u.as_slice());
+            let k1 = field(x, &u);
+            let x2 = &*x + &k1 * (0.5 * dt);
+            let k2 = field(&x2, &input(x2.as_slice()));
+            let x3 = &*x + &k2 * (0.5 * dt);
+            let k3 = field(&x3, &input(x3.as_slice()));
+            let x4 = &*x + &k3 * dt;
+            let k4 = field(&x4, &input(x4.as_slice()));
+            *x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0);
+            self.step += 1;
+            taken += 1;
+        }
+        self.finished
+    }
+}
+
 /// Integrates the real plant under `control` from `x0`; `energy` gives the
 /// desired energy to record.
 pub fn simulate(
     system: &System,
     x0: &[f64],
     config: &SimConfig,
-    mut control: impl FnMut(&[f64]) -> DVector<f64>,
-    mut energy: impl FnMut(&[f64]) -> f64,
+    control: impl FnMut(&[f64]) -> DVector<f64>,
+    energy: impl FnMut(&[f64]) -> f64,
 ) -> Trajectory {
-    let plant = system.plant();
-    let limit = config.torque_limit;
-    let mut input = |x: &[f64]| {
-        let mut u = control(x);
-        if let Some(limit) = limit {
-            u.iter_mut().for_each(|v| *v = v.clamp(-limit, limit));
-        }
-        u
-    };
-    let steps = (config.t_end_s / config.dt_s).round().max(0.0) as usize;
-    let every = config.record_every.max(1);
-    let dt = config.dt_s;
-    let mut traj = Trajectory::default();
-    let mut x = DVector::from_column_slice(x0);
-    for step in 0..=steps {
-        let t = step as f64 * dt;
-        let u = input(x.as_slice());
-        let finite = x.iter().chain(u.iter()).all(|v| v.is_finite());
-        if !finite || x.amax() > BLOW_UP_NORM {
-            traj.failure = Some(SimFailure::BlewUp { t_s: t });
-            break;
-        }
-        if step % every == 0 || step == steps {
-            traj.t_s.push(t);
-            traj.x.push(x.as_slice().to_vec());
-            traj.u.push(u.as_slice().to_vec());
-            traj.h_d.push(energy(x.as_slice()));
-        }
-        if step == steps {
-            break;
-        }
-        let field = |x: &DVector<f64>, u: &DVector<f64>| plant.dynamics(x.as_slice(), u.as_slice());
-        let k1 = field(&x, &u);
-        let x2 = &x + &k1 * (0.5 * dt);
-        let k2 = field(&x2, &input(x2.as_slice()));
-        let x3 = &x + &k2 * (0.5 * dt);
-        let k3 = field(&x3, &input(x3.as_slice()));
-        let x4 = &x + &k3 * dt;
-        let k4 = field(&x4, &input(x4.as_slice()));
-        x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0);
-    }
-    traj
+    let mut run = Simulation::new(x0, config);
+    run.advance(system, usize::MAX, control, energy);
+    run.into_trajectory()
+}
+
+/// Desired energy `H + H_a` of the neural design at `x`.
+pub fn neural_energy(evaluator: &mut Evaluator, x: &[f64]) -> f64 {
+    let h_a = evaluator.h_a_values(x)[0];
+    evaluator.model.system.plant().hamiltonian(x) + h_a
 }
 
 /// The real plant under the Neural IDA-PBC law.
 pub fn simulate_neural(evaluator: &mut Evaluator, x0: &[f64], config: &SimConfig) -> Trajectory {
     let system = evaluator.model.system.clone();
-    // One evaluator serves both closures through a RefCell-free split:
-    // energies are recorded at the recorded states only.
+    // A second evaluator for the recorded energies, since both closures
+    // need one mutably.
     let mut energy_eval = evaluator.clone();
     simulate(
         &system,
         x0,
         config,
         |x| evaluator.control(x),
-        |x| {
-            let h_a = energy_eval.h_a_values(x)[0];
-            system.plant().hamiltonian(x) + h_a
-        },
+        |x| neural_energy(&mut energy_eval, x),
     )
 }
 

@@ -83,6 +83,8 @@ impl TrainConfig {
             // Double pendulum, measured (seed 0, J1 = diag(-0.5), 14,000
             // steps): 3×20 on Ω 1.43 %; +10 % margin 1.06 %; 3×32 0.97 %;
             // + half the points denser near the faces 0.83 % (SPEC bar 1 %).
+            // 12,000 L-BFGS iterations left one seed of four at 1.06 %;
+            // the loss is still falling there, and 18,000 brought it to 0.85 %.
             sampling: if n == 1 {
                 Sampling::default()
             } else {
@@ -109,7 +111,7 @@ impl TrainConfig {
                 max_adam_steps: if n == 1 { 3000 } else { 2000 },
                 switch_tolerance: 1e-2,
                 window: 250,
-                max_lbfgs_iterations: if n == 1 { 2000 } else { 12_000 },
+                max_lbfgs_iterations: if n == 1 { 2000 } else { 18_000 },
                 lbfgs_memory: 20,
                 resample_every: 0,
                 lbfgs_resample_every: 0,

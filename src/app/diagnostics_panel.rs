@@ -69,25 +69,26 @@ pub fn diagnostics_ui(ui: &mut Ui, state: &mut ExplorerState) {
     if let Some(progress) = state.session.analysis.metrics_progress() {
         ui.add(egui::ProgressBar::new(progress as f32).text("computing on a snapshot…"));
     }
-    let Some(m) = &state.session.analysis.metrics else {
+    let Some(live) = &state.session.analysis.metrics else {
         ui.label("Not computed yet.");
         return;
     };
+    let m = &live.report;
     ui.small(format!(
         "model at step {}, {} grid points, took {:.1} s",
-        m.at_step, m.grid_points, m.took_s
+        live.at_step, m.grid_points, live.took_s
     ));
     mark(
         ui,
-        m.matching_ok(),
+        m.matching_ok,
         format!(
-            "matching RMS {:.2e} (< {MATCHING_TOLERANCE:.0e})",
-            m.matching_relative_rms
+            "matching RMS {:.2e} (< {MATCHING_TOLERANCE:.0e}); {:.2e} off the faces of Ω",
+            m.matching_relative_rms, m.matching_interior_relative_rms
         ),
     );
     mark(
         ui,
-        m.equilibrium_ok(),
+        m.equilibrium_ok,
         format!(
             "|grad H_d(x*)| = {:.2e} (< {GRADIENT_TOLERANCE:.0e}), minimiser {:.1} cells from x*",
             m.grad_norm_at_star, m.minimiser_offset_cells
@@ -105,37 +106,42 @@ pub fn diagnostics_ui(ui: &mut Ui, state: &mut ExplorerState) {
     );
     mark(
         ui,
-        m.closed_loop_ok(),
+        m.closed_loop_ok,
         format!(
             "closed loop: {}/{} runs reach x*",
-            m.cases.iter().filter(|c| c.passed()).count(),
-            m.cases.len()
+            m.closed_loop.iter().filter(|c| c.passed).count(),
+            m.closed_loop.len()
         ),
     );
     let fmt_t = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("{t:.1} s"));
-    egui::CollapsingHeader::new("Settling times: neural vs baseline")
+    egui::CollapsingHeader::new("Settling time and peak torque: neural vs baseline")
         .default_open(true)
         .show(ui, |ui| {
             egui::Grid::new("settling").striped(true).show(ui, |ui| {
                 ui.small("x0");
                 ui.small("neural");
                 ui.small("baseline");
+                ui.small("peak |u| neural / baseline");
                 ui.end_row();
-                for case in &m.cases {
+                for case in &m.closed_loop {
                     let x0: Vec<String> = case.x0.iter().map(|v| format!("{v:.2}")).collect();
                     ui.small(x0.join(", "));
-                    let color = if case.passed() { PASS } else { FAIL };
+                    let color = if case.passed { PASS } else { FAIL };
                     ui.label(
                         RichText::new(fmt_t(case.settling_time_s))
                             .color(color)
                             .small(),
                     );
                     ui.small(fmt_t(case.baseline_settling_time_s));
+                    ui.small(format!(
+                        "{:.1} / {:.1} N·m",
+                        case.peak_torque, case.baseline_peak_torque
+                    ));
                     ui.end_row();
                 }
             });
         });
-    let verdict = if m.passed() {
+    let verdict = if m.passed {
         RichText::new("All SPEC §7 criteria pass")
             .color(PASS)
             .strong()

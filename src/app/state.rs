@@ -640,14 +640,15 @@ impl ExplorerState {
             Phase::Lbfgs => "lbfgs",
             Phase::Done => "done",
         });
-        let metrics = self.session.analysis.metrics.as_ref().map(|m| {
+        let metrics = self.session.analysis.metrics.as_ref().map(|live| {
+            let m = &live.report;
             serde_json::json!({
-                "at_step": m.at_step,
+                "at_step": live.at_step,
                 "matching_relative_rms": m.matching_relative_rms,
                 "grad_norm_at_star": m.grad_norm_at_star,
                 "lyapunov_ok": m.lyapunov_ok,
-                "closed_loop_ok": m.closed_loop_ok(),
-                "passed": m.passed(),
+                "closed_loop_ok": m.closed_loop_ok,
+                "passed": m.passed,
             })
         });
         let value = serde_json::json!({
