@@ -163,7 +163,12 @@ enum Command {
         quick: bool,
     },
     /// Open the explorer in a native window.
-    Gui,
+    Gui {
+        /// Append the app's status (the browser's `status()` JSON) to this
+        /// file once a second, for scripts and measurements.
+        #[arg(long)]
+        status_log: Option<PathBuf>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -219,7 +224,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             neural_ida_pbc::bench::run(json, quick).map_err(anyhow::Error::msg)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Gui => gui(),
+        Command::Gui { status_log } => gui(status_log),
     }
 }
 
@@ -230,13 +235,18 @@ fn print_stdout(text: &str) {
 }
 
 #[cfg(feature = "gui")]
-fn gui() -> Result<ExitCode> {
-    neural_ida_pbc::app::run_native().map_err(|e| anyhow::anyhow!("{e}"))?;
+fn gui(status_log: Option<PathBuf>) -> Result<ExitCode> {
+    let status_log = status_log
+        .map(|path| {
+            std::fs::File::create(&path).with_context(|| format!("cannot write {}", path.display()))
+        })
+        .transpose()?;
+    neural_ida_pbc::app::run_native(status_log).map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(ExitCode::SUCCESS)
 }
 
 #[cfg(not(feature = "gui"))]
-fn gui() -> Result<ExitCode> {
+fn gui(_status_log: Option<PathBuf>) -> Result<ExitCode> {
     bail!("this nidapbc was built without the `gui` feature")
 }
 

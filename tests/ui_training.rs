@@ -162,3 +162,38 @@ fn slow_frames_get_a_longer_training_budget() {
     let after = state.session.trainer.as_ref().map_or(0, |t| t.steps());
     assert!(after > before, "training still advances");
 }
+
+#[test]
+fn training_time_follows_the_rest_of_the_frame() {
+    use neural_ida_pbc::app::state::{
+        ExplorerState, FRAME_TARGET_MS, MIN_TRAIN_MS, SLOW_FRAME_BUDGET_MS,
+    };
+    let mut state = ExplorerState::new(Settings {
+        train_budget_ms: 8.0,
+        running: false,
+        ..Settings::default()
+    });
+    state.session.meters.train_ms = 8.0;
+    let mut budget = |frame_ms: f64, cpu_ms: Option<f64>| {
+        state.session.meters.frame_cpu_ms = cpu_ms;
+        state.train_budget_ms(frame_ms / 1000.0)
+    };
+    // Without eframe's CPU measurement (first frame): the setting.
+    assert_eq!(budget(16.7, None), 8.0);
+    // The rest of the frame took 10 ms of CPU: 60 fps leaves 5 ms.
+    assert_eq!(budget(16.7, Some(18.0)), FRAME_TARGET_MS - 10.0);
+    // A light frame: the setting caps it.
+    assert_eq!(budget(16.7, Some(10.0)), 8.0);
+    // A heavy one: training still advances.
+    assert_eq!(budget(33.3, Some(28.0)), MIN_TRAIN_MS);
+    // 33 ms only because it waited for vsync: not slow (no 30 fps lock-in).
+    assert_eq!(budget(33.3, Some(18.0)), 5.0);
+    // Drawing is slow outside our CPU time (software WebGL): train longer.
+    assert_eq!(budget(150.0, Some(23.0)), SLOW_FRAME_BUDGET_MS);
+    // Our own CPU is slow: as long as the rest of the frame took.
+    assert_eq!(budget(38.0, Some(38.0)), 30.0);
+    // Switched off: the setting, whatever the frame.
+    state.settings.adapt_to_slow_frames = false;
+    state.session.meters.frame_cpu_ms = Some(18.0);
+    assert_eq!(state.train_budget_ms(0.15), 8.0);
+}

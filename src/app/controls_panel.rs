@@ -59,10 +59,10 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
     .on_hover_text("Training time per frame: more is faster training, fewer frames per second");
     ui.checkbox(
         &mut state.settings.adapt_to_slow_frames,
-        "train longer when frames are slow",
+        "adapt training time to the frame rate",
     )
     .on_hover_text(
-        "Below 40 fps (e.g. software rendering) training may take as long as the rest of the frame, up to 40 ms",
+        "Fast frames: train only as long as keeps 60 fps. Below 40 fps because drawing is slow (e.g. software rendering): train as long as the rest of the frame, up to 40 ms",
     );
     let meters = &state.session.meters;
     if let Some(trainer) = &state.session.trainer {

@@ -109,7 +109,8 @@ pub fn landscape_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut Landscape
     .filter(|(x, _, _)| x.len() == 2 * n)
     .map(|(x, c, name)| (x.clone(), c, name))
     .collect();
-    Plot::new("landscape_plot")
+    let plot = Plot::new("landscape_plot")
+        .show_background(false)
         .width(cell.width())
         .height((cell.bottom() - ui.cursor().top()).max(80.0))
         .legend(Legend::default().position(egui_plot::Corner::LeftTop))
@@ -153,6 +154,7 @@ pub fn landscape_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut Landscape
                 );
             }
         });
+    super::outline_plot(ui, plot.response.rect);
 }
 
 /// A cheap fingerprint of the map's data (a new job with the same step,

@@ -36,7 +36,8 @@ pub fn loss_ui(ui: &mut Ui, state: &ExplorerState) {
         .find(|e| e.message.starts_with("switched to L-BFGS"))
         .map(|e| e.step as f64);
     let cell = ui.max_rect();
-    Plot::new("loss_plot")
+    let plot = Plot::new("loss_plot")
+        .show_background(false)
         .width(cell.width())
         .height((cell.bottom() - ui.cursor().top()).max(80.0))
         .legend(Legend::default())
@@ -70,4 +71,5 @@ pub fn loss_ui(ui: &mut Ui, state: &ExplorerState) {
                 plot_ui.vline(VLine::new("L-BFGS from here", step).color(Color32::GRAY));
             }
         });
+    super::outline_plot(ui, plot.response.rect);
 }

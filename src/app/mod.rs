@@ -37,6 +37,9 @@ pub struct ExplorerApp {
     pub state: ExplorerState,
     landscape: landscape_panel::LandscapeView,
     last_frame: Option<Instant>,
+    /// Where `nidapbc gui --status-log` writes the status once a second.
+    #[cfg(not(target_arch = "wasm32"))]
+    status_log: Option<(std::fs::File, Instant)>,
 }
 
 impl ExplorerApp {
@@ -50,6 +53,8 @@ impl ExplorerApp {
             state,
             landscape: landscape_panel::LandscapeView::default(),
             last_frame: None,
+            #[cfg(not(target_arch = "wasm32"))]
+            status_log: None,
         }
     }
 
@@ -80,7 +85,12 @@ impl ExplorerApp {
 
         let ctx = ui.ctx().clone();
         files::dialogs_ui(&ctx, &mut self.state);
+        // Panels draw no fill of their own: the window is cleared to the
+        // panel colour (`clear_color`). In software WebGL the frame rate
+        // follows the pixels blended, and the fills were half of them.
+        let no_fill = |frame: egui::Frame| frame.fill(egui::Color32::TRANSPARENT);
         egui::Panel::left("controls")
+            .frame(no_fill(egui::Frame::side_top_panel(ui.style())))
             .resizable(true)
             .default_size(300.0)
             .show(ui, |ui| {
@@ -90,6 +100,7 @@ impl ExplorerApp {
                 });
             });
         egui::Panel::right("diagnostics")
+            .frame(no_fill(egui::Frame::side_top_panel(ui.style())))
             .resizable(true)
             .default_size(330.0)
             .show(ui, |ui| {
@@ -97,58 +108,93 @@ impl ExplorerApp {
                     diagnostics_panel::diagnostics_ui(ui, &mut self.state);
                 });
             });
-        egui::CentralPanel::default().show(ui, |ui| {
-            let full = ui.available_rect_before_wrap();
-            let gap = 8.0;
-            let top_h = (full.height() * 0.5 - gap / 2.0).max(100.0);
-            let half_w = (full.width() - gap) / 2.0;
-            let cell = |x: f32, y: f32, w: f32, h: f32| {
-                egui::Rect::from_min_size(full.min + egui::vec2(x, y), egui::vec2(w, h))
-            };
-            let bottom_y = top_h + gap;
-            let bottom_h = (full.height() - bottom_y).max(100.0);
-            let mut child = |rect: egui::Rect, id: &str, add: &mut dyn FnMut(&mut Ui)| {
-                let mut child_ui = ui.new_child(
-                    egui::UiBuilder::new()
-                        .max_rect(rect)
-                        .id_salt(id)
-                        .layout(egui::Layout::top_down(egui::Align::Min)),
+        egui::CentralPanel::default()
+            .frame(no_fill(egui::Frame::central_panel(ui.style())))
+            .show(ui, |ui| {
+                let full = ui.available_rect_before_wrap();
+                let gap = 8.0;
+                let top_h = (full.height() * 0.5 - gap / 2.0).max(100.0);
+                let half_w = (full.width() - gap) / 2.0;
+                let cell = |x: f32, y: f32, w: f32, h: f32| {
+                    egui::Rect::from_min_size(full.min + egui::vec2(x, y), egui::vec2(w, h))
+                };
+                let bottom_y = top_h + gap;
+                let bottom_h = (full.height() - bottom_y).max(100.0);
+                let mut child = |rect: egui::Rect, id: &str, add: &mut dyn FnMut(&mut Ui)| {
+                    let mut child_ui = ui.new_child(
+                        egui::UiBuilder::new()
+                            .max_rect(rect)
+                            .id_salt(id)
+                            .layout(egui::Layout::top_down(egui::Align::Min)),
+                    );
+                    child_ui.set_clip_rect(rect);
+                    add(&mut child_ui);
+                };
+                let state = &mut self.state;
+                let landscape = &mut self.landscape;
+                child(cell(0.0, 0.0, half_w, top_h), "landscape", &mut |ui| {
+                    landscape_panel::landscape_ui(ui, state, landscape);
+                });
+                child(cell(half_w + gap, 0.0, half_w, top_h), "loss", &mut |ui| {
+                    loss_panel::loss_ui(ui, state);
+                });
+                child(
+                    cell(0.0, bottom_y, half_w, bottom_h),
+                    "pendulums",
+                    &mut |ui| {
+                        pendulum_panel::pendulums_ui(ui, state);
+                    },
                 );
-                child_ui.set_clip_rect(rect);
-                add(&mut child_ui);
-            };
-            let state = &mut self.state;
-            let landscape = &mut self.landscape;
-            child(cell(0.0, 0.0, half_w, top_h), "landscape", &mut |ui| {
-                landscape_panel::landscape_ui(ui, state, landscape);
+                child(
+                    cell(half_w + gap, bottom_y, half_w, bottom_h),
+                    "time_plots",
+                    &mut |ui| {
+                        pendulum_panel::time_plots_ui(ui, state);
+                    },
+                );
+                ui.allocate_rect(full, egui::Sense::hover());
             });
-            child(cell(half_w + gap, 0.0, half_w, top_h), "loss", &mut |ui| {
-                loss_panel::loss_ui(ui, state);
-            });
-            child(
-                cell(0.0, bottom_y, half_w, bottom_h),
-                "pendulums",
-                &mut |ui| {
-                    pendulum_panel::pendulums_ui(ui, state);
-                },
-            );
-            child(
-                cell(half_w + gap, bottom_y, half_w, bottom_h),
-                "time_plots",
-                &mut |ui| {
-                    pendulum_panel::time_plots_ui(ui, state);
-                },
-            );
-            ui.allocate_rect(full, egui::Sense::hover());
-        });
         self.state.session.meters.ui_ms = now.elapsed().as_secs_f64() * 1000.0;
+        #[cfg(not(target_arch = "wasm32"))]
+        self.write_status_log();
         ctx.request_repaint();
+    }
+
+    #[cfg(not(target_arch = "wasm32"))]
+    fn write_status_log(&mut self) {
+        use std::io::Write;
+        let Some((file, last)) = self.status_log.as_mut() else {
+            return;
+        };
+        if last.elapsed().as_secs_f64() >= 1.0 {
+            *last = Instant::now();
+            if writeln!(file, "{}", self.state.status_json()).is_err() {
+                // A full disk or a closed file ends the log, not the app.
+                self.status_log = None;
+            }
+        }
     }
 }
 
+/// Outlines a plot drawn without its background fill (see `ui_root`).
+pub fn outline_plot(ui: &Ui, rect: egui::Rect) {
+    ui.painter().rect_stroke(
+        rect,
+        2.0,
+        ui.visuals().widgets.noninteractive.bg_stroke,
+        egui::StrokeKind::Inside,
+    );
+}
+
 impl eframe::App for ExplorerApp {
-    fn ui(&mut self, ui: &mut Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut Ui, frame: &mut eframe::Frame) {
+        self.state.session.meters.frame_cpu_ms =
+            frame.info().cpu_usage.map(|s| f64::from(s) * 1000.0);
         self.ui_root(ui);
+    }
+
+    fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {
+        visuals.panel_fill.to_normalized_gamma_f32()
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
@@ -166,9 +212,10 @@ impl eframe::App for ExplorerApp {
     }
 }
 
-/// Opens the explorer in a native window.
+/// Opens the explorer in a native window; `status_log` receives the status
+/// JSON once a second.
 #[cfg(not(target_arch = "wasm32"))]
-pub fn run_native() -> Result<(), String> {
+pub fn run_native(status_log: Option<std::fs::File>) -> Result<(), String> {
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title("Neural IDA-PBC Explorer")
@@ -179,7 +226,11 @@ pub fn run_native() -> Result<(), String> {
     eframe::run_native(
         "Neural IDA-PBC Explorer",
         options,
-        Box::new(|cc| Ok(Box::new(ExplorerApp::new(cc)))),
+        Box::new(|cc| {
+            let mut app = ExplorerApp::new(cc);
+            app.status_log = status_log.map(|file| (file, Instant::now()));
+            Ok(Box::new(app))
+        }),
     )
     .map_err(|e| format!("could not open the explorer window: {e}"))
 }

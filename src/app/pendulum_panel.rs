@@ -42,7 +42,13 @@ pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
     let rect = Rect::from_min_size(rect.min, rect.size().max(Vec2::splat(120.0)));
     let response = ui.allocate_rect(rect, Sense::click_and_drag());
     let painter = ui.painter_at(rect);
-    painter.rect_filled(rect, 4.0, ui.visuals().extreme_bg_color);
+    // An outline, not a fill: see `ui_root` on blended pixels.
+    painter.rect_stroke(
+        rect,
+        4.0,
+        ui.visuals().widgets.noninteractive.bg_stroke,
+        egui::StrokeKind::Inside,
+    );
     let halves = [
         Rect::from_min_max(rect.min, Pos2::new(rect.center().x, rect.max.y)),
         Rect::from_min_max(Pos2::new(rect.center().x, rect.min.y), rect.max),
@@ -228,7 +234,8 @@ pub fn time_plots_ui(ui: &mut Ui, state: &ExplorerState) {
             for (k, (title, pick, channels)) in plots.iter().enumerate() {
                 ui.vertical(|ui| {
                     ui.small(format!("{title}: neural solid, baseline dashed"));
-                    Plot::new(("time_plot", k))
+                    let plot = Plot::new(("time_plot", k))
+                        .show_background(false)
                         .width(width)
                         .height(height - 16.0)
                         .allow_scroll(false)
@@ -262,6 +269,7 @@ pub fn time_plots_ui(ui: &mut Ui, state: &ExplorerState) {
                                 );
                             }
                         });
+                    super::outline_plot(ui, plot.response.rect);
                 });
                 if k % 2 == 1 {
                     ui.end_row();

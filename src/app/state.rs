@@ -132,6 +132,11 @@ pub enum MapKind {
 pub const SLOW_FRAME_S: f64 = 0.025;
 /// Training time per frame at most on slow frames, ms.
 pub const SLOW_FRAME_BUDGET_MS: f64 = 40.0;
+/// On fast frames, training gets what the rest of the frame leaves of this
+/// (60 fps with room for the browser's compositing), ms.
+pub const FRAME_TARGET_MS: f64 = 15.0;
+/// Training time per frame at least, ms.
+pub const MIN_TRAIN_MS: f64 = 1.0;
 
 /// Everything the user chose; persisted by eframe and shared in the URL.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -238,6 +243,9 @@ pub struct Meters {
     /// Milliseconds the whole last frame's logic and layout took (training
     /// included; rendering not).
     pub ui_ms: f64,
+    /// CPU milliseconds of the whole previous frame, rendering included,
+    /// as eframe measures it (`None` before the first frame and in tests).
+    pub frame_cpu_ms: Option<f64>,
 }
 
 impl Default for Meters {
@@ -251,6 +259,7 @@ impl Default for Meters {
             train_ms: 0.0,
             analysis_ms: 0.0,
             ui_ms: 0.0,
+            frame_cpu_ms: None,
         }
     }
 }
@@ -577,18 +586,38 @@ impl ExplorerState {
         }
     }
 
-    /// This frame's training time, ms. Where drawing is slow (software
-    /// WebGL: 150 ms a frame measured in headless Chromium) a fixed 8 ms
-    /// would leave training 5 % of the wall time; on frames slower than
-    /// [`SLOW_FRAME_S`] training may take as long as the rest of the frame
-    /// took, up to [`SLOW_FRAME_BUDGET_MS`], so the UI still answers.
-    fn train_budget_ms(&self, frame_dt_s: f64) -> f64 {
+    /// This frame's training time, ms: the speed setting, adapted (unless
+    /// switched off) to how long the rest of the frame takes.
+    ///
+    /// - Fast frames: training gets what the rest of the frame's CPU time
+    ///   leaves of [`FRAME_TARGET_MS`] (at most the setting), so the frame
+    ///   rate holds at 60 fps wherever drawing fits in a frame.
+    /// - Slow frames, where drawing itself is slow (software WebGL: 150 ms
+    ///   a frame measured in headless Chromium): a fixed 8 ms would leave
+    ///   training 5 % of the wall time, so training may take as long as
+    ///   the rest of the frame took, up to [`SLOW_FRAME_BUDGET_MS`]. A frame
+    ///   that is long only because it waited for the display (vsync) does
+    ///   not count as slow: that would lock the app at 30 fps.
+    pub fn train_budget_ms(&self, frame_dt_s: f64) -> f64 {
         let base = self.settings.train_budget_ms.clamp(0.5, 100.0);
-        if !self.settings.adapt_to_slow_frames || frame_dt_s < SLOW_FRAME_S {
+        if !self.settings.adapt_to_slow_frames {
             return base;
         }
-        let rest_ms = (frame_dt_s * 1000.0 - self.session.meters.train_ms).max(0.0);
-        base.max(rest_ms.min(SLOW_FRAME_BUDGET_MS))
+        let meters = &self.session.meters;
+        let slow_ms = SLOW_FRAME_S * 1000.0;
+        let wall_rest_ms = (frame_dt_s * 1000.0 - meters.train_ms).max(0.0);
+        let cpu_rest_ms = meters
+            .frame_cpu_ms
+            .map(|cpu| (cpu - meters.train_ms).max(0.0));
+        let slow = wall_rest_ms >= slow_ms
+            && cpu_rest_ms.is_none_or(|cpu| cpu >= slow_ms || wall_rest_ms - cpu >= slow_ms);
+        if slow {
+            return base.max(wall_rest_ms.min(SLOW_FRAME_BUDGET_MS));
+        }
+        match cpu_rest_ms {
+            Some(cpu) => base.min((FRAME_TARGET_MS - cpu).max(MIN_TRAIN_MS)),
+            None => base,
+        }
     }
 
     /// Per-frame work: train within the budget, advance the analyses and
@@ -664,6 +693,7 @@ impl ExplorerState {
                 "train": self.session.meters.train_ms,
                 "analysis": self.session.meters.analysis_ms,
                 "logic_and_layout": self.session.meters.ui_ms,
+                "cpu_total": self.session.meters.frame_cpu_ms,
             },
             "system": self.settings.system.name(),
             "design": self.settings.design,

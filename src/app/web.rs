@@ -31,6 +31,7 @@ pub fn start() {
             show_error("the page has no canvas with id the_canvas_id");
             return;
         };
+        create_webgl2_context(&canvas);
         let result = runner
             .start(
                 canvas,
@@ -43,6 +44,28 @@ pub fn start() {
             Err(e) => show_error(&format!("the explorer failed to start: {e:?}")),
         }
     });
+}
+
+/// Creates the canvas's WebGL2 context before eframe asks for it, so that
+/// eframe gets this one: no multisampling (egui anti-aliases its own
+/// shapes), no depth buffer, opaque. WebGL's defaults (4× MSAA, depth)
+/// cost every pixel four samples plus a resolve per frame, which software
+/// WebGL pays in full. If it fails, eframe creates its default context.
+fn create_webgl2_context(canvas: &web_sys::HtmlCanvasElement) {
+    let attributes = web_sys::WebGlContextAttributes::new();
+    attributes.set_antialias(false);
+    attributes.set_depth(false);
+    attributes.set_stencil(false);
+    attributes.set_alpha(false);
+    attributes.set_power_preference(web_sys::WebGlPowerPreference::HighPerformance);
+    if canvas
+        .get_context_with_context_options("webgl2", &attributes)
+        .ok()
+        .flatten()
+        .is_none()
+    {
+        log::warn!("no WebGL2 context with the explorer's options; eframe picks its own");
+    }
 }
 
 fn hide_loading() {
