@@ -197,3 +197,37 @@ fn training_time_follows_the_rest_of_the_frame() {
     state.session.meters.frame_cpu_ms = Some(18.0);
     assert_eq!(state.train_budget_ms(0.15), 8.0);
 }
+
+#[test]
+fn quick_size_makes_the_double_pendulum_light_and_full_restores_it() {
+    let mut harness = harness(paused());
+    harness.run_steps(2);
+    harness.get_by_label("Double pendulum").click();
+    harness.run_steps(2);
+    let config = |harness: &Harness<'_, ExplorerApp>| {
+        let trainer = harness
+            .state()
+            .state
+            .session
+            .trainer
+            .as_ref()
+            .expect("a trainer");
+        (
+            trainer.config.points,
+            trainer.config.net.hidden.clone(),
+            trainer.system.dof(),
+        )
+    };
+    assert_eq!(config(&harness), (1024, vec![32, 32, 32], 2));
+
+    harness.get_by_label("quick (3x20, 256 points)").click();
+    harness.run_steps(2);
+    assert_eq!(config(&harness), (256, vec![20, 20, 20], 2));
+    harness.get_by_label("Step").click();
+    harness.run_steps(2);
+    assert_eq!(steps(&harness), 1, "the quick trainer trains");
+
+    harness.get_by_label("full (3x32, 1024 points)").click();
+    harness.run_steps(2);
+    assert_eq!(config(&harness), (1024, vec![32, 32, 32], 2));
+}

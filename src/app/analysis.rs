@@ -49,8 +49,10 @@ struct MapJob {
     h_d: Vec<f64>,
     matching: Vec<f64>,
     lyap_min_eig: Vec<f64>,
-    /// Neural closed-loop runs drawn over the map.
+    /// Neural closed-loop runs drawn over the map, under this job's own
+    /// model (a job outlives a change of system or design).
     runs: Vec<Simulation>,
+    evaluator: crate::model::Evaluator,
 }
 
 /// The latest live SPEC §7 check: `check::check` run in pieces.
@@ -77,7 +79,6 @@ pub struct Analysis {
     metrics_job: Option<RunningCheck>,
     /// Whether the live check runs (it costs a little every frame).
     pub metrics_enabled: bool,
-    evaluator: Option<crate::model::Evaluator>,
 }
 
 impl Default for Analysis {
@@ -89,7 +90,6 @@ impl Default for Analysis {
             metrics: None,
             metrics_job: None,
             metrics_enabled: true,
-            evaluator: None,
         }
     }
 }
@@ -152,10 +152,8 @@ impl Analysis {
             }
             if (turn % 3 != 2 && map_busy) || !metrics_busy {
                 if let Some(job) = self.map_job.as_mut() {
-                    let evaluator = self.evaluator.get_or_insert_with(|| job.model.evaluator());
-                    if job.advance(evaluator) {
+                    if job.advance() {
                         self.map = self.map_job.take().map(MapJob::finish);
-                        self.evaluator = None;
                     }
                 }
             } else if let Some(running) = self.metrics_job.as_mut() {
@@ -240,12 +238,13 @@ impl MapJob {
             matching: vec![],
             lyap_min_eig: vec![],
             runs,
+            evaluator: model.evaluator(),
             model,
         }
     }
 
     /// One piece of work; `true` when finished.
-    fn advance(&mut self, evaluator: &mut crate::model::Evaluator) -> bool {
+    fn advance(&mut self) -> bool {
         let n = self.model.dof();
         let d = 2 * n;
         let total = self.points.len() / d;
@@ -270,6 +269,7 @@ impl MapJob {
             self.cursor = end;
             return false;
         }
+        let evaluator = &mut self.evaluator;
         match self.runs.iter_mut().find(|run| !run.is_finished()) {
             Some(run) => {
                 run.advance(

@@ -6,10 +6,10 @@ use egui::{DragValue, RichText, Slider, Ui};
 
 use crate::design::ResidualPoints;
 use crate::plant::System;
-use crate::trainer::Phase;
+use crate::trainer::{Phase, TrainConfig};
 
 use super::files;
-use super::state::{ExplorerState, PRESETS};
+use super::state::{ExplorerState, TrainingSize, PRESETS};
 
 pub fn controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
     training_ui(ui, state);
@@ -105,6 +105,46 @@ fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
             state.load_preset(&preset);
         }
     }
+    let system = state.settings.system.clone();
+    let current = TrainingSize::of(&system, &state.settings.config);
+    let full = TrainConfig::default_for(&system);
+    ui.horizontal(|ui| {
+        ui.label("Size:");
+        let full_text = format!(
+            "full ({}x{}, {} points)",
+            full.net.hidden.len(),
+            full.net.hidden.first().copied().unwrap_or(0),
+            full.points
+        );
+        let quick_text = format!(
+            "quick ({}x{}, {} points)",
+            TrainingSize::QUICK_HIDDEN.len(),
+            TrainingSize::QUICK_HIDDEN[0],
+            TrainingSize::QUICK_POINTS
+        );
+        for (size, text, hover) in [
+            (
+                TrainingSize::Full,
+                full_text,
+                "The shipped defaults, which pass the SPEC §7 check (see README)",
+            ),
+            (
+                TrainingSize::Quick,
+                quick_text,
+                "Small networks and few points: a step takes a few ms, so you can watch it learn; the double pendulum does not reach the SPEC §7 bar this way",
+            ),
+        ] {
+            if ui
+                .selectable_label(current == Some(size), text)
+                .on_hover_text(hover)
+                .clicked()
+                && current != Some(size)
+            {
+                let config = size.apply(&system, &state.settings.config);
+                state.set_config(config);
+            }
+        }
+    });
 }
 
 fn design_ui(ui: &mut Ui, state: &mut ExplorerState) {

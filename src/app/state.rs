@@ -59,6 +59,47 @@ pub const PRESETS: [Preset; 4] = [
     },
 ];
 
+/// How big the networks and the collocation set are: the shipped defaults
+/// (which pass SPEC §7, see README), or small enough to watch it learn in a
+/// browser (a double-pendulum step at the defaults takes ~55 ms in wasm).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrainingSize {
+    Full,
+    Quick,
+}
+
+impl TrainingSize {
+    pub const QUICK_POINTS: usize = 256;
+    pub const QUICK_HIDDEN: [usize; 3] = [20, 20, 20];
+
+    /// `config` with this size's points and network widths.
+    pub fn apply(self, system: &System, config: &TrainConfig) -> TrainConfig {
+        let mut sized = config.clone();
+        match self {
+            TrainingSize::Full => {
+                let full = TrainConfig::default_for(system);
+                sized.points = full.points;
+                sized.net.hidden = full.net.hidden;
+            }
+            TrainingSize::Quick => {
+                sized.points = Self::QUICK_POINTS;
+                sized.net.hidden = Self::QUICK_HIDDEN.to_vec();
+            }
+        }
+        sized
+    }
+
+    /// Which size `config` is, if either.
+    pub fn of(system: &System, config: &TrainConfig) -> Option<Self> {
+        [TrainingSize::Full, TrainingSize::Quick]
+            .into_iter()
+            .find(|size| {
+                let sized = size.apply(system, config);
+                sized.points == config.points && sized.net.hidden == config.net.hidden
+            })
+    }
+}
+
 impl Preset {
     pub fn find(name: &str) -> Option<Preset> {
         PRESETS
