@@ -142,30 +142,42 @@ impl Analysis {
                 });
             }
         }
-        // Alternate pieces so both make progress.
-        let mut turn = 0;
-        while start.elapsed() < budget {
-            let map_busy = self.map_job.is_some();
-            let metrics_busy = self.metrics_job.is_some();
-            if !map_busy && !metrics_busy {
+        // Half the time each, measured in time rather than pieces (a map
+        // piece costs several check pieces); what one leaves, the other
+        // gets.
+        let map_until = if self.metrics_job.is_some() {
+            budget / 2
+        } else {
+            budget
+        };
+        while start.elapsed() < map_until {
+            let Some(job) = self.map_job.as_mut() else {
                 break;
+            };
+            if job.advance() {
+                self.map = self.map_job.take().map(MapJob::finish);
             }
-            if (turn % 3 != 2 && map_busy) || !metrics_busy {
-                if let Some(job) = self.map_job.as_mut() {
-                    if job.advance() {
-                        self.map = self.map_job.take().map(MapJob::finish);
-                    }
-                }
-            } else if let Some(running) = self.metrics_job.as_mut() {
-                if running.job.advance() {
-                    self.metrics = self.metrics_job.take().map(|running| LiveCheck {
-                        at_step: running.at_step,
-                        took_s: running.started.elapsed().as_secs_f64(),
-                        report: running.job.finish(),
-                    });
-                }
+        }
+        while start.elapsed() < budget {
+            let Some(running) = self.metrics_job.as_mut() else {
+                break;
+            };
+            if running.job.advance() {
+                self.metrics = self.metrics_job.take().map(|running| LiveCheck {
+                    at_step: running.at_step,
+                    took_s: running.started.elapsed().as_secs_f64(),
+                    report: running.job.finish(),
+                });
             }
-            turn += 1;
+        }
+        // A finished check leaves time the map can use.
+        while start.elapsed() < budget {
+            let Some(job) = self.map_job.as_mut() else {
+                break;
+            };
+            if job.advance() {
+                self.map = self.map_job.take().map(MapJob::finish);
+            }
         }
     }
 

@@ -178,6 +178,10 @@ pub const SLOW_FRAME_BUDGET_MS: f64 = 40.0;
 pub const FRAME_TARGET_MS: f64 = 15.0;
 /// Training time per frame at least, ms.
 pub const MIN_TRAIN_MS: f64 = 1.0;
+/// Background analysis (maps, live check) per frame, ms.
+pub const ANALYSIS_MS: f64 = 3.0;
+/// The same on slow frames, ms.
+pub const SLOW_FRAME_ANALYSIS_MS: f64 = 10.0;
 
 /// Everything the user chose; persisted by eframe and shared in the URL.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -645,19 +649,39 @@ impl ExplorerState {
             return base;
         }
         let meters = &self.session.meters;
+        let wall_rest_ms = (frame_dt_s * 1000.0 - meters.train_ms).max(0.0);
+        if self.drawing_is_slow(frame_dt_s) {
+            return base.max(wall_rest_ms.min(SLOW_FRAME_BUDGET_MS));
+        }
+        match meters.frame_cpu_ms {
+            Some(cpu) => {
+                let cpu_rest_ms = (cpu - meters.train_ms).max(0.0);
+                base.min((FRAME_TARGET_MS - cpu_rest_ms).max(MIN_TRAIN_MS))
+            }
+            None => base,
+        }
+    }
+
+    /// Whether the last frame was slow for reasons other than training
+    /// and waiting for the display (see `train_budget_ms`).
+    fn drawing_is_slow(&self, frame_dt_s: f64) -> bool {
+        let meters = &self.session.meters;
         let slow_ms = SLOW_FRAME_S * 1000.0;
         let wall_rest_ms = (frame_dt_s * 1000.0 - meters.train_ms).max(0.0);
         let cpu_rest_ms = meters
             .frame_cpu_ms
             .map(|cpu| (cpu - meters.train_ms).max(0.0));
-        let slow = wall_rest_ms >= slow_ms
-            && cpu_rest_ms.is_none_or(|cpu| cpu >= slow_ms || wall_rest_ms - cpu >= slow_ms);
-        if slow {
-            return base.max(wall_rest_ms.min(SLOW_FRAME_BUDGET_MS));
-        }
-        match cpu_rest_ms {
-            Some(cpu) => base.min((FRAME_TARGET_MS - cpu).max(MIN_TRAIN_MS)),
-            None => base,
+        wall_rest_ms >= slow_ms
+            && cpu_rest_ms.is_none_or(|cpu| cpu >= slow_ms || wall_rest_ms - cpu >= slow_ms)
+    }
+
+    /// Background analysis time this frame, ms: more where frames are slow
+    /// anyway, so that the live check stays a few seconds behind training.
+    fn analysis_budget_ms(&self, frame_dt_s: f64) -> f64 {
+        if self.settings.adapt_to_slow_frames && self.drawing_is_slow(frame_dt_s) {
+            SLOW_FRAME_ANALYSIS_MS
+        } else {
+            ANALYSIS_MS
         }
     }
 
@@ -667,6 +691,7 @@ impl ExplorerState {
         self.drain_inbox();
         let mut steps = 0;
         let budget = self.train_budget_ms(frame_dt_s);
+        let analysis_budget = self.analysis_budget_ms(frame_dt_s);
         let start = Instant::now();
         if self.settings.running && self.session.design_error.is_none() {
             if let Some(trainer) = self.session.trainer.as_mut() {
@@ -686,7 +711,7 @@ impl ExplorerState {
                 model_source,
                 trainer.steps(),
                 &self.settings,
-                Duration::from_millis(3),
+                Duration::from_secs_f64(analysis_budget / 1000.0),
             );
             if self.session.animation.wants_model() {
                 self.session.animation.set_model(&trainer.model());

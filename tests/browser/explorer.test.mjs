@@ -138,6 +138,8 @@ try {
     steps_per_s: Number(stepsPerS.toFixed(1)),
     steps_after_s: { seconds: wallS, steps: last.steps },
     frame_ms: last.frame_ms,
+    // Steps of the models the live SPEC §7 check finished on while training.
+    live_checks_at_steps: [...new Set(samples.map((s) => s.check?.at_step).filter((v) => v !== undefined))],
     loss_total: { first: first.loss.total, last: last.loss.total },
     wasm_step_ms: Object.fromEntries(benchRows.map((r) => [`${r.system}_${r.points}`, r.ms_per_step])),
   };
