@@ -62,6 +62,12 @@ try {
   // Start-up: until the app answers status() with a running trainer.
   await waitForApp(page, START_TIMEOUT_MS);
   const startupMs = Date.now() - t0;
+  const webglRenderer = await page.evaluate(() => {
+    const gl = document.createElement('canvas').getContext('webgl2');
+    const info = gl?.getExtension('WEBGL_debug_renderer_info');
+    return info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : 'unknown';
+  });
+  console.log(`WebGL renderer: ${webglRenderer}`);
   const status = async () => JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
   const first = await status();
   check('the app starts and status() answers', true, `${startupMs} ms to first status`);
