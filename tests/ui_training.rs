@@ -4,6 +4,7 @@
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use neural_ida_pbc::app::{ExplorerApp, Settings};
+use neural_ida_pbc::trainer::Trainer;
 
 fn harness(settings: Settings) -> Harness<'static, ExplorerApp> {
     Harness::builder()
@@ -27,14 +28,18 @@ fn slider<'h>(harness: &'h Harness<'_, ExplorerApp>, label: &'h str) -> egui_kit
     harness.get_by_role_and_label(egui::accesskit::Role::Slider, label)
 }
 
-fn steps(harness: &Harness<'_, ExplorerApp>) -> u64 {
+fn trainer<'h>(harness: &'h Harness<'_, ExplorerApp>) -> &'h Trainer {
     harness
         .state()
         .state
         .session
         .trainer
         .as_ref()
-        .map_or(0, |t| t.steps())
+        .expect("a trainer")
+}
+
+fn steps(harness: &Harness<'_, ExplorerApp>) -> u64 {
+    trainer(harness).steps()
 }
 
 fn total_loss(harness: &Harness<'_, ExplorerApp>) -> f64 {
@@ -87,21 +92,16 @@ fn a_slider_change_reaches_the_trainer() {
     harness.run_steps(1);
     slider(&harness, "c").set_value_accesskit(0.3);
     harness.run_steps(2);
-    let app = harness.state();
-    assert_eq!(app.state.settings.design.c, 0.3);
-    let trainer = app.state.session.trainer.as_ref().expect("trainer");
-    assert_eq!(trainer.design.c, 0.3, "the trainer trains the new design");
+    assert_eq!(harness.state().state.settings.design.c, 0.3);
+    assert_eq!(
+        trainer(&harness).design.c,
+        0.3,
+        "the trainer trains the new design"
+    );
 
     slider(&harness, "J1").set_value_accesskit(1.0);
     harness.run_steps(2);
-    let trainer = harness
-        .state()
-        .state
-        .session
-        .trainer
-        .as_ref()
-        .expect("trainer");
-    assert_eq!(trainer.design.j1[(0, 0)], 1.0);
+    assert_eq!(trainer(&harness).design.j1[(0, 0)], 1.0);
 }
 
 #[test]
@@ -205,13 +205,7 @@ fn quick_size_makes_the_double_pendulum_light_and_full_restores_it() {
     harness.get_by_label("Double pendulum").click();
     harness.run_steps(2);
     let config = |harness: &Harness<'_, ExplorerApp>| {
-        let trainer = harness
-            .state()
-            .state
-            .session
-            .trainer
-            .as_ref()
-            .expect("a trainer");
+        let trainer = trainer(harness);
         (
             trainer.config.points,
             trainer.config.net.hidden.clone(),
