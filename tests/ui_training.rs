@@ -196,6 +196,15 @@ fn training_time_follows_the_rest_of_the_frame() {
     state.settings.adapt_to_slow_frames = false;
     state.session.meters.frame_cpu_ms = Some(18.0);
     assert_eq!(state.train_budget_ms(0.15), 8.0);
+
+    // Background analysis: a little beside training, more when paused.
+    use neural_ida_pbc::app::state::{ANALYSIS_MS, SLOW_FRAME_ANALYSIS_MS};
+    state.settings.adapt_to_slow_frames = true;
+    state.session.meters.frame_cpu_ms = Some(18.0);
+    assert_eq!(state.analysis_budget_ms(0.0167), SLOW_FRAME_ANALYSIS_MS);
+    state.settings.running = true;
+    assert_eq!(state.analysis_budget_ms(0.0167), ANALYSIS_MS);
+    assert_eq!(state.analysis_budget_ms(0.15), SLOW_FRAME_ANALYSIS_MS);
 }
 
 #[test]

@@ -180,7 +180,7 @@ pub const FRAME_TARGET_MS: f64 = 15.0;
 pub const MIN_TRAIN_MS: f64 = 1.0;
 /// Background analysis (maps, live check) per frame, ms.
 pub const ANALYSIS_MS: f64 = 3.0;
-/// The same on slow frames, ms.
+/// The same on slow frames and when nothing trains, ms.
 pub const SLOW_FRAME_ANALYSIS_MS: f64 = 10.0;
 
 /// Everything the user chose; persisted by eframe and shared in the URL.
@@ -677,8 +677,15 @@ impl ExplorerState {
 
     /// Background analysis time this frame, ms: more where frames are slow
     /// anyway, so that the live check stays a few seconds behind training.
-    fn analysis_budget_ms(&self, frame_dt_s: f64) -> f64 {
-        if self.settings.adapt_to_slow_frames && self.drawing_is_slow(frame_dt_s) {
+    /// Also more when nothing trains (paused or finished): the training
+    /// time is free then, and the verdict on the final model is what the
+    /// user waits for.
+    pub fn analysis_budget_ms(&self, frame_dt_s: f64) -> f64 {
+        let training = self.settings.running
+            && self.session.design_error.is_none()
+            && self.session.trainer.as_ref().is_some_and(|t| !t.is_done());
+        let slow = self.settings.adapt_to_slow_frames && self.drawing_is_slow(frame_dt_s);
+        if slow || !training {
             SLOW_FRAME_ANALYSIS_MS
         } else {
             ANALYSIS_MS
