@@ -110,6 +110,20 @@ pub struct GridValues {
     pub hess_min_eig: Vec<f64>,
 }
 
+impl GridValues {
+    /// Component `i` of the matching residual `(I + J1) ∂H_d/∂p − ∂H/∂p`
+    /// at point `k`; `a` is the design's `I + J1`.
+    pub fn matching_residual(&self, a: &nalgebra::DMatrix<f64>, k: usize, i: usize) -> f64 {
+        let n = a.nrows();
+        let d = 2 * n;
+        let mut r = -self.h_grad[k * d + n + i];
+        for j in 0..n {
+            r += a[(i, j)] * self.h_d_grad[k * d + n + j];
+        }
+        r
+    }
+}
+
 pub fn grid_values(model: &TrainedModel, x: &[f64], with_hessian: bool) -> GridValues {
     let d = 2 * model.dof();
     let points = x.len() / d;
@@ -320,10 +334,7 @@ impl CheckJob {
                 (x[i] - lower[i]).abs() <= tolerance || (x[i] - upper[i]).abs() <= tolerance
             });
             for i in 0..n {
-                let mut r = -values.h_grad[k * d + n + i];
-                for j in 0..n {
-                    r += a[(i, j)] * values.h_d_grad[k * d + n + j];
-                }
+                let r = values.matching_residual(&a, k, i);
                 let reference = values.h_grad[k * d + n + i].powi(2);
                 self.residual_sq += r * r;
                 self.reference_sq += reference;

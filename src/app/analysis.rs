@@ -150,14 +150,7 @@ impl Analysis {
         } else {
             budget
         };
-        while start.elapsed() < map_until {
-            let Some(job) = self.map_job.as_mut() else {
-                break;
-            };
-            if job.advance() {
-                self.map = self.map_job.take().map(MapJob::finish);
-            }
-        }
+        self.advance_map_until(start, map_until);
         while start.elapsed() < budget {
             let Some(running) = self.metrics_job.as_mut() else {
                 break;
@@ -171,7 +164,12 @@ impl Analysis {
             }
         }
         // A finished check leaves time the map can use.
-        while start.elapsed() < budget {
+        self.advance_map_until(start, budget);
+    }
+
+    /// Advances the map job until `start + until` or until it finishes.
+    fn advance_map_until(&mut self, start: Instant, until: Duration) {
+        while start.elapsed() < until {
             let Some(job) = self.map_job.as_mut() else {
                 break;
             };
@@ -266,14 +264,9 @@ impl MapJob {
             let values = grid_values(&self.model, chunk, true);
             let a = self.model.design.interconnection();
             for k in 0..end - self.cursor {
-                let mut norm_sq = 0.0;
-                for i in 0..n {
-                    let mut r = -values.h_grad[k * d + n + i];
-                    for j in 0..n {
-                        r += a[(i, j)] * values.h_d_grad[k * d + n + j];
-                    }
-                    norm_sq += r * r;
-                }
+                let norm_sq: f64 = (0..n)
+                    .map(|i| values.matching_residual(&a, k, i).powi(2))
+                    .sum();
                 self.matching.push(norm_sq.sqrt());
             }
             self.h_d.extend(values.h_d);

@@ -648,29 +648,32 @@ impl ExplorerState {
         if !self.settings.adapt_to_slow_frames {
             return base;
         }
-        let meters = &self.session.meters;
-        let wall_rest_ms = (frame_dt_s * 1000.0 - meters.train_ms).max(0.0);
+        let (wall_rest_ms, cpu_rest_ms) = self.frame_rest_ms(frame_dt_s);
         if self.drawing_is_slow(frame_dt_s) {
             return base.max(wall_rest_ms.min(SLOW_FRAME_BUDGET_MS));
         }
-        match meters.frame_cpu_ms {
-            Some(cpu) => {
-                let cpu_rest_ms = (cpu - meters.train_ms).max(0.0);
-                base.min((FRAME_TARGET_MS - cpu_rest_ms).max(MIN_TRAIN_MS))
-            }
+        match cpu_rest_ms {
+            Some(cpu) => base.min((FRAME_TARGET_MS - cpu).max(MIN_TRAIN_MS)),
             None => base,
         }
+    }
+
+    /// The last frame without its training: wall time, and CPU time where
+    /// eframe measured it, ms.
+    fn frame_rest_ms(&self, frame_dt_s: f64) -> (f64, Option<f64>) {
+        let meters = &self.session.meters;
+        let wall_rest_ms = (frame_dt_s * 1000.0 - meters.train_ms).max(0.0);
+        let cpu_rest_ms = meters
+            .frame_cpu_ms
+            .map(|cpu| (cpu - meters.train_ms).max(0.0));
+        (wall_rest_ms, cpu_rest_ms)
     }
 
     /// Whether the last frame was slow for reasons other than training
     /// and waiting for the display (see `train_budget_ms`).
     fn drawing_is_slow(&self, frame_dt_s: f64) -> bool {
-        let meters = &self.session.meters;
         let slow_ms = SLOW_FRAME_S * 1000.0;
-        let wall_rest_ms = (frame_dt_s * 1000.0 - meters.train_ms).max(0.0);
-        let cpu_rest_ms = meters
-            .frame_cpu_ms
-            .map(|cpu| (cpu - meters.train_ms).max(0.0));
+        let (wall_rest_ms, cpu_rest_ms) = self.frame_rest_ms(frame_dt_s);
         wall_rest_ms >= slow_ms
             && cpu_rest_ms.is_none_or(|cpu| cpu >= slow_ms || wall_rest_ms - cpu >= slow_ms)
     }
