@@ -7,8 +7,8 @@ use std::sync::Arc;
 
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
-use neural_ida_pbc::app::{ExplorerApp, Settings};
-use neural_ida_pbc::weights;
+use nidapbc_core::weights;
+use nidapbc_explorer::{ExplorerApp, Settings};
 
 fn harness(settings: Settings) -> Harness<'static, ExplorerApp> {
     Harness::builder()

@@ -5,7 +5,7 @@
 #![cfg(feature = "gui")]
 
 use egui::epaint::Primitive;
-use neural_ida_pbc::app::{ExplorerApp, Settings};
+use nidapbc_explorer::{ExplorerApp, Settings};
 
 const WIDTH: f32 = 1440.0;
 const HEIGHT: f32 = 900.0;
@@ -71,8 +71,8 @@ fn frame_cost(settings: Settings) -> FrameCost {
 #[test]
 fn a_frame_blends_less_than_half_the_screen() {
     for system in [
-        neural_ida_pbc::plant::System::pendulum(),
-        neural_ida_pbc::plant::System::double_pendulum(),
+        nidapbc_core::plant::System::pendulum(),
+        nidapbc_core::plant::System::double_pendulum(),
     ] {
         let settings = Settings {
             running: true,

@@ -3,8 +3,8 @@
 
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
-use neural_ida_pbc::app::{ExplorerApp, Settings};
-use neural_ida_pbc::trainer::Trainer;
+use nidapbc_core::train::trainer::Trainer;
+use nidapbc_explorer::{ExplorerApp, Settings};
 
 fn harness(settings: Settings) -> Harness<'static, ExplorerApp> {
     Harness::builder()
@@ -141,7 +141,7 @@ fn presets_switch_system_and_design() {
 
 #[test]
 fn slow_frames_get_a_longer_training_budget() {
-    use neural_ida_pbc::app::state::{ExplorerState, SLOW_FRAME_BUDGET_MS};
+    use nidapbc_explorer::state::{ExplorerState, SLOW_FRAME_BUDGET_MS};
     let mut state = ExplorerState::new(Settings {
         train_budget_ms: 2.0,
         ..Settings::default()
@@ -165,7 +165,7 @@ fn slow_frames_get_a_longer_training_budget() {
 
 #[test]
 fn training_time_follows_the_rest_of_the_frame() {
-    use neural_ida_pbc::app::state::{
+    use nidapbc_explorer::state::{
         ExplorerState, FRAME_TARGET_MS, MIN_TRAIN_MS, SLOW_FRAME_BUDGET_MS,
     };
     let mut state = ExplorerState::new(Settings {
@@ -198,7 +198,7 @@ fn training_time_follows_the_rest_of_the_frame() {
     assert_eq!(state.train_budget_ms(0.15), 8.0);
 
     // Background analysis: a little beside training, more when paused.
-    use neural_ida_pbc::app::state::{ANALYSIS_MS, SLOW_FRAME_ANALYSIS_MS};
+    use nidapbc_explorer::state::{ANALYSIS_MS, SLOW_FRAME_ANALYSIS_MS};
     state.settings.adapt_to_slow_frames = true;
     state.session.meters.frame_cpu_ms = Some(18.0);
     assert_eq!(state.analysis_budget_ms(0.0167), SLOW_FRAME_ANALYSIS_MS);

@@ -1,0 +1,252 @@
+//! The `train` arguments, their parsing into a design and a training
+//! configuration, and the matrix and vector forms the flags accept.
+
+use anyhow::{bail, Result};
+use clap::ValueEnum;
+use nalgebra::{DMatrix, DVector};
+use std::path::PathBuf;
+
+use nidapbc_core::design::{Design, ResidualPoints};
+use nidapbc_core::plant::System;
+use nidapbc_core::train::trainer::{Schedule, TrainConfig};
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum SystemArg {
+    Pendulum,
+    DoublePendulum,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+pub enum ScheduleArg {
+    /// Tuned defaults that pass SPEC §7 (see README).
+    Fast,
+    /// The paper's: Adam at lr 1e-3 until it stalls (≤ 20,000 steps), then L-BFGS.
+    Paper,
+}
+
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    #[arg(long, value_enum, default_value = "pendulum")]
+    pub system: SystemArg,
+    /// J1: a number (diag), a list (diagonal) or rows, e.g. '[[-0.5,0],[0,-0.5]]'.
+    #[arg(long, allow_hyphen_values = true)]
+    pub j1: Option<String>,
+    /// J2 (skew-symmetric), same forms as --j1.
+    #[arg(long, allow_hyphen_values = true)]
+    pub j2: Option<String>,
+    #[arg(long)]
+    pub c: Option<f64>,
+    #[arg(long)]
+    pub lambda: Option<f64>,
+    /// G_d (SPD), same forms as --j1.
+    #[arg(long)]
+    pub g_d: Option<String>,
+    /// K_v of the baseline, same forms as --j1 (default 2√(G_d M(q*)) per axis).
+    #[arg(long)]
+    pub k_v: Option<String>,
+    /// q*, a number (all joints) or a list, rad.
+    #[arg(long, allow_hyphen_values = true)]
+    pub q_star: Option<String>,
+    /// Momentum half-range of Ω (a number or a list).
+    #[arg(long)]
+    pub p_max: Option<String>,
+    /// Evaluate f_comp and f_lyap at the collocation points (the paper's
+    /// literal loss) instead of at p = 0.
+    #[arg(long)]
+    pub literal: bool,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Collocation points (default per system).
+    #[arg(long)]
+    pub points: Option<usize>,
+    /// Stop after this many steps (Adam steps + L-BFGS iterations).
+    #[arg(long)]
+    pub max_steps: Option<u64>,
+    /// Adam learning rate.
+    #[arg(long)]
+    pub lr: Option<f64>,
+    #[arg(long, value_enum, default_value = "fast")]
+    pub schedule: ScheduleArg,
+    /// Adam steps at most before L-BFGS takes over.
+    #[arg(long)]
+    pub max_adam_steps: Option<u64>,
+    /// L-BFGS iterations at most.
+    #[arg(long)]
+    pub max_lbfgs_iterations: Option<u64>,
+    /// Resample the collocation points every this many Adam steps.
+    #[arg(long)]
+    pub resample_every: Option<u64>,
+    /// Resample the points and restart L-BFGS every this many iterations.
+    #[arg(long)]
+    pub lbfgs_resample_every: Option<u64>,
+    /// Draw collocation points from Ω widened by this fraction of its
+    /// half-width on every side.
+    #[arg(long)]
+    pub sample_margin: Option<f64>,
+    /// Fraction of collocation points drawn with the arcsine density
+    /// (denser near the faces of Ω).
+    #[arg(long)]
+    pub edge_fraction: Option<f64>,
+    /// L-BFGS memory (pairs kept).
+    #[arg(long)]
+    pub lbfgs_memory: Option<usize>,
+    /// Hidden layer widths, e.g. 20,20,20.
+    #[arg(long, value_delimiter = ',')]
+    pub hidden: Option<Vec<usize>>,
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// The design and training configuration the arguments describe.
+pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)> {
+    let system = match args.system {
+        SystemArg::Pendulum => System::pendulum(),
+        SystemArg::DoublePendulum => System::double_pendulum(),
+    };
+    let n = system.dof();
+    let mut design = Design::default_for(&system);
+    let matrix = |text: &str, name: &str| {
+        matrix_from_text(text, n).map_err(|e| anyhow::anyhow!("--{name}: {e}"))
+    };
+    if let Some(text) = &args.j1 {
+        design.j1 = matrix(text, "j1")?;
+    }
+    if let Some(text) = &args.j2 {
+        design.j2 = matrix(text, "j2")?;
+    }
+    design.c = args
+        .c
+        .unwrap_or_else(|| Design::paper_c(&system, &design.j1));
+    if let Some(lambda) = args.lambda {
+        design.lambda = lambda;
+    }
+    let g_d_given = args.g_d.is_some();
+    if let Some(text) = &args.g_d {
+        design.g_d = matrix(text, "g-d")?;
+    }
+    if let Some(text) = &args.q_star {
+        design.q_star = vector_from_text(text, n).map_err(|e| anyhow::anyhow!("--q-star: {e}"))?;
+        let half = design.domain.half_width();
+        for (i, (q, h)) in design.q_star.iter().zip(half).enumerate().take(n) {
+            design.domain.q_min[i] = q - h;
+            design.domain.q_max[i] = q + h;
+        }
+    }
+    if let Some(text) = &args.p_max {
+        let p = vector_from_text(text, n).map_err(|e| anyhow::anyhow!("--p-max: {e}"))?;
+        design.domain.p_max = p.clone();
+        design.domain.p_min = p.iter().map(|v| -v).collect();
+    }
+    if args.literal {
+        design.comp_points = ResidualPoints::Collocation;
+        design.lyap_points = ResidualPoints::Collocation;
+    }
+    if let Some(text) = &args.k_v {
+        design.k_v = matrix(text, "k-v")?;
+    } else if g_d_given || args.q_star.is_some() {
+        design.k_v = design.default_k_v(&system);
+    }
+    let mut config = TrainConfig::default_for(&system);
+    config.seed = args.seed;
+    if args.schedule == ScheduleArg::Paper {
+        config.schedule = Schedule::paper();
+        config.adam.learning_rate = 1e-3;
+    }
+    if let Some(steps) = args.max_adam_steps {
+        config.schedule.max_adam_steps = steps;
+        config.schedule.min_adam_steps = config.schedule.min_adam_steps.min(steps);
+    }
+    if let Some(iterations) = args.max_lbfgs_iterations {
+        config.schedule.max_lbfgs_iterations = iterations;
+    }
+    if let Some(every) = args.lbfgs_resample_every {
+        config.schedule.lbfgs_resample_every = every;
+    }
+    if let Some(margin) = args.sample_margin {
+        config.sampling.margin = margin;
+    }
+    if let Some(fraction) = args.edge_fraction {
+        config.sampling.edge_fraction = fraction;
+    }
+    if let Some(memory) = args.lbfgs_memory {
+        config.schedule.lbfgs_memory = memory.max(1);
+    }
+    if let Some(every) = args.resample_every {
+        config.schedule.resample_every = every;
+    }
+    if let Some(points) = args.points {
+        if points == 0 {
+            bail!("--points must be positive");
+        }
+        config.points = points;
+    }
+    if let Some(lr) = args.lr {
+        if !(lr.is_finite() && lr > 0.0) {
+            bail!("--lr must be a positive number");
+        }
+        config.adam.learning_rate = lr;
+    }
+    if let Some(hidden) = &args.hidden {
+        if hidden.is_empty() || hidden.contains(&0) {
+            bail!("--hidden needs at least one positive width");
+        }
+        config.net.hidden = hidden.clone();
+    }
+    Ok((system, design, config))
+}
+
+/// Parses a matrix given as a scalar (`-0.5`, meaning `diag(-0.5)`), a
+/// list (`[1, 2]`, meaning `diag(1, 2)`) or nested rows (`[[1,0],[0,1]]`).
+pub fn matrix_from_text(text: &str, n: usize) -> Result<DMatrix<f64>, String> {
+    let value: serde_json::Value = serde_json::from_str(text.trim())
+        .map_err(|e| format!("'{text}' is not a number or matrix: {e}"))?;
+    let number = |v: &serde_json::Value| v.as_f64().ok_or_else(|| format!("'{v}' is not a number"));
+    match &value {
+        serde_json::Value::Number(_) => Ok(DMatrix::identity(n, n) * number(&value)?),
+        serde_json::Value::Array(rows) if rows.iter().all(|r| r.is_number()) => {
+            if rows.len() != n {
+                return Err(format!("expected {n} diagonal entries, got {}", rows.len()));
+            }
+            let diag: Result<Vec<f64>, String> = rows.iter().map(number).collect();
+            Ok(DMatrix::from_diagonal(&DVector::from_vec(diag?)))
+        }
+        serde_json::Value::Array(rows) => {
+            if rows.len() != n {
+                return Err(format!("expected {n} rows, got {}", rows.len()));
+            }
+            let mut m = DMatrix::zeros(n, n);
+            for (i, row) in rows.iter().enumerate() {
+                let row = row
+                    .as_array()
+                    .ok_or_else(|| format!("row {i} is not a list"))?;
+                if row.len() != n {
+                    return Err(format!("row {i} has {} entries, expected {n}", row.len()));
+                }
+                for (j, v) in row.iter().enumerate() {
+                    m[(i, j)] = number(v)?;
+                }
+            }
+            Ok(m)
+        }
+        _ => Err(format!("'{text}' is not a number or matrix")),
+    }
+}
+
+/// Parses a vector given as a scalar (repeated) or a list.
+pub fn vector_from_text(text: &str, n: usize) -> Result<Vec<f64>, String> {
+    let value: serde_json::Value = serde_json::from_str(text.trim())
+        .map_err(|e| format!("'{text}' is not a number or list: {e}"))?;
+    match &value {
+        serde_json::Value::Number(x) => Ok(vec![x.as_f64().unwrap_or(f64::NAN); n]),
+        serde_json::Value::Array(items) => {
+            if items.len() != n {
+                return Err(format!("expected {n} entries, got {}", items.len()));
+            }
+            items
+                .iter()
+                .map(|v| v.as_f64().ok_or_else(|| format!("'{v}' is not a number")))
+                .collect()
+        }
+        _ => Err(format!("'{text}' is not a number or list")),
+    }
+}

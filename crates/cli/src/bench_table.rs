@@ -1,0 +1,290 @@
+//! The `nidapbc bench` table: runs the core's measuring functions
+//! (`nidapbc_core::bench`) on one thread and on every core, and prints the
+//! rows with the share of the CPU's FMA peak, read from `/proc/cpuinfo`.
+
+use nidapbc_core::bench::{
+    control_benchmark, forward_benchmark, solve_benchmark, step_benchmark, BenchKind, BenchRow,
+    SOLVE_CAP_S, SOLVE_CHECK_EVERY,
+};
+use nidapbc_core::plant::System;
+use serde::Serialize;
+
+/// A double-precision FMA peak and how it was derived.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PeakEstimate {
+    pub model: String,
+    pub clock_ghz: f64,
+    /// Double-precision flops per cycle per core (FMA = 2).
+    pub flops_per_cycle: f64,
+    pub cores: usize,
+    pub reasoning: String,
+}
+
+impl PeakEstimate {
+    pub fn per_core_gflops(&self) -> f64 {
+        self.clock_ghz * self.flops_per_cycle
+    }
+    pub fn all_cores_gflops(&self) -> f64 {
+        self.per_core_gflops() * self.cores as f64
+    }
+}
+
+/// Derives the FMA peak from the text of `/proc/cpuinfo` (see the module
+/// documentation); `None` if the text names no clock.
+pub fn peak_from_cpuinfo(cpuinfo: &str) -> Option<PeakEstimate> {
+    let field = |name: &str| {
+        cpuinfo.lines().find_map(|line| {
+            let (key, value) = line.split_once(':')?;
+            (key.trim() == name).then(|| value.trim().to_string())
+        })
+    };
+    let mhz: f64 = field("cpu MHz")?.parse().ok()?;
+    let vendor = field("vendor_id").unwrap_or_default();
+    let family: u32 = field("cpu family")
+        .and_then(|f| f.parse().ok())
+        .unwrap_or(0);
+    let model = field("model name").unwrap_or_else(|| "unknown CPU".into());
+    let flags = field("flags").unwrap_or_default();
+    let has = |flag: &str| flags.split_whitespace().any(|f| f == flag);
+    let cores = cpuinfo
+        .lines()
+        .filter(|l| l.split(':').next().map(str::trim) == Some("processor"))
+        .count()
+        .max(1);
+    let (flops_per_cycle, why) = if vendor == "AuthenticAMD" && family >= 0x1a {
+        (32.0, "AMD family 1Ah (Zen 5): two 512-bit FMA pipes, 2×8×2")
+    } else if vendor == "AuthenticAMD" && family >= 0x17 && has("avx2") && has("fma") {
+        (
+            16.0,
+            if has("avx512f") {
+                "AMD family 19h with AVX-512 (Zen 4): AVX-512 runs on two 256-bit FMA pipes, 2×4×2"
+            } else {
+                "AMD Zen 2/3: two 256-bit FMA pipes, 2×4×2"
+            },
+        )
+    } else if has("avx512f") && has("fma") {
+        (32.0, "AVX-512 with two 512-bit FMA units assumed, 2×8×2")
+    } else if has("avx2") && has("fma") {
+        (16.0, "AVX2+FMA, two 256-bit FMA units, 2×4×2")
+    } else if has("avx") {
+        (
+            8.0,
+            "AVX without FMA: one 256-bit add and one multiply per cycle",
+        )
+    } else {
+        (4.0, "SSE2: one 128-bit add and one multiply per cycle")
+    };
+    Some(PeakEstimate {
+        model,
+        clock_ghz: mhz / 1e3,
+        flops_per_cycle,
+        cores,
+        reasoning: format!("{why} flops/cycle at the reported {mhz:.0} MHz"),
+    })
+}
+
+/// Repeats that fill about `budget_s` given one timed sample, within limits.
+fn repeats_for(sample_s: f64, budget_s: f64) -> usize {
+    let estimate = budget_s / sample_s.max(1e-7);
+    estimate.clamp(7.0, 400.0) as usize
+}
+
+/// Runs every benchmark and prints the table (and one JSON object per row
+/// on stdout if `json`). `quick` skips the time-to-a-working-controller
+/// rows and shortens the timing budget.
+pub fn run(json: bool, quick: bool) -> Result<(), String> {
+    let peak = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|text| peak_from_cpuinfo(&text));
+    match &peak {
+        Some(p) => {
+            println!(
+                "# CPU: {} × {}; assumed double-precision FMA peak {:.1} GFLOP/s per core ({:.1} for all {} cores): {}",
+                p.cores,
+                p.model,
+                p.per_core_gflops(),
+                p.all_cores_gflops(),
+                p.cores,
+                p.reasoning
+            );
+        }
+        None => println!("# CPU: peak unknown (no /proc/cpuinfo); % of peak not shown"),
+    }
+    println!("# f64 throughout; % of peak is of the cores a row used (its `threads`)");
+    println!(
+        "# flop counts: GEMMs of every channel forward and backward + tanh-channel work + Adam (see src/bench.rs)"
+    );
+    let budget_s = if quick { 0.6 } else { 2.0 };
+    let systems = [System::pendulum(), System::double_pendulum()];
+    let sizes = [256, 1024, 4096];
+    let mut rows = Vec::new();
+    let emit = |row: BenchRow, rows: &mut Vec<BenchRow>| {
+        print_row(&row, peak.as_ref());
+        if json {
+            println!("{}", row.to_json_line());
+        }
+        rows.push(row);
+    };
+    print_header();
+    for system in &systems {
+        for &points in &sizes {
+            for threads in thread_counts() {
+                let row = on_threads(threads, || {
+                    let probe = step_benchmark(system, points, 1);
+                    let repeats = repeats_for(probe.ms_per_step.unwrap_or(1.0) * 1e-3, budget_s);
+                    step_benchmark(system, points, repeats)
+                });
+                emit(row, &mut rows);
+            }
+        }
+    }
+    for system in &systems {
+        for &points in &sizes {
+            let probe = forward_benchmark(system, points, 1);
+            let repeats = repeats_for(probe.ms_per_step.unwrap_or(1.0) * 1e-3, budget_s);
+            emit(forward_benchmark(system, points, repeats), &mut rows);
+        }
+    }
+    for system in &systems {
+        let probe = control_benchmark(system, 10);
+        let repeats = repeats_for(probe.ms_per_step.unwrap_or(1.0) * 1e-3, budget_s / 2.0);
+        emit(control_benchmark(system, repeats), &mut rows);
+    }
+    for system in &systems {
+        let ratio = step_ratio(&rows, system.name());
+        if let Some(ratio) = ratio {
+            println!(
+                "# {}: step time at N = 4096 is {ratio:.2}× that at N = 1024 (linear: 4×)",
+                system.name()
+            );
+        }
+    }
+    if !quick {
+        println!("# time to a working controller: check every {SOLVE_CHECK_EVERY} steps, cap {SOLVE_CAP_S:.0} s");
+        let cases = [
+            (System::pendulum(), 1.0),
+            (System::pendulum(), -0.5),
+            (System::double_pendulum(), -0.5),
+        ];
+        for (system, j1) in &cases {
+            emit(
+                solve_benchmark(system, *j1, SOLVE_CAP_S, SOLVE_CHECK_EVERY),
+                &mut rows,
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Thread counts the step rows are measured at: one, and every core.
+fn thread_counts() -> Vec<usize> {
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        let all = rayon::current_num_threads();
+        if all > 1 {
+            return vec![1, all];
+        }
+    }
+    vec![1]
+}
+
+/// Runs `body` on a pool of `threads` threads and labels its row so.
+fn on_threads(threads: usize, body: impl FnOnce() -> BenchRow + Send) -> BenchRow {
+    #[cfg(not(target_arch = "wasm32"))]
+    let mut row = match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
+        Ok(pool) => pool.install(body),
+        Err(_) => body(),
+    };
+    #[cfg(target_arch = "wasm32")]
+    let mut row = body();
+    row.threads = Some(threads);
+    row
+}
+
+fn step_ratio(rows: &[BenchRow], system: &str) -> Option<f64> {
+    let threads = thread_counts().last().copied();
+    let ms = |points: usize| {
+        rows.iter()
+            .find(|r| {
+                r.bench == BenchKind::Step
+                    && r.system == system
+                    && r.points == Some(points)
+                    && r.threads == threads
+            })
+            .and_then(|r| r.ms_per_step)
+    };
+    Some(ms(4096)? / ms(1024)?)
+}
+
+fn print_header() {
+    println!(
+        "{:<8} {:<16} {:<15} {:>6} {:>7} {:>10} {:>9} {:>9} {:>8} {:>7} {:>8}",
+        "bench",
+        "system",
+        "case",
+        "N",
+        "threads",
+        "ms/step",
+        "µs/point",
+        "flop/pt",
+        "GFLOP/s",
+        "%peak",
+        "repeats"
+    );
+}
+
+fn print_row(row: &BenchRow, peak: Option<&PeakEstimate>) {
+    let opt = |v: Option<f64>, width: usize, decimals: usize| match v {
+        Some(v) => format!("{v:>width$.decimals$}"),
+        None => format!("{:>width$}", "-"),
+    };
+    if row.bench == BenchKind::Solve {
+        println!(
+            "{:<8} {:<16} {:<15} {:>6} {} s training ({} s wall with checks), {} steps: {}",
+            "solve",
+            row.system,
+            row.case.as_deref().unwrap_or("-"),
+            row.points.map_or("-".into(), |p| p.to_string()),
+            opt(row.seconds, 0, 2).trim(),
+            opt(row.wall_seconds, 0, 1).trim(),
+            row.steps.map_or("-".into(), |s| s.to_string()),
+            if row.passed == Some(true) {
+                "SPEC §7 PASSED"
+            } else {
+                "NOT reached within the cap"
+            }
+        );
+        return;
+    }
+    let kind = match row.bench {
+        BenchKind::Step => "step",
+        BenchKind::Forward => "forward",
+        BenchKind::Control => "control",
+        BenchKind::Solve => "solve",
+    };
+    let percent = match (row.gflops, peak) {
+        (Some(g), Some(p)) => {
+            Some(100.0 * g / (p.per_core_gflops() * row.threads.unwrap_or(1) as f64))
+        }
+        _ => None,
+    };
+    let case = if row.bench == BenchKind::Control {
+        "u(x)+RK4 step"
+    } else {
+        "-"
+    };
+    println!(
+        "{:<8} {:<16} {:<15} {:>6} {:>7} {} {} {} {} {} {:>8}",
+        kind,
+        row.system,
+        case,
+        row.points.map_or("-".into(), |p| p.to_string()),
+        row.threads.map_or("-".into(), |t| t.to_string()),
+        opt(row.ms_per_step, 10, 4),
+        opt(row.us_per_point, 9, 3),
+        opt(row.flops_per_point, 9, 0),
+        opt(row.gflops, 8, 2),
+        percent.map_or(format!("{:>7}", "-"), |p| format!("{p:>6.1}%")),
+        row.repeats.map_or("-".into(), |r| r.to_string()),
+    );
+}

@@ -1,0 +1,231 @@
+//! `nidapbc`: the headless face of Neural IDA-PBC Explorer (train,
+//! simulate, check, figures, bench), driving the same core as the app.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[cfg(not(feature = "gui"))]
+use anyhow::bail;
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use web_time::{Duration, Instant};
+
+use nidapbc_core::check::{check, CheckConfig};
+use nidapbc_core::model::TrainedModel;
+use nidapbc_core::train::trainer::{Phase, Trainer};
+use nidapbc_core::weights;
+
+use nidapbc::args::{setup_from_args, TrainArgs};
+use nidapbc::{bench_table, figures, simulate};
+
+#[derive(Parser)]
+#[command(
+    name = "nidapbc",
+    version,
+    about = "Neural IDA-PBC: learn energy-shaping controllers with physics-informed neural networks"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+// Parsed once per process; the size difference does not matter.
+#[allow(clippy::large_enum_variant)]
+#[derive(Subcommand)]
+enum Command {
+    /// Train H_a and R_a for a design and write the weights file.
+    Train(TrainArgs),
+    /// Simulate the real plant under the neural controller and the baseline.
+    Simulate {
+        #[arg(long)]
+        weights: PathBuf,
+        /// Initial state (q…, p…) as a list; default: the SPEC §7 set.
+        #[arg(long, allow_hyphen_values = true)]
+        x0: Option<String>,
+        #[arg(long)]
+        t_end: Option<f64>,
+        #[arg(long, default_value_t = 0.01)]
+        dt: f64,
+        /// Symmetric torque limit, N·m.
+        #[arg(long)]
+        torque_limit: Option<f64>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// SPEC §7 metrics on an evaluation grid; exit status 0 only if all hold.
+    Check {
+        #[arg(long)]
+        weights: PathBuf,
+        /// Also print the report as JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write the paper's figures (PNG and SVG) for a trained file.
+    Figures {
+        #[arg(long)]
+        weights: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Benchmarks: training step, forward pass, control, time to a working controller.
+    Bench {
+        /// One JSON object per row on stdout as well.
+        #[arg(long)]
+        json: bool,
+        /// Skip the (slow) time-to-working-controller rows.
+        #[arg(long)]
+        quick: bool,
+    },
+    /// Open the explorer in a native window.
+    Gui {
+        /// Append the app's status (the browser's `status()` JSON) to this
+        /// file once a second, for scripts and measurements.
+        #[arg(long)]
+        status_log: Option<PathBuf>,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Train(args) => train(args).map(|_| ExitCode::SUCCESS),
+        Command::Simulate {
+            weights,
+            x0,
+            t_end,
+            dt,
+            torque_limit,
+            out,
+        } => {
+            let model = read_weights(&weights)?;
+            simulate::simulate_to_csv(&model, x0.as_deref(), t_end, dt, torque_limit, &out)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Check { weights, json } => {
+            let model = read_weights(&weights)?;
+            let report = check(&model, &CheckConfig::default_for(model.dof()));
+            let mut text = report.lines().join("\n");
+            if json {
+                text.push('\n');
+                text.push_str(&serde_json::to_string(&report)?);
+            }
+            print_stdout(&text);
+            Ok(if report.passed {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            })
+        }
+        Command::Figures { weights, out } => {
+            let model = read_weights(&weights)?;
+            let written = figures::write_figures(&model, &out).map_err(anyhow::Error::msg)?;
+            let list: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
+            print_stdout(&list.join("\n"));
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench { json, quick } => {
+            bench_table::run(json, quick).map_err(anyhow::Error::msg)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Gui { status_log } => gui(status_log),
+    }
+}
+
+/// Prints to stdout; a closed pipe (`| head`) is not an error.
+fn print_stdout(text: &str) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{text}").and_then(|_| out.flush());
+}
+
+#[cfg(feature = "gui")]
+fn gui(status_log: Option<PathBuf>) -> Result<ExitCode> {
+    let status_log = status_log
+        .map(|path| {
+            std::fs::File::create(&path).with_context(|| format!("cannot write {}", path.display()))
+        })
+        .transpose()?;
+    nidapbc_explorer::run_native(status_log).map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(not(feature = "gui"))]
+fn gui(_status_log: Option<PathBuf>) -> Result<ExitCode> {
+    bail!("this nidapbc was built without the `gui` feature")
+}
+
+fn read_weights(path: &PathBuf) -> Result<TrainedModel> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    weights::from_json(&text)
+        .with_context(|| format!("{} is not a usable weights file", path.display()))
+}
+
+fn train(args: TrainArgs) -> Result<()> {
+    let (system, design, config) = setup_from_args(&args)?;
+    let mut trainer = Trainer::new(system, design, config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    for warning in &trainer.warnings {
+        eprintln!("warning: {}", warning.message);
+    }
+    let max_steps = args.max_steps.unwrap_or(u64::MAX);
+    let start = Instant::now();
+    let mut last_report = Instant::now();
+    let mut events_seen = 0;
+    while trainer.steps() < max_steps {
+        let more = trainer.step();
+        for event in &trainer.events[events_seen..] {
+            eprintln!("[step {}] {}", event.step, event.message);
+        }
+        events_seen = trainer.events.len();
+        if last_report.elapsed() >= Duration::from_secs(1) || !more {
+            report_progress(&trainer, start.elapsed().as_secs_f64());
+            last_report = Instant::now();
+        }
+        if !more {
+            break;
+        }
+    }
+    report_progress(&trainer, start.elapsed().as_secs_f64());
+    let model = trainer.model();
+    let json = weights::to_json(&model);
+    std::fs::write(&args.out, json)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    eprintln!(
+        "wrote {} ({} Adam steps + {} L-BFGS iterations, {:.1} s)",
+        args.out.display(),
+        trainer.adam_steps,
+        trainer.lbfgs_iterations,
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn report_progress(trainer: &Trainer, elapsed_s: f64) {
+    let t = &trainer.last_terms;
+    let phase = match trainer.phase {
+        Phase::Adam => "adam",
+        Phase::Lbfgs => "lbfgs",
+        Phase::Done => "done",
+    };
+    eprintln!(
+        "step {:>6} [{phase:>5}] {elapsed_s:>7.1} s  total {:.3e}  damping {:.2e} harmonic {:.2e} eq {:.2e} lyap {:.2e} matching {:.2e} comp {:.2e}",
+        trainer.steps(),
+        t.total,
+        t.damping,
+        t.harmonic,
+        t.eq,
+        t.lyap,
+        t.matching,
+        t.comp
+    );
+}

@@ -1,0 +1,139 @@
+//! `nidapbc figures`: every figure is written as a non-trivial PNG and SVG,
+//! the PNGs are well-formed with the expected size, and an unwritable
+//! output directory is an error, not a panic.
+
+#![cfg(feature = "cli")]
+
+use std::path::{Path, PathBuf};
+
+use nidapbc::figures::write_figures;
+use nidapbc_core::design::Design;
+use nidapbc_core::model::TrainedModel;
+use nidapbc_core::plant::System;
+use nidapbc_core::train::trainer::{TrainConfig, Trainer};
+
+/// A barely trained pendulum: the figures must draw whatever the weights.
+fn tiny_pendulum_model() -> TrainedModel {
+    let system = System::pendulum();
+    let design = Design::default_for(&system);
+    let mut config = TrainConfig::default_for(&system);
+    config.points = 64;
+    let mut trainer = Trainer::new(system, design, config).expect("default design is valid");
+    trainer.run_steps(30);
+    trainer.model()
+}
+
+fn scratch_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("nidapbc-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut crc = 0xffff_ffffu32;
+    for &b in bytes {
+        crc ^= b as u32;
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xedb8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+/// Walks the PNG chunk structure (signature, IHDR first, CRC of every
+/// chunk, at least one IDAT, IEND last) and returns (width, height).
+fn png_dimensions(path: &Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).expect("PNG readable");
+    assert_eq!(
+        &bytes[..8],
+        b"\x89PNG\r\n\x1a\n",
+        "{}: not a PNG",
+        path.display()
+    );
+    let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+    let mut at = 8;
+    let mut chunks = Vec::new();
+    let mut size = (0, 0);
+    while at < bytes.len() {
+        let len = be(&bytes[at..]) as usize;
+        let kind = &bytes[at + 4..at + 8];
+        let data = &bytes[at + 8..at + 8 + len];
+        let crc = be(&bytes[at + 8 + len..]);
+        assert_eq!(crc32(&bytes[at + 4..at + 8 + len]), crc, "bad CRC");
+        if kind == b"IHDR" {
+            size = (be(&data[0..]), be(&data[4..]));
+        }
+        chunks.push(kind.to_vec());
+        at += 12 + len;
+    }
+    assert_eq!(at, bytes.len(), "trailing bytes");
+    assert_eq!(chunks.first().map(Vec::as_slice), Some(&b"IHDR"[..]));
+    assert_eq!(chunks.last().map(Vec::as_slice), Some(&b"IEND"[..]));
+    assert!(chunks.iter().any(|c| c == b"IDAT"));
+    size
+}
+
+#[test]
+fn figures_are_written_as_png_and_svg() {
+    let model = tiny_pendulum_model();
+    let dir = scratch_dir("figures");
+    let written = write_figures(&model, &dir).expect("figures written");
+    let names: Vec<String> = written
+        .iter()
+        .map(|p| {
+            p.file_name()
+                .expect("a file name")
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    for stem in ["energy_maps", "trajectories", "control_energy"] {
+        for ext in ["png", "svg"] {
+            let name = format!("{stem}.{ext}");
+            assert!(names.contains(&name), "{name} missing from {names:?}");
+        }
+    }
+    for path in &written {
+        let len = std::fs::metadata(path).expect("file exists").len();
+        assert!(len > 20_000, "{} is only {len} bytes", path.display());
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("png") => {
+                let (w, h) = png_dimensions(path);
+                let expected = if path.file_stem().expect("a file stem") == "energy_maps" {
+                    (1500, 640)
+                } else {
+                    (1300, 820)
+                };
+                assert_eq!((w, h), expected, "{}", path.display());
+            }
+            Some("svg") => {
+                let text = std::fs::read_to_string(path).expect("SVG is text");
+                assert!(text.trim_start().starts_with("<svg"));
+                assert!(text.trim_end().ends_with("</svg>"));
+                // Axis labels with units are real text.
+                assert!(text.contains("t (s)") || text.contains("q (rad)"));
+            }
+            other => panic!("unexpected file type {other:?}"),
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn unwritable_directory_is_an_error() {
+    let model = tiny_pendulum_model();
+    let dir = scratch_dir("blocked");
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    // A directory cannot be made under a regular file (even as root).
+    let blocker = dir.join("a-file");
+    std::fs::write(&blocker, b"not a directory").expect("blocker written");
+    let err = write_figures(&model, &blocker.join("figures")).expect_err("must fail");
+    assert!(err.contains("cannot create"), "unhelpful message: {err}");
+    let err = write_figures(&model, &blocker).expect_err("must fail");
+    assert!(!err.is_empty());
+    std::fs::remove_dir_all(&dir).ok();
+}

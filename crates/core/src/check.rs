@@ -1,0 +1,490 @@
+//! What "solved" means (SPEC §7), measured on an evaluation grid over `Ω`
+//! that is not the training set, and in closed loop on the real plant.
+
+use serde::{Deserialize, Serialize};
+
+use crate::design::spec_initial_offsets;
+use crate::model::{baseline_control, baseline_energy, Evaluator, TrainedModel};
+use crate::nn::kernel::{hessian_channel, Order, Workspace};
+use crate::sim::{distance, neural_energy, SimConfig, Simulation, Trajectory};
+
+/// Thresholds of SPEC §7.
+pub const MATCHING_TOLERANCE: f64 = 1e-2;
+pub const GRADIENT_TOLERANCE: f64 = 1e-3;
+pub const FINAL_STATE_TOLERANCE: f64 = 1e-2;
+
+/// Settings of a check.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CheckConfig {
+    /// Grid points per state coordinate (odd, so a centred `x*` is on it).
+    pub grid_per_axis: usize,
+    pub sim: SimConfig,
+    /// Initial conditions as offsets in fractions of `Ω`'s half-widths.
+    pub initial_offsets: Vec<Vec<f64>>,
+}
+
+impl CheckConfig {
+    pub fn default_for(n: usize) -> Self {
+        Self {
+            grid_per_axis: if n == 1 { 61 } else { 13 },
+            sim: SimConfig {
+                t_end_s: if n == 1 { 20.0 } else { 30.0 },
+                ..SimConfig::default()
+            },
+            initial_offsets: spec_initial_offsets(n),
+        }
+    }
+}
+
+/// One closed-loop run of the check, neural and baseline.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClosedLoopCase {
+    pub x0: Vec<f64>,
+    pub final_error: f64,
+    pub settling_time_s: Option<f64>,
+    pub baseline_final_error: f64,
+    pub baseline_settling_time_s: Option<f64>,
+    pub peak_torque: f64,
+    pub baseline_peak_torque: f64,
+    pub blew_up: bool,
+    pub passed: bool,
+}
+
+/// Every SPEC §7 metric.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CheckReport {
+    pub grid_points: usize,
+    /// RMS of the matching residual over RMS of `∂H/∂p`.
+    pub matching_relative_rms: f64,
+    /// The same over the grid points inside `Ω` (no coordinate on a face):
+    /// where the residual lives (reported, not required).
+    #[serde(default)]
+    pub matching_interior_relative_rms: f64,
+    pub grad_norm_at_star: f64,
+    /// Distance (per coordinate, in grid cells) of the grid minimiser of
+    /// `H_d` from `x*`.
+    pub minimiser_offset_cells: f64,
+    pub minimiser: Vec<f64>,
+    /// `H_d(x) > H_d(x*)` at every other grid point.
+    pub strict_minimum: bool,
+    /// Grid points where `H_d(x) ≤ H_d(x*)` (x* excluded).
+    pub points_not_above_star: usize,
+    pub hessian_min_eig_at_star: f64,
+    /// Fraction of the grid where `∇²H_d ⪰ 0` (reported, not required).
+    pub psd_fraction: f64,
+    pub closed_loop: Vec<ClosedLoopCase>,
+    pub matching_ok: bool,
+    pub equilibrium_ok: bool,
+    pub lyapunov_ok: bool,
+    pub closed_loop_ok: bool,
+    pub passed: bool,
+}
+
+/// Evaluation grid: `per_axis` points per coordinate spanning `Ω`.
+pub fn evaluation_grid(model: &TrainedModel, per_axis: usize) -> Vec<f64> {
+    let lo = model.design.domain.lower();
+    let hi = model.design.domain.upper();
+    let d = lo.len();
+    let total = per_axis.pow(d as u32);
+    let mut x = Vec::with_capacity(total * d);
+    for index in 0..total {
+        let mut rest = index;
+        for i in 0..d {
+            let step = rest % per_axis;
+            rest /= per_axis;
+            let t = step as f64 / (per_axis - 1) as f64;
+            x.push(lo[i] + t * (hi[i] - lo[i]));
+        }
+    }
+    x
+}
+
+/// Chunked evaluation of `H_d` and its derivatives over many points.
+pub struct GridValues {
+    pub h_d: Vec<f64>,
+    /// `points × 2n`.
+    pub h_d_grad: Vec<f64>,
+    /// `∂H/∂x` of the plant, `points × 2n`.
+    pub h_grad: Vec<f64>,
+    /// Smallest eigenvalue of `∇²H_d` (if requested).
+    pub hess_min_eig: Vec<f64>,
+}
+
+impl GridValues {
+    /// Component `i` of the matching residual `(I + J1) ∂H_d/∂p − ∂H/∂p`
+    /// at point `k`; `a` is the design's `I + J1`.
+    pub fn matching_residual(&self, a: &nalgebra::DMatrix<f64>, k: usize, i: usize) -> f64 {
+        let n = a.nrows();
+        let d = 2 * n;
+        let mut r = -self.h_grad[k * d + n + i];
+        for j in 0..n {
+            r += a[(i, j)] * self.h_d_grad[k * d + n + j];
+        }
+        r
+    }
+}
+
+pub fn grid_values(model: &TrainedModel, x: &[f64], with_hessian: bool) -> GridValues {
+    let d = 2 * model.dof();
+    let points = x.len() / d;
+    let (theta_h, _) = model.nets.split(&model.theta);
+    let order = if with_hessian {
+        Order::Hessian
+    } else {
+        Order::Gradient
+    };
+    let mut ws = Workspace::default();
+    let mut values = GridValues {
+        h_d: Vec::with_capacity(points),
+        h_d_grad: Vec::with_capacity(points * d),
+        h_grad: Vec::with_capacity(points * d),
+        hess_min_eig: vec![],
+    };
+    const CHUNK: usize = 2048;
+    let mut hess = nalgebra::DMatrix::zeros(d, d);
+    for start in (0..points).step_by(CHUNK) {
+        let end = (start + CHUNK).min(points);
+        let chunk = &x[start * d..end * d];
+        let count = end - start;
+        model.nets.h_a.forward(theta_h, chunk, order, &mut ws);
+        for k in 0..count {
+            let e = model.system.plant().energy(&chunk[k * d..(k + 1) * d]);
+            values.h_d.push(e.h + ws.out[k]);
+            for j in 0..d {
+                values
+                    .h_d_grad
+                    .push(e.h_grad[j] + ws.out[(1 + j) * count + k]);
+                values.h_grad.push(e.h_grad[j]);
+            }
+            if with_hessian {
+                for i in 0..d {
+                    for j in 0..d {
+                        hess[(i, j)] =
+                            e.h_hess[(i, j)] + ws.out[hessian_channel(d, i, j) * count + k];
+                    }
+                }
+                values
+                    .hess_min_eig
+                    .push(hess.clone().symmetric_eigenvalues().min());
+            }
+        }
+    }
+    values
+}
+
+/// Runs every SPEC §7 check.
+pub fn check(model: &TrainedModel, config: &CheckConfig) -> CheckReport {
+    let mut job = CheckJob::new(model.clone(), config.clone());
+    while !job.advance() {}
+    job.finish()
+}
+
+/// Grid points evaluated per piece of a `CheckJob`.
+const GRID_PIECE_POINTS: usize = 96;
+/// Integration steps per piece of a `CheckJob`.
+const SIM_PIECE_STEPS: usize = 10;
+
+/// The SPEC §7 check as a job that advances one small piece at a time, so
+/// the explorer can run it within a frame budget. `check` runs the same
+/// job to the end, so both report identical numbers.
+pub struct CheckJob {
+    model: TrainedModel,
+    config: CheckConfig,
+    evaluator: Evaluator,
+    energy_evaluator: Evaluator,
+    grid: Vec<f64>,
+    /// Grid points done.
+    cursor: usize,
+    residual_sq: f64,
+    reference_sq: f64,
+    interior_residual_sq: f64,
+    interior_reference_sq: f64,
+    star_h_d: f64,
+    grad_norm_at_star: f64,
+    hessian_min_eig_at_star: f64,
+    min_value: f64,
+    minimiser: Vec<f64>,
+    points_not_above_star: usize,
+    psd_count: usize,
+    /// Neural and baseline run per initial condition.
+    runs: Vec<(Simulation, Simulation)>,
+    /// Initial condition being simulated.
+    run_cursor: usize,
+}
+
+impl CheckJob {
+    pub fn new(model: TrainedModel, config: CheckConfig) -> Self {
+        let grid = evaluation_grid(&model, config.grid_per_axis);
+        let x_star = model.design.x_star();
+        let mut evaluator = model.evaluator();
+        let star = evaluator.desired_energy(&x_star);
+        let runs = config
+            .initial_offsets
+            .iter()
+            .map(|offset| {
+                let x0 = model.design.state_from_offset(offset);
+                (
+                    Simulation::new(&x0, &config.sim),
+                    Simulation::new(&x0, &config.sim),
+                )
+            })
+            .collect();
+        Self {
+            energy_evaluator: evaluator.clone(),
+            evaluator,
+            grid,
+            cursor: 0,
+            residual_sq: 0.0,
+            reference_sq: 0.0,
+            interior_residual_sq: 0.0,
+            interior_reference_sq: 0.0,
+            star_h_d: star.h_d,
+            grad_norm_at_star: star.h_d_grad.norm(),
+            hessian_min_eig_at_star: star.h_d_hess.clone().symmetric_eigenvalues().min(),
+            min_value: star.h_d,
+            minimiser: x_star,
+            points_not_above_star: 0,
+            psd_count: 0,
+            runs,
+            run_cursor: 0,
+            model,
+            config,
+        }
+    }
+
+    pub fn model(&self) -> &TrainedModel {
+        &self.model
+    }
+
+    fn grid_points(&self) -> usize {
+        self.grid.len() / (2 * self.model.dof())
+    }
+
+    /// Grid cell widths per coordinate.
+    fn cell(&self) -> Vec<f64> {
+        let per_axis = self.config.grid_per_axis;
+        self.model
+            .design
+            .domain
+            .half_width()
+            .iter()
+            .map(|h| 2.0 * h / (per_axis - 1) as f64)
+            .collect()
+    }
+
+    /// Work done, in [0, 1] (the grid counts for 30 %, the runs for 70 %).
+    pub fn progress(&self) -> f64 {
+        let grid_part = self.cursor as f64 / self.grid_points().max(1) as f64;
+        let runs_part = self
+            .runs
+            .iter()
+            .map(|(neural, baseline)| 0.5 * (neural.progress() + baseline.progress()))
+            .sum::<f64>()
+            / self.runs.len().max(1) as f64;
+        0.3 * grid_part + 0.7 * runs_part
+    }
+
+    /// Does one piece of work; returns whether the job is finished.
+    pub fn advance(&mut self) -> bool {
+        if self.cursor < self.grid_points() {
+            self.advance_grid();
+            return false;
+        }
+        let Some((neural, baseline)) = self.runs.get_mut(self.run_cursor) else {
+            return true;
+        };
+        let system = &self.model.system;
+        if !neural.is_finished() {
+            let (control, energy) = (&mut self.evaluator, &mut self.energy_evaluator);
+            neural.advance(
+                system,
+                SIM_PIECE_STEPS,
+                |x| control.control(x),
+                |x| neural_energy(energy, x),
+            );
+        } else if !baseline.is_finished() {
+            let design = &self.model.design;
+            baseline.advance(
+                system,
+                SIM_PIECE_STEPS,
+                |x| baseline_control(system, design, x),
+                |x| baseline_energy(system, design, x),
+            );
+        } else {
+            self.run_cursor += 1;
+        }
+        self.run_cursor >= self.runs.len()
+    }
+
+    fn advance_grid(&mut self) {
+        let n = self.model.dof();
+        let d = 2 * n;
+        let end = (self.cursor + GRID_PIECE_POINTS).min(self.grid_points());
+        let chunk = &self.grid[self.cursor * d..end * d];
+        let values = grid_values(&self.model, chunk, true);
+        let design = &self.model.design;
+        let a = design.interconnection();
+        let (lower, upper) = (design.domain.lower(), design.domain.upper());
+        let x_star = design.x_star();
+        let cell = self.cell();
+        for (k, x) in chunk.chunks_exact(d).enumerate() {
+            // Matching residual (I + J1) ∂H_d/∂p − ∂H/∂p.
+            let on_face = (0..d).any(|i| {
+                let tolerance = 1e-9 * (upper[i] - lower[i]).abs().max(1.0);
+                (x[i] - lower[i]).abs() <= tolerance || (x[i] - upper[i]).abs() <= tolerance
+            });
+            for i in 0..n {
+                let r = values.matching_residual(&a, k, i);
+                let reference = values.h_grad[k * d + n + i].powi(2);
+                self.residual_sq += r * r;
+                self.reference_sq += reference;
+                if !on_face {
+                    self.interior_residual_sq += r * r;
+                    self.interior_reference_sq += reference;
+                }
+            }
+            // Minimiser over grid ∪ {x*}, and strictness of the minimum.
+            let on_star = x
+                .iter()
+                .zip(&x_star)
+                .zip(&cell)
+                .all(|((v, s), c)| (v - s).abs() < 1e-9 * c.max(1.0));
+            if !on_star && values.h_d[k] <= self.star_h_d {
+                self.points_not_above_star += 1;
+            }
+            if values.h_d[k] < self.min_value {
+                self.min_value = values.h_d[k];
+                self.minimiser = x.to_vec();
+            }
+            if values.hess_min_eig.get(k).is_some_and(|m| *m >= -1e-9) {
+                self.psd_count += 1;
+            }
+        }
+        self.cursor = end;
+    }
+
+    /// The report; call once `advance` has returned `true` (earlier, the
+    /// unfinished parts count as failed).
+    pub fn finish(self) -> CheckReport {
+        let x_star = self.model.design.x_star();
+        let points = self.grid_points();
+        let matching_relative_rms = (self.residual_sq / self.reference_sq.max(1e-300)).sqrt();
+        let matching_interior_relative_rms =
+            (self.interior_residual_sq / self.interior_reference_sq.max(1e-300)).sqrt();
+        let minimiser_offset_cells = self
+            .minimiser
+            .iter()
+            .zip(&x_star)
+            .zip(&self.cell())
+            .map(|((m, s), c)| (m - s).abs() / c)
+            .fold(0.0, f64::max);
+        let closed_loop: Vec<ClosedLoopCase> = self
+            .runs
+            .iter()
+            .map(|(neural, baseline)| {
+                let x0 = neural.trajectory().x.first().cloned().unwrap_or_default();
+                let finished = neural.is_finished() && baseline.is_finished();
+                let mut case =
+                    closed_loop_case(x0, neural.trajectory(), baseline.trajectory(), &x_star);
+                case.passed &= finished;
+                case
+            })
+            .collect();
+        let matching_ok = matching_relative_rms < MATCHING_TOLERANCE;
+        let equilibrium_ok =
+            self.grad_norm_at_star < GRADIENT_TOLERANCE && minimiser_offset_cells <= 1.0 + 1e-9;
+        let lyapunov_ok = self.points_not_above_star == 0 && self.hessian_min_eig_at_star > 0.0;
+        let closed_loop_ok = closed_loop.iter().all(|c| c.passed);
+        CheckReport {
+            grid_points: points,
+            matching_relative_rms,
+            matching_interior_relative_rms,
+            grad_norm_at_star: self.grad_norm_at_star,
+            minimiser_offset_cells,
+            minimiser: self.minimiser,
+            strict_minimum: self.points_not_above_star == 0,
+            points_not_above_star: self.points_not_above_star,
+            hessian_min_eig_at_star: self.hessian_min_eig_at_star,
+            psd_fraction: self.psd_count as f64 / points.max(1) as f64,
+            closed_loop,
+            matching_ok,
+            equilibrium_ok,
+            lyapunov_ok,
+            closed_loop_ok,
+            passed: matching_ok && equilibrium_ok && lyapunov_ok && closed_loop_ok,
+        }
+    }
+}
+
+fn closed_loop_case(
+    x0: Vec<f64>,
+    neural: &Trajectory,
+    baseline: &Trajectory,
+    x_star: &[f64],
+) -> ClosedLoopCase {
+    let final_error = neural
+        .final_state()
+        .filter(|_| neural.failure.is_none())
+        .map_or(f64::INFINITY, |x| distance(x, x_star));
+    let baseline_final_error = baseline
+        .final_state()
+        .filter(|_| baseline.failure.is_none())
+        .map_or(f64::INFINITY, |x| distance(x, x_star));
+    ClosedLoopCase {
+        x0,
+        final_error,
+        settling_time_s: neural.settling_time(x_star, FINAL_STATE_TOLERANCE),
+        baseline_final_error,
+        baseline_settling_time_s: baseline.settling_time(x_star, FINAL_STATE_TOLERANCE),
+        peak_torque: neural.peak_torque(),
+        baseline_peak_torque: baseline.peak_torque(),
+        blew_up: neural.failure.is_some(),
+        passed: final_error < FINAL_STATE_TOLERANCE,
+    }
+}
+
+impl CheckReport {
+    /// One line per criterion, for the CLI.
+    pub fn lines(&self) -> Vec<String> {
+        let mark = |ok: bool| if ok { "PASS" } else { "FAIL" };
+        let fmt_t = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("{t:.2} s"));
+        let mut lines = vec![
+            format!(
+                "{} matching: relative RMS {:.3e} (< {MATCHING_TOLERANCE:.0e}) over {} grid points ({:.3e} inside Ω, off its faces)",
+                mark(self.matching_ok),
+                self.matching_relative_rms,
+                self.grid_points,
+                self.matching_interior_relative_rms
+            ),
+            format!(
+                "{} equilibrium: |∇H_d(x*)| = {:.3e} (< {GRADIENT_TOLERANCE:.0e}); grid minimiser {:.2} cells from x*",
+                mark(self.equilibrium_ok),
+                self.grad_norm_at_star,
+                self.minimiser_offset_cells
+            ),
+            format!(
+                "{} lyapunov: strict minimum at x* ({} grid points not above it); min eig ∇²H_d(x*) = {:.3e}; ∇²H_d ⪰ 0 on {:.1}% of the grid",
+                mark(self.lyapunov_ok),
+                self.points_not_above_star,
+                self.hessian_min_eig_at_star,
+                100.0 * self.psd_fraction
+            ),
+        ];
+        for case in &self.closed_loop {
+            lines.push(format!(
+                "{} closed loop from {:?}: |x(T)-x*| = {:.2e}, settles in {} (baseline {:.2e}, {}), peak |u| {:.2} N·m (baseline {:.2}){}",
+                mark(case.passed),
+                case.x0.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+                case.final_error,
+                fmt_t(case.settling_time_s),
+                case.baseline_final_error,
+                fmt_t(case.baseline_settling_time_s),
+                case.peak_torque,
+                case.baseline_peak_torque,
+                if case.blew_up { " — simulation blew up" } else { "" }
+            ));
+        }
+        lines.push(format!("{} overall", mark(self.passed)));
+        lines
+    }
+}

@@ -1,0 +1,17 @@
+//! The core of Neural IDA-PBC Explorer: learn the added energy `H_a` and
+//! damping `R_a` of an IDA-PBC controller with physics-informed neural
+//! networks, then simulate and check the closed loop.
+//!
+//! No UI, no terminal, no file I/O: callers (the explorer, the `nidapbc`
+//! CLI, the tests) hand it data and get data back. `pub` here means "for
+//! the faces". See ARCHITECTURE.md for the data flow.
+
+pub mod bench;
+pub mod check;
+pub mod design;
+pub mod model;
+pub mod nn;
+pub mod plant;
+pub mod sim;
+pub mod train;
+pub mod weights;

@@ -1,0 +1,184 @@
+//! A trained Neural IDA-PBC controller and the analytical baseline
+//! (SPEC §5–6): `H_d`, `R2` and `u(x)` from the networks' weights.
+
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use crate::design::Design;
+use crate::nn::kernel::{hessian_channel, Order, Workspace};
+use crate::nn::networks::{r2_from_output, Networks};
+use crate::plant::System;
+use crate::train::loss::LossTerms;
+
+/// Where a trained model came from (SPEC §8 `training`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrainingRecord {
+    pub seed: u64,
+    pub adam_steps: u64,
+    pub lbfgs_iterations: u64,
+    pub loss: LossTerms,
+}
+
+/// Networks, weights and the design they were trained for.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainedModel {
+    pub system: System,
+    pub design: Design,
+    pub nets: Networks,
+    pub theta: Vec<f64>,
+    pub record: TrainingRecord,
+}
+
+/// `H_d`, `∇H_d`, `∇²H_d` at one state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DesiredEnergy {
+    pub h_d: f64,
+    pub h_d_grad: DVector<f64>,
+    pub h_d_hess: DMatrix<f64>,
+}
+
+/// Evaluates a trained model; holds reusable buffers.
+#[derive(Clone, Debug)]
+pub struct Evaluator {
+    pub model: TrainedModel,
+    h_a_ws: Workspace,
+    r2_ws: Workspace,
+}
+
+impl TrainedModel {
+    pub fn dof(&self) -> usize {
+        self.system.dof()
+    }
+    pub fn evaluator(&self) -> Evaluator {
+        Evaluator {
+            model: self.clone(),
+            h_a_ws: Workspace::default(),
+            r2_ws: Workspace::default(),
+        }
+    }
+}
+
+impl Evaluator {
+    /// `H_a` values at many points (`points × 2n`), for heat maps.
+    pub fn h_a_values(&mut self, x: &[f64]) -> Vec<f64> {
+        let (theta_h, _) = self.model.nets.split(&self.model.theta);
+        self.model
+            .nets
+            .h_a
+            .forward(theta_h, x, Order::Value, &mut self.h_a_ws);
+        self.h_a_ws.out.clone()
+    }
+
+    /// `H_d = H + H_a` values at many points.
+    pub fn h_d_values(&mut self, x: &[f64]) -> Vec<f64> {
+        let d = 2 * self.model.dof();
+        let h_a = self.h_a_values(x);
+        h_a.iter()
+            .enumerate()
+            .map(|(k, v)| {
+                self.model
+                    .system
+                    .plant()
+                    .hamiltonian(&x[k * d..(k + 1) * d])
+                    + v
+            })
+            .collect()
+    }
+
+    /// `H_d` and its exact gradient and Hessian at one state.
+    pub fn desired_energy(&mut self, x: &[f64]) -> DesiredEnergy {
+        let d = 2 * self.model.dof();
+        let (theta_h, _) = self.model.nets.split(&self.model.theta);
+        self.model
+            .nets
+            .h_a
+            .forward(theta_h, x, Order::Hessian, &mut self.h_a_ws);
+        let e = self.model.system.plant().energy(x);
+        let out = &self.h_a_ws.out;
+        DesiredEnergy {
+            h_d: e.h + out[0],
+            h_d_grad: DVector::from_fn(d, |j, _| e.h_grad[j] + out[1 + j]),
+            h_d_hess: DMatrix::from_fn(d, d, |i, j| {
+                e.h_hess[(i, j)] + out[hessian_channel(d, i, j)]
+            }),
+        }
+    }
+
+    /// `∇H_d` at one state (cheaper than [`Evaluator::desired_energy`]).
+    pub fn h_d_grad(&mut self, x: &[f64]) -> DVector<f64> {
+        let d = 2 * self.model.dof();
+        let (theta_h, _) = self.model.nets.split(&self.model.theta);
+        self.model
+            .nets
+            .h_a
+            .forward(theta_h, x, Order::Gradient, &mut self.h_a_ws);
+        let grad = self.model.system.plant().energy_grad(x);
+        DVector::from_fn(d, |j, _| grad[j] + self.h_a_ws.out[1 + j])
+    }
+
+    /// The learned damping `R2(x)` (n × n).
+    pub fn r2(&mut self, x: &[f64]) -> DMatrix<f64> {
+        let n = self.model.dof();
+        let (_, theta_r) = self.model.nets.split(&self.model.theta);
+        self.model
+            .nets
+            .r2
+            .forward(theta_r, x, Order::Value, &mut self.r2_ws);
+        r2_from_output(&self.r2_ws.out, n)
+    }
+
+    /// `F_d(x) = J_d - R_d` (2n × 2n).
+    pub fn f_d(&mut self, x: &[f64]) -> DMatrix<f64> {
+        let n = self.model.dof();
+        let r2 = self.r2(x);
+        let a = self.model.design.interconnection();
+        let lower = &self.model.design.j2 - self.model.system.damping() - r2;
+        let mut f = DMatrix::zeros(2 * n, 2 * n);
+        f.view_mut((0, n), (n, n)).copy_from(&a);
+        f.view_mut((n, 0), (n, n)).copy_from(&(-a.transpose()));
+        f.view_mut((n, n), (n, n)).copy_from(&lower);
+        f
+    }
+
+    /// The Neural IDA-PBC control law (SPEC §5):
+    /// `u = -(I+J1)ᵀ ∂H_d/∂q + (J2 - D - R2) ∂H_d/∂p + ∂H/∂q + D ∂H/∂p`.
+    pub fn control(&mut self, x: &[f64]) -> DVector<f64> {
+        let n = self.model.dof();
+        let h_d_grad = self.h_d_grad(x);
+        let h_grad = self.model.system.plant().energy_grad(x);
+        let r2 = self.r2(x);
+        let design = &self.model.design;
+        let damping = self.model.system.damping();
+        let a = design.interconnection();
+        let dhd_dq = h_d_grad.rows(0, n);
+        let dhd_dp = h_d_grad.rows(n, n);
+        let dh_dq = h_grad.rows(0, n);
+        let dh_dp = h_grad.rows(n, n);
+        -a.transpose() * dhd_dq + (&design.j2 - damping - r2) * dhd_dp + dh_dq + damping * dh_dp
+    }
+}
+
+/// Pure potential-energy compensation (SPEC §6):
+/// `u⁰ = ∂U/∂q - G_d (q - q*) - K_v M(q)⁻¹ p`.
+pub fn baseline_control(system: &System, design: &Design, x: &[f64]) -> DVector<f64> {
+    let n = system.dof();
+    let (q, p) = x.split_at(n);
+    let plant = system.plant();
+    let velocity = plant
+        .mass_matrix(q)
+        .try_inverse()
+        .map(|m_inv| m_inv * DVector::from_column_slice(p))
+        .unwrap_or_else(|| DVector::from_element(n, f64::NAN));
+    let q_err = DVector::from_fn(n, |i, _| q[i] - design.q_star[i]);
+    plant.potential_grad(q) - &design.g_d * q_err - &design.k_v * velocity
+}
+
+/// The baseline's desired energy `H_d⁰ = ½ pᵀ M⁻¹ p + ½ (q-q*)ᵀ G_d (q-q*)`.
+pub fn baseline_energy(system: &System, design: &Design, x: &[f64]) -> f64 {
+    let n = system.dof();
+    let (q, _) = x.split_at(n);
+    let plant = system.plant();
+    let kinetic = plant.hamiltonian(x) - plant.potential(q);
+    let q_err = DVector::from_fn(n, |i, _| q[i] - design.q_star[i]);
+    kinetic + 0.5 * q_err.dot(&(&design.g_d * &q_err))
+}

@@ -1,0 +1,273 @@
+//! Closed-loop simulation of the real plant (SPEC §5): fixed-step RK4 of
+//! `ẋ = F ∇H + g u(x)`. The plant, not the target system, is integrated, so
+//! a matching error shows up as a displaced or slow closed loop.
+
+use nalgebra::DVector;
+use serde::{Deserialize, Serialize};
+
+use crate::design::Design;
+use crate::model::{baseline_control, baseline_energy, Evaluator};
+use crate::plant::System;
+
+/// Integration settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimConfig {
+    /// Step, s.
+    pub dt_s: f64,
+    /// Final time, s.
+    pub t_end_s: f64,
+    /// Optional symmetric limit on each torque, N·m.
+    pub torque_limit: Option<f64>,
+    /// Record every k-th step (1 = all).
+    pub record_every: usize,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            dt_s: 0.01,
+            t_end_s: 20.0,
+            torque_limit: None,
+            record_every: 1,
+        }
+    }
+}
+
+/// Why a simulation stopped early.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum SimFailure {
+    /// The state left every reasonable bound or became non-finite.
+    BlewUp { t_s: f64 },
+}
+
+/// One recorded trajectory.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Trajectory {
+    pub t_s: Vec<f64>,
+    /// States `(q, p)`.
+    pub x: Vec<Vec<f64>>,
+    /// Torques applied (after the limit), N·m.
+    pub u: Vec<Vec<f64>>,
+    /// Desired energy along the trajectory.
+    pub h_d: Vec<f64>,
+    pub failure: Option<SimFailure>,
+}
+
+impl Trajectory {
+    /// First time after which `‖x - x*‖` stays below `tolerance`
+    /// (`None` if it never settles within the run).
+    pub fn settling_time(&self, x_star: &[f64], tolerance: f64) -> Option<f64> {
+        if self.failure.is_some() {
+            return None;
+        }
+        let mut settled_since = None;
+        for (t, x) in self.t_s.iter().zip(&self.x) {
+            if distance(x, x_star) < tolerance {
+                settled_since.get_or_insert(*t);
+            } else {
+                settled_since = None;
+            }
+        }
+        settled_since
+    }
+    pub fn final_state(&self) -> Option<&Vec<f64>> {
+        self.x.last()
+    }
+    /// Largest torque magnitude along the run, N·m.
+    pub fn peak_torque(&self) -> f64 {
+        self.u
+            .iter()
+            .flat_map(|u| u.iter())
+            .fold(0.0, |m: f64, v| m.max(v.abs()))
+    }
+}
+
+pub fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// State magnitude beyond which a run counts as blown up.
+pub const BLOW_UP_NORM: f64 = 1e6;
+
+/// Whether a state (or the torque at it) is non-finite or beyond
+/// [`BLOW_UP_NORM`]: the one blow-up test of every closed loop.
+pub fn is_blown_up(x: &[f64]) -> bool {
+    x.iter().any(|v| !v.is_finite() || v.abs() > BLOW_UP_NORM)
+}
+
+/// `u` clamped to `±limit` on every axis (N·m), if a limit is set.
+pub fn saturate(mut u: DVector<f64>, torque_limit: Option<f64>) -> DVector<f64> {
+    if let Some(limit) = torque_limit {
+        u.iter_mut().for_each(|v| *v = v.clamp(-limit, limit));
+    }
+    u
+}
+
+/// One fixed-step RK4 step of the real plant `ẋ = F ∇H + g u`, from `x`
+/// where the torque `u_at_x` was already evaluated (callers record it);
+/// `input` gives the torque at the intermediate stages. The one RK4 of the
+/// project: the check, the CLI, the figures, the explorer's animation and
+/// the benchmark all step with it.
+pub fn rk4_step(
+    system: &System,
+    x: &DVector<f64>,
+    u_at_x: &DVector<f64>,
+    dt_s: f64,
+    mut input: impl FnMut(&[f64]) -> DVector<f64>,
+) -> DVector<f64> {
+    let plant = system.plant();
+    let field = |x: &DVector<f64>, u: &DVector<f64>| plant.dynamics(x.as_slice(), u.as_slice());
+    let k1 = field(x, u_at_x);
+    let x2 = x + &k1 * (0.5 * dt_s);
+    let k2 = field(&x2, &input(x2.as_slice()));
+    let x3 = x + &k2 * (0.5 * dt_s);
+    let k3 = field(&x3, &input(x3.as_slice()));
+    let x4 = x + &k3 * dt_s;
+    let k4 = field(&x4, &input(x4.as_slice()));
+    x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt_s / 6.0)
+}
+
+/// A closed-loop run that can be advanced a few steps at a time (the
+/// explorer spreads the SPEC §7 check over frames). Running it in pieces
+/// gives exactly the trajectory of one `simulate` call.
+#[derive(Clone, Debug)]
+pub struct Simulation {
+    x: DVector<f64>,
+    /// Index of the next step to take (its state is `x`).
+    step: usize,
+    steps: usize,
+    config: SimConfig,
+    trajectory: Trajectory,
+    finished: bool,
+}
+
+impl Simulation {
+    pub fn new(x0: &[f64], config: &SimConfig) -> Self {
+        Self {
+            x: DVector::from_column_slice(x0),
+            step: 0,
+            steps: (config.t_end_s / config.dt_s).round().max(0.0) as usize,
+            config: config.clone(),
+            trajectory: Trajectory::default(),
+            finished: false,
+        }
+    }
+
+    pub fn is_finished(&self) -> bool {
+        self.finished
+    }
+
+    /// Fraction of the horizon simulated, in [0, 1].
+    pub fn progress(&self) -> f64 {
+        if self.finished {
+            1.0
+        } else {
+            self.step as f64 / (self.steps + 1) as f64
+        }
+    }
+
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.trajectory
+    }
+
+    pub fn into_trajectory(self) -> Trajectory {
+        self.trajectory
+    }
+
+    /// Takes up to `max_steps` RK4 steps of the real plant under `control`;
+    /// `energy` gives the desired energy to record. Returns whether the run
+    /// has finished (horizon reached or blown up).
+    pub fn advance(
+        &mut self,
+        system: &System,
+        max_steps: usize,
+        mut control: impl FnMut(&[f64]) -> DVector<f64>,
+        mut energy: impl FnMut(&[f64]) -> f64,
+    ) -> bool {
+        let limit = self.config.torque_limit;
+        let mut input = |x: &[f64]| saturate(control(x), limit);
+        let every = self.config.record_every.max(1);
+        let dt = self.config.dt_s;
+        let mut taken = 0;
+        while !self.finished && taken < max_steps {
+            let step = self.step;
+            let t = step as f64 * dt;
+            let x = &mut self.x;
+            let u = input(x.as_slice());
+            if is_blown_up(x.as_slice()) || u.iter().any(|v| !v.is_finite()) {
+                self.trajectory.failure = Some(SimFailure::BlewUp { t_s: t });
+                self.finished = true;
+                break;
+            }
+            if step.is_multiple_of(every) || step == self.steps {
+                self.trajectory.t_s.push(t);
+                self.trajectory.x.push(x.as_slice().to_vec());
+                self.trajectory.u.push(u.as_slice().to_vec());
+                self.trajectory.h_d.push(energy(x.as_slice()));
+            }
+            if step == self.steps {
+                self.finished = true;
+                break;
+            }
+            *x = rk4_step(system, x, &u, dt, &mut input);
+            self.step += 1;
+            taken += 1;
+        }
+        self.finished
+    }
+}
+
+/// Integrates the real plant under `control` from `x0`; `energy` gives the
+/// desired energy to record.
+pub fn simulate(
+    system: &System,
+    x0: &[f64],
+    config: &SimConfig,
+    control: impl FnMut(&[f64]) -> DVector<f64>,
+    energy: impl FnMut(&[f64]) -> f64,
+) -> Trajectory {
+    let mut run = Simulation::new(x0, config);
+    run.advance(system, usize::MAX, control, energy);
+    run.into_trajectory()
+}
+
+/// Desired energy `H + H_a` of the neural design at `x`.
+pub fn neural_energy(evaluator: &mut Evaluator, x: &[f64]) -> f64 {
+    let h_a = evaluator.h_a_values(x)[0];
+    evaluator.model.system.plant().hamiltonian(x) + h_a
+}
+
+/// The real plant under the Neural IDA-PBC law.
+pub fn simulate_neural(evaluator: &mut Evaluator, x0: &[f64], config: &SimConfig) -> Trajectory {
+    let system = evaluator.model.system.clone();
+    // A second evaluator for the recorded energies, since both closures
+    // need one mutably.
+    let mut energy_eval = evaluator.clone();
+    simulate(
+        &system,
+        x0,
+        config,
+        |x| evaluator.control(x),
+        |x| neural_energy(&mut energy_eval, x),
+    )
+}
+
+/// The real plant under the analytical baseline.
+pub fn simulate_baseline(
+    system: &System,
+    design: &Design,
+    x0: &[f64],
+    config: &SimConfig,
+) -> Trajectory {
+    simulate(
+        system,
+        x0,
+        config,
+        |x| baseline_control(system, design, x),
+        |x| baseline_energy(system, design, x),
+    )
+}

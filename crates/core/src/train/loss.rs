@@ -1,0 +1,584 @@
+//! The Neural IDA-PBC loss (SPEC §4) with its exact gradient.
+//!
+//! Parameters are one flat vector `θ = [θ_Ha | θ_R2]`. Plant energies at the
+//! collocation points are fixed between resamplings, so they are computed
+//! once per point set; each evaluation then runs the `H_a` network (value,
+//! gradient and, where a residual needs it, Hessian channels) and the `R2`
+//! network (value) forward, forms every residual per point, and runs the
+//! networks' adjoints with the per-point sensitivities.
+
+use nalgebra::{DMatrix, Matrix2, Matrix4};
+use serde::{Deserialize, Serialize};
+
+use crate::design::{Design, ResidualPoints};
+use crate::nn::kernel::{channel_count, hessian_channel, hessian_pairs, Order, Workspace};
+use crate::nn::networks::{lower_fixed, r2_from_lower, Networks};
+use crate::plant::System;
+use crate::train::collocation::PointSet;
+use crate::train::eig::{fd_spectrum, symmetric_spectrum};
+/// Every residual of SPEC §4, reported separately.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct LossTerms {
+    pub damping: f64,
+    pub harmonic: f64,
+    /// `damping + harmonic`.
+    pub transient: f64,
+    pub eq: f64,
+    pub lyap: f64,
+    pub matching: f64,
+    pub comp: f64,
+    /// `transient + eq + lyap + matching + λ comp`.
+    pub total: f64,
+}
+
+impl LossTerms {
+    pub fn is_finite(&self) -> bool {
+        self.total.is_finite()
+            && [
+                self.damping,
+                self.harmonic,
+                self.eq,
+                self.lyap,
+                self.matching,
+                self.comp,
+            ]
+            .iter()
+            .all(|v| v.is_finite())
+    }
+}
+
+/// Multipliers of each residual in the total (1 by default; `comp` is
+/// further multiplied by `λ`). Tests switch all but one off to check each
+/// residual's gradient alone; the explorer lets a student do the same.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TermWeights {
+    pub damping: f64,
+    pub harmonic: f64,
+    pub eq: f64,
+    pub lyap: f64,
+    pub matching: f64,
+    pub comp: f64,
+}
+
+impl Default for TermWeights {
+    fn default() -> Self {
+        Self {
+            damping: 1.0,
+            harmonic: 1.0,
+            eq: 1.0,
+            lyap: 1.0,
+            matching: 1.0,
+            comp: 1.0,
+        }
+    }
+}
+
+impl TermWeights {
+    /// Only one residual switched on.
+    pub fn only(name: &str) -> Self {
+        let mut w = Self {
+            damping: 0.0,
+            harmonic: 0.0,
+            eq: 0.0,
+            lyap: 0.0,
+            matching: 0.0,
+            comp: 0.0,
+        };
+        match name {
+            "damping" => w.damping = 1.0,
+            "harmonic" => w.harmonic = 1.0,
+            "eq" => w.eq = 1.0,
+            "lyap" => w.lyap = 1.0,
+            "matching" => w.matching = 1.0,
+            "comp" => w.comp = 1.0,
+            _ => {}
+        }
+        w
+    }
+}
+/// Per-evaluation buffers for one point set.
+#[derive(Clone, Debug, Default)]
+struct SetBuffers {
+    ws: Workspace,
+    out_adj: Vec<f64>,
+}
+
+/// The loss over one block of collocation points. Blocks keep each
+/// layer's channel buffers inside the caches (measured: the per-point cost
+/// of a step at 1,024 points in one block was 2.5× that at 256).
+#[derive(Clone, Debug)]
+struct ChunkLoss {
+    system: System,
+    design: Design,
+    nets: Networks,
+    term_weights: TermWeights,
+    /// `A = I + J1`.
+    a: DMatrix<f64>,
+    /// `A`, `AᵀA`, `J2` and `D` in fixed-size form for the per-point work.
+    a_fixed: Matrix2<f64>,
+    k_fixed: Matrix2<f64>,
+    j2_fixed: Matrix2<f64>,
+    damping_fixed: Matrix2<f64>,
+    pairs: Vec<(usize, usize)>,
+    colloc: PointSet,
+    zero_p: Option<PointSet>,
+    star: PointSet,
+    colloc_buf: SetBuffers,
+    zero_p_buf: SetBuffers,
+    star_buf: SetBuffers,
+    r2_buf: SetBuffers,
+    /// This block's share of the loss and its gradient, summed by
+    /// [`Loss::evaluate`] in block order.
+    partial: LossTerms,
+    partial_grad: Vec<f64>,
+}
+
+impl ChunkLoss {
+    fn new(system: System, design: Design, nets: Networks, colloc_x: Vec<f64>) -> Self {
+        let a = design.interconnection();
+        let n = system.dof();
+        let fixed = |m: &DMatrix<f64>| {
+            Matrix2::from_fn(|i, j| if i < n && j < n { m[(i, j)] } else { 0.0 })
+        };
+        let a_fixed = fixed(&a);
+        let k_fixed = a_fixed.transpose() * a_fixed;
+        let j2_fixed = fixed(&design.j2);
+        let damping_fixed = fixed(system.damping());
+        let mut loss = Self {
+            a_fixed,
+            k_fixed,
+            j2_fixed,
+            damping_fixed,
+            pairs: hessian_pairs(2 * n),
+            colloc: PointSet::default(),
+            zero_p: None,
+            star: PointSet::new(&system, design.x_star()),
+            system,
+            design,
+            nets,
+            term_weights: TermWeights::default(),
+            a,
+            colloc_buf: SetBuffers::default(),
+            zero_p_buf: SetBuffers::default(),
+            star_buf: SetBuffers::default(),
+            r2_buf: SetBuffers::default(),
+            partial: LossTerms::default(),
+            partial_grad: vec![],
+        };
+        loss.set_points(colloc_x);
+        loss
+    }
+
+    fn set_points(&mut self, colloc_x: Vec<f64>) {
+        let n = self.system.dof();
+        let needs_zero_p = self.design.comp_points == ResidualPoints::ZeroMomentum
+            || self.design.lyap_points == ResidualPoints::ZeroMomentum;
+        self.zero_p = needs_zero_p.then(|| {
+            let mut x0 = colloc_x.clone();
+            for row in x0.chunks_mut(2 * n) {
+                row[n..].iter_mut().for_each(|p| *p = 0.0);
+            }
+            PointSet::new(&self.system, x0)
+        });
+        self.colloc = PointSet::new(&self.system, colloc_x);
+    }
+
+    /// Orders each point set's forward pass needs.
+    fn orders(&self) -> (Order, Order) {
+        let colloc = if self.design.lyap_points == ResidualPoints::Collocation {
+            Order::Hessian
+        } else {
+            Order::Gradient
+        };
+        let zero_p = if self.design.lyap_points == ResidualPoints::ZeroMomentum {
+            Order::Hessian
+        } else {
+            Order::Gradient
+        };
+        (colloc, zero_p)
+    }
+
+    /// Adds this block's share of every residual (each mean taken over
+    /// `1 / inv_n` points in all) to `terms`, and of `∂L/∂θ` to `grad`;
+    /// `include_star` adds the terms evaluated at `x*` (once per loss).
+    fn evaluate_into(
+        &mut self,
+        theta: &[f64],
+        grad: Option<&mut [f64]>,
+        inv_n: f64,
+        include_star: bool,
+        terms: &mut LossTerms,
+    ) {
+        let n = self.system.dof();
+        let d = 2 * n;
+        let (theta_h, theta_r) = self.nets.split(theta);
+        let want_grad = grad.is_some();
+        let (colloc_order, zero_p_order) = self.orders();
+
+        self.nets.h_a.forward(
+            theta_h,
+            &self.colloc.x,
+            colloc_order,
+            &mut self.colloc_buf.ws,
+        );
+        if let Some(zero_p) = &self.zero_p {
+            self.nets
+                .h_a
+                .forward(theta_h, &zero_p.x, zero_p_order, &mut self.zero_p_buf.ws);
+        }
+        if include_star {
+            self.nets.h_a.forward(
+                theta_h,
+                &self.star.x,
+                Order::Gradient,
+                &mut self.star_buf.ws,
+            );
+        }
+        self.nets
+            .r2
+            .forward(theta_r, &self.colloc.x, Order::Value, &mut self.r2_buf.ws);
+
+        for buf in [
+            &mut self.colloc_buf,
+            &mut self.zero_p_buf,
+            &mut self.star_buf,
+            &mut self.r2_buf,
+        ] {
+            buf.out_adj.clear();
+            buf.out_adj.resize(buf.ws.out.len(), 0.0);
+        }
+
+        let points = self.colloc.len();
+        let w = self.term_weights;
+
+        // Transient: spectrum of F_d at every collocation point.
+        let r2_outputs = n * (n + 1) / 2;
+        for k in 0..points {
+            let o = &self.r2_buf.ws.out[k * r2_outputs..(k + 1) * r2_outputs];
+            let lower = lower_fixed(o, n);
+            let r2 = r2_from_lower(&lower, n);
+            let b = self.damping_fixed + r2 - self.j2_fixed;
+            let Some(spectrum) = fd_spectrum(n, &self.a_fixed, &b, &self.k_fixed) else {
+                terms.damping = f64::NAN;
+                continue;
+            };
+            let mut b_adj = Matrix2::<f64>::zeros();
+            let eigenvalues = &spectrum.eigenvalues[..spectrum.count];
+            let im_norm = eigenvalues.iter().map(|l| l.im * l.im).sum::<f64>().sqrt();
+            terms.harmonic += inv_n * im_norm;
+            for (l, dl) in eigenvalues.iter().zip(&spectrum.d_eig_d_b) {
+                let hinge = self.design.c + l.re;
+                let mut re_weight = 0.0;
+                if hinge > 0.0 {
+                    terms.damping += inv_n * hinge;
+                    re_weight = w.damping * inv_n;
+                }
+                // ‖Im σ‖ has the zero subgradient at Im σ = 0.
+                let im_weight = if im_norm > 0.0 {
+                    w.harmonic * inv_n * l.im / im_norm
+                } else {
+                    0.0
+                };
+                for idx in 0..n * n {
+                    b_adj[(idx / n, idx % n)] += re_weight * dl[idx].re + im_weight * dl[idx].im;
+                }
+            }
+            if want_grad {
+                // B = D + R2 - J2, so R̄2 = B̄; then L̄ = (R̄ + R̄ᵀ) L.
+                let l_adj = (b_adj + b_adj.transpose()) * lower;
+                let o_adj = &mut self.r2_buf.out_adj[k * r2_outputs..(k + 1) * r2_outputs];
+                let mut idx = 0;
+                for i in 0..n {
+                    for j in 0..=i {
+                        o_adj[idx] += l_adj[(i, j)];
+                        idx += 1;
+                    }
+                }
+            }
+        }
+        // Equilibrium at x* and positivity of H_d over Ω.
+        {
+            if include_star {
+                let star_out = &self.star_buf.ws.out;
+                let h_d = self.star.h[0] + star_out[0];
+                terms.eq += h_d * h_d;
+                self.star_buf.out_adj[0] += w.eq * 2.0 * h_d;
+                for j in 0..d {
+                    let g = self.star.h_grad[j] + star_out[1 + j];
+                    terms.eq += g * g;
+                    self.star_buf.out_adj[1 + j] += w.eq * 2.0 * g;
+                }
+            }
+            for k in 0..points {
+                let h_d = self.colloc.h[k] + self.colloc_buf.ws.out[k];
+                if h_d < 0.0 {
+                    terms.eq -= inv_n * h_d;
+                    self.colloc_buf.out_adj[k] -= w.eq * inv_n;
+                }
+            }
+        }
+
+        // Matching: (I + J1) ∂H_d/∂p - ∂H/∂p at every collocation point.
+        for k in 0..points {
+            let mut residual = [0.0; 2];
+            for (i, r) in residual.iter_mut().enumerate().take(n) {
+                *r = -self.colloc.h_grad[k * d + n + i];
+                for j in 0..n {
+                    let dh_d_dp = self.colloc.h_grad[k * d + n + j]
+                        + self.colloc_buf.ws.out[(1 + n + j) * points + k];
+                    *r += self.a[(i, j)] * dh_d_dp;
+                }
+                terms.matching += inv_n * *r * *r;
+            }
+            for j in 0..n {
+                let mut adj = 0.0;
+                for (i, r) in residual.iter().enumerate().take(n) {
+                    adj += self.a[(i, j)] * r;
+                }
+                self.colloc_buf.out_adj[(1 + n + j) * points + k] += w.matching * 2.0 * inv_n * adj;
+            }
+        }
+
+        // Complementary: G_d (q - q*) - ∂H_d/∂q.
+        {
+            let (set, buf) = match self.design.comp_points {
+                ResidualPoints::Collocation => (&self.colloc, &mut self.colloc_buf),
+                ResidualPoints::ZeroMomentum => match &self.zero_p {
+                    Some(set) => (set, &mut self.zero_p_buf),
+                    None => (&self.colloc, &mut self.colloc_buf),
+                },
+            };
+            for k in 0..points {
+                for i in 0..n {
+                    let mut target = 0.0;
+                    for j in 0..n {
+                        target +=
+                            self.design.g_d[(i, j)] * (set.x[k * d + j] - self.design.q_star[j]);
+                    }
+                    let dh_d_dq = set.h_grad[k * d + i] + buf.ws.out[(1 + i) * points + k];
+                    let s = target - dh_d_dq;
+                    terms.comp += inv_n * s * s;
+                    buf.out_adj[(1 + i) * points + k] -=
+                        w.comp * 2.0 * inv_n * s * self.design.lambda;
+                }
+            }
+        }
+
+        // Lyapunov: eigenvalues of ∇²H_d at least c.
+        {
+            let (set, buf) = match self.design.lyap_points {
+                ResidualPoints::Collocation => (&self.colloc, &mut self.colloc_buf),
+                ResidualPoints::ZeroMomentum => match &self.zero_p {
+                    Some(set) => (set, &mut self.zero_p_buf),
+                    None => (&self.colloc, &mut self.colloc_buf),
+                },
+            };
+            let mut hess = Matrix4::<f64>::zeros();
+            for k in 0..points {
+                for i in 0..d {
+                    for j in 0..d {
+                        hess[(i, j)] = set.h_hess[(k * d + i) * d + j]
+                            + buf.ws.out[hessian_channel(d, i, j) * points + k];
+                    }
+                }
+                let Some((mu, vectors)) = symmetric_spectrum(d, &hess) else {
+                    terms.lyap = f64::NAN;
+                    continue;
+                };
+                for (i, &m) in mu[..d].iter().enumerate() {
+                    let hinge = self.design.c - m;
+                    if hinge <= 0.0 {
+                        continue;
+                    }
+                    terms.lyap += inv_n * hinge;
+                    // ∂μ/∂H = v vᵀ; each stored pair (a ≤ b) is two entries
+                    // of the symmetric matrix when a ≠ b.
+                    let v = vectors.column(i);
+                    for (p, &(a, bb)) in self.pairs.iter().enumerate() {
+                        let mult = if a == bb { 1.0 } else { 2.0 };
+                        buf.out_adj[(1 + d + p) * points + k] -=
+                            w.lyap * inv_n * mult * v[a] * v[bb];
+                    }
+                }
+            }
+        }
+
+        if let Some(grad) = grad {
+            let (grad_h, grad_r) = self.nets.split_mut(grad);
+            let (theta_h, theta_r) = self.nets.split(theta);
+            let h_a = &self.nets.h_a;
+            h_a.backward(
+                theta_h,
+                &mut self.colloc_buf.ws,
+                &self.colloc_buf.out_adj,
+                grad_h,
+            );
+            if self.zero_p.is_some() {
+                h_a.backward(
+                    theta_h,
+                    &mut self.zero_p_buf.ws,
+                    &self.zero_p_buf.out_adj,
+                    grad_h,
+                );
+            }
+            if include_star {
+                h_a.backward(
+                    theta_h,
+                    &mut self.star_buf.ws,
+                    &self.star_buf.out_adj,
+                    grad_h,
+                );
+            }
+            self.nets
+                .r2
+                .backward(theta_r, &mut self.r2_buf.ws, &self.r2_buf.out_adj, grad_r);
+        }
+    }
+}
+
+/// Collocation points per block.
+pub const CHUNK_POINTS: usize = 128;
+
+/// The loss of one design on one set of collocation points.
+#[derive(Clone, Debug)]
+pub struct Loss {
+    // Private: every block holds its own copy, which a caller's edit here
+    // would silently leave stale. Change the design through a new `Loss`.
+    system: System,
+    design: Design,
+    nets: Networks,
+    pub term_weights: TermWeights,
+    chunks: Vec<ChunkLoss>,
+    point_count: usize,
+}
+
+impl Loss {
+    /// A loss on the given collocation points (`points × 2n`).
+    pub fn new(system: System, design: Design, nets: Networks, colloc_x: Vec<f64>) -> Self {
+        let mut loss = Self {
+            system,
+            design,
+            nets,
+            term_weights: TermWeights::default(),
+            chunks: vec![],
+            point_count: 0,
+        };
+        loss.set_points(colloc_x);
+        loss
+    }
+
+    /// Replaces the collocation points (resampling).
+    pub fn set_points(&mut self, colloc_x: Vec<f64>) {
+        let d = 2 * self.system.dof();
+        self.point_count = colloc_x.len() / d;
+        self.chunks = colloc_x
+            .chunks(CHUNK_POINTS * d)
+            .map(|x| {
+                ChunkLoss::new(
+                    self.system.clone(),
+                    self.design.clone(),
+                    self.nets.clone(),
+                    x.to_vec(),
+                )
+            })
+            .collect();
+    }
+
+    pub fn system(&self) -> &System {
+        &self.system
+    }
+    pub fn design(&self) -> &Design {
+        &self.design
+    }
+    pub fn nets(&self) -> &Networks {
+        &self.nets
+    }
+
+    pub fn point_count(&self) -> usize {
+        self.point_count
+    }
+
+    /// Evaluates every residual and, if `grad` is given, writes `∂L/∂θ`
+    /// into it (overwriting). Blocks run in parallel natively (rayon) and
+    /// one after another on wasm32; each writes its own partial sums, which
+    /// are added in block order, so the result is bit-for-bit the same
+    /// whatever the number of threads.
+    pub fn evaluate(&mut self, theta: &[f64], grad: Option<&mut [f64]>) -> LossTerms {
+        let inv_n = 1.0 / self.point_count.max(1) as f64;
+        let term_weights = self.term_weights;
+        let grad_len = grad.as_ref().map(|g| g.len());
+        let evaluate_block = |(index, chunk): (usize, &mut ChunkLoss)| {
+            chunk.term_weights = term_weights;
+            let mut partial = LossTerms::default();
+            let mut partial_grad = std::mem::take(&mut chunk.partial_grad);
+            let block_grad = grad_len.map(|len| {
+                partial_grad.clear();
+                partial_grad.resize(len, 0.0);
+                &mut partial_grad[..]
+            });
+            chunk.evaluate_into(theta, block_grad, inv_n, index == 0, &mut partial);
+            chunk.partial = partial;
+            chunk.partial_grad = partial_grad;
+        };
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            use rayon::prelude::*;
+            self.chunks
+                .par_iter_mut()
+                .enumerate()
+                .for_each(evaluate_block);
+        }
+        #[cfg(target_arch = "wasm32")]
+        self.chunks.iter_mut().enumerate().for_each(evaluate_block);
+
+        let mut terms = LossTerms::default();
+        for chunk in &self.chunks {
+            let part = &chunk.partial;
+            terms.damping += part.damping;
+            terms.harmonic += part.harmonic;
+            terms.eq += part.eq;
+            terms.lyap += part.lyap;
+            terms.matching += part.matching;
+            terms.comp += part.comp;
+        }
+        if let Some(grad) = grad {
+            grad.iter_mut().for_each(|v| *v = 0.0);
+            for chunk in &self.chunks {
+                for (g, part) in grad.iter_mut().zip(&chunk.partial_grad) {
+                    *g += part;
+                }
+            }
+        }
+        let w = self.term_weights;
+        terms.transient = terms.damping + terms.harmonic;
+        terms.total = w.damping * terms.damping
+            + w.harmonic * terms.harmonic
+            + w.eq * terms.eq
+            + w.lyap * terms.lyap
+            + w.matching * terms.matching
+            + w.comp * self.design.lambda * terms.comp;
+        terms
+    }
+
+    /// Number of channels carried per collocation point (for flop counts):
+    /// at the collocation points and at their `p = 0` copies (0 if none).
+    pub fn channels(&self) -> (usize, usize) {
+        match self.chunks.first() {
+            Some(chunk) => {
+                let d = 2 * self.system.dof();
+                let (colloc, zero_p) = chunk.orders();
+                (
+                    channel_count(colloc, d),
+                    if chunk.zero_p.is_some() {
+                        channel_count(zero_p, d)
+                    } else {
+                        0
+                    },
+                )
+            }
+            None => (0, 0),
+        }
+    }
+}

@@ -1,0 +1,9 @@
+//! Training: collocation points, the SPEC §4 loss with its exact gradient,
+//! the eigenvalue derivatives it needs, the optimisers and the steppable
+//! trainer that schedules them.
+
+pub mod collocation;
+pub mod eig;
+pub mod loss;
+pub mod optim;
+pub mod trainer;

@@ -1,0 +1,109 @@
+//! The SPEC §7 check and the closed-loop simulation run in pieces (as the
+//! explorer runs them, a little per frame) give exactly what one call gives.
+
+use nidapbc_core::check::{check, CheckConfig, CheckJob};
+use nidapbc_core::design::Design;
+use nidapbc_core::plant::System;
+use nidapbc_core::sim::{simulate, simulate_neural, SimConfig, Simulation};
+use nidapbc_core::train::trainer::{TrainConfig, Trainer};
+
+fn short_trained_pendulum() -> nidapbc_core::model::TrainedModel {
+    let system = System::pendulum();
+    let design = Design::default_for(&system);
+    let mut config = TrainConfig::default_for(&system);
+    config.points = 128;
+    config.schedule.max_adam_steps = 300;
+    config.schedule.max_lbfgs_iterations = 50;
+    let mut trainer = Trainer::new(system, design, config).expect("valid design");
+    while trainer.step() {}
+    trainer.model()
+}
+
+#[test]
+fn simulation_in_pieces_equals_one_call() {
+    let model = short_trained_pendulum();
+    let x0 = [3.0, -1.5];
+    let config = SimConfig {
+        t_end_s: 4.0,
+        record_every: 3,
+        ..SimConfig::default()
+    };
+    let mut evaluator = model.evaluator();
+    let whole = simulate_neural(&mut evaluator, &x0, &config);
+
+    let mut control = model.evaluator();
+    let mut energy = model.evaluator();
+    let mut run = Simulation::new(&x0, &config);
+    let mut pieces = 0;
+    // Uneven piece sizes, so pieces end both on and off recorded steps.
+    for size in [1usize, 7, 2, 13].iter().cycle() {
+        pieces += 1;
+        let finished = run.advance(
+            &model.system,
+            *size,
+            |x| control.control(x),
+            |x| nidapbc_core::sim::neural_energy(&mut energy, x),
+        );
+        if finished {
+            break;
+        }
+        assert!(run.progress() < 1.0);
+    }
+    assert!(pieces > 10);
+    assert_eq!(run.progress(), 1.0);
+    assert_eq!(run.into_trajectory(), whole);
+    assert_eq!(whole.t_s.len(), 400 / 3 + 2);
+}
+
+#[test]
+fn blow_up_in_a_later_piece_is_reported() {
+    let system = System::pendulum();
+    let config = SimConfig {
+        t_end_s: 50.0,
+        ..SimConfig::default()
+    };
+    let runaway = |x: &[f64]| nalgebra::DVector::from_element(1, 1e3 * (x[0] + x[1]));
+    let whole = simulate(&system, &[0.1, 0.0], &config, runaway, |_| 0.0);
+    let mut run = Simulation::new(&[0.1, 0.0], &config);
+    while !run.advance(&system, 5, runaway, |_| 0.0) {}
+    assert!(whole.failure.is_some());
+    assert_eq!(run.trajectory(), &whole);
+}
+
+#[test]
+fn check_job_reports_what_check_reports_and_unfinished_runs_fail() {
+    let model = short_trained_pendulum();
+    let config = CheckConfig {
+        grid_per_axis: 21,
+        ..CheckConfig::default_for(1)
+    };
+    let report = check(&model, &config);
+
+    let mut job = CheckJob::new(model.clone(), config.clone());
+    let mut pieces = 0;
+    let mut last_progress = 0.0;
+    while !job.advance() {
+        pieces += 1;
+        let progress = job.progress();
+        assert!(progress >= last_progress && progress <= 1.0);
+        last_progress = progress;
+    }
+    assert!(pieces > 100, "{pieces} pieces");
+    assert_eq!(job.finish(), report);
+    assert_eq!(report.grid_points, 21 * 21);
+    assert_eq!(report.closed_loop.len(), config.initial_offsets.len());
+    // The baseline really is simulated: it reaches x* from every case.
+    assert!(report
+        .closed_loop
+        .iter()
+        .all(|case| case.baseline_final_error < 1e-2));
+
+    // Stopped halfway, the closed loop cannot count as passed.
+    let mut job = CheckJob::new(model, config);
+    while job.progress() < 0.5 {
+        job.advance();
+    }
+    let partial = job.finish();
+    assert!(!partial.closed_loop_ok);
+    assert!(!partial.passed);
+}

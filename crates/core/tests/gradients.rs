@@ -1,0 +1,403 @@
+//! The hand-derived kernel against an independent AD (num-dual) and the
+//! loss gradient against central finite differences, per residual.
+
+use nalgebra::{DVector, Dyn};
+use nidapbc_core::design::{Design, ResidualPoints};
+use nidapbc_core::nn::kernel::{hessian_channel, Layer, Mlp, Order, Workspace};
+use nidapbc_core::nn::networks::{NetworkConfig, Networks};
+use nidapbc_core::plant::System;
+use nidapbc_core::train::collocation::sample_domain;
+use nidapbc_core::train::loss::{Loss, TermWeights};
+use num_dual::{hessian, DualNum};
+
+/// The MLP written plainly over any dual number type.
+fn mlp_generic<T: DualNum<f64> + Clone>(layers: &[Layer], x: &[T]) -> Vec<T> {
+    let mut a: Vec<T> = x.to_vec();
+    for (l, layer) in layers.iter().enumerate() {
+        let mut z: Vec<T> = layer
+            .weight
+            .iter()
+            .zip(&layer.bias)
+            .map(|(row, b)| {
+                let mut sum = T::from(*b);
+                for (w, ai) in row.iter().zip(&a) {
+                    sum += ai.clone() * *w;
+                }
+                sum
+            })
+            .collect();
+        if l + 1 < layers.len() {
+            z = z.into_iter().map(|v| v.tanh()).collect();
+        }
+        a = z;
+    }
+    a
+}
+
+fn relative_error(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1.0)
+}
+
+#[test]
+fn kernel_value_gradient_hessian_match_num_dual() {
+    for d in [2usize, 4] {
+        let mut mlp = Mlp::new(vec![d, 7, 5, 6, 1]);
+        mlp.input_center = (0..d).map(|j| 0.3 * j as f64 - 0.2).collect();
+        mlp.input_scale = (0..d).map(|j| 0.5 + 0.25 * j as f64).collect();
+        mlp.output_scale = 3.0;
+        let mut rng = nidapbc_core::nn::kernel::seeded_rng(7);
+        let mut params = mlp.glorot_init(&mut rng);
+        // Non-zero biases so every term of the kernel is exercised.
+        for p in params.iter_mut() {
+            *p += 0.1 * (nidapbc_core::nn::kernel::uniform01(&mut rng) - 0.5);
+        }
+        let layers = mlp.folded_layers(&params);
+        let points = 5;
+        let x: Vec<f64> = (0..points * d)
+            .map(|i| ((i * 37 % 17) as f64 / 17.0 - 0.5) * 3.0)
+            .collect();
+        let mut ws = Workspace::default();
+        mlp.forward(&params, &x, Order::Hessian, &mut ws);
+        for k in 0..points {
+            let xk = DVector::from_column_slice(&x[k * d..(k + 1) * d]);
+            let (value, grad, hess) = hessian(
+                |v: DVector<num_dual::Dual2Vec<f64, f64, Dyn>>| {
+                    let input: Vec<_> = v.iter().cloned().collect();
+                    mlp_generic(&layers, &input)[0].clone()
+                },
+                xk,
+            );
+            assert!(relative_error(ws.out[k], value) < 1e-12, "value");
+            for j in 0..d {
+                let ours = ws.out[(1 + j) * points + k];
+                assert!(
+                    relative_error(ours, grad[j]) < 1e-10,
+                    "grad {j}: {ours} vs {}",
+                    grad[j]
+                );
+                for i in 0..d {
+                    let ours = ws.out[hessian_channel(d, i, j) * points + k];
+                    assert!(
+                        relative_error(ours, hess[(i, j)]) < 1e-10,
+                        "hess {i},{j}: {ours} vs {}",
+                        hess[(i, j)]
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// The plant's energy, written independently over dual numbers.
+fn energy_generic<T: DualNum<f64> + Clone>(system: &System, x: &[T]) -> T {
+    match system {
+        System::Pendulum(p) => {
+            let m = p.m * p.l * p.l;
+            x[1].clone() * x[1].clone() * (0.5 / m)
+                + (-x[0].clone().cos() + 1.0) * (p.m * p.g * p.l)
+        }
+        System::DoublePendulum(p) => {
+            let m11 = (p.m1 + p.m2) * p.l1 * p.l1;
+            let m22 = p.m2 * p.l2 * p.l2;
+            let m12 = (x[0].clone() - x[1].clone()).cos() * (p.m2 * p.l1 * p.l2);
+            let det = -m12.clone() * m12.clone() + m11 * m22;
+            let (p1, p2) = (x[2].clone(), x[3].clone());
+            // pᵀ M⁻¹ p with M⁻¹ = adj(M)/det
+            let quad = (p1.clone() * p1.clone() * m22 - p1 * p2.clone() * m12 * 2.0
+                + p2.clone() * p2 * m11)
+                / det;
+            quad * 0.5
+                + (-x[0].clone().cos() + 1.0) * ((p.m1 + p.m2) * p.g * p.l1)
+                + (-x[1].clone().cos() + 1.0) * (p.m2 * p.g * p.l2)
+        }
+    }
+}
+
+#[test]
+fn plant_energy_derivatives_match_num_dual() {
+    for system in [System::pendulum(), System::double_pendulum()] {
+        let d = 2 * system.dof();
+        for s in 0..6 {
+            let x: Vec<f64> = (0..d)
+                .map(|i| 0.7 * (s as f64 + 1.0) * (i as f64 + 0.5) % 3.0 - 1.2)
+                .collect();
+            let e = system.plant().energy(&x);
+            let (value, grad, hess) = hessian(
+                |v: DVector<num_dual::Dual2Vec<f64, f64, Dyn>>| {
+                    let input: Vec<_> = v.iter().cloned().collect();
+                    energy_generic(&system, &input)
+                },
+                DVector::from_column_slice(&x),
+            );
+            assert!(relative_error(e.h, value) < 1e-12);
+            for i in 0..d {
+                assert!(
+                    relative_error(e.h_grad[i], grad[i]) < 1e-11,
+                    "{} grad {i}",
+                    system.name()
+                );
+                for j in 0..d {
+                    assert!(
+                        relative_error(e.h_hess[(i, j)], hess[(i, j)]) < 1e-11,
+                        "{} hess {i},{j}: {} vs {}",
+                        system.name(),
+                        e.h_hess[(i, j)],
+                        hess[(i, j)]
+                    );
+                }
+            }
+            let g = system.plant().energy_grad(&x);
+            for i in 0..d {
+                assert!(relative_error(g[i], grad[i]) < 1e-11);
+            }
+        }
+    }
+}
+
+/// A small loss whose hinges are all active or all inactive, so central
+/// differences see a smooth function.
+fn small_loss(
+    system: System,
+    term: &str,
+    points: ResidualPoints,
+    general_interconnection: bool,
+) -> (Loss, Vec<f64>) {
+    let mut design = Design::default_for(&system);
+    if general_interconnection && system.dof() == 2 {
+        // Not a multiple of I, and J2 ≠ 0: the general eigenvalue path.
+        design.j1 = nalgebra::DMatrix::from_row_slice(2, 2, &[-0.4, 0.2, 0.1, 0.3]);
+        design.j2 = nalgebra::DMatrix::from_row_slice(2, 2, &[0.0, 0.3, -0.3, 0.0]);
+    }
+    design.comp_points = points;
+    design.lyap_points = points;
+    design.lambda = 1.3;
+    design.c = match term {
+        "damping" => 6.0, // every Re σ(F_d) above -6: all hinges active
+        "lyap" => 80.0,   // every Hessian eigenvalue below 80
+        _ => 0.4,
+    };
+    let config = NetworkConfig {
+        hidden: vec![9, 8, 7],
+        scale_inputs: true,
+        h_a_output_scale: 2.0,
+    };
+    let nets = Networks::new(system.dof(), &config, &design);
+    let theta = nets.init(11);
+    let x = sample_domain(&design, 10, 3);
+    let mut loss = Loss::new(system, design, nets, x);
+    loss.term_weights = TermWeights::only(term);
+    (loss, theta)
+}
+
+#[test]
+fn loss_gradient_matches_central_differences_for_every_residual() {
+    for system in [System::pendulum(), System::double_pendulum()] {
+        for (points, general) in [
+            (ResidualPoints::Collocation, false),
+            (ResidualPoints::ZeroMomentum, false),
+            (ResidualPoints::ZeroMomentum, true),
+        ] {
+            for term in ["damping", "harmonic", "eq", "lyap", "matching", "comp"] {
+                let (mut loss, theta) = small_loss(system.clone(), term, points, general);
+                let mut grad = vec![0.0; theta.len()];
+                let base = loss.evaluate(&theta, Some(&mut grad));
+                assert!(
+                    base.total > 0.0,
+                    "{} {term}: residual is zero, test is vacuous",
+                    system.name()
+                );
+                let h = 1e-6;
+                let mut worst: f64 = 0.0;
+                let mut scale: f64 = 0.0;
+                let mut fd = vec![0.0; theta.len()];
+                for i in 0..theta.len() {
+                    let mut plus = theta.clone();
+                    plus[i] += h;
+                    let mut minus = theta.clone();
+                    minus[i] -= h;
+                    let f_plus = loss.evaluate(&plus, None).total;
+                    let f_minus = loss.evaluate(&minus, None).total;
+                    fd[i] = (f_plus - f_minus) / (2.0 * h);
+                    scale = scale.max(fd[i].abs());
+                }
+                for i in 0..theta.len() {
+                    worst = worst.max((grad[i] - fd[i]).abs());
+                }
+                let rel = worst / scale.max(1e-300);
+                assert!(scale > 0.0, "{} {term}: zero gradient", system.name());
+                assert!(
+                    rel <= 1e-6,
+                    "{} {:?} general={general} {term}: gradient relative error {rel:.2e} (scale {scale:.2e})",
+                    system.name(),
+                    points
+                );
+            }
+        }
+    }
+}
+
+/// At `R2 ∝ I` every eigenvalue of the double pendulum's `F_d` is double;
+/// the derivative of a symmetric function of them still exists and must be
+/// right (the decoupled path), not the zero subgradient.
+#[test]
+fn fd_spectrum_derivative_at_double_eigenvalues() {
+    use nalgebra::Matrix2;
+    use nidapbc_core::train::eig::fd_spectrum;
+    let a = Matrix2::identity() * 0.5;
+    let k = a.transpose() * a;
+    let sum_of_slow = |b: &Matrix2<f64>| {
+        let s = fd_spectrum(2, &a, b, &k).expect("spectrum");
+        // the two slowest real eigenvalues (one per mode)
+        let mut re: Vec<f64> = s.eigenvalues[..4].iter().map(|l| l.re).collect();
+        re.sort_by(|x, y| y.total_cmp(x));
+        re[0] + re[1]
+    };
+    let b = Matrix2::identity() * 1.2;
+    let s = fd_spectrum(2, &a, &b, &k).expect("spectrum");
+    let slow = -0.6 + (0.36f64 - 0.25).sqrt();
+    let mut re: Vec<f64> = s.eigenvalues[..4].iter().map(|l| l.re).collect();
+    re.sort_by(|x, y| y.total_cmp(x));
+    assert!(
+        (re[0] - slow).abs() < 1e-12 && (re[1] - slow).abs() < 1e-12,
+        "{re:?}"
+    );
+    // Analytic derivative of the two slow eigenvalues with respect to B.
+    let mut analytic = Matrix2::<f64>::zeros();
+    for i in 0..4 {
+        if (s.eigenvalues[i].re - slow).abs() < 1e-9 {
+            for idx in 0..4 {
+                analytic[(idx / 2, idx % 2)] += s.d_eig_d_b[i][idx].re;
+            }
+        }
+    }
+    assert!(
+        analytic.amax() > 0.1,
+        "zero derivative at a double eigenvalue"
+    );
+    let h = 1e-6;
+    for (r, c) in [(0, 0), (1, 1)] {
+        let mut plus = b;
+        plus[(r, c)] += h;
+        let mut minus = b;
+        minus[(r, c)] -= h;
+        let fd = (sum_of_slow(&plus) - sum_of_slow(&minus)) / (2.0 * h);
+        assert!(
+            (fd - analytic[(r, c)]).abs() < 1e-6,
+            "({r},{c}): {fd} vs {}",
+            analytic[(r, c)]
+        );
+    }
+}
+
+/// More points than one block (`CHUNK_POINTS`): values and gradients add up
+/// across blocks, and `x*` terms are counted once.
+#[test]
+fn blocked_loss_matches_central_differences() {
+    let system = System::double_pendulum();
+    let design = Design::default_for(&system);
+    let config = NetworkConfig {
+        hidden: vec![8, 8],
+        scale_inputs: true,
+        h_a_output_scale: 2.0,
+    };
+    let nets = Networks::new(2, &config, &design);
+    let theta = nets.init(5);
+    let points = nidapbc_core::train::loss::CHUNK_POINTS * 2 + 17;
+    let x = sample_domain(&design, points, 9);
+    let mut loss = Loss::new(system.clone(), design.clone(), nets.clone(), x.clone());
+    let mut grad = vec![0.0; theta.len()];
+    let terms = loss.evaluate(&theta, Some(&mut grad));
+    // The same residuals from the blocks evaluated as separate losses.
+    let d = 4;
+    let mut weighted_matching = 0.0;
+    for block in x.chunks(nidapbc_core::train::loss::CHUNK_POINTS * d) {
+        let mut part = Loss::new(system.clone(), design.clone(), nets.clone(), block.to_vec());
+        let share = (block.len() / d) as f64 / points as f64;
+        weighted_matching += share * part.evaluate(&theta, None).matching;
+    }
+    assert!((terms.matching - weighted_matching).abs() < 1e-12 * weighted_matching.max(1.0));
+    let h = 1e-6;
+    let mut worst: f64 = 0.0;
+    let mut scale: f64 = 0.0;
+    for i in (0..theta.len()).step_by(7) {
+        let mut plus = theta.clone();
+        plus[i] += h;
+        let mut minus = theta.clone();
+        minus[i] -= h;
+        let fd = (loss.evaluate(&plus, None).total - loss.evaluate(&minus, None).total) / (2.0 * h);
+        worst = worst.max((fd - grad[i]).abs());
+        scale = scale.max(fd.abs());
+    }
+    assert!(
+        worst / scale <= 1e-5,
+        "relative error {:.2e}",
+        worst / scale
+    );
+}
+
+#[test]
+fn branch_free_tanh_matches_std_to_a_few_ulp() {
+    use nidapbc_core::nn::kernel::{tanh_branch_free, tanh_into};
+    let ulps = |a: f64, b: f64| (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs();
+    let mut worst = 0;
+    // Dense over where pre-activations live, and out to saturation.
+    for i in -400_000..=400_000 {
+        let z = i as f64 * 6.25e-5 + 1e-7;
+        let (ours, reference) = (tanh_branch_free(z), z.tanh());
+        assert!(
+            (ours - reference).abs() <= 1e-15 * reference.abs().max(1e-300),
+            "z = {z}: {ours} vs {reference}"
+        );
+        worst = worst.max(ulps(ours, reference));
+    }
+    for z in [
+        1e-300, 1e-12, 1e-5, 0.3465, 0.3466, 0.7, 5.0, 19.9, 20.0, 25.0, 700.0, 1e300,
+    ] {
+        for z in [z, -z] {
+            worst = worst.max(ulps(tanh_branch_free(z), z.tanh()));
+        }
+    }
+    eprintln!("worst error {worst} ulp");
+    assert!(worst <= 4, "worst error {worst} ulp");
+    assert_eq!(tanh_branch_free(f64::INFINITY), 1.0);
+    assert_eq!(tanh_branch_free(f64::NEG_INFINITY), -1.0);
+    assert!(tanh_branch_free(f64::NAN).is_nan(), "a NaN must stay a NaN");
+    assert!(tanh_branch_free(-0.0).is_sign_negative());
+    let z: Vec<f64> = (0..37).map(|i| i as f64 * 0.37 - 6.0).collect();
+    let mut t = vec![0.0; z.len()];
+    tanh_into(&z, &mut t);
+    assert!(t.iter().zip(&z).all(|(t, z)| *t == tanh_branch_free(*z)));
+}
+
+#[test]
+fn parallel_loss_is_bit_identical_whatever_the_thread_count() {
+    use nidapbc_core::train::loss::CHUNK_POINTS;
+    let system = System::double_pendulum();
+    let design = Design::default_for(&system);
+    let nets = Networks::new(system.dof(), &NetworkConfig::default(), &design);
+    let theta = nets.init(5);
+    // Several blocks, the last one partial.
+    let x = sample_domain(&design, 5 * CHUNK_POINTS + 17, 9);
+    let evaluate_on = |threads: usize| {
+        let mut loss = Loss::new(system.clone(), design.clone(), nets.clone(), x.clone());
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a thread pool");
+        let mut grad = vec![0.0; theta.len()];
+        let terms = pool.install(|| loss.evaluate(&theta, Some(&mut grad)));
+        (terms, grad)
+    };
+    let (terms_1, grad_1) = evaluate_on(1);
+    assert!(terms_1.is_finite() && terms_1.total > 0.0);
+    for threads in [2, 3] {
+        let (terms, grad) = evaluate_on(threads);
+        assert_eq!(terms, terms_1, "{threads} threads");
+        assert!(
+            grad.iter()
+                .zip(&grad_1)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{threads} threads: gradient differs"
+        );
+    }
+}

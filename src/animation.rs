@@ -1,0 +1,241 @@
+//! The live closed loop: the real plant under the neural controller and
+//! under the analytical baseline, from the same initial state, stepped in
+//! real time with RK4 and restarted together.
+
+use nalgebra::DVector;
+use web_time::Instant;
+
+use nidapbc_core::design::Design;
+use nidapbc_core::model::{baseline_control, baseline_energy, Evaluator, TrainedModel};
+use nidapbc_core::plant::System;
+use nidapbc_core::sim::{is_blown_up, rk4_step, saturate};
+
+/// Integration step, s.
+pub const DT_S: f64 = 0.01;
+/// How often the neural controller picks up the latest weights, s.
+const MODEL_REFRESH_S: f64 = 0.3;
+/// Most RK4 steps per frame (a slow frame does not stall the next).
+const MAX_STEPS_PER_FRAME: usize = 20;
+/// Most samples kept per run (older ones are dropped).
+const MAX_SAMPLES: usize = 4000;
+
+/// One recorded sample of a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sample {
+    pub t_s: f64,
+    pub x: Vec<f64>,
+    pub u: Vec<f64>,
+    pub h_d: f64,
+}
+
+/// One controlled pendulum.
+#[derive(Clone, Debug, Default)]
+pub struct Run {
+    pub x: Vec<f64>,
+    pub samples: Vec<Sample>,
+    /// Set when the state blew up or became non-finite.
+    pub failed: bool,
+}
+
+enum Controller<'a> {
+    Neural(&'a mut Evaluator),
+    Baseline(&'a System, &'a Design),
+}
+
+impl Controller<'_> {
+    fn control(&mut self, x: &[f64]) -> DVector<f64> {
+        match self {
+            Controller::Neural(e) => e.control(x),
+            Controller::Baseline(system, design) => baseline_control(system, design, x),
+        }
+    }
+    fn energy(&mut self, x: &[f64]) -> f64 {
+        match self {
+            Controller::Neural(e) => e.h_d_values(x).first().copied().unwrap_or(f64::NAN),
+            Controller::Baseline(system, design) => baseline_energy(system, design, x),
+        }
+    }
+}
+
+impl Run {
+    fn start(x0: &[f64]) -> Self {
+        Self {
+            x: x0.to_vec(),
+            samples: vec![],
+            failed: false,
+        }
+    }
+
+    fn record(&mut self, t_s: f64, torque_limit: Option<f64>, controller: &mut Controller<'_>) {
+        let u = saturate(controller.control(&self.x), torque_limit);
+        let h_d = controller.energy(&self.x);
+        self.samples.push(Sample {
+            t_s,
+            x: self.x.clone(),
+            u: u.as_slice().to_vec(),
+            h_d,
+        });
+        if self.samples.len() > MAX_SAMPLES {
+            self.samples.drain(..MAX_SAMPLES / 4);
+        }
+    }
+
+    fn step(
+        &mut self,
+        system: &System,
+        torque_limit: Option<f64>,
+        controller: &mut Controller<'_>,
+    ) {
+        if self.failed {
+            return;
+        }
+        let x = DVector::from_column_slice(&self.x);
+        let mut input = |x: &[f64]| saturate(controller.control(x), torque_limit);
+        let u = input(x.as_slice());
+        let next = rk4_step(system, &x, &u, DT_S, &mut input);
+        if is_blown_up(next.as_slice()) {
+            self.failed = true;
+            return;
+        }
+        self.x = next.as_slice().to_vec();
+    }
+}
+
+/// Both runs, the model driving the neural one, and the clock.
+#[derive(Default)]
+pub struct Animation {
+    pub neural: Run,
+    pub baseline: Run,
+    pub t_s: f64,
+    /// While the user drags a pendulum the clock stands still.
+    pub held: bool,
+    /// When the user let go or asked for a restart: a nudge for the views.
+    pub restarts: u64,
+    /// Symmetric limit on each torque, N·m (none: unlimited), as in
+    /// `nidapbc simulate --torque-limit`.
+    pub torque_limit: Option<f64>,
+    evaluator: Option<Evaluator>,
+    refreshed: Option<Instant>,
+    sample_accumulator: usize,
+    step_accumulator_s: f64,
+}
+
+impl Animation {
+    /// Both runs from `x0`, with the given model.
+    pub fn restart(&mut self, model: &TrainedModel, x0: &[f64]) {
+        self.set_model(model);
+        self.restart_from(x0);
+    }
+
+    /// Both runs from `x0`, same model.
+    pub fn restart_from(&mut self, x0: &[f64]) {
+        self.neural = Run::start(x0);
+        self.baseline = Run::start(x0);
+        self.t_s = 0.0;
+        self.sample_accumulator = 0;
+        self.step_accumulator_s = 0.0;
+        self.restarts += 1;
+        self.record();
+    }
+
+    /// Moves both pendulums to `x` (while dragging) without running.
+    pub fn hold_at(&mut self, x: &[f64]) {
+        self.held = true;
+        self.neural = Run::start(x);
+        self.baseline = Run::start(x);
+        self.t_s = 0.0;
+    }
+
+    /// Adds momentum `dp` to both runs (a push), N·m·s.
+    pub fn push(&mut self, dp: &[f64]) {
+        let n = dp.len();
+        for run in [&mut self.neural, &mut self.baseline] {
+            if run.x.len() == 2 * n {
+                for (p, d) in run.x[n..].iter_mut().zip(dp) {
+                    *p += d;
+                }
+            }
+        }
+    }
+
+    pub fn set_model(&mut self, model: &TrainedModel) {
+        self.evaluator = Some(model.evaluator());
+        self.refreshed = Some(Instant::now());
+    }
+
+    /// Whether the neural controller's weights are due for a refresh.
+    pub fn wants_model(&self) -> bool {
+        self.refreshed
+            .is_none_or(|t| t.elapsed().as_secs_f64() >= MODEL_REFRESH_S)
+    }
+
+    pub fn model(&self) -> Option<&TrainedModel> {
+        self.evaluator.as_ref().map(|e| &e.model)
+    }
+
+    fn record(&mut self) {
+        if let Some(mut evaluator) = self.evaluator.take() {
+            self.record_with(&mut evaluator);
+            self.evaluator = Some(evaluator);
+        }
+    }
+
+    fn record_with(&mut self, evaluator: &mut Evaluator) {
+        let system = evaluator.model.system.clone();
+        let design = evaluator.model.design.clone();
+        if !self.neural.failed {
+            self.neural.record(
+                self.t_s,
+                self.torque_limit,
+                &mut Controller::Neural(evaluator),
+            );
+        }
+        if !self.baseline.failed {
+            self.baseline.record(
+                self.t_s,
+                self.torque_limit,
+                &mut Controller::Baseline(&system, &design),
+            );
+        }
+    }
+
+    /// Advances by a frame's wall time times `rate`; restarts from
+    /// `x0` after `loop_after_s` (0: never).
+    pub fn advance(&mut self, frame_dt_s: f64, rate: f64, loop_after_s: f64, x0: &[f64]) {
+        if self.held {
+            return;
+        }
+        let Some(mut evaluator) = self.evaluator.take() else {
+            return;
+        };
+        if self.neural.x.len() != 2 * evaluator.model.dof() {
+            self.evaluator = Some(evaluator);
+            return;
+        }
+        self.step_accumulator_s += frame_dt_s.clamp(0.0, 0.1) * rate.clamp(0.0, 10.0);
+        let steps = ((self.step_accumulator_s / DT_S) as usize).min(MAX_STEPS_PER_FRAME);
+        self.step_accumulator_s -= steps as f64 * DT_S;
+        self.step_accumulator_s = self.step_accumulator_s.min(DT_S * 2.0);
+        let system = evaluator.model.system.clone();
+        let design = evaluator.model.design.clone();
+        let limit = self.torque_limit;
+        for _ in 0..steps {
+            self.neural
+                .step(&system, limit, &mut Controller::Neural(&mut evaluator));
+            self.baseline
+                .step(&system, limit, &mut Controller::Baseline(&system, &design));
+            self.t_s += DT_S;
+            self.sample_accumulator += 1;
+            if self.sample_accumulator >= 3 {
+                self.sample_accumulator = 0;
+                self.record_with(&mut evaluator);
+            }
+            if loop_after_s > 0.0 && self.t_s >= loop_after_s {
+                self.evaluator = Some(evaluator);
+                self.restart_from(x0);
+                return;
+            }
+        }
+        self.evaluator = Some(evaluator);
+    }
+}

@@ -1,0 +1,279 @@
+//! The animated pendulums, neural and baseline side by side from the same
+//! state, and their `q(t)`, `p(t)`, `u(t)`, `H_d(t)`. Drag a pendulum to set
+//! a new initial state; both restart together when it is let go.
+
+use egui::{Color32, Painter, Pos2, Rect, Sense, Stroke, Ui, Vec2};
+use egui_plot::{Line, LineStyle, Plot, PlotPoints};
+
+use super::animation::{Run, Sample};
+use super::state::ExplorerState;
+use nidapbc_core::plant::System;
+
+const NEURAL_COLOR: Color32 = Color32::from_rgb(255, 110, 80);
+const BASELINE_COLOR: Color32 = Color32::from_rgb(140, 180, 255);
+
+pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
+    let cell = ui.max_rect();
+    ui.horizontal_wrapped(|ui| {
+        ui.strong("Closed loop");
+        if ui.button("Restart").clicked() {
+            let x0 = state.settings.initial_state.clone();
+            state.session.animation.restart_from(&x0);
+        }
+        if ui
+            .button("Push")
+            .on_hover_text("Add momentum to both")
+            .clicked()
+        {
+            let n = state.dof();
+            state.session.animation.push(&vec![2.0; n]);
+        }
+        ui.add(
+            egui::Slider::new(&mut state.settings.playback_rate, 0.1..=4.0)
+                .logarithmic(true)
+                .text("× real time"),
+        );
+    });
+    let t = state.session.animation.t_s;
+    ui.small(format!(
+        "t = {t:.1} s · drag a pendulum to set a new start, let go to release both"
+    ));
+    let rect = Rect::from_min_max(ui.cursor().min, cell.max);
+    let rect = Rect::from_min_size(rect.min, rect.size().max(Vec2::splat(120.0)));
+    let response = ui.allocate_rect(rect, Sense::click_and_drag());
+    let painter = ui.painter_at(rect);
+    // An outline, not a fill: see `ui_root` on blended pixels.
+    painter.rect_stroke(
+        rect,
+        4.0,
+        ui.visuals().widgets.noninteractive.bg_stroke,
+        egui::StrokeKind::Inside,
+    );
+    let halves = [
+        Rect::from_min_max(rect.min, Pos2::new(rect.center().x, rect.max.y)),
+        Rect::from_min_max(Pos2::new(rect.center().x, rect.min.y), rect.max),
+    ];
+    let system = state.settings.system.clone();
+    let q_star = state.settings.design.q_star.clone();
+    let n = system.dof();
+    let animation = &state.session.animation;
+    let runs: [(&Run, &str, Color32); 2] = [
+        (&animation.neural, "Neural IDA-PBC", NEURAL_COLOR),
+        (&animation.baseline, "Baseline (J_a = 0)", BASELINE_COLOR),
+    ];
+    let mut geometry = None;
+    for ((run, title, color), half) in runs.iter().zip(halves) {
+        let g = Geometry::new(half, &system);
+        draw_pendulum(&painter, &g, &system, &q_star, Color32::from_gray(90), true);
+        if run.x.len() == 2 * n {
+            draw_pendulum(&painter, &g, &system, &run.x[..n], *color, false);
+        }
+        painter.text(
+            half.left_top() + Vec2::new(8.0, 6.0),
+            egui::Align2::LEFT_TOP,
+            if run.failed {
+                format!("{title}: blew up")
+            } else {
+                title.to_string()
+            },
+            egui::FontId::proportional(13.0),
+            *color,
+        );
+        if let Some(sample) = run.samples.last() {
+            painter.text(
+                half.left_bottom() + Vec2::new(8.0, -6.0),
+                egui::Align2::LEFT_BOTTOM,
+                format!("u = {}", format_vector(&sample.u)),
+                egui::FontId::monospace(11.0),
+                Color32::from_gray(200),
+            );
+        }
+        geometry.get_or_insert(g);
+    }
+    // Dragging either half sets the state of both.
+    if let Some(pointer) = response.interact_pointer_pos() {
+        let half = if pointer.x < rect.center().x {
+            halves[0]
+        } else {
+            halves[1]
+        };
+        let g = Geometry::new(half, &system);
+        if response.dragged() || response.clicked() || response.drag_started() {
+            let mut x = state.session.animation.neural.x.clone();
+            if x.len() != 2 * n {
+                x = state.settings.initial_state.clone();
+            }
+            g.set_from_pointer(&mut x, pointer, &system);
+            x[n..].iter_mut().for_each(|p| *p = 0.0);
+            state.session.animation.hold_at(&x);
+            state.settings.initial_state = x;
+        }
+    }
+    if response.drag_stopped() || response.clicked() {
+        state.session.animation.held = false;
+        let x0 = state.settings.initial_state.clone();
+        state.session.animation.restart_from(&x0);
+    }
+}
+
+/// Where the pivot is and how many pixels a metre is.
+struct Geometry {
+    pivot: Pos2,
+    scale: f32,
+}
+
+impl Geometry {
+    fn new(rect: Rect, system: &System) -> Self {
+        let reach: f64 = match system {
+            System::Pendulum(p) => p.l,
+            System::DoublePendulum(p) => p.l1 + p.l2,
+        };
+        let radius = 0.42 * rect.width().min(rect.height());
+        Self {
+            pivot: rect.center(),
+            scale: radius / reach.max(1e-6) as f32,
+        }
+    }
+
+    /// Screen position of the end of a link of length `l` at absolute
+    /// angle `q` (0 hanging down) from `from`.
+    fn link_end(&self, from: Pos2, l: f64, q: f64) -> Pos2 {
+        let s = self.scale * l as f32;
+        from + Vec2::new(s * q.sin() as f32, s * q.cos() as f32)
+    }
+
+    fn set_from_pointer(&self, x: &mut [f64], pointer: Pos2, system: &System) {
+        let angle = |from: Pos2| {
+            let d = pointer - from;
+            (d.x as f64).atan2(d.y as f64)
+        };
+        match system {
+            System::Pendulum(_) => x[0] = angle(self.pivot),
+            System::DoublePendulum(p) => {
+                let elbow = self.link_end(self.pivot, p.l1, x[0]);
+                let from_pivot = (pointer - self.pivot).length() / self.scale;
+                if (from_pivot as f64) < 0.8 * p.l1 {
+                    x[0] = angle(self.pivot);
+                } else {
+                    x[1] = angle(elbow);
+                }
+            }
+        }
+    }
+}
+
+fn draw_pendulum(
+    painter: &Painter,
+    g: &Geometry,
+    system: &System,
+    q: &[f64],
+    color: Color32,
+    ghost: bool,
+) {
+    let width = if ghost { 1.5 } else { 4.0 };
+    let stroke = Stroke::new(width, color);
+    let bob = if ghost { 5.0 } else { 10.0 };
+    let mut joints = vec![g.pivot];
+    match system {
+        System::Pendulum(p) => joints.push(g.link_end(g.pivot, p.l, q[0])),
+        System::DoublePendulum(p) => {
+            let elbow = g.link_end(g.pivot, p.l1, q[0]);
+            joints.push(elbow);
+            joints.push(g.link_end(elbow, p.l2, q[1]));
+        }
+    }
+    for pair in joints.windows(2) {
+        painter.line_segment([pair[0], pair[1]], stroke);
+    }
+    for joint in &joints[1..] {
+        if ghost {
+            painter.circle_stroke(*joint, bob, stroke);
+        } else {
+            painter.circle_filled(*joint, bob, color);
+        }
+    }
+    painter.circle_filled(g.pivot, 3.0, Color32::from_gray(200));
+}
+
+fn format_vector(v: &[f64]) -> String {
+    v.iter()
+        .map(|x| format!("{x:+.2}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// `q(t)`, `p(t)`, `u(t)` and `H_d(t)` of both runs.
+pub fn time_plots_ui(ui: &mut Ui, state: &ExplorerState) {
+    let n = state.dof();
+    let animation = &state.session.animation;
+    let height = ((ui.max_rect().height() - 8.0) / 2.0).max(60.0);
+    let width = ((ui.max_rect().width() - 6.0) / 2.0).max(80.0);
+    type Pick = fn(&Sample, usize, usize) -> f64;
+    let plots: [(&str, Pick, usize); 4] = [
+        (
+            "q (rad)",
+            |s, _, i| s.x.get(i).copied().unwrap_or(f64::NAN),
+            n,
+        ),
+        (
+            "p (N·m·s)",
+            |s, n, i| s.x.get(n + i).copied().unwrap_or(f64::NAN),
+            n,
+        ),
+        (
+            "u (N·m)",
+            |s, _, i| s.u.get(i).copied().unwrap_or(f64::NAN),
+            n,
+        ),
+        ("H_d (J)", |s, _, _| s.h_d, 1),
+    ];
+    egui::Grid::new("time_plots")
+        .num_columns(2)
+        .spacing([6.0, 6.0])
+        .show(ui, |ui| {
+            for (k, (title, pick, channels)) in plots.iter().enumerate() {
+                ui.vertical(|ui| {
+                    ui.small(format!("{title}: neural solid, baseline dashed"));
+                    let plot = Plot::new(("time_plot", k))
+                        .show_background(false)
+                        .width(width)
+                        .height(height - 16.0)
+                        .allow_scroll(false)
+                        .allow_drag(false)
+                        .allow_zoom(false)
+                        .show(ui, |plot_ui| {
+                            for channel in 0..*channels {
+                                let suffix = if *channels > 1 {
+                                    format!(" {}", channel + 1)
+                                } else {
+                                    String::new()
+                                };
+                                let series = |run: &Run| -> PlotPoints {
+                                    run.samples
+                                        .iter()
+                                        .map(|s| [s.t_s, pick(s, n, channel)])
+                                        .collect()
+                                };
+                                let shade = if channel == 0 { 255 } else { 170 };
+                                plot_ui.line(
+                                    Line::new(format!("neural{suffix}"), series(&animation.neural))
+                                        .color(NEURAL_COLOR.gamma_multiply(shade as f32 / 255.0)),
+                                );
+                                plot_ui.line(
+                                    Line::new(
+                                        format!("baseline{suffix}"),
+                                        series(&animation.baseline),
+                                    )
+                                    .color(BASELINE_COLOR.gamma_multiply(shade as f32 / 255.0))
+                                    .style(LineStyle::dashed_loose()),
+                                );
+                            }
+                        });
+                    super::outline_plot(ui, plot.response.rect);
+                });
+                if k % 2 == 1 {
+                    ui.end_row();
+                }
+            }
+        });
+}
