@@ -38,7 +38,7 @@ fn export(state: &mut ExplorerState) {
     }
     #[cfg(not(target_arch = "wasm32"))]
     {
-        let _ = text;
+        let _: &str = &text;
         state.session.dialogs.save_path = Some(EXPORT_FILE_NAME.to_string());
     }
 }

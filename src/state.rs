@@ -6,7 +6,7 @@ use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use web_time::{Duration, Instant};
 
-use crate::weights;
+use nidapbc_core::weights;
 use nidapbc_core::design::Design;
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
@@ -611,7 +611,8 @@ impl ExplorerState {
         for file in files {
             match file.contents {
                 Ok(text) => {
-                    let _ = self.import_weights(&file.name, &text);
+                    // It reports its own outcome as a notice.
+                    let _: Result<(), String> = self.import_weights(&file.name, &text);
                 }
                 Err(message) => self.notice(
                     Level::Error,

@@ -1,6 +1,5 @@
 //! UI tests of export and import: a round trip gives identical outputs and
 //! a bad file shows an error and leaves the model intact.
-#![cfg(feature = "gui")]
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

@@ -2,7 +2,6 @@
 //! Chromium) the frame rate follows the pixels blended; the panels and
 //! plots used to fill 2.2 Mpx of a 1.3 Mpx screen. Driven through
 //! `Context::run_ui`, as eframe drives the app (no test harness frame).
-#![cfg(feature = "gui")]
 
 use egui::epaint::Primitive;
 use nidapbc_explorer::{ExplorerApp, Settings};

@@ -1,5 +1,4 @@
 //! UI tests of the explorer's training controls, driven by widget labels.
-#![cfg(feature = "gui")]
 
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;

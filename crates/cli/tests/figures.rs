@@ -2,7 +2,6 @@
 //! the PNGs are well-formed with the expected size, and an unwritable
 //! output directory is an error, not a panic.
 
-#![cfg(feature = "cli")]
 
 use std::path::{Path, PathBuf};
 

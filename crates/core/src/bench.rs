@@ -60,7 +60,6 @@
 use serde::Serialize;
 use web_time::Instant;
 
-use nalgebra::DMatrix;
 
 use crate::check::{check, CheckConfig};
 use crate::design::Design;
