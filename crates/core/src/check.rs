@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::design::spec_initial_offsets;
 use crate::model::{baseline_control, baseline_energy, Evaluator, TrainedModel};
-use crate::nn::kernel::{hessian_channel, Order, Workspace};
+use crate::nn::kernel::{gradient_channel, hessian_channel, Order, Workspace, VALUE_CHANNEL};
 use crate::sim::{distance, neural_energy, SimConfig, Simulation, Trajectory};
 
 /// Thresholds of SPEC §7.
@@ -145,22 +145,20 @@ pub fn grid_values(model: &TrainedModel, x: &[f64], with_hessian: bool) -> GridV
     for start in (0..points).step_by(CHUNK) {
         let end = (start + CHUNK).min(points);
         let chunk = &x[start * d..end * d];
-        let count = end - start;
         model.nets.h_a.forward(theta_h, chunk, order, &mut ws);
-        for k in 0..count {
+        for k in 0..end - start {
             let e = model.system.plant().energy(&chunk[k * d..(k + 1) * d]);
-            values.h_d.push(e.h + ws.out[k]);
+            values.h_d.push(e.h + ws.output(VALUE_CHANNEL, k, 0));
             for j in 0..d {
                 values
                     .h_d_grad
-                    .push(e.h_grad[j] + ws.out[(1 + j) * count + k]);
+                    .push(e.h_grad[j] + ws.output(gradient_channel(j), k, 0));
                 values.h_grad.push(e.h_grad[j]);
             }
             if with_hessian {
                 for i in 0..d {
                     for j in 0..d {
-                        hess[(i, j)] =
-                            e.h_hess[(i, j)] + ws.out[hessian_channel(d, i, j) * count + k];
+                        hess[(i, j)] = e.h_hess[(i, j)] + ws.output(hessian_channel(d, i, j), k, 0);
                     }
                 }
                 values

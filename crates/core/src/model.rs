@@ -5,7 +5,7 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 use crate::design::Design;
-use crate::nn::kernel::{hessian_channel, Order, Workspace};
+use crate::nn::kernel::{gradient_channel, hessian_channel, Order, Workspace, VALUE_CHANNEL};
 use crate::nn::networks::{r2_from_output, Networks};
 use crate::plant::System;
 use crate::train::loss::LossTerms;
@@ -66,7 +66,10 @@ impl Evaluator {
             .nets
             .h_a
             .forward(theta_h, x, Order::Value, &mut self.h_a_ws);
-        self.h_a_ws.out.clone()
+        let ws = &self.h_a_ws;
+        (0..ws.points())
+            .map(|k| ws.output(VALUE_CHANNEL, k, 0))
+            .collect()
     }
 
     /// `H_d = H + H_a` values at many points.
@@ -94,12 +97,14 @@ impl Evaluator {
             .h_a
             .forward(theta_h, x, Order::Hessian, &mut self.h_a_ws);
         let e = self.model.system.plant().energy(x);
-        let out = &self.h_a_ws.out;
+        let ws = &self.h_a_ws;
         DesiredEnergy {
-            h_d: e.h + out[0],
-            h_d_grad: DVector::from_fn(d, |j, _| e.h_grad[j] + out[1 + j]),
+            h_d: e.h + ws.output(VALUE_CHANNEL, 0, 0),
+            h_d_grad: DVector::from_fn(d, |j, _| {
+                e.h_grad[j] + ws.output(gradient_channel(j), 0, 0)
+            }),
             h_d_hess: DMatrix::from_fn(d, d, |i, j| {
-                e.h_hess[(i, j)] + out[hessian_channel(d, i, j)]
+                e.h_hess[(i, j)] + ws.output(hessian_channel(d, i, j), 0, 0)
             }),
         }
     }
@@ -113,7 +118,8 @@ impl Evaluator {
             .h_a
             .forward(theta_h, x, Order::Gradient, &mut self.h_a_ws);
         let grad = self.model.system.plant().energy_grad(x);
-        DVector::from_fn(d, |j, _| grad[j] + self.h_a_ws.out[1 + j])
+        let ws = &self.h_a_ws;
+        DVector::from_fn(d, |j, _| grad[j] + ws.output(gradient_channel(j), 0, 0))
     }
 
     /// The learned damping `R2(x)` (n × n).
@@ -124,7 +130,7 @@ impl Evaluator {
             .nets
             .r2
             .forward(theta_r, x, Order::Value, &mut self.r2_ws);
-        r2_from_output(&self.r2_ws.out, n)
+        r2_from_output(self.r2_ws.point_outputs(VALUE_CHANNEL, 0), n)
     }
 
     /// `F_d(x) = J_d - R_d` (2n × 2n).

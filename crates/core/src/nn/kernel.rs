@@ -43,6 +43,14 @@ pub fn hessian_pairs(input_dim: usize) -> Vec<(usize, usize)> {
     pairs
 }
 
+/// The value channel (channel 0).
+pub const VALUE_CHANNEL: usize = 0;
+
+/// Channel index of the input-gradient component `j`.
+pub fn gradient_channel(j: usize) -> usize {
+    1 + j
+}
+
 /// Channel index of Hessian entry `(j, k)` (either order).
 pub fn hessian_channel(input_dim: usize, j: usize, k: usize) -> usize {
     let (a, b) = if j <= k { (j, k) } else { (k, j) };
@@ -103,6 +111,23 @@ impl Mlp {
             .map(|w| w[0] * w[1] + w[1])
             .sum()
     }
+    /// Layer `l`'s weight (`out × in`, row-major) and bias in the flat
+    /// parameter vector, or in a gradient of the same layout.
+    fn layer_params<'a>(&self, params: &'a [f64], layer: usize) -> (&'a [f64], &'a [f64]) {
+        let weights = self.sizes[layer] * self.sizes[layer + 1];
+        let off = self.layer_offset(layer);
+        params[off..off + weights + self.sizes[layer + 1]].split_at(weights)
+    }
+    /// [`Mlp::layer_params`], mutable (to add a layer's gradient).
+    fn layer_params_mut<'a>(
+        &self,
+        params: &'a mut [f64],
+        layer: usize,
+    ) -> (&'a mut [f64], &'a mut [f64]) {
+        let weights = self.sizes[layer] * self.sizes[layer + 1];
+        let off = self.layer_offset(layer);
+        params[off..off + weights + self.sizes[layer + 1]].split_at_mut(weights)
+    }
 
     /// Glorot-uniform weights, zero biases, from a seeded ChaCha8 stream
     /// (portable: the same numbers natively and on wasm32).
@@ -125,12 +150,12 @@ impl Mlp {
         let last = self.layer_count() - 1;
         (0..self.layer_count())
             .map(|l| {
-                let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
-                let off = self.layer_offset(l);
-                let mut weight: Vec<Vec<f64>> = (0..n_out)
-                    .map(|o| params[off + o * n_in..off + (o + 1) * n_in].to_vec())
+                let (weight, bias) = self.layer_params(params, l);
+                let mut weight: Vec<Vec<f64>> = weight
+                    .chunks_exact(self.sizes[l])
+                    .map(<[f64]>::to_vec)
                     .collect();
-                let mut bias = params[off + n_in * n_out..off + n_in * n_out + n_out].to_vec();
+                let mut bias = bias.to_vec();
                 if l == 0 {
                     for (row, b) in weight.iter_mut().zip(bias.iter_mut()) {
                         for (j, w) in row.iter_mut().enumerate() {
@@ -213,13 +238,16 @@ pub fn seeded_rng(seed: u64) -> ChaCha8Rng {
 pub struct Workspace {
     order_channels: usize,
     points: usize,
+    /// Outputs per point and channel (the network's output width).
+    outputs: usize,
     /// Scaled inputs, `points × d`.
     input: Vec<f64>,
     /// Per hidden layer: pre-activations, `(channels·points) × width`.
     pre: Vec<Vec<f64>>,
     /// Per hidden layer: activations and their derivative channels.
     act: Vec<Vec<f64>>,
-    /// Network outputs, `(channels·points) × outputs`, output scale applied.
+    /// Network outputs, `(channels·points) × outputs`, output scale applied;
+    /// read through [`Workspace::output`].
     pub out: Vec<f64>,
     /// Adjoint scratch, two buffers of the widest layer.
     adj_a: Vec<f64>,
@@ -234,6 +262,20 @@ impl Workspace {
     }
     pub fn channels(&self) -> usize {
         self.order_channels
+    }
+    /// Where output `o` of `channel` at `point` lies in `out` (and in any
+    /// adjoint of the same layout): the one place that knows the layout.
+    pub fn output_index(&self, channel: usize, point: usize, o: usize) -> usize {
+        (channel * self.points + point) * self.outputs + o
+    }
+    /// Output `o` of `channel` at `point`, after [`Mlp::forward`].
+    pub fn output(&self, channel: usize, point: usize, o: usize) -> f64 {
+        self.out[self.output_index(channel, point, o)]
+    }
+    /// Every output of `channel` at `point`.
+    pub fn point_outputs(&self, channel: usize, point: usize) -> &[f64] {
+        let start = self.output_index(channel, point, 0);
+        &self.out[start..start + self.outputs]
     }
 }
 
@@ -335,109 +377,145 @@ fn set_len(buffer: &mut Vec<f64>, len: usize) {
 impl Mlp {
     /// Forward pass over `x` (`points × d`, row-major, unscaled) carrying
     /// the channels of `order`. Results are in `ws.out`; read them with
-    /// [`Workspace::out`] indexing `(channel · points + k) · outputs + o`.
+    /// [`Workspace::output`].
     pub fn forward(&self, params: &[f64], x: &[f64], order: Order, ws: &mut Workspace) {
         let d = self.input_dim();
-        let points = x.len() / d;
-        let channels = channel_count(order, d);
         let pairs = if order == Order::Hessian {
             hessian_pairs(d)
         } else {
             vec![]
         };
         let hidden = self.layer_count() - 1;
-        ws.order_channels = channels;
-        ws.points = points;
+        ws.order_channels = channel_count(order, d);
+        ws.points = x.len() / d;
+        ws.outputs = self.output_dim();
         ws.pre.resize(hidden, Vec::new());
         ws.act.resize(hidden, Vec::new());
+        self.scale_input(x, ws);
+        for l in 0..hidden {
+            self.hidden_layer_forward(params, l, &pairs, ws);
+        }
+        self.output_layer_forward(params, ws);
+    }
 
+    /// `x̃ = (x - input_center) ⊙ input_scale` into `ws.input`.
+    fn scale_input(&self, x: &[f64], ws: &mut Workspace) {
+        let d = self.input_dim();
+        let points = ws.points;
         set_len(&mut ws.input, points * d);
         for k in 0..points {
             for j in 0..d {
                 ws.input[k * d + j] = (x[k * d + j] - self.input_center[j]) * self.input_scale[j];
             }
         }
+    }
+
+    /// Hidden layer `l`: the pre-activations of every channel, then `tanh`
+    /// and its derivative channels.
+    fn hidden_layer_forward(
+        &self,
+        params: &[f64],
+        l: usize,
+        pairs: &[(usize, usize)],
+        ws: &mut Workspace,
+    ) {
+        let d = self.input_dim();
+        let (points, channels) = (ws.points, ws.order_channels);
         let rows = channels * points;
-        for l in 0..hidden {
-            let (n_in, width) = (self.sizes[l], self.sizes[l + 1]);
-            let off = self.layer_offset(l);
-            let weight = &params[off..off + n_in * width];
-            let bias = &params[off + n_in * width..off + n_in * width + width];
-            let mut pre = std::mem::take(&mut ws.pre[l]);
-            set_len(&mut pre, rows * width);
-            if l == 0 {
-                // Value rows: x̃ Wᵀ; derivative rows are constants of W.
-                gemm(
-                    points,
-                    d,
-                    width,
-                    1.0,
-                    &ws.input,
-                    (d, 1),
-                    weight,
-                    (1, n_in),
-                    0.0,
-                    &mut pre[..points * width],
-                    (width, 1),
-                );
-                // An affine layer's input Hessian is zero.
-                if channels > 1 + d {
-                    pre[(1 + d) * points * width..].fill(0.0);
-                }
-                if channels > 1 {
-                    for j in 0..d {
-                        let block = &mut pre[(1 + j) * points * width..(2 + j) * points * width];
-                        for k in 0..points {
-                            for u in 0..width {
-                                block[k * width + u] = weight[u * n_in + j] * self.input_scale[j];
-                            }
-                        }
+        let (n_in, width) = (self.sizes[l], self.sizes[l + 1]);
+        let (weight, bias) = self.layer_params(params, l);
+        let mut pre = std::mem::take(&mut ws.pre[l]);
+        set_len(&mut pre, rows * width);
+        if l == 0 {
+            self.first_layer_pre(weight, &ws.input, points, channels, &mut pre);
+        } else {
+            gemm(
+                rows,
+                n_in,
+                width,
+                1.0,
+                &ws.act[l - 1],
+                (n_in, 1),
+                weight,
+                (1, n_in),
+                0.0,
+                &mut pre,
+                (width, 1),
+            );
+        }
+        // The bias is a constant: it shifts the value rows only.
+        for k in 0..points {
+            for u in 0..width {
+                pre[k * width + u] += bias[u];
+            }
+        }
+        let mut act = std::mem::take(&mut ws.act[l]);
+        set_len(&mut act, rows * width);
+        let [s1, s2, _, _] = &mut ws.scratch;
+        tanh_channels(&pre, &mut act, points * width, d, channels, pairs, s1, s2);
+        ws.pre[l] = pre;
+        ws.act[l] = act;
+    }
+
+    /// The first layer's pre-activations without bias: value rows `x̃ Wᵀ`;
+    /// derivative rows are constants of `W`.
+    fn first_layer_pre(
+        &self,
+        weight: &[f64],
+        input: &[f64],
+        points: usize,
+        channels: usize,
+        pre: &mut [f64],
+    ) {
+        let (d, width) = (self.sizes[0], self.sizes[1]);
+        gemm(
+            points,
+            d,
+            width,
+            1.0,
+            input,
+            (d, 1),
+            weight,
+            (1, d),
+            0.0,
+            &mut pre[..points * width],
+            (width, 1),
+        );
+        // An affine layer's input Hessian is zero.
+        if channels > 1 + d {
+            pre[(1 + d) * points * width..].fill(0.0);
+        }
+        if channels > 1 {
+            for j in 0..d {
+                let block = &mut pre[(1 + j) * points * width..(2 + j) * points * width];
+                for k in 0..points {
+                    for u in 0..width {
+                        block[k * width + u] = weight[u * d + j] * self.input_scale[j];
                     }
                 }
-            } else {
-                gemm(
-                    rows,
-                    n_in,
-                    width,
-                    1.0,
-                    &ws.act[l - 1],
-                    (n_in, 1),
-                    weight,
-                    (1, n_in),
-                    0.0,
-                    &mut pre,
-                    (width, 1),
-                );
             }
-            for k in 0..points {
-                for u in 0..width {
-                    pre[k * width + u] += bias[u];
-                }
-            }
-            let mut act = std::mem::take(&mut ws.act[l]);
-            set_len(&mut act, rows * width);
-            let [s1, s2, _, _] = &mut ws.scratch;
-            tanh_channels(&pre, &mut act, points * width, d, channels, &pairs, s1, s2);
-            ws.pre[l] = pre;
-            ws.act[l] = act;
         }
-        // Linear output layer.
+    }
+
+    /// The linear output layer, output scale applied, into `ws.out`.
+    fn output_layer_forward(&self, params: &[f64], ws: &mut Workspace) {
+        let hidden = self.layer_count() - 1;
+        let (points, channels) = (ws.points, ws.order_channels);
+        let rows = channels * points;
         let (n_in, n_out) = (self.sizes[hidden], self.sizes[hidden + 1]);
-        let off = self.layer_offset(hidden);
-        let weight = &params[off..off + n_in * n_out];
-        let bias = &params[off + n_in * n_out..off + n_in * n_out + n_out];
+        let (weight, bias) = self.layer_params(params, hidden);
         set_len(&mut ws.out, rows * n_out);
-        let last_input: &[f64] = if hidden == 0 {
-            &ws.input
-        } else {
-            &ws.act[hidden - 1]
-        };
         if hidden == 0 && channels > 1 {
             // A network without hidden layers is affine; not used by the
             // tool, refused here rather than given wrong derivatives.
             panic_free_fill_nan(&mut ws.out);
             return;
         }
+        let last_input: &[f64] = if hidden == 0 {
+            &ws.input
+        } else {
+            &ws.act[hidden - 1]
+        };
         gemm(
             rows,
             n_in,
@@ -469,10 +547,7 @@ impl Mlp {
         param_grad: &mut [f64],
     ) {
         let d = self.input_dim();
-        let points = ws.points;
-        let channels = ws.order_channels;
-        let rows = channels * points;
-        let pairs = if channels > 1 + d {
+        let pairs = if ws.order_channels > 1 + d {
             hessian_pairs(d)
         } else {
             vec![]
@@ -481,11 +556,27 @@ impl Mlp {
         if hidden == 0 {
             return;
         }
+        self.output_layer_backward(params, ws, out_adjoint, param_grad);
+        for l in (0..hidden).rev() {
+            self.hidden_layer_backward(params, l, &pairs, ws, param_grad);
+        }
+    }
 
-        // Output layer: W̄ = s·Ōᵀ A, b̄ = s·Σ Ō_value, Ā = s·Ō W.
+    /// Output layer: `W̄ = s·Ōᵀ A`, `b̄ = s·Σ Ō_value`, and the last hidden
+    /// layer's activation adjoint `Ā = s·Ō W` into `ws.adj_a`.
+    fn output_layer_backward(
+        &self,
+        params: &[f64],
+        ws: &mut Workspace,
+        out_adjoint: &[f64],
+        param_grad: &mut [f64],
+    ) {
+        let hidden = self.layer_count() - 1;
+        let points = ws.points;
+        let rows = ws.order_channels * points;
         let (n_in, n_out) = (self.sizes[hidden], self.sizes[hidden + 1]);
-        let off = self.layer_offset(hidden);
         let scale = self.output_scale;
+        let (w_grad, b_grad) = self.layer_params_mut(param_grad, hidden);
         gemm(
             n_out,
             rows,
@@ -496,17 +587,17 @@ impl Mlp {
             &ws.act[hidden - 1],
             (n_in, 1),
             1.0,
-            &mut param_grad[off..off + n_in * n_out],
+            w_grad,
             (n_in, 1),
         );
         for k in 0..points {
             for o in 0..n_out {
-                param_grad[off + n_in * n_out + o] += scale * out_adjoint[k * n_out + o];
+                b_grad[o] += scale * out_adjoint[k * n_out + o];
             }
         }
-        let mut act_adj = std::mem::take(&mut ws.adj_a);
-        let mut pre_adj = std::mem::take(&mut ws.adj_b);
-        set_len(&mut act_adj, rows * n_in);
+        let (weight, _) = self.layer_params(params, hidden);
+        let act_adj = &mut ws.adj_a;
+        set_len(act_adj, rows * n_in);
         gemm(
             rows,
             n_out,
@@ -514,98 +605,126 @@ impl Mlp {
             scale,
             out_adjoint,
             (n_out, 1),
-            &params[off..off + n_in * n_out],
+            weight,
             (n_in, 1),
             0.0,
-            &mut act_adj,
+            act_adj,
             (n_in, 1),
         );
+    }
 
-        for l in (0..hidden).rev() {
-            let (n_in, width) = (self.sizes[l], self.sizes[l + 1]);
-            let off = self.layer_offset(l);
-            set_len(&mut pre_adj, rows * width);
-            tanh_channels_adjoint(
-                &ws.pre[l],
-                &ws.act[l],
-                &act_adj,
-                &mut pre_adj,
-                points * width,
-                d,
-                channels,
-                &pairs,
-                &mut ws.scratch,
+    /// Hidden layer `l`: from its activations' adjoint (`ws.adj_a`) through
+    /// `tanh` to its pre-activations' adjoint (`ws.adj_b`), the layer's
+    /// parameter gradient, and (above the first layer) the previous
+    /// layer's activation adjoint back into `ws.adj_a`.
+    fn hidden_layer_backward(
+        &self,
+        params: &[f64],
+        l: usize,
+        pairs: &[(usize, usize)],
+        ws: &mut Workspace,
+        param_grad: &mut [f64],
+    ) {
+        let d = self.input_dim();
+        let (points, channels) = (ws.points, ws.order_channels);
+        let rows = channels * points;
+        let (n_in, width) = (self.sizes[l], self.sizes[l + 1]);
+        let mut act_adj = std::mem::take(&mut ws.adj_a);
+        let mut pre_adj = std::mem::take(&mut ws.adj_b);
+        set_len(&mut pre_adj, rows * width);
+        tanh_channels_adjoint(
+            &ws.pre[l],
+            &ws.act[l],
+            &act_adj,
+            &mut pre_adj,
+            points * width,
+            d,
+            channels,
+            pairs,
+            &mut ws.scratch,
+        );
+        let (w_grad, b_grad) = self.layer_params_mut(param_grad, l);
+        for k in 0..points {
+            for u in 0..width {
+                b_grad[u] += pre_adj[k * width + u];
+            }
+        }
+        if l == 0 {
+            self.first_layer_weight_grad(&pre_adj, &ws.input, points, channels, w_grad);
+        } else {
+            gemm(
+                width,
+                rows,
+                n_in,
+                1.0,
+                &pre_adj,
+                (1, width),
+                &ws.act[l - 1],
+                (n_in, 1),
+                1.0,
+                w_grad,
+                (n_in, 1),
             );
-            let (w_grad, b_grad) =
-                param_grad[off..off + n_in * width + width].split_at_mut(n_in * width);
-            for k in 0..points {
-                for u in 0..width {
-                    b_grad[u] += pre_adj[k * width + u];
-                }
-            }
-            if l == 0 {
-                // Value rows against x̃; derivative rows against the
-                // constant input Jacobian diag(input_scale).
-                gemm(
-                    width,
-                    points,
-                    d,
-                    1.0,
-                    &pre_adj[..points * width],
-                    (1, width),
-                    &ws.input,
-                    (d, 1),
-                    1.0,
-                    w_grad,
-                    (n_in, 1),
-                );
-                if channels > 1 {
-                    let mut sums = vec![0.0; width];
-                    for j in 0..d {
-                        sums.iter_mut().for_each(|s| *s = 0.0);
-                        let block = &pre_adj[(1 + j) * points * width..(2 + j) * points * width];
-                        for row in block.chunks_exact(width) {
-                            for (s, v) in sums.iter_mut().zip(row) {
-                                *s += v;
-                            }
-                        }
-                        for (u, s) in sums.iter().enumerate() {
-                            w_grad[u * n_in + j] += self.input_scale[j] * s;
-                        }
-                    }
-                }
-            } else {
-                gemm(
-                    width,
-                    rows,
-                    n_in,
-                    1.0,
-                    &pre_adj,
-                    (1, width),
-                    &ws.act[l - 1],
-                    (n_in, 1),
-                    1.0,
-                    w_grad,
-                    (n_in, 1),
-                );
-                set_len(&mut act_adj, rows * n_in);
-                gemm(
-                    rows,
-                    width,
-                    n_in,
-                    1.0,
-                    &pre_adj,
-                    (width, 1),
-                    &params[off..off + n_in * width],
-                    (n_in, 1),
-                    0.0,
-                    &mut act_adj,
-                    (n_in, 1),
-                );
-            }
+            let (weight, _) = self.layer_params(params, l);
+            set_len(&mut act_adj, rows * n_in);
+            gemm(
+                rows,
+                width,
+                n_in,
+                1.0,
+                &pre_adj,
+                (width, 1),
+                weight,
+                (n_in, 1),
+                0.0,
+                &mut act_adj,
+                (n_in, 1),
+            );
         }
         ws.adj_a = act_adj;
         ws.adj_b = pre_adj;
+    }
+
+    /// The first layer's weight gradient: value rows against `x̃`;
+    /// derivative rows against the constant input Jacobian
+    /// `diag(input_scale)`.
+    fn first_layer_weight_grad(
+        &self,
+        pre_adj: &[f64],
+        input: &[f64],
+        points: usize,
+        channels: usize,
+        w_grad: &mut [f64],
+    ) {
+        let (d, width) = (self.sizes[0], self.sizes[1]);
+        gemm(
+            width,
+            points,
+            d,
+            1.0,
+            &pre_adj[..points * width],
+            (1, width),
+            input,
+            (d, 1),
+            1.0,
+            w_grad,
+            (d, 1),
+        );
+        if channels > 1 {
+            let mut sums = vec![0.0; width];
+            for j in 0..d {
+                sums.iter_mut().for_each(|s| *s = 0.0);
+                let block = &pre_adj[(1 + j) * points * width..(2 + j) * points * width];
+                for row in block.chunks_exact(width) {
+                    for (s, v) in sums.iter_mut().zip(row) {
+                        *s += v;
+                    }
+                }
+                for (u, s) in sums.iter().enumerate() {
+                    w_grad[u * d + j] += self.input_scale[j] * s;
+                }
+            }
+        }
     }
 }
 
@@ -789,17 +908,8 @@ fn tanh_channels_adjoint(
     let pre_block = |c: usize| &pre[c * block..(c + 1) * block];
     let adj_block = |c: usize| &act_adj[c * block..(c + 1) * block];
     for j in 0..d {
-        let (z, h) = (pre_block(1 + j), adj_block(1 + j));
         let out = &mut pre_adj[(1 + j) * block..(2 + j) * block];
-        for (((out, s1_adj), s1), (h, z)) in out
-            .iter_mut()
-            .zip(s1_adj.iter_mut())
-            .zip(s1.iter())
-            .zip(h.iter().zip(z))
-        {
-            *s1_adj += h * z;
-            *out = s1 * h;
-        }
+        gradient_channel_adjoint(pre_block(1 + j), adj_block(1 + j), s1, s1_adj, out);
     }
     for (p, &(a, b)) in pairs.iter().enumerate() {
         let (zp, h) = (pre_block(1 + d + p), adj_block(1 + d + p));
@@ -835,9 +945,34 @@ fn tanh_channels_adjoint(
             }
         }
     }
-    // dt/dz = s1; ds1/dt = -2t; ds2/dt = -2 + 6t².
-    let value_adj = adj_block(0);
-    let out = &mut pre_adj[..block];
+    value_channel_adjoint(t, adj_block(0), s1, s1_adj, s2_adj, &mut pre_adj[..block]);
+}
+
+/// One gradient channel of [`tanh_channels_adjoint`]: from `a_j = s1 z_j`,
+/// `z̄_j = s1 ā_j` and `s̄1 += ā_j z_j` (all slices one block long).
+fn gradient_channel_adjoint(z: &[f64], h: &[f64], s1: &[f64], s1_adj: &mut [f64], out: &mut [f64]) {
+    for (((out, s1_adj), s1), (h, z)) in out
+        .iter_mut()
+        .zip(s1_adj.iter_mut())
+        .zip(s1.iter())
+        .zip(h.iter().zip(z))
+    {
+        *s1_adj += h * z;
+        *out = s1 * h;
+    }
+}
+
+/// The value channel of [`tanh_channels_adjoint`], once `s̄1` and `s̄2`
+/// hold every derivative channel's share: dt/dz = s1; ds1/dt = -2t;
+/// ds2/dt = -2 + 6t².
+fn value_channel_adjoint(
+    t: &[f64],
+    value_adj: &[f64],
+    s1: &[f64],
+    s1_adj: &[f64],
+    s2_adj: &[f64],
+    out: &mut [f64],
+) {
     for ((out, (s1, t)), (value_adj, (s1_adj, s2_adj))) in out
         .iter_mut()
         .zip(s1.iter().zip(t))
@@ -846,9 +981,4 @@ fn tanh_channels_adjoint(
         let t_adj = value_adj - 2.0 * t * s1_adj + (6.0 * t * t - 2.0) * s2_adj;
         *out = s1 * t_adj;
     }
-}
-
-/// Reads one network output from a workspace after [`Mlp::forward`].
-pub fn output(ws: &Workspace, outputs: usize, channel: usize, point: usize, o: usize) -> f64 {
-    ws.out[(channel * ws.points + point) * outputs + o]
 }

@@ -108,3 +108,15 @@ pub(crate) fn lower_fixed(o: &[f64], n: usize) -> Matrix2<f64> {
     }
     l
 }
+
+/// Adjoint of [`lower_fixed`]: adds `L̄` (row by row, `j ≤ i`) into the
+/// network output's adjoint `o_adj`.
+pub(crate) fn add_lower_adjoint(o_adj: &mut [f64], l_adj: &Matrix2<f64>, n: usize) {
+    let mut idx = 0;
+    for i in 0..n {
+        for j in 0..=i {
+            o_adj[idx] += l_adj[(i, j)];
+            idx += 1;
+        }
+    }
+}

@@ -11,8 +11,11 @@ use nalgebra::{DMatrix, Matrix2, Matrix4};
 use serde::{Deserialize, Serialize};
 
 use crate::design::{Design, ResidualPoints};
-use crate::nn::kernel::{channel_count, hessian_channel, hessian_pairs, Order, Workspace};
-use crate::nn::networks::{lower_fixed, r2_from_lower, Networks};
+use crate::nn::kernel::{
+    channel_count, gradient_channel, hessian_channel, hessian_pairs, Order, Workspace,
+    VALUE_CHANNEL,
+};
+use crate::nn::networks::{add_lower_adjoint, lower_fixed, r2_from_lower, Networks};
 use crate::plant::System;
 use crate::train::collocation::PointSet;
 use crate::train::eig::{fd_spectrum, symmetric_spectrum};
@@ -200,23 +203,44 @@ impl ChunkLoss {
         (colloc, zero_p)
     }
 
-    /// Adds this block's share of every residual (each mean taken over
-    /// `1 / inv_n` points in all) to `terms`, and of `∂L/∂θ` to `grad`;
+    /// This block's share of every residual (each mean taken over
+    /// `1 / inv_n` points in all) and, added into `grad`, of `∂L/∂θ`;
     /// `include_star` adds the terms evaluated at `x*` (once per loss).
-    fn evaluate_into(
+    /// `transient` and `total` are left to [`Loss::evaluate`].
+    fn evaluate(
         &mut self,
         theta: &[f64],
         grad: Option<&mut [f64]>,
         inv_n: f64,
         include_star: bool,
-        terms: &mut LossTerms,
-    ) {
-        let n = self.system.dof();
-        let d = 2 * n;
-        let (theta_h, theta_r) = self.nets.split(theta);
-        let want_grad = grad.is_some();
-        let (colloc_order, zero_p_order) = self.orders();
+    ) -> LossTerms {
+        self.forward_passes(theta, include_star);
+        self.clear_adjoints();
+        let (damping, harmonic) = self.transient(inv_n, grad.is_some());
+        let eq = self.equilibrium(inv_n, include_star);
+        let matching = self.matching(inv_n);
+        let comp = self.complementary(inv_n);
+        let lyap = self.lyapunov(inv_n);
+        if let Some(grad) = grad {
+            self.backward_passes(theta, grad, include_star);
+        }
+        LossTerms {
+            damping,
+            harmonic,
+            eq,
+            lyap,
+            matching,
+            comp,
+            ..LossTerms::default()
+        }
+    }
 
+    /// `H_a` at the collocation points, at their `p = 0` copies (if a
+    /// residual is taken there) and at `x*` (with `include_star`); `R2`
+    /// at the collocation points.
+    fn forward_passes(&mut self, theta: &[f64], include_star: bool) {
+        let (theta_h, theta_r) = self.nets.split(theta);
+        let (colloc_order, zero_p_order) = self.orders();
         self.nets.h_a.forward(
             theta_h,
             &self.colloc.x,
@@ -239,7 +263,11 @@ impl ChunkLoss {
         self.nets
             .r2
             .forward(theta_r, &self.colloc.x, Order::Value, &mut self.r2_buf.ws);
+    }
 
+    /// Zeroed output adjoints, each sized like its pass's outputs: the
+    /// residuals below add their per-point sensitivities into them.
+    fn clear_adjoints(&mut self) {
         for buf in [
             &mut self.colloc_buf,
             &mut self.zero_p_buf,
@@ -249,30 +277,33 @@ impl ChunkLoss {
             buf.out_adj.clear();
             buf.out_adj.resize(buf.ws.out.len(), 0.0);
         }
+    }
 
-        let points = self.colloc.len();
+    /// Transient residuals `(damping, harmonic)` from the spectrum `σ` of
+    /// `F_d` at every collocation point: the hinge `c + Re σ` and `‖Im σ‖`.
+    /// Sensitivities go to the `R2` outputs' adjoint (only with `want_grad`).
+    fn transient(&mut self, inv_n: f64, want_grad: bool) -> (f64, f64) {
+        let n = self.system.dof();
         let w = self.term_weights;
-
-        // Transient: spectrum of F_d at every collocation point.
         let r2_outputs = n * (n + 1) / 2;
-        for k in 0..points {
-            let o = &self.r2_buf.ws.out[k * r2_outputs..(k + 1) * r2_outputs];
-            let lower = lower_fixed(o, n);
+        let (mut damping, mut harmonic) = (0.0, 0.0);
+        for k in 0..self.colloc.len() {
+            let lower = lower_fixed(self.r2_buf.ws.point_outputs(VALUE_CHANNEL, k), n);
             let r2 = r2_from_lower(&lower, n);
             let b = self.damping_fixed + r2 - self.j2_fixed;
             let Some(spectrum) = fd_spectrum(n, &self.a_fixed, &b, &self.k_fixed) else {
-                terms.damping = f64::NAN;
+                damping = f64::NAN;
                 continue;
             };
             let mut b_adj = Matrix2::<f64>::zeros();
             let eigenvalues = &spectrum.eigenvalues[..spectrum.count];
             let im_norm = eigenvalues.iter().map(|l| l.im * l.im).sum::<f64>().sqrt();
-            terms.harmonic += inv_n * im_norm;
+            harmonic += inv_n * im_norm;
             for (l, dl) in eigenvalues.iter().zip(&spectrum.d_eig_d_b) {
                 let hinge = self.design.c + l.re;
                 let mut re_weight = 0.0;
                 if hinge > 0.0 {
-                    terms.damping += inv_n * hinge;
+                    damping += inv_n * hinge;
                     re_weight = w.damping * inv_n;
                 }
                 // ‖Im σ‖ has the zero subgradient at Im σ = 0.
@@ -288,153 +319,203 @@ impl ChunkLoss {
             if want_grad {
                 // B = D + R2 - J2, so R̄2 = B̄; then L̄ = (R̄ + R̄ᵀ) L.
                 let l_adj = (b_adj + b_adj.transpose()) * lower;
-                let o_adj = &mut self.r2_buf.out_adj[k * r2_outputs..(k + 1) * r2_outputs];
-                let mut idx = 0;
-                for i in 0..n {
-                    for j in 0..=i {
-                        o_adj[idx] += l_adj[(i, j)];
-                        idx += 1;
-                    }
-                }
+                let start = self.r2_buf.ws.output_index(VALUE_CHANNEL, k, 0);
+                let o_adj = &mut self.r2_buf.out_adj[start..start + r2_outputs];
+                add_lower_adjoint(o_adj, &l_adj, n);
             }
         }
-        // Equilibrium at x* and positivity of H_d over Ω.
-        {
-            if include_star {
-                let star_out = &self.star_buf.ws.out;
-                let h_d = self.star.h[0] + star_out[0];
-                terms.eq += h_d * h_d;
-                self.star_buf.out_adj[0] += w.eq * 2.0 * h_d;
-                for j in 0..d {
-                    let g = self.star.h_grad[j] + star_out[1 + j];
-                    terms.eq += g * g;
-                    self.star_buf.out_adj[1 + j] += w.eq * 2.0 * g;
-                }
-            }
-            for k in 0..points {
-                let h_d = self.colloc.h[k] + self.colloc_buf.ws.out[k];
-                if h_d < 0.0 {
-                    terms.eq -= inv_n * h_d;
-                    self.colloc_buf.out_adj[k] -= w.eq * inv_n;
-                }
-            }
-        }
+        (damping, harmonic)
+    }
 
-        // Matching: (I + J1) ∂H_d/∂p - ∂H/∂p at every collocation point.
-        for k in 0..points {
+    /// Equilibrium at `x*` (with `include_star`) and positivity of `H_d`
+    /// over `Ω`: one residual, summed in that order.
+    fn equilibrium(&mut self, inv_n: f64, include_star: bool) -> f64 {
+        let mut eq = if include_star {
+            self.equilibrium_at_star()
+        } else {
+            0.0
+        };
+        let w = self.term_weights;
+        let ws = &self.colloc_buf.ws;
+        for k in 0..self.colloc.len() {
+            let h_d = self.colloc.h[k] + ws.output(VALUE_CHANNEL, k, 0);
+            if h_d < 0.0 {
+                eq -= inv_n * h_d;
+                self.colloc_buf.out_adj[ws.output_index(VALUE_CHANNEL, k, 0)] -= w.eq * inv_n;
+            }
+        }
+        eq
+    }
+
+    /// `H_d(x*)² + ‖∇H_d(x*)‖²`: the closed loop's equilibrium is `x*`,
+    /// with `H_d(x*) = 0`.
+    fn equilibrium_at_star(&mut self) -> f64 {
+        let d = 2 * self.system.dof();
+        let w = self.term_weights;
+        let ws = &self.star_buf.ws;
+        let out_adj = &mut self.star_buf.out_adj;
+        let mut eq = 0.0;
+        let h_d = self.star.h[0] + ws.output(VALUE_CHANNEL, 0, 0);
+        eq += h_d * h_d;
+        out_adj[ws.output_index(VALUE_CHANNEL, 0, 0)] += w.eq * 2.0 * h_d;
+        for j in 0..d {
+            let h_d_grad = self.star.h_grad[j] + ws.output(gradient_channel(j), 0, 0);
+            eq += h_d_grad * h_d_grad;
+            out_adj[ws.output_index(gradient_channel(j), 0, 0)] += w.eq * 2.0 * h_d_grad;
+        }
+        eq
+    }
+
+    /// Matching: `(I + J1) ∂H_d/∂p - ∂H/∂p` at every collocation point.
+    fn matching(&mut self, inv_n: f64) -> f64 {
+        let n = self.system.dof();
+        let d = 2 * n;
+        let w = self.term_weights;
+        let (set, ws) = (&self.colloc, &self.colloc_buf.ws);
+        let mut matching = 0.0;
+        for k in 0..set.len() {
             let mut residual = [0.0; 2];
             for (i, r) in residual.iter_mut().enumerate().take(n) {
-                *r = -self.colloc.h_grad[k * d + n + i];
+                *r = -set.h_grad[k * d + n + i];
                 for j in 0..n {
-                    let dh_d_dp = self.colloc.h_grad[k * d + n + j]
-                        + self.colloc_buf.ws.out[(1 + n + j) * points + k];
-                    *r += self.a[(i, j)] * dh_d_dp;
+                    let h_d_grad_p =
+                        set.h_grad[k * d + n + j] + ws.output(gradient_channel(n + j), k, 0);
+                    *r += self.a[(i, j)] * h_d_grad_p;
                 }
-                terms.matching += inv_n * *r * *r;
+                matching += inv_n * *r * *r;
             }
             for j in 0..n {
                 let mut adj = 0.0;
                 for (i, r) in residual.iter().enumerate().take(n) {
                     adj += self.a[(i, j)] * r;
                 }
-                self.colloc_buf.out_adj[(1 + n + j) * points + k] += w.matching * 2.0 * inv_n * adj;
+                let index = ws.output_index(gradient_channel(n + j), k, 0);
+                self.colloc_buf.out_adj[index] += w.matching * 2.0 * inv_n * adj;
             }
         }
+        matching
+    }
 
-        // Complementary: G_d (q - q*) - ∂H_d/∂q.
-        {
-            let (set, buf) = match self.design.comp_points {
-                ResidualPoints::Collocation => (&self.colloc, &mut self.colloc_buf),
-                ResidualPoints::ZeroMomentum => match &self.zero_p {
-                    Some(set) => (set, &mut self.zero_p_buf),
-                    None => (&self.colloc, &mut self.colloc_buf),
-                },
-            };
-            for k in 0..points {
-                for i in 0..n {
-                    let mut target = 0.0;
-                    for j in 0..n {
-                        target +=
-                            self.design.g_d[(i, j)] * (set.x[k * d + j] - self.design.q_star[j]);
-                    }
-                    let dh_d_dq = set.h_grad[k * d + i] + buf.ws.out[(1 + i) * points + k];
-                    let s = target - dh_d_dq;
-                    terms.comp += inv_n * s * s;
-                    buf.out_adj[(1 + i) * points + k] -=
-                        w.comp * 2.0 * inv_n * s * self.design.lambda;
+    /// Complementary: `G_d (q - q*) - ∂H_d/∂q`, at the points the design
+    /// chose (multiplied by `λ` in the total).
+    fn complementary(&mut self, inv_n: f64) -> f64 {
+        let n = self.system.dof();
+        let d = 2 * n;
+        let w = self.term_weights;
+        let design = &self.design;
+        let (set, buf) = residual_points(
+            design.comp_points,
+            &self.colloc,
+            &mut self.colloc_buf,
+            self.zero_p.as_ref(),
+            &mut self.zero_p_buf,
+        );
+        let mut comp = 0.0;
+        for k in 0..self.colloc.len() {
+            for i in 0..n {
+                let mut target = 0.0;
+                for j in 0..n {
+                    target += design.g_d[(i, j)] * (set.x[k * d + j] - design.q_star[j]);
                 }
+                let h_d_grad_q = set.h_grad[k * d + i] + buf.ws.output(gradient_channel(i), k, 0);
+                let residual = target - h_d_grad_q;
+                comp += inv_n * residual * residual;
+                let index = buf.ws.output_index(gradient_channel(i), k, 0);
+                buf.out_adj[index] -= w.comp * 2.0 * inv_n * residual * design.lambda;
             }
         }
+        comp
+    }
 
-        // Lyapunov: eigenvalues of ∇²H_d at least c.
-        {
-            let (set, buf) = match self.design.lyap_points {
-                ResidualPoints::Collocation => (&self.colloc, &mut self.colloc_buf),
-                ResidualPoints::ZeroMomentum => match &self.zero_p {
-                    Some(set) => (set, &mut self.zero_p_buf),
-                    None => (&self.colloc, &mut self.colloc_buf),
-                },
-            };
-            let mut hess = Matrix4::<f64>::zeros();
-            for k in 0..points {
-                for i in 0..d {
-                    for j in 0..d {
-                        hess[(i, j)] = set.h_hess[(k * d + i) * d + j]
-                            + buf.ws.out[hessian_channel(d, i, j) * points + k];
-                    }
+    /// Lyapunov: every eigenvalue `μ` of `∇²H_d` at least `c` (the hinge
+    /// `c - μ`), at the points the design chose.
+    fn lyapunov(&mut self, inv_n: f64) -> f64 {
+        let d = 2 * self.system.dof();
+        let w = self.term_weights;
+        let (set, buf) = residual_points(
+            self.design.lyap_points,
+            &self.colloc,
+            &mut self.colloc_buf,
+            self.zero_p.as_ref(),
+            &mut self.zero_p_buf,
+        );
+        let mut lyap = 0.0;
+        let mut hess = Matrix4::<f64>::zeros();
+        for k in 0..self.colloc.len() {
+            for i in 0..d {
+                for j in 0..d {
+                    hess[(i, j)] = set.h_hess[(k * d + i) * d + j]
+                        + buf.ws.output(hessian_channel(d, i, j), k, 0);
                 }
-                let Some((mu, vectors)) = symmetric_spectrum(d, &hess) else {
-                    terms.lyap = f64::NAN;
+            }
+            let Some((mu, vectors)) = symmetric_spectrum(d, &hess) else {
+                lyap = f64::NAN;
+                continue;
+            };
+            for (i, &m) in mu[..d].iter().enumerate() {
+                let hinge = self.design.c - m;
+                if hinge <= 0.0 {
                     continue;
-                };
-                for (i, &m) in mu[..d].iter().enumerate() {
-                    let hinge = self.design.c - m;
-                    if hinge <= 0.0 {
-                        continue;
-                    }
-                    terms.lyap += inv_n * hinge;
-                    // ∂μ/∂H = v vᵀ; each stored pair (a ≤ b) is two entries
-                    // of the symmetric matrix when a ≠ b.
-                    let v = vectors.column(i);
-                    for (p, &(a, bb)) in self.pairs.iter().enumerate() {
-                        let mult = if a == bb { 1.0 } else { 2.0 };
-                        buf.out_adj[(1 + d + p) * points + k] -=
-                            w.lyap * inv_n * mult * v[a] * v[bb];
-                    }
+                }
+                lyap += inv_n * hinge;
+                // ∂μ/∂H = v vᵀ; each stored pair (a ≤ b) is two entries
+                // of the symmetric matrix when a ≠ b.
+                let v = vectors.column(i);
+                for &(a, b) in &self.pairs {
+                    let mult = if a == b { 1.0 } else { 2.0 };
+                    let index = buf.ws.output_index(hessian_channel(d, a, b), k, 0);
+                    buf.out_adj[index] -= w.lyap * inv_n * mult * v[a] * v[b];
                 }
             }
         }
+        lyap
+    }
 
-        if let Some(grad) = grad {
-            let (grad_h, grad_r) = self.nets.split_mut(grad);
-            let (theta_h, theta_r) = self.nets.split(theta);
-            let h_a = &self.nets.h_a;
+    /// The adjoints of the forward passes, adding `∂L/∂θ` into `grad`.
+    fn backward_passes(&mut self, theta: &[f64], grad: &mut [f64], include_star: bool) {
+        let (grad_h, grad_r) = self.nets.split_mut(grad);
+        let (theta_h, theta_r) = self.nets.split(theta);
+        let h_a = &self.nets.h_a;
+        h_a.backward(
+            theta_h,
+            &mut self.colloc_buf.ws,
+            &self.colloc_buf.out_adj,
+            grad_h,
+        );
+        if self.zero_p.is_some() {
             h_a.backward(
                 theta_h,
-                &mut self.colloc_buf.ws,
-                &self.colloc_buf.out_adj,
+                &mut self.zero_p_buf.ws,
+                &self.zero_p_buf.out_adj,
                 grad_h,
             );
-            if self.zero_p.is_some() {
-                h_a.backward(
-                    theta_h,
-                    &mut self.zero_p_buf.ws,
-                    &self.zero_p_buf.out_adj,
-                    grad_h,
-                );
-            }
-            if include_star {
-                h_a.backward(
-                    theta_h,
-                    &mut self.star_buf.ws,
-                    &self.star_buf.out_adj,
-                    grad_h,
-                );
-            }
-            self.nets
-                .r2
-                .backward(theta_r, &mut self.r2_buf.ws, &self.r2_buf.out_adj, grad_r);
         }
+        if include_star {
+            h_a.backward(
+                theta_h,
+                &mut self.star_buf.ws,
+                &self.star_buf.out_adj,
+                grad_h,
+            );
+        }
+        self.nets
+            .r2
+            .backward(theta_r, &mut self.r2_buf.ws, &self.r2_buf.out_adj, grad_r);
+    }
+}
+
+/// The point set a residual is taken at, and that set's buffers: the
+/// `p = 0` copies when chosen (they exist whenever a residual needs them).
+fn residual_points<'a>(
+    points: ResidualPoints,
+    colloc: &'a PointSet,
+    colloc_buf: &'a mut SetBuffers,
+    zero_p: Option<&'a PointSet>,
+    zero_p_buf: &'a mut SetBuffers,
+) -> (&'a PointSet, &'a mut SetBuffers) {
+    match (points, zero_p) {
+        (ResidualPoints::ZeroMomentum, Some(set)) => (set, zero_p_buf),
+        _ => (colloc, colloc_buf),
     }
 }
 
@@ -511,15 +592,13 @@ impl Loss {
         let grad_len = grad.as_ref().map(|g| g.len());
         let evaluate_block = |(index, chunk): (usize, &mut ChunkLoss)| {
             chunk.term_weights = term_weights;
-            let mut partial = LossTerms::default();
             let mut partial_grad = std::mem::take(&mut chunk.partial_grad);
             let block_grad = grad_len.map(|len| {
                 partial_grad.clear();
                 partial_grad.resize(len, 0.0);
                 &mut partial_grad[..]
             });
-            chunk.evaluate_into(theta, block_grad, inv_n, index == 0, &mut partial);
-            chunk.partial = partial;
+            chunk.partial = chunk.evaluate(theta, block_grad, inv_n, index == 0);
             chunk.partial_grad = partial_grad;
         };
         #[cfg(not(target_arch = "wasm32"))]
