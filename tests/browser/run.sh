@@ -51,6 +51,6 @@ node tests/browser/explorer.test.mjs "http://127.0.0.1:$port/" $screenshot
 
 # The pendulum preset J1 = 1.0 trained in the browser until the native
 # checker passes SPEC §7 on its exported weights (a real outcome, timed).
-cargo build --quiet --bin nidapbc
+cargo build --quiet -p nidapbc --bin nidapbc
 NIDAPBC="${CARGO_TARGET_DIR:-$ROOT/target}/debug/nidapbc" CAP_S="${TIME_TO_CHECK_CAP_S:-300}" \
     node tests/browser/time_to_check.mjs "http://127.0.0.1:$port/"
