@@ -10,7 +10,7 @@ use nidapbc_core::design::spec_initial_offsets;
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::sim::{SimConfig, Simulation};
 
-use super::state::{Settings, Slice};
+use super::slice::Slice;
 
 /// Grid points per axis of the landscape maps.
 pub const MAP_RESOLUTION: usize = 48;
@@ -113,12 +113,13 @@ impl Analysis {
         self.map_started = None;
     }
 
-    /// Does up to `budget` of work. `model` is called only to start a job.
+    /// Does up to `budget` of work; a new map is of `slice`. `model` is
+    /// called only to start a job.
     pub fn advance(
         &mut self,
         model: impl Fn() -> TrainedModel,
         step: u64,
-        settings: &Settings,
+        slice: Slice,
         budget: Duration,
     ) {
         let start = Instant::now();
@@ -127,7 +128,7 @@ impl Analysis {
             .is_none_or(|t| t.elapsed().as_secs_f64() >= MAP_REFRESH_S);
         let stale = self.map.as_ref().is_none_or(|m| m.at_step != step);
         if self.map_job.is_none() && due && stale {
-            self.map_job = Some(MapJob::new(model(), step, settings.slice));
+            self.map_job = Some(MapJob::new(model(), step, slice));
             self.map_started = Some(Instant::now());
         }
         if self.metrics_enabled && self.metrics_job.is_none() {

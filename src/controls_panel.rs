@@ -9,7 +9,8 @@ use nidapbc_core::plant::System;
 use nidapbc_core::train::trainer::{Phase, TrainConfig};
 
 use super::files;
-use super::state::{ExplorerState, TrainingSize, PRESETS};
+use super::presets::{TrainingSize, PRESETS};
+use super::state::ExplorerState;
 
 pub fn controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
     training_ui(ui, state);
@@ -31,10 +32,10 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
         let running = state.settings.running;
         if running {
             if ui.button("Pause").clicked() {
-                state.settings.running = false;
+                state.set_running(false);
             }
         } else if ui.button("Train").clicked() {
-            state.settings.running = true;
+            state.set_running(true);
         }
         if ui.button("Step").clicked() {
             state.single_step();
@@ -50,20 +51,25 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
             state.polish();
         }
     });
+    let mut budget_ms = state.settings.train_budget_ms;
     ui.add(
-        Slider::new(&mut state.settings.train_budget_ms, 1.0..=50.0)
+        Slider::new(&mut budget_ms, 1.0..=50.0)
             .logarithmic(true)
             .text("speed (ms/frame)")
             .fixed_decimals(0),
     )
     .on_hover_text("Training time per frame: more is faster training, fewer frames per second");
-    ui.checkbox(
-        &mut state.settings.adapt_to_slow_frames,
-        "adapt training time to the frame rate",
-    )
-    .on_hover_text(
-        "Fast frames: train only as long as keeps 60 fps. Below 40 fps because drawing is slow (e.g. software rendering): train as long as the rest of the frame, up to 40 ms",
-    );
+    if budget_ms != state.settings.train_budget_ms {
+        state.set_train_budget_ms(budget_ms);
+    }
+    let mut adapt = state.settings.adapt_to_slow_frames;
+    ui.checkbox(&mut adapt, "adapt training time to the frame rate")
+        .on_hover_text(
+            "Fast frames: train only as long as keeps 60 fps. Below 40 fps because drawing is slow (e.g. software rendering): train as long as the rest of the frame, up to 40 ms",
+        );
+    if adapt != state.settings.adapt_to_slow_frames {
+        state.set_adapt_to_slow_frames(adapt);
+    }
     let meters = &state.session.meters;
     if let Some(trainer) = &state.session.trainer {
         let phase = match trainer.phase {
@@ -200,6 +206,15 @@ fn design_ui(ui: &mut Ui, state: &mut ExplorerState) {
 }
 
 fn advanced_ui(ui: &mut Ui, state: &mut ExplorerState) {
+    advanced_design_ui(ui, state);
+    ui.separator();
+    advanced_training_ui(ui, state);
+    ui.separator();
+    physical_ui(ui, state);
+}
+
+/// `x*`, `G_d`, `K_v`, the domain and where residuals are evaluated.
+fn advanced_design_ui(ui: &mut Ui, state: &mut ExplorerState) {
     let n = state.dof();
     let mut design = state.settings.design.clone();
     egui::Grid::new("advanced_design")
@@ -267,8 +282,10 @@ fn advanced_ui(ui: &mut Ui, state: &mut ExplorerState) {
     if design != state.settings.design {
         state.set_design(design);
     }
+}
 
-    ui.separator();
+/// Points, learning rate, network size and seed.
+fn advanced_training_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.label(RichText::new("Training").strong());
     let mut config = state.settings.config.clone();
     ui.add(
@@ -297,9 +314,12 @@ fn advanced_ui(ui: &mut Ui, state: &mut ExplorerState) {
             state.reset();
         }
     }
+}
 
-    ui.separator();
+/// Masses, lengths, gravity and damping.
+fn physical_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.label(RichText::new("Physical parameters").strong());
+    let n = state.dof();
     let mut system = state.settings.system.clone();
     egui::Grid::new("physical").num_columns(2).show(ui, |ui| {
         let row = |ui: &mut Ui, name: &str, value: &mut f64| {

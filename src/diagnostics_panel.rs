@@ -3,9 +3,11 @@
 
 use egui::{Color32, RichText, Ui};
 
-use nidapbc_core::check::{GRADIENT_TOLERANCE, MATCHING_TOLERANCE};
+use nidapbc_core::check::{CheckReport, GRADIENT_TOLERANCE, MATCHING_TOLERANCE};
 
-use super::state::{ExplorerState, Level};
+use super::notices::Level;
+use super::state::ExplorerState;
+use super::widgets::plain;
 
 const PASS: Color32 = Color32::from_rgb(90, 200, 110);
 const FAIL: Color32 = Color32::from_rgb(255, 110, 90);
@@ -21,21 +23,33 @@ fn mark(ui: &mut Ui, ok: bool, text: String) {
 
 pub fn diagnostics_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.heading("Diagnostics");
+    notices_ui(ui, state);
+    ui.separator();
+    feasibility_ui(ui, state);
+    ui.separator();
+    live_check_ui(ui, state);
+}
+
+/// Messages for the user, and a button to clear them.
+fn notices_ui(ui: &mut Ui, state: &mut ExplorerState) {
     for notice in &state.session.notices {
         let color = match notice.level {
             Level::Info => ui.visuals().text_color(),
             Level::Error => FAIL,
         };
-        ui.label(RichText::new(super::plain(&notice.text)).color(color));
+        ui.label(RichText::new(plain(&notice.text)).color(color));
     }
     if !state.session.notices.is_empty() && ui.small_button("Clear messages").clicked() {
-        state.session.notices.clear();
+        state.clear_notices();
     }
-    ui.separator();
+}
+
+/// Whether the design is accepted, the trainer's warnings and events.
+fn feasibility_ui(ui: &mut Ui, state: &ExplorerState) {
     ui.strong("Design feasibility");
     match &state.session.design_error {
         Some(error) => {
-            ui.label(RichText::new(super::plain(&format!("Refused: {error}"))).color(FAIL));
+            ui.label(RichText::new(plain(&format!("Refused: {error}"))).color(FAIL));
             ui.label(
                 "Training is paused until the design is feasible; the last feasible model is kept.",
             );
@@ -46,25 +60,27 @@ pub fn diagnostics_ui(ui: &mut Ui, state: &mut ExplorerState) {
     }
     if let Some(trainer) = &state.session.trainer {
         for warning in &trainer.warnings {
-            ui.label(
-                RichText::new(super::plain(&format!("Warning: {}", warning.message))).color(WARN),
-            );
+            ui.label(RichText::new(plain(&format!("Warning: {}", warning.message))).color(WARN));
         }
         if !trainer.events.is_empty() {
             ui.separator();
             ui.strong("Training events");
             for event in trainer.events.iter().rev().take(4) {
-                ui.small(super::plain(&format!(
-                    "step {}: {}",
-                    event.step, event.message
-                )));
+                ui.small(plain(&format!("step {}: {}", event.step, event.message)));
             }
         }
     }
-    ui.separator();
+}
+
+/// The SPEC §7 metrics of the live check, criterion by criterion.
+fn live_check_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.horizontal(|ui| {
         ui.strong("SPEC §7 check (live)");
-        ui.checkbox(&mut state.session.analysis.metrics_enabled, "run");
+        let mut enabled = state.session.analysis.metrics_enabled;
+        ui.checkbox(&mut enabled, "run");
+        if enabled != state.session.analysis.metrics_enabled {
+            state.set_live_check(enabled);
+        }
     });
     if let Some(progress) = state.session.analysis.metrics_progress() {
         ui.add(egui::ProgressBar::new(progress as f32).text("computing on a snapshot…"));
@@ -113,6 +129,19 @@ pub fn diagnostics_ui(ui: &mut Ui, state: &mut ExplorerState) {
             m.closed_loop.len()
         ),
     );
+    settling_ui(ui, m);
+    let verdict = if m.passed {
+        RichText::new("All SPEC §7 criteria pass")
+            .color(PASS)
+            .strong()
+    } else {
+        RichText::new("Not solved yet").color(FAIL).strong()
+    };
+    ui.label(verdict);
+}
+
+/// Settling time and peak torque per closed-loop run, neural vs baseline.
+fn settling_ui(ui: &mut Ui, m: &CheckReport) {
     let fmt_t = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("{t:.1} s"));
     egui::CollapsingHeader::new("Settling time and peak torque: neural vs baseline")
         .default_open(true)
@@ -141,12 +170,4 @@ pub fn diagnostics_ui(ui: &mut Ui, state: &mut ExplorerState) {
                 }
             });
         });
-    let verdict = if m.passed {
-        RichText::new("All SPEC §7 criteria pass")
-            .color(PASS)
-            .strong()
-    } else {
-        RichText::new("Not solved yet").color(FAIL).strong()
-    };
-    ui.label(verdict);
 }

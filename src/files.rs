@@ -4,8 +4,10 @@
 
 use egui::{Context, Ui};
 
+use super::inbox::IncomingFile;
+use super::notices::Level;
 use super::share::SharedDesign;
-use super::state::{ExplorerState, IncomingFile, Level};
+use super::state::ExplorerState;
 
 /// Default file name of an export.
 pub const EXPORT_FILE_NAME: &str = "nidapbc-weights.json";
@@ -39,7 +41,7 @@ fn export(state: &mut ExplorerState) {
     #[cfg(not(target_arch = "wasm32"))]
     {
         let _: &str = &text;
-        state.session.dialogs.save_path = Some(EXPORT_FILE_NAME.to_string());
+        state.set_save_dialog(Some(EXPORT_FILE_NAME.to_string()));
     }
 }
 
@@ -50,7 +52,7 @@ fn open_picker(state: &mut ExplorerState) {
     }
     #[cfg(not(target_arch = "wasm32"))]
     {
-        state.session.dialogs.open_path = Some(String::new());
+        state.set_import_dialog(Some(String::new()));
     }
 }
 
@@ -70,7 +72,7 @@ fn share(ctx: &Context, state: &mut ExplorerState) {
 /// Native save/open dialogs (paths typed in), and dropped files.
 pub fn dialogs_ui(ctx: &Context, state: &mut ExplorerState) {
     take_dropped_files(ctx, state);
-    if let Some(mut path) = state.session.dialogs.save_path.take() {
+    if let Some(mut path) = state.session.dialogs.save_path.clone() {
         let mut open = true;
         let mut done = false;
         egui::Window::new("Save weights")
@@ -84,17 +86,17 @@ pub fn dialogs_ui(ctx: &Context, state: &mut ExplorerState) {
                     done = true;
                 }
             });
+        // Open until saved or closed.
+        state.set_save_dialog((open && !done).then(|| path.clone()));
         if done {
             let text = state.session.last_export.clone().unwrap_or_default();
             match std::fs::write(&path, text) {
                 Ok(()) => state.notice(Level::Info, format!("Saved {path}")),
                 Err(e) => state.notice(Level::Error, format!("Could not write {path}: {e}")),
             }
-        } else if open {
-            state.session.dialogs.save_path = Some(path);
         }
     }
-    if let Some(mut path) = state.session.dialogs.open_path.take() {
+    if let Some(mut path) = state.session.dialogs.open_path.clone() {
         let mut open = true;
         let mut done = false;
         egui::Window::new("Import weights")
@@ -108,14 +110,13 @@ pub fn dialogs_ui(ctx: &Context, state: &mut ExplorerState) {
                     done = true;
                 }
             });
+        state.set_import_dialog((open && !done).then(|| path.clone()));
         if done {
             let contents = std::fs::read_to_string(&path).map_err(|e| e.to_string());
-            state.session.inbox.borrow_mut().push(IncomingFile {
+            state.receive_file(IncomingFile {
                 name: path,
                 contents,
             });
-        } else if open {
-            state.session.dialogs.open_path = Some(path);
         }
     }
 }
@@ -132,11 +133,7 @@ fn take_dropped_files(ctx: &Context, state: &mut ExplorerState) {
             let contents = file
                 .bytes()
                 .and_then(|b| String::from_utf8(b).map_err(|e| e.to_string()));
-            state
-                .session
-                .inbox
-                .borrow_mut()
-                .push(IncomingFile { name, contents });
+            state.receive_file(IncomingFile { name, contents });
         }
         #[cfg(target_arch = "wasm32")]
         {

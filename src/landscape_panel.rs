@@ -6,7 +6,9 @@ use egui::{Color32, ColorImage, TextureHandle, TextureOptions, Ui};
 use egui_plot::{Legend, Line, MarkerShape, Plot, PlotImage, PlotPoint, PlotPoints, Points};
 
 use super::analysis::{LandscapeMap, MAP_RESOLUTION};
-use super::state::{ExplorerState, MapKind, Slice};
+use super::slice::{MapKind, Slice};
+use super::state::ExplorerState;
+use super::widgets::outline_plot;
 
 /// The texture of the last map drawn, rebuilt when the map changes.
 #[derive(Default)]
@@ -18,8 +20,21 @@ pub struct LandscapeView {
 }
 
 pub fn landscape_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut LandscapeView) {
-    let n = state.dof();
     let cell = ui.max_rect();
+    choices_ui(ui, state);
+    let Some(map) = state.session.analysis.map.as_ref() else {
+        ui.label("Computing the landscape…");
+        return;
+    };
+    let kind = state.settings.map_kind;
+    view.update(ui.ctx(), map, kind);
+    caption_ui(ui, state, map, kind, view.scale);
+    map_plot_ui(ui, state, map, view, cell);
+}
+
+/// The map kind and, for the double pendulum, the slice.
+fn choices_ui(ui: &mut Ui, state: &mut ExplorerState) {
+    let n = state.dof();
     ui.horizontal_wrapped(|ui| {
         ui.strong("Landscape");
         let kinds = [
@@ -27,45 +42,55 @@ pub fn landscape_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut Landscape
             (MapKind::Matching, "matching residual"),
             (MapKind::Lyapunov, "Lyapunov λ_min(Hess H_d)"),
         ];
+        let mut chosen = state.settings.map_kind;
         for (kind, label) in kinds {
-            ui.selectable_value(&mut state.settings.map_kind, kind, label);
+            ui.selectable_value(&mut chosen, kind, label);
+        }
+        if chosen != state.settings.map_kind {
+            state.set_map_kind(chosen);
         }
         if n > 1 {
-            let before = state.settings.slice;
+            let mut chosen = state.settings.slice;
             egui::ComboBox::from_id_salt("slice")
-                .selected_text(state.settings.slice.label())
+                .selected_text(chosen.label())
                 .show_ui(ui, |ui| {
                     for slice in [Slice::Q1Q2, Slice::Q1P1, Slice::Q2P2] {
-                        ui.selectable_value(&mut state.settings.slice, slice, slice.label());
+                        ui.selectable_value(&mut chosen, slice, slice.label());
                     }
                 });
-            if before != state.settings.slice {
-                state.session.analysis.refresh_map();
-            }
+            state.set_slice(chosen);
         }
     });
-    let Some(map) = state.session.analysis.map.as_ref() else {
-        ui.label("Computing the landscape…");
-        return;
-    };
-    let kind = state.settings.map_kind;
-    let key = (map.at_step, kind, map.axes, map_identity(map));
-    if view.drawn != Some(key) || view.texture.is_none() {
+}
+
+impl LandscapeView {
+    /// Redraws the texture if the map or its kind changed.
+    fn update(&mut self, ctx: &egui::Context, map: &LandscapeMap, kind: MapKind) {
+        let key = (map.at_step, kind, map.axes, map_identity(map));
+        if self.drawn == Some(key) && self.texture.is_some() {
+            return;
+        }
         let (image, scale) = image_from_map(map, kind);
-        match view.texture.as_mut() {
+        match self.texture.as_mut() {
             Some(texture) => texture.set(image, TextureOptions::LINEAR),
             None => {
-                view.texture = Some(ui.ctx().load_texture(
-                    "landscape",
-                    image,
-                    TextureOptions::LINEAR,
-                ));
+                self.texture = Some(ctx.load_texture("landscape", image, TextureOptions::LINEAR));
             }
         }
-        view.drawn = Some(key);
-        view.scale = scale;
+        self.drawn = Some(key);
+        self.scale = scale;
     }
-    let names = axis_names(n, map.axes);
+}
+
+/// What the colours mean, at which step, on which slice.
+fn caption_ui(
+    ui: &mut Ui,
+    state: &ExplorerState,
+    map: &LandscapeMap,
+    kind: MapKind,
+    scale: (f64, f64),
+) {
+    let n = state.dof();
     ui.small(format!(
         "{} at step {} · colour {:.3} (dark) … {:.3} (bright){}",
         match kind {
@@ -74,14 +99,27 @@ pub fn landscape_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut Landscape
             MapKind::Lyapunov => "λ_min(Hess H_d), red where < 0",
         },
         map.at_step,
-        view.scale.0,
-        view.scale.1,
+        scale.0,
+        scale.1,
         if n > 1 {
             format!(" · slice {}", state.settings.slice.label())
         } else {
             String::new()
         }
     ));
+}
+
+/// The map as an image, with `x*`, the closed-loop trajectories and the
+/// animated runs' current states over it.
+fn map_plot_ui(
+    ui: &mut Ui,
+    state: &ExplorerState,
+    map: &LandscapeMap,
+    view: &LandscapeView,
+    cell: egui::Rect,
+) {
+    let n = state.dof();
+    let names = axis_names(n, map.axes);
     let center = PlotPoint::new(
         0.5 * (map.x_range.0 + map.x_range.1),
         0.5 * (map.y_range.0 + map.y_range.1),
@@ -154,7 +192,7 @@ pub fn landscape_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut Landscape
                 );
             }
         });
-    super::outline_plot(ui, plot.response.rect);
+    outline_plot(ui, plot.response.rect);
 }
 
 /// A cheap fingerprint of the map's data (a new job with the same step,

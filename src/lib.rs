@@ -1,36 +1,36 @@
 //! The explorer app (egui/eframe), natively and on wasm32: trains a Neural
 //! IDA-PBC controller live under a per-frame time budget and shows what it
-//! learns. State (`state`, `analysis`, `animation`) is kept apart from
-//! drawing (the `*_panel` modules); see ARCHITECTURE.md.
+//! learns. State (`state` and what it holds: `presets`, `slice`, `budget`,
+//! `meters`, `notices`, `inbox`; `analysis`, `animation`; `status`) is kept
+//! apart from drawing (the `*_panel` modules, `files`, `widgets`); see
+//! ARCHITECTURE.md.
 
 pub mod analysis;
 pub mod animation;
+pub mod budget;
 pub mod controls_panel;
 pub mod diagnostics_panel;
 pub mod files;
+pub mod inbox;
 pub mod landscape_panel;
 pub mod loss_panel;
+pub mod meters;
+pub mod notices;
 pub mod pendulum_panel;
+pub mod presets;
 pub mod share;
+pub mod slice;
 pub mod state;
+pub mod status;
 #[cfg(target_arch = "wasm32")]
 pub mod web;
+pub mod widgets;
 
 use egui::Ui;
 use web_time::Instant;
 
-pub use state::{ExplorerState, Preset, Settings, PRESETS};
-
-/// Text for the default egui fonts, which lack some mathematical signs
-/// that the core's messages use.
-pub fn plain(text: &str) -> String {
-    text.replace("⁻¹", "^-1")
-        .replace('∇', "grad ")
-        .replace('⪰', ">=")
-        .replace('‖', "|")
-        .replace('⚠', "!")
-        .replace('≈', "~")
-}
+pub use presets::{Preset, PRESETS};
+pub use state::{ExplorerState, Settings};
 
 /// The eframe app: the state plus what drawing caches (textures).
 pub struct ExplorerApp {
@@ -174,16 +174,6 @@ impl ExplorerApp {
             }
         }
     }
-}
-
-/// Outlines a plot drawn without its background fill (see `ui_root`).
-pub fn outline_plot(ui: &Ui, rect: egui::Rect) {
-    ui.painter().rect_stroke(
-        rect,
-        2.0,
-        ui.visuals().widgets.noninteractive.bg_stroke,
-        egui::StrokeKind::Inside,
-    );
 }
 
 impl eframe::App for ExplorerApp {

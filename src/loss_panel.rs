@@ -6,6 +6,7 @@ use egui_plot::{HoverPosition, Legend, Line, Plot, PlotPoints, VLine};
 use nidapbc_core::train::loss::LossTerms;
 
 use super::state::ExplorerState;
+use super::widgets::outline_plot;
 
 /// Most points drawn per curve (longer histories are thinned).
 const MAX_POINTS: usize = 1500;
@@ -71,5 +72,5 @@ pub fn loss_ui(ui: &mut Ui, state: &ExplorerState) {
                 plot_ui.vline(VLine::new("L-BFGS from here", step).color(Color32::GRAY));
             }
         });
-    super::outline_plot(ui, plot.response.rect);
+    outline_plot(ui, plot.response.rect);
 }

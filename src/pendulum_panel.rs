@@ -7,6 +7,7 @@ use egui_plot::{Line, LineStyle, Plot, PlotPoints};
 
 use super::animation::{Run, Sample};
 use super::state::ExplorerState;
+use super::widgets::outline_plot;
 use nidapbc_core::plant::System;
 
 const NEURAL_COLOR: Color32 = Color32::from_rgb(255, 110, 80);
@@ -17,8 +18,7 @@ pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.horizontal_wrapped(|ui| {
         ui.strong("Closed loop");
         if ui.button("Restart").clicked() {
-            let x0 = state.settings.initial_state.clone();
-            state.session.animation.restart_from(&x0);
+            state.restart_animation();
         }
         if ui
             .button("Push")
@@ -26,13 +26,17 @@ pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
             .clicked()
         {
             let n = state.dof();
-            state.session.animation.push(&vec![2.0; n]);
+            state.push_animation(&vec![2.0; n]);
         }
+        let mut rate = state.settings.playback_rate;
         ui.add(
-            egui::Slider::new(&mut state.settings.playback_rate, 0.1..=4.0)
+            egui::Slider::new(&mut rate, 0.1..=4.0)
                 .logarithmic(true)
                 .text("× real time"),
         );
+        if rate != state.settings.playback_rate {
+            state.set_playback_rate(rate);
+        }
     });
     let t = state.session.animation.t_s;
     ui.small(format!(
@@ -105,14 +109,11 @@ pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
             }
             g.set_from_pointer(&mut x, pointer, &system);
             x[n..].iter_mut().for_each(|p| *p = 0.0);
-            state.session.animation.hold_at(&x);
-            state.settings.initial_state = x;
+            state.hold_animation_at(x);
         }
     }
     if response.drag_stopped() || response.clicked() {
-        state.session.animation.held = false;
-        let x0 = state.settings.initial_state.clone();
-        state.session.animation.restart_from(&x0);
+        state.release_animation();
     }
 }
 
@@ -269,7 +270,7 @@ pub fn time_plots_ui(ui: &mut Ui, state: &ExplorerState) {
                                 );
                             }
                         });
-                    super::outline_plot(ui, plot.response.rect);
+                    outline_plot(ui, plot.response.rect);
                 });
                 if k % 2 == 1 {
                     ui.end_row();

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use nidapbc_core::design::Design;
 use nidapbc_core::plant::System;
 
-use super::state::Settings;
+use super::state::{default_initial_state, Settings};
 
 /// What a shared link carries.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -44,7 +44,7 @@ impl SharedDesign {
         settings.config.points = self.points.clamp(16, 8192);
         settings.config.seed = self.seed;
         settings.config.adam.learning_rate = self.learning_rate;
-        settings.initial_state = super::state::default_initial_state(&self.design);
+        settings.initial_state = default_initial_state(&self.design);
     }
 
     /// The URL fragment, without the leading `#`.

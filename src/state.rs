@@ -1,177 +1,29 @@
 //! The explorer's state, apart from drawing: what the user chose
 //! ([`Settings`], persisted), the live training session ([`Session`], not
-//! persisted) and every action the panels can ask for.
+//! persisted) and every action the panels can ask for; panels change the
+//! state only through these. What it is made of lives beside it: the
+//! paper's cases (`presets`), the landscape choices (`slice`), the
+//! per-frame budget rules (`budget`), `meters`, `notices`, the file
+//! `inbox`; the status JSON is in `status`.
 
-use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use web_time::{Duration, Instant};
 
-use nidapbc_core::weights;
 use nidapbc_core::design::Design;
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
 use nidapbc_core::train::loss::LossTerms;
-use nidapbc_core::train::trainer::{Phase, TrainConfig, Trainer};
+use nidapbc_core::train::trainer::{TrainConfig, Trainer};
+use nidapbc_core::weights;
 
 use super::analysis::Analysis;
 use super::animation::Animation;
-
-/// One of the paper's four cases (SPEC §2 and §4 notes).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Preset {
-    /// The name `load_preset` accepts.
-    pub id: &'static str,
-    /// Button text.
-    pub label: &'static str,
-    double: bool,
-    j1_diagonal: f64,
-}
-
-pub const PRESETS: [Preset; 4] = [
-    Preset {
-        id: "pendulum_j1_neg0.5",
-        label: "Pendulum, J1 = -0.5",
-        double: false,
-        j1_diagonal: -0.5,
-    },
-    Preset {
-        id: "pendulum_j1_1.0",
-        label: "Pendulum, J1 = 1.0",
-        double: false,
-        j1_diagonal: 1.0,
-    },
-    Preset {
-        id: "double_pendulum_j1_neg0.5",
-        label: "Double pendulum, J1 = diag(-0.5)",
-        double: true,
-        j1_diagonal: -0.5,
-    },
-    Preset {
-        id: "double_pendulum_j1_1.0",
-        label: "Double pendulum, J1 = diag(1.0), c = 0.15",
-        double: true,
-        j1_diagonal: 1.0,
-    },
-];
-
-/// How big the networks and the collocation set are: the shipped defaults
-/// (which pass SPEC §7, see README), or small enough to watch it learn in a
-/// browser (a double-pendulum step at the defaults takes ~55 ms in wasm).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum TrainingSize {
-    Full,
-    Quick,
-}
-
-impl TrainingSize {
-    pub const QUICK_POINTS: usize = 256;
-    pub const QUICK_HIDDEN: [usize; 3] = [20, 20, 20];
-
-    /// `config` with this size's points and network widths.
-    pub fn apply(self, system: &System, config: &TrainConfig) -> TrainConfig {
-        let mut sized = config.clone();
-        match self {
-            TrainingSize::Full => {
-                let full = TrainConfig::default_for(system);
-                sized.points = full.points;
-                sized.net.hidden = full.net.hidden;
-            }
-            TrainingSize::Quick => {
-                sized.points = Self::QUICK_POINTS;
-                sized.net.hidden = Self::QUICK_HIDDEN.to_vec();
-            }
-        }
-        sized
-    }
-
-    /// Which size `config` is, if either.
-    pub fn of(system: &System, config: &TrainConfig) -> Option<Self> {
-        [TrainingSize::Full, TrainingSize::Quick]
-            .into_iter()
-            .find(|size| {
-                let sized = size.apply(system, config);
-                sized.points == config.points && sized.net.hidden == config.net.hidden
-            })
-    }
-}
-
-impl Preset {
-    pub fn find(name: &str) -> Option<Preset> {
-        PRESETS
-            .iter()
-            .find(|p| p.id.eq_ignore_ascii_case(name.trim()) || p.label == name)
-            .copied()
-    }
-
-    /// System, design and training configuration of this case.
-    pub fn settings(&self) -> (System, Design, TrainConfig) {
-        let system = if self.double {
-            System::double_pendulum()
-        } else {
-            System::pendulum()
-        };
-        let design = Design::paper_case(&system, self.j1_diagonal);
-        let config = TrainConfig::default_for(&system);
-        (system, design, config)
-    }
-}
-
-/// What is drawn in the landscape view for the double pendulum.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Slice {
-    /// `(q1, q2)` at `p = 0`.
-    Q1Q2,
-    /// `(q1, p1)` with `q2 = q2*`, `p2 = 0`.
-    Q1P1,
-    /// `(q2, p2)` with `q1 = q1*`, `p1 = 0`.
-    Q2P2,
-}
-
-impl Slice {
-    /// Indices into the state `(q, p)` of the two axes shown.
-    pub fn axes(&self, n: usize) -> (usize, usize) {
-        if n == 1 {
-            return (0, 1);
-        }
-        match self {
-            Slice::Q1Q2 => (0, 1),
-            Slice::Q1P1 => (0, n),
-            Slice::Q2P2 => (1, n + 1),
-        }
-    }
-    pub fn label(&self) -> &'static str {
-        match self {
-            Slice::Q1Q2 => "(q1, q2) at p = 0",
-            Slice::Q1P1 => "(q1, p1) at q2 = q2*, p2 = 0",
-            Slice::Q2P2 => "(q2, p2) at q1 = q1*, p1 = 0",
-        }
-    }
-}
-
-/// Which map the landscape view shows.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum MapKind {
-    /// The desired energy `H_d`.
-    Energy,
-    /// `|(I + J1) ∂H_d/∂p - ∂H/∂p|`, where matching fails.
-    Matching,
-    /// `λ_min(∇²H_d)`, where the Lyapunov (convexity) condition fails.
-    Lyapunov,
-}
-
-/// Frames slower than this (below 40 fps) count as slow.
-pub const SLOW_FRAME_S: f64 = 0.025;
-/// Training time per frame at most on slow frames, ms.
-pub const SLOW_FRAME_BUDGET_MS: f64 = 40.0;
-/// On fast frames, training gets what the rest of the frame leaves of this
-/// (60 fps with room for the browser's compositing), ms.
-pub const FRAME_TARGET_MS: f64 = 15.0;
-/// Training time per frame at least, ms.
-pub const MIN_TRAIN_MS: f64 = 1.0;
-/// Background analysis (maps, live check) per frame, ms.
-pub const ANALYSIS_MS: f64 = 3.0;
-/// The same on slow frames and when nothing trains, ms.
-pub const SLOW_FRAME_ANALYSIS_MS: f64 = 10.0;
+use super::budget;
+use super::inbox::{Dialogs, Inbox, IncomingFile};
+use super::meters::Meters;
+use super::notices::{Level, Notice};
+use super::presets::Preset;
+use super::slice::{MapKind, Slice};
 
 /// Everything the user chose; persisted by eframe and shared in the URL.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -183,7 +35,7 @@ pub struct Settings {
     /// Training time per frame, ms.
     pub train_budget_ms: f64,
     /// On slow frames, let training take as long as the rest of the frame
-    /// (see [`SLOW_FRAME_BUDGET_MS`]).
+    /// (see [`budget::SLOW_FRAME_BUDGET_MS`]).
     pub adapt_to_slow_frames: bool,
     /// Whether training runs every frame.
     pub running: bool,
@@ -230,12 +82,6 @@ impl Settings {
     }
 }
 
-fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows())
-        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
-        .collect()
-}
-
 /// The animation's default start: SPEC §7's first offset, mirrored.
 pub fn default_initial_state(design: &Design) -> Vec<f64> {
     let n = design.dof();
@@ -245,100 +91,6 @@ pub fn default_initial_state(design: &Design) -> Vec<f64> {
         offset[1] = -0.5;
     }
     design.state_from_offset(&offset)
-}
-
-/// How serious a message is.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Level {
-    Info,
-    Error,
-}
-
-/// A message for the user (an import error, a refused design).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Notice {
-    pub level: Level,
-    pub text: String,
-}
-
-/// Frame-rate and training-rate meters.
-#[derive(Debug)]
-pub struct Meters {
-    last_frame: Option<Instant>,
-    /// Frames per second (smoothed).
-    pub fps: f64,
-    window_start: Option<Instant>,
-    window_steps: u64,
-    /// Training steps per second of wall time (last second).
-    pub steps_per_s: f64,
-    /// Milliseconds spent training in the last frame.
-    pub train_ms: f64,
-    /// Milliseconds spent on background analyses in the last frame.
-    pub analysis_ms: f64,
-    /// Milliseconds the whole last frame's logic and layout took (training
-    /// included; rendering not).
-    pub ui_ms: f64,
-    /// CPU milliseconds of the whole previous frame, rendering included,
-    /// as eframe measures it (`None` before the first frame and in tests).
-    pub frame_cpu_ms: Option<f64>,
-}
-
-impl Default for Meters {
-    fn default() -> Self {
-        Self {
-            last_frame: None,
-            fps: 0.0,
-            window_start: None,
-            window_steps: 0,
-            steps_per_s: 0.0,
-            train_ms: 0.0,
-            analysis_ms: 0.0,
-            ui_ms: 0.0,
-            frame_cpu_ms: None,
-        }
-    }
-}
-
-impl Meters {
-    fn frame(&mut self, steps: u64) {
-        let now = Instant::now();
-        if let Some(last) = self.last_frame {
-            let dt = now.duration_since(last).as_secs_f64();
-            if dt > 0.0 {
-                let instant_fps = 1.0 / dt;
-                self.fps = if self.fps == 0.0 {
-                    instant_fps
-                } else {
-                    0.9 * self.fps + 0.1 * instant_fps
-                };
-            }
-        }
-        self.last_frame = Some(now);
-        let start = *self.window_start.get_or_insert(now);
-        self.window_steps += steps;
-        let window = now.duration_since(start).as_secs_f64();
-        if window >= 1.0 {
-            self.steps_per_s = self.window_steps as f64 / window;
-            self.window_steps = 0;
-            self.window_start = Some(now);
-        }
-    }
-}
-
-/// Open native dialogs (a path to save to or load from).
-#[derive(Debug, Default)]
-pub struct Dialogs {
-    pub save_path: Option<String>,
-    pub open_path: Option<String>,
-}
-
-/// Files that arrived asynchronously (browser file picker, dropped files).
-pub type Inbox = std::rc::Rc<std::cell::RefCell<Vec<IncomingFile>>>;
-
-#[derive(Clone, Debug)]
-pub struct IncomingFile {
-    pub name: String,
-    pub contents: Result<String, String>,
 }
 
 /// The live part: trainer, analyses, animation. Rebuilt from [`Settings`].
@@ -542,6 +294,96 @@ impl ExplorerState {
         }
     }
 
+    /// Starts (`true`) or pauses (`false`) training.
+    pub fn set_running(&mut self, running: bool) {
+        self.settings.running = running;
+    }
+
+    /// The speed setting: training time per frame, ms.
+    pub fn set_train_budget_ms(&mut self, ms: f64) {
+        self.settings.train_budget_ms = ms;
+    }
+
+    /// Whether the training time follows the frame rate (see
+    /// [`Self::train_budget_ms`]).
+    pub fn set_adapt_to_slow_frames(&mut self, adapt: bool) {
+        self.settings.adapt_to_slow_frames = adapt;
+    }
+
+    /// Which map the landscape view shows.
+    pub fn set_map_kind(&mut self, kind: MapKind) {
+        self.settings.map_kind = kind;
+    }
+
+    /// Which slice the landscape view shows; a new one is computed soon.
+    pub fn set_slice(&mut self, slice: Slice) {
+        if slice != self.settings.slice {
+            self.settings.slice = slice;
+            self.session.analysis.refresh_map();
+        }
+    }
+
+    /// Switches the live SPEC §7 check on or off.
+    pub fn set_live_check(&mut self, enabled: bool) {
+        self.session.analysis.metrics_enabled = enabled;
+    }
+
+    /// Animation speed relative to real time.
+    pub fn set_playback_rate(&mut self, rate: f64) {
+        self.settings.playback_rate = rate;
+    }
+
+    /// Restarts both animated runs from the initial state.
+    pub fn restart_animation(&mut self) {
+        let x0 = self.settings.initial_state.clone();
+        self.session.animation.restart_from(&x0);
+    }
+
+    /// Adds momentum `dp` to both animated runs.
+    pub fn push_animation(&mut self, dp: &[f64]) {
+        self.session.animation.push(dp);
+    }
+
+    /// Holds both animated runs at `x` (a pendulum being dragged), which
+    /// becomes the initial state.
+    pub fn hold_animation_at(&mut self, x: Vec<f64>) {
+        self.session.animation.hold_at(&x);
+        self.settings.initial_state = x;
+    }
+
+    /// Lets the held runs go: both restart from the initial state.
+    pub fn release_animation(&mut self) {
+        self.session.animation.held = false;
+        self.restart_animation();
+    }
+
+    /// Opens the native save dialog with this path filled in (`None`:
+    /// closes it).
+    pub fn set_save_dialog(&mut self, path: Option<String>) {
+        self.session.dialogs.save_path = path;
+    }
+
+    /// Opens the native import dialog with this path filled in (`None`:
+    /// closes it).
+    pub fn set_import_dialog(&mut self, path: Option<String>) {
+        self.session.dialogs.open_path = path;
+    }
+
+    /// Replaces the settings (a shared link); training from the seed.
+    pub fn load_settings(&mut self, settings: Settings) {
+        self.settings = settings;
+        self.rebuild_trainer(None);
+    }
+
+    /// Queues a file for import; the next frame imports it.
+    pub fn receive_file(&mut self, file: IncomingFile) {
+        self.session.inbox.borrow_mut().push(file);
+    }
+
+    pub fn clear_notices(&mut self) {
+        self.session.notices.clear();
+    }
+
     pub fn notice(&mut self, level: Level, text: String) {
         self.session.notices.push(Notice { level, text });
         let excess = self.session.notices.len().saturating_sub(4);
@@ -622,68 +464,27 @@ impl ExplorerState {
         }
     }
 
-    /// This frame's training time, ms: the speed setting, adapted (unless
-    /// switched off) to how long the rest of the frame takes.
-    ///
-    /// - Fast frames: training gets what the rest of the frame's CPU time
-    ///   leaves of [`FRAME_TARGET_MS`] (at most the setting), so the frame
-    ///   rate holds at 60 fps wherever drawing fits in a frame.
-    /// - Slow frames, where drawing itself is slow (software WebGL: 150 ms
-    ///   a frame measured in headless Chromium): a fixed 8 ms would leave
-    ///   training 5 % of the wall time, so training may take as long as
-    ///   the rest of the frame took, up to [`SLOW_FRAME_BUDGET_MS`]. A frame
-    ///   that is long only because it waited for the display (vsync) does
-    ///   not count as slow: that would lock the app at 30 fps.
+    /// This frame's training time, ms: the speed setting, adapted to the
+    /// last frame's cost (see [`budget::train_budget_ms`]).
     pub fn train_budget_ms(&self, frame_dt_s: f64) -> f64 {
-        let base = self.settings.train_budget_ms.clamp(0.5, 100.0);
-        if !self.settings.adapt_to_slow_frames {
-            return base;
-        }
-        let (wall_rest_ms, cpu_rest_ms) = self.frame_rest_ms(frame_dt_s);
-        if self.drawing_is_slow(frame_dt_s) {
-            return base.max(wall_rest_ms.min(SLOW_FRAME_BUDGET_MS));
-        }
-        match cpu_rest_ms {
-            Some(cpu) => base.min((FRAME_TARGET_MS - cpu).max(MIN_TRAIN_MS)),
-            None => base,
-        }
+        budget::train_budget_ms(
+            self.settings.train_budget_ms,
+            self.settings.adapt_to_slow_frames,
+            &self.session.meters.frame_cost(frame_dt_s),
+        )
     }
 
-    /// The last frame without its training: wall time, and CPU time where
-    /// eframe measured it, ms.
-    fn frame_rest_ms(&self, frame_dt_s: f64) -> (f64, Option<f64>) {
-        let meters = &self.session.meters;
-        let wall_rest_ms = (frame_dt_s * 1000.0 - meters.train_ms).max(0.0);
-        let cpu_rest_ms = meters
-            .frame_cpu_ms
-            .map(|cpu| (cpu - meters.train_ms).max(0.0));
-        (wall_rest_ms, cpu_rest_ms)
-    }
-
-    /// Whether the last frame was slow for reasons other than training
-    /// and waiting for the display (see `train_budget_ms`).
-    fn drawing_is_slow(&self, frame_dt_s: f64) -> bool {
-        let slow_ms = SLOW_FRAME_S * 1000.0;
-        let (wall_rest_ms, cpu_rest_ms) = self.frame_rest_ms(frame_dt_s);
-        wall_rest_ms >= slow_ms
-            && cpu_rest_ms.is_none_or(|cpu| cpu >= slow_ms || wall_rest_ms - cpu >= slow_ms)
-    }
-
-    /// Background analysis time this frame, ms: more where frames are slow
-    /// anyway, so that the live check stays a few seconds behind training.
-    /// Also more when nothing trains (paused or finished): the training
-    /// time is free then, and the verdict on the final model is what the
-    /// user waits for.
+    /// Background analysis time this frame, ms (see
+    /// [`budget::analysis_budget_ms`]).
     pub fn analysis_budget_ms(&self, frame_dt_s: f64) -> f64 {
         let training = self.settings.running
             && self.session.design_error.is_none()
             && self.session.trainer.as_ref().is_some_and(|t| !t.is_done());
-        let slow = self.settings.adapt_to_slow_frames && self.drawing_is_slow(frame_dt_s);
-        if slow || !training {
-            SLOW_FRAME_ANALYSIS_MS
-        } else {
-            ANALYSIS_MS
-        }
+        budget::analysis_budget_ms(
+            training,
+            self.settings.adapt_to_slow_frames,
+            &self.session.meters.frame_cost(frame_dt_s),
+        )
     }
 
     /// Per-frame work: train within the budget, advance the analyses and
@@ -711,7 +512,7 @@ impl ExplorerState {
             self.session.analysis.advance(
                 model_source,
                 trainer.steps(),
-                &self.settings,
+                self.settings.slice,
                 Duration::from_secs_f64(analysis_budget / 1000.0),
             );
             if self.session.animation.wants_model() {
@@ -725,61 +526,5 @@ impl ExplorerState {
             self.settings.loop_after_s,
             &self.settings.initial_state,
         );
-    }
-
-    /// Training status for automation (the JS `status()`).
-    pub fn status_json(&self) -> String {
-        let trainer = self.session.trainer.as_ref();
-        let terms = trainer.map(|t| t.last_terms).unwrap_or_default();
-        let phase = trainer.map(|t| match t.phase {
-            Phase::Adam => "adam",
-            Phase::Lbfgs => "lbfgs",
-            Phase::Done => "done",
-        });
-        let metrics = self.session.analysis.metrics.as_ref().map(|live| {
-            let m = &live.report;
-            serde_json::json!({
-                "at_step": live.at_step,
-                "matching_relative_rms": m.matching_relative_rms,
-                "grad_norm_at_star": m.grad_norm_at_star,
-                "lyapunov_ok": m.lyapunov_ok,
-                "closed_loop_ok": m.closed_loop_ok,
-                "passed": m.passed,
-            })
-        });
-        let value = serde_json::json!({
-            "steps": trainer.map_or(0, Trainer::steps),
-            "adam_steps": trainer.map_or(0, |t| t.adam_steps),
-            "lbfgs_iterations": trainer.map_or(0, |t| t.lbfgs_iterations),
-            "phase": phase,
-            "running": self.settings.running,
-            "elapsed_s": trainer.map_or(0.0, Trainer::elapsed_s),
-            "fps": self.session.meters.fps,
-            "steps_per_s": self.session.meters.steps_per_s,
-            "frame_ms": {
-                "train": self.session.meters.train_ms,
-                "analysis": self.session.meters.analysis_ms,
-                "logic_and_layout": self.session.meters.ui_ms,
-                "cpu_total": self.session.meters.frame_cpu_ms,
-            },
-            "system": self.settings.system.name(),
-            "design": self.settings.design,
-            "j1": rows(&self.settings.design.j1),
-            "design_error": self.session.design_error,
-            "warnings": trainer.map(|t| t.warnings.iter().map(|w| w.message.clone()).collect::<Vec<_>>()),
-            "loss": {
-                "damping": terms.damping,
-                "harmonic": terms.harmonic,
-                "transient": terms.transient,
-                "eq": terms.eq,
-                "lyap": terms.lyap,
-                "matching": terms.matching,
-                "comp": terms.comp,
-                "total": terms.total,
-            },
-            "check": metrics,
-            "notices": self.session.notices.iter().map(|n| n.text.clone()).collect::<Vec<_>>(),
-        });
-        value.to_string()
     }
 }

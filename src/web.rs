@@ -7,8 +7,11 @@ use std::cell::RefCell;
 use wasm_bindgen::closure::Closure;
 use wasm_bindgen::{JsCast, JsValue};
 
+use super::inbox::{Inbox, IncomingFile};
+use super::notices::Level;
+use super::presets::{Preset, PRESETS};
 use super::share::SharedDesign;
-use super::state::{ExplorerState, Inbox, IncomingFile, Level, Preset, PRESETS};
+use super::state::ExplorerState;
 use super::ExplorerApp;
 
 thread_local! {
@@ -119,7 +122,7 @@ pub fn load_preset(name: &str) -> String {
 }
 
 pub fn set_training(running: bool) -> bool {
-    with_state(|state| state.settings.running = running).is_some()
+    with_state(|state| state.set_running(running)).is_some()
 }
 
 pub fn preset_names() -> String {
@@ -134,8 +137,9 @@ pub fn apply_shared_link(state: &mut ExplorerState) {
     };
     match SharedDesign::from_fragment(&hash) {
         Ok(Some(shared)) => {
-            shared.apply_to(&mut state.settings);
-            state.rebuild_trainer(None);
+            let mut settings = state.settings.clone();
+            shared.apply_to(&mut settings);
+            state.load_settings(settings);
             state.notice(Level::Info, "Design loaded from the link".into());
         }
         Ok(None) => {}

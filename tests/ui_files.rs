@@ -4,20 +4,13 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+mod common;
+
+use common::{harness, steps};
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use nidapbc_core::weights;
 use nidapbc_explorer::{ExplorerApp, Settings};
-
-fn harness(settings: Settings) -> Harness<'static, ExplorerApp> {
-    Harness::builder()
-        .with_size(egui::vec2(1400.0, 900.0))
-        .with_accessibility_check(false)
-        .build_ui_state(
-            |ui, app: &mut ExplorerApp| app.ui_root(ui),
-            ExplorerApp::from_settings(settings),
-        )
-}
 
 /// A dropped file, as the window system hands it over.
 #[derive(Debug)]
@@ -140,13 +133,7 @@ fn a_bad_file_shows_an_error_and_keeps_the_model() {
     harness.get_by_label("Step").click();
     harness.run_steps(2);
     let before = outputs(harness.state());
-    let steps_before = harness
-        .state()
-        .state
-        .session
-        .trainer
-        .as_ref()
-        .map(|t| t.steps());
+    let steps_before = steps(&harness);
 
     drop_file(&mut harness, "broken.json", "{ this is not json");
     let state = &harness.state().state;
@@ -158,16 +145,7 @@ fn a_bad_file_shows_an_error_and_keeps_the_model() {
     );
     assert!(last.text.contains("not valid JSON"), "{}", last.text);
     assert_eq!(outputs(harness.state()), before, "model intact");
-    assert_eq!(
-        harness
-            .state()
-            .state
-            .session
-            .trainer
-            .as_ref()
-            .map(|t| t.steps()),
-        steps_before
-    );
+    assert_eq!(steps(&harness), steps_before);
     assert!(harness
         .query_by_label_contains("Could not import broken.json")
         .is_some());

@@ -1,54 +1,14 @@
 //! UI tests of the explorer's training controls, driven by widget labels.
 
+mod common;
+
+use common::{harness, paused, steps, total_loss, trainer};
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
-use nidapbc_core::train::trainer::Trainer;
 use nidapbc_explorer::{ExplorerApp, Settings};
-
-fn harness(settings: Settings) -> Harness<'static, ExplorerApp> {
-    Harness::builder()
-        .with_size(egui::vec2(1400.0, 900.0))
-        .with_accessibility_check(false)
-        .build_ui_state(
-            |ui, app: &mut ExplorerApp| app.ui_root(ui),
-            ExplorerApp::from_settings(settings),
-        )
-}
-
-fn paused() -> Settings {
-    Settings {
-        running: false,
-        train_budget_ms: 4.0,
-        ..Settings::default()
-    }
-}
 
 fn slider<'h>(harness: &'h Harness<'_, ExplorerApp>, label: &'h str) -> egui_kittest::Node<'h> {
     harness.get_by_role_and_label(egui::accesskit::Role::Slider, label)
-}
-
-fn trainer<'h>(harness: &'h Harness<'_, ExplorerApp>) -> &'h Trainer {
-    harness
-        .state()
-        .state
-        .session
-        .trainer
-        .as_ref()
-        .expect("a trainer")
-}
-
-fn steps(harness: &Harness<'_, ExplorerApp>) -> u64 {
-    trainer(harness).steps()
-}
-
-fn total_loss(harness: &Harness<'_, ExplorerApp>) -> f64 {
-    harness
-        .state()
-        .state
-        .session
-        .trainer
-        .as_ref()
-        .map_or(f64::NAN, |t| t.last_terms.total)
 }
 
 #[test]
@@ -140,7 +100,8 @@ fn presets_switch_system_and_design() {
 
 #[test]
 fn slow_frames_get_a_longer_training_budget() {
-    use nidapbc_explorer::state::{ExplorerState, SLOW_FRAME_BUDGET_MS};
+    use nidapbc_explorer::budget::SLOW_FRAME_BUDGET_MS;
+    use nidapbc_explorer::ExplorerState;
     let mut state = ExplorerState::new(Settings {
         train_budget_ms: 2.0,
         ..Settings::default()
@@ -153,20 +114,46 @@ fn slow_frames_get_a_longer_training_budget() {
         slow >= SLOW_FRAME_BUDGET_MS,
         "trained {slow:.1} ms on a slow frame"
     );
-    // Switched off, the same frame keeps the 2 ms budget (one step may
-    // overrun it, but not by the 38 ms the adaptation would add).
+    // Switched off, the same frames keep the 2 ms budget: one step may
+    // overrun it, but not by the 38 ms the adaptation would add. Measured
+    // over many frames, by the meter and by the trainer's own clock, with
+    // a margin a slow machine stays within.
     state.settings.adapt_to_slow_frames = false;
-    let before = state.session.trainer.as_ref().map_or(0, |t| t.steps());
-    state.tick(0.2);
-    let after = state.session.trainer.as_ref().map_or(0, |t| t.steps());
-    assert!(after > before, "training still advances");
+    const FRAMES: u64 = 20;
+    const BOUND_MS: f64 = 2.0 + 10.0;
+    let trained = |state: &ExplorerState| {
+        let trainer = state.session.trainer.as_ref().expect("a trainer");
+        (trainer.steps(), trainer.elapsed_s())
+    };
+    let (steps_before, elapsed_before) = trained(&state);
+    let mut meter_ms = Vec::new();
+    for _ in 0..FRAMES {
+        state.tick(0.2);
+        meter_ms.push(state.session.meters.train_ms);
+    }
+    let (steps_after, elapsed_after) = trained(&state);
+    let frames = FRAMES as f64;
+    let meter_mean_ms = meter_ms.iter().sum::<f64>() / frames;
+    let trainer_mean_ms = (elapsed_after - elapsed_before) * 1000.0 / frames;
+    assert!(
+        meter_mean_ms < BOUND_MS,
+        "trained {meter_mean_ms:.1} ms a frame on a 2 ms budget: {meter_ms:.1?}"
+    );
+    assert!(
+        trainer_mean_ms < BOUND_MS,
+        "the trainer counted {trainer_mean_ms:.1} ms a frame on a 2 ms budget"
+    );
+    let advanced = steps_after - steps_before;
+    assert!(
+        advanced >= FRAMES,
+        "a step a frame at least: {advanced} steps in {FRAMES} frames"
+    );
 }
 
 #[test]
 fn training_time_follows_the_rest_of_the_frame() {
-    use nidapbc_explorer::state::{
-        ExplorerState, FRAME_TARGET_MS, MIN_TRAIN_MS, SLOW_FRAME_BUDGET_MS,
-    };
+    use nidapbc_explorer::budget::{FRAME_TARGET_MS, MIN_TRAIN_MS, SLOW_FRAME_BUDGET_MS};
+    use nidapbc_explorer::ExplorerState;
     let mut state = ExplorerState::new(Settings {
         train_budget_ms: 8.0,
         running: false,
@@ -197,7 +184,7 @@ fn training_time_follows_the_rest_of_the_frame() {
     assert_eq!(state.train_budget_ms(0.15), 8.0);
 
     // Background analysis: a little beside training, more when paused.
-    use nidapbc_explorer::state::{ANALYSIS_MS, SLOW_FRAME_ANALYSIS_MS};
+    use nidapbc_explorer::budget::{ANALYSIS_MS, SLOW_FRAME_ANALYSIS_MS};
     state.settings.adapt_to_slow_frames = true;
     state.session.meters.frame_cpu_ms = Some(18.0);
     assert_eq!(state.analysis_budget_ms(0.0167), SLOW_FRAME_ANALYSIS_MS);

@@ -1,0 +1,106 @@
+//! The paper's four cases ([`PRESETS`]) and the two training sizes
+//! ([`TrainingSize`]): what the preset buttons and the size switch load.
+
+use nidapbc_core::design::Design;
+use nidapbc_core::plant::System;
+use nidapbc_core::train::trainer::TrainConfig;
+
+/// One of the paper's four cases (SPEC §2 and §4 notes).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Preset {
+    /// The name `load_preset` accepts.
+    pub id: &'static str,
+    /// Button text.
+    pub label: &'static str,
+    double: bool,
+    j1_diagonal: f64,
+}
+
+pub const PRESETS: [Preset; 4] = [
+    Preset {
+        id: "pendulum_j1_neg0.5",
+        label: "Pendulum, J1 = -0.5",
+        double: false,
+        j1_diagonal: -0.5,
+    },
+    Preset {
+        id: "pendulum_j1_1.0",
+        label: "Pendulum, J1 = 1.0",
+        double: false,
+        j1_diagonal: 1.0,
+    },
+    Preset {
+        id: "double_pendulum_j1_neg0.5",
+        label: "Double pendulum, J1 = diag(-0.5)",
+        double: true,
+        j1_diagonal: -0.5,
+    },
+    Preset {
+        id: "double_pendulum_j1_1.0",
+        label: "Double pendulum, J1 = diag(1.0), c = 0.15",
+        double: true,
+        j1_diagonal: 1.0,
+    },
+];
+
+impl Preset {
+    pub fn find(name: &str) -> Option<Preset> {
+        PRESETS
+            .iter()
+            .find(|p| p.id.eq_ignore_ascii_case(name.trim()) || p.label == name)
+            .copied()
+    }
+
+    /// System, design and training configuration of this case.
+    pub fn settings(&self) -> (System, Design, TrainConfig) {
+        let system = if self.double {
+            System::double_pendulum()
+        } else {
+            System::pendulum()
+        };
+        let design = Design::paper_case(&system, self.j1_diagonal);
+        let config = TrainConfig::default_for(&system);
+        (system, design, config)
+    }
+}
+
+/// How big the networks and the collocation set are: the shipped defaults
+/// (which pass SPEC §7, see README), or small enough to watch it learn in a
+/// browser (a double-pendulum step at the defaults takes ~55 ms in wasm).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrainingSize {
+    Full,
+    Quick,
+}
+
+impl TrainingSize {
+    pub const QUICK_POINTS: usize = 256;
+    pub const QUICK_HIDDEN: [usize; 3] = [20, 20, 20];
+
+    /// `config` with this size's points and network widths.
+    pub fn apply(self, system: &System, config: &TrainConfig) -> TrainConfig {
+        let mut sized = config.clone();
+        match self {
+            TrainingSize::Full => {
+                let full = TrainConfig::default_for(system);
+                sized.points = full.points;
+                sized.net.hidden = full.net.hidden;
+            }
+            TrainingSize::Quick => {
+                sized.points = Self::QUICK_POINTS;
+                sized.net.hidden = Self::QUICK_HIDDEN.to_vec();
+            }
+        }
+        sized
+    }
+
+    /// Which size `config` is, if either.
+    pub fn of(system: &System, config: &TrainConfig) -> Option<Self> {
+        [TrainingSize::Full, TrainingSize::Quick]
+            .into_iter()
+            .find(|size| {
+                let sized = size.apply(system, config);
+                sized.points == config.points && sized.net.hidden == config.net.hidden
+            })
+    }
+}

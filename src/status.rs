@@ -1,0 +1,72 @@
+//! The training status as JSON, for automation: the JS `status()` in the
+//! browser and `nidapbc gui --status-log` natively.
+
+use nalgebra::DMatrix;
+
+use nidapbc_core::train::trainer::{Phase, Trainer};
+
+use super::state::ExplorerState;
+
+impl ExplorerState {
+    /// Training status for automation (the JS `status()`).
+    pub fn status_json(&self) -> String {
+        let trainer = self.session.trainer.as_ref();
+        let terms = trainer.map(|t| t.last_terms).unwrap_or_default();
+        let phase = trainer.map(|t| match t.phase {
+            Phase::Adam => "adam",
+            Phase::Lbfgs => "lbfgs",
+            Phase::Done => "done",
+        });
+        let metrics = self.session.analysis.metrics.as_ref().map(|live| {
+            let m = &live.report;
+            serde_json::json!({
+                "at_step": live.at_step,
+                "matching_relative_rms": m.matching_relative_rms,
+                "grad_norm_at_star": m.grad_norm_at_star,
+                "lyapunov_ok": m.lyapunov_ok,
+                "closed_loop_ok": m.closed_loop_ok,
+                "passed": m.passed,
+            })
+        });
+        let value = serde_json::json!({
+            "steps": trainer.map_or(0, Trainer::steps),
+            "adam_steps": trainer.map_or(0, |t| t.adam_steps),
+            "lbfgs_iterations": trainer.map_or(0, |t| t.lbfgs_iterations),
+            "phase": phase,
+            "running": self.settings.running,
+            "elapsed_s": trainer.map_or(0.0, Trainer::elapsed_s),
+            "fps": self.session.meters.fps,
+            "steps_per_s": self.session.meters.steps_per_s,
+            "frame_ms": {
+                "train": self.session.meters.train_ms,
+                "analysis": self.session.meters.analysis_ms,
+                "logic_and_layout": self.session.meters.ui_ms,
+                "cpu_total": self.session.meters.frame_cpu_ms,
+            },
+            "system": self.settings.system.name(),
+            "design": self.settings.design,
+            "j1": rows(&self.settings.design.j1),
+            "design_error": self.session.design_error,
+            "warnings": trainer.map(|t| t.warnings.iter().map(|w| w.message.clone()).collect::<Vec<_>>()),
+            "loss": {
+                "damping": terms.damping,
+                "harmonic": terms.harmonic,
+                "transient": terms.transient,
+                "eq": terms.eq,
+                "lyap": terms.lyap,
+                "matching": terms.matching,
+                "comp": terms.comp,
+                "total": terms.total,
+            },
+            "check": metrics,
+            "notices": self.session.notices.iter().map(|n| n.text.clone()).collect::<Vec<_>>(),
+        });
+        value.to_string()
+    }
+}
+
+fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows())
+        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+        .collect()
+}

@@ -1,0 +1,56 @@
+//! What the UI tests share: a harness that drives the whole app, and
+//! readings of its trainer.
+
+// Each test file uses its own part of this.
+#![allow(dead_code)]
+
+use egui_kittest::Harness;
+use nidapbc_core::train::trainer::Trainer;
+use nidapbc_explorer::{ExplorerApp, Settings};
+
+/// The app with these settings in a 1400 × 900 window, one `ui_root` per
+/// frame.
+pub fn harness(settings: Settings) -> Harness<'static, ExplorerApp> {
+    Harness::builder()
+        .with_size(egui::vec2(1400.0, 900.0))
+        .with_accessibility_check(false)
+        .build_ui_state(
+            |ui, app: &mut ExplorerApp| app.ui_root(ui),
+            ExplorerApp::from_settings(settings),
+        )
+}
+
+/// The default settings, paused, with a small training budget.
+pub fn paused() -> Settings {
+    Settings {
+        running: false,
+        train_budget_ms: 4.0,
+        ..Settings::default()
+    }
+}
+
+pub fn trainer<'h>(harness: &'h Harness<'_, ExplorerApp>) -> &'h Trainer {
+    harness
+        .state()
+        .state
+        .session
+        .trainer
+        .as_ref()
+        .expect("a trainer")
+}
+
+/// Training steps so far.
+pub fn steps(harness: &Harness<'_, ExplorerApp>) -> u64 {
+    trainer(harness).steps()
+}
+
+/// The last total loss (NaN without a trainer).
+pub fn total_loss(harness: &Harness<'_, ExplorerApp>) -> f64 {
+    harness
+        .state()
+        .state
+        .session
+        .trainer
+        .as_ref()
+        .map_or(f64::NAN, |t| t.last_terms.total)
+}
