@@ -6,7 +6,7 @@ use egui::{DragValue, RichText, Slider, Ui};
 
 use nidapbc_core::design::ResidualPoints;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::{Phase, TrainConfig};
+use nidapbc_core::train::trainer::TrainConfig;
 
 use super::files;
 use super::state::{ExplorerState, TrainingSize, PRESETS};
@@ -66,11 +66,7 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
     );
     let meters = &state.session.meters;
     if let Some(trainer) = &state.session.trainer {
-        let phase = match trainer.phase {
-            Phase::Adam => "Adam",
-            Phase::Lbfgs => "L-BFGS",
-            Phase::Done => "done",
-        };
+        let phase = trainer.phase_kind().title();
         ui.label(format!(
             "step {} ({phase}) · {:.1} s training · {:.0} steps/s · {:.0} fps",
             trainer.steps(),
@@ -78,7 +74,7 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
             meters.steps_per_s,
             meters.fps
         ));
-        let total = trainer.last_terms.total;
+        let total = trainer.last_terms().total;
         let first = state.session.first_terms.map_or(total, |t| t.total);
         ui.label(format!("loss {total:.3e} (from {first:.3e})"));
     }
@@ -190,7 +186,7 @@ fn design_ui(ui: &mut Ui, state: &mut ExplorerState) {
             "reachable c: transient ≤ {:.3}, Lyapunov ≤ {}",
             design.transient_bound(),
             design
-                .lyapunov_bound(&trainer.system)
+                .lyapunov_bound(trainer.system())
                 .map_or("—".to_string(), |b| format!("{b:.3}"))
         ));
     }
@@ -247,7 +243,7 @@ fn advanced_ui(ui: &mut Ui, state: &mut ExplorerState) {
         });
     if ui.button("Default K_v (critically damped)").clicked() {
         if let Some(trainer) = &state.session.trainer {
-            design.k_v = design.default_k_v(&trainer.system);
+            design.k_v = design.default_k_v(trainer.system());
         }
     }
     let mut comp_zero = design.comp_points == ResidualPoints::ZeroMomentum;

@@ -45,19 +45,16 @@ pub fn diagnostics_ui(ui: &mut Ui, state: &mut ExplorerState) {
         }
     }
     if let Some(trainer) = &state.session.trainer {
-        for warning in &trainer.warnings {
+        for warning in trainer.warnings() {
             ui.label(
                 RichText::new(super::plain(&format!("Warning: {}", warning.message))).color(WARN),
             );
         }
-        if !trainer.events.is_empty() {
+        if !trainer.events().is_empty() {
             ui.separator();
             ui.strong("Training events");
-            for event in trainer.events.iter().rev().take(4) {
-                ui.small(super::plain(&format!(
-                    "step {}: {}",
-                    event.step, event.message
-                )));
+            for event in trainer.events().iter().rev().take(4) {
+                ui.small(super::plain(&format!("step {}: {event}", event.step)));
             }
         }
     }

@@ -7,11 +7,11 @@ use serde::{Deserialize, Serialize};
 use web_time::{Duration, Instant};
 
 use nidapbc_core::weights;
-use nidapbc_core::design::Design;
+use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::loss::LossTerms;
-use nidapbc_core::train::trainer::{Phase, TrainConfig, Trainer};
+use nidapbc_core::train::loss::{LossTerms, Residual};
+use nidapbc_core::train::trainer::{TrainConfig, Trainer};
 
 use super::analysis::Analysis;
 use super::animation::Animation;
@@ -412,23 +412,21 @@ impl ExplorerState {
     /// seed. The design error, if any, is shown and the old trainer kept.
     pub fn rebuild_trainer(&mut self, warm: Option<TrainedModel>) {
         let settings = &self.settings;
-        let result = match warm {
-            Some(model) => Trainer::with_weights(
-                settings.system.clone(),
-                settings.design.clone(),
-                settings.config.clone(),
-                model.nets,
-                model.theta,
-            ),
-            None => Trainer::new(
-                settings.system.clone(),
-                settings.design.clone(),
-                settings.config.clone(),
-            ),
-        };
+        let result =
+            ValidDesign::new(settings.system.clone(), settings.design.clone()).map(|design| {
+                match warm {
+                    Some(model) => Trainer::with_weights(
+                        design,
+                        settings.config.clone(),
+                        model.nets,
+                        model.theta,
+                    ),
+                    None => Trainer::new(design, settings.config.clone()),
+                }
+            });
         match result {
             Ok(trainer) => {
-                self.session.first_terms = Some(trainer.last_terms);
+                self.session.first_terms = Some(trainer.last_terms());
                 self.session.trainer = Some(trainer);
                 self.session.design_error = None;
                 self.model_changed(true);
@@ -459,7 +457,7 @@ impl ExplorerState {
             self.rebuild_trainer(None);
             return;
         };
-        if trainer.system != self.settings.system {
+        if *trainer.system() != self.settings.system {
             self.rebuild_trainer(None);
             return;
         }
@@ -478,13 +476,7 @@ impl ExplorerState {
         let net_changed = config.net != self.settings.config.net;
         self.settings.config = config.clone();
         match self.session.trainer.as_mut() {
-            Some(trainer) if !net_changed => {
-                trainer.config = config;
-                let design = trainer.design.clone();
-                if let Err(e) = trainer.set_design(design) {
-                    self.session.design_error = Some(e.to_string());
-                }
-            }
+            Some(trainer) if !net_changed => trainer.set_config(config),
             _ => self.rebuild_trainer(None),
         }
     }
@@ -501,8 +493,8 @@ impl ExplorerState {
             self.rebuild_trainer(None);
             return;
         }
-        if let Err(message) = system.validate() {
-            self.session.design_error = Some(message);
+        if let Err(e) = system.validate() {
+            self.session.design_error = Some(e.to_string());
             return;
         }
         self.settings.system = system;
@@ -570,15 +562,17 @@ impl ExplorerState {
                     config = TrainConfig::default_for(&model.system);
                 }
                 config.seed = model.record.seed;
-                Trainer::with_weights(
-                    model.system.clone(),
-                    model.design.clone(),
-                    config.clone(),
-                    model.nets.clone(),
-                    model.theta.clone(),
-                )
-                .map(|trainer| (model, config, trainer))
-                .map_err(|e| e.to_string())
+                ValidDesign::new(model.system.clone(), model.design.clone())
+                    .map(|design| {
+                        let trainer = Trainer::with_weights(
+                            design,
+                            config.clone(),
+                            model.nets.clone(),
+                            model.theta.clone(),
+                        );
+                        (model, config, trainer)
+                    })
+                    .map_err(|e| e.to_string())
             });
         match outcome {
             Ok((model, config, trainer)) => {
@@ -589,7 +583,7 @@ impl ExplorerState {
                 self.settings.design = model.design;
                 self.settings.config = config;
                 self.settings.running = false;
-                self.session.first_terms = Some(trainer.last_terms);
+                self.session.first_terms = Some(trainer.last_terms());
                 self.session.trainer = Some(trainer);
                 self.session.design_error = None;
                 self.model_changed(true);
@@ -730,12 +724,14 @@ impl ExplorerState {
     /// Training status for automation (the JS `status()`).
     pub fn status_json(&self) -> String {
         let trainer = self.session.trainer.as_ref();
-        let terms = trainer.map(|t| t.last_terms).unwrap_or_default();
-        let phase = trainer.map(|t| match t.phase {
-            Phase::Adam => "adam",
-            Phase::Lbfgs => "lbfgs",
-            Phase::Done => "done",
-        });
+        let terms = trainer.map(Trainer::last_terms).unwrap_or_default();
+        let phase = trainer.map(|t| t.phase_kind().label());
+        let mut loss: serde_json::Map<String, serde_json::Value> = Residual::ALL
+            .iter()
+            .map(|r| (r.name().to_string(), serde_json::json!(r.of(&terms))))
+            .collect();
+        loss.insert("transient".into(), serde_json::json!(terms.transient));
+        loss.insert("total".into(), serde_json::json!(terms.total));
         let metrics = self.session.analysis.metrics.as_ref().map(|live| {
             let m = &live.report;
             serde_json::json!({
@@ -749,8 +745,8 @@ impl ExplorerState {
         });
         let value = serde_json::json!({
             "steps": trainer.map_or(0, Trainer::steps),
-            "adam_steps": trainer.map_or(0, |t| t.adam_steps),
-            "lbfgs_iterations": trainer.map_or(0, |t| t.lbfgs_iterations),
+            "adam_steps": trainer.map_or(0, Trainer::adam_steps),
+            "lbfgs_iterations": trainer.map_or(0, Trainer::lbfgs_iterations),
             "phase": phase,
             "running": self.settings.running,
             "elapsed_s": trainer.map_or(0.0, Trainer::elapsed_s),
@@ -766,17 +762,8 @@ impl ExplorerState {
             "design": self.settings.design,
             "j1": rows(&self.settings.design.j1),
             "design_error": self.session.design_error,
-            "warnings": trainer.map(|t| t.warnings.iter().map(|w| w.message.clone()).collect::<Vec<_>>()),
-            "loss": {
-                "damping": terms.damping,
-                "harmonic": terms.harmonic,
-                "transient": terms.transient,
-                "eq": terms.eq,
-                "lyap": terms.lyap,
-                "matching": terms.matching,
-                "comp": terms.comp,
-                "total": terms.total,
-            },
+            "warnings": trainer.map(|t| t.warnings().iter().map(|w| w.message.clone()).collect::<Vec<_>>()),
+            "loss": loss,
             "check": metrics,
             "notices": self.session.notices.iter().map(|n| n.text.clone()).collect::<Vec<_>>(),
         });

@@ -48,7 +48,7 @@ fn total_loss(harness: &Harness<'_, ExplorerApp>) -> f64 {
         .session
         .trainer
         .as_ref()
-        .map_or(f64::NAN, |t| t.last_terms.total)
+        .map_or(f64::NAN, |t| t.last_terms().total)
 }
 
 #[test]
@@ -93,14 +93,14 @@ fn a_slider_change_reaches_the_trainer() {
     harness.run_steps(2);
     assert_eq!(harness.state().state.settings.design.c, 0.3);
     assert_eq!(
-        trainer(&harness).design.c,
+        trainer(&harness).design().c,
         0.3,
         "the trainer trains the new design"
     );
 
     slider(&harness, "J1").set_value_accesskit(1.0);
     harness.run_steps(2);
-    assert_eq!(trainer(&harness).design.j1[(0, 0)], 1.0);
+    assert_eq!(trainer(&harness).design().j1[(0, 0)], 1.0);
 }
 
 #[test]
@@ -113,7 +113,7 @@ fn an_infeasible_design_is_refused_with_a_message() {
     let error = state.session.design_error.clone().expect("refused");
     assert!(error.contains("I + J1 is singular"), "{error}");
     let trainer = state.session.trainer.as_ref().expect("old trainer kept");
-    assert_eq!(trainer.design.j1[(0, 0)], -0.5);
+    assert_eq!(trainer.design().j1[(0, 0)], -0.5);
     assert!(harness.query_by_label_contains("Refused").is_some());
 }
 
@@ -215,9 +215,9 @@ fn quick_size_makes_the_double_pendulum_light_and_full_restores_it() {
     let config = |harness: &Harness<'_, ExplorerApp>| {
         let trainer = trainer(harness);
         (
-            trainer.config.points,
-            trainer.config.net.hidden.clone(),
-            trainer.system.dof(),
+            trainer.config().points,
+            trainer.config().net.hidden.clone(),
+            trainer.system().dof(),
         )
     };
     assert_eq!(config(&harness), (1024, vec![32, 32, 32], 2));

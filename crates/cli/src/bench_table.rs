@@ -92,7 +92,7 @@ fn repeats_for(sample_s: f64, budget_s: f64) -> usize {
 /// Runs every benchmark and prints the table (and one JSON object per row
 /// on stdout if `json`). `quick` skips the time-to-a-working-controller
 /// rows and shortens the timing budget.
-pub fn run(json: bool, quick: bool) -> Result<(), String> {
+pub fn run(json: bool, quick: bool) {
     let peak = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|text| peak_from_cpuinfo(&text));
@@ -173,7 +173,6 @@ pub fn run(json: bool, quick: bool) -> Result<(), String> {
             );
         }
     }
-    Ok(())
 }
 
 /// Thread counts the step rows are measured at: one, and every core.

@@ -72,15 +72,13 @@ const VIRIDIS: [(u8, u8, u8); 9] = [
 
 /// Writes PNG and SVG figures into `out_dir` (created if missing); returns
 /// the files written.
-pub fn write_figures(model: &TrainedModel, out_dir: &Path) -> Result<Vec<PathBuf>, String> {
-    std::fs::create_dir_all(out_dir).map_err(|e| {
-        format!(
-            "cannot create the output directory {}: {e}",
-            out_dir.display()
-        )
+pub fn write_figures(model: &TrainedModel, out_dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
+    std::fs::create_dir_all(out_dir).map_err(|error| FigureError::CreateDir {
+        path: out_dir.to_path_buf(),
+        error,
     })?;
     if !out_dir.is_dir() {
-        return Err(format!("{} is not a directory", out_dir.display()));
+        return Err(FigureError::NotADirectory(out_dir.to_path_buf()));
     }
     ensure_font()?;
     let data = FigureData::compute(model);
@@ -96,13 +94,15 @@ pub fn write_figures(model: &TrainedModel, out_dir: &Path) -> Result<Vec<PathBuf
             let backend = BitMapBackend::new(&png_path, size);
             let root = backend.into_drawing_area();
             figure.draw(&root, &data, MapResolution::Png)?;
-            root.present()
-                .map_err(|e| format!("cannot write {}: {e}", png_path.display()))?;
+            root.present().map_err(|e| FigureError::Write {
+                path: png_path.clone(),
+                reason: e.to_string(),
+            })?;
         }
         // The bitmap backend reports a failed save through `present`; make
         // sure the file is really there before listing it.
         if !png_path.is_file() {
-            return Err(format!("cannot write {}", png_path.display()));
+            return Err(FigureError::Missing(png_path));
         }
         written.push(png_path);
 
@@ -113,26 +113,50 @@ pub fn write_figures(model: &TrainedModel, out_dir: &Path) -> Result<Vec<PathBuf
             figure.draw(&root, &data, MapResolution::Svg)?;
             root.present().map_err(draw_error)?;
         }
-        std::fs::write(&svg_path, svg)
-            .map_err(|e| format!("cannot write {}: {e}", svg_path.display()))?;
+        std::fs::write(&svg_path, svg).map_err(|e| FigureError::Write {
+            path: svg_path.clone(),
+            reason: e.to_string(),
+        })?;
         written.push(svg_path);
     }
     Ok(written)
 }
 
-/// Registers the bundled font once per process.
-fn ensure_font() -> Result<(), String> {
-    static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
-    REGISTERED
-        .get_or_init(|| {
-            register_font(FAMILY, FontStyle::Normal, FONT_BYTES)
-                .map_err(|_| "the bundled font DejaVuSans.ttf could not be loaded".to_string())
-        })
-        .clone()
+/// Why the figures could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum FigureError {
+    #[error("cannot create the output directory {}: {error}", path.display())]
+    CreateDir {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("{} is not a directory", .0.display())]
+    NotADirectory(PathBuf),
+    #[error("the bundled font DejaVuSans.ttf could not be loaded")]
+    Font,
+    #[error("cannot write {}: {reason}", path.display())]
+    Write { path: PathBuf, reason: String },
+    /// The bitmap backend reported success but no file is there.
+    #[error("cannot write {}", .0.display())]
+    Missing(PathBuf),
+    #[error("drawing failed: {0}")]
+    Draw(String),
 }
 
-fn draw_error(e: impl std::fmt::Display) -> String {
-    format!("drawing failed: {e}")
+/// Registers the bundled font once per process.
+fn ensure_font() -> Result<(), FigureError> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let registered =
+        *REGISTERED.get_or_init(|| register_font(FAMILY, FontStyle::Normal, FONT_BYTES).is_ok());
+    if registered {
+        Ok(())
+    } else {
+        Err(FigureError::Font)
+    }
+}
+
+fn draw_error(e: impl std::fmt::Display) -> FigureError {
+    FigureError::Draw(e.to_string())
 }
 
 #[derive(Clone, Copy)]
@@ -169,7 +193,7 @@ impl Figure {
         root: &DrawingArea<DB, Shift>,
         data: &FigureData,
         resolution: MapResolution,
-    ) -> Result<(), String> {
+    ) -> Result<(), FigureError> {
         root.fill(&WHITE).map_err(draw_error)?;
         match self {
             Figure::EnergyMaps => draw_energy_maps(root, data, resolution),
@@ -380,7 +404,7 @@ fn draw_energy_maps<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     data: &FigureData,
     resolution: MapResolution,
-) -> Result<(), String> {
+) -> Result<(), FigureError> {
     let body = root
         .titled(&data.case_label, (FAMILY, 28))
         .map_err(draw_error)?;
@@ -413,6 +437,11 @@ fn draw_energy_maps<DB: DrawingBackend>(
 }
 
 /// One heat map with contour lines, `x*` marked and a colour bar.
+/// Heat-map layout shared by the map and its colour bar (so they align).
+const CAPTION: u32 = 24;
+const MARGIN: u32 = 12;
+const X_LABELS: u32 = 55;
+
 fn draw_heat_map<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     data: &FigureData,
@@ -420,10 +449,7 @@ fn draw_heat_map<DB: DrawingBackend>(
     values: &[f64],
     title: &str,
     bar_desc: &str,
-) -> Result<(), String> {
-    const CAPTION: u32 = 24;
-    const MARGIN: u32 = 12;
-    const X_LABELS: u32 = 55;
+) -> Result<(), FigureError> {
     let (vmin, vmax) = finite_range(values.iter().copied());
     let bar_width = 125;
     let (map_area, bar_area) = area.split_horizontally(area.dim_in_pixel().0 - bar_width);
@@ -497,9 +523,19 @@ fn draw_heat_map<DB: DrawingBackend>(
                     .pos(Pos::new(HPos::Left, VPos::Bottom)),
             )])
         .map_err(draw_error)?;
+    draw_colour_bar(&bar_area, vmin, vmax, bar_desc)
+}
 
-    // Colour bar, with the same vertical layout as the map so they align.
-    let mut bar = ChartBuilder::on(&bar_area)
+/// The colour bar beside a heat map, with the same vertical layout as the
+/// map so they align.
+fn draw_colour_bar<DB: DrawingBackend>(
+    bar_area: &DrawingArea<DB, Shift>,
+    vmin: f64,
+    vmax: f64,
+    bar_desc: &str,
+) -> Result<(), FigureError> {
+    let span = vmax - vmin;
+    let mut bar = ChartBuilder::on(bar_area)
         .caption(" ", (FAMILY, CAPTION))
         .margin(MARGIN)
         .margin_left(4)
@@ -660,7 +696,7 @@ fn draw_time_panel<DB: DrawingBackend>(
     lines: &[Line],
     t_max: f64,
     reference: Option<(f64, &str)>,
-) -> Result<(), String> {
+) -> Result<(), FigureError> {
     let (mut lo, mut hi) = finite_range(
         lines
             .iter()
@@ -736,7 +772,7 @@ fn draw_time_panel<DB: DrawingBackend>(
 fn draw_legend<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     data: &FigureData,
-) -> Result<(), String> {
+) -> Result<(), FigureError> {
     let font = (FAMILY, 16).into_font();
     let heading = (FAMILY, 17).into_font();
     let x = 10;
@@ -814,7 +850,7 @@ fn legend_width(n: usize) -> u32 {
 fn draw_trajectories<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     data: &FigureData,
-) -> Result<(), String> {
+) -> Result<(), FigureError> {
     let n = data.n;
     let body = root
         .titled(
@@ -851,7 +887,7 @@ fn draw_trajectories<DB: DrawingBackend>(
 fn draw_control_energy<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     data: &FigureData,
-) -> Result<(), String> {
+) -> Result<(), FigureError> {
     let n = data.n;
     let body = root
         .titled(

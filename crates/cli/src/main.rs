@@ -12,8 +12,9 @@ use clap::{Parser, Subcommand};
 use web_time::{Duration, Instant};
 
 use nidapbc_core::check::{check, CheckConfig};
+use nidapbc_core::design::ValidDesign;
 use nidapbc_core::model::TrainedModel;
-use nidapbc_core::train::trainer::{Phase, Trainer};
+use nidapbc_core::train::trainer::Trainer;
 use nidapbc_core::weights;
 
 use nidapbc::args::{setup_from_args, TrainArgs};
@@ -129,13 +130,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Figures { weights, out } => {
             let model = read_weights(&weights)?;
-            let written = figures::write_figures(&model, &out).map_err(anyhow::Error::msg)?;
+            let written = figures::write_figures(&model, &out)?;
             let list: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
             print_stdout(&list.join("\n"));
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench { json, quick } => {
-            bench_table::run(json, quick).map_err(anyhow::Error::msg)?;
+            bench_table::run(json, quick);
             Ok(ExitCode::SUCCESS)
         }
         Command::Gui { status_log } => gui(status_log),
@@ -145,7 +146,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
 /// Prints to stdout; a closed pipe (`| head`) is not an error.
 fn print_stdout(text: &str) {
     let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "{text}").and_then(|_| out.flush());
+    let _: std::io::Result<()> = writeln!(out, "{text}").and_then(|_| out.flush());
 }
 
 #[cfg(feature = "gui")]
@@ -173,8 +174,9 @@ fn read_weights(path: &PathBuf) -> Result<TrainedModel> {
 
 fn train(args: TrainArgs) -> Result<()> {
     let (system, design, config) = setup_from_args(&args)?;
-    let mut trainer = Trainer::new(system, design, config).map_err(|e| anyhow::anyhow!("{e}"))?;
-    for warning in &trainer.warnings {
+    let design = ValidDesign::new(system, design).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut trainer = Trainer::new(design, config);
+    for warning in trainer.warnings() {
         eprintln!("warning: {}", warning.message);
     }
     let max_steps = args.max_steps.unwrap_or(u64::MAX);
@@ -183,10 +185,10 @@ fn train(args: TrainArgs) -> Result<()> {
     let mut events_seen = 0;
     while trainer.steps() < max_steps {
         let more = trainer.step();
-        for event in &trainer.events[events_seen..] {
-            eprintln!("[step {}] {}", event.step, event.message);
+        for event in &trainer.events()[events_seen..] {
+            eprintln!("[step {}] {event}", event.step);
         }
-        events_seen = trainer.events.len();
+        events_seen = trainer.events().len();
         if last_report.elapsed() >= Duration::from_secs(1) || !more {
             report_progress(&trainer, start.elapsed().as_secs_f64());
             last_report = Instant::now();
@@ -203,20 +205,16 @@ fn train(args: TrainArgs) -> Result<()> {
     eprintln!(
         "wrote {} ({} Adam steps + {} L-BFGS iterations, {:.1} s)",
         args.out.display(),
-        trainer.adam_steps,
-        trainer.lbfgs_iterations,
+        trainer.adam_steps(),
+        trainer.lbfgs_iterations(),
         start.elapsed().as_secs_f64()
     );
     Ok(())
 }
 
 fn report_progress(trainer: &Trainer, elapsed_s: f64) {
-    let t = &trainer.last_terms;
-    let phase = match trainer.phase {
-        Phase::Adam => "adam",
-        Phase::Lbfgs => "lbfgs",
-        Phase::Done => "done",
-    };
+    let t = &trainer.last_terms();
+    let phase = trainer.phase_kind().label();
     eprintln!(
         "step {:>6} [{phase:>5}] {elapsed_s:>7.1} s  total {:.3e}  damping {:.2e} harmonic {:.2e} eq {:.2e} lyap {:.2e} matching {:.2e} comp {:.2e}",
         trainer.steps(),

@@ -2,11 +2,10 @@
 //! the PNGs are well-formed with the expected size, and an unwritable
 //! output directory is an error, not a panic.
 
-
 use std::path::{Path, PathBuf};
 
 use nidapbc::figures::write_figures;
-use nidapbc_core::design::Design;
+use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
 use nidapbc_core::train::trainer::{TrainConfig, Trainer};
@@ -17,14 +16,15 @@ fn tiny_pendulum_model() -> TrainedModel {
     let design = Design::default_for(&system);
     let mut config = TrainConfig::default_for(&system);
     config.points = 64;
-    let mut trainer = Trainer::new(system, design, config).expect("default design is valid");
+    let design = ValidDesign::new(system, design).expect("default design is valid");
+    let mut trainer = Trainer::new(design, config);
     trainer.run_steps(30);
     trainer.model()
 }
 
 fn scratch_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("nidapbc-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::remove_dir_all(&dir).ok();
     dir
 }
 
@@ -130,9 +130,13 @@ fn unwritable_directory_is_an_error() {
     // A directory cannot be made under a regular file (even as root).
     let blocker = dir.join("a-file");
     std::fs::write(&blocker, b"not a directory").expect("blocker written");
-    let err = write_figures(&model, &blocker.join("figures")).expect_err("must fail");
+    let err = write_figures(&model, &blocker.join("figures"))
+        .expect_err("must fail")
+        .to_string();
     assert!(err.contains("cannot create"), "unhelpful message: {err}");
-    let err = write_figures(&model, &blocker).expect_err("must fail");
+    let err = write_figures(&model, &blocker)
+        .expect_err("must fail")
+        .to_string();
     assert!(!err.is_empty());
     std::fs::remove_dir_all(&dir).ok();
 }

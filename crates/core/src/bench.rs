@@ -60,9 +60,8 @@
 use serde::Serialize;
 use web_time::Instant;
 
-
 use crate::check::{check, CheckConfig};
-use crate::design::Design;
+use crate::design::{Design, ValidDesign};
 use crate::model::{TrainedModel, TrainingRecord};
 use crate::nn::kernel::{channel_count, Mlp, Order, Workspace};
 use crate::nn::networks::{NetworkConfig, Networks};
@@ -365,8 +364,8 @@ pub fn solve_benchmark(system: &System, j1: f64, time_cap_s: f64, check_every: u
     let config = TrainConfig::default_for(system);
     row.points = Some(config.points);
     let start = Instant::now();
-    let mut trainer = match Trainer::new(system.clone(), design, config) {
-        Ok(trainer) => trainer,
+    let mut trainer = match ValidDesign::new(system.clone(), design) {
+        Ok(design) => Trainer::new(design, config),
         Err(_) => {
             row.passed = Some(false);
             return row;

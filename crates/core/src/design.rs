@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use thiserror::Error;
 
-use crate::plant::System;
+use crate::plant::{System, SystemError};
 
 /// The box `Ω` of collocation points.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -110,7 +110,7 @@ pub enum DesignError {
     #[error("{0} contains a non-finite number")]
     NonFinite(&'static str),
     #[error("{0}")]
-    System(String),
+    System(#[from] SystemError),
 }
 
 /// A design the method can run but not satisfy exactly.
@@ -219,7 +219,7 @@ impl Design {
 
     /// Errors for designs the method cannot run.
     pub fn validate(&self, system: &System) -> Result<(), DesignError> {
-        system.validate().map_err(DesignError::System)?;
+        system.validate()?;
         let n = system.dof();
         let square = |name: &'static str, m: &DMatrix<f64>| {
             if m.nrows() != n || m.ncols() != n {
@@ -360,11 +360,17 @@ impl Design {
     }
 
     /// What the design asks for that the residuals cannot deliver.
+    /// None for a design that does not validate.
     pub fn warnings(&self, system: &System) -> Vec<DesignWarning> {
-        let mut warnings = vec![];
         if self.validate(system).is_err() {
-            return warnings;
+            return vec![];
         }
+        self.warnings_of_valid(system)
+    }
+
+    /// [`Design::warnings`] of a design already validated against `system`.
+    fn warnings_of_valid(&self, system: &System) -> Vec<DesignWarning> {
+        let mut warnings = vec![];
         let transient = self.transient_bound();
         if self.c > transient + 1e-12 {
             warnings.push(DesignWarning {
@@ -405,6 +411,35 @@ impl Design {
             .zip(offset.iter().zip(half))
             .map(|(s, (o, h))| s + o * h)
             .collect()
+    }
+}
+
+/// A design validated against its system ([`Design::validate`]), once:
+/// the trainer takes this instead of validating again.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ValidDesign {
+    system: System,
+    design: Design,
+}
+
+impl ValidDesign {
+    /// Validates `design` for `system`.
+    pub fn new(system: System, design: Design) -> Result<Self, DesignError> {
+        design.validate(&system)?;
+        Ok(Self { system, design })
+    }
+    pub fn system(&self) -> &System {
+        &self.system
+    }
+    pub fn design(&self) -> &Design {
+        &self.design
+    }
+    /// [`Design::warnings`], without validating again.
+    pub fn warnings(&self) -> Vec<DesignWarning> {
+        self.design.warnings_of_valid(&self.system)
+    }
+    pub fn into_parts(self) -> (System, Design) {
+        (self.system, self.design)
     }
 }
 

@@ -6,6 +6,7 @@
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
 
 /// `H`, `∇H` and `∇²H` of a plant at one state `x = (q, p)`.
 #[derive(Clone, Debug, PartialEq)]
@@ -326,31 +327,42 @@ impl System {
     }
     /// Checks that every physical parameter is finite and positive and `D`
     /// is symmetric PSD.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), SystemError> {
         for (name, value) in self.params() {
             if !value.is_finite() || value <= 0.0 {
-                return Err(format!(
-                    "physical parameter {name} = {value} must be a positive finite number"
-                ));
+                return Err(SystemError::Parameter { name, value });
             }
         }
         let d = self.damping();
         let n = self.dof();
         if d.nrows() != n || d.ncols() != n {
-            return Err(format!("damping D must be {n}×{n}"));
+            return Err(SystemError::DampingSize { n });
         }
         if d.iter().any(|v| !v.is_finite()) {
-            return Err("damping D has a non-finite entry".into());
+            return Err(SystemError::DampingNonFinite);
         }
         if (d - d.transpose()).amax() > 1e-12 {
-            return Err("damping D must be symmetric".into());
+            return Err(SystemError::DampingAsymmetric);
         }
         let min_eig = d.clone().symmetric_eigenvalues().min();
         if min_eig < -1e-12 {
-            return Err(format!(
-                "damping D must be positive semidefinite (smallest eigenvalue {min_eig:.3e})"
-            ));
+            return Err(SystemError::DampingIndefinite { min_eig });
         }
         Ok(())
     }
+}
+
+/// Physical data the plant models cannot run with.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum SystemError {
+    #[error("physical parameter {name} = {value} must be a positive finite number")]
+    Parameter { name: &'static str, value: f64 },
+    #[error("damping D must be {n}×{n}")]
+    DampingSize { n: usize },
+    #[error("damping D has a non-finite entry")]
+    DampingNonFinite,
+    #[error("damping D must be symmetric")]
+    DampingAsymmetric,
+    #[error("damping D must be positive semidefinite (smallest eigenvalue {min_eig:.3e})")]
+    DampingIndefinite { min_eig: f64 },
 }

@@ -207,8 +207,8 @@ fn check_network(
             format!("'{}' is not supported (only 'tanh')", net.activation),
         ));
     }
-    let (mlp, params) =
-        Mlp::from_layers(&net.layers).map_err(|m| invalid(&format!("{field}.layers"), m))?;
+    let (mlp, params) = Mlp::from_layers(&net.layers)
+        .map_err(|e| invalid(&format!("{field}.layers"), e.to_string()))?;
     if mlp.layer_count() < 2 {
         return Err(invalid(
             &format!("{field}.layers"),

@@ -2,7 +2,7 @@
 //! explorer runs them, a little per frame) give exactly what one call gives.
 
 use nidapbc_core::check::{check, CheckConfig, CheckJob};
-use nidapbc_core::design::Design;
+use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::plant::System;
 use nidapbc_core::sim::{simulate, simulate_neural, SimConfig, Simulation};
 use nidapbc_core::train::trainer::{TrainConfig, Trainer};
@@ -14,7 +14,10 @@ fn short_trained_pendulum() -> nidapbc_core::model::TrainedModel {
     config.points = 128;
     config.schedule.max_adam_steps = 300;
     config.schedule.max_lbfgs_iterations = 50;
-    let mut trainer = Trainer::new(system, design, config).expect("valid design");
+    let mut trainer = Trainer::new(
+        ValidDesign::new(system, design).expect("valid design"),
+        config,
+    );
     while trainer.step() {}
     trainer.model()
 }

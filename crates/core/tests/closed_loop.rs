@@ -2,7 +2,7 @@
 //! from every SPEC §7 initial condition (an assertion on the simulated
 //! state, not on the loss).
 
-use nidapbc_core::design::{spec_initial_offsets, Design};
+use nidapbc_core::design::{spec_initial_offsets, Design, ValidDesign};
 use nidapbc_core::plant::System;
 use nidapbc_core::sim::{distance, simulate_neural, SimConfig};
 use nidapbc_core::train::trainer::{TrainConfig, Trainer};
@@ -15,11 +15,14 @@ fn shortened_double_pendulum_training_converges_in_closed_loop() {
     config.points = 256;
     config.schedule.max_adam_steps = 600;
     config.schedule.max_lbfgs_iterations = 300;
-    let mut trainer = Trainer::new(system, design.clone(), config).expect("valid design");
-    let initial_loss = trainer.last_terms.total;
+    let mut trainer = Trainer::new(
+        ValidDesign::new(system, design.clone()).expect("valid design"),
+        config,
+    );
+    let initial_loss = trainer.last_terms().total;
     while trainer.step() {}
-    assert!(trainer.lbfgs_iterations > 0);
-    assert!(trainer.last_terms.total < 0.1 * initial_loss);
+    assert!(trainer.lbfgs_iterations() > 0);
+    assert!(trainer.last_terms().total < 0.1 * initial_loss);
 
     let model = trainer.model();
     let mut evaluator = model.evaluator();

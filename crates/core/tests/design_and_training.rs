@@ -2,18 +2,17 @@
 //! simulation failures: bad input gives a clear message, never a panic.
 
 use nalgebra::DMatrix;
-use nidapbc_core::design::{Design, DesignError};
+use nidapbc_core::design::{Design, DesignError, ValidDesign};
 use nidapbc_core::nn::networks::Networks;
 use nidapbc_core::plant::System;
 use nidapbc_core::sim::{simulate, SimConfig, SimFailure};
-use nidapbc_core::train::trainer::{TrainConfig, Trainer};
+use nidapbc_core::train::trainer::{TrainConfig, TrainEventKind, Trainer};
 use nidapbc_core::weights::to_json;
 
 fn error_of(system: &System, edit: impl Fn(&mut Design)) -> DesignError {
     let mut design = Design::default_for(system);
     edit(&mut design);
-    let config = TrainConfig::default_for(system);
-    match Trainer::new(system.clone(), design, config) {
+    match ValidDesign::new(system.clone(), design) {
         Ok(_) => panic!("an invalid design was accepted"),
         Err(e) => e,
     }
@@ -101,11 +100,11 @@ fn short_run(seed: u64) -> String {
     let mut config = TrainConfig::default_for(&system);
     config.points = 48;
     config.seed = seed;
-    let mut trainer = Trainer::new(system, design, config).expect("valid");
+    let mut trainer = Trainer::new(ValidDesign::new(system, design).expect("valid"), config);
     trainer.run_steps(30);
     trainer.polish();
     trainer.run_steps(5);
-    assert!(trainer.lbfgs_iterations > 0, "L-BFGS did not run");
+    assert!(trainer.lbfgs_iterations() > 0, "L-BFGS did not run");
     to_json(&trainer.model())
 }
 
@@ -127,8 +126,12 @@ fn non_finite_loss_reverts_and_reports() {
     // An output weight of 1e300 makes H_d(x*)² overflow to infinity.
     let last = theta.len() - nets.r2.param_count() - 2;
     theta[last] = 1e300;
-    let mut trainer =
-        Trainer::with_weights(system, design, config, nets, theta.clone()).expect("valid");
+    let mut trainer = Trainer::with_weights(
+        ValidDesign::new(system, design).expect("valid"),
+        config,
+        nets,
+        theta.clone(),
+    );
     let lr = trainer.learning_rate();
     trainer.run_steps(3);
     assert_eq!(
@@ -137,10 +140,10 @@ fn non_finite_loss_reverts_and_reports() {
         "weights must be the last finite ones"
     );
     assert!(trainer.learning_rate() < lr);
-    assert!(trainer
-        .events
-        .iter()
-        .any(|e| e.message.contains("non-finite")));
+    assert!(trainer.events().iter().any(|e| matches!(
+        e.kind,
+        TrainEventKind::RevertedNonFinite { .. }
+    ) && e.message().contains("non-finite")));
 }
 
 #[test]

@@ -7,7 +7,7 @@ use nidapbc_core::nn::kernel::{hessian_channel, Layer, Mlp, Order, Workspace};
 use nidapbc_core::nn::networks::{NetworkConfig, Networks};
 use nidapbc_core::plant::System;
 use nidapbc_core::train::collocation::sample_domain;
-use nidapbc_core::train::loss::{Loss, TermWeights};
+use nidapbc_core::train::loss::{Loss, Residual, TermWeights};
 use num_dual::{hessian, DualNum};
 
 /// The MLP written plainly over any dual number type.
@@ -158,7 +158,7 @@ fn plant_energy_derivatives_match_num_dual() {
 /// differences see a smooth function.
 fn small_loss(
     system: System,
-    term: &str,
+    term: Residual,
     points: ResidualPoints,
     general_interconnection: bool,
 ) -> (Loss, Vec<f64>) {
@@ -172,8 +172,8 @@ fn small_loss(
     design.lyap_points = points;
     design.lambda = 1.3;
     design.c = match term {
-        "damping" => 6.0, // every Re σ(F_d) above -6: all hinges active
-        "lyap" => 80.0,   // every Hessian eigenvalue below 80
+        Residual::Damping => 6.0, // every Re σ(F_d) above -6: all hinges active
+        Residual::Lyap => 80.0,   // every Hessian eigenvalue below 80
         _ => 0.4,
     };
     let config = NetworkConfig {
@@ -197,7 +197,7 @@ fn loss_gradient_matches_central_differences_for_every_residual() {
             (ResidualPoints::ZeroMomentum, false),
             (ResidualPoints::ZeroMomentum, true),
         ] {
-            for term in ["damping", "harmonic", "eq", "lyap", "matching", "comp"] {
+            for term in Residual::ALL {
                 let (mut loss, theta) = small_loss(system.clone(), term, points, general);
                 let mut grad = vec![0.0; theta.len()];
                 let base = loss.evaluate(&theta, Some(&mut grad));

@@ -1,7 +1,7 @@
 //! The weights file: exact round trip, independent rebuild from the file
 //! alone, and clear errors for malformed, foreign or inconsistent files.
 
-use nidapbc_core::design::Design;
+use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::nn::kernel::Layer;
 use nidapbc_core::plant::System;
 use nidapbc_core::train::trainer::{TrainConfig, Trainer};
@@ -12,7 +12,10 @@ fn small_trained(system: System, steps: u64) -> nidapbc_core::model::TrainedMode
     let design = Design::default_for(&system);
     let mut config = TrainConfig::default_for(&system);
     config.points = 64;
-    let mut trainer = Trainer::new(system, design, config).expect("valid design");
+    let mut trainer = Trainer::new(
+        ValidDesign::new(system, design).expect("valid design"),
+        config,
+    );
     trainer.run_steps(steps);
     trainer.model()
 }

@@ -176,38 +176,41 @@ impl Mlp {
     }
 
     /// The plain network and flat parameters that a list of layers defines.
-    pub fn from_layers(layers: &[Layer]) -> Result<(Self, Vec<f64>), String> {
+    pub fn from_layers(layers: &[Layer]) -> Result<(Self, Vec<f64>), LayersError> {
         if layers.is_empty() {
-            return Err("a network needs at least one layer".into());
+            return Err(LayersError::Empty);
         }
         let mut sizes = vec![];
         let mut params = vec![];
-        for (l, layer) in layers.iter().enumerate() {
+        for (layer_index, layer) in layers.iter().enumerate() {
             let n_out = layer.weight.len();
             if n_out == 0 {
-                return Err(format!("layer {l}: weight has no rows"));
+                return Err(LayersError::NoRows { layer: layer_index });
             }
             let n_in = layer.weight[0].len();
             if n_in == 0 {
-                return Err(format!("layer {l}: weight has no columns"));
+                return Err(LayersError::NoColumns { layer: layer_index });
             }
             if let Some(prev) = sizes.last() {
                 if *prev != n_in {
-                    return Err(format!(
-                        "layer {l}: weight has {n_in} columns but the previous layer has {prev} outputs"
-                    ));
+                    return Err(LayersError::Mismatch {
+                        layer: layer_index,
+                        columns: n_in,
+                        previous: *prev,
+                    });
                 }
             } else {
                 sizes.push(n_in);
             }
             if layer.weight.iter().any(|row| row.len() != n_in) {
-                return Err(format!("layer {l}: weight rows have different lengths"));
+                return Err(LayersError::RaggedRows { layer: layer_index });
             }
             if layer.bias.len() != n_out {
-                return Err(format!(
-                    "layer {l}: bias has {} entries but weight has {n_out} rows",
-                    layer.bias.len()
-                ));
+                return Err(LayersError::BiasLength {
+                    layer: layer_index,
+                    bias: layer.bias.len(),
+                    rows: n_out,
+                });
             }
             for row in &layer.weight {
                 params.extend_from_slice(row);
@@ -216,10 +219,39 @@ impl Mlp {
             sizes.push(n_out);
         }
         if let Some(bad) = params.iter().find(|v| !v.is_finite()) {
-            return Err(format!("a weight is not a finite number ({bad})"));
+            return Err(LayersError::NonFinite(*bad));
         }
         Ok((Mlp::new(sizes), params))
     }
+}
+
+/// A list of layers that is not a network ([`Mlp::from_layers`]).
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum LayersError {
+    #[error("a network needs at least one layer")]
+    Empty,
+    #[error("layer {layer}: weight has no rows")]
+    NoRows { layer: usize },
+    #[error("layer {layer}: weight has no columns")]
+    NoColumns { layer: usize },
+    #[error(
+        "layer {layer}: weight has {columns} columns but the previous layer has {previous} outputs"
+    )]
+    Mismatch {
+        layer: usize,
+        columns: usize,
+        previous: usize,
+    },
+    #[error("layer {layer}: weight rows have different lengths")]
+    RaggedRows { layer: usize },
+    #[error("layer {layer}: bias has {bias} entries but weight has {rows} rows")]
+    BiasLength {
+        layer: usize,
+        bias: usize,
+        rows: usize,
+    },
+    #[error("a weight is not a finite number ({0})")]
+    NonFinite(f64),
 }
 
 /// A uniform draw in `[0, 1)` with 53 random bits.

@@ -78,9 +78,62 @@ impl Default for TermWeights {
     }
 }
 
+/// One residual of SPEC §4 (a weighted term of the total).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Residual {
+    Damping,
+    Harmonic,
+    Eq,
+    Lyap,
+    Matching,
+    Comp,
+}
+
+impl Residual {
+    pub const ALL: [Residual; 6] = [
+        Residual::Damping,
+        Residual::Harmonic,
+        Residual::Eq,
+        Residual::Lyap,
+        Residual::Matching,
+        Residual::Comp,
+    ];
+
+    /// The name of its [`LossTerms`] and [`TermWeights`] field.
+    pub fn name(self) -> &'static str {
+        match self {
+            Residual::Damping => "damping",
+            Residual::Harmonic => "harmonic",
+            Residual::Eq => "eq",
+            Residual::Lyap => "lyap",
+            Residual::Matching => "matching",
+            Residual::Comp => "comp",
+        }
+    }
+
+    /// Its value in `terms`.
+    pub fn of(self, terms: &LossTerms) -> f64 {
+        match self {
+            Residual::Damping => terms.damping,
+            Residual::Harmonic => terms.harmonic,
+            Residual::Eq => terms.eq,
+            Residual::Lyap => terms.lyap,
+            Residual::Matching => terms.matching,
+            Residual::Comp => terms.comp,
+        }
+    }
+}
+
+impl std::fmt::Display for Residual {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.name())
+    }
+}
+
 impl TermWeights {
     /// Only one residual switched on.
-    pub fn only(name: &str) -> Self {
+    pub fn only(residual: Residual) -> Self {
         let mut w = Self {
             damping: 0.0,
             harmonic: 0.0,
@@ -89,16 +142,31 @@ impl TermWeights {
             matching: 0.0,
             comp: 0.0,
         };
-        match name {
-            "damping" => w.damping = 1.0,
-            "harmonic" => w.harmonic = 1.0,
-            "eq" => w.eq = 1.0,
-            "lyap" => w.lyap = 1.0,
-            "matching" => w.matching = 1.0,
-            "comp" => w.comp = 1.0,
-            _ => {}
-        }
+        *w.weight_mut(residual) = 1.0;
         w
+    }
+
+    /// The multiplier of one residual.
+    pub fn weight(&self, residual: Residual) -> f64 {
+        match residual {
+            Residual::Damping => self.damping,
+            Residual::Harmonic => self.harmonic,
+            Residual::Eq => self.eq,
+            Residual::Lyap => self.lyap,
+            Residual::Matching => self.matching,
+            Residual::Comp => self.comp,
+        }
+    }
+
+    pub fn weight_mut(&mut self, residual: Residual) -> &mut f64 {
+        match residual {
+            Residual::Damping => &mut self.damping,
+            Residual::Harmonic => &mut self.harmonic,
+            Residual::Eq => &mut self.eq,
+            Residual::Lyap => &mut self.lyap,
+            Residual::Matching => &mut self.matching,
+            Residual::Comp => &mut self.comp,
+        }
     }
 }
 /// Per-evaluation buffers for one point set.

@@ -10,6 +10,7 @@ use argmin::core::{CostFunction, Error, Gradient, IterState, Problem, Solver, St
 use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::quasinewton::LBFGS;
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
 
 use crate::train::loss::{Loss, LossTerms, TermWeights};
 
@@ -125,6 +126,17 @@ impl Gradient for LossProblem {
 type LbfgsSolver = LBFGS<MoreThuenteLineSearch<Vec<f64>, Vec<f64>, f64>, Vec<f64>, Vec<f64>, f64>;
 type LbfgsState = IterState<Vec<f64>, Vec<f64>, (), (), (), f64>;
 
+/// Why an L-BFGS run could not start (argmin's message inside).
+#[derive(Debug, Error, Clone, PartialEq, Serialize, Deserialize)]
+pub enum LbfgsError {
+    /// The solver rejected its settings.
+    #[error("{0}")]
+    Settings(String),
+    /// The first cost and gradient evaluation failed.
+    #[error("L-BFGS could not start: {0}")]
+    Start(String),
+}
+
 /// An L-BFGS run in progress.
 pub struct Lbfgs {
     solver: LbfgsSolver,
@@ -139,11 +151,11 @@ impl Lbfgs {
         problem: &mut Problem<LossProblem>,
         theta: Vec<f64>,
         memory: usize,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, LbfgsError> {
         let solver = LBFGS::new(MoreThuenteLineSearch::new(), memory.max(1))
             .with_tolerance_grad(1e-12)
             .and_then(|s| s.with_tolerance_cost(1e-14))
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| LbfgsError::Settings(e.to_string()))?;
         let mut run = Self {
             solver,
             state: None,
@@ -154,7 +166,7 @@ impl Lbfgs {
         let (mut state, _) = run
             .solver
             .init(problem, state)
-            .map_err(|e| format!("L-BFGS could not start: {e}"))?;
+            .map_err(|e| LbfgsError::Start(e.to_string()))?;
         state.update();
         run.state = Some(state);
         Ok(run)

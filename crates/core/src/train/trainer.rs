@@ -3,6 +3,9 @@
 //! that a browser frame can train a little and draw. Bit-for-bit
 //! deterministic for a seed; a non-finite loss or gradient reverts to the
 //! last finite weights and halves the learning rate.
+//!
+//! The optimiser's state lives in its phase ([`Phase`]), so the phase and
+//! the state cannot disagree; the faces read its [`PhaseKind`].
 
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -11,13 +14,13 @@ use argmin::core::Problem;
 use serde::{Deserialize, Serialize};
 use web_time::{Duration, Instant};
 
-use crate::design::{Design, DesignError, DesignWarning};
+use crate::design::{Design, DesignError, DesignWarning, ValidDesign};
 use crate::model::{TrainedModel, TrainingRecord};
 use crate::nn::networks::{NetworkConfig, Networks};
 use crate::plant::System;
 use crate::train::collocation::{sample_domain_with, Sampling};
 use crate::train::loss::{Loss, LossTerms};
-use crate::train::optim::{Adam, AdamConfig, Lbfgs, LossProblem};
+use crate::train::optim::{Adam, AdamConfig, Lbfgs, LbfgsError, LossProblem};
 
 /// When to leave Adam and when to stop.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -124,12 +127,84 @@ impl TrainConfig {
     }
 }
 
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Phase {
+/// Which optimiser runs (a cheap copy of the trainer's phase).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PhaseKind {
     Adam,
     Lbfgs,
     /// Training has ended (converged or the step limit reached).
     Done,
+}
+
+impl PhaseKind {
+    /// Machine-readable: "adam", "lbfgs", "done" (CLI progress, status JSON).
+    pub fn label(self) -> &'static str {
+        match self {
+            PhaseKind::Adam => "adam",
+            PhaseKind::Lbfgs => "lbfgs",
+            PhaseKind::Done => "done",
+        }
+    }
+    /// For people: "Adam", "L-BFGS", "done" (the explorer's controls).
+    pub fn title(self) -> &'static str {
+        match self {
+            PhaseKind::Adam => "Adam",
+            PhaseKind::Lbfgs => "L-BFGS",
+            PhaseKind::Done => "done",
+        }
+    }
+}
+
+impl std::fmt::Display for PhaseKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.label())
+    }
+}
+
+/// Adam's state: the moments and the switch test's window.
+#[derive(Debug)]
+struct AdamPhase {
+    adam: Adam,
+    /// Best loss in the current window and the Adam step it was seen at.
+    best_in_window: (u64, f64),
+    window_start_loss: f64,
+}
+
+impl AdamPhase {
+    fn new(len: usize, adam_steps: u64) -> Self {
+        Self {
+            adam: Adam::new(len),
+            best_in_window: (adam_steps, f64::INFINITY),
+            window_start_loss: f64::INFINITY,
+        }
+    }
+}
+
+/// L-BFGS on the H_a weights with Adam on the R2 weights alongside.
+struct LbfgsPhase {
+    run: Lbfgs,
+    /// Adam moments of the R2 weights (kept across L-BFGS restarts).
+    adam_r2: Adam,
+    /// L-BFGS iterations before this run started.
+    base: u64,
+}
+
+/// The optimiser and the state only it uses.
+enum Phase {
+    Adam(AdamPhase),
+    /// Boxed: the L-BFGS state is ten times Adam's.
+    Lbfgs(Box<LbfgsPhase>),
+    Done,
+}
+
+impl Phase {
+    fn kind(&self) -> PhaseKind {
+        match self {
+            Phase::Adam(_) => PhaseKind::Adam,
+            Phase::Lbfgs(_) => PhaseKind::Lbfgs,
+            Phase::Done => PhaseKind::Done,
+        }
+    }
 }
 
 /// One point of the loss history.
@@ -140,54 +215,169 @@ pub struct HistoryPoint {
     pub terms: LossTerms,
 }
 
+/// Why L-BFGS (re)started.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum LbfgsCause {
+    /// Adam's best loss improved by less than the switch tolerance over a
+    /// window of steps (`improvement` ≥ 0).
+    AdamStalled { improvement: f64, window: u64 },
+    /// Adam reached its step limit.
+    AdamLimit,
+    /// The user asked for it ([`Trainer::polish`]).
+    Polish,
+    /// Fresh collocation points (`lbfgs_resample_every`).
+    Resample,
+    /// The line search ended (argmin's reason); fresh curvature memory.
+    LineSearchRestart { reason: String },
+}
+
+impl LbfgsCause {
+    /// Whether this starts L-BFGS from Adam (or from a finished run), as
+    /// opposed to restarting a running L-BFGS.
+    pub fn leaves_adam(&self) -> bool {
+        matches!(
+            self,
+            LbfgsCause::AdamStalled { .. } | LbfgsCause::AdamLimit | LbfgsCause::Polish
+        )
+    }
+}
+
+impl std::fmt::Display for LbfgsCause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LbfgsCause::AdamStalled {
+                improvement,
+                window,
+            } => write!(f, "Adam improved by {improvement:.2e} over {window} steps"),
+            LbfgsCause::AdamLimit => f.write_str("Adam step limit"),
+            LbfgsCause::Polish => f.write_str("polish requested"),
+            LbfgsCause::Resample => f.write_str("fresh collocation points"),
+            LbfgsCause::LineSearchRestart { reason } => write!(f, "restart after: {reason}"),
+        }
+    }
+}
+
+/// Why training ended.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum FinishReason {
+    /// `max_lbfgs_iterations` reached.
+    IterationLimit,
+    /// Three line-search restarts in a row without progress (argmin's
+    /// reason for the last).
+    Stalled { reason: String },
+}
+
+/// What happened.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum TrainEventKind {
+    /// L-BFGS started (from Adam, or restarted).
+    LbfgsStarted(LbfgsCause),
+    /// L-BFGS could not start; training ended.
+    LbfgsFailed(LbfgsError),
+    /// A non-finite loss or gradient: the weights were reverted and the
+    /// learning rate halved to `learning_rate`.
+    RevertedNonFinite { learning_rate: f64 },
+    /// Training ended.
+    Finished(FinishReason),
+}
+
+impl std::fmt::Display for TrainEventKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TrainEventKind::LbfgsStarted(cause) => {
+                write!(f, "L-BFGS on the H_a weights, Adam on R2 ({cause})")
+            }
+            TrainEventKind::LbfgsFailed(e) => write!(f, "{e}"),
+            TrainEventKind::RevertedNonFinite { learning_rate } => write!(
+                f,
+                "non-finite loss or gradient: reverted to the last finite weights, learning rate halved to {learning_rate:.2e}"
+            ),
+            TrainEventKind::Finished(FinishReason::IterationLimit) => {
+                f.write_str("training finished: L-BFGS iteration limit")
+            }
+            TrainEventKind::Finished(FinishReason::Stalled { reason }) => {
+                write!(f, "training finished: {reason}")
+            }
+        }
+    }
+}
+
 /// Something the user should be told about (a reverted step, the switch).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainEvent {
     pub step: u64,
-    pub message: String,
+    pub kind: TrainEventKind,
 }
 
-pub struct Trainer {
-    pub system: System,
-    pub design: Design,
-    pub config: TrainConfig,
-    pub warnings: Vec<DesignWarning>,
-    nets: Networks,
-    loss: Rc<RefCell<Loss>>,
-    problem: Problem<LossProblem>,
+impl TrainEvent {
+    /// The text shown to the user.
+    pub fn message(&self) -> String {
+        self.kind.to_string()
+    }
+    /// Whether L-BFGS takes over from Adam here (where the explorer's loss
+    /// plot marks "L-BFGS from here").
+    pub fn leaves_adam(&self) -> bool {
+        matches!(&self.kind, TrainEventKind::LbfgsStarted(cause) if cause.leaves_adam())
+    }
+}
+
+impl std::fmt::Display for TrainEvent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.kind.fmt(f)
+    }
+}
+
+/// The weights and their scratch space.
+struct Weights {
     theta: Vec<f64>,
     grad: Vec<f64>,
     last_finite: Vec<f64>,
-    adam: Adam,
-    /// Adam moments of the R2 weights while L-BFGS runs on H_a.
-    adam_r2: Adam,
+}
+
+/// How far training has come.
+#[derive(Default)]
+struct Progress {
+    adam_steps: u64,
+    lbfgs_iterations: u64,
+    /// L-BFGS restarts in a row that made no progress.
     failed_restarts: u32,
-    learning_rate: f64,
-    lbfgs: Option<Lbfgs>,
-    pub phase: Phase,
-    pub adam_steps: u64,
-    pub lbfgs_iterations: u64,
-    lbfgs_base: u64,
-    pub history: Vec<HistoryPoint>,
-    pub events: Vec<TrainEvent>,
-    pub last_terms: LossTerms,
-    best_in_window: (u64, f64),
-    window_start_loss: f64,
-    elapsed: Duration,
+    /// Collocation sets drawn after the first.
     resample_count: u64,
+    elapsed: Duration,
+}
+
+/// What the faces read back: the history, the events, the latest terms.
+#[derive(Default)]
+struct Record {
+    history: Vec<HistoryPoint>,
+    events: Vec<TrainEvent>,
+    last_terms: LossTerms,
+}
+
+pub struct Trainer {
+    design: ValidDesign,
+    config: TrainConfig,
+    warnings: Vec<DesignWarning>,
+    nets: Networks,
+    loss: Rc<RefCell<Loss>>,
+    problem: Problem<LossProblem>,
+    weights: Weights,
+    learning_rate: f64,
+    phase: Phase,
+    progress: Progress,
+    record: Record,
 }
 
 impl Trainer {
-    /// Validates the design and initialises the networks from the seed.
-    pub fn new(system: System, design: Design, config: TrainConfig) -> Result<Self, DesignError> {
-        design.validate(&system)?;
-        let nets = Networks::new(system.dof(), &config.net, &design);
+    /// Initialises the networks from the seed.
+    pub fn new(design: ValidDesign, config: TrainConfig) -> Self {
+        let nets = Networks::new(design.system().dof(), &config.net, design.design());
         let mut theta = nets.init(config.seed);
         // Start R2 near critical damping of F_d (r = 2a for J1 = (a-1)I),
         // where the transient residual wants it: from Glorot's R2 ~ 0 the
         // band it may end in reaches up to heavily overdamped (slow) loops.
-        let n = system.dof();
-        let critical = 2.0 * design.transient_bound();
+        let n = design.system().dof();
+        let critical = 2.0 * design.design().transient_bound();
         let outputs = n * (n + 1) / 2;
         let bias_start = theta.len() - outputs;
         let mut idx = 0;
@@ -197,26 +387,18 @@ impl Trainer {
                 idx += 1;
             }
         }
-        Self::with_weights(system, design, config, nets, theta)
+        Self::with_weights(design, config, nets, theta)
     }
 
     /// Starts from given networks and weights (warm start, imported file).
     pub fn with_weights(
-        system: System,
-        design: Design,
+        design: ValidDesign,
         config: TrainConfig,
         nets: Networks,
         theta: Vec<f64>,
-    ) -> Result<Self, DesignError> {
-        design.validate(&system)?;
-        let warnings = design.warnings(&system);
-        let x = sample_domain_with(&design, config.points, config.seed, &config.sampling);
-        let loss = Rc::new(RefCell::new(Loss::new(
-            system.clone(),
-            design.clone(),
-            nets.clone(),
-            x,
-        )));
+    ) -> Self {
+        let warnings = design.warnings();
+        let loss = Rc::new(RefCell::new(Self::new_loss(&design, &config, &nets)));
         let problem = Problem::new(LossProblem {
             loss: loss.clone(),
             theta_r2: vec![],
@@ -226,32 +408,37 @@ impl Trainer {
             warnings,
             loss,
             problem,
-            grad: vec![0.0; len],
-            last_finite: theta.clone(),
-            adam: Adam::new(len),
-            adam_r2: Adam::default(),
-            failed_restarts: 0,
+            weights: Weights {
+                grad: vec![0.0; len],
+                last_finite: theta.clone(),
+                theta,
+            },
             learning_rate: config.adam.learning_rate,
-            lbfgs: None,
-            phase: Phase::Adam,
-            adam_steps: 0,
-            lbfgs_iterations: 0,
-            lbfgs_base: 0,
-            history: vec![],
-            events: vec![],
-            last_terms: LossTerms::default(),
-            best_in_window: (0, f64::INFINITY),
-            window_start_loss: f64::INFINITY,
-            elapsed: Duration::ZERO,
-            resample_count: 0,
-            theta,
+            phase: Phase::Adam(AdamPhase::new(len, 0)),
+            progress: Progress::default(),
+            record: Record::default(),
             nets,
-            system,
             design,
             config,
         };
-        trainer.last_terms = trainer.evaluate_current();
-        Ok(trainer)
+        trainer.record.last_terms = trainer.evaluate_current();
+        trainer
+    }
+
+    /// The loss on the run's first collocation set.
+    fn new_loss(design: &ValidDesign, config: &TrainConfig, nets: &Networks) -> Loss {
+        let x = sample_domain_with(
+            design.design(),
+            config.points,
+            config.seed,
+            &config.sampling,
+        );
+        Loss::new(
+            design.system().clone(),
+            design.design().clone(),
+            nets.clone(),
+            x,
+        )
     }
 
     fn loss(&self) -> std::cell::RefMut<'_, Loss> {
@@ -261,7 +448,7 @@ impl Trainer {
     /// A fresh argmin problem over the shared loss (argmin loses its own
     /// when a line search fails).
     fn fresh_problem(&self) -> Problem<LossProblem> {
-        let (_, theta_r2) = self.nets.split(&self.theta);
+        let (_, theta_r2) = self.nets.split(&self.weights.theta);
         Problem::new(LossProblem {
             loss: self.loss.clone(),
             theta_r2: theta_r2.to_vec(),
@@ -269,18 +456,54 @@ impl Trainer {
     }
 
     fn evaluate_current(&mut self) -> LossTerms {
-        let theta = self.theta.clone();
+        let theta = self.weights.theta.clone();
         self.loss().evaluate(&theta, None)
     }
 
+    pub fn system(&self) -> &System {
+        self.design.system()
+    }
+    pub fn design(&self) -> &Design {
+        self.design.design()
+    }
+    pub fn valid_design(&self) -> &ValidDesign {
+        &self.design
+    }
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+    /// What the design asks for that the residuals cannot deliver.
+    pub fn warnings(&self) -> &[DesignWarning] {
+        &self.warnings
+    }
+    pub fn phase_kind(&self) -> PhaseKind {
+        self.phase.kind()
+    }
+    pub fn adam_steps(&self) -> u64 {
+        self.progress.adam_steps
+    }
+    pub fn lbfgs_iterations(&self) -> u64 {
+        self.progress.lbfgs_iterations
+    }
     pub fn steps(&self) -> u64 {
-        self.adam_steps + self.lbfgs_iterations
+        self.progress.adam_steps + self.progress.lbfgs_iterations
     }
     pub fn elapsed_s(&self) -> f64 {
-        self.elapsed.as_secs_f64()
+        self.progress.elapsed.as_secs_f64()
+    }
+    /// The loss after every step.
+    pub fn history(&self) -> &[HistoryPoint] {
+        &self.record.history
+    }
+    pub fn events(&self) -> &[TrainEvent] {
+        &self.record.events
+    }
+    /// The loss at the current weights.
+    pub fn last_terms(&self) -> LossTerms {
+        self.record.last_terms
     }
     pub fn theta(&self) -> &[f64] {
-        &self.theta
+        &self.weights.theta
     }
     pub fn networks(&self) -> &Networks {
         &self.nets
@@ -289,108 +512,118 @@ impl Trainer {
         self.learning_rate
     }
     pub fn is_done(&self) -> bool {
-        self.phase == Phase::Done
+        self.phase_kind() == PhaseKind::Done
     }
 
     /// The current weights as a model (cheap: copies ~2k numbers).
     pub fn model(&self) -> TrainedModel {
         TrainedModel {
-            system: self.system.clone(),
-            design: self.design.clone(),
+            system: self.system().clone(),
+            design: self.design().clone(),
             nets: self.nets.clone(),
-            theta: self.theta.clone(),
+            theta: self.weights.theta.clone(),
             record: TrainingRecord {
                 seed: self.config.seed,
-                adam_steps: self.adam_steps,
-                lbfgs_iterations: self.lbfgs_iterations,
-                loss: self.last_terms,
+                adam_steps: self.progress.adam_steps,
+                lbfgs_iterations: self.progress.lbfgs_iterations,
+                loss: self.record.last_terms,
             },
         }
     }
 
     /// Changes the design and keeps training from the current weights.
     pub fn set_design(&mut self, design: Design) -> Result<(), DesignError> {
-        design.validate(&self.system)?;
-        self.warnings = design.warnings(&self.system);
-        self.design = design.clone();
-        let x = sample_domain_with(
-            &design,
-            self.config.points,
-            self.config.seed,
-            &self.config.sampling,
-        );
-        self.loss = Rc::new(RefCell::new(Loss::new(
-            self.system.clone(),
-            design,
-            self.nets.clone(),
-            x,
+        let design = ValidDesign::new(self.system().clone(), design)?;
+        self.warnings = design.warnings();
+        self.design = design;
+        self.rebuild_loss();
+        Ok(())
+    }
+
+    /// Changes the training configuration (points, sampling, seed,
+    /// optimiser settings) and keeps training from the current weights on
+    /// fresh collocation points, with a fresh optimiser. The networks keep
+    /// their shape: a changed `config.net` needs a new trainer.
+    pub fn set_config(&mut self, config: TrainConfig) {
+        self.config = config;
+        self.rebuild_loss();
+    }
+
+    /// A fresh loss for the current design and configuration, back to Adam.
+    fn rebuild_loss(&mut self) {
+        self.loss = Rc::new(RefCell::new(Self::new_loss(
+            &self.design,
+            &self.config,
+            &self.nets,
         )));
         self.problem = self.fresh_problem();
         self.restart_optimiser();
-        self.last_terms = self.evaluate_current();
-        Ok(())
+        self.record.last_terms = self.evaluate_current();
     }
 
     /// Back to Adam from the current weights (fresh moments).
     pub fn restart_optimiser(&mut self) {
-        self.adam = Adam::new(self.theta.len());
         self.learning_rate = self.config.adam.learning_rate;
-        self.lbfgs = None;
-        self.phase = Phase::Adam;
-        self.best_in_window = (self.adam_steps, f64::INFINITY);
-        self.window_start_loss = f64::INFINITY;
+        self.phase = Phase::Adam(AdamPhase::new(
+            self.weights.theta.len(),
+            self.progress.adam_steps,
+        ));
     }
 
     /// Switch to L-BFGS now ("polish").
     pub fn polish(&mut self) {
-        if self.phase != Phase::Lbfgs {
-            self.start_lbfgs("polish requested");
+        if self.phase_kind() != PhaseKind::Lbfgs {
+            self.start_lbfgs(LbfgsCause::Polish, None);
         }
     }
 
-    fn start_lbfgs(&mut self, why: &str) {
+    /// Starts L-BFGS from the current weights; `adam_r2` carries R2's Adam
+    /// moments over a restart (fresh ones otherwise).
+    fn start_lbfgs(&mut self, cause: LbfgsCause, adam_r2: Option<Adam>) {
         self.problem = self.fresh_problem();
-        let theta_h = self.nets.split(&self.theta).0.to_vec();
-        if self.phase != Phase::Lbfgs {
-            self.adam_r2 = Adam::new(self.nets.r2.param_count());
-        }
+        let theta_h = self.nets.split(&self.weights.theta).0.to_vec();
+        let adam_r2 = adam_r2.unwrap_or_else(|| Adam::new(self.nets.r2.param_count()));
         match Lbfgs::start(
             &mut self.problem,
             theta_h,
             self.config.schedule.lbfgs_memory,
         ) {
             Ok(run) => {
-                self.lbfgs_base = self.lbfgs_iterations;
-                self.lbfgs = Some(run);
-                self.phase = Phase::Lbfgs;
-                self.event(format!("L-BFGS on the H_a weights, Adam on R2 ({why})"));
+                self.phase = Phase::Lbfgs(Box::new(LbfgsPhase {
+                    run,
+                    adam_r2,
+                    base: self.progress.lbfgs_iterations,
+                }));
+                self.event(TrainEventKind::LbfgsStarted(cause));
             }
             Err(e) => {
-                self.event(e);
+                self.event(TrainEventKind::LbfgsFailed(e));
                 self.phase = Phase::Done;
             }
         }
     }
 
-    fn event(&mut self, message: String) {
-        self.events.push(TrainEvent {
+    fn event(&mut self, kind: TrainEventKind) {
+        self.record.events.push(TrainEvent {
             step: self.steps(),
-            message,
+            kind,
         });
     }
 
     /// One Adam step or one L-BFGS iteration. Returns `false` when done.
     pub fn step(&mut self) -> bool {
         let start = Instant::now();
-        let more = match self.phase {
-            Phase::Adam => {
-                self.adam_step();
+        // The step owns the phase's state while it runs and puts back the
+        // phase it ends in.
+        let more = match std::mem::replace(&mut self.phase, Phase::Done) {
+            Phase::Adam(adam) => {
+                self.adam_step(adam);
                 true
             }
-            Phase::Lbfgs => self.lbfgs_step(),
+            Phase::Lbfgs(lbfgs) => self.lbfgs_step(lbfgs),
             Phase::Done => false,
         };
-        self.elapsed += start.elapsed();
+        self.progress.elapsed += start.elapsed();
         more
     }
 
@@ -420,87 +653,91 @@ impl Trainer {
     }
 
     fn record(&mut self, terms: LossTerms) {
-        self.last_terms = terms;
-        self.history.push(HistoryPoint {
+        self.record.last_terms = terms;
+        self.record.history.push(HistoryPoint {
             step: self.steps(),
-            elapsed_s: self.elapsed.as_secs_f64(),
+            elapsed_s: self.progress.elapsed.as_secs_f64(),
             terms,
         });
     }
 
-    fn adam_step(&mut self) {
+    /// One Adam step; sets the phase it ends in.
+    fn adam_step(&mut self, mut state: AdamPhase) {
         let schedule = self.config.schedule.clone();
+        let adam_steps = self.progress.adam_steps;
         if schedule.resample_every > 0
-            && self.adam_steps > 0
-            && self.adam_steps.is_multiple_of(schedule.resample_every)
+            && adam_steps > 0
+            && adam_steps.is_multiple_of(schedule.resample_every)
         {
             self.resample();
         }
-        let theta = self.theta.clone();
-        let mut grad = std::mem::take(&mut self.grad);
+        let theta = self.weights.theta.clone();
+        let mut grad = std::mem::take(&mut self.weights.grad);
         let terms = self.loss().evaluate(&theta, Some(&mut grad));
         if !terms.is_finite() || grad.iter().any(|g| !g.is_finite()) {
-            self.theta.clone_from(&self.last_finite);
+            self.weights.theta.clone_from(&self.weights.last_finite);
             self.learning_rate *= 0.5;
-            self.adam = Adam::new(self.theta.len());
-            let message = format!(
-                "non-finite loss or gradient: reverted to the last finite weights, learning rate halved to {:.2e}",
-                self.learning_rate
-            );
-            self.event(message);
-            self.grad = grad;
-            self.adam_steps += 1;
+            state.adam = Adam::new(self.weights.theta.len());
+            self.event(TrainEventKind::RevertedNonFinite {
+                learning_rate: self.learning_rate,
+            });
+            self.weights.grad = grad;
+            self.progress.adam_steps += 1;
+            self.phase = Phase::Adam(state);
             return;
         }
-        self.last_finite.clone_from(&self.theta);
-        self.adam.update(
+        self.weights.last_finite.clone_from(&self.weights.theta);
+        state.adam.update(
             &self.config.adam,
             self.learning_rate,
-            &mut self.theta,
+            &mut self.weights.theta,
             &grad,
         );
-        self.grad = grad;
-        self.adam_steps += 1;
+        self.weights.grad = grad;
+        self.progress.adam_steps += 1;
+        let adam_steps = self.progress.adam_steps;
         self.record(terms);
 
-        if schedule.decay_every > 0 && self.adam_steps.is_multiple_of(schedule.decay_every) {
+        if schedule.decay_every > 0 && adam_steps.is_multiple_of(schedule.decay_every) {
             self.learning_rate *= schedule.lr_decay;
         }
         // Convergence test for the switch: relative improvement of the best
         // loss over a window of steps.
-        if terms.total < self.best_in_window.1 {
-            self.best_in_window = (self.adam_steps, terms.total);
+        if terms.total < state.best_in_window.1 {
+            state.best_in_window = (adam_steps, terms.total);
         }
-        if schedule.window > 0 && self.adam_steps.is_multiple_of(schedule.window) {
-            let improvement = (self.window_start_loss - self.best_in_window.1)
-                / self.window_start_loss.abs().max(1e-300);
-            let stalled = self.window_start_loss.is_finite()
+        if schedule.window > 0 && adam_steps.is_multiple_of(schedule.window) {
+            let improvement = (state.window_start_loss - state.best_in_window.1)
+                / state.window_start_loss.abs().max(1e-300);
+            let stalled = state.window_start_loss.is_finite()
                 && improvement < schedule.switch_tolerance
-                && self.adam_steps >= schedule.min_adam_steps;
-            self.window_start_loss = self.best_in_window.1;
+                && adam_steps >= schedule.min_adam_steps;
+            state.window_start_loss = state.best_in_window.1;
             if stalled {
-                self.start_lbfgs(&format!(
-                    "Adam improved by {:.2e} over {} steps",
-                    improvement.max(0.0),
-                    schedule.window
-                ));
+                let cause = LbfgsCause::AdamStalled {
+                    improvement: improvement.max(0.0),
+                    window: schedule.window,
+                };
+                self.start_lbfgs(cause, None);
                 return;
             }
         }
-        if self.adam_steps >= schedule.max_adam_steps {
-            self.start_lbfgs("Adam step limit");
+        if adam_steps >= schedule.max_adam_steps {
+            self.start_lbfgs(LbfgsCause::AdamLimit, None);
+            return;
         }
+        self.phase = Phase::Adam(state);
     }
 
     /// Fresh collocation points from the next seed of this run's stream.
     fn resample(&mut self) {
-        self.resample_count += 1;
+        self.progress.resample_count += 1;
         let seed = self
             .config
             .seed
-            .wrapping_add(self.resample_count.wrapping_mul(7919));
+            .wrapping_add(self.progress.resample_count.wrapping_mul(7919));
         let x = sample_domain_with(
-            &self.design,
+            self.design(),
             self.config.points,
             seed,
             &self.config.sampling,
@@ -508,93 +745,91 @@ impl Trainer {
         self.loss().set_points(x);
     }
 
-    fn lbfgs_step(&mut self) -> bool {
-        let Some(mut run) = self.lbfgs.take() else {
-            self.phase = Phase::Done;
-            return false;
-        };
+    /// One L-BFGS iteration; sets the phase it ends in.
+    fn lbfgs_step(&mut self, mut state: Box<LbfgsPhase>) -> bool {
         if self.problem.problem.is_none() {
             self.problem = self.fresh_problem();
         }
         let n_h = self.nets.h_a.param_count();
         let before = self.loss_of_energy_part();
-        let more = run.step(&mut self.problem);
-        if let Some((param, cost)) = run.current() {
+        let more = state.run.step(&mut self.problem);
+        if let Some((param, cost)) = state.run.current() {
             if cost.is_finite() && param.iter().all(|v| v.is_finite()) {
-                self.theta[..n_h].copy_from_slice(param);
+                self.weights.theta[..n_h].copy_from_slice(param);
             }
         }
-        self.lbfgs_iterations = self.lbfgs_base + run.iterations;
+        self.progress.lbfgs_iterations = state.base + state.run.iterations;
+        let lbfgs_iterations = self.progress.lbfgs_iterations;
 
         // Adam on R2 with the gradient at the new point (the evaluation is
         // needed for the history anyway).
-        let theta = self.theta.clone();
-        let mut grad = std::mem::take(&mut self.grad);
+        let theta = self.weights.theta.clone();
+        let mut grad = std::mem::take(&mut self.weights.grad);
         let terms = self.loss().evaluate(&theta, Some(&mut grad));
         if terms.is_finite() && grad.iter().all(|g| g.is_finite()) {
-            self.last_finite.clone_from(&self.theta);
-            let lr = self.learning_rate;
-            self.adam_r2
-                .update(&self.config.adam, lr, &mut self.theta[n_h..], &grad[n_h..]);
+            self.weights.last_finite.clone_from(&self.weights.theta);
+            state.adam_r2.update(
+                &self.config.adam,
+                self.learning_rate,
+                &mut self.weights.theta[n_h..],
+                &grad[n_h..],
+            );
             if let Some(op) = self.problem.problem.as_mut() {
-                op.theta_r2.copy_from_slice(&self.theta[n_h..]);
+                op.theta_r2.copy_from_slice(&self.weights.theta[n_h..]);
             }
         } else {
-            self.theta.clone_from(&self.last_finite);
+            self.weights.theta.clone_from(&self.weights.last_finite);
         }
-        self.grad = grad;
+        self.weights.grad = grad;
         self.record(terms);
         // R2 sits in a narrow band near critical damping where its residual
         // has unbounded slope: keep shrinking Adam's step so it settles.
         let schedule = &self.config.schedule;
-        if more
-            && schedule.decay_every > 0
-            && self.lbfgs_iterations.is_multiple_of(schedule.decay_every)
+        if more && schedule.decay_every > 0 && lbfgs_iterations.is_multiple_of(schedule.decay_every)
         {
             self.learning_rate *= schedule.lr_decay;
         }
 
-        let limit = self.lbfgs_iterations >= self.config.schedule.max_lbfgs_iterations;
-        if limit {
-            self.event("training finished: L-BFGS iteration limit".into());
+        if lbfgs_iterations >= self.config.schedule.max_lbfgs_iterations {
+            self.event(TrainEventKind::Finished(FinishReason::IterationLimit));
             self.phase = Phase::Done;
             return false;
         }
         let every = self.config.schedule.lbfgs_resample_every;
-        if every > 0
-            && self.lbfgs_iterations > self.lbfgs_base
-            && self.lbfgs_iterations.is_multiple_of(every)
-        {
+        if every > 0 && lbfgs_iterations > state.base && lbfgs_iterations.is_multiple_of(every) {
             self.resample();
-            self.failed_restarts = 0;
-            self.start_lbfgs("fresh collocation points");
-            return self.phase == Phase::Lbfgs;
+            self.progress.failed_restarts = 0;
+            self.start_lbfgs(LbfgsCause::Resample, Some(state.adam_r2));
+            return self.phase_kind() == PhaseKind::Lbfgs;
         }
         if !more {
             // Line searches fail near the loss's kinks; a restart with
             // fresh curvature memory starts from steepest descent again.
             let after = self.loss_of_energy_part();
             let progressed = after < before * (1.0 - 1e-9);
-            self.failed_restarts = if progressed {
+            self.progress.failed_restarts = if progressed {
                 0
             } else {
-                self.failed_restarts + 1
+                self.progress.failed_restarts + 1
             };
-            let why = run.finished.clone().unwrap_or_default();
-            if self.failed_restarts >= 3 {
-                self.event(format!("training finished: {why}"));
+            let reason = state.run.finished.clone().unwrap_or_default();
+            if self.progress.failed_restarts >= 3 {
+                self.event(TrainEventKind::Finished(FinishReason::Stalled { reason }));
                 self.phase = Phase::Done;
                 return false;
             }
-            self.start_lbfgs(&format!("restart after: {why}"));
-            return self.phase == Phase::Lbfgs;
+            self.start_lbfgs(
+                LbfgsCause::LineSearchRestart { reason },
+                Some(state.adam_r2),
+            );
+            return self.phase_kind() == PhaseKind::Lbfgs;
         }
-        self.lbfgs = Some(run);
+        self.phase = Phase::Lbfgs(state);
         true
     }
 
     fn loss_of_energy_part(&self) -> f64 {
         let weights = self.loss().term_weights;
-        crate::train::optim::energy_part(&self.last_terms, &weights)
+        crate::train::optim::energy_part(&self.record.last_terms, &weights)
     }
 }
