@@ -59,14 +59,14 @@ fn feasibility_ui(ui: &mut Ui, state: &ExplorerState) {
         }
     }
     if let Some(trainer) = &state.session.trainer {
-        for warning in &trainer.warnings {
+        for warning in trainer.warnings() {
             ui.label(RichText::new(plain(&format!("Warning: {}", warning.message))).color(WARN));
         }
-        if !trainer.events.is_empty() {
+        if !trainer.events().is_empty() {
             ui.separator();
             ui.strong("Training events");
-            for event in trainer.events.iter().rev().take(4) {
-                ui.small(plain(&format!("step {}: {}", event.step, event.message)));
+            for event in trainer.events().iter().rev().take(4) {
+                ui.small(plain(&format!("step {}: {event}", event.step)));
             }
         }
     }

@@ -9,7 +9,7 @@
 use serde::{Deserialize, Serialize};
 use web_time::{Duration, Instant};
 
-use nidapbc_core::design::Design;
+use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
 use nidapbc_core::train::loss::LossTerms;
@@ -164,23 +164,21 @@ impl ExplorerState {
     /// seed. The design error, if any, is shown and the old trainer kept.
     pub fn rebuild_trainer(&mut self, warm: Option<TrainedModel>) {
         let settings = &self.settings;
-        let result = match warm {
-            Some(model) => Trainer::with_weights(
-                settings.system.clone(),
-                settings.design.clone(),
-                settings.config.clone(),
-                model.nets,
-                model.theta,
-            ),
-            None => Trainer::new(
-                settings.system.clone(),
-                settings.design.clone(),
-                settings.config.clone(),
-            ),
-        };
+        let result =
+            ValidDesign::new(settings.system.clone(), settings.design.clone()).map(|design| {
+                match warm {
+                    Some(model) => Trainer::with_weights(
+                        design,
+                        settings.config.clone(),
+                        model.nets,
+                        model.theta,
+                    ),
+                    None => Trainer::new(design, settings.config.clone()),
+                }
+            });
         match result {
             Ok(trainer) => {
-                self.session.first_terms = Some(trainer.last_terms);
+                self.session.first_terms = Some(trainer.last_terms());
                 self.session.trainer = Some(trainer);
                 self.session.design_error = None;
                 self.model_changed(true);
@@ -211,7 +209,7 @@ impl ExplorerState {
             self.rebuild_trainer(None);
             return;
         };
-        if trainer.system != self.settings.system {
+        if *trainer.system() != self.settings.system {
             self.rebuild_trainer(None);
             return;
         }
@@ -230,13 +228,7 @@ impl ExplorerState {
         let net_changed = config.net != self.settings.config.net;
         self.settings.config = config.clone();
         match self.session.trainer.as_mut() {
-            Some(trainer) if !net_changed => {
-                trainer.config = config;
-                let design = trainer.design.clone();
-                if let Err(e) = trainer.set_design(design) {
-                    self.session.design_error = Some(e.to_string());
-                }
-            }
+            Some(trainer) if !net_changed => trainer.set_config(config),
             _ => self.rebuild_trainer(None),
         }
     }
@@ -253,8 +245,8 @@ impl ExplorerState {
             self.rebuild_trainer(None);
             return;
         }
-        if let Err(message) = system.validate() {
-            self.session.design_error = Some(message);
+        if let Err(e) = system.validate() {
+            self.session.design_error = Some(e.to_string());
             return;
         }
         self.settings.system = system;
@@ -412,15 +404,17 @@ impl ExplorerState {
                     config = TrainConfig::default_for(&model.system);
                 }
                 config.seed = model.record.seed;
-                Trainer::with_weights(
-                    model.system.clone(),
-                    model.design.clone(),
-                    config.clone(),
-                    model.nets.clone(),
-                    model.theta.clone(),
-                )
-                .map(|trainer| (model, config, trainer))
-                .map_err(|e| e.to_string())
+                ValidDesign::new(model.system.clone(), model.design.clone())
+                    .map(|design| {
+                        let trainer = Trainer::with_weights(
+                            design,
+                            config.clone(),
+                            model.nets.clone(),
+                            model.theta.clone(),
+                        );
+                        (model, config, trainer)
+                    })
+                    .map_err(|e| e.to_string())
             });
         match outcome {
             Ok((model, config, trainer)) => {
@@ -431,7 +425,7 @@ impl ExplorerState {
                 self.settings.design = model.design;
                 self.settings.config = config;
                 self.settings.running = false;
-                self.session.first_terms = Some(trainer.last_terms);
+                self.session.first_terms = Some(trainer.last_terms());
                 self.session.trainer = Some(trainer);
                 self.session.design_error = None;
                 self.model_changed(true);

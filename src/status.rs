@@ -3,7 +3,8 @@
 
 use nalgebra::DMatrix;
 
-use nidapbc_core::train::trainer::{Phase, Trainer};
+use nidapbc_core::train::loss::Residual;
+use nidapbc_core::train::trainer::Trainer;
 
 use super::state::ExplorerState;
 
@@ -11,12 +12,14 @@ impl ExplorerState {
     /// Training status for automation (the JS `status()`).
     pub fn status_json(&self) -> String {
         let trainer = self.session.trainer.as_ref();
-        let terms = trainer.map(|t| t.last_terms).unwrap_or_default();
-        let phase = trainer.map(|t| match t.phase {
-            Phase::Adam => "adam",
-            Phase::Lbfgs => "lbfgs",
-            Phase::Done => "done",
-        });
+        let terms = trainer.map(Trainer::last_terms).unwrap_or_default();
+        let phase = trainer.map(|t| t.phase_kind().label());
+        let mut loss: serde_json::Map<String, serde_json::Value> = Residual::ALL
+            .iter()
+            .map(|r| (r.name().to_string(), serde_json::json!(r.of(&terms))))
+            .collect();
+        loss.insert("transient".into(), serde_json::json!(terms.transient));
+        loss.insert("total".into(), serde_json::json!(terms.total));
         let metrics = self.session.analysis.metrics.as_ref().map(|live| {
             let m = &live.report;
             serde_json::json!({
@@ -30,8 +33,8 @@ impl ExplorerState {
         });
         let value = serde_json::json!({
             "steps": trainer.map_or(0, Trainer::steps),
-            "adam_steps": trainer.map_or(0, |t| t.adam_steps),
-            "lbfgs_iterations": trainer.map_or(0, |t| t.lbfgs_iterations),
+            "adam_steps": trainer.map_or(0, Trainer::adam_steps),
+            "lbfgs_iterations": trainer.map_or(0, Trainer::lbfgs_iterations),
             "phase": phase,
             "running": self.settings.running,
             "elapsed_s": trainer.map_or(0.0, Trainer::elapsed_s),
@@ -47,17 +50,8 @@ impl ExplorerState {
             "design": self.settings.design,
             "j1": rows(&self.settings.design.j1),
             "design_error": self.session.design_error,
-            "warnings": trainer.map(|t| t.warnings.iter().map(|w| w.message.clone()).collect::<Vec<_>>()),
-            "loss": {
-                "damping": terms.damping,
-                "harmonic": terms.harmonic,
-                "transient": terms.transient,
-                "eq": terms.eq,
-                "lyap": terms.lyap,
-                "matching": terms.matching,
-                "comp": terms.comp,
-                "total": terms.total,
-            },
+            "warnings": trainer.map(|t| t.warnings().iter().map(|w| w.message.clone()).collect::<Vec<_>>()),
+            "loss": loss,
             "check": metrics,
             "notices": self.session.notices.iter().map(|n| n.text.clone()).collect::<Vec<_>>(),
         });

@@ -52,5 +52,5 @@ pub fn total_loss(harness: &Harness<'_, ExplorerApp>) -> f64 {
         .session
         .trainer
         .as_ref()
-        .map_or(f64::NAN, |t| t.last_terms.total)
+        .map_or(f64::NAN, |t| t.last_terms().total)
 }
