@@ -29,14 +29,13 @@ pub fn paused() -> Settings {
     }
 }
 
+/// The app's trainer, if it has one.
+pub fn maybe_trainer<'h>(harness: &'h Harness<'_, ExplorerApp>) -> Option<&'h Trainer> {
+    harness.state().state.session.trainer.as_ref()
+}
+
 pub fn trainer<'h>(harness: &'h Harness<'_, ExplorerApp>) -> &'h Trainer {
-    harness
-        .state()
-        .state
-        .session
-        .trainer
-        .as_ref()
-        .expect("a trainer")
+    maybe_trainer(harness).expect("a trainer")
 }
 
 /// Training steps so far.
@@ -46,11 +45,5 @@ pub fn steps(harness: &Harness<'_, ExplorerApp>) -> u64 {
 
 /// The last total loss (NaN without a trainer).
 pub fn total_loss(harness: &Harness<'_, ExplorerApp>) -> f64 {
-    harness
-        .state()
-        .state
-        .session
-        .trainer
-        .as_ref()
-        .map_or(f64::NAN, |t| t.last_terms().total)
+    maybe_trainer(harness).map_or(f64::NAN, |t| t.last_terms().total)
 }

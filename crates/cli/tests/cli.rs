@@ -2,22 +2,17 @@
 //! SPEC §7 through `check`, `simulate` brings both controllers to x*, and
 //! bad input gives a clear message and a non-zero exit.
 
-use std::path::PathBuf;
+mod common;
+
 use std::process::Command;
 
 fn nidapbc() -> Command {
     Command::new(env!("CARGO_BIN_EXE_nidapbc"))
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("nidapbc-test-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    dir
-}
-
 #[test]
 fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
-    let dir = temp_dir("train");
+    let dir = common::scratch_dir("train");
     let weights = dir.join("pendulum-j1-1.json");
     // The paper's pendulum case J1 = 1.0, shortened for CI: 256 points,
     // 1000 Adam steps then 2500 L-BFGS iterations (see README for the full runs).
@@ -91,7 +86,7 @@ fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
 
 #[test]
 fn bad_input_gives_clear_errors_and_exit_status() {
-    let dir = temp_dir("bad");
+    let dir = common::scratch_dir("bad");
     let out = dir.join("w.json");
     let singular = nidapbc()
         .args(["train", "--system", "pendulum", "--j1", "-1", "--out"])
@@ -144,7 +139,7 @@ fn bad_input_gives_clear_errors_and_exit_status() {
 
 #[test]
 fn same_seed_gives_byte_identical_files_from_the_binary() {
-    let dir = temp_dir("seed");
+    let dir = common::scratch_dir("seed");
     let run = |name: &str, seed: &str| {
         let out = dir.join(name);
         let status = nidapbc()

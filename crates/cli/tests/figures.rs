@@ -2,31 +2,12 @@
 //! the PNGs are well-formed with the expected size, and an unwritable
 //! output directory is an error, not a panic.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+mod common;
 
 use nidapbc::figures::write_figures;
-use nidapbc_core::design::{Design, ValidDesign};
-use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::{TrainConfig, Trainer};
-
-/// A barely trained pendulum: the figures must draw whatever the weights.
-fn tiny_pendulum_model() -> TrainedModel {
-    let system = System::pendulum();
-    let design = Design::default_for(&system);
-    let mut config = TrainConfig::default_for(&system);
-    config.points = 64;
-    let design = ValidDesign::new(system, design).expect("default design is valid");
-    let mut trainer = Trainer::new(design, config);
-    trainer.run_steps(30);
-    trainer.model()
-}
-
-fn scratch_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("nidapbc-{name}-{}", std::process::id()));
-    std::fs::remove_dir_all(&dir).ok();
-    dir
-}
 
 fn crc32(bytes: &[u8]) -> u32 {
     let mut crc = 0xffff_ffffu32;
@@ -78,8 +59,8 @@ fn png_dimensions(path: &Path) -> (u32, u32) {
 
 #[test]
 fn figures_are_written_as_png_and_svg() {
-    let model = tiny_pendulum_model();
-    let dir = scratch_dir("figures");
+    let model = common::trained_steps(System::pendulum(), 64, 30);
+    let dir = common::scratch_dir("figures");
     let written = write_figures(&model, &dir).expect("figures written");
     let names: Vec<String> = written
         .iter()
@@ -124,19 +105,41 @@ fn figures_are_written_as_png_and_svg() {
 
 #[test]
 fn unwritable_directory_is_an_error() {
-    let model = tiny_pendulum_model();
-    let dir = scratch_dir("blocked");
-    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let model = common::trained_steps(System::pendulum(), 64, 30);
+    let dir = common::scratch_dir("blocked");
     // A directory cannot be made under a regular file (even as root).
     let blocker = dir.join("a-file");
     std::fs::write(&blocker, b"not a directory").expect("blocker written");
-    let err = write_figures(&model, &blocker.join("figures"))
+    let below = blocker.join("figures");
+    let err = write_figures(&model, &below)
         .expect_err("must fail")
         .to_string();
     assert!(err.contains("cannot create"), "unhelpful message: {err}");
+    assert!(
+        err.contains(&below.display().to_string()),
+        "the message does not name the directory: {err}"
+    );
+    // A file where the directory should be: named, and left as it was.
     let err = write_figures(&model, &blocker)
         .expect_err("must fail")
         .to_string();
-    assert!(!err.is_empty());
+    assert!(
+        err.contains(&blocker.display().to_string()),
+        "the message does not name the path: {err}"
+    );
+    assert_eq!(
+        std::fs::read(&blocker).expect("still there"),
+        b"not a directory",
+        "the file in the way was changed"
+    );
+    let entries: Vec<_> = std::fs::read_dir(&dir)
+        .expect("scratch dir")
+        .map(|e| e.expect("entry").file_name())
+        .collect();
+    assert_eq!(
+        entries.len(),
+        1,
+        "figures were written somewhere: {entries:?}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

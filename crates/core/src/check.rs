@@ -81,7 +81,7 @@ pub struct CheckReport {
 }
 
 /// Evaluation grid: `per_axis` points per coordinate spanning `Ω`.
-pub fn evaluation_grid(model: &TrainedModel, per_axis: usize) -> Vec<f64> {
+pub(crate) fn evaluation_grid(model: &TrainedModel, per_axis: usize) -> Vec<f64> {
     let lo = model.design.domain.lower();
     let hi = model.design.domain.upper();
     let d = lo.len();

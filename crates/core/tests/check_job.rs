@@ -1,30 +1,15 @@
 //! The SPEC §7 check and the closed-loop simulation run in pieces (as the
 //! explorer runs them, a little per frame) give exactly what one call gives.
 
+mod common;
+
 use nidapbc_core::check::{check, CheckConfig, CheckJob};
-use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::plant::System;
 use nidapbc_core::sim::{simulate, simulate_neural, SimConfig, Simulation};
-use nidapbc_core::train::trainer::{TrainConfig, Trainer};
-
-fn short_trained_pendulum() -> nidapbc_core::model::TrainedModel {
-    let system = System::pendulum();
-    let design = Design::default_for(&system);
-    let mut config = TrainConfig::default_for(&system);
-    config.points = 128;
-    config.schedule.max_adam_steps = 300;
-    config.schedule.max_lbfgs_iterations = 50;
-    let mut trainer = Trainer::new(
-        ValidDesign::new(system, design).expect("valid design"),
-        config,
-    );
-    while trainer.step() {}
-    trainer.model()
-}
 
 #[test]
 fn simulation_in_pieces_equals_one_call() {
-    let model = short_trained_pendulum();
+    let model = common::trained_schedule(System::pendulum(), 128, 300, 50);
     let x0 = [3.0, -1.5];
     let config = SimConfig {
         t_end_s: 4.0,
@@ -75,7 +60,7 @@ fn blow_up_in_a_later_piece_is_reported() {
 
 #[test]
 fn check_job_reports_what_check_reports_and_unfinished_runs_fail() {
-    let model = short_trained_pendulum();
+    let model = common::trained_schedule(System::pendulum(), 128, 300, 50);
     let config = CheckConfig {
         grid_per_axis: 21,
         ..CheckConfig::default_for(1)

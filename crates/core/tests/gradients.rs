@@ -236,59 +236,6 @@ fn loss_gradient_matches_central_differences_for_every_residual() {
     }
 }
 
-/// At `R2 ∝ I` every eigenvalue of the double pendulum's `F_d` is double;
-/// the derivative of a symmetric function of them still exists and must be
-/// right (the decoupled path), not the zero subgradient.
-#[test]
-fn fd_spectrum_derivative_at_double_eigenvalues() {
-    use nalgebra::Matrix2;
-    use nidapbc_core::train::eig::fd_spectrum;
-    let a = Matrix2::identity() * 0.5;
-    let k = a.transpose() * a;
-    let sum_of_slow = |b: &Matrix2<f64>| {
-        let s = fd_spectrum(2, &a, b, &k).expect("spectrum");
-        // the two slowest real eigenvalues (one per mode)
-        let mut re: Vec<f64> = s.eigenvalues[..4].iter().map(|l| l.re).collect();
-        re.sort_by(|x, y| y.total_cmp(x));
-        re[0] + re[1]
-    };
-    let b = Matrix2::identity() * 1.2;
-    let s = fd_spectrum(2, &a, &b, &k).expect("spectrum");
-    let slow = -0.6 + (0.36f64 - 0.25).sqrt();
-    let mut re: Vec<f64> = s.eigenvalues[..4].iter().map(|l| l.re).collect();
-    re.sort_by(|x, y| y.total_cmp(x));
-    assert!(
-        (re[0] - slow).abs() < 1e-12 && (re[1] - slow).abs() < 1e-12,
-        "{re:?}"
-    );
-    // Analytic derivative of the two slow eigenvalues with respect to B.
-    let mut analytic = Matrix2::<f64>::zeros();
-    for i in 0..4 {
-        if (s.eigenvalues[i].re - slow).abs() < 1e-9 {
-            for idx in 0..4 {
-                analytic[(idx / 2, idx % 2)] += s.d_eig_d_b[i][idx].re;
-            }
-        }
-    }
-    assert!(
-        analytic.amax() > 0.1,
-        "zero derivative at a double eigenvalue"
-    );
-    let h = 1e-6;
-    for (r, c) in [(0, 0), (1, 1)] {
-        let mut plus = b;
-        plus[(r, c)] += h;
-        let mut minus = b;
-        minus[(r, c)] -= h;
-        let fd = (sum_of_slow(&plus) - sum_of_slow(&minus)) / (2.0 * h);
-        assert!(
-            (fd - analytic[(r, c)]).abs() < 1e-6,
-            "({r},{c}): {fd} vs {}",
-            analytic[(r, c)]
-        );
-    }
-}
-
 /// More points than one block (`CHUNK_POINTS`): values and gradients add up
 /// across blocks, and `x*` terms are counted once.
 #[test]
@@ -333,40 +280,6 @@ fn blocked_loss_matches_central_differences() {
         "relative error {:.2e}",
         worst / scale
     );
-}
-
-#[test]
-fn branch_free_tanh_matches_std_to_a_few_ulp() {
-    use nidapbc_core::nn::kernel::{tanh_branch_free, tanh_into};
-    let ulps = |a: f64, b: f64| (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs();
-    let mut worst = 0;
-    // Dense over where pre-activations live, and out to saturation.
-    for i in -400_000..=400_000 {
-        let z = i as f64 * 6.25e-5 + 1e-7;
-        let (ours, reference) = (tanh_branch_free(z), z.tanh());
-        assert!(
-            (ours - reference).abs() <= 1e-15 * reference.abs().max(1e-300),
-            "z = {z}: {ours} vs {reference}"
-        );
-        worst = worst.max(ulps(ours, reference));
-    }
-    for z in [
-        1e-300, 1e-12, 1e-5, 0.3465, 0.3466, 0.7, 5.0, 19.9, 20.0, 25.0, 700.0, 1e300,
-    ] {
-        for z in [z, -z] {
-            worst = worst.max(ulps(tanh_branch_free(z), z.tanh()));
-        }
-    }
-    eprintln!("worst error {worst} ulp");
-    assert!(worst <= 4, "worst error {worst} ulp");
-    assert_eq!(tanh_branch_free(f64::INFINITY), 1.0);
-    assert_eq!(tanh_branch_free(f64::NEG_INFINITY), -1.0);
-    assert!(tanh_branch_free(f64::NAN).is_nan(), "a NaN must stay a NaN");
-    assert!(tanh_branch_free(-0.0).is_sign_negative());
-    let z: Vec<f64> = (0..37).map(|i| i as f64 * 0.37 - 6.0).collect();
-    let mut t = vec![0.0; z.len()];
-    tanh_into(&z, &mut t);
-    assert!(t.iter().zip(&z).all(|(t, z)| *t == tanh_branch_free(*z)));
 }
 
 #[test]

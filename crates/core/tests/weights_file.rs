@@ -1,24 +1,12 @@
 //! The weights file: exact round trip, independent rebuild from the file
 //! alone, and clear errors for malformed, foreign or inconsistent files.
 
-use nidapbc_core::design::{Design, ValidDesign};
+mod common;
+
 use nidapbc_core::nn::kernel::Layer;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::{TrainConfig, Trainer};
 use nidapbc_core::weights::{from_json, to_json, WeightsError};
 use serde_json::Value;
-
-fn small_trained(system: System, steps: u64) -> nidapbc_core::model::TrainedModel {
-    let design = Design::default_for(&system);
-    let mut config = TrainConfig::default_for(&system);
-    config.points = 64;
-    let mut trainer = Trainer::new(
-        ValidDesign::new(system, design).expect("valid design"),
-        config,
-    );
-    trainer.run_steps(steps);
-    trainer.model()
-}
 
 /// `H_a` from the file's layers, evaluated the plain way (as numpy would).
 fn h_a_from_file(doc: &Value, x: &[f64]) -> f64 {
@@ -42,7 +30,7 @@ fn h_a_from_file(doc: &Value, x: &[f64]) -> f64 {
 #[test]
 fn export_import_reproduces_every_bit_and_every_output() {
     for system in [System::pendulum(), System::double_pendulum()] {
-        let model = small_trained(system, 20);
+        let model = common::trained_steps(system, 64, 20);
         let text = to_json(&model);
         let imported = from_json(&text).expect("own file imports");
         // Re-export is byte-identical: every f64 survived the round trip.
@@ -91,7 +79,7 @@ fn expect_error(text: &str, needle: &str) -> WeightsError {
 
 #[test]
 fn bad_files_give_clear_errors() {
-    let model = small_trained(System::pendulum(), 3);
+    let model = common::trained_steps(System::pendulum(), 64, 3);
     let good = to_json(&model);
     let doc: Value = serde_json::from_str(&good).expect("json");
     let edit = |f: &dyn Fn(&mut Value)| {
@@ -163,7 +151,7 @@ fn bad_files_give_clear_errors() {
         "r_a",
     );
     // A double-pendulum network in a pendulum file.
-    let double = to_json(&small_trained(System::double_pendulum(), 1));
+    let double = to_json(&common::trained_steps(System::double_pendulum(), 64, 1));
     let double_doc: Value = serde_json::from_str(&double).expect("json");
     expect_error(&edit(&|d| d["h_a"] = double_doc["h_a"].clone()), "inputs");
 

@@ -24,7 +24,7 @@ pub enum Order {
 }
 
 /// Number of channels (value, gradient components, Hessian pairs `j ≤ k`).
-pub fn channel_count(order: Order, input_dim: usize) -> usize {
+pub(crate) fn channel_count(order: Order, input_dim: usize) -> usize {
     match order {
         Order::Value => 1,
         Order::Gradient => 1 + input_dim,
@@ -33,7 +33,7 @@ pub fn channel_count(order: Order, input_dim: usize) -> usize {
 }
 
 /// Hessian pairs `(j, k)`, `j ≤ k`, in channel order.
-pub fn hessian_pairs(input_dim: usize) -> Vec<(usize, usize)> {
+pub(crate) fn hessian_pairs(input_dim: usize) -> Vec<(usize, usize)> {
     let mut pairs = Vec::new();
     for j in 0..input_dim {
         for k in j..input_dim {
@@ -47,7 +47,7 @@ pub fn hessian_pairs(input_dim: usize) -> Vec<(usize, usize)> {
 pub const VALUE_CHANNEL: usize = 0;
 
 /// Channel index of the input-gradient component `j`.
-pub fn gradient_channel(j: usize) -> usize {
+pub(crate) fn gradient_channel(j: usize) -> usize {
     1 + j
 }
 
@@ -297,7 +297,7 @@ impl Workspace {
     }
     /// Where output `o` of `channel` at `point` lies in `out` (and in any
     /// adjoint of the same layout): the one place that knows the layout.
-    pub fn output_index(&self, channel: usize, point: usize, o: usize) -> usize {
+    pub(crate) fn output_index(&self, channel: usize, point: usize, o: usize) -> usize {
         (channel * self.points + point) * self.outputs + o
     }
     /// Output `o` of `channel` at `point`, after [`Mlp::forward`].
@@ -305,7 +305,7 @@ impl Workspace {
         self.out[self.output_index(channel, point, o)]
     }
     /// Every output of `channel` at `point`.
-    pub fn point_outputs(&self, channel: usize, point: usize) -> &[f64] {
+    pub(crate) fn point_outputs(&self, channel: usize, point: usize) -> &[f64] {
         let start = self.output_index(channel, point, 0);
         &self.out[start..start + self.outputs]
     }
@@ -820,7 +820,7 @@ fn tanh_channels(
 /// (perf). This one is branch-free, so the compiler vectorises the loop, and
 /// is the same arithmetic on every target (no libm difference between the
 /// native and the wasm build). Accurate to a few ulp (tested against `std`).
-pub fn tanh_into(z: &[f64], t: &mut [f64]) {
+pub(crate) fn tanh_into(z: &[f64], t: &mut [f64]) {
     // The default x86-64 target has only SSE2; the same loop compiled for
     // AVX2 runs on 4 lanes. No FMA contraction either way (Rust never
     // fuses), so both paths give bit-identical results.
@@ -851,7 +851,7 @@ unsafe fn tanh_into_avx2(z: &[f64], t: &mut [f64]) {
 /// Cody–Waite range reduction `2|z| = n ln2 + r`, `|r| ≤ ln2/2`, and a
 /// degree-13 Taylor polynomial (truncation below 1e-17 relative).
 #[inline(always)]
-pub fn tanh_branch_free(z: f64) -> f64 {
+pub(crate) fn tanh_branch_free(z: f64) -> f64 {
     // tanh(20) rounds to 1; the comparison keeps NaN a NaN.
     let a = z.abs();
     let a = if a > 20.0 { 20.0 } else { a };
@@ -1012,5 +1012,43 @@ fn value_channel_adjoint(
     {
         let t_adj = value_adj - 2.0 * t * s1_adj + (6.0 * t * t - 2.0) * s2_adj;
         *out = s1 * t_adj;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn branch_free_tanh_matches_std_to_a_few_ulp() {
+        let ulps = |a: f64, b: f64| (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs();
+        let mut worst = 0;
+        // Dense over where pre-activations live, and out to saturation.
+        for i in -400_000..=400_000 {
+            let z = i as f64 * 6.25e-5 + 1e-7;
+            let (ours, reference) = (tanh_branch_free(z), z.tanh());
+            assert!(
+                (ours - reference).abs() <= 1e-15 * reference.abs().max(1e-300),
+                "z = {z}: {ours} vs {reference}"
+            );
+            worst = worst.max(ulps(ours, reference));
+        }
+        for z in [
+            1e-300, 1e-12, 1e-5, 0.3465, 0.3466, 0.7, 5.0, 19.9, 20.0, 25.0, 700.0, 1e300,
+        ] {
+            for z in [z, -z] {
+                worst = worst.max(ulps(tanh_branch_free(z), z.tanh()));
+            }
+        }
+        eprintln!("worst error {worst} ulp");
+        assert!(worst <= 4, "worst error {worst} ulp");
+        assert_eq!(tanh_branch_free(f64::INFINITY), 1.0);
+        assert_eq!(tanh_branch_free(f64::NEG_INFINITY), -1.0);
+        assert!(tanh_branch_free(f64::NAN).is_nan(), "a NaN must stay a NaN");
+        assert!(tanh_branch_free(-0.0).is_sign_negative());
+        let z: Vec<f64> = (0..37).map(|i| i as f64 * 0.37 - 6.0).collect();
+        let mut t = vec![0.0; z.len()];
+        tanh_into(&z, &mut t);
+        assert!(t.iter().zip(&z).all(|(t, z)| *t == tanh_branch_free(*z)));
     }
 }

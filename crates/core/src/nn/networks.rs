@@ -70,7 +70,7 @@ impl Networks {
     pub fn split<'a>(&self, theta: &'a [f64]) -> (&'a [f64], &'a [f64]) {
         theta.split_at(self.h_a.param_count())
     }
-    pub fn split_mut<'a>(&self, theta: &'a mut [f64]) -> (&'a mut [f64], &'a mut [f64]) {
+    pub(crate) fn split_mut<'a>(&self, theta: &'a mut [f64]) -> (&'a mut [f64], &'a mut [f64]) {
         theta.split_at_mut(self.h_a.param_count())
     }
     /// Glorot initialisation of both networks from one seed.

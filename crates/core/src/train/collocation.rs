@@ -9,7 +9,7 @@ use crate::plant::System;
 
 /// Points with the plant's exact energy at each, fixed between resamplings.
 #[derive(Clone, Debug, Default)]
-pub struct PointSet {
+pub(crate) struct PointSet {
     /// `points × 2n`, row-major.
     pub x: Vec<f64>,
     pub h: Vec<f64>,
@@ -43,9 +43,6 @@ impl PointSet {
     }
     pub fn len(&self) -> usize {
         self.h.len()
-    }
-    pub fn is_empty(&self) -> bool {
-        self.h.is_empty()
     }
 }
 

@@ -16,7 +16,7 @@ const REPEATED_ROOT_TOLERANCE: f64 = 1e-7;
 /// Eigenvalues of `F_d` and `∂λ_i/∂B` for each, for `n ∈ {1, 2}`
 /// (fixed-size so the per-point work does not allocate).
 #[derive(Clone, Copy, Debug, Default)]
-pub struct FdSpectrum {
+pub(crate) struct FdSpectrum {
     /// Number of eigenvalues, `2n`.
     pub count: usize,
     pub eigenvalues: [Complex<f64>; 4],
@@ -27,7 +27,7 @@ pub struct FdSpectrum {
 /// Spectrum of `F_d` given `A = I + J1`, `B` and `K = AᵀA` (the top-left
 /// `n × n` blocks are used); `None` when the inputs are not finite or the
 /// QR iteration does not converge.
-pub fn fd_spectrum(
+pub(crate) fn fd_spectrum(
     n: usize,
     a: &Matrix2<f64>,
     b: &Matrix2<f64>,
@@ -167,7 +167,7 @@ fn spectrum_2(a: &Matrix2<f64>, b: &Matrix2<f64>, k: &Matrix2<f64>) -> Option<Fd
 /// Eigenvalues `μ_i` and unit eigenvectors (columns) of the symmetric
 /// top-left `d × d` block of `h`, `d ∈ {2, 4}`; `∂μ_i/∂H = v_i v_iᵀ`.
 /// `None` if not finite or not converged.
-pub fn symmetric_spectrum(d: usize, h: &Matrix4<f64>) -> Option<([f64; 4], Matrix4<f64>)> {
+pub(crate) fn symmetric_spectrum(d: usize, h: &Matrix4<f64>) -> Option<([f64; 4], Matrix4<f64>)> {
     if h.iter().any(|v| !v.is_finite()) {
         return None;
     }
@@ -196,5 +196,62 @@ pub fn symmetric_spectrum(d: usize, h: &Matrix4<f64>) -> Option<([f64; 4], Matri
             Some((values, eig.eigenvectors))
         }
         _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// At `R2 ∝ I` every eigenvalue of the double pendulum's `F_d` is double;
+    /// the derivative of a symmetric function of them still exists and must be
+    /// right (the decoupled path), not the zero subgradient.
+    #[test]
+    fn fd_spectrum_derivative_at_double_eigenvalues() {
+        use nalgebra::Matrix2;
+        let a = Matrix2::identity() * 0.5;
+        let k = a.transpose() * a;
+        let sum_of_slow = |b: &Matrix2<f64>| {
+            let s = fd_spectrum(2, &a, b, &k).expect("spectrum");
+            // the two slowest real eigenvalues (one per mode)
+            let mut re: Vec<f64> = s.eigenvalues[..4].iter().map(|l| l.re).collect();
+            re.sort_by(|x, y| y.total_cmp(x));
+            re[0] + re[1]
+        };
+        let b = Matrix2::identity() * 1.2;
+        let s = fd_spectrum(2, &a, &b, &k).expect("spectrum");
+        let slow = -0.6 + (0.36f64 - 0.25).sqrt();
+        let mut re: Vec<f64> = s.eigenvalues[..4].iter().map(|l| l.re).collect();
+        re.sort_by(|x, y| y.total_cmp(x));
+        assert!(
+            (re[0] - slow).abs() < 1e-12 && (re[1] - slow).abs() < 1e-12,
+            "{re:?}"
+        );
+        // Analytic derivative of the two slow eigenvalues with respect to B.
+        let mut analytic = Matrix2::<f64>::zeros();
+        for i in 0..4 {
+            if (s.eigenvalues[i].re - slow).abs() < 1e-9 {
+                for idx in 0..4 {
+                    analytic[(idx / 2, idx % 2)] += s.d_eig_d_b[i][idx].re;
+                }
+            }
+        }
+        assert!(
+            analytic.amax() > 0.1,
+            "zero derivative at a double eigenvalue"
+        );
+        let h = 1e-6;
+        for (r, c) in [(0, 0), (1, 1)] {
+            let mut plus = b;
+            plus[(r, c)] += h;
+            let mut minus = b;
+            minus[(r, c)] -= h;
+            let fd = (sum_of_slow(&plus) - sum_of_slow(&minus)) / (2.0 * h);
+            assert!(
+                (fd - analytic[(r, c)]).abs() < 1e-6,
+                "({r},{c}): {fd} vs {}",
+                analytic[(r, c)]
+            );
+        }
     }
 }

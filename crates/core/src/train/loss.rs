@@ -619,7 +619,7 @@ impl Loss {
     }
 
     /// Replaces the collocation points (resampling).
-    pub fn set_points(&mut self, colloc_x: Vec<f64>) {
+    pub(crate) fn set_points(&mut self, colloc_x: Vec<f64>) {
         let d = 2 * self.system.dof();
         self.point_count = colloc_x.len() / d;
         self.chunks = colloc_x
@@ -645,7 +645,7 @@ impl Loss {
         &self.nets
     }
 
-    pub fn point_count(&self) -> usize {
+    pub(crate) fn point_count(&self) -> usize {
         self.point_count
     }
 

@@ -3,7 +3,7 @@
 //! trainer that schedules them.
 
 pub mod collocation;
-pub mod eig;
+pub(crate) mod eig;
 pub mod loss;
 pub mod optim;
 pub mod trainer;

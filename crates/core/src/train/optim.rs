@@ -90,7 +90,7 @@ impl LossProblem {
 }
 
 /// The part of the loss that depends on `θ_Ha`.
-pub fn energy_part(terms: &LossTerms, weights: &TermWeights) -> f64 {
+pub(crate) fn energy_part(terms: &LossTerms, weights: &TermWeights) -> f64 {
     terms.total - weights.damping * terms.damping - weights.harmonic * terms.harmonic
 }
 
