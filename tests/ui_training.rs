@@ -117,10 +117,16 @@ fn slow_frames_get_a_longer_training_budget() {
     // Switched off, the same frames keep the 2 ms budget: one step may
     // overrun it, but not by the 38 ms the adaptation would add. Measured
     // over many frames, by the meter and by the trainer's own clock, with
-    // a margin a slow machine stays within.
+    // small steps (128 points) and a bound halfway between the budget and
+    // what the adaptation gives: a loaded CI machine (measured: 12 ms a
+    // frame at full size, load 7 on 2 cores) stays below it, an ignored
+    // switch (40 ms a frame) does not.
     state.settings.adapt_to_slow_frames = false;
+    let mut small = state.settings.config.clone();
+    small.points = 128;
+    state.set_config(small);
     const FRAMES: u64 = 20;
-    const BOUND_MS: f64 = 2.0 + 10.0;
+    const BOUND_MS: f64 = (2.0 + SLOW_FRAME_BUDGET_MS) / 2.0;
     let trained = |state: &ExplorerState| {
         let trainer = state.session.trainer.as_ref().expect("a trainer");
         (trainer.steps(), trainer.elapsed_s())
