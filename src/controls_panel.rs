@@ -5,6 +5,7 @@
 use egui::{DragValue, RichText, Slider, Ui};
 
 use nidapbc_core::design::ResidualPoints;
+use nidapbc_core::limits;
 use nidapbc_core::plant::System;
 use nidapbc_core::train::trainer::TrainConfig;
 
@@ -284,11 +285,17 @@ fn advanced_design_ui(ui: &mut Ui, state: &mut ExplorerState) {
 fn advanced_training_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.label(RichText::new("Training").strong());
     let mut config = state.settings.config.clone();
+    let dof = state.settings.system.dof();
     ui.add(
         Slider::new(&mut config.points, 32..=4096)
             .logarithmic(true)
             .text("points"),
-    );
+    )
+    .on_hover_text(format!(
+        "Collocation points: at most {} ({} MB of memory with this network; see nidapbc_core::limits)",
+        limits::MAX_POINTS,
+        limits::MAX_TRAINING_BYTES >> 20
+    ));
     ui.add(
         Slider::new(&mut config.adam.learning_rate, 1e-5..=1e-1)
             .logarithmic(true)
@@ -296,9 +303,30 @@ fn advanced_training_ui(ui: &mut Ui, state: &mut ExplorerState) {
     );
     let mut width = config.net.hidden.first().copied().unwrap_or(20);
     let mut depth = config.net.hidden.len();
-    ui.add(Slider::new(&mut width, 4..=64).text("width"));
-    ui.add(Slider::new(&mut depth, 1..=5).text("depth"));
-    config.net.hidden = vec![width; depth];
+    let width_cap = limits::MAX_HIDDEN_WIDTH.min(64);
+    let depth_cap = limits::MAX_HIDDEN_DEPTH.min(5);
+    ui.add(Slider::new(&mut width, 4..=width_cap).text("width"))
+        .on_hover_text(format!(
+            "Hidden width, up to {width_cap} here (weights files up to {})",
+            limits::MAX_HIDDEN_WIDTH
+        ));
+    ui.add(Slider::new(&mut depth, 1..=depth_cap).text("depth"))
+        .on_hover_text(format!(
+            "Hidden layers, up to {depth_cap} here (weights files up to {})",
+            limits::MAX_HIDDEN_DEPTH
+        ));
+    config.net.hidden = vec![width.clamp(1, width_cap); depth.clamp(1, depth_cap)];
+    let points_cap = limits::max_points_for(dof, &config.net.hidden, config.schedule.lbfgs_memory);
+    if config.points > points_cap {
+        config.points = points_cap.max(1);
+        ui.label(
+            RichText::new(format!(
+                "points limited to {points_cap}: more would not fit in {} MB with this network",
+                limits::MAX_TRAINING_BYTES >> 20
+            ))
+            .small(),
+        );
+    }
     ui.horizontal(|ui| {
         ui.label("seed");
         ui.add(DragValue::new(&mut config.seed));

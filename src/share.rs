@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use nidapbc_core::design::Design;
+use nidapbc_core::limits;
 use nidapbc_core::plant::System;
 
 use super::state::{default_initial_state, Settings};
@@ -41,7 +42,15 @@ impl SharedDesign {
         }
         settings.system = self.system.clone();
         settings.design = self.design.clone();
-        settings.config.points = self.points.clamp(16, 8192);
+        // Within the explorer's own range and the memory budget of the
+        // settings' network (nidapbc_core::limits).
+        let cap = limits::max_points_for(
+            self.system.dof(),
+            &settings.config.net.hidden,
+            settings.config.schedule.lbfgs_memory,
+        )
+        .clamp(16, 8192);
+        settings.config.points = self.points.clamp(16, cap);
         settings.config.seed = self.seed;
         settings.config.adam.learning_rate = self.learning_rate;
         settings.initial_state = default_initial_state(&self.design);
@@ -67,7 +76,56 @@ impl SharedDesign {
         if shared.design.dof() != shared.system.dof() {
             return Err("the shared design does not fit its system".into());
         }
+        shared.check_sizes()?;
         Ok(Some(shared))
+    }
+
+    /// Sizes and numbers a link may carry: every matrix and vector the
+    /// system's size, finite; points and rate within the limits. (Feasibility
+    /// is left to the explorer, which shows a design's errors.)
+    fn check_sizes(&self) -> Result<(), String> {
+        let broken = |what: String| format!("the shared link is broken: {what}");
+        self.system
+            .validate()
+            .map_err(|e| broken(format!("system: {e}")))?;
+        let n = self.system.dof();
+        let d = &self.design;
+        for (name, m) in [
+            ("j1", &d.j1),
+            ("j2", &d.j2),
+            ("g_d", &d.g_d),
+            ("k_v", &d.k_v),
+        ] {
+            if m.nrows() != n || m.ncols() != n || m.iter().any(|v| !v.is_finite()) {
+                return Err(broken(format!("{name} must be a finite {n}×{n} matrix")));
+            }
+        }
+        let vectors = [
+            ("q_star", &d.q_star),
+            ("q_min", &d.domain.q_min),
+            ("q_max", &d.domain.q_max),
+            ("p_min", &d.domain.p_min),
+            ("p_max", &d.domain.p_max),
+        ];
+        for (name, v) in vectors {
+            if v.len() != n || v.iter().any(|x| !x.is_finite()) {
+                return Err(broken(format!("{name} must be {n} finite numbers")));
+            }
+        }
+        if !(d.c.is_finite() && d.lambda.is_finite()) {
+            return Err(broken("c and lambda must be finite".into()));
+        }
+        limits::check_points(self.points).map_err(|e| broken(e.to_string()))?;
+        if !(self.learning_rate.is_finite()
+            && self.learning_rate > 0.0
+            && self.learning_rate <= 1.0)
+        {
+            return Err(broken(format!(
+                "learning_rate = {} must be in (0, 1]",
+                self.learning_rate
+            )));
+        }
+        Ok(())
     }
 }
 
@@ -113,6 +171,142 @@ mod tests {
         let fragment = shared.to_fragment();
         let back = SharedDesign::from_fragment(&format!("#{fragment}"));
         assert_eq!(back, Ok(Some(shared)));
+    }
+
+    use rand_chacha::rand_core::{RngCore, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use serde_json::Value;
+
+    fn below(rng: &mut ChaCha8Rng, n: usize) -> usize {
+        (rng.next_u64() % n.max(1) as u64) as usize
+    }
+
+    fn extreme(rng: &mut ChaCha8Rng) -> Value {
+        let extremes = [
+            Value::from(0),
+            Value::from(-1),
+            Value::from(1e308),
+            Value::from(u64::MAX),
+            Value::from(i64::MIN),
+            Value::from("NaN"),
+            Value::Null,
+            Value::Array(vec![]),
+            Value::Array(vec![Value::from(1e308); 2000]),
+            serde_json::json!({"data": [1.0], "nrows": u64::MAX, "ncols": 2}),
+            serde_json::json!([[1.0, 2.0], 18446744073709551615u64, 2]),
+        ];
+        extremes[below(rng, extremes.len())].clone()
+    }
+
+    /// A link from `doc` with one structure-aware mutation (extreme value,
+    /// removed key, `other`'s subtree grafted, duplicated array), then
+    /// sometimes a flipped byte or truncation of the fragment.
+    fn mutated_link(rng: &mut ChaCha8Rng, mut doc: Value, other: &Value) -> String {
+        // Pick a node by walking down at random (a JSON pointer).
+        let mut pointer = String::new();
+        while below(rng, 3) != 0 {
+            let step = match doc.pointer(&pointer) {
+                Some(Value::Object(map)) if !map.is_empty() => {
+                    let keys: Vec<&String> = map.keys().collect();
+                    keys[below(rng, keys.len())].clone()
+                }
+                Some(Value::Array(items)) if !items.is_empty() => {
+                    below(rng, items.len()).to_string()
+                }
+                _ => break,
+            };
+            pointer = format!("{pointer}/{step}");
+        }
+        let graft = other.pointer(&pointer).cloned();
+        let kind = below(rng, 4);
+        let value = extreme(rng);
+        let key = rng.next_u64() as usize;
+        if let Some(node) = doc.pointer_mut(&pointer) {
+            match (kind, node) {
+                (0, node) => *node = value,
+                (1, Value::Object(map)) if !map.is_empty() => {
+                    let keys: Vec<String> = map.keys().cloned().collect();
+                    map.remove(&keys[key % keys.len()]);
+                }
+                (2, node) => *node = graft.unwrap_or(value),
+                (_, Value::Array(items)) => {
+                    let copy = items.clone();
+                    items.extend(copy);
+                }
+                (_, node) => *node = value,
+            }
+        }
+        let fragment = format!("#{PREFIX}{}", percent_encode(&doc.to_string()));
+        if below(rng, 4) != 0 {
+            return fragment;
+        }
+        let mut bytes = fragment.into_bytes();
+        let i = below(rng, bytes.len());
+        if below(rng, 2) == 0 {
+            bytes[i] ^= 1 << below(rng, 8);
+        } else {
+            bytes.truncate(i);
+        }
+        String::from_utf8_lossy(&bytes).into_owned()
+    }
+
+    /// Parses a link the way the explorer does and uses it: applied to the
+    /// settings and, if `train` and the design is feasible, a trainer built
+    /// from it takes a step. Returns (accepted, trained).
+    fn use_link(fragment: &str, train: bool) -> (bool, bool) {
+        let Ok(Some(shared)) = SharedDesign::from_fragment(fragment) else {
+            return (false, false);
+        };
+        let mut settings = Settings::for_system(System::pendulum());
+        shared.apply_to(&mut settings);
+        assert!(limits::check_points(settings.config.points).is_ok());
+        let valid = nidapbc_core::design::ValidDesign::new(
+            settings.system.clone(),
+            settings.design.clone(),
+        );
+        match valid {
+            Ok(design) if train => {
+                let mut trainer =
+                    nidapbc_core::train::trainer::Trainer::new(design, settings.config);
+                let _: bool = trainer.step();
+                (true, true)
+            }
+            _ => (true, false),
+        }
+    }
+
+    /// Seeded structure-aware mutations of real links (issue 16); no case
+    /// may panic.
+    #[test]
+    fn mutated_links_never_panic() {
+        use std::panic::{catch_unwind, AssertUnwindSafe};
+        let docs: Vec<Value> = [System::pendulum(), System::double_pendulum()]
+            .into_iter()
+            .map(|system| {
+                let shared = SharedDesign::from_settings(&Settings::for_system(system));
+                serde_json::to_value(&shared).expect("serialises")
+            })
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(16);
+        let start = web_time::Instant::now();
+        let (mut cases, mut accepted, mut trained) = (0, 0, 0);
+        while cases < 3000 && start.elapsed().as_secs_f64() < 3.0 {
+            let which = below(&mut rng, 2);
+            let fragment = mutated_link(&mut rng, docs[which].clone(), &docs[1 - which]);
+            let outcome = catch_unwind(AssertUnwindSafe(|| use_link(&fragment, trained < 40)));
+            let Ok((ok, built)) = outcome else {
+                panic!("case {cases} panicked on this link:\n{fragment}");
+            };
+            accepted += usize::from(ok);
+            trained += usize::from(built);
+            cases += 1;
+        }
+        let secs = start.elapsed().as_secs_f64();
+        println!(
+            "share fuzz: {cases} links in {secs:.2} s ({:.0}/s), {accepted} accepted, {trained} trained a step",
+            cases as f64 / secs
+        );
+        assert!(cases >= 200);
     }
 
     #[test]

@@ -7,6 +7,7 @@ use nalgebra::{DMatrix, DVector};
 use std::path::PathBuf;
 
 use nidapbc_core::design::{Design, ResidualPoints};
+use nidapbc_core::limits;
 use nidapbc_core::plant::System;
 use nidapbc_core::train::trainer::{Schedule, TrainConfig};
 
@@ -146,7 +147,15 @@ pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)
     } else if g_d_given || args.q_star.is_some() {
         design.k_v = design.default_k_v(&system);
     }
-    let mut config = TrainConfig::default_for(&system);
+    let config = training_config(args, &system)?;
+    Ok((system, design, config))
+}
+
+/// The training configuration the arguments describe, its sizes checked
+/// against `nidapbc_core::limits` before anything is allocated.
+fn training_config(args: &TrainArgs, system: &System) -> Result<TrainConfig> {
+    let n = system.dof();
+    let mut config = TrainConfig::default_for(system);
     config.seed = args.seed;
     if args.schedule == ScheduleArg::Paper {
         config.schedule = Schedule::paper();
@@ -163,21 +172,27 @@ pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)
         config.schedule.lbfgs_resample_every = every;
     }
     if let Some(margin) = args.sample_margin {
+        if !(margin.is_finite() && (0.0..=10.0).contains(&margin)) {
+            bail!("--sample-margin must be a number from 0 to 10 (got {margin})");
+        }
         config.sampling.margin = margin;
     }
     if let Some(fraction) = args.edge_fraction {
+        if !(0.0..=1.0).contains(&fraction) {
+            bail!("--edge-fraction must be a number from 0 to 1 (got {fraction})");
+        }
         config.sampling.edge_fraction = fraction;
     }
     if let Some(memory) = args.lbfgs_memory {
-        config.schedule.lbfgs_memory = memory.max(1);
+        let memory = memory.max(1);
+        limits::check_lbfgs_memory(memory).map_err(|e| anyhow::anyhow!("--lbfgs-memory: {e}"))?;
+        config.schedule.lbfgs_memory = memory;
     }
     if let Some(every) = args.resample_every {
         config.schedule.resample_every = every;
     }
     if let Some(points) = args.points {
-        if points == 0 {
-            bail!("--points must be positive");
-        }
+        limits::check_points(points).map_err(|e| anyhow::anyhow!("--points: {e}"))?;
         config.points = points;
     }
     if let Some(lr) = args.lr {
@@ -187,12 +202,17 @@ pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)
         config.adam.learning_rate = lr;
     }
     if let Some(hidden) = &args.hidden {
-        if hidden.is_empty() || hidden.contains(&0) {
-            bail!("--hidden needs at least one positive width");
-        }
+        limits::check_hidden(hidden).map_err(|e| anyhow::anyhow!("--hidden: {e}"))?;
         config.net.hidden = hidden.clone();
     }
-    Ok((system, design, config))
+    limits::check_training(
+        n,
+        &config.net.hidden,
+        config.points,
+        config.schedule.lbfgs_memory,
+    )
+    .map_err(|e| anyhow::anyhow!("--points/--hidden: {e}"))?;
+    Ok(config)
 }
 
 /// Parses a matrix given as a scalar (`-0.5`, meaning `diag(-0.5)`), a

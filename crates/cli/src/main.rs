@@ -172,8 +172,26 @@ fn read_weights(path: &PathBuf) -> Result<TrainedModel> {
         .with_context(|| format!("{} is not a usable weights file", path.display()))
 }
 
+/// Refuses an output path whose folder does not exist before any work is
+/// done (a long run should not end in "cannot write").
+fn check_out_dir(out: &std::path::Path) -> Result<()> {
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => std::path::Path::new("."),
+    };
+    if !parent.is_dir() {
+        anyhow::bail!(
+            "--out: cannot write {}: {} is not a directory",
+            out.display(),
+            parent.display()
+        );
+    }
+    Ok(())
+}
+
 fn train(args: TrainArgs) -> Result<()> {
     let (system, design, config) = setup_from_args(&args)?;
+    check_out_dir(&args.out)?;
     let design = ValidDesign::new(system, design).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut trainer = Trainer::new(design, config);
     for warning in trainer.warnings() {

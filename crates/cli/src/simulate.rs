@@ -7,6 +7,7 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 
 use nidapbc_core::check::CheckConfig;
+use nidapbc_core::limits;
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::sim::{simulate_baseline, simulate_neural, SimConfig, Trajectory};
 
@@ -24,9 +25,16 @@ pub fn simulate_to_csv(
     if !(dt.is_finite() && dt > 0.0) {
         bail!("--dt must be a positive number");
     }
+    let t_end_s = t_end.unwrap_or(if n == 1 { 20.0 } else { 30.0 });
+    limits::check_sim(dt, t_end_s).map_err(|e| anyhow::anyhow!("--t-end/--dt: {e}"))?;
+    if let Some(limit) = torque_limit {
+        if limit.is_nan() || limit < 0.0 {
+            bail!("--torque-limit must be a non-negative number (got {limit})");
+        }
+    }
     let config = SimConfig {
         dt_s: dt,
-        t_end_s: t_end.unwrap_or(if n == 1 { 20.0 } else { 30.0 }),
+        t_end_s,
         torque_limit,
         record_every: 1,
     };

@@ -9,6 +9,7 @@
 pub mod bench;
 pub mod check;
 pub mod design;
+pub mod limits;
 pub mod model;
 pub mod nn;
 pub mod plant;

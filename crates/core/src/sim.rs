@@ -99,9 +99,11 @@ pub fn is_blown_up(x: &[f64]) -> bool {
     x.iter().any(|v| !v.is_finite() || v.abs() > BLOW_UP_NORM)
 }
 
-/// `u` clamped to `±limit` on every axis (N·m), if a limit is set.
+/// `u` clamped to `±limit` on every axis (N·m), if a limit is set. A
+/// negative limit counts as its magnitude and a NaN limit as none (never a
+/// panic in `f64::clamp`).
 pub fn saturate(mut u: DVector<f64>, torque_limit: Option<f64>) -> DVector<f64> {
-    if let Some(limit) = torque_limit {
+    if let Some(limit) = torque_limit.map(f64::abs).filter(|l| !l.is_nan()) {
         u.iter_mut().for_each(|v| *v = v.clamp(-limit, limit));
     }
     u
@@ -166,7 +168,7 @@ impl Simulation {
         if self.finished {
             1.0
         } else {
-            self.step as f64 / (self.steps + 1) as f64
+            self.step as f64 / (self.steps as f64 + 1.0)
         }
     }
 

@@ -9,6 +9,7 @@ use serde_json::{Map, Value};
 use thiserror::Error;
 
 use crate::design::{Design, Domain, ResidualPoints};
+use crate::limits;
 use crate::model::{TrainedModel, TrainingRecord};
 use crate::nn::kernel::{Layer, Mlp};
 use crate::nn::networks::{Networks, R2_EPSILON};
@@ -171,7 +172,10 @@ pub fn to_json(model: &TrainedModel) -> String {
         },
         training: FileTraining {
             seed: model.record.seed,
-            steps: model.record.adam_steps + model.record.lbfgs_iterations,
+            steps: model
+                .record
+                .adam_steps
+                .saturating_add(model.record.lbfgs_iterations),
             adam_steps: model.record.adam_steps,
             lbfgs_iterations: model.record.lbfgs_iterations,
             loss: model.record.loss,
@@ -207,6 +211,7 @@ fn check_network(
             format!("'{}' is not supported (only 'tanh')", net.activation),
         ));
     }
+    check_layer_sizes(field, &net.layers)?;
     let (mlp, params) = Mlp::from_layers(&net.layers)
         .map_err(|e| invalid(&format!("{field}.layers"), e.to_string()))?;
     if mlp.layer_count() < 2 {
@@ -230,6 +235,55 @@ fn check_network(
     Ok((mlp, params))
 }
 
+/// Refuses a network deeper or wider than [`limits`] allows before any
+/// matrix is built from it.
+fn check_layer_sizes(field: &str, layers: &[Layer]) -> Result<(), WeightsError> {
+    let layers_field = format!("{field}.layers");
+    if layers.len() > limits::MAX_HIDDEN_DEPTH + 1 {
+        return Err(invalid(
+            &layers_field,
+            format!(
+                "{} layers ({} hidden) is above the limit of {} hidden layers",
+                layers.len(),
+                layers.len() - 1,
+                limits::MAX_HIDDEN_DEPTH
+            ),
+        ));
+    }
+    for (i, layer) in layers.iter().enumerate() {
+        let widths = std::iter::once(layer.weight.len())
+            .chain(layer.weight.iter().map(Vec::len))
+            .chain(std::iter::once(layer.bias.len()))
+            .filter(|&w| w > 0);
+        limits::check_widths(&format!("{layers_field}[{i}]"), widths)
+            .map_err(|e| invalid(&format!("{layers_field}[{i}]"), e.to_string()))?;
+    }
+    Ok(())
+}
+
+/// The training record's counts: each within [`limits::MAX_STEP_COUNT`]
+/// and `steps = adam_steps + lbfgs_iterations` (checked arithmetic).
+fn check_training_counts(training: &FileTraining) -> Result<(), WeightsError> {
+    for (name, value) in [
+        ("training.steps", training.steps),
+        ("training.adam_steps", training.adam_steps),
+        ("training.lbfgs_iterations", training.lbfgs_iterations),
+    ] {
+        limits::check_step_count(name, value).map_err(|e| invalid(name, e.to_string()))?;
+    }
+    match training.adam_steps.checked_add(training.lbfgs_iterations) {
+        Some(sum) if sum == training.steps => Ok(()),
+        Some(sum) => Err(WeightsError::Inconsistent(format!(
+            "training.steps = {} but adam_steps + lbfgs_iterations = {sum}",
+            training.steps
+        ))),
+        None => Err(invalid(
+            "training.lbfgs_iterations",
+            "adam_steps + lbfgs_iterations overflows",
+        )),
+    }
+}
+
 /// Reads a `neural-ida-pbc` v1 document.
 pub fn from_json(text: &str) -> Result<TrainedModel, WeightsError> {
     let value: Value = serde_json::from_str(text).map_err(|e| WeightsError::Json(e.to_string()))?;
@@ -248,6 +302,7 @@ pub fn from_json(text: &str) -> Result<TrainedModel, WeightsError> {
     }
     let file: WeightsFile =
         serde_json::from_value(value).map_err(|e| invalid("document", e.to_string()))?;
+    check_training_counts(&file.training)?;
 
     let damping_rows = &file.system.damping;
     let mut system = match file.system.name.as_str() {
@@ -307,13 +362,6 @@ pub fn from_json(text: &str) -> Result<TrainedModel, WeightsError> {
             "r_a.epsilon",
             format!("{epsilon} is not supported (this tool uses {R2_EPSILON})"),
         ));
-    }
-    if file.training.steps != file.training.adam_steps + file.training.lbfgs_iterations {
-        return Err(WeightsError::Inconsistent(format!(
-            "training.steps = {} but adam_steps + lbfgs_iterations = {}",
-            file.training.steps,
-            file.training.adam_steps + file.training.lbfgs_iterations
-        )));
     }
     let mut theta = theta_h;
     theta.extend(theta_r);
