@@ -35,9 +35,9 @@ pub struct TrainArgs {
     /// J2 (skew-symmetric), same forms as --j1.
     #[arg(long, allow_hyphen_values = true)]
     pub j2: Option<String>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub c: Option<f64>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub lambda: Option<f64>,
     /// G_d (SPD), same forms as --j1.
     #[arg(long)]
@@ -55,44 +55,44 @@ pub struct TrainArgs {
     /// literal loss) instead of at p = 0.
     #[arg(long)]
     pub literal: bool,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0)]
     pub seed: u64,
     /// Collocation points (default per system).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub points: Option<usize>,
     /// Stop after this many steps (Adam steps + L-BFGS iterations).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub max_steps: Option<u64>,
     /// Adam learning rate.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub lr: Option<f64>,
     #[arg(long, value_enum, default_value = "fast")]
     pub schedule: ScheduleArg,
     /// Adam steps at most before L-BFGS takes over.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub max_adam_steps: Option<u64>,
     /// L-BFGS iterations at most.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub max_lbfgs_iterations: Option<u64>,
     /// Resample the collocation points every this many Adam steps.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub resample_every: Option<u64>,
     /// Resample the points and restart L-BFGS every this many iterations.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub lbfgs_resample_every: Option<u64>,
     /// Draw collocation points from Ω widened by this fraction of its
     /// half-width on every side.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub sample_margin: Option<f64>,
     /// Fraction of collocation points drawn with the arcsine density
     /// (denser near the faces of Ω).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub edge_fraction: Option<f64>,
     /// L-BFGS memory (pairs kept).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub lbfgs_memory: Option<usize>,
     /// Hidden layer widths, e.g. 20,20,20.
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
     pub hidden: Option<Vec<usize>>,
     #[arg(long)]
     pub out: PathBuf,

@@ -44,12 +44,12 @@ enum Command {
         /// Initial state (q…, p…) as a list; default: the SPEC §7 set.
         #[arg(long, allow_hyphen_values = true)]
         x0: Option<String>,
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         t_end: Option<f64>,
-        #[arg(long, default_value_t = 0.01)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = 0.01)]
         dt: f64,
         /// Symmetric torque limit, N·m.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         torque_limit: Option<f64>,
         #[arg(long)]
         out: PathBuf,
