@@ -7,6 +7,7 @@ use nalgebra::{DMatrix, DVector};
 use std::path::PathBuf;
 
 use nidapbc_core::design::{Design, ResidualPoints};
+use nidapbc_core::limits;
 use nidapbc_core::plant::System;
 use nidapbc_core::train::trainer::{Schedule, TrainConfig};
 
@@ -34,9 +35,9 @@ pub struct TrainArgs {
     /// J2 (skew-symmetric), same forms as --j1.
     #[arg(long, allow_hyphen_values = true)]
     pub j2: Option<String>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub c: Option<f64>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub lambda: Option<f64>,
     /// G_d (SPD), same forms as --j1.
     #[arg(long)]
@@ -54,44 +55,44 @@ pub struct TrainArgs {
     /// literal loss) instead of at p = 0.
     #[arg(long)]
     pub literal: bool,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0)]
     pub seed: u64,
     /// Collocation points (default per system).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub points: Option<usize>,
     /// Stop after this many steps (Adam steps + L-BFGS iterations).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub max_steps: Option<u64>,
     /// Adam learning rate.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub lr: Option<f64>,
     #[arg(long, value_enum, default_value = "fast")]
     pub schedule: ScheduleArg,
     /// Adam steps at most before L-BFGS takes over.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub max_adam_steps: Option<u64>,
     /// L-BFGS iterations at most.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub max_lbfgs_iterations: Option<u64>,
     /// Resample the collocation points every this many Adam steps.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub resample_every: Option<u64>,
     /// Resample the points and restart L-BFGS every this many iterations.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub lbfgs_resample_every: Option<u64>,
     /// Draw collocation points from Ω widened by this fraction of its
     /// half-width on every side.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub sample_margin: Option<f64>,
     /// Fraction of collocation points drawn with the arcsine density
     /// (denser near the faces of Ω).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub edge_fraction: Option<f64>,
     /// L-BFGS memory (pairs kept).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub lbfgs_memory: Option<usize>,
     /// Hidden layer widths, e.g. 20,20,20.
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
     pub hidden: Option<Vec<usize>>,
     #[arg(long)]
     pub out: PathBuf,
@@ -146,7 +147,15 @@ pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)
     } else if g_d_given || args.q_star.is_some() {
         design.k_v = design.default_k_v(&system);
     }
-    let mut config = TrainConfig::default_for(&system);
+    let config = training_config(args, &system)?;
+    Ok((system, design, config))
+}
+
+/// The training configuration the arguments describe, its sizes checked
+/// against `nidapbc_core::limits` before anything is allocated.
+fn training_config(args: &TrainArgs, system: &System) -> Result<TrainConfig> {
+    let n = system.dof();
+    let mut config = TrainConfig::default_for(system);
     config.seed = args.seed;
     if args.schedule == ScheduleArg::Paper {
         config.schedule = Schedule::paper();
@@ -163,21 +172,27 @@ pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)
         config.schedule.lbfgs_resample_every = every;
     }
     if let Some(margin) = args.sample_margin {
+        if !(margin.is_finite() && (0.0..=10.0).contains(&margin)) {
+            bail!("--sample-margin must be a number from 0 to 10 (got {margin})");
+        }
         config.sampling.margin = margin;
     }
     if let Some(fraction) = args.edge_fraction {
+        if !(0.0..=1.0).contains(&fraction) {
+            bail!("--edge-fraction must be a number from 0 to 1 (got {fraction})");
+        }
         config.sampling.edge_fraction = fraction;
     }
     if let Some(memory) = args.lbfgs_memory {
-        config.schedule.lbfgs_memory = memory.max(1);
+        let memory = memory.max(1);
+        limits::check_lbfgs_memory(memory).map_err(|e| anyhow::anyhow!("--lbfgs-memory: {e}"))?;
+        config.schedule.lbfgs_memory = memory;
     }
     if let Some(every) = args.resample_every {
         config.schedule.resample_every = every;
     }
     if let Some(points) = args.points {
-        if points == 0 {
-            bail!("--points must be positive");
-        }
+        limits::check_points(points).map_err(|e| anyhow::anyhow!("--points: {e}"))?;
         config.points = points;
     }
     if let Some(lr) = args.lr {
@@ -187,12 +202,17 @@ pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)
         config.adam.learning_rate = lr;
     }
     if let Some(hidden) = &args.hidden {
-        if hidden.is_empty() || hidden.contains(&0) {
-            bail!("--hidden needs at least one positive width");
-        }
+        limits::check_hidden(hidden).map_err(|e| anyhow::anyhow!("--hidden: {e}"))?;
         config.net.hidden = hidden.clone();
     }
-    Ok((system, design, config))
+    limits::check_training(
+        n,
+        &config.net.hidden,
+        config.points,
+        config.schedule.lbfgs_memory,
+    )
+    .map_err(|e| anyhow::anyhow!("--points/--hidden: {e}"))?;
+    Ok(config)
 }
 
 /// Parses a matrix given as a scalar (`-0.5`, meaning `diag(-0.5)`), a

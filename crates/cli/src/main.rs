@@ -44,12 +44,12 @@ enum Command {
         /// Initial state (q…, p…) as a list; default: the SPEC §7 set.
         #[arg(long, allow_hyphen_values = true)]
         x0: Option<String>,
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         t_end: Option<f64>,
-        #[arg(long, default_value_t = 0.01)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = 0.01)]
         dt: f64,
         /// Symmetric torque limit, N·m.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         torque_limit: Option<f64>,
         #[arg(long)]
         out: PathBuf,
@@ -172,8 +172,26 @@ fn read_weights(path: &PathBuf) -> Result<TrainedModel> {
         .with_context(|| format!("{} is not a usable weights file", path.display()))
 }
 
+/// Refuses an output path whose folder does not exist before any work is
+/// done (a long run should not end in "cannot write").
+fn check_out_dir(out: &std::path::Path) -> Result<()> {
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => std::path::Path::new("."),
+    };
+    if !parent.is_dir() {
+        anyhow::bail!(
+            "--out: cannot write {}: {} is not a directory",
+            out.display(),
+            parent.display()
+        );
+    }
+    Ok(())
+}
+
 fn train(args: TrainArgs) -> Result<()> {
     let (system, design, config) = setup_from_args(&args)?;
+    check_out_dir(&args.out)?;
     let design = ValidDesign::new(system, design).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut trainer = Trainer::new(design, config);
     for warning in trainer.warnings() {
