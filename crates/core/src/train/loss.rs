@@ -709,6 +709,19 @@ impl Loss {
         terms
     }
 
+    /// Every block's collocation points and their `p = 0` copies (when a
+    /// residual is taken there), in block order, and the point `x*`: what
+    /// the Gauss–Newton rows are formed at
+    /// ([`crate::train::gauss_newton`]).
+    pub(crate) fn residual_sets(&self) -> (Vec<(&PointSet, Option<&PointSet>)>, Option<&PointSet>) {
+        let sets = self
+            .chunks
+            .iter()
+            .map(|chunk| (&chunk.colloc, chunk.zero_p.as_ref()))
+            .collect();
+        (sets, self.chunks.first().map(|chunk| &chunk.star))
+    }
+
     /// Number of channels carried per collocation point (for flop counts):
     /// at the collocation points and at their `p = 0` copies (0 if none).
     pub fn channels(&self) -> (usize, usize) {

@@ -4,6 +4,7 @@
 
 pub mod collocation;
 pub mod eig;
+pub mod gauss_newton;
 pub mod loss;
 pub mod optim;
 pub mod trainer;

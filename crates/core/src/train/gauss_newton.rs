@@ -1,0 +1,365 @@
+//! Gauss–Newton / Levenberg–Marquardt on the `H_a` weights (issue 11).
+//!
+//! The squared part of the loss is a sum of squared residual rows, each
+//! linear in `∇ₓH_d` (and `H_d(x*)`), so each row's derivative with
+//! respect to `θ_Ha` is one adjoint of the network:
+//!
+//! - matching, per collocation point, `n` rows
+//!   `√(w_m/N) ((I + J1) ∂H_d/∂p − ∂H/∂p)`;
+//! - comp, per point, `n` rows `√(w_c λ/N) (G_d (q − q*) − ∂H_d/∂q)` at the
+//!   point or at its `p = 0` copy (`design.comp_points`);
+//! - eq at `x*`: `√w_e ∇H_d(x*)` (`2n` rows) and `√w_e H_d(x*)` (one row).
+//!
+//! With these scalings `Σ r² = w_m f_matching + w_c λ f_comp +
+//! w_e (H_d(x*)² + ‖∇H_d(x*)‖²)`, exactly the squared part of
+//! [`Loss::evaluate`]'s total. The hinge terms (`f_lyap` and the
+//! `max{0, −H_d}` part of `f_eq`) vanish at a solution and are handled to
+//! first order: the step uses the loss's exact gradient `g` (which is
+//! `2Jᵀr` plus the hinges' gradient; the transient residual does not
+//! depend on `θ_Ha`) with the Gauss–Newton curvature `2JᵀJ`.
+//!
+//! The Jacobian is exact: each point is run forward at gradient order once
+//! (batch 1), and each of its rows is one reverse pass of the kernel seeded
+//! on that row's output channels. Points run in parallel natively (rayon),
+//! each writing its own rows, so `J` is bit-identical for any thread count;
+//! `JᵀJ` is formed by column blocks, each block's product independent.
+//!
+//! The step solves `(JᵀJ + μ D) δ = −g/2` by dense Cholesky (nalgebra:
+//! the `faer` crate is not available offline here), `D = diag(JᵀJ)`
+//! floored, and is accepted by the gain ratio of the actual to the
+//! predicted reduction of the loss; `μ` follows Nielsen's schedule. A
+//! failed factorisation raises `μ`; nothing here panics.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::nn::kernel::{gradient_channel, Mlp, Order, Workspace, VALUE_CHANNEL};
+use crate::train::collocation::PointSet;
+use crate::train::loss::Loss;
+
+/// The residual rows and their Jacobian with respect to `θ_Ha`.
+#[derive(Clone, Debug, Default)]
+pub struct Rows {
+    /// `m` residuals.
+    pub residuals: Vec<f64>,
+    /// `m × params`, row-major.
+    pub jacobian: Vec<f64>,
+    pub params: usize,
+}
+
+impl Rows {
+    pub fn count(&self) -> usize {
+        self.residuals.len()
+    }
+    /// `Σ r²`: the squared part of the loss.
+    pub fn sum_of_squares(&self) -> f64 {
+        self.residuals.iter().map(|r| r * r).sum()
+    }
+    /// `Jᵀ r`.
+    pub fn jt_r(&self) -> Vec<f64> {
+        let mut out = vec![0.0; self.params];
+        for (row, r) in self
+            .jacobian
+            .chunks(self.params.max(1))
+            .zip(&self.residuals)
+        {
+            for (o, j) in out.iter_mut().zip(row) {
+                *o += j * r;
+            }
+        }
+        out
+    }
+}
+
+/// One collocation point: where the matching rows and the comp rows are
+/// taken (the same point unless comp is taken at `p = 0`).
+struct PointRef<'a> {
+    x: &'a [f64],
+    h_grad: &'a [f64],
+    comp: Option<(&'a [f64], &'a [f64])>,
+}
+
+/// What every row needs besides its point.
+struct RowContext<'a> {
+    net: &'a Mlp,
+    n: usize,
+    a: DMatrix<f64>,
+    g_d: &'a DMatrix<f64>,
+    q_star: &'a [f64],
+    matching_scale: f64,
+    comp_scale: f64,
+    eq_scale: f64,
+}
+
+/// Batch-1 buffers of one thread.
+#[derive(Default)]
+struct PointBuffers {
+    ws: Workspace,
+    ws_comp: Workspace,
+    adj: Vec<f64>,
+}
+
+/// Rows per collocation point (`n` matching, `n` comp).
+pub fn rows_per_point(n: usize) -> usize {
+    2 * n
+}
+
+/// The rows at `x*` (`∇H_d(x*)`, then `H_d(x*)`).
+pub fn star_rows(n: usize) -> usize {
+    2 * n + 1
+}
+
+/// Every residual row at `theta_h` and its exact Jacobian, in the order:
+/// per collocation point (block order) `n` matching then `n` comp rows,
+/// then the `2n + 1` rows at `x*`.
+pub fn residual_rows(loss: &Loss, theta_h: &[f64]) -> Rows {
+    let n = loss.system().dof();
+    let d = 2 * n;
+    let design = loss.design();
+    let w = loss.term_weights;
+    let inv_n = 1.0 / loss.point_count().max(1) as f64;
+    let ctx = RowContext {
+        net: &loss.nets().h_a,
+        n,
+        a: design.interconnection(),
+        g_d: &design.g_d,
+        q_star: &design.q_star,
+        matching_scale: (w.matching * inv_n).max(0.0).sqrt(),
+        comp_scale: (w.comp * design.lambda * inv_n).max(0.0).sqrt(),
+        eq_scale: w.eq.max(0.0).sqrt(),
+    };
+    let (sets, star) = loss.residual_sets();
+    let comp_at_zero_p = design.comp_points == crate::design::ResidualPoints::ZeroMomentum;
+    let mut points = Vec::with_capacity(loss.point_count());
+    for (colloc, zero_p) in sets {
+        for k in 0..colloc.len() {
+            let (x, h_grad) = point_of(colloc, k, d);
+            let comp = match zero_p {
+                Some(set) if comp_at_zero_p => Some(point_of(set, k, d)),
+                _ => None,
+            };
+            points.push(PointRef { x, h_grad, comp });
+        }
+    }
+    let p = ctx.net.param_count();
+    let rpp = rows_per_point(n);
+    let m = points.len() * rpp + star.map_or(0, |_| star_rows(n));
+    let mut rows = Rows {
+        residuals: vec![0.0; m],
+        jacobian: vec![0.0; m * p],
+        params: p,
+    };
+    let point_part = points.len() * rpp;
+    let (jac_points, jac_star) = rows.jacobian.split_at_mut(point_part * p);
+    let (res_points, res_star) = rows.residuals.split_at_mut(point_part);
+    let work = |buffers: &mut PointBuffers,
+                ((jac, res), point): ((&mut [f64], &mut [f64]), &PointRef)| {
+        point_rows(&ctx, theta_h, point, buffers, res, jac);
+    };
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        use rayon::prelude::*;
+        jac_points
+            .par_chunks_mut((rpp * p).max(1))
+            .zip(res_points.par_chunks_mut(rpp.max(1)))
+            .zip(points.par_iter())
+            .for_each_init(PointBuffers::default, work);
+    }
+    #[cfg(target_arch = "wasm32")]
+    {
+        let mut buffers = PointBuffers::default();
+        jac_points
+            .chunks_mut((rpp * p).max(1))
+            .zip(res_points.chunks_mut(rpp.max(1)))
+            .zip(points.iter())
+            .for_each(|item| work(&mut buffers, item));
+    }
+    if let Some(star) = star {
+        star_point_rows(&ctx, theta_h, star, res_star, jac_star);
+    }
+    rows
+}
+
+/// Point `k` of a set: its state and the plant's energy gradient there.
+fn point_of(set: &PointSet, k: usize, d: usize) -> (&[f64], &[f64]) {
+    (&set.x[k * d..(k + 1) * d], &set.h_grad[k * d..(k + 1) * d])
+}
+
+/// One reverse pass: `jac_row = ∂(seedᵀ out)/∂θ`.
+fn adjoint_row(net: &Mlp, theta_h: &[f64], ws: &mut Workspace, adj: &[f64], jac_row: &mut [f64]) {
+    jac_row.iter_mut().for_each(|v| *v = 0.0);
+    net.backward(theta_h, ws, adj, jac_row);
+}
+
+fn clear(adj: &mut Vec<f64>, len: usize) {
+    adj.clear();
+    adj.resize(len, 0.0);
+}
+
+/// The matching and comp rows of one point.
+fn point_rows(
+    ctx: &RowContext,
+    theta_h: &[f64],
+    point: &PointRef,
+    buffers: &mut PointBuffers,
+    res: &mut [f64],
+    jac: &mut [f64],
+) {
+    let n = ctx.n;
+    let p = ctx.net.param_count();
+    let PointBuffers { ws, ws_comp, adj } = buffers;
+    ctx.net.forward(theta_h, point.x, Order::Gradient, ws);
+    for i in 0..n {
+        let mut r = -point.h_grad[n + i];
+        clear(adj, ws.out.len());
+        for j in 0..n {
+            let channel = gradient_channel(n + j);
+            r += ctx.a[(i, j)] * (point.h_grad[n + j] + ws.output(channel, 0, 0));
+            adj[ws.output_index(channel, 0, 0)] = ctx.matching_scale * ctx.a[(i, j)];
+        }
+        res[i] = ctx.matching_scale * r;
+        adjoint_row(ctx.net, theta_h, ws, adj, &mut jac[i * p..(i + 1) * p]);
+    }
+    let (x, h_grad, ws) = match point.comp {
+        Some((x, h_grad)) => {
+            ctx.net.forward(theta_h, x, Order::Gradient, ws_comp);
+            (x, h_grad, ws_comp)
+        }
+        None => (point.x, point.h_grad, ws),
+    };
+    for i in 0..n {
+        let target: f64 = (0..n)
+            .map(|j| ctx.g_d[(i, j)] * (x[j] - ctx.q_star[j]))
+            .sum();
+        let channel = gradient_channel(i);
+        let r = target - (h_grad[i] + ws.output(channel, 0, 0));
+        res[n + i] = ctx.comp_scale * r;
+        clear(adj, ws.out.len());
+        adj[ws.output_index(channel, 0, 0)] = -ctx.comp_scale;
+        let row = n + i;
+        adjoint_row(ctx.net, theta_h, ws, adj, &mut jac[row * p..(row + 1) * p]);
+    }
+}
+
+/// The `2n + 1` rows at `x*`.
+fn star_point_rows(
+    ctx: &RowContext,
+    theta_h: &[f64],
+    star: &PointSet,
+    res: &mut [f64],
+    jac: &mut [f64],
+) {
+    let d = 2 * ctx.n;
+    let p = ctx.net.param_count();
+    let mut ws = Workspace::default();
+    let mut adj = Vec::new();
+    ctx.net
+        .forward(theta_h, &star.x[..d], Order::Gradient, &mut ws);
+    for row in 0..=d {
+        let (channel, plant) = if row < d {
+            (gradient_channel(row), star.h_grad[row])
+        } else {
+            (VALUE_CHANNEL, star.h[0])
+        };
+        res[row] = ctx.eq_scale * (plant + ws.output(channel, 0, 0));
+        clear(&mut adj, ws.out.len());
+        adj[ws.output_index(channel, 0, 0)] = ctx.eq_scale;
+        adjoint_row(
+            ctx.net,
+            theta_h,
+            &mut ws,
+            &adj,
+            &mut jac[row * p..(row + 1) * p],
+        );
+    }
+}
+
+/// `JᵀJ` (`params × params`). Column blocks run in parallel natively, each
+/// an independent product: the result does not depend on the threads.
+pub fn gram(rows: &Rows) -> DMatrix<f64> {
+    let p = rows.params;
+    let m = rows.count();
+    // Row-major `m × p` read column-major is `Jᵀ` (`p × m`).
+    let jt = DMatrix::from_column_slice(p, m, &rows.jacobian);
+    let j = jt.transpose();
+    const BLOCK: usize = 64;
+    let starts: Vec<usize> = (0..p).step_by(BLOCK).collect();
+    let block = |&c0: &usize| {
+        let width = BLOCK.min(p - c0);
+        &jt * j.columns(c0, width)
+    };
+    #[cfg(not(target_arch = "wasm32"))]
+    let blocks: Vec<DMatrix<f64>> = {
+        use rayon::prelude::*;
+        starts.par_iter().map(block).collect()
+    };
+    #[cfg(target_arch = "wasm32")]
+    let blocks: Vec<DMatrix<f64>> = starts.iter().map(block).collect();
+    let mut out = DMatrix::zeros(p, p);
+    for (c0, b) in starts.iter().zip(blocks) {
+        out.columns_mut(*c0, b.ncols()).copy_from(&b);
+    }
+    out
+}
+
+/// Levenberg–Marquardt damping state (Nielsen's schedule).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Damping {
+    pub mu: f64,
+    pub nu: f64,
+}
+
+/// `μ` never falls below this after a rejection (so `μ = 0` recovers).
+pub const MU_FLOOR: f64 = 1e-12;
+/// Diagonal entries of `D` at least this fraction of the largest.
+pub const DIAG_FLOOR: f64 = 1e-10;
+
+impl Default for Damping {
+    fn default() -> Self {
+        Self { mu: 1e-3, nu: 2.0 }
+    }
+}
+
+impl Damping {
+    /// A step with gain ratio `rho > 0` was taken.
+    pub fn accept(&mut self, rho: f64) {
+        let t = 2.0 * rho - 1.0;
+        self.mu *= (1.0 / 3.0_f64).max(1.0 - t * t * t);
+        self.mu = self.mu.max(MU_FLOOR);
+        self.nu = 2.0;
+    }
+    /// The step was rejected or could not be computed.
+    pub fn reject(&mut self) {
+        self.mu = (self.mu * self.nu).max(MU_FLOOR);
+        self.nu *= 2.0;
+    }
+}
+
+/// `D = diag(JᵀJ)`, floored at [`DIAG_FLOOR`] of its largest entry.
+pub fn scaling(gram: &DMatrix<f64>) -> DVector<f64> {
+    let diag = gram.diagonal();
+    let max = diag.iter().copied().fold(0.0_f64, f64::max);
+    let floor = (DIAG_FLOOR * max).max(f64::MIN_POSITIVE);
+    diag.map(|v| if v.is_finite() { v.max(floor) } else { floor })
+}
+
+/// `δ` solving `(JᵀJ + μ D) δ = −g/2` (`g` the loss gradient), or `None`
+/// if the factorisation fails or the step is not finite.
+pub fn solve(
+    gram: &DMatrix<f64>,
+    d: &DVector<f64>,
+    grad: &DVector<f64>,
+    mu: f64,
+) -> Option<DVector<f64>> {
+    let mut system = gram.clone();
+    for i in 0..system.nrows() {
+        system[(i, i)] += mu * d[i];
+    }
+    let chol = system.cholesky()?;
+    let delta = chol.solve(&(grad * -0.5));
+    delta.iter().all(|v| v.is_finite()).then_some(delta)
+}
+
+/// The model's predicted reduction `−(gᵀδ + δᵀJᵀJδ)`.
+pub fn predicted_reduction(gram: &DMatrix<f64>, grad: &DVector<f64>, delta: &DVector<f64>) -> f64 {
+    -(grad.dot(delta) + delta.dot(&(gram * delta)))
+}
