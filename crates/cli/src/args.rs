@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use nidapbc_core::design::{Design, ResidualPoints};
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::{Schedule, TrainConfig};
+use nidapbc_core::train::trainer::{Optimizer, Schedule, TrainConfig};
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum SystemArg {
@@ -22,6 +22,14 @@ pub enum ScheduleArg {
     Fast,
     /// The paper's: Adam at lr 1e-3 until it stalls (≤ 20,000 steps), then L-BFGS.
     Paper,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+pub enum OptimizerArg {
+    /// Levenberg-Marquardt on the H_a weights after a short Adam warm-up.
+    GaussNewton,
+    /// L-BFGS on the H_a weights after Adam.
+    AdamLbfgs,
 }
 
 #[derive(clap::Args)]
@@ -67,6 +75,15 @@ pub struct TrainArgs {
     pub lr: Option<f64>,
     #[arg(long, value_enum, default_value = "fast")]
     pub schedule: ScheduleArg,
+    /// The optimiser after Adam (default: the schedule's).
+    #[arg(long, value_enum)]
+    pub optimizer: Option<OptimizerArg>,
+    /// Gauss-Newton iterations at most.
+    #[arg(long)]
+    pub max_gn_iterations: Option<u64>,
+    /// Adam warm-up steps before Gauss-Newton.
+    #[arg(long)]
+    pub gn_adam_steps: Option<u64>,
     /// Adam steps at most before L-BFGS takes over.
     #[arg(long)]
     pub max_adam_steps: Option<u64>,
@@ -95,6 +112,21 @@ pub struct TrainArgs {
     pub hidden: Option<Vec<usize>>,
     #[arg(long)]
     pub out: PathBuf,
+}
+
+/// `--optimizer`, `--max-gn-iterations`, `--gn-adam-steps`.
+fn apply_optimizer_args(args: &TrainArgs, schedule: &mut Schedule) {
+    match args.optimizer {
+        Some(OptimizerArg::GaussNewton) => schedule.optimizer = Optimizer::GaussNewton,
+        Some(OptimizerArg::AdamLbfgs) => schedule.optimizer = Optimizer::AdamLbfgs,
+        None => {}
+    }
+    if let Some(iterations) = args.max_gn_iterations {
+        schedule.max_gn_iterations = iterations;
+    }
+    if let Some(steps) = args.gn_adam_steps {
+        schedule.gn_adam_steps = steps;
+    }
 }
 
 /// The design and training configuration the arguments describe.
@@ -152,6 +184,7 @@ pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)
         config.schedule = Schedule::paper();
         config.adam.learning_rate = 1e-3;
     }
+    apply_optimizer_args(args, &mut config.schedule);
     if let Some(steps) = args.max_adam_steps {
         config.schedule.max_adam_steps = steps;
         config.schedule.min_adam_steps = config.schedule.min_adam_steps.min(steps);

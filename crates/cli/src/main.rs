@@ -203,10 +203,11 @@ fn train(args: TrainArgs) -> Result<()> {
     std::fs::write(&args.out, json)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     eprintln!(
-        "wrote {} ({} Adam steps + {} L-BFGS iterations, {:.1} s)",
+        "wrote {} ({} Adam steps + {} L-BFGS iterations + {} Gauss-Newton iterations, {:.1} s)",
         args.out.display(),
         trainer.adam_steps(),
         trainer.lbfgs_iterations(),
+        trainer.gn_iterations(),
         start.elapsed().as_secs_f64()
     );
     Ok(())

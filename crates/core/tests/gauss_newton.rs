@@ -151,3 +151,60 @@ fn failed_factorisation_raises_mu_and_recovers() {
     damping.accept(0.9);
     assert!(damping.mu.is_finite() && damping.mu > 0.0 && damping.nu == 2.0);
 }
+
+mod trained {
+    use nidapbc_core::check::{check, CheckConfig};
+    use nidapbc_core::design::{Design, ValidDesign};
+    use nidapbc_core::plant::System;
+    use nidapbc_core::train::trainer::{Optimizer, PhaseKind, TrainConfig, Trainer};
+    use nidapbc_core::weights::to_json;
+
+    fn gn_trainer(seed: u64, points: usize) -> Trainer {
+        let system = System::pendulum();
+        let design = Design::paper_case(&system, 1.0);
+        let mut config = TrainConfig::default_for(&system);
+        config.seed = seed;
+        config.points = points;
+        config.schedule.optimizer = Optimizer::GaussNewton;
+        Trainer::new(ValidDesign::new(system, design).expect("valid"), config)
+    }
+
+    #[test]
+    fn gauss_newton_trained_pendulum_passes_the_check() {
+        let mut trainer = gn_trainer(5, 256);
+        trainer.run_steps(300 + 50);
+        assert_eq!(trainer.gn_iterations(), 50);
+        assert!(trainer.events().iter().any(|e| e.leaves_adam()));
+        let model = trainer.model();
+        let report = check(&model, &CheckConfig::default_for(1));
+        assert!(
+            report.passed,
+            "matching RMS {:.3e} after {} GN iterations",
+            report.matching_relative_rms,
+            trainer.gn_iterations()
+        );
+    }
+
+    fn short_run(threads: usize) -> String {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        pool.install(|| {
+            // 300 points: three loss blocks, so the threads really split work.
+            let mut trainer = gn_trainer(2, 300);
+            trainer.run_steps(40);
+            trainer.polish();
+            trainer.run_steps(8);
+            assert_eq!(trainer.phase_kind(), PhaseKind::GaussNewton);
+            to_json(&trainer.model())
+        })
+    }
+
+    #[test]
+    fn gauss_newton_is_bit_identical_for_any_thread_count() {
+        let one = short_run(1);
+        assert_eq!(one, short_run(2));
+        assert_eq!(one, short_run(3));
+    }
+}

@@ -1,5 +1,6 @@
 //! Training: Adam until a convergence tolerance, then L-BFGS (the paper's
-//! schedule), steppable one iteration at a time or within a time budget so
+//! schedule) or Levenberg–Marquardt ([`Optimizer::GaussNewton`], see
+//! [`crate::train::gauss_newton`]) on the `H_a` weights, steppable one iteration at a time or within a time budget so
 //! that a browser frame can train a little and draw. Bit-for-bit
 //! deterministic for a seed; a non-finite loss or gradient reverts to the
 //! last finite weights and halves the learning rate.
@@ -19,12 +20,41 @@ use crate::model::{TrainedModel, TrainingRecord};
 use crate::nn::networks::{NetworkConfig, Networks};
 use crate::plant::System;
 use crate::train::collocation::{sample_domain_with, Sampling};
+use crate::train::gauss_newton::{self as gn, Damping};
 use crate::train::loss::{Loss, LossTerms};
 use crate::train::optim::{Adam, AdamConfig, Lbfgs, LbfgsError, LossProblem};
+
+/// What trains the `H_a` weights after Adam (R2 stays on Adam throughout).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Optimizer {
+    /// L-BFGS (the paper's).
+    #[default]
+    AdamLbfgs,
+    /// Levenberg–Marquardt on the squared residual rows.
+    GaussNewton,
+}
+
+fn default_gn_adam_steps() -> u64 {
+    300
+}
+fn default_max_gn_iterations() -> u64 {
+    300
+}
 
 /// When to leave Adam and when to stop.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Schedule {
+    /// The optimiser after Adam.
+    #[serde(default)]
+    pub optimizer: Optimizer,
+    /// With [`Optimizer::GaussNewton`]: Adam steps at most (a warm-up)
+    /// before Levenberg–Marquardt.
+    #[serde(default = "default_gn_adam_steps")]
+    pub gn_adam_steps: u64,
+    /// Levenberg–Marquardt iterations at most.
+    #[serde(default = "default_max_gn_iterations")]
+    pub max_gn_iterations: u64,
     /// Adam steps before the switch is considered.
     pub min_adam_steps: u64,
     /// Adam steps at most; then L-BFGS regardless.
@@ -52,6 +82,9 @@ impl Schedule {
     /// The paper's: Adam at a fixed rate until it stalls, then L-BFGS.
     pub fn paper() -> Self {
         Self {
+            optimizer: Optimizer::AdamLbfgs,
+            gn_adam_steps: default_gn_adam_steps(),
+            max_gn_iterations: default_max_gn_iterations(),
             min_adam_steps: 1000,
             max_adam_steps: 20_000,
             switch_tolerance: 1e-3,
@@ -112,6 +145,9 @@ impl TrainConfig {
                 ..AdamConfig::default()
             },
             schedule: Schedule {
+                optimizer: Optimizer::AdamLbfgs,
+                gn_adam_steps: default_gn_adam_steps(),
+                max_gn_iterations: default_max_gn_iterations(),
                 min_adam_steps: 500,
                 max_adam_steps: if n == 1 { 3000 } else { 2000 },
                 switch_tolerance: 1e-2,
@@ -132,6 +168,8 @@ impl TrainConfig {
 pub enum PhaseKind {
     Adam,
     Lbfgs,
+    /// Levenberg–Marquardt on the H_a weights.
+    GaussNewton,
     /// Training has ended (converged or the step limit reached).
     Done,
 }
@@ -142,6 +180,7 @@ impl PhaseKind {
         match self {
             PhaseKind::Adam => "adam",
             PhaseKind::Lbfgs => "lbfgs",
+            PhaseKind::GaussNewton => "gn",
             PhaseKind::Done => "done",
         }
     }
@@ -150,6 +189,7 @@ impl PhaseKind {
         match self {
             PhaseKind::Adam => "Adam",
             PhaseKind::Lbfgs => "L-BFGS",
+            PhaseKind::GaussNewton => "Gauss-Newton",
             PhaseKind::Done => "done",
         }
     }
@@ -189,11 +229,32 @@ struct LbfgsPhase {
     base: u64,
 }
 
+/// The normal equations at the current weights, kept while steps are
+/// rejected (only `μ` changes).
+struct GnModel {
+    gram: nalgebra::DMatrix<f64>,
+    scaling: nalgebra::DVector<f64>,
+    /// The loss's exact gradient over `θ_Ha` (hinges included).
+    grad: nalgebra::DVector<f64>,
+    energy: f64,
+    terms: LossTerms,
+}
+
+/// Levenberg–Marquardt on the H_a weights with Adam on the R2 weights.
+struct GnPhase {
+    damping: Damping,
+    model: Option<GnModel>,
+    adam_r2: Adam,
+    /// Accepted steps in a row that reduced the loss by a negligible fraction.
+    small_steps: u32,
+}
+
 /// The optimiser and the state only it uses.
 enum Phase {
     Adam(AdamPhase),
     /// Boxed: the L-BFGS state is ten times Adam's.
     Lbfgs(Box<LbfgsPhase>),
+    GaussNewton(Box<GnPhase>),
     Done,
 }
 
@@ -202,6 +263,7 @@ impl Phase {
         match self {
             Phase::Adam(_) => PhaseKind::Adam,
             Phase::Lbfgs(_) => PhaseKind::Lbfgs,
+            Phase::GaussNewton(_) => PhaseKind::GaussNewton,
             Phase::Done => PhaseKind::Done,
         }
     }
@@ -229,6 +291,10 @@ pub enum LbfgsCause {
     Resample,
     /// The line search ended (argmin's reason); fresh curvature memory.
     LineSearchRestart { reason: String },
+    /// Gauss–Newton stalled (the reason): L-BFGS takes over the H_a
+    /// weights. Measured on the pendulum with `J1 = -0.5`: LM stalls where
+    /// the Lyapunov hinge sits at its kink (it switches on at every trial).
+    GaussNewtonStalled { reason: String },
 }
 
 impl LbfgsCause {
@@ -253,6 +319,7 @@ impl std::fmt::Display for LbfgsCause {
             LbfgsCause::Polish => f.write_str("polish requested"),
             LbfgsCause::Resample => f.write_str("fresh collocation points"),
             LbfgsCause::LineSearchRestart { reason } => write!(f, "restart after: {reason}"),
+            LbfgsCause::GaussNewtonStalled { reason } => write!(f, "after {reason}"),
         }
     }
 }
@@ -262,6 +329,8 @@ impl std::fmt::Display for LbfgsCause {
 pub enum FinishReason {
     /// `max_lbfgs_iterations` reached.
     IterationLimit,
+    /// `max_gn_iterations` reached.
+    GaussNewtonLimit,
     /// Three line-search restarts in a row without progress (argmin's
     /// reason for the last).
     Stalled { reason: String },
@@ -272,6 +341,8 @@ pub enum FinishReason {
 pub enum TrainEventKind {
     /// L-BFGS started (from Adam, or restarted).
     LbfgsStarted(LbfgsCause),
+    /// Levenberg–Marquardt started on the H_a weights.
+    GaussNewtonStarted(LbfgsCause),
     /// L-BFGS could not start; training ended.
     LbfgsFailed(LbfgsError),
     /// A non-finite loss or gradient: the weights were reverted and the
@@ -287,6 +358,9 @@ impl std::fmt::Display for TrainEventKind {
             TrainEventKind::LbfgsStarted(cause) => {
                 write!(f, "L-BFGS on the H_a weights, Adam on R2 ({cause})")
             }
+            TrainEventKind::GaussNewtonStarted(cause) => {
+                write!(f, "Gauss-Newton (Levenberg-Marquardt) on the H_a weights, Adam on R2 ({cause})")
+            }
             TrainEventKind::LbfgsFailed(e) => write!(f, "{e}"),
             TrainEventKind::RevertedNonFinite { learning_rate } => write!(
                 f,
@@ -294,6 +368,9 @@ impl std::fmt::Display for TrainEventKind {
             ),
             TrainEventKind::Finished(FinishReason::IterationLimit) => {
                 f.write_str("training finished: L-BFGS iteration limit")
+            }
+            TrainEventKind::Finished(FinishReason::GaussNewtonLimit) => {
+                f.write_str("training finished: Gauss-Newton iteration limit")
             }
             TrainEventKind::Finished(FinishReason::Stalled { reason }) => {
                 write!(f, "training finished: {reason}")
@@ -317,7 +394,9 @@ impl TrainEvent {
     /// Whether L-BFGS takes over from Adam here (where the explorer's loss
     /// plot marks "L-BFGS from here").
     pub fn leaves_adam(&self) -> bool {
-        matches!(&self.kind, TrainEventKind::LbfgsStarted(cause) if cause.leaves_adam())
+        matches!(&self.kind,
+            TrainEventKind::LbfgsStarted(cause) | TrainEventKind::GaussNewtonStarted(cause)
+                if cause.leaves_adam())
     }
 }
 
@@ -339,6 +418,7 @@ struct Weights {
 struct Progress {
     adam_steps: u64,
     lbfgs_iterations: u64,
+    gn_iterations: u64,
     /// L-BFGS restarts in a row that made no progress.
     failed_restarts: u32,
     /// Collocation sets drawn after the first.
@@ -485,8 +565,12 @@ impl Trainer {
     pub fn lbfgs_iterations(&self) -> u64 {
         self.progress.lbfgs_iterations
     }
+    /// Levenberg–Marquardt iterations (accepted or not).
+    pub fn gn_iterations(&self) -> u64 {
+        self.progress.gn_iterations
+    }
     pub fn steps(&self) -> u64 {
-        self.progress.adam_steps + self.progress.lbfgs_iterations
+        self.progress.adam_steps + self.progress.lbfgs_iterations + self.progress.gn_iterations
     }
     pub fn elapsed_s(&self) -> f64 {
         self.progress.elapsed.as_secs_f64()
@@ -525,7 +609,8 @@ impl Trainer {
             record: TrainingRecord {
                 seed: self.config.seed,
                 adam_steps: self.progress.adam_steps,
-                lbfgs_iterations: self.progress.lbfgs_iterations,
+                // The file counts every iteration after Adam here.
+                lbfgs_iterations: self.progress.lbfgs_iterations + self.progress.gn_iterations,
                 loss: self.record.last_terms,
             },
         }
@@ -570,10 +655,26 @@ impl Trainer {
         ));
     }
 
-    /// Switch to L-BFGS now ("polish").
+    /// Switch to L-BFGS (or Gauss–Newton, as the schedule says) now ("polish").
     pub fn polish(&mut self) {
-        if self.phase_kind() != PhaseKind::Lbfgs {
-            self.start_lbfgs(LbfgsCause::Polish, None);
+        if !matches!(self.phase_kind(), PhaseKind::Lbfgs | PhaseKind::GaussNewton) {
+            self.start_after_adam(LbfgsCause::Polish);
+        }
+    }
+
+    /// Leaves Adam for the schedule's optimiser.
+    fn start_after_adam(&mut self, cause: LbfgsCause) {
+        match self.config.schedule.optimizer {
+            Optimizer::AdamLbfgs => self.start_lbfgs(cause, None),
+            Optimizer::GaussNewton => {
+                self.phase = Phase::GaussNewton(Box::new(GnPhase {
+                    damping: Damping::default(),
+                    model: None,
+                    adam_r2: Adam::new(self.nets.r2.param_count()),
+                    small_steps: 0,
+                }));
+                self.event(TrainEventKind::GaussNewtonStarted(cause));
+            }
         }
     }
 
@@ -621,6 +722,7 @@ impl Trainer {
                 true
             }
             Phase::Lbfgs(lbfgs) => self.lbfgs_step(lbfgs),
+            Phase::GaussNewton(state) => self.gn_step(state),
             Phase::Done => false,
         };
         self.progress.elapsed += start.elapsed();
@@ -718,12 +820,16 @@ impl Trainer {
                     improvement: improvement.max(0.0),
                     window: schedule.window,
                 };
-                self.start_lbfgs(cause, None);
+                self.start_after_adam(cause);
                 return;
             }
         }
-        if adam_steps >= schedule.max_adam_steps {
-            self.start_lbfgs(LbfgsCause::AdamLimit, None);
+        let max_adam_steps = match schedule.optimizer {
+            Optimizer::AdamLbfgs => schedule.max_adam_steps,
+            Optimizer::GaussNewton => schedule.max_adam_steps.min(schedule.gn_adam_steps),
+        };
+        if adam_steps >= max_adam_steps {
+            self.start_after_adam(LbfgsCause::AdamLimit);
             return;
         }
         self.phase = Phase::Adam(state);
@@ -831,5 +937,135 @@ impl Trainer {
     fn loss_of_energy_part(&self) -> f64 {
         let weights = self.loss().term_weights;
         crate::train::optim::energy_part(&self.record.last_terms, &weights)
+    }
+}
+
+impl Trainer {
+    /// The normal equations at the current weights (one loss evaluation
+    /// with its gradient); `None` if the loss or gradient is not finite.
+    fn gn_model(&mut self) -> Option<GnModel> {
+        let n_h = self.nets.h_a.param_count();
+        let theta = self.weights.theta.clone();
+        let mut grad = std::mem::take(&mut self.weights.grad);
+        let terms = self.loss().evaluate(&theta, Some(&mut grad));
+        let finite = terms.is_finite() && grad.iter().all(|g| g.is_finite());
+        let model = finite.then(|| {
+            let rows = gn::residual_rows(&self.loss.borrow(), &theta[..n_h]);
+            let gram = gn::gram(&rows);
+            let weights = self.loss().term_weights;
+            GnModel {
+                scaling: gn::scaling(&gram),
+                gram,
+                grad: nalgebra::DVector::from_column_slice(&grad[..n_h]),
+                energy: crate::train::optim::energy_part(&terms, &weights),
+                terms,
+            }
+        });
+        if model.is_some() {
+            self.weights.last_finite.clone_from(&self.weights.theta);
+        }
+        self.weights.grad = grad;
+        model
+    }
+
+    /// One Levenberg–Marquardt iteration: a trial step from the normal
+    /// equations (formed again only after an accepted step), kept if the
+    /// gain ratio is positive. Sets the phase it ends in.
+    fn gn_step(&mut self, mut state: Box<GnPhase>) -> bool {
+        let n_h = self.nets.h_a.param_count();
+        let model = match state.model.take() {
+            Some(model) => model,
+            None => match self.gn_model() {
+                Some(model) => model,
+                None => {
+                    self.weights.theta.clone_from(&self.weights.last_finite);
+                    return self.gn_finish(FinishReason::Stalled {
+                        reason: "non-finite loss or gradient".into(),
+                    });
+                }
+            },
+        };
+        self.progress.gn_iterations += 1;
+        let mut terms = model.terms;
+        let mut accepted = false;
+        if let Some(delta) = gn::solve(&model.gram, &model.scaling, &model.grad, state.damping.mu) {
+            let predicted = gn::predicted_reduction(&model.gram, &model.grad, &delta);
+            let mut trial = self.weights.theta.clone();
+            for (t, s) in trial[..n_h].iter_mut().zip(delta.iter()) {
+                *t += s;
+            }
+            let mut grad = std::mem::take(&mut self.weights.grad);
+            let trial_terms = self.loss().evaluate(&trial, Some(&mut grad));
+            // Adam on R2 with its gradient here (R2 enters neither the
+            // energy part nor the rows, so the model stays valid).
+            if trial_terms.is_finite() && grad[n_h..].iter().all(|g| g.is_finite()) {
+                state.adam_r2.update(
+                    &self.config.adam,
+                    self.learning_rate,
+                    &mut self.weights.theta[n_h..],
+                    &grad[n_h..],
+                );
+                trial[n_h..].copy_from_slice(&self.weights.theta[n_h..]);
+            }
+            self.weights.grad = grad;
+            let weights = self.loss().term_weights;
+            let energy = crate::train::optim::energy_part(&trial_terms, &weights);
+            let actual = model.energy - energy;
+            let rho = if energy.is_finite() && predicted > 0.0 {
+                actual / predicted
+            } else {
+                -1.0
+            };
+            if rho > 0.0 {
+                accepted = true;
+                state.damping.accept(rho);
+                self.weights.theta = trial;
+                terms = trial_terms;
+                let negligible = actual < 1e-6 * model.energy.abs();
+                state.small_steps = if negligible { state.small_steps + 1 } else { 0 };
+            } else {
+                state.damping.reject();
+            }
+        } else {
+            state.damping.reject();
+        }
+        if !accepted {
+            state.model = Some(model);
+        }
+        self.record(terms);
+        let schedule = &self.config.schedule;
+        let iterations = self.progress.gn_iterations;
+        if schedule.decay_every > 0 && iterations.is_multiple_of(schedule.decay_every) {
+            self.learning_rate *= schedule.lr_decay;
+        }
+        if iterations >= schedule.max_gn_iterations {
+            return self.gn_finish(FinishReason::GaussNewtonLimit);
+        }
+        let stalled = if state.small_steps >= 5 {
+            Some("Gauss-Newton: five accepted steps in a row each reduced the loss by less than 1e-6 of it".to_string())
+        } else if state.damping.mu > 1e12 {
+            Some(format!(
+                "Gauss-Newton: damping μ = {:.1e}, no step reduces the loss",
+                state.damping.mu
+            ))
+        } else {
+            None
+        };
+        if let Some(reason) = stalled {
+            // L-BFGS from here, within the L-BFGS iteration limit.
+            self.start_lbfgs(
+                LbfgsCause::GaussNewtonStalled { reason },
+                Some(state.adam_r2),
+            );
+            return self.phase_kind() == PhaseKind::Lbfgs;
+        }
+        self.phase = Phase::GaussNewton(state);
+        true
+    }
+
+    fn gn_finish(&mut self, reason: FinishReason) -> bool {
+        self.event(TrainEventKind::Finished(reason));
+        self.phase = Phase::Done;
+        false
     }
 }
