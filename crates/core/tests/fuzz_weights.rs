@@ -43,54 +43,24 @@ fn below(rng: &mut ChaCha8Rng, n: usize) -> usize {
     (rng.next_u64() % n.max(1) as u64) as usize
 }
 
-/// Every path (object keys and array indices) in a document.
-#[derive(Clone, Debug)]
-enum Step {
-    Key(String),
-    Index(usize),
-}
-
-fn paths(value: &Value, prefix: &mut Vec<Step>, out: &mut Vec<Vec<Step>>) {
-    out.push(prefix.clone());
+/// Every node of a document, as JSON pointers (RFC 6901), so the mutation
+/// can use serde_json's own `pointer`/`pointer_mut`.
+fn pointers(value: &Value, prefix: &str, out: &mut Vec<String>) {
+    out.push(prefix.to_string());
     match value {
         Value::Object(map) => {
-            for (k, v) in map {
-                prefix.push(Step::Key(k.clone()));
-                paths(v, prefix, out);
-                prefix.pop();
+            for (key, child) in map {
+                let escaped = key.replace('~', "~0").replace('/', "~1");
+                pointers(child, &format!("{prefix}/{escaped}"), out);
             }
         }
         Value::Array(items) => {
-            for (i, v) in items.iter().enumerate() {
-                prefix.push(Step::Index(i));
-                paths(v, prefix, out);
-                prefix.pop();
+            for (i, child) in items.iter().enumerate() {
+                pointers(child, &format!("{prefix}/{i}"), out);
             }
         }
         _ => {}
     }
-}
-
-fn at<'a>(value: &'a mut Value, path: &[Step]) -> Option<&'a mut Value> {
-    let mut node = value;
-    for step in path {
-        node = match step {
-            Step::Key(k) => node.get_mut(k.as_str())?,
-            Step::Index(i) => node.get_mut(*i)?,
-        };
-    }
-    Some(node)
-}
-
-fn get<'a>(value: &'a Value, path: &[Step]) -> Option<&'a Value> {
-    let mut node = value;
-    for step in path {
-        node = match step {
-            Step::Key(k) => node.get(k.as_str())?,
-            Step::Index(i) => node.get(*i)?,
-        };
-    }
-    Some(node)
 }
 
 fn extreme(rng: &mut ChaCha8Rng) -> Value {
@@ -120,10 +90,10 @@ fn extreme(rng: &mut ChaCha8Rng) -> Value {
 /// One structure-aware mutation of `doc` (`other`: the other plant's file).
 fn mutate(rng: &mut ChaCha8Rng, doc: &mut Value, other: &Value) {
     let mut all = vec![];
-    paths(doc, &mut vec![], &mut all);
+    pointers(doc, "", &mut all);
     let path = all[below(rng, all.len())].clone();
     let kind = below(rng, 6);
-    let Some(node) = at(doc, &path) else {
+    let Some(node) = doc.pointer_mut(&path) else {
         return;
     };
     match kind {
@@ -157,7 +127,7 @@ fn mutate(rng: &mut ChaCha8Rng, doc: &mut Value, other: &Value) {
         }
         4 => {
             // Graft the other plant's subtree at the same place, if any.
-            if let Some(graft) = get(other, &path) {
+            if let Some(graft) = other.pointer(&path) {
                 *node = graft.clone();
             }
         }
