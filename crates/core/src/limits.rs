@@ -130,20 +130,33 @@ fn invalid(field: &str, value: impl ToString, message: &'static str) -> LimitErr
     }
 }
 
-/// Collocation points: positive and at most [`MAX_POINTS`].
-pub fn check_points(points: usize) -> Result<(), LimitError> {
-    if points == 0 {
-        return Err(invalid("points", points, "must be positive"));
+/// A count that must be 1 to `max`: "must be positive", or too large
+/// with `why`.
+fn positive_at_most(
+    field: &str,
+    value: usize,
+    max: usize,
+    positive: &'static str,
+    why: &'static str,
+) -> Result<(), LimitError> {
+    if value == 0 {
+        return Err(invalid(field, value, positive));
     }
-    if points > MAX_POINTS {
-        return Err(too_large(
-            "points",
-            points,
-            MAX_POINTS,
-            "more collocation points do not fit in memory with any useful network",
-        ));
+    if value > max {
+        return Err(too_large(field, value, max, why));
     }
     Ok(())
+}
+
+/// Collocation points: positive and at most [`MAX_POINTS`].
+pub fn check_points(points: usize) -> Result<(), LimitError> {
+    positive_at_most(
+        "points",
+        points,
+        MAX_POINTS,
+        "must be positive",
+        "more collocation points do not fit in memory with any useful network",
+    )
 }
 
 /// Hidden widths: one to [`MAX_HIDDEN_DEPTH`] layers, each 1 to
@@ -170,35 +183,26 @@ pub fn check_widths(
     widths: impl IntoIterator<Item = usize>,
 ) -> Result<(), LimitError> {
     for width in widths {
-        if width == 0 {
-            return Err(invalid(field, width, "a layer needs a positive width"));
-        }
-        if width > MAX_HIDDEN_WIDTH {
-            return Err(too_large(
-                field,
-                width,
-                MAX_HIDDEN_WIDTH,
-                "a wider layer does not fit in a browser tab's memory",
-            ));
-        }
+        positive_at_most(
+            field,
+            width,
+            MAX_HIDDEN_WIDTH,
+            "a layer needs a positive width",
+            "a wider layer does not fit in a browser tab's memory",
+        )?;
     }
     Ok(())
 }
 
 /// L-BFGS memory: 1 to [`MAX_LBFGS_MEMORY`] pairs.
 pub fn check_lbfgs_memory(memory: usize) -> Result<(), LimitError> {
-    if memory == 0 {
-        return Err(invalid("lbfgs memory", memory, "must be positive"));
-    }
-    if memory > MAX_LBFGS_MEMORY {
-        return Err(too_large(
-            "lbfgs memory",
-            memory,
-            MAX_LBFGS_MEMORY,
-            "each pair keeps two copies of the H_a weights",
-        ));
-    }
-    Ok(())
+    positive_at_most(
+        "lbfgs memory",
+        memory,
+        MAX_LBFGS_MEMORY,
+        "must be positive",
+        "each pair keeps two copies of the H_a weights",
+    )
 }
 
 /// Parameters of a `d → hidden → outputs` tanh network, saturating.
@@ -330,17 +334,13 @@ pub fn check_sim(dt_s: f64, t_end_s: f64) -> Result<u64, LimitError> {
 /// to [`MAX_GRID_PER_AXIS`], and at most
 /// [`MAX_GRID_POINTS`] in all. Returns the total.
 pub fn check_grid(per_axis: usize, dims: usize) -> Result<usize, LimitError> {
-    if per_axis == 0 {
-        return Err(invalid("grid per axis", per_axis, "must be positive"));
-    }
-    if per_axis > MAX_GRID_PER_AXIS {
-        return Err(too_large(
-            "grid per axis",
-            per_axis,
-            MAX_GRID_PER_AXIS,
-            "a finer grid does not fit in memory",
-        ));
-    }
+    positive_at_most(
+        "grid per axis",
+        per_axis,
+        MAX_GRID_PER_AXIS,
+        "must be positive",
+        "a finer grid does not fit in memory",
+    )?;
     let total = u32::try_from(dims)
         .ok()
         .and_then(|dims| per_axis.checked_pow(dims))
