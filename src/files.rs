@@ -69,23 +69,42 @@ fn share(ctx: &Context, state: &mut ExplorerState) {
     );
 }
 
+/// A small window with a path field and one button; returns (still open,
+/// button clicked).
+fn path_dialog_ui(
+    ctx: &Context,
+    title: &str,
+    label: &str,
+    button: &str,
+    path: &mut String,
+) -> (bool, bool) {
+    let mut open = true;
+    let mut done = false;
+    egui::Window::new(title)
+        .collapsible(false)
+        .anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0])
+        .open(&mut open)
+        .show(ctx, |ui| {
+            ui.label(label);
+            ui.text_edit_singleline(path);
+            if ui.button(button).clicked() {
+                done = true;
+            }
+        });
+    (open, done)
+}
+
 /// Native save/open dialogs (paths typed in), and dropped files.
 pub fn dialogs_ui(ctx: &Context, state: &mut ExplorerState) {
     take_dropped_files(ctx, state);
     if let Some(mut path) = state.session.dialogs.save_path.clone() {
-        let mut open = true;
-        let mut done = false;
-        egui::Window::new("Save weights")
-            .collapsible(false)
-            .anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0])
-            .open(&mut open)
-            .show(ctx, |ui| {
-                ui.label("File to write (SPEC §8 JSON):");
-                ui.text_edit_singleline(&mut path);
-                if ui.button("Save").clicked() {
-                    done = true;
-                }
-            });
+        let (open, done) = path_dialog_ui(
+            ctx,
+            "Save weights",
+            "File to write (SPEC §8 JSON):",
+            "Save",
+            &mut path,
+        );
         // Open until saved or closed.
         state.set_save_dialog((open && !done).then(|| path.clone()));
         if done {
@@ -97,19 +116,13 @@ pub fn dialogs_ui(ctx: &Context, state: &mut ExplorerState) {
         }
     }
     if let Some(mut path) = state.session.dialogs.open_path.clone() {
-        let mut open = true;
-        let mut done = false;
-        egui::Window::new("Import weights")
-            .collapsible(false)
-            .anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0])
-            .open(&mut open)
-            .show(ctx, |ui| {
-                ui.label("Weights file to read:");
-                ui.text_edit_singleline(&mut path);
-                if ui.button("Open").clicked() {
-                    done = true;
-                }
-            });
+        let (open, done) = path_dialog_ui(
+            ctx,
+            "Import weights",
+            "Weights file to read:",
+            "Open",
+            &mut path,
+        );
         state.set_import_dialog((open && !done).then(|| path.clone()));
         if done {
             let contents = std::fs::read_to_string(&path).map_err(|e| e.to_string());
