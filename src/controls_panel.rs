@@ -7,7 +7,7 @@ use egui::{DragValue, RichText, Slider, Ui};
 use nidapbc_core::design::ResidualPoints;
 use nidapbc_core::limits;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::TrainConfig;
+use nidapbc_core::train::trainer::{Optimizer, TrainConfig};
 
 use super::files;
 use super::presets::{TrainingSize, PRESETS};
@@ -44,14 +44,16 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
         if ui.button("Reset").clicked() {
             state.reset();
         }
+        let after_adam = optimizer_name(state.settings.config.schedule.optimizer);
         if ui
-            .button("Polish (L-BFGS)")
-            .on_hover_text("Switch from Adam to L-BFGS now")
+            .button(format!("Polish ({after_adam})"))
+            .on_hover_text(format!("Switch from Adam to {after_adam} now"))
             .clicked()
         {
             state.polish();
         }
     });
+    optimizer_ui(ui, state);
     let mut budget_ms = state.settings.train_budget_ms;
     ui.add(
         Slider::new(&mut budget_ms, 1.0..=50.0)
@@ -87,6 +89,38 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
     }
 }
 
+fn optimizer_name(optimizer: Optimizer) -> &'static str {
+    match optimizer {
+        Optimizer::GaussNewton => "Gauss-Newton",
+        Optimizer::AdamLbfgs => "L-BFGS",
+    }
+}
+
+/// Which optimiser takes over the `H_a` weights after Adam.
+fn optimizer_ui(ui: &mut Ui, state: &mut ExplorerState) {
+    let mut optimizer = state.settings.config.schedule.optimizer;
+    ui.horizontal(|ui| {
+        ui.label("after Adam:");
+        ui.radio_value(
+            &mut optimizer,
+            Optimizer::GaussNewton,
+            optimizer_name(Optimizer::GaussNewton),
+        )
+        .on_hover_text(
+            "Levenberg-Marquardt on the squared residuals (matching, comp, equilibrium) with their exact Jacobian: tens of iterations, each a dense solve. In the browser one iteration holds the page for its whole solve (about a second on the double pendulum)",
+        );
+        ui.radio_value(
+            &mut optimizer,
+            Optimizer::AdamLbfgs,
+            optimizer_name(Optimizer::AdamLbfgs),
+        )
+        .on_hover_text("The paper's: L-BFGS after Adam, thousands of cheap iterations");
+    });
+    if optimizer != state.settings.config.schedule.optimizer {
+        state.set_optimizer(optimizer);
+    }
+}
+
 fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.heading("System");
     let current = state.settings.system.dof();
@@ -110,7 +144,7 @@ fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
     }
     let system = state.settings.system.clone();
     let current = TrainingSize::of(&system, &state.settings.config);
-    let full = TrainConfig::default_for(&system);
+    let full = TrainConfig::for_optimizer(&system, state.settings.config.schedule.optimizer);
     ui.horizontal(|ui| {
         ui.label("Size:");
         let full_text = format!(

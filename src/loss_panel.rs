@@ -97,7 +97,7 @@ mod tests {
     use super::lbfgs_markers;
     use nidapbc_core::design::{Design, ValidDesign};
     use nidapbc_core::plant::System;
-    use nidapbc_core::train::trainer::{PhaseKind, TrainConfig, Trainer};
+    use nidapbc_core::train::trainer::{Optimizer, PhaseKind, TrainConfig, Trainer};
 
     /// A tiny pendulum trained past the Adam → L-BFGS switch gets one
     /// marker, at the switch (the marker once looked for a text the
@@ -109,6 +109,7 @@ mod tests {
         let mut config = TrainConfig::default_for(&system);
         config.points = 32;
         config.net.hidden = vec![6, 6];
+        config.schedule.optimizer = Optimizer::AdamLbfgs;
         config.schedule.min_adam_steps = 5;
         config.schedule.max_adam_steps = 10;
         let mut trainer = Trainer::new(design, config);

@@ -42,6 +42,13 @@ mod js {
         nidapbc_explorer::web::load_preset(name)
     }
 
+    /// The optimiser after Adam: `gauss-newton` or `adam-lbfgs`. Returns an
+    /// empty string on success, else the error message.
+    #[wasm_bindgen]
+    pub fn set_optimizer(name: &str) -> String {
+        nidapbc_explorer::web::set_optimizer(name)
+    }
+
     /// Starts (`true`) or pauses (`false`) training; `false` if the app is
     /// not running yet.
     #[wasm_bindgen]

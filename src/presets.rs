@@ -3,7 +3,25 @@
 
 use nidapbc_core::design::Design;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::TrainConfig;
+use nidapbc_core::train::trainer::{Optimizer, TrainConfig};
+
+/// What follows Adam when the explorer starts. Natively Gauss–Newton (SPEC
+/// §7 in about a second on the pendulum and half a minute on the double
+/// pendulum). In the browser training shares the page's one thread with
+/// drawing, and a Gauss–Newton iteration is one dense solve that cannot be
+/// split across frames yet (a double-pendulum iteration would hold the page
+/// for about a second): there the paper's L-BFGS stays the default and
+/// Gauss–Newton is one click away, until training moves to a Web Worker.
+pub const EXPLORER_OPTIMIZER: Optimizer = if cfg!(target_arch = "wasm32") {
+    Optimizer::AdamLbfgs
+} else {
+    Optimizer::GaussNewton
+};
+
+/// The explorer's training defaults for a system.
+pub fn explorer_config(system: &System) -> TrainConfig {
+    TrainConfig::for_optimizer(system, EXPLORER_OPTIMIZER)
+}
 
 /// One of the paper's four cases (SPEC §2 and §4 notes).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -59,13 +77,13 @@ impl Preset {
             System::pendulum()
         };
         let design = Design::paper_case(&system, self.j1_diagonal);
-        let config = TrainConfig::default_for(&system);
+        let config = explorer_config(&system);
         (system, design, config)
     }
 }
 
 /// How big the networks and the collocation set are: the shipped defaults
-/// (which pass SPEC §7, see README), or small enough to watch it learn in a
+/// of the chosen optimiser (which pass SPEC §7, see README), or small enough to watch it learn in a
 /// browser (a double-pendulum step at the defaults takes ~55 ms in wasm).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TrainingSize {
@@ -82,7 +100,7 @@ impl TrainingSize {
         let mut sized = config.clone();
         match self {
             TrainingSize::Full => {
-                let full = TrainConfig::default_for(system);
+                let full = TrainConfig::for_optimizer(system, config.schedule.optimizer);
                 sized.points = full.points;
                 sized.net.hidden = full.net.hidden;
             }

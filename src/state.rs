@@ -13,7 +13,7 @@ use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
 use nidapbc_core::train::loss::LossTerms;
-use nidapbc_core::train::trainer::{TrainConfig, Trainer};
+use nidapbc_core::train::trainer::{Optimizer, TrainConfig, Trainer};
 use nidapbc_core::weights;
 
 use super::analysis::Analysis;
@@ -22,7 +22,7 @@ use super::budget;
 use super::inbox::{Dialogs, Inbox, IncomingFile};
 use super::meters::Meters;
 use super::notices::{Level, Notice};
-use super::presets::Preset;
+use super::presets::{self, Preset, TrainingSize};
 use super::slice::{MapKind, Slice};
 
 /// Everything the user chose; persisted by eframe and shared in the URL.
@@ -58,7 +58,7 @@ impl Default for Settings {
 impl Settings {
     pub fn for_system(system: System) -> Self {
         let design = Design::default_for(&system);
-        let config = TrainConfig::default_for(&system);
+        let config = presets::explorer_config(&system);
         let initial_state = default_initial_state(&design);
         Self {
             system,
@@ -233,6 +233,21 @@ impl ExplorerState {
         }
     }
 
+    /// The optimiser after Adam. At the full training size it loads that
+    /// optimiser's full size (the double pendulum's network differs, which
+    /// restarts training); otherwise training goes on from the weights.
+    pub fn set_optimizer(&mut self, optimizer: Optimizer) {
+        let mut config = self.settings.config.clone();
+        config.schedule.optimizer = optimizer;
+        let system = &self.settings.system;
+        if TrainingSize::of(system, &self.settings.config) == Some(TrainingSize::Full) {
+            config = TrainingSize::Full.apply(system, &config);
+        }
+        if config != self.settings.config {
+            self.set_config(config);
+        }
+    }
+
     /// Applies edited physical parameters: warm from the current weights.
     pub fn set_system(&mut self, system: System) {
         let same_kind = system.dof() == self.settings.system.dof();
@@ -401,7 +416,7 @@ impl ExplorerState {
             .and_then(|model| {
                 let mut config = self.settings.config.clone();
                 if model.system.dof() != self.settings.system.dof() {
-                    config = TrainConfig::default_for(&model.system);
+                    config = presets::explorer_config(&model.system);
                 }
                 config.seed = model.record.seed;
                 ValidDesign::new(model.system.clone(), model.design.clone())

@@ -7,6 +7,8 @@ use std::cell::RefCell;
 use wasm_bindgen::closure::Closure;
 use wasm_bindgen::{JsCast, JsValue};
 
+use nidapbc_core::train::trainer::Optimizer;
+
 use super::inbox::{Inbox, IncomingFile};
 use super::notices::Level;
 use super::presets::{Preset, PRESETS};
@@ -116,6 +118,23 @@ pub fn load_preset(name: &str) -> String {
         );
     };
     match with_state(|state| state.load_preset(&preset)) {
+        Some(()) => String::new(),
+        None => "the app is not running yet".to_string(),
+    }
+}
+
+pub fn set_optimizer(name: &str) -> String {
+    let Some(optimizer) = Optimizer::ALL
+        .into_iter()
+        .find(|o| o.label() == name.trim())
+    else {
+        let names: Vec<&str> = Optimizer::ALL.iter().map(|o| o.label()).collect();
+        return format!(
+            "unknown optimizer '{name}' (expected one of {})",
+            names.join(", ")
+        );
+    };
+    match with_state(|state| state.set_optimizer(optimizer)) {
         Some(()) => String::new(),
         None => "the app is not running yet".to_string(),
     }

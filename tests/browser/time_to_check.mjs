@@ -1,7 +1,9 @@
-// How long the explorer takes, in a real browser, to train the pendulum
-// preset J1 = 1.0 until `nidapbc check` passes on its exported weights.
+// How long the explorer takes, in a real browser, to train a preset (the
+// pendulum J1 = 1.0 unless PRESET names another) until `nidapbc check`
+// passes on its exported weights.
 //
-//   NIDAPBC=path/to/nidapbc node time_to_check.mjs http://127.0.0.1:PORT/
+//   NIDAPBC=path/to/nidapbc [PRESET=double_pendulum_j1_neg0.5]
+//     [OPTIMIZER=gauss-newton] node time_to_check.mjs http://127.0.0.1:PORT/
 //
 // Loads the preset, exports the weights every CHECK_EVERY_S seconds of
 // wall time and runs the native checker on the file (SPEC §7); stops at
@@ -18,6 +20,9 @@ const url = process.argv[2];
 const checker = process.env.NIDAPBC;
 const CHECK_EVERY_S = Number(process.env.CHECK_EVERY_S || 5);
 const CAP_S = Number(process.env.CAP_S || 300);
+// Which preset, and which optimiser after Adam (empty: the page's default).
+const PRESET = process.env.PRESET || 'pendulum_j1_1.0';
+const OPTIMIZER = process.env.OPTIMIZER || '';
 if (!url || !checker) {
   console.error('usage: NIDAPBC=path/to/nidapbc node time_to_check.mjs URL');
   process.exit(2);
@@ -31,8 +36,12 @@ try {
   const page = context.pages()[0] ?? (await context.newPage());
   await page.goto(url, { waitUntil: 'load' });
   await waitForApp(page, 60_000);
-  const error = await page.evaluate(() => window.wasmBindings.load_preset('pendulum_j1_1.0'));
+  const error = await page.evaluate((name) => window.wasmBindings.load_preset(name), PRESET);
   if (error) throw new Error(`load_preset: ${error}`);
+  if (OPTIMIZER) {
+    const refused = await page.evaluate((name) => window.wasmBindings.set_optimizer(name), OPTIMIZER);
+    if (refused) throw new Error(`set_optimizer: ${refused}`);
+  }
   const t0 = Date.now();
   const weights = join(work, 'weights.json');
   let last = {};
@@ -52,6 +61,8 @@ try {
       verdict = String(e.stdout || e.message);
     }
     last = {
+      preset: PRESET,
+      optimizer: OPTIMIZER || 'default',
       wall_s: Number(((Date.now() - t0) / 1000).toFixed(1)),
       training_s: Number(status.elapsed_s.toFixed(2)),
       steps: status.steps,

@@ -17,6 +17,24 @@ pub enum SystemArg {
     DoublePendulum,
 }
 
+impl SystemArg {
+    pub fn system(self) -> System {
+        match self {
+            SystemArg::Pendulum => System::pendulum(),
+            SystemArg::DoublePendulum => System::double_pendulum(),
+        }
+    }
+}
+
+impl OptimizerArg {
+    pub fn optimizer(self) -> Optimizer {
+        match self {
+            OptimizerArg::GaussNewton => Optimizer::GaussNewton,
+            OptimizerArg::AdamLbfgs => Optimizer::AdamLbfgs,
+        }
+    }
+}
+
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
 pub enum ScheduleArg {
     /// Tuned defaults that pass SPEC §7 (see README).
@@ -111,6 +129,10 @@ pub struct TrainArgs {
     /// Hidden layer widths, e.g. 20,20,20.
     #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
     pub hidden: Option<Vec<usize>>,
+    /// Stop as soon as `nidapbc check` passes (SPEC §7, checked whenever
+    /// the training time has grown 15 %); the exit code is 0 only then.
+    #[arg(long)]
+    pub until_solved: bool,
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -118,8 +140,7 @@ pub struct TrainArgs {
 /// `--optimizer`, `--max-gn-iterations`, `--gn-adam-steps`.
 fn apply_optimizer_args(args: &TrainArgs, schedule: &mut Schedule) {
     match args.optimizer {
-        Some(OptimizerArg::GaussNewton) => schedule.optimizer = Optimizer::GaussNewton,
-        Some(OptimizerArg::AdamLbfgs) => schedule.optimizer = Optimizer::AdamLbfgs,
+        Some(arg) => schedule.optimizer = arg.optimizer(),
         None => {}
     }
     if let Some(iterations) = args.max_gn_iterations {
@@ -132,10 +153,7 @@ fn apply_optimizer_args(args: &TrainArgs, schedule: &mut Schedule) {
 
 /// The design and training configuration the arguments describe.
 pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)> {
-    let system = match args.system {
-        SystemArg::Pendulum => System::pendulum(),
-        SystemArg::DoublePendulum => System::double_pendulum(),
-    };
+    let system = args.system.system();
     let n = system.dof();
     let mut design = Design::default_for(&system);
     let matrix = |text: &str, name: &str| {
@@ -187,7 +205,11 @@ pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)
 /// against `nidapbc_core::limits` before anything is allocated.
 fn training_config(args: &TrainArgs, system: &System) -> Result<TrainConfig> {
     let n = system.dof();
-    let mut config = TrainConfig::default_for(system);
+    // `--optimizer adam-lbfgs` is today's L-BFGS path, its network included.
+    let optimizer = args
+        .optimizer
+        .map_or(Optimizer::GaussNewton, OptimizerArg::optimizer);
+    let mut config = TrainConfig::for_optimizer(system, optimizer);
     config.seed = args.seed;
     if args.schedule == ScheduleArg::Paper {
         config.schedule = Schedule::paper();

@@ -3,10 +3,12 @@
 //! rows with the share of the CPU's FMA peak, read from `/proc/cpuinfo`.
 
 use nidapbc_core::bench::{
-    control_benchmark, forward_benchmark, solve_benchmark, step_benchmark, BenchKind, BenchRow,
-    SOLVE_CAP_S, SOLVE_CHECK_EVERY,
+    control_benchmark, forward_benchmark, gauss_newton_benchmark, solve_benchmark, step_benchmark,
+    BenchKind, BenchRow, SOLVE_CAP_S,
 };
 use nidapbc_core::plant::System;
+use nidapbc_core::solve::CheckCadence;
+use nidapbc_core::train::trainer::Optimizer;
 use serde::Serialize;
 
 /// A double-precision FMA peak and how it was derived.
@@ -89,10 +91,41 @@ fn repeats_for(sample_s: f64, budget_s: f64) -> usize {
     estimate.clamp(7.0, 400.0) as usize
 }
 
-/// Runs every benchmark and prints the table (and one JSON object per row
-/// on stdout if `json`). `quick` skips the time-to-a-working-controller
-/// rows and shortens the timing budget.
-pub fn run(json: bool, quick: bool) {
+/// What `nidapbc bench` runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchOptions {
+    /// One JSON object per row on stdout as well.
+    pub json: bool,
+    /// Shorter timing budgets; no solve rows.
+    pub quick: bool,
+    /// Only the solve rows.
+    pub solve_only: bool,
+    /// Seeds of the solve rows.
+    pub seeds: Vec<u64>,
+    /// Optimisers of the solve rows, side by side.
+    pub optimizers: Vec<Optimizer>,
+    /// Systems of the solve rows (both paper cases of each).
+    pub systems: Vec<System>,
+}
+
+impl Default for BenchOptions {
+    fn default() -> Self {
+        Self {
+            json: false,
+            quick: false,
+            solve_only: false,
+            seeds: vec![0],
+            optimizers: Optimizer::ALL.to_vec(),
+            systems: vec![System::pendulum(), System::double_pendulum()],
+        }
+    }
+}
+
+/// Runs the benchmarks and prints the table (and one JSON object per row
+/// on stdout if `json`).
+pub fn run(options: &BenchOptions) {
+    let json = options.json;
+    let quick = options.quick;
     let peak = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|text| peak_from_cpuinfo(&text));
@@ -114,9 +147,6 @@ pub fn run(json: bool, quick: bool) {
     println!(
         "# flop counts: GEMMs of every channel forward and backward + tanh-channel work + Adam (see src/bench.rs)"
     );
-    let budget_s = if quick { 0.6 } else { 2.0 };
-    let systems = [System::pendulum(), System::double_pendulum()];
-    let sizes = [256, 1024, 4096];
     let mut rows = Vec::new();
     let emit = |row: BenchRow, rows: &mut Vec<BenchRow>| {
         print_row(&row, peak.as_ref());
@@ -126,6 +156,48 @@ pub fn run(json: bool, quick: bool) {
         rows.push(row);
     };
     print_header();
+    if !options.solve_only {
+        micro_benchmarks(quick, &mut |row| emit(row, &mut rows));
+        for system in [System::pendulum(), System::double_pendulum()] {
+            if let Some(ratio) = step_ratio(&rows, system.name()) {
+                println!(
+                    "# {}: step time at N = 4096 is {ratio:.2}× that at N = 1024 (linear: 4×)",
+                    system.name()
+                );
+            }
+        }
+    }
+    if quick && !options.solve_only {
+        return;
+    }
+    let cadence = CheckCadence::default();
+    println!(
+        "# time to a working controller (SPEC §7): training seconds, checks excluded; a check whenever training time grew {:.0} % (≥ {:.2} s); cap {SOLVE_CAP_S:.0} s; peak = the process's resident high-water mark during the row",
+        (cadence.growth - 1.0) * 100.0,
+        cadence.min_interval_s
+    );
+    for system in &options.systems {
+        for j1 in [-0.5, 1.0] {
+            for &seed in &options.seeds {
+                let mut times = Vec::new();
+                for &optimizer in &options.optimizers {
+                    reset_peak_memory();
+                    let mut row = solve_benchmark(system, j1, optimizer, seed, SOLVE_CAP_S);
+                    row.megabytes = peak_memory_mb();
+                    times.push((optimizer, row.seconds, row.passed == Some(true)));
+                    emit(row, &mut rows);
+                }
+                print_ratio(&times);
+            }
+        }
+    }
+}
+
+/// The step, forward, control and Gauss–Newton part rows.
+fn micro_benchmarks(quick: bool, emit: &mut dyn FnMut(BenchRow)) {
+    let budget_s = if quick { 0.6 } else { 2.0 };
+    let systems = [System::pendulum(), System::double_pendulum()];
+    let sizes = [256, 1024, 4096];
     for system in &systems {
         for &points in &sizes {
             for threads in thread_counts() {
@@ -134,7 +206,7 @@ pub fn run(json: bool, quick: bool) {
                     let repeats = repeats_for(probe.ms_per_step.unwrap_or(1.0) * 1e-3, budget_s);
                     step_benchmark(system, points, repeats)
                 });
-                emit(row, &mut rows);
+                emit(row);
             }
         }
     }
@@ -142,37 +214,48 @@ pub fn run(json: bool, quick: bool) {
         for &points in &sizes {
             let probe = forward_benchmark(system, points, 1);
             let repeats = repeats_for(probe.ms_per_step.unwrap_or(1.0) * 1e-3, budget_s);
-            emit(forward_benchmark(system, points, repeats), &mut rows);
+            emit(forward_benchmark(system, points, repeats));
         }
     }
     for system in &systems {
         let probe = control_benchmark(system, 10);
         let repeats = repeats_for(probe.ms_per_step.unwrap_or(1.0) * 1e-3, budget_s / 2.0);
-        emit(control_benchmark(system, repeats), &mut rows);
+        emit(control_benchmark(system, repeats));
     }
     for system in &systems {
-        let ratio = step_ratio(&rows, system.name());
-        if let Some(ratio) = ratio {
-            println!(
-                "# {}: step time at N = 4096 is {ratio:.2}× that at N = 1024 (linear: 4×)",
-                system.name()
-            );
+        for row in gauss_newton_benchmark(system, if quick { 2 } else { 5 }) {
+            emit(row);
         }
     }
-    if !quick {
-        println!("# time to a working controller: check every {SOLVE_CHECK_EVERY} steps, cap {SOLVE_CAP_S:.0} s");
-        let cases = [
-            (System::pendulum(), 1.0),
-            (System::pendulum(), -0.5),
-            (System::double_pendulum(), -0.5),
-        ];
-        for (system, j1) in &cases {
-            emit(
-                solve_benchmark(system, *j1, SOLVE_CAP_S, SOLVE_CHECK_EVERY),
-                &mut rows,
-            );
-        }
+}
+
+/// The Gauss–Newton time against the others' of one case and seed.
+fn print_ratio(times: &[(Optimizer, Option<f64>, bool)]) {
+    let gn = times
+        .iter()
+        .find(|(o, _, passed)| *o == Optimizer::GaussNewton && *passed);
+    let lbfgs = times
+        .iter()
+        .find(|(o, _, passed)| *o == Optimizer::AdamLbfgs && *passed);
+    if let (Some((_, Some(gn), _)), Some((_, Some(lbfgs), _))) = (gn, lbfgs) {
+        println!(
+            "#   Gauss-Newton {gn:.2} s vs Adam+L-BFGS {lbfgs:.2} s: {:.1}× faster",
+            lbfgs / gn.max(1e-9)
+        );
     }
+}
+
+/// Resets the process's resident high-water mark (Linux; elsewhere a no-op).
+fn reset_peak_memory() {
+    let _ignored: std::io::Result<()> = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+/// The process's resident high-water mark, MB (Linux `VmHWM`).
+fn peak_memory_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1e3)
 }
 
 /// Thread counts the step rows are measured at: one, and every core.
@@ -239,14 +322,17 @@ fn print_row(row: &BenchRow, peak: Option<&PeakEstimate>) {
     };
     if row.bench == BenchKind::Solve {
         println!(
-            "{:<8} {:<16} {:<15} {:>6} {} s training ({} s wall with checks), {} steps: {}",
+            "{:<8} {:<16} {:<15} {:>6} {:<12} seed {} : {} s training ({} s wall with checks), {} steps, peak {} MB: {}",
             "solve",
             row.system,
             row.case.as_deref().unwrap_or("-"),
             row.points.map_or("-".into(), |p| p.to_string()),
+            row.optimizer.as_deref().unwrap_or("-"),
+            row.seed.map_or("-".into(), |s| s.to_string()),
             opt(row.seconds, 0, 2).trim(),
             opt(row.wall_seconds, 0, 1).trim(),
             row.steps.map_or("-".into(), |s| s.to_string()),
+            opt(row.megabytes, 0, 0).trim(),
             if row.passed == Some(true) {
                 "SPEC §7 PASSED"
             } else {
@@ -255,11 +341,27 @@ fn print_row(row: &BenchRow, peak: Option<&PeakEstimate>) {
         );
         return;
     }
+    if row.bench == BenchKind::GaussNewton {
+        println!(
+            "{:<8} {:<16} {:<15} {:>6} {:>7} {} ms  ({} rows × {} weights, {} MB)",
+            "gn",
+            row.system,
+            row.case.as_deref().unwrap_or("-"),
+            row.points.map_or("-".into(), |p| p.to_string()),
+            rayon::current_num_threads(),
+            opt(row.ms_per_step, 10, 1),
+            row.rows.map_or("-".into(), |r| r.to_string()),
+            row.params.map_or("-".into(), |p| p.to_string()),
+            opt(row.megabytes, 0, 1).trim(),
+        );
+        return;
+    }
     let kind = match row.bench {
         BenchKind::Step => "step",
         BenchKind::Forward => "forward",
         BenchKind::Control => "control",
         BenchKind::Solve => "solve",
+        BenchKind::GaussNewton => "gn",
     };
     let percent = match (row.gflops, peak) {
         (Some(g), Some(p)) => {

@@ -14,6 +14,7 @@ use web_time::{Duration, Instant};
 use nidapbc_core::check::{check, CheckConfig};
 use nidapbc_core::design::ValidDesign;
 use nidapbc_core::model::TrainedModel;
+use nidapbc_core::solve::{train_until_solved, CheckCadence};
 use nidapbc_core::train::trainer::Trainer;
 use nidapbc_core::weights;
 
@@ -77,6 +78,28 @@ enum Command {
         /// Skip the (slow) time-to-working-controller rows.
         #[arg(long)]
         quick: bool,
+        /// Only the time-to-working-controller rows.
+        #[arg(long, conflicts_with = "quick")]
+        solve_only: bool,
+        /// Seeds of the solve rows, e.g. 0,1,2,3.
+        #[arg(long, value_delimiter = ',', default_value = "0")]
+        seeds: Vec<u64>,
+        /// Optimisers of the solve rows, side by side.
+        #[arg(
+            long,
+            value_enum,
+            value_delimiter = ',',
+            default_value = "gauss-newton,adam-lbfgs"
+        )]
+        optimizers: Vec<nidapbc::args::OptimizerArg>,
+        /// Systems of the solve rows (both paper cases of each).
+        #[arg(
+            long,
+            value_enum,
+            value_delimiter = ',',
+            default_value = "pendulum,double-pendulum"
+        )]
+        systems: Vec<nidapbc::args::SystemArg>,
     },
     /// Open the explorer in a native window.
     Gui {
@@ -100,7 +123,7 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
-        Command::Train(args) => train(args).map(|_| ExitCode::SUCCESS),
+        Command::Train(args) => train(args),
         Command::Simulate {
             weights,
             x0,
@@ -135,8 +158,28 @@ fn run(cli: Cli) -> Result<ExitCode> {
             print_stdout(&list.join("\n"));
             Ok(ExitCode::SUCCESS)
         }
-        Command::Bench { json, quick } => {
-            bench_table::run(json, quick);
+        Command::Bench {
+            json,
+            quick,
+            solve_only,
+            seeds,
+            optimizers,
+            systems,
+        } => {
+            bench_table::run(&bench_table::BenchOptions {
+                json,
+                quick,
+                solve_only,
+                seeds,
+                optimizers: optimizers
+                    .into_iter()
+                    .map(nidapbc::args::OptimizerArg::optimizer)
+                    .collect(),
+                systems: systems
+                    .into_iter()
+                    .map(nidapbc::args::SystemArg::system)
+                    .collect(),
+            });
             Ok(ExitCode::SUCCESS)
         }
         Command::Gui { status_log } => gui(status_log),
@@ -189,7 +232,7 @@ fn check_out_dir(out: &std::path::Path) -> Result<()> {
     Ok(())
 }
 
-fn train(args: TrainArgs) -> Result<()> {
+fn train(args: TrainArgs) -> Result<ExitCode> {
     let (system, design, config) = setup_from_args(&args)?;
     check_out_dir(&args.out)?;
     let design = ValidDesign::new(system, design).map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -201,18 +244,46 @@ fn train(args: TrainArgs) -> Result<()> {
     let start = Instant::now();
     let mut last_report = Instant::now();
     let mut events_seen = 0;
-    while trainer.steps() < max_steps {
-        let more = trainer.step();
+    let mut after_step = |trainer: &Trainer| {
         for event in &trainer.events()[events_seen..] {
             eprintln!("[step {}] {event}", event.step);
         }
         events_seen = trainer.events().len();
-        if last_report.elapsed() >= Duration::from_secs(1) || !more {
-            report_progress(&trainer, start.elapsed().as_secs_f64());
+        if last_report.elapsed() >= Duration::from_secs(1) {
+            report_progress(trainer, start.elapsed().as_secs_f64());
             last_report = Instant::now();
         }
-        if !more {
-            break;
+        trainer.steps() < max_steps
+    };
+    let mut solved = None;
+    if args.until_solved {
+        let n = trainer.system().dof();
+        let outcome = train_until_solved(
+            &mut trainer,
+            &CheckConfig::default_for(n),
+            CheckCadence::default(),
+            f64::INFINITY,
+            after_step,
+        );
+        eprintln!(
+            "{} after {:.2} s of training ({} steps, {} checks, {:.1} s wall)",
+            if outcome.passed {
+                "SPEC §7 passed"
+            } else {
+                "SPEC §7 NOT reached: training ended"
+            },
+            outcome.training_s,
+            outcome.steps,
+            outcome.checks,
+            outcome.wall_s
+        );
+        solved = Some(outcome.passed);
+    } else {
+        while trainer.steps() < max_steps {
+            let more = trainer.step();
+            if !(after_step(&trainer) && more) {
+                break;
+            }
         }
     }
     report_progress(&trainer, start.elapsed().as_secs_f64());
@@ -228,7 +299,11 @@ fn train(args: TrainArgs) -> Result<()> {
         trainer.gn_iterations(),
         start.elapsed().as_secs_f64()
     );
-    Ok(())
+    Ok(if solved == Some(false) {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 fn report_progress(trainer: &Trainer, elapsed_s: f64) {

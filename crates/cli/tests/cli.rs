@@ -1,5 +1,5 @@
-//! The `nidapbc` binary end to end: a shortened pendulum training passes
-//! SPEC §7 through `check`, `simulate` brings both controllers to x*, and
+//! The `nidapbc` binary end to end: a pendulum trained with the defaults
+//! until it passes SPEC §7 passes `check` too, `simulate` brings both controllers to x*, and
 //! bad input gives a clear message and a non-zero exit.
 
 mod common;
@@ -14,13 +14,13 @@ fn nidapbc() -> Command {
 fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
     let dir = common::scratch_dir("train");
     let weights = dir.join("pendulum-j1-1.json");
-    // The paper's pendulum case J1 = 1.0, shortened for CI: 256 points,
-    // 1000 Adam steps then 2500 L-BFGS iterations (see README for the full runs).
+    // The paper's pendulum case J1 = 1.0 with the shipped defaults (Adam,
+    // then Gauss-Newton) from a seed no other test uses, until it passes.
     let train = nidapbc()
         .args([
-            "train", "--system", "pendulum", "--j1", "1.0", "--points", "256",
+            "train", "--system", "pendulum", "--j1", "1.0", "--seed", "7",
         ])
-        .args(["--max-adam-steps", "1000", "--max-lbfgs-iterations", "2500"])
+        .arg("--until-solved")
         .arg("--out")
         .arg(&weights)
         .output()
@@ -28,6 +28,11 @@ fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
     let stderr = String::from_utf8_lossy(&train.stderr);
     assert!(train.status.success(), "train failed: {stderr}");
     assert!(stderr.contains("matching"), "no progress report: {stderr}");
+    assert!(
+        stderr.contains("Gauss-Newton (Levenberg-Marquardt)"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("SPEC §7 passed after"), "{stderr}");
 
     let check = nidapbc()
         .arg("check")

@@ -60,17 +60,19 @@
 use serde::Serialize;
 use web_time::Instant;
 
-use crate::check::{check, CheckConfig};
+use crate::check::CheckConfig;
 use crate::design::{Design, ValidDesign};
 use crate::model::{TrainedModel, TrainingRecord};
 use crate::nn::kernel::{channel_count, Mlp, Order, Workspace};
 use crate::nn::networks::{NetworkConfig, Networks};
 use crate::plant::System;
 use crate::sim::{is_blown_up, rk4_step};
+use crate::solve::{train_until_solved, CheckCadence};
 use crate::train::collocation::sample_domain;
+use crate::train::gauss_newton as gn;
 use crate::train::loss::Loss;
 use crate::train::optim::{Adam, AdamConfig};
-use crate::train::trainer::{TrainConfig, Trainer};
+use crate::train::trainer::{Optimizer, TrainConfig, Trainer};
 
 /// What a row measures.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -84,6 +86,9 @@ pub enum BenchKind {
     Control,
     /// Time to a working controller (SPEC §7 holds).
     Solve,
+    /// One part of a Gauss–Newton iteration (rows and Jacobian, `JᵀJ`,
+    /// the damped solve) at the shipped defaults.
+    GaussNewton,
 }
 
 /// One benchmark result; fields that do not apply to a kind are omitted
@@ -126,6 +131,21 @@ pub struct BenchRow {
     /// `solve`: whether SPEC §7 was reached within the cap.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub passed: Option<bool>,
+    /// `solve`: the optimiser after Adam (`adam-lbfgs`, `gauss-newton`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub optimizer: Option<String>,
+    /// `solve`: the training seed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// `gauss_newton`: residual rows `m` and `H_a` weights `p`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rows: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub params: Option<usize>,
+    /// `gauss_newton`: memory of what the part builds (`J`, `JᵀJ`), MB;
+    /// `solve`: the largest resident set seen natively, MB.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub megabytes: Option<f64>,
 }
 
 impl BenchRow {
@@ -145,6 +165,11 @@ impl BenchRow {
             steps: None,
             wall_seconds: None,
             passed: None,
+            optimizer: None,
+            seed: None,
+            rows: None,
+            params: None,
+            megabytes: None,
         }
     }
 
@@ -348,10 +373,58 @@ pub fn control_benchmark(system: &System, repeats: usize) -> BenchRow {
     BenchRow::new(BenchKind::Control, system).with_timing(seconds, 1, 0.0, repeats)
 }
 
-/// Time to a working controller: trains from the shipped defaults (seed 0)
-/// with `J1 = j1·I`, running [`check`] every `check_every` steps, until it
-/// passes, training ends, or `time_cap_s` of wall time has passed.
-pub fn solve_benchmark(system: &System, j1: f64, time_cap_s: f64, check_every: u64) -> BenchRow {
+/// The parts of one Gauss–Newton iteration at the shipped defaults of a
+/// system (networks, points): the residual rows with their exact Jacobian,
+/// `JᵀJ`, and the damped Cholesky solve; medians of `repeats`.
+pub fn gauss_newton_benchmark(system: &System, repeats: usize) -> Vec<BenchRow> {
+    let design = Design::default_for(system);
+    let config = TrainConfig::default_for(system);
+    let nets = Networks::new(system.dof(), &config.net, &design);
+    let theta = nets.init(0);
+    let x = sample_domain(&design, config.points, 0);
+    let loss = Loss::new(system.clone(), design, nets, x);
+    let n_h = loss.nets().h_a.param_count();
+    let theta_h = &theta[..n_h];
+    let mut rows = gn::residual_rows(&loss, theta_h);
+    let rows_s = time_median(repeats, || rows = gn::residual_rows(&loss, theta_h));
+    let mut gram = gn::gram(&rows);
+    let gram_s = time_median(repeats, || gram = gn::gram(&rows));
+    let d = gn::damping_scale(&gram);
+    let grad: Vec<f64> = rows.jt_r().iter().map(|v| 2.0 * v).collect();
+    let solve_s = time_median(repeats, || {
+        // A failed factorisation is timed too: the trainer pays it as well.
+        let _delta: Option<Vec<f64>> = gn::solve(&gram, d, &grad, 1e-3);
+    });
+    let part = |name: &str, seconds: f64, bytes: Option<usize>| {
+        let mut row = BenchRow::new(BenchKind::GaussNewton, system);
+        row.case = Some(name.to_string());
+        row.points = Some(loss.point_count());
+        row.ms_per_step = Some(seconds * 1e3);
+        row.repeats = Some(repeats);
+        row.rows = Some(rows.count());
+        row.params = Some(n_h);
+        row.megabytes = bytes.map(|b| b as f64 / 1e6);
+        row
+    };
+    let jacobian_bytes = rows.jacobian.len() * std::mem::size_of::<f64>();
+    vec![
+        part("rows+Jacobian", rows_s, Some(jacobian_bytes)),
+        part("JᵀJ", gram_s, Some(gram.bytes())),
+        part("Cholesky+solve", solve_s, Some(gram.bytes())),
+    ]
+}
+
+/// Time to a working controller: trains from the shipped defaults with
+/// `J1 = j1·I`, the given optimiser after Adam and seed, checking on the
+/// default [`CheckCadence`], until SPEC §7 holds, training ends, or
+/// `training_cap_s` of training time has passed.
+pub fn solve_benchmark(
+    system: &System,
+    j1: f64,
+    optimizer: Optimizer,
+    seed: u64,
+    training_cap_s: f64,
+) -> BenchRow {
     let n = system.dof();
     let design = Design::paper_case(system, j1);
     let case = if n == 1 {
@@ -361,9 +434,11 @@ pub fn solve_benchmark(system: &System, j1: f64, time_cap_s: f64, check_every: u
     };
     let mut row = BenchRow::new(BenchKind::Solve, system);
     row.case = Some(case);
-    let config = TrainConfig::default_for(system);
+    row.optimizer = Some(optimizer.label().to_string());
+    row.seed = Some(seed);
+    let mut config = TrainConfig::for_optimizer(system, optimizer);
+    config.seed = seed;
     row.points = Some(config.points);
-    let start = Instant::now();
     let mut trainer = match ValidDesign::new(system.clone(), design) {
         Ok(design) => Trainer::new(design, config),
         Err(_) => {
@@ -371,28 +446,19 @@ pub fn solve_benchmark(system: &System, j1: f64, time_cap_s: f64, check_every: u
             return row;
         }
     };
-    let check_config = CheckConfig::default_for(n);
-    let mut passed = false;
-    loop {
-        let before = trainer.steps();
-        trainer.run_steps(check_every.max(1));
-        let ended = trainer.steps() == before || trainer.is_done();
-        if check(&trainer.model(), &check_config).passed {
-            passed = true;
-            break;
-        }
-        if ended || start.elapsed().as_secs_f64() >= time_cap_s {
-            break;
-        }
-    }
-    row.seconds = Some(trainer.elapsed_s());
-    row.steps = Some(trainer.steps());
-    row.wall_seconds = Some(start.elapsed().as_secs_f64());
-    row.passed = Some(passed);
+    let outcome = train_until_solved(
+        &mut trainer,
+        &CheckConfig::default_for(n),
+        CheckCadence::default(),
+        training_cap_s,
+        |_| true,
+    );
+    row.seconds = Some(outcome.training_s);
+    row.steps = Some(outcome.steps);
+    row.wall_seconds = Some(outcome.wall_s);
+    row.passed = Some(outcome.passed);
     row
 }
 
-/// Training steps between two SPEC §7 checks in the solve benchmark.
-pub const SOLVE_CHECK_EVERY: u64 = 250;
-/// Wall-time cap of one solve benchmark, s.
-pub const SOLVE_CAP_S: f64 = 300.0;
+/// Training-time cap of one solve benchmark, s.
+pub const SOLVE_CAP_S: f64 = 900.0;

@@ -14,5 +14,6 @@ pub mod model;
 pub mod nn;
 pub mod plant;
 pub mod sim;
+pub mod solve;
 pub mod train;
 pub mod weights;

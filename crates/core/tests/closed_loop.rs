@@ -5,7 +5,7 @@
 use nidapbc_core::design::{spec_initial_offsets, Design, ValidDesign};
 use nidapbc_core::plant::System;
 use nidapbc_core::sim::{distance, simulate_neural, SimConfig};
-use nidapbc_core::train::trainer::{TrainConfig, Trainer};
+use nidapbc_core::train::trainer::{Optimizer, TrainConfig, Trainer};
 
 #[test]
 fn shortened_double_pendulum_training_converges_in_closed_loop() {
@@ -13,6 +13,7 @@ fn shortened_double_pendulum_training_converges_in_closed_loop() {
     let design = Design::default_for(&system);
     let mut config = TrainConfig::default_for(&system);
     config.points = 256;
+    config.schedule.optimizer = Optimizer::AdamLbfgs;
     config.schedule.max_adam_steps = 600;
     config.schedule.max_lbfgs_iterations = 300;
     let mut trainer = Trainer::new(

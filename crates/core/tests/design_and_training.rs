@@ -6,7 +6,7 @@ use nidapbc_core::design::{Design, DesignError, ValidDesign};
 use nidapbc_core::nn::networks::Networks;
 use nidapbc_core::plant::System;
 use nidapbc_core::sim::{simulate, SimConfig, SimFailure};
-use nidapbc_core::train::trainer::{TrainConfig, TrainEventKind, Trainer};
+use nidapbc_core::train::trainer::{Optimizer, TrainConfig, TrainEventKind, Trainer};
 use nidapbc_core::weights::to_json;
 
 fn error_of(system: &System, edit: impl Fn(&mut Design)) -> DesignError {
@@ -94,26 +94,32 @@ fn unreachable_designs_are_warned_about() {
         .any(|w| w.message.contains("not symmetric")));
 }
 
-fn short_run(seed: u64) -> String {
+fn short_run(seed: u64, optimizer: Optimizer) -> String {
     let system = System::double_pendulum();
     let design = Design::default_for(&system);
     let mut config = TrainConfig::default_for(&system);
     config.points = 48;
     config.seed = seed;
+    config.schedule.optimizer = optimizer;
     let mut trainer = Trainer::new(ValidDesign::new(system, design).expect("valid"), config);
     trainer.run_steps(30);
     trainer.polish();
     trainer.run_steps(5);
-    assert!(trainer.lbfgs_iterations() > 0, "L-BFGS did not run");
+    match optimizer {
+        Optimizer::AdamLbfgs => assert!(trainer.lbfgs_iterations() > 0, "L-BFGS did not run"),
+        Optimizer::GaussNewton => assert!(trainer.gn_iterations() > 0, "Gauss-Newton did not run"),
+    }
     to_json(&trainer.model())
 }
 
 #[test]
 fn same_seed_gives_byte_identical_weights() {
-    let a = short_run(3);
-    let b = short_run(3);
-    assert_eq!(a, b);
-    assert_ne!(a, short_run(4));
+    for optimizer in Optimizer::ALL {
+        let a = short_run(3, optimizer);
+        let b = short_run(3, optimizer);
+        assert_eq!(a, b, "{optimizer:?}");
+        assert_ne!(a, short_run(4, optimizer), "{optimizer:?}");
+    }
 }
 
 #[test]

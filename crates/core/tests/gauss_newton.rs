@@ -3,13 +3,13 @@
 //! rows, the step survives a failed factorisation, and (with the trainer)
 //! a GN-trained pendulum passes SPEC §7, bit-identically on any threads.
 
-use nalgebra::{DMatrix, DVector};
 use nidapbc_core::design::{Design, ResidualPoints};
 use nidapbc_core::nn::networks::{NetworkConfig, Networks};
 use nidapbc_core::plant::System;
 use nidapbc_core::train::collocation::sample_domain;
 use nidapbc_core::train::gauss_newton::{
-    gram, predicted_reduction, residual_rows, rows_per_point, scaling, solve, Damping,
+    damping_scale, gram, predicted_reduction, residual_rows, rows_per_point, solve, Damping,
+    GramBuild, Rows, RowsBuild,
 };
 use nidapbc_core::train::loss::{Loss, TermWeights};
 
@@ -106,6 +106,65 @@ fn jacobian_columns_match_central_differences_of_the_rows() {
 }
 
 #[test]
+fn gram_is_jt_j_by_the_definition() {
+    // 178 weights: blocks of 64, 64 and 50 columns.
+    let (loss, theta) = small_loss(System::double_pendulum(), ResidualPoints::ZeroMomentum);
+    let n_h = loss.nets().h_a.param_count();
+    let rows = residual_rows(&loss, &theta[..n_h]);
+    let jtj = gram(&rows);
+    assert_eq!(jtj.dim(), n_h);
+    let m = rows.count();
+    let mut worst: f64 = 0.0;
+    for i in 0..n_h {
+        for j in 0..n_h {
+            let exact: f64 = (0..m)
+                .map(|k| rows.jacobian[k * n_h + i] * rows.jacobian[k * n_h + j])
+                .sum();
+            let err = (jtj.get(i, j) - exact).abs() / exact.abs().max(1.0);
+            worst = worst.max(err);
+        }
+    }
+    assert!(worst < 1e-12, "worst relative error {worst:e}");
+    let v: Vec<f64> = (0..n_h).map(|i| (i as f64).sin()).collect();
+    let product = jtj.times(&v);
+    for (i, got) in product.iter().enumerate() {
+        let exact: f64 = (0..n_h).map(|j| jtj.get(i, j) * v[j]).sum();
+        assert!((got - exact).abs() <= 1e-10 * exact.abs().max(1.0));
+    }
+}
+
+#[test]
+fn rows_and_gram_built_in_slices_are_bit_identical() {
+    for (system, points) in cases() {
+        let (loss, theta) = small_loss(system, points);
+        let n_h = loss.nets().h_a.param_count();
+        let whole = residual_rows(&loss, &theta[..n_h]);
+        let mut build = RowsBuild::new(&loss);
+        let mut slices = 0;
+        while !build.is_done() {
+            build.advance(&loss, &theta[..n_h], 3);
+            slices += 1;
+        }
+        assert_eq!(slices, 4, "10 points, 3 a slice");
+        let sliced = build.finish();
+        assert_eq!(sliced.residuals, whole.residuals);
+        assert_eq!(sliced.jacobian, whole.jacobian);
+
+        let jtj = gram(&whole);
+        let mut build = GramBuild::new(n_h);
+        while !build.is_done() {
+            build.advance(&whole, 1);
+        }
+        let sliced = build.finish();
+        for i in 0..n_h {
+            for j in 0..n_h {
+                assert_eq!(sliced.get(i, j).to_bits(), jtj.get(i, j).to_bits());
+            }
+        }
+    }
+}
+
+#[test]
 fn gauss_newton_step_reduces_the_squared_part() {
     let (mut loss, theta) = small_loss(System::double_pendulum(), ResidualPoints::ZeroMomentum);
     let n_h = loss.nets().h_a.param_count();
@@ -113,10 +172,10 @@ fn gauss_newton_step_reduces_the_squared_part() {
     let before = loss.evaluate(&theta, Some(&mut grad)).total;
     let rows = residual_rows(&loss, &theta[..n_h]);
     let jtj = gram(&rows);
-    let d = scaling(&jtj);
-    let g = DVector::from_column_slice(&grad[..n_h]);
-    let delta = solve(&jtj, &d, &g, 1e-3).expect("damped system factorises");
-    let pred = predicted_reduction(&jtj, &g, &delta);
+    let d = damping_scale(&jtj);
+    let g = &grad[..n_h];
+    let delta = solve(&jtj, d, g, 1e-3).expect("damped system factorises");
+    let pred = predicted_reduction(&jtj, g, &delta);
     let mut next = theta.clone();
     for (t, s) in next.iter_mut().zip(delta.iter()) {
         *t += s;
@@ -131,18 +190,22 @@ fn gauss_newton_step_reduces_the_squared_part() {
 #[test]
 fn failed_factorisation_raises_mu_and_recovers() {
     // Rank-deficient J (two equal columns, one zero column), μ = 0.
-    let j = DMatrix::from_row_slice(3, 3, &[1.0, 1.0, 0.0, 2.0, 2.0, 0.0, 0.5, 0.5, 0.0]);
-    let jtj = j.transpose() * &j;
-    let d = scaling(&jtj);
-    let g = DVector::from_column_slice(&[1.0, -1.0, 0.0]);
+    let rows = Rows {
+        residuals: vec![1.0, -1.0, 0.5],
+        jacobian: vec![1.0, 1.0, 0.0, 2.0, 2.0, 0.0, 0.5, 0.5, 0.0],
+        params: 3,
+    };
+    let jtj = gram(&rows);
+    let d = damping_scale(&jtj);
+    let g = [1.0, -1.0, 0.0];
     let mut damping = Damping { mu: 0.0, nu: 2.0 };
-    assert!(solve(&jtj, &d, &g, damping.mu).is_none());
+    assert!(solve(&jtj, d, &g, damping.mu).is_none());
     let mut tries = 0;
     let delta = loop {
         damping.reject();
         tries += 1;
         assert!(damping.mu.is_finite() && damping.mu > 0.0);
-        if let Some(delta) = solve(&jtj, &d, &g, damping.mu) {
+        if let Some(delta) = solve(&jtj, d, &g, damping.mu) {
             break delta;
         }
         assert!(tries < 60, "μ never made the system factorisable");
@@ -156,6 +219,7 @@ mod trained {
     use nidapbc_core::check::{check, CheckConfig};
     use nidapbc_core::design::{Design, ValidDesign};
     use nidapbc_core::plant::System;
+    use nidapbc_core::solve::{train_until_solved, CheckCadence};
     use nidapbc_core::train::trainer::{Optimizer, PhaseKind, TrainConfig, Trainer};
     use nidapbc_core::weights::to_json;
 
@@ -169,20 +233,34 @@ mod trained {
         Trainer::new(ValidDesign::new(system, design).expect("valid"), config)
     }
 
+    /// The pendulum J1 = -0.5 (the case Marquardt's scaling stalled on)
+    /// from the shipped defaults, until SPEC §7 holds: it must, within
+    /// 150 Gauss–Newton iterations and without L-BFGS.
     #[test]
     fn gauss_newton_trained_pendulum_passes_the_check() {
-        let mut trainer = gn_trainer(5, 256);
-        trainer.run_steps(300 + 50);
-        assert_eq!(trainer.gn_iterations(), 50);
-        assert!(trainer.events().iter().any(|e| e.leaves_adam()));
-        let model = trainer.model();
-        let report = check(&model, &CheckConfig::default_for(1));
+        let system = System::pendulum();
+        let design = Design::paper_case(&system, -0.5);
+        let mut config = TrainConfig::default_for(&system);
+        assert_eq!(config.schedule.optimizer, Optimizer::GaussNewton);
+        config.seed = 5;
+        let mut trainer = Trainer::new(ValidDesign::new(system, design).expect("valid"), config);
+        let outcome = train_until_solved(
+            &mut trainer,
+            &CheckConfig::default_for(1),
+            CheckCadence::default(),
+            f64::INFINITY,
+            |t| t.gn_iterations() < 150,
+        );
         assert!(
-            report.passed,
+            outcome.passed,
             "matching RMS {:.3e} after {} GN iterations",
-            report.matching_relative_rms,
+            outcome.report.matching_relative_rms,
             trainer.gn_iterations()
         );
+        assert!(trainer.gn_iterations() > 0);
+        assert_eq!(trainer.lbfgs_iterations(), 0);
+        // An independent check of the weights the outcome describes.
+        assert!(check(&trainer.model(), &CheckConfig::default_for(1)).passed);
     }
 
     fn short_run(threads: usize) -> String {
@@ -199,6 +277,26 @@ mod trained {
             assert_eq!(trainer.phase_kind(), PhaseKind::GaussNewton);
             to_json(&trainer.model())
         })
+    }
+
+    /// The explorer's way (`run_for` with a budget that ends after every
+    /// slice) and the CLI's (`step`) train the same weights.
+    #[test]
+    fn slices_of_an_iteration_give_the_weights_of_whole_iterations() {
+        let mut whole = gn_trainer(2, 300);
+        whole.run_steps(40);
+        whole.polish();
+        whole.run_steps(6);
+        let mut sliced = gn_trainer(2, 300);
+        sliced.run_steps(40);
+        sliced.polish();
+        let mut slices = 0;
+        while sliced.gn_iterations() < 6 {
+            sliced.run_for(std::time::Duration::ZERO);
+            slices += 1;
+        }
+        assert!(slices > 6 * 3, "{slices} slices for 6 iterations");
+        assert_eq!(to_json(&whole.model()), to_json(&sliced.model()));
     }
 
     #[test]

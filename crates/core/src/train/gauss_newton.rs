@@ -24,13 +24,16 @@
 //! each writing its own rows, so `J` is bit-identical for any thread count;
 //! `JᵀJ` is formed by column blocks, each block's product independent.
 //!
-//! The step solves `(JᵀJ + μ D) δ = −g/2` by dense Cholesky (nalgebra:
-//! the `faer` crate is not available offline here), `D = diag(JᵀJ)`
-//! floored, and is accepted by the gain ratio of the actual to the
+//! The step solves `(JᵀJ + μ s I) δ = −g/2` by dense Cholesky (`faer`),
+//! `s` the mean of `diag(JᵀJ)` (see [`damping_scale`] for why not
+//! Marquardt's `diag(JᵀJ)`), and is accepted by the gain ratio of the actual to the
 //! predicted reduction of the loss; `μ` follows Nielsen's schedule. A
 //! failed factorisation raises `μ`; nothing here panics.
 
-use nalgebra::{DMatrix, DVector};
+use faer::linalg::matmul::matmul;
+use faer::linalg::solvers::Solve;
+use faer::{Accum, Col, ColRef, Mat, MatRef, Par, Side};
+use nalgebra::DMatrix;
 
 use crate::nn::kernel::{gradient_channel, Mlp, Order, Workspace, VALUE_CHANNEL};
 use crate::train::collocation::PointSet;
@@ -112,71 +115,128 @@ pub fn star_rows(n: usize) -> usize {
 /// per collocation point (block order) `n` matching then `n` comp rows,
 /// then the `2n + 1` rows at `x*`.
 pub fn residual_rows(loss: &Loss, theta_h: &[f64]) -> Rows {
-    let n = loss.system().dof();
-    let d = 2 * n;
-    let design = loss.design();
-    let w = loss.term_weights;
-    let inv_n = 1.0 / loss.point_count().max(1) as f64;
-    let ctx = RowContext {
-        net: &loss.nets().h_a,
-        n,
-        a: design.interconnection(),
-        g_d: &design.g_d,
-        q_star: &design.q_star,
-        matching_scale: (w.matching * inv_n).max(0.0).sqrt(),
-        comp_scale: (w.comp * design.lambda * inv_n).max(0.0).sqrt(),
-        eq_scale: w.eq.max(0.0).sqrt(),
-    };
-    let (sets, star) = loss.residual_sets();
-    let comp_at_zero_p = design.comp_points == crate::design::ResidualPoints::ZeroMomentum;
-    let mut points = Vec::with_capacity(loss.point_count());
-    for (colloc, zero_p) in sets {
-        for k in 0..colloc.len() {
-            let (x, h_grad) = point_of(colloc, k, d);
-            let comp = match zero_p {
-                Some(set) if comp_at_zero_p => Some(point_of(set, k, d)),
-                _ => None,
-            };
-            points.push(PointRef { x, h_grad, comp });
+    let mut build = RowsBuild::new(loss);
+    build.advance(loss, theta_h, usize::MAX);
+    build.finish()
+}
+
+/// [`residual_rows`] a slice of points at a time, so that a caller with a
+/// frame budget can spread it over frames. The rows of a point do not
+/// depend on the slicing: the result is bit-identical to one call.
+#[derive(Clone, Debug)]
+pub struct RowsBuild {
+    rows: Rows,
+    points_done: usize,
+    points: usize,
+    star_done: bool,
+}
+
+impl RowsBuild {
+    /// Room for every row of `loss` at its current points.
+    pub fn new(loss: &Loss) -> Self {
+        let n = loss.system().dof();
+        let points = loss.point_count();
+        let has_star = loss.residual_sets().1.is_some();
+        let m = points * rows_per_point(n) + if has_star { star_rows(n) } else { 0 };
+        let p = loss.nets().h_a.param_count();
+        Self {
+            rows: Rows {
+                residuals: vec![0.0; m],
+                jacobian: vec![0.0; m * p],
+                params: p,
+            },
+            points_done: 0,
+            points,
+            star_done: !has_star,
         }
     }
-    let p = ctx.net.param_count();
-    let rpp = rows_per_point(n);
-    let m = points.len() * rpp + star.map_or(0, |_| star_rows(n));
-    let mut rows = Rows {
-        residuals: vec![0.0; m],
-        jacobian: vec![0.0; m * p],
-        params: p,
-    };
-    let point_part = points.len() * rpp;
-    let (jac_points, jac_star) = rows.jacobian.split_at_mut(point_part * p);
-    let (res_points, res_star) = rows.residuals.split_at_mut(point_part);
-    let work = |buffers: &mut PointBuffers,
-                ((jac, res), point): ((&mut [f64], &mut [f64]), &PointRef)| {
-        point_rows(&ctx, theta_h, point, buffers, res, jac);
-    };
-    #[cfg(not(target_arch = "wasm32"))]
-    {
-        use rayon::prelude::*;
-        jac_points
-            .par_chunks_mut((rpp * p).max(1))
-            .zip(res_points.par_chunks_mut(rpp.max(1)))
-            .zip(points.par_iter())
-            .for_each_init(PointBuffers::default, work);
+
+    pub fn is_done(&self) -> bool {
+        self.points_done >= self.points && self.star_done
     }
-    #[cfg(target_arch = "wasm32")]
-    {
-        let mut buffers = PointBuffers::default();
-        jac_points
-            .chunks_mut((rpp * p).max(1))
-            .zip(res_points.chunks_mut(rpp.max(1)))
-            .zip(points.iter())
-            .for_each(|item| work(&mut buffers, item));
+
+    /// The rows of up to `count` more points, and those at `x*` once every
+    /// point is done. `loss` and `theta_h` must be the ones of [`Self::new`].
+    pub fn advance(&mut self, loss: &Loss, theta_h: &[f64], count: usize) {
+        let n = loss.system().dof();
+        let d = 2 * n;
+        let design = loss.design();
+        let w = loss.term_weights;
+        let inv_n = 1.0 / loss.point_count().max(1) as f64;
+        let ctx = RowContext {
+            net: &loss.nets().h_a,
+            n,
+            a: design.interconnection(),
+            g_d: &design.g_d,
+            q_star: &design.q_star,
+            matching_scale: (w.matching * inv_n).max(0.0).sqrt(),
+            comp_scale: (w.comp * design.lambda * inv_n).max(0.0).sqrt(),
+            eq_scale: w.eq.max(0.0).sqrt(),
+        };
+        let (sets, star) = loss.residual_sets();
+        let comp_at_zero_p = design.comp_points == crate::design::ResidualPoints::ZeroMomentum;
+        let end = self.points_done.saturating_add(count).min(self.points);
+        let mut points = Vec::with_capacity(end - self.points_done);
+        let mut index = 0;
+        for (colloc, zero_p) in sets {
+            for k in 0..colloc.len() {
+                if (self.points_done..end).contains(&index) {
+                    let (x, h_grad) = point_of(colloc, k, d);
+                    let comp = match zero_p {
+                        Some(set) if comp_at_zero_p => Some(point_of(set, k, d)),
+                        _ => None,
+                    };
+                    points.push(PointRef { x, h_grad, comp });
+                }
+                index += 1;
+            }
+        }
+        let p = self.rows.params;
+        let rpp = rows_per_point(n);
+        let (first, last) = (self.points_done * rpp, end * rpp);
+        let jac_points = &mut self.rows.jacobian[first * p..last * p];
+        let res_points = &mut self.rows.residuals[first..last];
+        let work = |buffers: &mut PointBuffers,
+                    ((jac, res), point): ((&mut [f64], &mut [f64]), &PointRef)| {
+            point_rows(&ctx, theta_h, point, buffers, res, jac);
+        };
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            use rayon::prelude::*;
+            jac_points
+                .par_chunks_mut((rpp * p).max(1))
+                .zip(res_points.par_chunks_mut(rpp.max(1)))
+                .zip(points.par_iter())
+                .for_each_init(PointBuffers::default, work);
+        }
+        #[cfg(target_arch = "wasm32")]
+        {
+            let mut buffers = PointBuffers::default();
+            jac_points
+                .chunks_mut((rpp * p).max(1))
+                .zip(res_points.chunks_mut(rpp.max(1)))
+                .zip(points.iter())
+                .for_each(|item| work(&mut buffers, item));
+        }
+        self.points_done = end;
+        if end >= self.points && !self.star_done {
+            if let Some(star) = star {
+                let point_part = self.points * rpp;
+                star_point_rows(
+                    &ctx,
+                    theta_h,
+                    star,
+                    &mut self.rows.residuals[point_part..],
+                    &mut self.rows.jacobian[point_part * p..],
+                );
+            }
+            self.star_done = true;
+        }
     }
-    if let Some(star) = star {
-        star_point_rows(&ctx, theta_h, star, res_star, jac_star);
+
+    pub fn finish(self) -> Rows {
+        self.rows
     }
-    rows
 }
 
 /// Point `k` of a set: its state and the plant's energy gradient there.
@@ -273,32 +333,113 @@ fn star_point_rows(
     }
 }
 
-/// `JᵀJ` (`params × params`). Column blocks run in parallel natively, each
-/// an independent product: the result does not depend on the threads.
-pub fn gram(rows: &Rows) -> DMatrix<f64> {
-    let p = rows.params;
-    let m = rows.count();
-    // Row-major `m × p` read column-major is `Jᵀ` (`p × m`).
-    let jt = DMatrix::from_column_slice(p, m, &rows.jacobian);
-    let j = jt.transpose();
-    const BLOCK: usize = 64;
-    let starts: Vec<usize> = (0..p).step_by(BLOCK).collect();
-    let block = |&c0: &usize| {
-        let width = BLOCK.min(p - c0);
-        &jt * j.columns(c0, width)
-    };
-    #[cfg(not(target_arch = "wasm32"))]
-    let blocks: Vec<DMatrix<f64>> = {
-        use rayon::prelude::*;
-        starts.par_iter().map(block).collect()
-    };
-    #[cfg(target_arch = "wasm32")]
-    let blocks: Vec<DMatrix<f64>> = starts.iter().map(block).collect();
-    let mut out = DMatrix::zeros(p, p);
-    for (c0, b) in starts.iter().zip(blocks) {
-        out.columns_mut(*c0, b.ncols()).copy_from(&b);
+/// `JᵀJ` (`params × params`, symmetric, both triangles filled).
+pub struct Gram {
+    matrix: Mat<f64>,
+}
+
+impl Gram {
+    pub fn dim(&self) -> usize {
+        self.matrix.nrows()
     }
-    out
+    /// Entry `(i, j)`.
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        self.matrix[(i, j)]
+    }
+    /// `JᵀJ v`.
+    pub fn times(&self, v: &[f64]) -> Vec<f64> {
+        let col = ColRef::from_slice(v);
+        let product: Col<f64> = &self.matrix * col;
+        product.iter().copied().collect()
+    }
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        self.dim() * self.dim() * std::mem::size_of::<f64>()
+    }
+}
+
+/// Columns of `JᵀJ` per block: one block is one task natively, and one
+/// slice of a [`GramBuild`] in the browser.
+pub const GRAM_BLOCK: usize = 32;
+
+/// `JᵀJ` by column blocks of its lower triangle (half the flops of the
+/// full product). Each block is one sequential product of `faer`, so a
+/// block's entries have one reduction order; natively the blocks run in
+/// parallel, and the result does not depend on the threads.
+pub fn gram(rows: &Rows) -> Gram {
+    let mut build = GramBuild::new(rows.params);
+    build.advance(rows, usize::MAX);
+    build.finish()
+}
+
+/// [`gram`] a few column blocks at a time (bit-identical to one call).
+#[derive(Clone, Debug)]
+pub struct GramBuild {
+    params: usize,
+    starts: Vec<usize>,
+    blocks: Vec<Mat<f64>>,
+}
+
+impl GramBuild {
+    pub fn new(params: usize) -> Self {
+        Self {
+            params,
+            starts: (0..params).step_by(GRAM_BLOCK).collect(),
+            blocks: Vec::new(),
+        }
+    }
+
+    pub fn is_done(&self) -> bool {
+        self.blocks.len() >= self.starts.len()
+    }
+
+    /// Up to `count` more column blocks of `rows` (the rows of [`Self::new`]).
+    pub fn advance(&mut self, rows: &Rows, count: usize) {
+        let p = self.params;
+        let m = rows.count();
+        // Row-major `m × p` read column-major is `Jᵀ` (`p × m`).
+        let jt = MatRef::from_column_major_slice(&rows.jacobian, p, m);
+        let done = self.blocks.len();
+        let end = done.saturating_add(count).min(self.starts.len());
+        let block = |&c0: &usize| {
+            let width = GRAM_BLOCK.min(p - c0);
+            let mut out = Mat::<f64>::zeros(p - c0, width);
+            matmul(
+                out.as_mut(),
+                Accum::Replace,
+                jt.subrows(c0, p - c0),
+                jt.subrows(c0, width).transpose(),
+                1.0,
+                Par::Seq,
+            );
+            out
+        };
+        let todo = &self.starts[done..end];
+        #[cfg(not(target_arch = "wasm32"))]
+        let blocks: Vec<Mat<f64>> = {
+            use rayon::prelude::*;
+            todo.par_iter().map(block).collect()
+        };
+        #[cfg(target_arch = "wasm32")]
+        let blocks: Vec<Mat<f64>> = todo.iter().map(block).collect();
+        self.blocks.extend(blocks);
+    }
+
+    /// The symmetric matrix from the blocks (all of them: see [`Self::is_done`]).
+    pub fn finish(self) -> Gram {
+        let p = self.params;
+        let mut matrix = Mat::<f64>::zeros(p, p);
+        for (&c0, b) in self.starts.iter().zip(&self.blocks) {
+            for j in 0..b.ncols() {
+                for i in j..b.nrows() {
+                    let v = b[(i, j)];
+                    matrix[(c0 + i, c0 + j)] = v;
+                    matrix[(c0 + j, c0 + i)] = v;
+                }
+            }
+        }
+        Gram { matrix }
+    }
 }
 
 /// Levenberg–Marquardt damping state (Nielsen's schedule).
@@ -310,8 +451,6 @@ pub struct Damping {
 
 /// `μ` never falls below this after a rejection (so `μ = 0` recovers).
 pub const MU_FLOOR: f64 = 1e-12;
-/// Diagonal entries of `D` at least this fraction of the largest.
-pub const DIAG_FLOOR: f64 = 1e-10;
 
 impl Default for Damping {
     fn default() -> Self {
@@ -334,32 +473,47 @@ impl Damping {
     }
 }
 
-/// `D = diag(JᵀJ)`, floored at [`DIAG_FLOOR`] of its largest entry.
-pub fn scaling(gram: &DMatrix<f64>) -> DVector<f64> {
-    let diag = gram.diagonal();
-    let max = diag.iter().copied().fold(0.0_f64, f64::max);
-    let floor = (DIAG_FLOOR * max).max(f64::MIN_POSITIVE);
-    diag.map(|v| if v.is_finite() { v.max(floor) } else { floor })
+/// The scale of the damping term: the mean of `diag(JᵀJ)`, so that `μ` is
+/// dimensionless. The damping is `μ·scale·I` (Levenberg's), not
+/// Marquardt's `μ diag(JᵀJ)`: measured on the pendulum (`J1 = -0.5`,
+/// seeds 0–3), Marquardt's scaling lets weights whose column of `J` is
+/// nearly zero (saturated units) take steps of norm ~10³, the gain ratio
+/// collapses, `μ` climbs to 10²–10⁵ and the run stalls at a matching
+/// error of 4 % (three seeds of four needed L-BFGS after it, one failed);
+/// with `μ·scale·I` all four passed SPEC §7 in 25–46 iterations.
+pub fn damping_scale(gram: &Gram) -> f64 {
+    let p = gram.dim().max(1);
+    let mean = (0..gram.dim()).map(|i| gram.get(i, i)).sum::<f64>() / p as f64;
+    if mean.is_finite() && mean > 0.0 {
+        mean
+    } else {
+        1.0
+    }
 }
 
-/// `δ` solving `(JᵀJ + μ D) δ = −g/2` (`g` the loss gradient), or `None`
-/// if the factorisation fails or the step is not finite.
-pub fn solve(
-    gram: &DMatrix<f64>,
-    d: &DVector<f64>,
-    grad: &DVector<f64>,
-    mu: f64,
-) -> Option<DVector<f64>> {
-    let mut system = gram.clone();
+/// `δ` solving `(JᵀJ + μ·scale·I) δ = −g/2` (`g` the loss gradient) by
+/// dense Cholesky, or `None` if the factorisation fails or the step is not
+/// finite.
+pub fn solve(gram: &Gram, scale: f64, grad: &[f64], mu: f64) -> Option<Vec<f64>> {
+    let mut system = gram.matrix.clone();
     for i in 0..system.nrows() {
-        system[(i, i)] += mu * d[i];
+        system[(i, i)] += mu * scale;
     }
-    let chol = system.cholesky()?;
-    let delta = chol.solve(&(grad * -0.5));
+    let llt = system.llt(Side::Lower).ok()?;
+    let rhs = Col::<f64>::from_fn(grad.len(), |i| -0.5 * grad[i]);
+    let delta = llt.solve(&rhs);
+    let delta: Vec<f64> = delta.iter().copied().collect();
     delta.iter().all(|v| v.is_finite()).then_some(delta)
 }
 
 /// The model's predicted reduction `−(gᵀδ + δᵀJᵀJδ)`.
-pub fn predicted_reduction(gram: &DMatrix<f64>, grad: &DVector<f64>, delta: &DVector<f64>) -> f64 {
-    -(grad.dot(delta) + delta.dot(&(gram * delta)))
+pub fn predicted_reduction(gram: &Gram, grad: &[f64], delta: &[f64]) -> f64 {
+    let curvature: f64 = gram
+        .times(delta)
+        .iter()
+        .zip(delta)
+        .map(|(a, b)| a * b)
+        .sum();
+    let slope: f64 = grad.iter().zip(delta).map(|(a, b)| a * b).sum();
+    -(slope + curvature)
 }

@@ -35,9 +35,35 @@ pub enum Optimizer {
     GaussNewton,
 }
 
+impl Optimizer {
+    pub const ALL: [Optimizer; 2] = [Optimizer::GaussNewton, Optimizer::AdamLbfgs];
+    /// The command-line and file spelling.
+    pub fn label(self) -> &'static str {
+        match self {
+            Optimizer::AdamLbfgs => "adam-lbfgs",
+            Optimizer::GaussNewton => "gauss-newton",
+        }
+    }
+    /// For people.
+    pub fn title(self) -> &'static str {
+        match self {
+            Optimizer::AdamLbfgs => "Adam, then L-BFGS",
+            Optimizer::GaussNewton => "Adam, then Gauss-Newton",
+        }
+    }
+}
+
+/// Double pendulum: 250 Gauss–Newton iterations bring the matching error to
+/// 0.12 % (seed 0, J1 = diag(-0.5)); SPEC §7 holds after 130.
+const MAX_GN_ITERATIONS_DOUBLE: u64 = 250;
+
 fn default_gn_adam_steps() -> u64 {
     300
 }
+
+/// Pendulum: Adam steps before Gauss–Newton. Measured (J1 = 1.0 and -0.5,
+/// seeds 0–3): 100 reach SPEC §7 no later than 300 do.
+const GN_ADAM_STEPS_PENDULUM: u64 = 100;
 fn default_max_gn_iterations() -> u64 {
     300
 }
@@ -113,9 +139,20 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
-    /// Defaults that pass SPEC §7 (see README) for a system.
+    /// Defaults that pass SPEC §7 (see README) for a system: Adam, then
+    /// Gauss–Newton.
     pub fn default_for(system: &System) -> Self {
+        Self::for_optimizer(system, Optimizer::GaussNewton)
+    }
+
+    /// The shipped defaults with `optimizer` after Adam. Each has its own
+    /// double-pendulum network: Gauss–Newton passes SPEC §7 with the
+    /// paper's 3×20 (961 `H_a` weights: a dense solve of that size is
+    /// cheap) and reaches 0.12 % matching error with it; L-BFGS needs 3×32
+    /// (see below).
+    pub fn for_optimizer(system: &System, optimizer: Optimizer) -> Self {
         let n = system.dof();
+        let gauss_newton = optimizer == Optimizer::GaussNewton;
         Self {
             points: if n == 1 { 512 } else { 1024 },
             // Double pendulum, measured (seed 0, J1 = diag(-0.5), 14,000
@@ -132,7 +169,7 @@ impl TrainConfig {
                 }
             },
             seed: 0,
-            net: if n == 1 {
+            net: if n == 1 || gauss_newton {
                 NetworkConfig::default()
             } else {
                 NetworkConfig {
@@ -145,9 +182,17 @@ impl TrainConfig {
                 ..AdamConfig::default()
             },
             schedule: Schedule {
-                optimizer: Optimizer::AdamLbfgs,
-                gn_adam_steps: default_gn_adam_steps(),
-                max_gn_iterations: default_max_gn_iterations(),
+                optimizer,
+                gn_adam_steps: if n == 1 {
+                    GN_ADAM_STEPS_PENDULUM
+                } else {
+                    default_gn_adam_steps()
+                },
+                max_gn_iterations: if n == 1 {
+                    default_max_gn_iterations()
+                } else {
+                    MAX_GN_ITERATIONS_DOUBLE
+                },
                 min_adam_steps: 500,
                 max_adam_steps: if n == 1 { 3000 } else { 2000 },
                 switch_tolerance: 1e-2,
@@ -232,18 +277,63 @@ struct LbfgsPhase {
 /// The normal equations at the current weights, kept while steps are
 /// rejected (only `μ` changes).
 struct GnModel {
-    gram: nalgebra::DMatrix<f64>,
-    scaling: nalgebra::DVector<f64>,
+    gram: gn::Gram,
+    /// The damping's scale ([`gn::damping_scale`]).
+    scale: f64,
     /// The loss's exact gradient over `θ_Ha` (hinges included).
-    grad: nalgebra::DVector<f64>,
+    grad: Vec<f64>,
     energy: f64,
     terms: LossTerms,
+}
+
+/// Where a Gauss–Newton iteration stands. An iteration is a few slices
+/// (the loss, the residual rows a batch of points at a time, `JᵀJ` a few
+/// column blocks at a time, the factorisation, the trial step), so that
+/// [`Trainer::run_for`] keeps to a frame budget; [`Trainer::step`] runs
+/// them all. The slicing does not change the result.
+enum GnWork {
+    /// Evaluate the loss and its gradient at the current weights.
+    Start,
+    Rows {
+        terms: LossTerms,
+        grad: Vec<f64>,
+        build: gn::RowsBuild,
+    },
+    Gram {
+        terms: LossTerms,
+        grad: Vec<f64>,
+        rows: gn::Rows,
+        build: gn::GramBuild,
+    },
+    /// Factor `JᵀJ + μ s I` and solve for a trial step.
+    Solve(GnModel),
+    /// Evaluate the trial step; keep it if the gain ratio is positive.
+    Trial {
+        model: GnModel,
+        delta: Vec<f64>,
+        predicted: f64,
+    },
+}
+
+/// Collocation points whose residual rows one slice computes.
+const GN_ROW_POINTS_PER_SLICE: usize = 128;
+
+/// Column blocks of `JᵀJ` one slice computes: one per thread.
+fn gram_blocks_per_slice() -> usize {
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        rayon::current_num_threads().max(1)
+    }
+    #[cfg(target_arch = "wasm32")]
+    {
+        1
+    }
 }
 
 /// Levenberg–Marquardt on the H_a weights with Adam on the R2 weights.
 struct GnPhase {
     damping: Damping,
-    model: Option<GnModel>,
+    work: GnWork,
     adam_r2: Adam,
     /// Accepted steps in a row that reduced the loss by a negligible fraction.
     small_steps: u32,
@@ -669,7 +759,7 @@ impl Trainer {
             Optimizer::GaussNewton => {
                 self.phase = Phase::GaussNewton(Box::new(GnPhase {
                     damping: Damping::default(),
-                    model: None,
+                    work: GnWork::Start,
                     adam_r2: Adam::new(self.nets.r2.param_count()),
                     small_steps: 0,
                 }));
@@ -711,22 +801,34 @@ impl Trainer {
         });
     }
 
-    /// One Adam step or one L-BFGS iteration. Returns `false` when done.
+    /// One Adam step, one L-BFGS iteration or one Gauss–Newton
+    /// iteration. Returns `false` when done.
     pub fn step(&mut self) -> bool {
+        loop {
+            let slice = self.slice();
+            if slice.completed_step || !slice.more {
+                return slice.more;
+            }
+        }
+    }
+
+    /// One slice of work: a whole step, except for Gauss–Newton, whose
+    /// iterations are a few slices (see [`GnWork`]).
+    fn slice(&mut self) -> Slice {
         let start = Instant::now();
         // The step owns the phase's state while it runs and puts back the
         // phase it ends in.
-        let more = match std::mem::replace(&mut self.phase, Phase::Done) {
+        let slice = match std::mem::replace(&mut self.phase, Phase::Done) {
             Phase::Adam(adam) => {
                 self.adam_step(adam);
-                true
+                Slice::step(true)
             }
-            Phase::Lbfgs(lbfgs) => self.lbfgs_step(lbfgs),
-            Phase::GaussNewton(state) => self.gn_step(state),
-            Phase::Done => false,
+            Phase::Lbfgs(lbfgs) => Slice::step(self.lbfgs_step(lbfgs)),
+            Phase::GaussNewton(state) => self.gn_slice(state),
+            Phase::Done => Slice::step(false),
         };
         self.progress.elapsed += start.elapsed();
-        more
+        slice
     }
 
     /// Up to `count` steps.
@@ -738,15 +840,19 @@ impl Trainer {
         }
     }
 
-    /// Steps until `budget` has passed (at least one step).
+    /// Slices of work until `budget` has passed (at least one); returns
+    /// the steps completed.
     pub fn run_for(&mut self, budget: Duration) -> u64 {
         let start = Instant::now();
         let mut done = 0;
         loop {
-            if !self.step() {
+            let slice = self.slice();
+            if !slice.more {
                 break;
             }
-            done += 1;
+            if slice.completed_step {
+                done += 1;
+            }
             if start.elapsed() >= budget {
                 break;
             }
@@ -940,98 +1046,193 @@ impl Trainer {
     }
 }
 
-impl Trainer {
-    /// The normal equations at the current weights (one loss evaluation
-    /// with its gradient); `None` if the loss or gradient is not finite.
-    fn gn_model(&mut self) -> Option<GnModel> {
-        let n_h = self.nets.h_a.param_count();
-        let theta = self.weights.theta.clone();
-        let mut grad = std::mem::take(&mut self.weights.grad);
-        let terms = self.loss().evaluate(&theta, Some(&mut grad));
-        let finite = terms.is_finite() && grad.iter().all(|g| g.is_finite());
-        let model = finite.then(|| {
-            let rows = gn::residual_rows(&self.loss.borrow(), &theta[..n_h]);
-            let gram = gn::gram(&rows);
-            let weights = self.loss().term_weights;
-            GnModel {
-                scaling: gn::scaling(&gram),
-                gram,
-                grad: nalgebra::DVector::from_column_slice(&grad[..n_h]),
-                energy: crate::train::optim::energy_part(&terms, &weights),
-                terms,
-            }
-        });
-        if model.is_some() {
-            self.weights.last_finite.clone_from(&self.weights.theta);
+/// What one slice of work did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Slice {
+    /// Training goes on.
+    more: bool,
+    /// A step (Adam, L-BFGS or Gauss–Newton iteration) was completed.
+    completed_step: bool,
+}
+
+impl Slice {
+    fn step(more: bool) -> Self {
+        Self {
+            more,
+            completed_step: true,
         }
-        self.weights.grad = grad;
-        model
+    }
+    fn part() -> Self {
+        Self {
+            more: true,
+            completed_step: false,
+        }
+    }
+}
+
+impl Trainer {
+    /// One slice of a Levenberg–Marquardt iteration ([`GnWork`]). The
+    /// normal equations are formed again only after an accepted step.
+    fn gn_slice(&mut self, mut state: Box<GnPhase>) -> Slice {
+        let n_h = self.nets.h_a.param_count();
+        match std::mem::replace(&mut state.work, GnWork::Start) {
+            GnWork::Start => {
+                let theta = self.weights.theta.clone();
+                let mut grad = std::mem::take(&mut self.weights.grad);
+                let terms = self.loss().evaluate(&theta, Some(&mut grad));
+                let finite = terms.is_finite() && grad.iter().all(|g| g.is_finite());
+                let grad_h = grad[..n_h].to_vec();
+                self.weights.grad = grad;
+                if !finite {
+                    self.weights.theta.clone_from(&self.weights.last_finite);
+                    return Slice::step(self.gn_finish(FinishReason::Stalled {
+                        reason: "non-finite loss or gradient".into(),
+                    }));
+                }
+                self.weights.last_finite.clone_from(&self.weights.theta);
+                let build = gn::RowsBuild::new(&self.loss.borrow());
+                state.work = GnWork::Rows {
+                    terms,
+                    grad: grad_h,
+                    build,
+                };
+            }
+            GnWork::Rows {
+                terms,
+                grad,
+                mut build,
+            } => {
+                build.advance(
+                    &self.loss.borrow(),
+                    &self.weights.theta[..n_h],
+                    GN_ROW_POINTS_PER_SLICE,
+                );
+                state.work = if build.is_done() {
+                    let rows = build.finish();
+                    GnWork::Gram {
+                        terms,
+                        grad,
+                        build: gn::GramBuild::new(rows.params),
+                        rows,
+                    }
+                } else {
+                    GnWork::Rows { terms, grad, build }
+                };
+            }
+            GnWork::Gram {
+                terms,
+                grad,
+                rows,
+                mut build,
+            } => {
+                build.advance(&rows, gram_blocks_per_slice());
+                state.work = if build.is_done() {
+                    let gram = build.finish();
+                    let weights = self.loss().term_weights;
+                    GnWork::Solve(GnModel {
+                        scale: gn::damping_scale(&gram),
+                        gram,
+                        grad,
+                        energy: crate::train::optim::energy_part(&terms, &weights),
+                        terms,
+                    })
+                } else {
+                    GnWork::Gram {
+                        terms,
+                        grad,
+                        rows,
+                        build,
+                    }
+                };
+            }
+            GnWork::Solve(model) => {
+                match gn::solve(&model.gram, model.scale, &model.grad, state.damping.mu) {
+                    Some(delta) => {
+                        let predicted = gn::predicted_reduction(&model.gram, &model.grad, &delta);
+                        state.work = GnWork::Trial {
+                            model,
+                            delta,
+                            predicted,
+                        };
+                    }
+                    None => {
+                        // No step at this μ: an iteration that raised it.
+                        state.damping.reject();
+                        let terms = model.terms;
+                        state.work = GnWork::Solve(model);
+                        return self.gn_iteration_done(state, terms);
+                    }
+                }
+            }
+            GnWork::Trial {
+                model,
+                delta,
+                predicted,
+            } => {
+                let terms = self.gn_trial(&mut state, model, &delta, predicted);
+                return self.gn_iteration_done(state, terms);
+            }
+        }
+        self.phase = Phase::GaussNewton(state);
+        Slice::part()
     }
 
-    /// One Levenberg–Marquardt iteration: a trial step from the normal
-    /// equations (formed again only after an accepted step), kept if the
-    /// gain ratio is positive. Sets the phase it ends in.
-    fn gn_step(&mut self, mut state: Box<GnPhase>) -> bool {
+    /// Evaluates the trial step `θ_Ha + δ` (and Adam on R2 there); keeps it
+    /// if the gain ratio is positive, else keeps the model for a retry at
+    /// a larger μ. Returns the terms to record.
+    fn gn_trial(
+        &mut self,
+        state: &mut GnPhase,
+        model: GnModel,
+        delta: &[f64],
+        predicted: f64,
+    ) -> LossTerms {
         let n_h = self.nets.h_a.param_count();
-        let model = match state.model.take() {
-            Some(model) => model,
-            None => match self.gn_model() {
-                Some(model) => model,
-                None => {
-                    self.weights.theta.clone_from(&self.weights.last_finite);
-                    return self.gn_finish(FinishReason::Stalled {
-                        reason: "non-finite loss or gradient".into(),
-                    });
-                }
-            },
+        let mut trial = self.weights.theta.clone();
+        for (t, s) in trial[..n_h].iter_mut().zip(delta) {
+            *t += s;
+        }
+        let mut grad = std::mem::take(&mut self.weights.grad);
+        let trial_terms = self.loss().evaluate(&trial, Some(&mut grad));
+        // Adam on R2 with its gradient here (R2 enters neither the energy
+        // part nor the rows, so the model stays valid).
+        if trial_terms.is_finite() && grad[n_h..].iter().all(|g| g.is_finite()) {
+            state.adam_r2.update(
+                &self.config.adam,
+                self.learning_rate,
+                &mut self.weights.theta[n_h..],
+                &grad[n_h..],
+            );
+            trial[n_h..].copy_from_slice(&self.weights.theta[n_h..]);
+        }
+        self.weights.grad = grad;
+        let weights = self.loss().term_weights;
+        let energy = crate::train::optim::energy_part(&trial_terms, &weights);
+        let actual = model.energy - energy;
+        let rho = if energy.is_finite() && predicted > 0.0 {
+            actual / predicted
+        } else {
+            -1.0
         };
-        self.progress.gn_iterations += 1;
-        let mut terms = model.terms;
-        let mut accepted = false;
-        if let Some(delta) = gn::solve(&model.gram, &model.scaling, &model.grad, state.damping.mu) {
-            let predicted = gn::predicted_reduction(&model.gram, &model.grad, &delta);
-            let mut trial = self.weights.theta.clone();
-            for (t, s) in trial[..n_h].iter_mut().zip(delta.iter()) {
-                *t += s;
-            }
-            let mut grad = std::mem::take(&mut self.weights.grad);
-            let trial_terms = self.loss().evaluate(&trial, Some(&mut grad));
-            // Adam on R2 with its gradient here (R2 enters neither the
-            // energy part nor the rows, so the model stays valid).
-            if trial_terms.is_finite() && grad[n_h..].iter().all(|g| g.is_finite()) {
-                state.adam_r2.update(
-                    &self.config.adam,
-                    self.learning_rate,
-                    &mut self.weights.theta[n_h..],
-                    &grad[n_h..],
-                );
-                trial[n_h..].copy_from_slice(&self.weights.theta[n_h..]);
-            }
-            self.weights.grad = grad;
-            let weights = self.loss().term_weights;
-            let energy = crate::train::optim::energy_part(&trial_terms, &weights);
-            let actual = model.energy - energy;
-            let rho = if energy.is_finite() && predicted > 0.0 {
-                actual / predicted
-            } else {
-                -1.0
-            };
-            if rho > 0.0 {
-                accepted = true;
-                state.damping.accept(rho);
-                self.weights.theta = trial;
-                terms = trial_terms;
-                let negligible = actual < 1e-6 * model.energy.abs();
-                state.small_steps = if negligible { state.small_steps + 1 } else { 0 };
-            } else {
-                state.damping.reject();
-            }
+        if rho > 0.0 {
+            state.damping.accept(rho);
+            self.weights.theta = trial;
+            let negligible = actual < 1e-6 * model.energy.abs();
+            state.small_steps = if negligible { state.small_steps + 1 } else { 0 };
+            state.work = GnWork::Start;
+            trial_terms
         } else {
             state.damping.reject();
+            let terms = model.terms;
+            state.work = GnWork::Solve(model);
+            terms
         }
-        if !accepted {
-            state.model = Some(model);
-        }
+    }
+
+    /// Ends an iteration: records it, and decides whether Gauss–Newton
+    /// goes on, hands over to L-BFGS, or training ends.
+    fn gn_iteration_done(&mut self, state: Box<GnPhase>, terms: LossTerms) -> Slice {
+        self.progress.gn_iterations += 1;
         self.record(terms);
         let schedule = &self.config.schedule;
         let iterations = self.progress.gn_iterations;
@@ -1039,7 +1240,7 @@ impl Trainer {
             self.learning_rate *= schedule.lr_decay;
         }
         if iterations >= schedule.max_gn_iterations {
-            return self.gn_finish(FinishReason::GaussNewtonLimit);
+            return Slice::step(self.gn_finish(FinishReason::GaussNewtonLimit));
         }
         let stalled = if state.small_steps >= 5 {
             Some("Gauss-Newton: five accepted steps in a row each reduced the loss by less than 1e-6 of it".to_string())
@@ -1053,14 +1254,12 @@ impl Trainer {
         };
         if let Some(reason) = stalled {
             // L-BFGS from here, within the L-BFGS iteration limit.
-            self.start_lbfgs(
-                LbfgsCause::GaussNewtonStalled { reason },
-                Some(state.adam_r2),
-            );
-            return self.phase_kind() == PhaseKind::Lbfgs;
+            let adam_r2 = state.adam_r2;
+            self.start_lbfgs(LbfgsCause::GaussNewtonStalled { reason }, Some(adam_r2));
+            return Slice::step(self.phase_kind() == PhaseKind::Lbfgs);
         }
         self.phase = Phase::GaussNewton(state);
-        true
+        Slice::step(true)
     }
 
     fn gn_finish(&mut self, reason: FinishReason) -> bool {

@@ -7,7 +7,7 @@
 use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::{TrainConfig, Trainer};
+use nidapbc_core::train::trainer::{Optimizer, TrainConfig, Trainer};
 
 /// A trainer for the system's default design on `points` collocation
 /// points, everything else as shipped.
@@ -29,8 +29,9 @@ pub fn trained_steps(system: System, points: usize, steps: u64) -> TrainedModel 
     trainer.model()
 }
 
-/// The default design trained to the end of a shortened schedule: at most
-/// `adam_steps` Adam steps, then at most `lbfgs_iterations` of L-BFGS.
+/// The default design trained to the end of a shortened schedule of the
+/// paper's optimisers: at most `adam_steps` Adam steps, then at most
+/// `lbfgs_iterations` of L-BFGS.
 pub fn trained_schedule(
     system: System,
     points: usize,
@@ -40,6 +41,7 @@ pub fn trained_schedule(
     let design = Design::default_for(&system);
     let mut config = TrainConfig::default_for(&system);
     config.points = points;
+    config.schedule.optimizer = Optimizer::AdamLbfgs;
     config.schedule.max_adam_steps = adam_steps;
     config.schedule.max_lbfgs_iterations = lbfgs_iterations;
     let mut trainer = Trainer::new(
