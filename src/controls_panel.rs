@@ -107,7 +107,7 @@ fn optimizer_ui(ui: &mut Ui, state: &mut ExplorerState) {
             optimizer_name(Optimizer::GaussNewton),
         )
         .on_hover_text(
-            "Levenberg-Marquardt on the squared residuals (matching, comp, equilibrium) with their exact Jacobian: tens of iterations, each a dense solve. In the browser one iteration holds the page for its whole solve (about a second on the double pendulum)",
+            "Levenberg-Marquardt on the squared residuals (matching, comp, equilibrium) with their exact Jacobian: tens of iterations, each a dense solve spread over a few frames (the default)",
         );
         ui.radio_value(
             &mut optimizer,

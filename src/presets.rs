@@ -3,25 +3,7 @@
 
 use nidapbc_core::design::Design;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::{Optimizer, TrainConfig};
-
-/// What follows Adam when the explorer starts. Natively Gauss–Newton (SPEC
-/// §7 in about a second on the pendulum and half a minute on the double
-/// pendulum). In the browser training shares the page's one thread with
-/// drawing, and a Gauss–Newton iteration is one dense solve that cannot be
-/// split across frames yet (a double-pendulum iteration would hold the page
-/// for about a second): there the paper's L-BFGS stays the default and
-/// Gauss–Newton is one click away, until training moves to a Web Worker.
-pub const EXPLORER_OPTIMIZER: Optimizer = if cfg!(target_arch = "wasm32") {
-    Optimizer::AdamLbfgs
-} else {
-    Optimizer::GaussNewton
-};
-
-/// The explorer's training defaults for a system.
-pub fn explorer_config(system: &System) -> TrainConfig {
-    TrainConfig::for_optimizer(system, EXPLORER_OPTIMIZER)
-}
+use nidapbc_core::train::trainer::TrainConfig;
 
 /// One of the paper's four cases (SPEC §2 and §4 notes).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -77,7 +59,7 @@ impl Preset {
             System::pendulum()
         };
         let design = Design::paper_case(&system, self.j1_diagonal);
-        let config = explorer_config(&system);
+        let config = TrainConfig::default_for(&system);
         (system, design, config)
     }
 }

@@ -22,7 +22,7 @@ use super::budget;
 use super::inbox::{Dialogs, Inbox, IncomingFile};
 use super::meters::Meters;
 use super::notices::{Level, Notice};
-use super::presets::{self, Preset, TrainingSize};
+use super::presets::{Preset, TrainingSize};
 use super::slice::{MapKind, Slice};
 
 /// Everything the user chose; persisted by eframe and shared in the URL.
@@ -58,7 +58,7 @@ impl Default for Settings {
 impl Settings {
     pub fn for_system(system: System) -> Self {
         let design = Design::default_for(&system);
-        let config = presets::explorer_config(&system);
+        let config = TrainConfig::default_for(&system);
         let initial_state = default_initial_state(&design);
         Self {
             system,
@@ -416,7 +416,7 @@ impl ExplorerState {
             .and_then(|model| {
                 let mut config = self.settings.config.clone();
                 if model.system.dof() != self.settings.system.dof() {
-                    config = presets::explorer_config(&model.system);
+                    config = TrainConfig::default_for(&model.system);
                 }
                 config.seed = model.record.seed;
                 ValidDesign::new(model.system.clone(), model.design.clone())

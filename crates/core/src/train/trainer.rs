@@ -1076,27 +1076,14 @@ impl Trainer {
     fn gn_slice(&mut self, mut state: Box<GnPhase>) -> Slice {
         let n_h = self.nets.h_a.param_count();
         match std::mem::replace(&mut state.work, GnWork::Start) {
-            GnWork::Start => {
-                let theta = self.weights.theta.clone();
-                let mut grad = std::mem::take(&mut self.weights.grad);
-                let terms = self.loss().evaluate(&theta, Some(&mut grad));
-                let finite = terms.is_finite() && grad.iter().all(|g| g.is_finite());
-                let grad_h = grad[..n_h].to_vec();
-                self.weights.grad = grad;
-                if !finite {
-                    self.weights.theta.clone_from(&self.weights.last_finite);
+            GnWork::Start => match self.gn_start() {
+                Some(work) => state.work = work,
+                None => {
                     return Slice::step(self.gn_finish(FinishReason::Stalled {
                         reason: "non-finite loss or gradient".into(),
-                    }));
+                    }))
                 }
-                self.weights.last_finite.clone_from(&self.weights.theta);
-                let build = gn::RowsBuild::new(&self.loss.borrow());
-                state.work = GnWork::Rows {
-                    terms,
-                    grad: grad_h,
-                    build,
-                };
-            }
+            },
             GnWork::Rows {
                 terms,
                 grad,
@@ -1175,6 +1162,30 @@ impl Trainer {
         }
         self.phase = Phase::GaussNewton(state);
         Slice::part()
+    }
+
+    /// The loss and its gradient at the current weights, and the residual
+    /// rows to build there; `None` (back to the last finite weights) if
+    /// they are not finite.
+    fn gn_start(&mut self) -> Option<GnWork> {
+        let n_h = self.nets.h_a.param_count();
+        let theta = self.weights.theta.clone();
+        let mut grad = std::mem::take(&mut self.weights.grad);
+        let terms = self.loss().evaluate(&theta, Some(&mut grad));
+        let finite = terms.is_finite() && grad.iter().all(|g| g.is_finite());
+        let grad_h = grad[..n_h].to_vec();
+        self.weights.grad = grad;
+        if !finite {
+            self.weights.theta.clone_from(&self.weights.last_finite);
+            return None;
+        }
+        self.weights.last_finite.clone_from(&self.weights.theta);
+        let build = gn::RowsBuild::new(&self.loss.borrow());
+        Some(GnWork::Rows {
+            terms,
+            grad: grad_h,
+            build,
+        })
     }
 
     /// Evaluates the trial step `θ_Ha + δ` (and Adam on R2 there); keeps it
