@@ -139,9 +139,8 @@ pub struct TrainArgs {
 
 /// `--optimizer`, `--max-gn-iterations`, `--gn-adam-steps`.
 fn apply_optimizer_args(args: &TrainArgs, schedule: &mut Schedule) {
-    match args.optimizer {
-        Some(arg) => schedule.optimizer = arg.optimizer(),
-        None => {}
+    if let Some(arg) = args.optimizer {
+        schedule.optimizer = arg.optimizer();
     }
     if let Some(iterations) = args.max_gn_iterations {
         schedule.max_gn_iterations = iterations;
