@@ -5,6 +5,7 @@ mod common;
 use common::{harness, paused, steps, total_loss, trainer};
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
+use nidapbc_core::train::trainer::Optimizer;
 use nidapbc_explorer::{ExplorerApp, Settings};
 
 fn slider<'h>(harness: &'h Harness<'_, ExplorerApp>, label: &'h str) -> egui_kittest::Node<'h> {
@@ -213,7 +214,8 @@ fn quick_size_makes_the_double_pendulum_light_and_full_restores_it() {
             trainer.system().dof(),
         )
     };
-    assert_eq!(config(&harness), (1024, vec![32, 32, 32], 2));
+    // Gauss-Newton's full size is the paper's 3x20 on 1,024 points.
+    assert_eq!(config(&harness), (1024, vec![20, 20, 20], 2));
 
     harness.get_by_label("quick (3x20, 256 points)").click();
     harness.run_steps(2);
@@ -222,7 +224,23 @@ fn quick_size_makes_the_double_pendulum_light_and_full_restores_it() {
     harness.run_steps(2);
     assert_eq!(steps(&harness), 1, "the quick trainer trains");
 
-    harness.get_by_label("full (3x32, 1024 points)").click();
+    harness.get_by_label("full (3x20, 1024 points)").click();
+    harness.run_steps(2);
+    assert_eq!(config(&harness), (1024, vec![20, 20, 20], 2));
+
+    // L-BFGS at the full size brings its own full size (3x32), and back.
+    harness.get_by_label("L-BFGS").click();
     harness.run_steps(2);
     assert_eq!(config(&harness), (1024, vec![32, 32, 32], 2));
+    assert_eq!(
+        trainer(&harness).config().schedule.optimizer,
+        Optimizer::AdamLbfgs
+    );
+    harness.get_by_label("Gauss-Newton").click();
+    harness.run_steps(2);
+    assert_eq!(config(&harness), (1024, vec![20, 20, 20], 2));
+    assert_eq!(
+        trainer(&harness).config().schedule.optimizer,
+        Optimizer::GaussNewton
+    );
 }
