@@ -53,86 +53,109 @@ pub enum OptimizerArg {
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
+    /// The plant.
     #[arg(long, value_enum, default_value = "pendulum")]
     pub system: SystemArg,
-    /// J1: a number (diag), a list (diagonal) or rows, e.g. '[[-0.5,0],[0,-0.5]]'.
+    /// J1, the added interconnection: a number (diag), a list (diagonal) or
+    /// rows, e.g. '[[-0.5,0],[0,-0.5]]' (default: diag(-0.5)).
     #[arg(long, allow_hyphen_values = true)]
     pub j1: Option<String>,
-    /// J2 (skew-symmetric), same forms as --j1.
+    /// J2 (skew-symmetric), same forms as --j1 (default: 0).
     #[arg(long, allow_hyphen_values = true)]
     pub j2: Option<String>,
+    /// The margin c > 0 on the spectra of F_d and of the Hessian of H_d
+    /// (default: 0.4; 0.15 for the double pendulum with J1 = diag(1.0)).
     #[arg(long, allow_negative_numbers = true)]
     pub c: Option<f64>,
+    /// λ ≥ 0, the weight of the complementary residual (default: 1).
     #[arg(long, allow_negative_numbers = true)]
     pub lambda: Option<f64>,
-    /// G_d (SPD), same forms as --j1.
+    /// G_d (SPD), the potential gain of the complementary target, same forms
+    /// as --j1 (default: 5 I).
     #[arg(long)]
     pub g_d: Option<String>,
     /// K_v of the baseline, same forms as --j1 (default 2√(G_d M(q*)) per axis).
     #[arg(long)]
     pub k_v: Option<String>,
-    /// q*, a number (all joints) or a list, rad.
+    /// q*, the equilibrium to assign: a number (all joints) or a list, rad
+    /// (default: π/2 for every joint; Ω follows it).
     #[arg(long, allow_hyphen_values = true)]
     pub q_star: Option<String>,
-    /// Momentum half-range of Ω (a number or a list).
+    /// Momentum half-range of Ω, kg·m²/s (a number or a list; default: 5
+    /// for the pendulum, 2 for the double pendulum).
     #[arg(long)]
     pub p_max: Option<String>,
     /// Evaluate f_comp and f_lyap at the collocation points (the paper's
     /// literal loss) instead of at p = 0.
     #[arg(long)]
     pub literal: bool,
+    /// Seed of the weights and the collocation points.
     #[arg(long, allow_negative_numbers = true, default_value_t = 0)]
     pub seed: u64,
-    /// Collocation points (default per system).
+    /// Collocation points (default: 512 for the pendulum, 1,024 for the
+    /// double pendulum).
     #[arg(long, allow_negative_numbers = true)]
     pub points: Option<usize>,
-    /// Stop after this many steps (Adam steps + L-BFGS iterations).
+    /// Stop after this many steps (Adam steps + L-BFGS iterations +
+    /// Gauss-Newton iterations; default: when the schedule ends).
     #[arg(long, allow_negative_numbers = true)]
     pub max_steps: Option<u64>,
-    /// Adam learning rate.
+    /// Adam learning rate (default: 1e-2; 1e-3 with --schedule paper).
     #[arg(long, allow_negative_numbers = true)]
     pub lr: Option<f64>,
+    /// The training schedule.
     #[arg(long, value_enum, default_value = "fast")]
     pub schedule: ScheduleArg,
-    /// The optimiser after Adam (default: the schedule's).
+    /// The optimiser after Adam (default: gauss-newton; adam-lbfgs with
+    /// --schedule paper).
     #[arg(long, value_enum)]
     pub optimizer: Option<OptimizerArg>,
-    /// Gauss-Newton iterations at most.
+    /// Gauss-Newton iterations at most (default: 300 for the pendulum, 250
+    /// for the double pendulum).
     #[arg(long)]
     pub max_gn_iterations: Option<u64>,
-    /// Adam warm-up steps before Gauss-Newton.
+    /// Adam warm-up steps before Gauss-Newton (default: 100 for the
+    /// pendulum, 300 for the double pendulum).
     #[arg(long)]
     pub gn_adam_steps: Option<u64>,
-    /// Adam steps at most before L-BFGS takes over.
+    /// Adam steps at most before L-BFGS takes over (default: 3,000 for the
+    /// pendulum, 2,000 for the double pendulum).
     #[arg(long, allow_negative_numbers = true)]
     pub max_adam_steps: Option<u64>,
-    /// L-BFGS iterations at most.
+    /// L-BFGS iterations at most (default: 2,000 for the pendulum, 18,000
+    /// for the double pendulum).
     #[arg(long, allow_negative_numbers = true)]
     pub max_lbfgs_iterations: Option<u64>,
-    /// Resample the collocation points every this many Adam steps.
+    /// Resample the collocation points every this many Adam steps
+    /// (default: never).
     #[arg(long, allow_negative_numbers = true)]
     pub resample_every: Option<u64>,
-    /// Resample the points and restart L-BFGS every this many iterations.
+    /// Resample the points and restart L-BFGS every this many iterations
+    /// (default: never).
     #[arg(long, allow_negative_numbers = true)]
     pub lbfgs_resample_every: Option<u64>,
     /// Draw collocation points from Ω widened by this fraction of its
-    /// half-width on every side.
+    /// half-width on every side (default: 0 for the pendulum, 0.1 for the
+    /// double pendulum).
     #[arg(long, allow_negative_numbers = true)]
     pub sample_margin: Option<f64>,
     /// Fraction of collocation points drawn with the arcsine density
-    /// (denser near the faces of Ω).
+    /// (denser near the faces of Ω; default: 0 for the pendulum, 0.5 for
+    /// the double pendulum).
     #[arg(long, allow_negative_numbers = true)]
     pub edge_fraction: Option<f64>,
-    /// L-BFGS memory (pairs kept).
+    /// L-BFGS memory, pairs kept (default: 20).
     #[arg(long, allow_negative_numbers = true)]
     pub lbfgs_memory: Option<usize>,
-    /// Hidden layer widths, e.g. 20,20,20.
+    /// Hidden layer widths of both networks, e.g. 20,20,20 (default: 20,20,20;
+    /// 32,32,32 for the double pendulum with adam-lbfgs).
     #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
     pub hidden: Option<Vec<usize>>,
     /// Stop as soon as `nidapbc check` passes (SPEC §7, checked whenever
     /// the training time has grown 15 %); the exit code is 0 only then.
     #[arg(long)]
     pub until_solved: bool,
+    /// The weights file to write (neural-ida-pbc JSON).
     #[arg(long)]
     pub out: PathBuf,
 }

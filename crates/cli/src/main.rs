@@ -24,7 +24,7 @@ use nidapbc::{bench_table, figures, simulate};
 #[derive(Parser)]
 #[command(
     name = "nidapbc",
-    version,
+    version = concat!(env!("CARGO_PKG_VERSION"), " (writes weights files: format neural-ida-pbc, version 1)"),
     about = "Neural IDA-PBC: learn energy-shaping controllers with physics-informed neural networks"
 )]
 struct Cli {
@@ -40,23 +40,30 @@ enum Command {
     Train(TrainArgs),
     /// Simulate the real plant under the neural controller and the baseline.
     Simulate {
+        /// The weights file (neural-ida-pbc JSON) to simulate.
         #[arg(long)]
         weights: PathBuf,
-        /// Initial state (q…, p…) as a list; default: the SPEC §7 set.
+        /// Initial state (q…, p…) as a list, rad and kg·m²/s; default: the
+        /// solved check's set of initial states.
         #[arg(long, allow_hyphen_values = true)]
         x0: Option<String>,
+        /// Simulated time, s (default: 20 for the pendulum, 30 for the
+        /// double pendulum).
         #[arg(long, allow_negative_numbers = true)]
         t_end: Option<f64>,
+        /// RK4 time step, s.
         #[arg(long, allow_negative_numbers = true, default_value_t = 0.01)]
         dt: f64,
-        /// Symmetric torque limit, N·m.
+        /// Symmetric torque limit, N·m (default: none).
         #[arg(long, allow_negative_numbers = true)]
         torque_limit: Option<f64>,
+        /// The CSV file to write (controller, ic, t_s, q…, p…, u…, h_d).
         #[arg(long)]
         out: PathBuf,
     },
     /// SPEC §7 metrics on an evaluation grid; exit status 0 only if all hold.
     Check {
+        /// The weights file (neural-ida-pbc JSON) to check.
         #[arg(long)]
         weights: PathBuf,
         /// Also print the report as JSON on stdout.
@@ -65,8 +72,10 @@ enum Command {
     },
     /// Write the paper's figures (PNG and SVG) for a trained file.
     Figures {
+        /// The weights file (neural-ida-pbc JSON) to draw.
         #[arg(long)]
         weights: PathBuf,
+        /// The folder to write the figures into (created if missing).
         #[arg(long)]
         out: PathBuf,
     },
@@ -81,7 +90,7 @@ enum Command {
         /// Only the time-to-working-controller rows.
         #[arg(long, conflicts_with = "quick")]
         solve_only: bool,
-        /// Seeds of the solve rows, e.g. 0,1,2,3.
+        /// Training seeds of the solve rows, e.g. 0,1,2,3.
         #[arg(long, value_delimiter = ',', default_value = "0")]
         seeds: Vec<u64>,
         /// Optimisers of the solve rows, side by side.
@@ -320,4 +329,42 @@ fn report_progress(trainer: &Trainer, elapsed_s: f64) {
         t.matching,
         t.comp
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    use super::Cli;
+
+    /// Every flag of every subcommand says what it is (`--help`).
+    #[test]
+    fn every_flag_has_a_description() {
+        let cli = Cli::command();
+        let mut missing = Vec::new();
+        for sub in cli.get_subcommands() {
+            assert!(
+                sub.get_about().is_some(),
+                "{} has no description",
+                sub.get_name()
+            );
+            for arg in sub.get_arguments() {
+                let builtin = matches!(arg.get_id().as_str(), "help" | "version");
+                if !builtin && arg.get_help().is_none() {
+                    missing.push(format!("{} --{}", sub.get_name(), arg.get_id()));
+                }
+            }
+        }
+        assert!(
+            missing.is_empty(),
+            "flags without a description: {missing:?}"
+        );
+    }
+
+    #[test]
+    fn version_names_the_weights_format() {
+        let version = Cli::command().render_version();
+        assert!(version.contains(env!("CARGO_PKG_VERSION")), "{version}");
+        assert!(version.contains("neural-ida-pbc, version 1"), "{version}");
+    }
 }
