@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Every test of the project, on a fresh machine too: installs what is
-# missing (rustfmt/clippy, the wasm32 target, Trunk, wasm-bindgen-cli,
-# Chromium, playwright-core), then runs formatting, lints (natively and
+# missing (rustfmt/clippy, the wasm32 target, numpy, Trunk,
+# wasm-bindgen-cli, Chromium, playwright-core), then runs formatting, lints (natively and
 # for wasm32), the core's wasm32 build and the check that it depends on no
 # UI crate, `cargo test` over the workspace (gradient checks, training in
 # closed loop, weights file, CLI, egui_kittest UI tests) and the real
@@ -15,6 +15,8 @@ step() { echo; echo "=== $* ($(date +%T))"; }
 rustup component list --installed 2>/dev/null | grep -q '^rustfmt' || rustup component add rustfmt
 rustup component list --installed 2>/dev/null | grep -q '^clippy' || rustup component add clippy
 rustup target list --installed | grep -q '^wasm32-unknown-unknown$' || rustup target add wasm32-unknown-unknown
+# numpy for the test that reads a weights file with examples/load_weights.py.
+python3 -c 'import numpy' 2>/dev/null || python3 -m pip install --quiet numpy
 
 step "cargo fmt --check"
 cargo fmt --all --check

@@ -5,9 +5,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-#[cfg(not(feature = "gui"))]
-use anyhow::bail;
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use web_time::{Duration, Instant};
 
@@ -69,6 +67,19 @@ enum Command {
         /// Also print the report as JSON on stdout.
         #[arg(long)]
         json: bool,
+    },
+    /// Evaluate H_d, its gradient and u(x) of a trained file at given states
+    /// (CSV, full precision: every number reads back to the same f64).
+    Eval {
+        /// The weights file (neural-ida-pbc JSON).
+        #[arg(long)]
+        weights: PathBuf,
+        /// States, one per line: q…, p… separated by commas (rad, kg·m²/s).
+        #[arg(long)]
+        states: PathBuf,
+        /// The CSV file to write: h_d, dh_d_dx1…dh_d_dx2n, u1…un per state.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Write the paper's figures (PNG and SVG) for a trained file.
     Figures {
@@ -145,6 +156,14 @@ fn run(cli: Cli) -> Result<ExitCode> {
             simulate::simulate_to_csv(&model, x0.as_deref(), t_end, dt, torque_limit, &out)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Eval {
+            weights,
+            states,
+            out,
+        } => {
+            eval(&weights, &states, &out)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Check { weights, json } => {
             let model = read_weights(&weights)?;
             let report = check(&model, &CheckConfig::default_for(model.dof()));
@@ -215,6 +234,62 @@ fn gui(status_log: Option<PathBuf>) -> Result<ExitCode> {
 #[cfg(not(feature = "gui"))]
 fn gui(_status_log: Option<PathBuf>) -> Result<ExitCode> {
     bail!("this nidapbc was built without the `gui` feature")
+}
+
+/// `nidapbc eval`: `H_d`, `∇H_d` and `u(x)` at each state of a CSV file.
+fn eval(weights: &PathBuf, states: &PathBuf, out: &PathBuf) -> Result<()> {
+    let model = read_weights(weights)?;
+    let d = 2 * model.dof();
+    // Bounded before it is read: a million states is about 64 MB of text.
+    const MAX_STATES_BYTES: u64 = 64 << 20;
+    let size = std::fs::metadata(states)
+        .with_context(|| format!("cannot read {}", states.display()))?
+        .len();
+    if size > MAX_STATES_BYTES {
+        bail!(
+            "{}: {size} bytes; at most {MAX_STATES_BYTES} bytes of states",
+            states.display()
+        );
+    }
+    let text = std::fs::read_to_string(states)
+        .with_context(|| format!("cannot read {}", states.display()))?;
+    let mut evaluator = model.evaluator();
+    let mut csv = String::from("h_d");
+    for j in 1..=d {
+        csv.push_str(&format!(",dh_d_dx{j}"));
+    }
+    for i in 1..=model.dof() {
+        csv.push_str(&format!(",u{i}"));
+    }
+    csv.push('\n');
+    for (number, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let x = line
+            .split(',')
+            .map(|v| v.trim().parse::<f64>())
+            .collect::<Result<Vec<f64>, _>>()
+            .ok()
+            .filter(|x| x.len() == d && x.iter().all(|v| v.is_finite()));
+        let Some(x) = x else {
+            bail!(
+                "{} line {}: expected {d} finite numbers separated by commas, got '{line}'",
+                states.display(),
+                number + 1
+            );
+        };
+        let energy = evaluator.desired_energy(&x);
+        let u = evaluator.control(&x);
+        let values: Vec<String> = std::iter::once(energy.h_d)
+            .chain(energy.h_d_grad.iter().copied())
+            .chain(u.iter().copied())
+            .map(|v| v.to_string())
+            .collect();
+        csv.push_str(&values.join(","));
+        csv.push('\n');
+    }
+    std::fs::write(out, csv).with_context(|| format!("cannot write {}", out.display()))
 }
 
 fn read_weights(path: &PathBuf) -> Result<TrainedModel> {
