@@ -163,12 +163,12 @@ fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
             (
                 TrainingSize::Full,
                 full_text,
-                "The shipped defaults, which pass the SPEC §7 check (see README)",
+                "The shipped defaults, which pass the solved check (docs/METHOD.md §7)",
             ),
             (
                 TrainingSize::Quick,
                 quick_text,
-                "Small networks and few points: a step takes a few ms, so you can watch it learn; the double pendulum does not reach the SPEC §7 bar this way",
+                "Small networks and few points: a step takes a few ms, so you can watch it learn; the double pendulum does not pass the solved check this way",
             ),
         ] {
             if ui

@@ -75,7 +75,7 @@ fn feasibility_ui(ui: &mut Ui, state: &ExplorerState) {
 /// The SPEC §7 metrics of the live check, criterion by criterion.
 fn live_check_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.horizontal(|ui| {
-        ui.strong("SPEC §7 check (live)");
+        ui.strong("Solved check (live)");
         let mut enabled = state.session.analysis.metrics_enabled;
         ui.checkbox(&mut enabled, "run");
         if enabled != state.session.analysis.metrics_enabled {
@@ -131,7 +131,7 @@ fn live_check_ui(ui: &mut Ui, state: &mut ExplorerState) {
     );
     settling_ui(ui, m);
     let verdict = if m.passed {
-        RichText::new("All SPEC §7 criteria pass")
+        RichText::new("All criteria of the solved check pass")
             .color(PASS)
             .strong()
     } else {

@@ -101,7 +101,7 @@ pub fn dialogs_ui(ctx: &Context, state: &mut ExplorerState) {
         let (open, done) = path_dialog_ui(
             ctx,
             "Save weights",
-            "File to write (SPEC §8 JSON):",
+            "File to write (neural-ida-pbc weights JSON):",
             "Save",
             &mut path,
         );

@@ -37,7 +37,7 @@ impl OptimizerArg {
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
 pub enum ScheduleArg {
-    /// Tuned defaults that pass SPEC §7 (see README).
+    /// Tuned defaults that pass the solved check (see README).
     Fast,
     /// The paper's: Adam at lr 1e-3 until it stalls (≤ 20,000 steps), then L-BFGS.
     Paper,
@@ -151,7 +151,7 @@ pub struct TrainArgs {
     /// 32,32,32 for the double pendulum with adam-lbfgs).
     #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
     pub hidden: Option<Vec<usize>>,
-    /// Stop as soon as `nidapbc check` passes (SPEC §7, checked whenever
+    /// Stop as soon as `nidapbc check` passes (the solved check, checked whenever
     /// the training time has grown 15 %); the exit code is 0 only then.
     #[arg(long)]
     pub until_solved: bool,

@@ -172,7 +172,7 @@ pub fn run(options: &BenchOptions) {
     }
     let cadence = CheckCadence::default();
     println!(
-        "# time to a working controller (SPEC §7): training seconds, checks excluded; a check whenever training time grew {:.0} % (≥ {:.2} s); cap {SOLVE_CAP_S:.0} s; peak = the process's resident high-water mark during the row",
+        "# time to a working controller (the solved check, docs/METHOD.md §7): training seconds, checks excluded; a check whenever training time grew {:.0} % (≥ {:.2} s); cap {SOLVE_CAP_S:.0} s; peak = the process's resident high-water mark during the row",
         (cadence.growth - 1.0) * 100.0,
         cadence.min_interval_s
     );
@@ -334,7 +334,7 @@ fn print_row(row: &BenchRow, peak: Option<&PeakEstimate>) {
             row.steps.map_or("-".into(), |s| s.to_string()),
             opt(row.megabytes, 0, 0).trim(),
             if row.passed == Some(true) {
-                "SPEC §7 PASSED"
+                "solved check PASSED"
             } else {
                 "NOT reached within the cap"
             }

@@ -794,7 +794,7 @@ fn draw_legend<DB: DrawingBackend>(
     ))
     .map_err(draw_error)?;
     area.draw(&Text::new(
-        "baseline (SPEC §6)",
+        "baseline (potential compensation)",
         (x + 54, y - 9),
         font.clone(),
     ))

@@ -59,7 +59,7 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// SPEC §7 metrics on an evaluation grid; exit status 0 only if all hold.
+    /// The solved check (docs/METHOD.md §7) on an evaluation grid; exit status 0 only if all hold.
     Check {
         /// The weights file (neural-ida-pbc JSON) to check.
         #[arg(long)]
@@ -352,9 +352,9 @@ fn train(args: TrainArgs) -> Result<ExitCode> {
         eprintln!(
             "{} after {:.2} s of training ({} steps, {} checks, {:.1} s wall)",
             if outcome.passed {
-                "SPEC §7 passed"
+                "the solved check passed"
             } else {
-                "SPEC §7 NOT reached: training ended"
+                "the solved check NOT passed: training ended"
             },
             outcome.training_s,
             outcome.steps,

@@ -32,7 +32,7 @@ fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
         stderr.contains("Gauss-Newton (Levenberg-Marquardt)"),
         "{stderr}"
     );
-    assert!(stderr.contains("SPEC §7 passed after"), "{stderr}");
+    assert!(stderr.contains("the solved check passed after"), "{stderr}");
 
     let check = nidapbc()
         .arg("check")
