@@ -44,7 +44,7 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
         if ui.button("Reset").clicked() {
             state.reset();
         }
-        let after_adam = optimizer_name(state.settings.config.schedule.optimizer);
+        let after_adam = state.settings.config.schedule.optimizer.title();
         if ui
             .button(format!("Polish ({after_adam})"))
             .on_hover_text(format!("Switch from Adam to {after_adam} now"))
@@ -89,13 +89,6 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
     }
 }
 
-fn optimizer_name(optimizer: Optimizer) -> &'static str {
-    match optimizer {
-        Optimizer::GaussNewton => "Gauss-Newton",
-        Optimizer::AdamLbfgs => "L-BFGS",
-    }
-}
-
 /// Which optimiser takes over the `H_a` weights after Adam.
 fn optimizer_ui(ui: &mut Ui, state: &mut ExplorerState) {
     let mut optimizer = state.settings.config.schedule.optimizer;
@@ -104,7 +97,7 @@ fn optimizer_ui(ui: &mut Ui, state: &mut ExplorerState) {
         ui.radio_value(
             &mut optimizer,
             Optimizer::GaussNewton,
-            optimizer_name(Optimizer::GaussNewton),
+            Optimizer::GaussNewton.title(),
         )
         .on_hover_text(
             "Levenberg-Marquardt on the squared residuals (matching, comp, equilibrium) with their exact Jacobian: tens of iterations, each a dense solve spread over a few frames (the default)",
@@ -112,7 +105,7 @@ fn optimizer_ui(ui: &mut Ui, state: &mut ExplorerState) {
         ui.radio_value(
             &mut optimizer,
             Optimizer::AdamLbfgs,
-            optimizer_name(Optimizer::AdamLbfgs),
+            Optimizer::AdamLbfgs.title(),
         )
         .on_hover_text("The paper's: L-BFGS after Adam, thousands of cheap iterations");
     });

@@ -44,11 +44,11 @@ impl Optimizer {
             Optimizer::GaussNewton => "gauss-newton",
         }
     }
-    /// For people.
+    /// For people: the optimiser that follows Adam.
     pub fn title(self) -> &'static str {
         match self {
-            Optimizer::AdamLbfgs => "Adam, then L-BFGS",
-            Optimizer::GaussNewton => "Adam, then Gauss-Newton",
+            Optimizer::AdamLbfgs => "L-BFGS",
+            Optimizer::GaussNewton => "Gauss-Newton",
         }
     }
 }
