@@ -11,6 +11,7 @@ use web_time::{Duration, Instant};
 
 use nidapbc_core::check::{check, CheckConfig};
 use nidapbc_core::design::ValidDesign;
+use nidapbc_core::limits;
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::solve::{train_until_solved, CheckCadence};
 use nidapbc_core::train::trainer::Trainer;
@@ -240,15 +241,14 @@ fn gui(_status_log: Option<PathBuf>) -> Result<ExitCode> {
 fn eval(weights: &PathBuf, states: &PathBuf, out: &PathBuf) -> Result<()> {
     let model = read_weights(weights)?;
     let d = 2 * model.dof();
-    // Bounded before it is read: a million states is about 64 MB of text.
-    const MAX_STATES_BYTES: u64 = 64 << 20;
     let size = std::fs::metadata(states)
         .with_context(|| format!("cannot read {}", states.display()))?
         .len();
-    if size > MAX_STATES_BYTES {
+    if size > limits::MAX_STATES_FILE_BYTES {
         bail!(
-            "{}: {size} bytes; at most {MAX_STATES_BYTES} bytes of states",
-            states.display()
+            "{}: {size} bytes; at most {} bytes of states",
+            states.display(),
+            limits::MAX_STATES_FILE_BYTES
         );
     }
     let text = std::fs::read_to_string(states)
@@ -280,7 +280,7 @@ fn eval(weights: &PathBuf, states: &PathBuf, out: &PathBuf) -> Result<()> {
             );
         };
         let energy = evaluator.desired_energy(&x);
-        let u = evaluator.control(&x);
+        let u = evaluator.control_from_grad(&x, &energy.h_d_grad);
         let values: Vec<String> = std::iter::once(energy.h_d)
             .chain(energy.h_d_grad.iter().copied())
             .chain(u.iter().copied())

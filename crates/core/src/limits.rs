@@ -81,6 +81,11 @@ pub const MAX_SIM_STEPS: u64 = 1_000_000;
 /// and their sum cannot overflow a `u64`.
 pub const MAX_STEP_COUNT: u64 = 1 << 53;
 
+/// A states file of `nidapbc eval` at most this many bytes, checked before
+/// it is read: a million states of the double pendulum is about 64 MB of
+/// text.
+pub const MAX_STATES_FILE_BYTES: u64 = 64 << 20;
+
 /// A size or number outside what the tool accepts, naming the field.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum LimitError {

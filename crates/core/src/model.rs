@@ -149,8 +149,14 @@ impl Evaluator {
     /// The Neural IDA-PBC control law (SPEC §5):
     /// `u = -(I+J1)ᵀ ∂H_d/∂q + (J2 - D - R2) ∂H_d/∂p + ∂H/∂q + D ∂H/∂p`.
     pub fn control(&mut self, x: &[f64]) -> DVector<f64> {
-        let n = self.model.dof();
         let h_d_grad = self.h_d_grad(x);
+        self.control_from_grad(x, &h_d_grad)
+    }
+
+    /// [`Evaluator::control`] with `∇H_d(x)` already at hand (from
+    /// [`Evaluator::desired_energy`], say).
+    pub fn control_from_grad(&mut self, x: &[f64], h_d_grad: &DVector<f64>) -> DVector<f64> {
+        let n = self.model.dof();
         let h_grad = self.model.system.plant().energy_grad(x);
         let r2 = self.r2(x);
         let design = &self.model.design;
