@@ -176,21 +176,20 @@ impl RowsBuild {
         let (sets, star) = loss.residual_sets();
         let comp_at_zero_p = design.comp_points == crate::design::ResidualPoints::ZeroMomentum;
         let end = self.points_done.saturating_add(count).min(self.points);
-        let mut points = Vec::with_capacity(end - self.points_done);
-        let mut index = 0;
-        for (colloc, zero_p) in sets {
-            for k in 0..colloc.len() {
-                if (self.points_done..end).contains(&index) {
-                    let (x, h_grad) = point_of(colloc, k, d);
-                    let comp = match zero_p {
-                        Some(set) if comp_at_zero_p => Some(point_of(set, k, d)),
-                        _ => None,
-                    };
-                    points.push(PointRef { x, h_grad, comp });
-                }
-                index += 1;
-            }
-        }
+        let points: Vec<PointRef> = sets
+            .iter()
+            .flat_map(|&(colloc, zero_p)| (0..colloc.len()).map(move |k| (colloc, zero_p, k)))
+            .skip(self.points_done)
+            .take(end - self.points_done)
+            .map(|(colloc, zero_p, k)| {
+                let (x, h_grad) = point_of(colloc, k, d);
+                let comp = match zero_p {
+                    Some(set) if comp_at_zero_p => Some(point_of(set, k, d)),
+                    _ => None,
+                };
+                PointRef { x, h_grad, comp }
+            })
+            .collect();
         let p = self.rows.params;
         let rpp = rows_per_point(n);
         let (first, last) = (self.points_done * rpp, end * rpp);
