@@ -2,8 +2,8 @@
 # Every test of the project, on a fresh machine too: installs what is
 # missing (rustfmt/clippy, the wasm32 target, numpy, Trunk,
 # wasm-bindgen-cli, Chromium, playwright-core), then runs formatting, lints (natively and
-# for wasm32), the core's wasm32 build and the check that it depends on no
-# UI crate, `cargo test` over the workspace (gradient checks, training in
+# for wasm32), the core's and the session's wasm32 builds and the check that
+# they depend on no UI crate, `cargo test` over the workspace (gradient checks, training in
 # closed loop, weights file, CLI, egui_kittest UI tests) and the real
 # browser test of the explorer.
 set -euo pipefail
@@ -22,14 +22,16 @@ step "cargo fmt --check"
 cargo fmt --all --check
 step "cargo clippy --all-targets -- -D warnings (every crate of the workspace)"
 cargo clippy --all-targets -- -D warnings
-step "clippy of the explorer for wasm32 (the web-only code)"
-cargo clippy -p nidapbc-explorer --lib --bins --target wasm32-unknown-unknown -- -D warnings
-step "the core builds for wasm32 and depends on no egui, plotters or clap"
-cargo build -p nidapbc-core --target wasm32-unknown-unknown
-if cargo tree -p nidapbc-core -e normal --target all --prefix none | grep -E '^(egui|eframe|egui_plot|plotters|clap) '; then
-    echo "error: the core crate must not depend on a face's crates" >&2
-    exit 1
-fi
+step "clippy of the explorer and the trainer worker for wasm32 (the web-only code)"
+cargo clippy -p nidapbc-explorer -p nidapbc-session --lib --bins --target wasm32-unknown-unknown -- -D warnings
+step "the core and the session build for wasm32 and depend on no egui, plotters or clap"
+cargo build -p nidapbc-core -p nidapbc-session --target wasm32-unknown-unknown
+for crate in nidapbc-core nidapbc-session; do
+    if cargo tree -p "$crate" -e normal --target all --prefix none | grep -E '^(egui|eframe|egui_plot|plotters|clap) '; then
+        echo "error: $crate must not depend on a face's crates" >&2
+        exit 1
+    fi
+done
 step "cargo test (core, CLI and explorer)"
 cargo test
 step "browser test (trunk build --release, headless Chromium)"

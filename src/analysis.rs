@@ -1,312 +1,50 @@
-//! Analyses of the current model that are too slow for one frame: the
-//! landscape maps, closed-loop trajectories over them and the live SPEC §7
-//! metrics. Each is a job over a snapshot of the model that advances in
-//! small pieces within a time budget per frame, so the frame rate holds.
+//! What the UI knows of the background analyses (the landscape map and
+//! the live solved check), which the engine computes
+//! (`nidapbc_session::analysis`) and sends in its snapshots.
 
-use web_time::{Duration, Instant};
+pub use nidapbc_session::analysis::{LandscapeMap, LiveCheck, MAP_RESOLUTION};
+use nidapbc_session::protocol::Snapshot;
 
-use nidapbc_core::check::{grid_values, CheckConfig, CheckJob, CheckReport};
-use nidapbc_core::design::spec_initial_offsets;
-use nidapbc_core::model::TrainedModel;
-use nidapbc_core::sim::{SimConfig, Simulation};
-
-use super::slice::Slice;
-
-/// Grid points per axis of the landscape maps.
-pub const MAP_RESOLUTION: usize = 48;
-/// Points evaluated per piece of a grid job.
-const GRID_CHUNK: usize = 96;
-/// Integration steps per piece of a trajectory job.
-const SIM_PIECE_STEPS: usize = 10;
-
-/// The landscape over one 2-D slice of the state space.
-#[derive(Clone, Debug)]
-pub struct LandscapeMap {
-    pub at_step: u64,
-    pub axes: (usize, usize),
-    pub x_range: (f64, f64),
-    pub y_range: (f64, f64),
-    /// Row-major, row 0 at `y_range.0`; `MAP_RESOLUTION²` values.
-    pub h_d: Vec<f64>,
-    /// `|(I + J1) ∂H_d/∂p - ∂H/∂p|` per point.
-    pub matching: Vec<f64>,
-    /// `λ_min(∇²H_d)` per point.
-    pub lyap_min_eig: Vec<f64>,
-    /// Closed-loop trajectories from SPEC §7's initial conditions,
-    /// projected onto the slice.
-    pub trajectories: Vec<Vec<[f64; 2]>>,
-    pub x_star: [f64; 2],
-}
-
-struct MapJob {
-    model: TrainedModel,
-    at_step: u64,
-    axes: (usize, usize),
-    x_range: (f64, f64),
-    y_range: (f64, f64),
-    points: Vec<f64>,
-    cursor: usize,
-    h_d: Vec<f64>,
-    matching: Vec<f64>,
-    lyap_min_eig: Vec<f64>,
-    /// Neural closed-loop runs drawn over the map, under this job's own
-    /// model (a job outlives a change of system or design).
-    runs: Vec<Simulation>,
-    evaluator: nidapbc_core::model::Evaluator,
-}
-
-/// The latest live SPEC §7 check: `check::check` run in pieces.
-#[derive(Clone, Debug)]
-pub struct LiveCheck {
-    pub at_step: u64,
-    pub report: CheckReport,
-    /// Wall time the whole computation took, s.
-    pub took_s: f64,
-}
-
-struct RunningCheck {
-    job: CheckJob,
-    at_step: u64,
-    started: Instant,
-}
-
-/// Every background analysis and its latest results.
-pub struct Analysis {
+pub struct AnalysisView {
     pub map: Option<LandscapeMap>,
-    map_job: Option<MapJob>,
-    map_started: Option<Instant>,
     pub metrics: Option<LiveCheck>,
-    metrics_job: Option<RunningCheck>,
-    /// Whether the live check runs (it costs a little every frame).
+    /// Whether the live check runs (the engine is told so).
     pub metrics_enabled: bool,
+    progress: Option<f64>,
 }
 
-impl Default for Analysis {
+impl Default for AnalysisView {
     fn default() -> Self {
         Self {
             map: None,
-            map_job: None,
-            map_started: None,
             metrics: None,
-            metrics_job: None,
             metrics_enabled: true,
+            progress: None,
         }
     }
 }
 
-/// Time between map refreshes while training, s.
-const MAP_REFRESH_S: f64 = 0.6;
-
-impl Analysis {
-    /// Drops work on an outdated model (the design or system changed).
-    pub fn invalidate(&mut self) {
-        self.map_job = None;
-        self.metrics_job = None;
+impl AnalysisView {
+    /// Forgets the results of an outdated model.
+    pub fn clear(&mut self) {
         self.map = None;
         self.metrics = None;
-        self.map_started = None;
+        self.progress = None;
     }
 
-    /// Forces the map to be recomputed soon (a new slice was chosen).
-    pub fn refresh_map(&mut self) {
-        self.map_job = None;
-        self.map_started = None;
-    }
-
-    /// Does up to `budget` of work; a new map is of `slice`. `model` is
-    /// called only to start a job.
-    pub fn advance(
-        &mut self,
-        model: impl Fn() -> TrainedModel,
-        step: u64,
-        slice: Slice,
-        budget: Duration,
-    ) {
-        let start = Instant::now();
-        let due = self
-            .map_started
-            .is_none_or(|t| t.elapsed().as_secs_f64() >= MAP_REFRESH_S);
-        let stale = self.map.as_ref().is_none_or(|m| m.at_step != step);
-        if self.map_job.is_none() && due && stale {
-            self.map_job = Some(MapJob::new(model(), step, slice));
-            self.map_started = Some(Instant::now());
+    /// Takes in what a snapshot brought.
+    pub fn take(&mut self, snapshot: &Snapshot) {
+        if let Some(map) = &snapshot.map {
+            self.map = Some(map.clone());
         }
-        if self.metrics_enabled && self.metrics_job.is_none() {
-            let stale = self.metrics.as_ref().is_none_or(|m| m.at_step != step);
-            if stale {
-                let model = model();
-                let config = CheckConfig::default_for(model.dof());
-                self.metrics_job = Some(RunningCheck {
-                    job: CheckJob::new(model, config),
-                    at_step: step,
-                    started: Instant::now(),
-                });
-            }
+        if let Some(metrics) = &snapshot.metrics {
+            self.metrics = Some(metrics.clone());
         }
-        // Half the time each, measured in time rather than pieces (a map
-        // piece costs several check pieces); what one leaves, the other
-        // gets.
-        let map_until = if self.metrics_job.is_some() {
-            budget / 2
-        } else {
-            budget
-        };
-        self.advance_map_until(start, map_until);
-        while start.elapsed() < budget {
-            let Some(running) = self.metrics_job.as_mut() else {
-                break;
-            };
-            if running.job.advance() {
-                self.metrics = self.metrics_job.take().map(|running| LiveCheck {
-                    at_step: running.at_step,
-                    took_s: running.started.elapsed().as_secs_f64(),
-                    report: running.job.finish(),
-                });
-            }
-        }
-        // A finished check leaves time the map can use.
-        self.advance_map_until(start, budget);
-    }
-
-    /// Advances the map job until `start + until` or until it finishes.
-    fn advance_map_until(&mut self, start: Instant, until: Duration) {
-        while start.elapsed() < until {
-            let Some(job) = self.map_job.as_mut() else {
-                break;
-            };
-            if job.advance() {
-                self.map = self.map_job.take().map(MapJob::finish);
-            }
-        }
+        self.progress = snapshot.metrics_progress;
     }
 
     /// Progress of the live check in [0, 1], if one is running.
     pub fn metrics_progress(&self) -> Option<f64> {
-        self.metrics_job
-            .as_ref()
-            .map(|running| running.job.progress())
-    }
-}
-
-impl MapJob {
-    fn new(model: TrainedModel, at_step: u64, slice: Slice) -> Self {
-        let n = model.dof();
-        let axes = slice.axes(n);
-        let lo = model.design.domain.lower();
-        let hi = model.design.domain.upper();
-        let base = model.design.x_star();
-        let x_range = (lo[axes.0], hi[axes.0]);
-        let y_range = (lo[axes.1], hi[axes.1]);
-        let res = MAP_RESOLUTION;
-        let mut points = Vec::with_capacity(res * res * 2 * n);
-        for row in 0..res {
-            for col in 0..res {
-                let mut x = base.clone();
-                x[axes.0] = x_range.0 + (x_range.1 - x_range.0) * col as f64 / (res - 1) as f64;
-                x[axes.1] = y_range.0 + (y_range.1 - y_range.0) * row as f64 / (res - 1) as f64;
-                points.extend(x);
-            }
-        }
-        // Trajectories start on the slice so that they are drawn where they
-        // begin: SPEC §7 offsets for the pendulum, slice-plane offsets else.
-        let t_end_s = if n == 1 { 5.0 } else { 8.0 };
-        let offsets: Vec<Vec<f64>> = if n == 1 {
-            spec_initial_offsets(1).into_iter().take(4).collect()
-        } else {
-            [
-                (0.6, 0.6),
-                (-0.6, -0.6),
-                (0.6, -0.6),
-                (-0.6, 0.6),
-                (0.0, 0.7),
-            ]
-            .iter()
-            .map(|(a, b)| {
-                let mut o = vec![0.0; 2 * n];
-                o[axes.0] = *a;
-                o[axes.1] = *b;
-                o
-            })
-            .collect()
-        };
-        let sim = SimConfig {
-            t_end_s,
-            record_every: 5,
-            ..SimConfig::default()
-        };
-        let runs = offsets
-            .iter()
-            .map(|o| Simulation::new(&model.design.state_from_offset(o), &sim))
-            .collect();
-        Self {
-            at_step,
-            axes,
-            x_range,
-            y_range,
-            points,
-            cursor: 0,
-            h_d: vec![],
-            matching: vec![],
-            lyap_min_eig: vec![],
-            runs,
-            evaluator: model.evaluator(),
-            model,
-        }
-    }
-
-    /// One piece of work; `true` when finished.
-    fn advance(&mut self) -> bool {
-        let n = self.model.dof();
-        let d = 2 * n;
-        let total = self.points.len() / d;
-        if self.cursor < total {
-            let end = (self.cursor + GRID_CHUNK).min(total);
-            let chunk = &self.points[self.cursor * d..end * d];
-            let values = grid_values(&self.model, chunk, true);
-            let a = self.model.design.interconnection();
-            for k in 0..end - self.cursor {
-                let norm_sq: f64 = (0..n)
-                    .map(|i| values.matching_residual(&a, k, i).powi(2))
-                    .sum();
-                self.matching.push(norm_sq.sqrt());
-            }
-            self.h_d.extend(values.h_d);
-            self.lyap_min_eig.extend(values.hess_min_eig);
-            self.cursor = end;
-            return false;
-        }
-        let evaluator = &mut self.evaluator;
-        match self.runs.iter_mut().find(|run| !run.is_finished()) {
-            Some(run) => {
-                run.advance(
-                    &self.model.system,
-                    SIM_PIECE_STEPS,
-                    |x| evaluator.control(x),
-                    |_| 0.0,
-                );
-                false
-            }
-            None => true,
-        }
-    }
-
-    fn finish(self) -> LandscapeMap {
-        let (a, b) = self.axes;
-        let x_star = self.model.design.x_star();
-        LandscapeMap {
-            at_step: self.at_step,
-            axes: self.axes,
-            x_range: self.x_range,
-            y_range: self.y_range,
-            h_d: self.h_d,
-            matching: self.matching,
-            lyap_min_eig: self.lyap_min_eig,
-            trajectories: self
-                .runs
-                .iter()
-                .map(|run| run.trajectory().x.iter().map(|x| [x[a], x[b]]).collect())
-                .collect(),
-            x_star: [x_star[a], x_star[b]],
-        }
+        self.progress
     }
 }

@@ -84,7 +84,7 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
             meters.fps
         ));
         let total = trainer.last_terms().total;
-        let first = state.session.first_terms.map_or(total, |t| t.total);
+        let first = trainer.first_terms().total;
         ui.label(format!("loss {total:.3e} (from {first:.3e})"));
     }
 }

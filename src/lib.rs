@@ -1,15 +1,17 @@
 //! The explorer app (egui/eframe), natively and on wasm32: trains a Neural
-//! IDA-PBC controller live under a per-frame time budget and shows what it
-//! learns. State (`state` and what it holds: `presets`, `slice`, `budget`,
-//! `meters`, `notices`, `inbox`; `analysis`, `animation`; `status`) is kept
-//! apart from drawing (the `*_panel` modules, `files`, `widgets`); see
-//! ARCHITECTURE.md.
+//! IDA-PBC controller live (in a Web Worker, on a native thread, or in the
+//! frame within a time budget) and shows what it learns. State (`state`
+//! and what it holds: `driver`, `trainer_view`, `analysis`, `presets`,
+//! `slice`, `budget`, `meters`, `notices`, `inbox`, `animation`; `status`)
+//! is kept apart from drawing (the `*_panel` modules, `files`, `widgets`);
+//! see ARCHITECTURE.md.
 
 pub mod analysis;
 pub mod animation;
 pub mod budget;
 pub mod controls_panel;
 pub mod diagnostics_panel;
+pub mod driver;
 pub mod files;
 pub mod inbox;
 pub mod landscape_panel;
@@ -19,12 +21,18 @@ pub mod notices;
 pub mod pendulum_panel;
 pub mod presets;
 pub mod share;
-pub mod slice;
+/// The landscape's choices (defined beside the analyses, in the session).
+pub mod slice {
+    pub use nidapbc_session::slice::{MapKind, Slice};
+}
 pub mod state;
 pub mod status;
+pub mod trainer_view;
 #[cfg(target_arch = "wasm32")]
 pub mod web;
 pub mod widgets;
+#[cfg(target_arch = "wasm32")]
+pub mod worker_client;
 
 use egui::Ui;
 use web_time::Instant;
@@ -70,6 +78,8 @@ impl ExplorerApp {
         let mut state = restored.unwrap_or_default();
         #[cfg(target_arch = "wasm32")]
         web::apply_shared_link(&mut state);
+        // Training leaves the UI thread: a Web Worker or a native thread.
+        state.train_off_ui_thread();
         Self::from_state(state)
     }
 
@@ -181,6 +191,8 @@ impl eframe::App for ExplorerApp {
         self.state.session.meters.frame_cpu_ms =
             frame.info().cpu_usage.map(|s| f64::from(s) * 1000.0);
         self.ui_root(ui);
+        #[cfg(target_arch = "wasm32")]
+        web::settle_requests(&mut self.state);
     }
 
     fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {

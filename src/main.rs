@@ -35,11 +35,12 @@ mod js {
         nidapbc_explorer::web::export_weights()
     }
 
-    /// Applies one of the paper's presets and restarts training. Returns an
-    /// empty string on success, else the error message.
+    /// Applies one of the paper's presets and restarts training from the
+    /// seed (paused if `train` is `false`; it trains if omitted). Returns
+    /// an empty string on success, else the error message.
     #[wasm_bindgen]
-    pub fn load_preset(name: &str) -> String {
-        nidapbc_explorer::web::load_preset(name)
+    pub fn load_preset(name: &str, train: Option<bool>) -> String {
+        nidapbc_explorer::web::load_preset(name, train.unwrap_or(true))
     }
 
     /// The optimiser after Adam: `gauss-newton` or `adam-lbfgs`. Returns an
@@ -54,6 +55,21 @@ mod js {
     #[wasm_bindgen]
     pub fn set_training(running: bool) -> bool {
         nidapbc_explorer::web::set_training(running)
+    }
+
+    /// Pauses training, then runs exactly `count` steps; the promise
+    /// resolves with the status JSON when they are done.
+    #[wasm_bindgen]
+    pub fn train_steps(count: u32) -> js_sys::Promise {
+        nidapbc_explorer::web::train_steps(u64::from(count))
+    }
+
+    /// Where training runs: 0 (the page's main thread) or 1 (a Web
+    /// Worker, the default). Returns an empty string on success, else the
+    /// error message.
+    #[wasm_bindgen]
+    pub fn set_workers(count: u32) -> String {
+        nidapbc_explorer::web::set_workers(count)
     }
 
     /// The names `load_preset` accepts, as a JSON list.

@@ -1,10 +1,13 @@
 //! The explorer's state, apart from drawing: what the user chose
 //! ([`Settings`], persisted), the live training session ([`Session`], not
 //! persisted) and every action the panels can ask for; panels change the
-//! state only through these. What it is made of lives beside it: the
-//! paper's cases (`presets`), the landscape choices (`slice`), the
-//! per-frame budget rules (`budget`), `meters`, `notices`, the file
-//! `inbox`; the status JSON is in `status`.
+//! state only through these. Training and the analyses run in an engine
+//! (`nidapbc_session`) behind a [`Driver`]: in the frame, on a thread or in
+//! a Web Worker; the state sends it commands and draws from its snapshots
+//! ([`TrainerView`], [`AnalysisView`]). What the state is made of lives
+//! beside it: the paper's cases (`presets`), the per-frame budget rules
+//! (`budget`), `meters`, `notices`, the file `inbox`; the status JSON is in
+//! `status`.
 
 use serde::{Deserialize, Serialize};
 use web_time::{Duration, Instant};
@@ -12,18 +15,20 @@ use web_time::{Duration, Instant};
 use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::loss::LossTerms;
-use nidapbc_core::train::trainer::{Optimizer, TrainConfig, Trainer};
+use nidapbc_core::train::trainer::{Optimizer, TrainConfig};
 use nidapbc_core::weights;
+use nidapbc_session::protocol::{Command, Rebuild, Snapshot, WireModel, WireSystem};
 
-use super::analysis::Analysis;
+use super::analysis::AnalysisView;
 use super::animation::Animation;
 use super::budget;
+use super::driver::{Driver, Place};
 use super::inbox::{Dialogs, Inbox, IncomingFile};
 use super::meters::Meters;
 use super::notices::{Level, Notice};
 use super::presets::{Preset, TrainingSize};
 use super::slice::{MapKind, Slice};
+use super::trainer_view::{RunId, TrainerView, ViewChange};
 
 /// Everything the user chose; persisted by eframe and shared in the URL.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -93,22 +98,38 @@ pub fn default_initial_state(design: &Design) -> Vec<f64> {
     design.state_from_offset(&offset)
 }
 
-/// The live part: trainer, analyses, animation. Rebuilt from [`Settings`].
+/// Restarts of a stopped thread or worker allowed per minute; after that,
+/// training falls back to the frame.
+const RESTARTS_PER_MINUTE: usize = 3;
+
+/// The live part: the engine's driver and what the UI knows of it, the
+/// animation. Rebuilt from [`Settings`].
 #[derive(Default)]
 pub struct Session {
-    pub trainer: Option<Trainer>,
+    pub driver: Driver,
+    /// Engines started so far (a restarted worker is a new engine).
+    pub engine_count: u64,
+    /// Commands sent to the current engine.
+    pub commands_sent: u64,
+    /// The trainer as of the engine's last snapshot.
+    pub trainer: Option<TrainerView>,
     /// Why the design in the settings is not the one being trained.
     pub design_error: Option<String>,
     pub notices: Vec<Notice>,
-    pub analysis: Analysis,
+    pub analysis: AnalysisView,
     pub animation: Animation,
     pub meters: Meters,
     /// The last exported document (what the download or save wrote).
     pub last_export: Option<String>,
     pub inbox: Inbox,
     pub dialogs: Dialogs,
-    /// Loss when the current run started, to show progress.
-    pub first_terms: Option<LossTerms>,
+    /// `train_steps` requests sent and not finished.
+    pub pending_requests: Vec<u64>,
+    /// Finished requests, for the JS surface to settle.
+    pub completed_requests: Vec<u64>,
+    next_request_id: u64,
+    /// When the thread or worker was restarted lately.
+    restarts: Vec<Instant>,
 }
 
 /// The explorer's state: settings plus session. Drawing is in the panels.
@@ -116,8 +137,8 @@ pub struct Session {
 #[serde(default)]
 pub struct ExplorerState {
     pub settings: Settings,
-    /// The trained weights (SPEC §8 JSON) at the last save, so a reload
-    /// continues where it stopped.
+    /// The trained weights (the weights file's JSON) at the last save, so
+    /// a reload continues where it stopped.
     pub saved_weights: Option<String>,
     #[serde(skip)]
     pub session: Session,
@@ -130,7 +151,8 @@ impl Default for ExplorerState {
 }
 
 impl ExplorerState {
-    /// A fresh session for these settings (training from the seed).
+    /// A fresh session for these settings (training from the seed), the
+    /// engine in the frame.
     pub fn new(settings: Settings) -> Self {
         let mut state = Self {
             settings,
@@ -160,44 +182,190 @@ impl ExplorerState {
         self.settings.system.dof()
     }
 
+    /// Where training runs now.
+    pub fn training_place(&self) -> Place {
+        self.session.driver.place()
+    }
+
+    /// Moves the engine off the UI thread: a Web Worker in the browser, a
+    /// thread natively. If that fails, training stays in the frame and a
+    /// notice says why.
+    pub fn train_off_ui_thread(&mut self) {
+        #[cfg(not(target_arch = "wasm32"))]
+        let place = Place::Thread;
+        #[cfg(target_arch = "wasm32")]
+        let place = Place::Worker;
+        self.set_training_place(place);
+    }
+
+    /// Moves the engine to `place` (nothing if it is there), continuing
+    /// from the model on screen. If `place` cannot start, training stays
+    /// where it is and a notice says why.
+    pub fn set_training_place(&mut self, place: Place) {
+        if place == self.training_place() {
+            return;
+        }
+        match start_driver(place) {
+            Ok(driver) => self.install_driver(driver),
+            Err(reason) => self.notice(
+                Level::Error,
+                format!(
+                    "Training stays on the {}: the training {} could not start: {reason}",
+                    self.training_place().label(),
+                    place.label()
+                ),
+            ),
+        }
+    }
+
+    /// Replaces the engine's driver and gives the new engine the state:
+    /// the model on screen (warm) and the choices.
+    pub fn install_driver(&mut self, driver: Driver) {
+        self.session.driver = driver;
+        self.session.engine_count += 1;
+        self.session.commands_sent = 0;
+        match self.session.trainer.as_ref() {
+            Some(view) => {
+                let command = Command::Rebuild(Box::new(Rebuild {
+                    system: WireSystem(view.system().clone()),
+                    design: view.design().clone(),
+                    config: view.config().clone(),
+                    warm: Some(WireModel(view.model())),
+                    running: self.settings.running,
+                }));
+                self.send(command);
+            }
+            None => self.rebuild_trainer(None),
+        }
+        self.send(Command::SetSlice(self.settings.slice));
+        self.send(Command::SetLiveCheck(self.session.analysis.metrics_enabled));
+    }
+
+    /// Sends a command to the engine; in the frame, its outcome is read at
+    /// once.
+    fn send(&mut self, command: Command) {
+        self.session.commands_sent += 1;
+        self.session.driver.send(command);
+        if self.session.driver.place() == Place::Frame {
+            self.sync();
+        }
+    }
+
+    /// Reads what the engine sent: snapshots, or that it stopped (then it
+    /// is restarted from the model on screen).
+    pub fn sync(&mut self) {
+        let polled = self.session.driver.poll();
+        for snapshot in polled.snapshots {
+            self.apply(snapshot);
+        }
+        if let Some(reason) = polled.stopped {
+            self.engine_stopped(&reason);
+        }
+    }
+
+    /// Takes in one snapshot.
+    fn apply(&mut self, snapshot: Snapshot) {
+        // The engine's play/pause state, once it has seen every command
+        // (else a snapshot in flight would undo a click).
+        if snapshot.handled == self.session.commands_sent {
+            self.settings.running = snapshot.running;
+        }
+        let run = RunId {
+            engine: self.session.engine_count,
+            generation: snapshot.generation,
+        };
+        let change = match self.session.trainer.as_mut() {
+            Some(view) if view.run == run => Some(view.update(&snapshot)),
+            _ => TrainerView::from_snapshot(run, &snapshot).map(|view| {
+                self.session.trainer = Some(view);
+                ViewChange::NewRun
+            }),
+        };
+        if let (Some(change), Some(view)) = (change, self.session.trainer.as_ref()) {
+            match change {
+                ViewChange::NewRun => {
+                    self.session.analysis.clear();
+                    let x0 = self.settings.initial_state.clone();
+                    self.session.animation.restart(view.model_ref(), &x0);
+                }
+                ViewChange::NewRevision => {
+                    self.session.analysis.clear();
+                    self.session.animation.set_model(view.model_ref());
+                }
+                ViewChange::Progress => {}
+            }
+        }
+        self.session.analysis.take(&snapshot);
+        for id in &snapshot.completed {
+            self.session
+                .pending_requests
+                .retain(|pending| pending != id);
+        }
+        self.session.completed_requests.extend(snapshot.completed);
+        if let Some(error) = snapshot.error {
+            self.notice(Level::Error, error);
+        }
+    }
+
+    /// The thread or worker stopped: a new one continues from the model
+    /// on screen, up to [`RESTARTS_PER_MINUTE`]; then the frame trains.
+    fn engine_stopped(&mut self, reason: &str) {
+        let place = self.session.driver.place();
+        // Requests the old engine took with it end here.
+        let pending = std::mem::take(&mut self.session.pending_requests);
+        self.session.completed_requests.extend(pending);
+        self.session
+            .restarts
+            .retain(|t| t.elapsed() < Duration::from_secs(60));
+        let restarted = if self.session.restarts.len() < RESTARTS_PER_MINUTE {
+            start_driver(place)
+        } else {
+            Err(format!(
+                "it stopped {RESTARTS_PER_MINUTE} times within a minute"
+            ))
+        };
+        match restarted {
+            Ok(driver) => {
+                self.session.restarts.push(Instant::now());
+                self.notice(
+                    Level::Error,
+                    format!(
+                        "The training {} stopped ({reason}); a new one continues from the last model.",
+                        place.label()
+                    ),
+                );
+                self.install_driver(driver);
+            }
+            Err(why) => {
+                self.notice(
+                    Level::Error,
+                    format!(
+                        "The training {} stopped ({reason}) and is not restarted ({why}): training runs on the page's main thread now, from the last model.",
+                        place.label()
+                    ),
+                );
+                self.install_driver(Driver::default());
+            }
+        }
+    }
+
     /// (Re)creates the trainer; from `warm` weights if given, else from the
     /// seed. The design error, if any, is shown and the old trainer kept.
     pub fn rebuild_trainer(&mut self, warm: Option<TrainedModel>) {
         let settings = &self.settings;
-        let result =
-            ValidDesign::new(settings.system.clone(), settings.design.clone()).map(|design| {
-                match warm {
-                    Some(model) => Trainer::with_weights(
-                        design,
-                        settings.config.clone(),
-                        model.nets,
-                        model.theta,
-                    ),
-                    None => Trainer::new(design, settings.config.clone()),
-                }
-            });
-        match result {
-            Ok(trainer) => {
-                self.session.first_terms = Some(trainer.last_terms());
-                self.session.trainer = Some(trainer);
+        match ValidDesign::new(settings.system.clone(), settings.design.clone()) {
+            Ok(_) => {
                 self.session.design_error = None;
-                self.model_changed(true);
+                let command = Command::Rebuild(Box::new(Rebuild {
+                    system: WireSystem(settings.system.clone()),
+                    design: settings.design.clone(),
+                    config: settings.config.clone(),
+                    warm: warm.map(WireModel),
+                    running: settings.running,
+                }));
+                self.send(command);
             }
             Err(e) => self.session.design_error = Some(e.to_string()),
-        }
-    }
-
-    /// Tells the analyses and the animation that the model changed.
-    fn model_changed(&mut self, restart_animation: bool) {
-        if let Some(trainer) = &self.session.trainer {
-            let model = trainer.model();
-            self.session.analysis.invalidate();
-            if restart_animation {
-                let x0 = self.settings.initial_state.clone();
-                self.session.animation.restart(&model, &x0);
-            } else {
-                self.session.animation.set_model(&model);
-            }
         }
     }
 
@@ -205,18 +373,19 @@ impl ExplorerState {
     /// (and the old trainer untouched) if not.
     pub fn set_design(&mut self, design: Design) {
         self.settings.design = design.clone();
-        let Some(trainer) = self.session.trainer.as_mut() else {
-            self.rebuild_trainer(None);
-            return;
-        };
-        if *trainer.system() != self.settings.system {
+        let same_system = self
+            .session
+            .trainer
+            .as_ref()
+            .is_some_and(|view| *view.system() == self.settings.system);
+        if !same_system {
             self.rebuild_trainer(None);
             return;
         }
-        match trainer.set_design(design) {
-            Ok(()) => {
+        match ValidDesign::new(self.settings.system.clone(), design.clone()) {
+            Ok(_) => {
                 self.session.design_error = None;
-                self.model_changed(false);
+                self.send(Command::SetDesign(design));
             }
             Err(e) => self.session.design_error = Some(e.to_string()),
         }
@@ -227,9 +396,10 @@ impl ExplorerState {
     pub fn set_config(&mut self, config: TrainConfig) {
         let net_changed = config.net != self.settings.config.net;
         self.settings.config = config.clone();
-        match self.session.trainer.as_mut() {
-            Some(trainer) if !net_changed => trainer.set_config(config),
-            _ => self.rebuild_trainer(None),
+        if self.session.trainer.is_some() && !net_changed {
+            self.send(Command::SetConfig(config));
+        } else {
+            self.rebuild_trainer(None);
         }
     }
 
@@ -265,19 +435,25 @@ impl ExplorerState {
             return;
         }
         self.settings.system = system;
-        let warm = self.session.trainer.as_ref().map(Trainer::model);
+        let warm = self.session.trainer.as_ref().map(TrainerView::model);
         self.rebuild_trainer(warm);
     }
 
     /// One of the paper's cases, training from the seed.
     pub fn load_preset(&mut self, preset: &Preset) {
+        self.load_preset_running(preset, true);
+    }
+
+    /// One of the paper's cases from the seed, training (`running`) or
+    /// paused (for automation that then asks for exact steps).
+    pub fn load_preset_running(&mut self, preset: &Preset, running: bool) {
         let (system, design, config) = preset.settings();
         let initial_state = default_initial_state(&design);
         self.settings.system = system;
         self.settings.design = design;
         self.settings.config = config;
         self.settings.initial_state = initial_state;
-        self.settings.running = true;
+        self.settings.running = running;
         self.rebuild_trainer(None);
         self.notice(Level::Info, format!("Preset: {}", preset.label));
     }
@@ -287,23 +463,36 @@ impl ExplorerState {
         self.rebuild_trainer(None);
     }
 
+    /// Pauses, then one training step.
     pub fn single_step(&mut self) {
         self.settings.running = false;
-        if let Some(trainer) = self.session.trainer.as_mut() {
-            trainer.step();
-        }
+        self.send(Command::Step);
     }
 
+    /// Leaves Adam for the optimiser after it now, and trains.
     pub fn polish(&mut self) {
-        if let Some(trainer) = self.session.trainer.as_mut() {
-            trainer.polish();
+        if self.session.trainer.is_some() {
             self.settings.running = true;
+            self.send(Command::Polish);
         }
     }
 
     /// Starts (`true`) or pauses (`false`) training.
     pub fn set_running(&mut self, running: bool) {
         self.settings.running = running;
+        self.send(Command::SetRunning(running));
+    }
+
+    /// Pauses, then exactly `count` training steps (for automation: the JS
+    /// `train_steps`). Returns the request's id, listed in
+    /// `session.completed_requests` when the steps are done.
+    pub fn train_steps(&mut self, count: u64) -> u64 {
+        self.session.next_request_id += 1;
+        let id = self.session.next_request_id;
+        self.settings.running = false;
+        self.session.pending_requests.push(id);
+        self.send(Command::TrainSteps { id, count });
+        id
     }
 
     /// The speed setting: training time per frame, ms.
@@ -326,13 +515,14 @@ impl ExplorerState {
     pub fn set_slice(&mut self, slice: Slice) {
         if slice != self.settings.slice {
             self.settings.slice = slice;
-            self.session.analysis.refresh_map();
+            self.send(Command::SetSlice(slice));
         }
     }
 
-    /// Switches the live SPEC §7 check on or off.
+    /// Switches the live solved check on or off.
     pub fn set_live_check(&mut self, enabled: bool) {
         self.session.analysis.metrics_enabled = enabled;
+        self.send(Command::SetLiveCheck(enabled));
     }
 
     /// Animation speed relative to real time.
@@ -380,6 +570,7 @@ impl ExplorerState {
     pub fn load_settings(&mut self, settings: Settings) {
         self.settings = settings;
         self.rebuild_trainer(None);
+        self.send(Command::SetSlice(self.settings.slice));
     }
 
     /// Queues a file for import; the next frame imports it.
@@ -399,10 +590,10 @@ impl ExplorerState {
 
     /// The current model, if a trainer exists.
     pub fn model(&self) -> Option<TrainedModel> {
-        self.session.trainer.as_ref().map(Trainer::model)
+        self.session.trainer.as_ref().map(TrainerView::model)
     }
 
-    /// The SPEC §8 document of the current model.
+    /// The weights file of the current model.
     pub fn export_weights(&mut self) -> Option<String> {
         let text = self.model().map(|model| weights::to_json(&model))?;
         self.session.last_export = Some(text.clone());
@@ -414,36 +605,24 @@ impl ExplorerState {
         let outcome = weights::from_json(text)
             .map_err(|e| e.to_string())
             .and_then(|model| {
-                let mut config = self.settings.config.clone();
-                if model.system.dof() != self.settings.system.dof() {
-                    config = TrainConfig::default_for(&model.system);
-                }
-                config.seed = model.record.seed;
                 ValidDesign::new(model.system.clone(), model.design.clone())
-                    .map(|design| {
-                        let trainer = Trainer::with_weights(
-                            design,
-                            config.clone(),
-                            model.nets.clone(),
-                            model.theta.clone(),
-                        );
-                        (model, config, trainer)
-                    })
+                    .map(|_| model)
                     .map_err(|e| e.to_string())
             });
         match outcome {
-            Ok((model, config, trainer)) => {
+            Ok(model) => {
+                let mut config = self.settings.config.clone();
                 if model.system.dof() != self.settings.system.dof() {
+                    config = TrainConfig::default_for(&model.system);
                     self.settings.initial_state = default_initial_state(&model.design);
                 }
-                self.settings.system = model.system;
-                self.settings.design = model.design;
+                config.seed = model.record.seed;
+                self.settings.system = model.system.clone();
+                self.settings.design = model.design.clone();
                 self.settings.config = config;
                 self.settings.running = false;
-                self.session.first_terms = Some(trainer.last_terms());
-                self.session.trainer = Some(trainer);
                 self.session.design_error = None;
-                self.model_changed(true);
+                self.rebuild_trainer(Some(model));
                 self.notice(Level::Info, format!("Imported {name}"));
                 Ok(())
             }
@@ -496,44 +675,66 @@ impl ExplorerState {
         )
     }
 
-    /// Per-frame work: train within the budget, advance the analyses and
-    /// the animation. `frame_dt_s` is the wall time since the last frame.
+    /// Per-frame work: in the frame, train within the budget and advance
+    /// the analyses; everywhere, take in the engine's snapshots and
+    /// advance the animation. `frame_dt_s` is the wall time since the last
+    /// frame.
     pub fn tick(&mut self, frame_dt_s: f64) {
         self.drain_inbox();
-        let mut steps = 0;
-        let budget = self.train_budget_ms(frame_dt_s);
-        let analysis_budget = self.analysis_budget_ms(frame_dt_s);
-        let start = Instant::now();
-        if self.settings.running && self.session.design_error.is_none() {
-            if let Some(trainer) = self.session.trainer.as_mut() {
-                if trainer.is_done() {
-                    self.settings.running = false;
-                } else {
-                    steps = trainer.run_for(Duration::from_secs_f64(budget / 1000.0));
-                }
-            }
-        }
-        self.session.meters.train_ms = start.elapsed().as_secs_f64() * 1000.0;
-        self.session.meters.frame(steps);
-        let analysis_start = Instant::now();
-        if let Some(trainer) = &self.session.trainer {
-            let model_source = || trainer.model();
-            self.session.analysis.advance(
-                model_source,
-                trainer.steps(),
-                self.settings.slice,
-                Duration::from_secs_f64(analysis_budget / 1000.0),
+        let before = self.session.trainer.as_ref().map(|v| (v.run, v.steps()));
+        let (mut train_ms, mut analysis_ms) = (0.0, 0.0);
+        if self.session.driver.place() == Place::Frame {
+            let budget_ms = if self.session.design_error.is_none() {
+                self.train_budget_ms(frame_dt_s)
+            } else {
+                0.0
+            };
+            let analysis_budget_ms = self.analysis_budget_ms(frame_dt_s);
+            let start = Instant::now();
+            self.session
+                .driver
+                .work_in_frame(Duration::from_secs_f64(budget_ms / 1000.0), Duration::ZERO);
+            train_ms = start.elapsed().as_secs_f64() * 1000.0;
+            let analysis_start = Instant::now();
+            self.session.driver.work_in_frame(
+                Duration::ZERO,
+                Duration::from_secs_f64(analysis_budget_ms / 1000.0),
             );
+            analysis_ms = analysis_start.elapsed().as_secs_f64() * 1000.0;
+        }
+        self.sync();
+        let steps = match (before, self.session.trainer.as_ref()) {
+            (Some((run, steps)), Some(view)) if view.run == run => {
+                view.steps().saturating_sub(steps)
+            }
+            _ => 0,
+        };
+        self.session.meters.train_ms = train_ms;
+        self.session.meters.analysis_ms = analysis_ms;
+        self.session.meters.frame(steps);
+        if let Some(view) = &self.session.trainer {
             if self.session.animation.wants_model() {
-                self.session.animation.set_model(&trainer.model());
+                self.session.animation.set_model(view.model_ref());
             }
         }
-        self.session.meters.analysis_ms = analysis_start.elapsed().as_secs_f64() * 1000.0;
         self.session.animation.advance(
             frame_dt_s,
             self.settings.playback_rate,
             self.settings.loop_after_s,
             &self.settings.initial_state,
         );
+    }
+}
+
+/// A driver for `place`, started.
+fn start_driver(place: Place) -> Result<Driver, String> {
+    match place {
+        Place::Frame => Ok(Driver::default()),
+        #[cfg(not(target_arch = "wasm32"))]
+        Place::Thread => nidapbc_session::thread::EngineThread::spawn().map(Driver::Thread),
+        #[cfg(target_arch = "wasm32")]
+        Place::Worker => crate::worker_client::WorkerClient::start().map(Driver::Worker),
+        #[allow(unreachable_patterns)]
+        other => Err(format!("no {} on this platform", other.label())),
     }
 }

@@ -4,15 +4,16 @@
 use nalgebra::DMatrix;
 
 use nidapbc_core::train::loss::Residual;
-use nidapbc_core::train::trainer::Trainer;
 
+use super::driver::Place;
 use super::state::ExplorerState;
+use super::trainer_view::TrainerView;
 
 impl ExplorerState {
     /// Training status for automation (the JS `status()`).
     pub fn status_json(&self) -> String {
         let trainer = self.session.trainer.as_ref();
-        let terms = trainer.map(Trainer::last_terms).unwrap_or_default();
+        let terms = trainer.map(TrainerView::last_terms).unwrap_or_default();
         let phase = trainer.map(|t| t.phase_kind().label());
         let mut loss: serde_json::Map<String, serde_json::Value> = Residual::ALL
             .iter()
@@ -32,12 +33,15 @@ impl ExplorerState {
             })
         });
         let value = serde_json::json!({
-            "steps": trainer.map_or(0, Trainer::steps),
-            "adam_steps": trainer.map_or(0, Trainer::adam_steps),
-            "lbfgs_iterations": trainer.map_or(0, Trainer::lbfgs_iterations),
+            "steps": trainer.map_or(0, TrainerView::steps),
+            "adam_steps": trainer.map_or(0, TrainerView::adam_steps),
+            "lbfgs_iterations": trainer.map_or(0, TrainerView::lbfgs_iterations),
             "phase": phase,
             "running": self.settings.running,
-            "elapsed_s": trainer.map_or(0.0, Trainer::elapsed_s),
+            "elapsed_s": trainer.map_or(0.0, TrainerView::elapsed_s),
+            "training_on": self.training_place().label(),
+            "workers": u32::from(self.training_place() == Place::Worker),
+            "main_thread_cpu_ms": self.session.meters.frame_cpu_ms,
             "fps": self.session.meters.fps,
             "steps_per_s": self.session.meters.steps_per_s,
             "frame_ms": {

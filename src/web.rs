@@ -1,6 +1,7 @@
 //! The browser side: starting eframe's web runner on the page's canvas, the
-//! JS surface (`status()`, `export_weights()`, `load_preset()`), downloads,
-//! the file picker and the design in the URL fragment.
+//! JS surface (`status()`, `export_weights()`, `load_preset()`,
+//! `train_steps()`, …), downloads, the file picker and the design in the
+//! URL fragment. The trainer worker's page end is `worker_client`.
 
 use std::cell::RefCell;
 
@@ -9,6 +10,7 @@ use wasm_bindgen::{JsCast, JsValue};
 
 use nidapbc_core::train::trainer::Optimizer;
 
+use super::driver::Place;
 use super::inbox::{Inbox, IncomingFile};
 use super::notices::Level;
 use super::presets::{Preset, PRESETS};
@@ -109,7 +111,7 @@ pub fn export_weights() -> String {
     with_state(|state| state.export_weights().unwrap_or_default()).unwrap_or_default()
 }
 
-pub fn load_preset(name: &str) -> String {
+pub fn load_preset(name: &str, train: bool) -> String {
     let Some(preset) = Preset::find(name) else {
         let names: Vec<&str> = PRESETS.iter().map(|p| p.id).collect();
         return format!(
@@ -117,7 +119,7 @@ pub fn load_preset(name: &str) -> String {
             names.join(", ")
         );
     };
-    match with_state(|state| state.load_preset(&preset)) {
+    match with_state(|state| state.load_preset_running(&preset, train)) {
         Some(()) => String::new(),
         None => "the app is not running yet".to_string(),
     }
@@ -136,6 +138,68 @@ pub fn set_optimizer(name: &str) -> String {
     };
     match with_state(|state| state.set_optimizer(optimizer)) {
         Some(()) => String::new(),
+        None => "the app is not running yet".to_string(),
+    }
+}
+
+thread_local! {
+    /// `train_steps` promises waiting for their steps, by request id.
+    static WAITING: RefCell<Vec<(u64, js_sys::Function)>> = const { RefCell::new(Vec::new()) };
+}
+
+/// A promise that resolves (with the status JSON) once exactly `count`
+/// more training steps have run; training is paused meanwhile and after.
+pub fn train_steps(count: u64) -> js_sys::Promise {
+    let id = with_state(|state| state.train_steps(count));
+    js_sys::Promise::new(&mut |resolve, reject| match id {
+        Some(id) => WAITING.with(|waiting| waiting.borrow_mut().push((id, resolve))),
+        None => {
+            let _: Result<JsValue, JsValue> = reject.call1(
+                &JsValue::NULL,
+                &JsValue::from_str("the app is not running yet"),
+            );
+        }
+    })
+}
+
+/// Resolves the promises of finished `train_steps` requests; called every
+/// frame.
+pub fn settle_requests(state: &mut ExplorerState) {
+    if state.session.completed_requests.is_empty() {
+        return;
+    }
+    let completed = std::mem::take(&mut state.session.completed_requests);
+    let status = JsValue::from_str(&state.status_json());
+    WAITING.with(|waiting| {
+        waiting.borrow_mut().retain(|(id, resolve)| {
+            if completed.contains(id) {
+                let _: Result<JsValue, JsValue> = resolve.call1(&JsValue::NULL, &status);
+                false
+            } else {
+                true
+            }
+        });
+    });
+}
+
+/// Where training runs: 0 workers (the page's main thread, in the frame)
+/// or 1 (the trainer worker). Returns an empty string on success.
+pub fn set_workers(count: u32) -> String {
+    let place = match count {
+        0 => Place::Frame,
+        1 => Place::Worker,
+        _ => {
+            return format!(
+            "{count} workers: this version trains in one worker (0: the main thread, 1: a worker)"
+        )
+        }
+    };
+    match with_state(|state| {
+        state.set_training_place(place);
+        state.training_place() == place
+    }) {
+        Some(true) => String::new(),
+        Some(false) => "the worker could not start (see the notices)".to_string(),
         None => "the app is not running yet".to_string(),
     }
 }

@@ -118,6 +118,12 @@ try {
   const exported = JSON.parse(await page.evaluate(() => window.wasmBindings.export_weights()));
   check('export_weights() returns a neural-ida-pbc file', exported.format === 'neural-ida-pbc');
   const presetError = await page.evaluate(() => window.wasmBindings.load_preset('pendulum_j1_1.0'));
+  // The page shows the last model until the trainer has rebuilt.
+  await page
+    .waitForFunction((steps) => JSON.parse(window.wasmBindings.status()).steps < steps, last.steps, {
+      timeout: 20_000,
+    })
+    .catch(() => {});
   const afterPreset = await status();
   check(
     'load_preset() applies a preset and restarts training',
@@ -136,6 +142,90 @@ try {
     benchRows.length === 4 && benchRows.every((r) => r.bench === 'step' && r.ms_per_step > 0),
     benchRows.map((r) => `${r.system} N=${r.points}: ${r.ms_per_step.toFixed(2)} ms`).join(', '),
   );
+
+  // Training runs in the trainer Web Worker, and the result does not
+  // depend on where: the same preset, seed and steps in the worker and on
+  // the page's main thread give byte-identical weights files.
+  check(
+    'training runs in a Web Worker',
+    last.training_on === 'worker' && last.workers === 1,
+    `training_on ${last.training_on}, workers ${last.workers}`,
+  );
+  const DETERMINISM_STEPS = 150;
+  async function trainedFile(workers) {
+    const refused = await page.evaluate((k) => window.wasmBindings.set_workers(k), workers);
+    if (refused) throw new Error(`set_workers(${workers}): ${refused}`);
+    await page.evaluate(() => window.wasmBindings.load_preset('pendulum_j1_1.0', false));
+    const t = Date.now();
+    const done = JSON.parse(
+      await page.evaluate((n) => window.wasmBindings.train_steps(n), DETERMINISM_STEPS),
+    );
+    const ms = Date.now() - t;
+    const text = await page.evaluate(() => window.wasmBindings.export_weights());
+    return { text, ms, steps: done.steps, place: done.training_on };
+  }
+  const inWorker = await trainedFile(1);
+  const onMain = await trainedFile(0);
+  check(
+    `train_steps(${DETERMINISM_STEPS}) runs exactly that many steps, in the worker and on the main thread`,
+    inWorker.steps === DETERMINISM_STEPS && onMain.steps === DETERMINISM_STEPS &&
+      inWorker.place === 'worker' && onMain.place === 'main thread',
+    `worker ${inWorker.steps} steps in ${inWorker.ms} ms, main thread ${onMain.steps} steps in ${onMain.ms} ms`,
+  );
+  check(
+    'the weights are byte-identical whether a worker or the main thread trained them',
+    inWorker.text.length > 1000 && inWorker.text === onMain.text,
+    `${inWorker.text.length} and ${onMain.text.length} bytes`,
+  );
+
+  // A worker that dies: the page says so, starts a new one from the last
+  // model, and the model on screen stays exportable throughout.
+  const back = await page.evaluate(() => window.wasmBindings.set_workers(1));
+  await page.waitForFunction(() => JSON.parse(window.wasmBindings.status()).training_on === 'worker', null, { timeout: 30_000 });
+  await page.evaluate(() => window.wasmBindings.train_steps(20));
+  const withoutRecord = (text) => {
+    const file = JSON.parse(text);
+    delete file.training;
+    return JSON.stringify(file);
+  };
+  const beforeKill = await page.evaluate(() => window.wasmBindings.export_weights());
+  const workers = page.workers();
+  let killed = false;
+  if (workers.length > 0) {
+    // close() from inside: no error event reaches the page, only silence.
+    await Promise.race([
+      workers[0].evaluate(() => self.close()).catch(() => {}),
+      new Promise((resolve) => setTimeout(resolve, 2000)),
+    ]);
+    killed = true;
+  }
+  const duringOutage = await page.evaluate(() => window.wasmBindings.export_weights());
+  let restartNotice = '';
+  try {
+    await page.waitForFunction(
+      () => JSON.parse(window.wasmBindings.status()).notices.some((n) => n.includes('stopped')),
+      null,
+      { timeout: 30_000, polling: 200 },
+    );
+    restartNotice = JSON.parse(await page.evaluate(() => window.wasmBindings.status())).notices.find((n) => n.includes('stopped'));
+  } catch {
+    restartNotice = '';
+  }
+  check('a killed worker is reported', back === '' && killed && restartNotice !== '', restartNotice);
+  check(
+    'export_weights() returns the last model while the worker is dead and after the restart',
+    duringOutage === beforeKill &&
+      withoutRecord(await page.evaluate(() => window.wasmBindings.export_weights())) === withoutRecord(beforeKill),
+  );
+  const restartedFrom = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+  await page.evaluate(() => window.wasmBindings.set_training(true));
+  await page.waitForTimeout(4000);
+  const restarted = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+  check(
+    'the new worker trains on',
+    restarted.training_on === 'worker' && restarted.steps > restartedFrom.steps + 10,
+    `${restartedFrom.steps} -> ${restarted.steps} steps`,
+  );
   check('no page errors', errors.length === 0, errors.slice(0, 3).join(' | '));
 
   const measurements = {
@@ -147,6 +237,9 @@ try {
     // Steps of the models the live SPEC §7 check finished on while training.
     live_checks_at_steps: [...new Set(samples.map((s) => s.check?.at_step).filter((v) => v !== undefined))],
     loss_total: { first: first.loss.total, last: last.loss.total },
+    train_steps_ms: { steps: DETERMINISM_STEPS, worker: inWorker.ms, main_thread: onMain.ms },
+    main_thread_cpu_ms: { training: last.main_thread_cpu_ms, paused: idle.main_thread_cpu_ms },
+    fps_paused: Number(idle.fps.toFixed(1)),
     wasm_step_ms: Object.fromEntries(benchRows.map((r) => [`${r.system}_${r.points}`, r.ms_per_step])),
   };
   console.log(`measurements: ${JSON.stringify(measurements)}`);

@@ -5,7 +5,7 @@
 #![allow(dead_code)]
 
 use egui_kittest::Harness;
-use nidapbc_core::train::trainer::Trainer;
+use nidapbc_explorer::trainer_view::TrainerView;
 use nidapbc_explorer::{ExplorerApp, Settings};
 
 /// The app with these settings in a 1400 × 900 window, one `ui_root` per
@@ -30,11 +30,11 @@ pub fn paused() -> Settings {
 }
 
 /// The app's trainer, if it has one.
-pub fn maybe_trainer<'h>(harness: &'h Harness<'_, ExplorerApp>) -> Option<&'h Trainer> {
+pub fn maybe_trainer<'h>(harness: &'h Harness<'_, ExplorerApp>) -> Option<&'h TrainerView> {
     harness.state().state.session.trainer.as_ref()
 }
 
-pub fn trainer<'h>(harness: &'h Harness<'_, ExplorerApp>) -> &'h Trainer {
+pub fn trainer<'h>(harness: &'h Harness<'_, ExplorerApp>) -> &'h TrainerView {
     maybe_trainer(harness).expect("a trainer")
 }
 

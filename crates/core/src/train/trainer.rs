@@ -843,9 +843,16 @@ impl Trainer {
     /// Slices of work until `budget` has passed (at least one); returns
     /// the steps completed.
     pub fn run_for(&mut self, budget: Duration) -> u64 {
+        self.run_for_at_most(budget, u64::MAX)
+    }
+
+    /// [`Self::run_for`], stopping after `max_steps` completed steps (a
+    /// caller that wants exactly `n` steps, in pieces). With `max_steps`
+    /// 0 it does nothing.
+    pub fn run_for_at_most(&mut self, budget: Duration, max_steps: u64) -> u64 {
         let start = Instant::now();
         let mut done = 0;
-        loop {
+        while done < max_steps {
             let slice = self.slice();
             if !slice.more {
                 break;

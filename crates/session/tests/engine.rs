@@ -1,0 +1,155 @@
+//! The engine trains exactly as the trainer does, whatever drives it (in
+//! slices, on a thread), and its messages cross the wire unchanged.
+
+use std::time::{Duration, Instant};
+
+use nidapbc_core::design::{Design, ValidDesign};
+use nidapbc_core::model::TrainedModel;
+use nidapbc_core::plant::System;
+use nidapbc_core::train::trainer::{PhaseKind, TrainConfig, Trainer};
+use nidapbc_session::engine::Engine;
+use nidapbc_session::protocol::{decode, encode, Command, Rebuild, Reply, Snapshot, WireSystem};
+use nidapbc_session::thread::EngineThread;
+
+/// The pendulum's default design on 256 points, Gauss-Newton after 20
+/// Adam steps (so that a short run crosses into the sliced iterations).
+fn setup() -> (System, Design, TrainConfig) {
+    let system = System::pendulum();
+    let design = Design::default_for(&system);
+    let mut config = TrainConfig::default_for(&system);
+    config.points = 256;
+    config.schedule.gn_adam_steps = 20;
+    (system, design, config)
+}
+
+fn rebuild() -> Command {
+    let (system, design, config) = setup();
+    Command::Rebuild(Box::new(Rebuild {
+        system: WireSystem(system),
+        design,
+        config,
+        warm: None,
+        running: false,
+    }))
+}
+
+/// `steps` steps of the trainer itself.
+fn direct(steps: u64) -> TrainedModel {
+    let (system, design, config) = setup();
+    let mut trainer = Trainer::new(ValidDesign::new(system, design).expect("valid"), config);
+    trainer.run_steps(steps);
+    assert_eq!(trainer.phase_kind(), PhaseKind::GaussNewton);
+    trainer.model()
+}
+
+fn model_of(snapshot: &Snapshot) -> TrainedModel {
+    snapshot
+        .trainer
+        .as_ref()
+        .expect("a trainer")
+        .model
+        .0
+        .clone()
+}
+
+#[test]
+fn train_steps_in_the_smallest_slices_equal_the_trainer() {
+    let mut engine = Engine::new();
+    engine.handle(rebuild());
+    engine.handle(Command::TrainSteps { id: 7, count: 30 });
+    let mut completed = Vec::new();
+    let mut calls = 0;
+    while completed.is_empty() {
+        // A budget this small runs one slice per call.
+        engine.work(Duration::from_nanos(1), Duration::ZERO);
+        completed.extend(engine.snapshot().completed);
+        calls += 1;
+        assert!(calls < 10_000, "the request never finished");
+    }
+    assert_eq!(completed, vec![7]);
+    assert!(calls > 30, "Gauss-Newton iterations ran in several slices");
+    let snapshot = engine.snapshot();
+    let status = snapshot.trainer.as_ref().expect("a trainer");
+    assert_eq!(status.steps, 30);
+    assert!(
+        !snapshot.running && !snapshot.training,
+        "paused after the steps"
+    );
+    assert_eq!(model_of(&snapshot), direct(30), "bit-identical weights");
+}
+
+#[test]
+fn the_thread_trains_what_the_trainer_trains() {
+    let thread = EngineThread::spawn().expect("a thread");
+    assert!(thread.send(rebuild()));
+    assert!(thread.send(Command::TrainSteps { id: 1, count: 30 }));
+    let start = Instant::now();
+    let mut history = Vec::new();
+    let last = loop {
+        let polled = thread.poll();
+        assert!(polled.stopped.is_none());
+        let mut done = None;
+        for snapshot in polled.snapshots {
+            assert_eq!(snapshot.history_from, history.len(), "no history lost");
+            history.extend(snapshot.history.iter().cloned());
+            if snapshot.completed.contains(&1) {
+                done = Some(snapshot);
+            }
+        }
+        if let Some(snapshot) = done {
+            break snapshot;
+        }
+        assert!(start.elapsed() < Duration::from_secs(120), "no answer");
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    assert_eq!(model_of(&last), direct(30));
+    assert_eq!(history.len(), 30, "one history point per step");
+}
+
+#[test]
+fn messages_cross_the_wire_unchanged_nan_included() {
+    let mut engine = Engine::new();
+    engine.handle(rebuild());
+    engine.handle(Command::SetRunning(true));
+    // Train a little, and analyse until a map and a check are there.
+    let mut snapshot = Snapshot::default();
+    let start = Instant::now();
+    while snapshot.map.is_none() || snapshot.metrics.is_none() {
+        engine.work(Duration::from_millis(2), Duration::from_millis(20));
+        engine.handle(Command::SetRunning(false));
+        let next = engine.snapshot();
+        if next.map.is_some() || next.metrics.is_some() || snapshot.trainer.is_none() {
+            snapshot.map = next.map.clone().or(snapshot.map.take());
+            snapshot.metrics = next.metrics.clone().or(snapshot.metrics.take());
+            snapshot.trainer = next.trainer.clone();
+            snapshot.history.extend(next.history);
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "no map or check"
+        );
+    }
+    // A diverged run's numbers must arrive as they are.
+    let status = snapshot.trainer.as_mut().expect("a trainer");
+    status.last_terms.total = f64::NAN;
+    status.last_terms.lyap = f64::INFINITY;
+    let reply = Reply::Snapshot(Box::new(snapshot.clone()));
+    let bytes = encode(&reply).expect("encodes");
+    let Reply::Snapshot(back) = decode::<Reply>(&bytes).expect("decodes") else {
+        panic!("not a snapshot");
+    };
+    let back_terms = back.trainer.as_ref().expect("a trainer").last_terms;
+    assert!(back_terms.total.is_nan() && back_terms.lyap == f64::INFINITY);
+    let mut back = *back;
+    let mut expected = snapshot;
+    for s in [&mut back, &mut expected] {
+        s.trainer.as_mut().expect("a trainer").last_terms.total = 0.0;
+    }
+    assert_eq!(back, expected, "a snapshot decodes to itself");
+    let command = rebuild();
+    assert_eq!(
+        decode::<Command>(&encode(&command).expect("encodes")),
+        Ok(command)
+    );
+    assert!(decode::<Command>(b"\xff\xff not a command").is_err());
+}
