@@ -8,10 +8,15 @@ use web_time::Duration;
 
 use nidapbc_core::design::ValidDesign;
 use nidapbc_core::train::loss::LossTerms;
+use nidapbc_core::train::parts::Work;
 use nidapbc_core::train::trainer::Trainer;
 
 use crate::analysis::Analysis;
-use crate::protocol::{Command, Rebuild, Snapshot, TrainerStatus, WireModel};
+use crate::helper::HelperPool;
+use crate::protocol::{
+    Command, HelperCommand, HelperReply, Rebuild, Snapshot, TrainerStatus, WireLossSetup,
+    WireModel,
+};
 use crate::slice::Slice;
 
 /// How an engine off the UI thread (a worker, a thread) divides its time:
@@ -29,6 +34,17 @@ impl Pace {
     pub const SNAPSHOT: Duration = Duration::from_millis(150);
     /// How long to wait for commands when there is nothing to do.
     pub const IDLE_WAIT: Duration = Duration::from_millis(30);
+}
+
+/// What [`Engine::work_slice`] leaves to do.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    /// More work: call again at once.
+    Busy,
+    /// Training waits for the helpers' parts: call again when they answer.
+    Waiting,
+    /// Nothing to do: wait for commands ([`Pace::IDLE_WAIT`]).
+    Idle,
 }
 
 /// A [`Command::TrainSteps`] under way.
@@ -58,7 +74,25 @@ pub struct Engine {
     error: Option<String>,
     /// Commands handled so far.
     handled: u64,
+    helpers: Option<Box<dyn HelperPool>>,
+    /// The (generation, loss version) the helpers' copy of the loss is of.
+    helper_setup: Option<(u64, u64)>,
+    setup_id: u64,
+    work_id: u64,
+    dispatch: Option<Dispatch>,
 }
+
+/// A pending work shared out: the parts this engine computes itself.
+struct Dispatch {
+    work: Work,
+    work_id: u64,
+    own: std::collections::VecDeque<usize>,
+    /// When its own parts were done (the wait for the helpers starts).
+    own_done_at: Option<web_time::Instant>,
+}
+
+/// Helpers that have not answered for this long are given up.
+const HELPER_TIMEOUT: Duration = Duration::from_secs(10);
 
 impl Default for Engine {
     fn default() -> Self {
@@ -84,6 +118,11 @@ impl Engine {
             completed: Vec::new(),
             error: None,
             handled: 0,
+            helpers: None,
+            helper_setup: None,
+            setup_id: 0,
+            work_id: 0,
+            dispatch: None,
         }
     }
 
@@ -184,12 +223,15 @@ impl Engine {
                 }
             }
             Command::SetLiveCheck(enabled) => self.analysis.metrics_enabled = enabled,
+            // The trainer worker starts its helpers itself (worker.rs).
+            Command::SetWorkers { .. } => {}
         }
     }
 
     /// The model's design or configuration changed: old analyses go.
     fn model_changed(&mut self) {
         self.revision += 1;
+        self.dispatch = None;
         self.analysis.invalidate();
         self.sent_map = None;
         self.sent_metrics = None;
@@ -213,40 +255,205 @@ impl Engine {
     /// Trains for about `train` (nothing if paused), then advances the
     /// analyses for up to `analysis`. Returns the steps completed.
     pub fn work(&mut self, train: Duration, analysis: Duration) -> u64 {
-        let Some(trainer) = self.trainer.as_mut() else {
-            return 0;
-        };
+        self.work_outcome(train, analysis).0
+    }
+
+    /// [`Self::work`], and whether training now waits for helpers.
+    fn work_outcome(&mut self, train: Duration, analysis: Duration) -> (u64, bool) {
         let mut steps = 0;
-        if train.is_zero() {
+        let mut waiting = false;
+        let request = self.steps_request.take();
+        let trainable = self.trainer.as_ref().is_some_and(|t| !t.is_done());
+        if train.is_zero() || self.trainer.is_none() {
             // Nothing trains (a slice would run even on a zero budget).
-        } else if let Some(mut request) = self.steps_request.take() {
-            steps = trainer.run_for_at_most(train, request.remaining);
+            self.steps_request = request;
+        } else if let Some(mut request) = request {
+            (steps, waiting) = self.train_for(train, request.remaining);
             request.remaining -= steps.min(request.remaining);
-            if request.remaining == 0 || trainer.is_done() {
+            let done = self.trainer.as_ref().is_none_or(Trainer::is_done);
+            if request.remaining == 0 || done {
                 self.completed.push(request.id);
             } else {
                 self.steps_request = Some(request);
             }
         } else if self.running {
-            if trainer.is_done() {
-                self.running = false;
+            if trainable {
+                (steps, waiting) = self.train_for(train, u64::MAX);
             } else {
-                steps = trainer.run_for(train);
+                self.running = false;
             }
         }
-        if !analysis.is_zero() {
-            let trainer = &*trainer;
+        if let (false, Some(trainer)) = (analysis.is_zero(), self.trainer.as_ref()) {
             self.analysis
                 .advance(|| trainer.model(), trainer.steps(), self.slice, analysis);
         }
-        steps
+        (steps, waiting)
     }
 
-    /// One piece of work at [`Pace`]; `true` if it did something (else
-    /// the caller waits [`Pace::IDLE_WAIT`] for commands).
-    pub fn work_slice(&mut self) -> bool {
+    /// Trains for about `budget`, at most `max_steps` steps: by itself, or
+    /// with the helpers. Returns the steps and whether it waits for
+    /// helpers.
+    fn train_for(&mut self, budget: Duration, max_steps: u64) -> (u64, bool) {
+        if self.helpers.is_none() {
+            let steps = self
+                .trainer
+                .as_mut()
+                .map_or(0, |t| t.run_for_at_most(budget, max_steps));
+            return (steps, false);
+        }
+        let start = web_time::Instant::now();
+        let mut steps = 0;
+        while steps < max_steps {
+            let Some(trainer) = self.trainer.as_mut() else {
+                break;
+            };
+            if trainer.pending_work().is_some() {
+                if !self.share_work() {
+                    return (steps, true);
+                }
+            } else {
+                match trainer.slice_shared() {
+                    Some(done) => {
+                        steps += u64::from(done.completed_step);
+                        if !done.more {
+                            break;
+                        }
+                    }
+                    None => continue,
+                }
+            }
+            if start.elapsed() >= budget {
+                break;
+            }
+        }
+        (steps, false)
+    }
+
+    /// Shares the pending work among this engine and its helpers, computes
+    /// one part of its own, or takes in what the helpers sent. `false`
+    /// when only the helpers' parts are missing (the caller waits).
+    fn share_work(&mut self) -> bool {
+        let (Some(trainer), Some(helpers)) = (self.trainer.as_mut(), self.helpers.as_mut()) else {
+            return true;
+        };
+        let stale = match (&self.dispatch, trainer.pending_work()) {
+            (Some(dispatch), Some((work, _))) => dispatch.work != *work,
+            _ => false,
+        };
+        if stale {
+            // The step it was for was dropped (a polish, a single step).
+            self.dispatch = None;
+        }
+        if self.dispatch.is_none() {
+            let Some((work, missing)) = trainer.pending_work() else {
+                return true;
+            };
+            let work = work.clone();
+            let key = (self.generation, trainer.loss_version());
+            if self.helper_setup != Some(key) {
+                self.setup_id += 1;
+                let setup = HelperCommand::Setup {
+                    id: self.setup_id,
+                    setup: Box::new(WireLossSetup::of(trainer.loss_setup())),
+                };
+                for helper in 0..helpers.count() {
+                    helpers.send(helper, &setup);
+                }
+                self.helper_setup = Some(key);
+            }
+            self.work_id += 1;
+            // Contiguous shares, this engine's first.
+            let lanes = helpers.count() + 1;
+            let share = |lane: usize| {
+                missing[lane * missing.len() / lanes..(lane + 1) * missing.len() / lanes].to_vec()
+            };
+            for helper in 0..helpers.count() {
+                let parts = share(helper + 1);
+                if !parts.is_empty() {
+                    helpers.send(
+                        helper,
+                        &HelperCommand::Compute {
+                            setup_id: self.setup_id,
+                            work_id: self.work_id,
+                            work: work.clone(),
+                            parts,
+                        },
+                    );
+                }
+            }
+            self.dispatch = Some(Dispatch {
+                work,
+                work_id: self.work_id,
+                own: share(0).into(),
+                own_done_at: None,
+            });
+        }
+        let Some(dispatch) = self.dispatch.as_mut() else {
+            return true;
+        };
+        if let Some(part) = dispatch.own.pop_front() {
+            trainer.compute_part(part);
+            return true;
+        }
+        let own_done_at = *dispatch.own_done_at.get_or_insert_with(web_time::Instant::now);
+        for (_, reply) in helpers.replies() {
+            match reply {
+                HelperReply::Part {
+                    work_id,
+                    part,
+                    result,
+                } if work_id == dispatch.work_id => {
+                    if let Err(message) = trainer.supply(part, result) {
+                        self.error = Some(format!("a helper's part was refused: {message}"));
+                    }
+                }
+                HelperReply::Refused { work_id, reason } if work_id == dispatch.work_id => {
+                    self.error = Some(format!("a helper refused its work: {reason}"));
+                }
+                _ => {}
+            }
+        }
+        let failure = helpers.failure();
+        let late = own_done_at.elapsed() > HELPER_TIMEOUT;
+        if failure.is_some() || late {
+            // Without its helpers the engine does the rest itself.
+            let why = failure.unwrap_or_else(|| {
+                format!("no answer within {} s", HELPER_TIMEOUT.as_secs())
+            });
+            self.error = Some(format!(
+                "a training helper stopped ({why}); training goes on in one worker"
+            ));
+            self.helpers = None;
+            if let Some((_, missing)) = trainer.pending_work() {
+                for part in missing {
+                    trainer.compute_part(part);
+                }
+            }
+        }
+        if trainer.pending_work().is_none() {
+            trainer.add_elapsed(own_done_at.elapsed());
+            self.dispatch = None;
+            return true;
+        }
+        false
+    }
+
+    /// Trains with `helpers` from now on (`None`: alone).
+    pub fn set_helpers(&mut self, helpers: Option<Box<dyn HelperPool>>) {
+        self.helpers = helpers;
+        self.helper_setup = None;
+        self.dispatch = None;
+    }
+
+    /// Workers training: this one and its helpers.
+    pub fn workers(&self) -> u32 {
+        1 + self.helpers.as_ref().map_or(0, |h| h.count() as u32)
+    }
+
+    /// One piece of work at [`Pace`], and what the caller should do next.
+    pub fn work_slice(&mut self) -> Outcome {
         if !self.has_work() {
-            return false;
+            return Outcome::Idle;
         }
         let start = web_time::Instant::now();
         let training = self.is_training();
@@ -260,9 +467,15 @@ impl Engine {
         } else {
             Duration::ZERO
         };
-        let steps = self.work(train, analysis);
-        // An analysis waiting for its refresh time does nothing.
-        steps > 0 || start.elapsed() >= Duration::from_millis(1)
+        let (steps, waiting) = self.work_outcome(train, analysis);
+        if waiting {
+            Outcome::Waiting
+        } else if steps > 0 || start.elapsed() >= Duration::from_millis(1) {
+            Outcome::Busy
+        } else {
+            // An analysis waiting for its refresh time does nothing.
+            Outcome::Idle
+        }
     }
 
     /// What changed since the last snapshot, and the state as a whole.
@@ -329,6 +542,7 @@ impl Engine {
             metrics_progress: self.analysis.metrics_progress(),
             completed: std::mem::take(&mut self.completed),
             error: self.error.take(),
+            workers: self.workers(),
         }
     }
 }

@@ -6,6 +6,7 @@
 
 pub mod analysis;
 pub mod engine;
+pub mod helper;
 pub mod protocol;
 pub mod slice;
 #[cfg(not(target_arch = "wasm32"))]

@@ -14,7 +14,8 @@ use nidapbc_core::design::{Design, DesignWarning};
 use nidapbc_core::model::{TrainedModel, TrainingRecord};
 use nidapbc_core::nn::networks::Networks;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::loss::LossTerms;
+use nidapbc_core::train::loss::{LossTerms, TermWeights};
+use nidapbc_core::train::parts::{LossSetup, PartResult, Work};
 use nidapbc_core::train::trainer::{HistoryPoint, PhaseKind, TrainConfig, TrainEvent};
 
 use crate::analysis::{LandscapeMap, LiveCheck};
@@ -45,6 +46,72 @@ pub enum Command {
     SetSlice(Slice),
     /// Whether the live solved check runs.
     SetLiveCheck(bool),
+    /// Trains on `count` workers (this one and `count - 1` helpers
+    /// started from `script`, the module that loads the worker). Only the
+    /// trainer worker acts on it; elsewhere it is ignored.
+    SetWorkers { count: u32, script: String },
+}
+
+/// What the trainer worker asks of a helper: build the loss (a setup),
+/// then compute parts of [`Work`] on it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum HelperCommand {
+    Setup {
+        id: u64,
+        setup: Box<WireLossSetup>,
+    },
+    Compute {
+        setup_id: u64,
+        work_id: u64,
+        work: Work,
+        parts: Vec<usize>,
+    },
+}
+
+/// What a helper answers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum HelperReply {
+    Ready,
+    Part {
+        work_id: u64,
+        part: usize,
+        result: PartResult,
+    },
+    /// A compute order on a setup the helper does not have, or a message
+    /// it could not read.
+    Refused { work_id: u64, reason: String },
+}
+
+/// A loss setup on the wire (the system as its JSON).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WireLossSetup {
+    pub system: WireSystem,
+    pub design: Design,
+    pub nets: Networks,
+    pub term_weights: TermWeights,
+    pub points: Vec<f64>,
+}
+
+impl WireLossSetup {
+    pub fn of(setup: LossSetup) -> Self {
+        Self {
+            system: WireSystem(setup.system),
+            design: setup.design,
+            nets: setup.nets,
+            term_weights: setup.term_weights,
+            points: setup.points,
+        }
+    }
+
+    pub fn into_setup(self) -> LossSetup {
+        LossSetup {
+            system: self.system.0,
+            design: self.design,
+            nets: self.nets,
+            term_weights: self.term_weights,
+            points: self.points,
+        }
+    }
 }
 
 /// A new trainer: from the seed, or from `warm`. The UI has validated
@@ -100,6 +167,8 @@ pub struct Snapshot {
     pub completed: Vec<u64>,
     /// A command the engine could not carry out, in words.
     pub error: Option<String>,
+    /// Workers training (this one and its helpers; 1 without helpers).
+    pub workers: u32,
 }
 
 /// The trainer's state.

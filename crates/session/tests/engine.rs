@@ -153,3 +153,37 @@ fn messages_cross_the_wire_unchanged_nan_included() {
     );
     assert!(decode::<Command>(b"\xff\xff not a command").is_err());
 }
+
+/// `steps` steps through the engine with `helpers` helper threads, in
+/// pieces of about a millisecond.
+fn with_helpers(helpers: usize, steps: u64) -> TrainedModel {
+    use nidapbc_session::thread::ThreadHelpers;
+    let mut engine = Engine::new();
+    engine.handle(rebuild());
+    if helpers > 0 {
+        engine.set_helpers(Some(Box::new(ThreadHelpers::spawn(helpers).expect("threads"))));
+    }
+    assert_eq!(engine.workers(), 1 + helpers as u32);
+    engine.handle(Command::TrainSteps { id: 1, count: steps });
+    let start = Instant::now();
+    let mut done = false;
+    while !done {
+        engine.work(Duration::from_millis(1), Duration::ZERO);
+        let snapshot = engine.snapshot();
+        assert_eq!(snapshot.error, None);
+        done = snapshot.completed.contains(&1);
+        assert!(start.elapsed() < Duration::from_secs(120), "no end");
+    }
+    let snapshot = engine.snapshot();
+    assert_eq!(snapshot.trainer.as_ref().expect("a trainer").steps, steps);
+    model_of(&snapshot)
+}
+
+#[test]
+fn helpers_share_the_work_and_change_no_bit() {
+    // Past the switch to Gauss-Newton: loss and JᵀJ parts both shared.
+    let alone = direct(30);
+    for helpers in [0, 1, 2, 3] {
+        assert_eq!(with_helpers(helpers, 30), alone, "{helpers} helpers");
+    }
+}

@@ -37,7 +37,8 @@ use nalgebra::DMatrix;
 
 use crate::nn::kernel::{gradient_channel, Mlp, Order, Workspace, VALUE_CHANNEL};
 use crate::train::collocation::PointSet;
-use crate::train::loss::Loss;
+use crate::train::loss::{Loss, CHUNK_POINTS};
+use serde::{Deserialize, Serialize};
 
 /// The residual rows and their Jacobian with respect to `θ_Ha`.
 #[derive(Clone, Debug, Default)]
@@ -126,6 +127,8 @@ pub fn residual_rows(loss: &Loss, theta_h: &[f64]) -> Rows {
 #[derive(Clone, Debug)]
 pub struct RowsBuild {
     rows: Rows,
+    /// The first point (in the loss's point sequence) of these rows.
+    first_point: usize,
     points_done: usize,
     points: usize,
     star_done: bool,
@@ -134,10 +137,16 @@ pub struct RowsBuild {
 impl RowsBuild {
     /// Room for every row of `loss` at its current points.
     pub fn new(loss: &Loss) -> Self {
-        let n = loss.system().dof();
-        let points = loss.point_count();
         let has_star = loss.residual_sets().1.is_some();
-        let m = points * rows_per_point(n) + if has_star { star_rows(n) } else { 0 };
+        Self::of_points(loss, 0..loss.point_count(), has_star)
+    }
+
+    /// Room for the rows of points `points` (and those at `x*` if `star`).
+    fn of_points(loss: &Loss, points: std::ops::Range<usize>, star: bool) -> Self {
+        let n = loss.system().dof();
+        let first_point = points.start.min(points.end);
+        let count = points.end - first_point;
+        let m = count * rows_per_point(n) + if star { star_rows(n) } else { 0 };
         let p = loss.nets().h_a.param_count();
         Self {
             rows: Rows {
@@ -145,9 +154,10 @@ impl RowsBuild {
                 jacobian: vec![0.0; m * p],
                 params: p,
             },
+            first_point,
             points_done: 0,
-            points,
-            star_done: !has_star,
+            points: count,
+            star_done: !star,
         }
     }
 
@@ -179,7 +189,7 @@ impl RowsBuild {
         let points: Vec<PointRef> = sets
             .iter()
             .flat_map(|&(colloc, zero_p)| (0..colloc.len()).map(move |k| (colloc, zero_p, k)))
-            .skip(self.points_done)
+            .skip(self.first_point + self.points_done)
             .take(end - self.points_done)
             .map(|(colloc, zero_p, k)| {
                 let (x, h_grad) = point_of(colloc, k, d);
@@ -424,6 +434,23 @@ impl GramBuild {
         self.blocks.extend(blocks);
     }
 
+    /// The lower triangle from the blocks, packed column by column (all
+    /// of them: see [`Self::is_done`]).
+    pub fn packed_lower(&self) -> GramPart {
+        let p = self.params;
+        let mut lower = vec![0.0; p * (p + 1) / 2];
+        for (&c0, b) in self.starts.iter().zip(&self.blocks) {
+            for jj in 0..b.ncols() {
+                let j = c0 + jj;
+                let offset = packed_offset(p, j);
+                for i in j..p {
+                    lower[offset + (i - j)] = b[(i - c0, jj)];
+                }
+            }
+        }
+        GramPart { params: p, lower }
+    }
+
     /// The symmetric matrix from the blocks (all of them: see [`Self::is_done`]).
     pub fn finish(self) -> Gram {
         let p = self.params;
@@ -435,6 +462,82 @@ impl GramBuild {
                     matrix[(c0 + i, c0 + j)] = v;
                     matrix[(c0 + j, c0 + i)] = v;
                 }
+            }
+        }
+        Gram { matrix }
+    }
+}
+
+/// One share of `JᵀJ`: the lower triangle, packed column by column, of the
+/// product of one block's rows (or of the rows at `x*`). `JᵀJ` is the sum
+/// of every part in part order ([`GramSum`]), whoever computed them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GramPart {
+    pub params: usize,
+    pub lower: Vec<f64>,
+}
+
+/// Parts of `JᵀJ` for `loss`: one per block of points
+/// ([`Loss::block_count`]), then one of the rows at `x*`.
+pub fn gram_part_count(loss: &Loss) -> usize {
+    loss.block_count() + 1
+}
+
+/// Part `part` of `JᵀJ` at `theta_h` (see [`gram_part_count`]): the rows
+/// of that block's points, or for the last part those at `x*`, and their
+/// product. Natively in parallel over points and column blocks.
+pub fn gram_part(loss: &Loss, theta_h: &[f64], part: usize) -> GramPart {
+    let blocks = loss.block_count();
+    let mut build = if part < blocks {
+        let start = (part * CHUNK_POINTS).min(loss.point_count());
+        let end = ((part + 1) * CHUNK_POINTS).min(loss.point_count());
+        RowsBuild::of_points(loss, start..end, false)
+    } else {
+        RowsBuild::of_points(loss, 0..0, loss.residual_sets().1.is_some())
+    };
+    build.advance(loss, theta_h, usize::MAX);
+    let rows = build.finish();
+    let mut gram = GramBuild::new(rows.params);
+    gram.advance(&rows, usize::MAX);
+    gram.packed_lower()
+}
+
+/// Offset of column `j`'s diagonal entry in a packed lower triangle.
+fn packed_offset(p: usize, j: usize) -> usize {
+    j * p - j * j.saturating_sub(1) / 2
+}
+
+/// Adds [`GramPart`]s, in the order given, into `JᵀJ`.
+#[derive(Clone, Debug)]
+pub struct GramSum {
+    params: usize,
+    lower: Vec<f64>,
+}
+
+impl GramSum {
+    pub fn new(params: usize) -> Self {
+        Self {
+            params,
+            lower: vec![0.0; params * (params + 1) / 2],
+        }
+    }
+
+    /// Adds one part (of the same size).
+    pub fn add(&mut self, part: &GramPart) {
+        for (sum, v) in self.lower.iter_mut().zip(&part.lower) {
+            *sum += v;
+        }
+    }
+
+    /// The symmetric matrix.
+    pub fn finish(self) -> Gram {
+        let p = self.params;
+        let mut matrix = Mat::<f64>::zeros(p, p);
+        for j in 0..p {
+            let column = &self.lower[packed_offset(p, j)..packed_offset(p, j) + (p - j)];
+            for (k, &v) in column.iter().enumerate() {
+                matrix[(j + k, j)] = v;
+                matrix[(j, j + k)] = v;
             }
         }
         Gram { matrix }

@@ -200,10 +200,6 @@ struct ChunkLoss {
     zero_p_buf: SetBuffers,
     star_buf: SetBuffers,
     r2_buf: SetBuffers,
-    /// This block's share of the loss and its gradient, summed by
-    /// [`Loss::evaluate`] in block order.
-    partial: LossTerms,
-    partial_grad: Vec<f64>,
 }
 
 impl ChunkLoss {
@@ -235,8 +231,6 @@ impl ChunkLoss {
             zero_p_buf: SetBuffers::default(),
             star_buf: SetBuffers::default(),
             r2_buf: SetBuffers::default(),
-            partial: LossTerms::default(),
-            partial_grad: vec![],
         };
         loss.set_points(colloc_x);
         loss
@@ -590,6 +584,15 @@ fn residual_points<'a>(
 /// Collocation points per block.
 pub const CHUNK_POINTS: usize = 128;
 
+/// One block's share of the loss, and of its gradient: what
+/// [`Loss::evaluate_parts`] computes and [`Loss::combine`] adds up.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LossPart {
+    pub terms: LossTerms,
+    /// `∂/∂θ` of this share; empty when no gradient was asked for.
+    pub grad: Vec<f64>,
+}
+
 /// The loss of one design on one set of collocation points.
 #[derive(Clone, Debug)]
 pub struct Loss {
@@ -650,39 +653,61 @@ impl Loss {
     }
 
     /// Evaluates every residual and, if `grad` is given, writes `∂L/∂θ`
-    /// into it (overwriting). Blocks run in parallel natively (rayon) and
-    /// one after another on wasm32; each writes its own partial sums, which
-    /// are added in block order, so the result is bit-for-bit the same
-    /// whatever the number of threads.
+    /// into it (overwriting): [`Self::evaluate_parts`] over every block,
+    /// then [`Self::combine`]. The result is bit-for-bit the same whatever
+    /// the number of threads (or workers) that computed the parts.
     pub fn evaluate(&mut self, theta: &[f64], grad: Option<&mut [f64]>) -> LossTerms {
+        let parts = self.evaluate_parts(theta, grad.is_some(), 0..self.chunks.len());
+        self.combine(&parts, grad)
+    }
+
+    /// Blocks of collocation points (of [`CHUNK_POINTS`] each, the last
+    /// one shorter): the units the loss is split into.
+    pub fn block_count(&self) -> usize {
+        self.chunks.len()
+    }
+
+    /// The shares of `blocks` (a range of block indices) in the loss at
+    /// `theta`, and in its gradient if `gradient`. Natively the blocks run
+    /// in parallel (rayon), one after another on wasm32; a block's share
+    /// does not depend on which thread or worker computes it.
+    pub fn evaluate_parts(
+        &mut self,
+        theta: &[f64],
+        gradient: bool,
+        blocks: std::ops::Range<usize>,
+    ) -> Vec<LossPart> {
         let inv_n = 1.0 / self.point_count.max(1) as f64;
         let term_weights = self.term_weights;
-        let grad_len = grad.as_ref().map(|g| g.len());
-        let evaluate_block = |(index, chunk): (usize, &mut ChunkLoss)| {
+        let first = blocks.start;
+        let end = blocks.end.min(self.chunks.len());
+        let evaluate_block = |(offset, chunk): (usize, &mut ChunkLoss)| {
             chunk.term_weights = term_weights;
-            let mut partial_grad = std::mem::take(&mut chunk.partial_grad);
-            let block_grad = grad_len.map(|len| {
-                partial_grad.clear();
-                partial_grad.resize(len, 0.0);
-                &mut partial_grad[..]
-            });
-            chunk.partial = chunk.evaluate(theta, block_grad, inv_n, index == 0);
-            chunk.partial_grad = partial_grad;
+            let mut grad = if gradient {
+                vec![0.0; theta.len()]
+            } else {
+                Vec::new()
+            };
+            let block_grad = gradient.then_some(&mut grad[..]);
+            let terms = chunk.evaluate(theta, block_grad, inv_n, first + offset == 0);
+            LossPart { terms, grad }
         };
+        let chunks = &mut self.chunks[first.min(end)..end];
         #[cfg(not(target_arch = "wasm32"))]
         {
             use rayon::prelude::*;
-            self.chunks
-                .par_iter_mut()
-                .enumerate()
-                .for_each(evaluate_block);
+            chunks.par_iter_mut().enumerate().map(evaluate_block).collect()
         }
         #[cfg(target_arch = "wasm32")]
-        self.chunks.iter_mut().enumerate().for_each(evaluate_block);
+        chunks.iter_mut().enumerate().map(evaluate_block).collect()
+    }
 
+    /// The loss from every block's share (`parts[b]` of block `b`), added
+    /// in block order; the gradient into `grad` (overwriting) if given.
+    pub fn combine(&self, parts: &[LossPart], grad: Option<&mut [f64]>) -> LossTerms {
         let mut terms = LossTerms::default();
-        for chunk in &self.chunks {
-            let part = &chunk.partial;
+        for part in parts {
+            let part = &part.terms;
             terms.damping += part.damping;
             terms.harmonic += part.harmonic;
             terms.eq += part.eq;
@@ -692,9 +717,9 @@ impl Loss {
         }
         if let Some(grad) = grad {
             grad.iter_mut().for_each(|v| *v = 0.0);
-            for chunk in &self.chunks {
-                for (g, part) in grad.iter_mut().zip(&chunk.partial_grad) {
-                    *g += part;
+            for part in parts {
+                for (g, block) in grad.iter_mut().zip(&part.grad) {
+                    *g += block;
                 }
             }
         }
@@ -707,6 +732,16 @@ impl Loss {
             + w.matching * terms.matching
             + w.comp * self.design.lambda * terms.comp;
         terms
+    }
+
+    /// The collocation points, block after block (`points × 2n`): with the
+    /// system, design, networks and term weights, all another worker needs
+    /// to build this same loss ([`Self::new`]).
+    pub fn points(&self) -> Vec<f64> {
+        self.chunks
+            .iter()
+            .flat_map(|chunk| chunk.colloc.x.iter().copied())
+            .collect()
     }
 
     /// Every block's collocation points and their `p = 0` copies (when a

@@ -7,4 +7,5 @@ pub(crate) mod eig;
 pub mod gauss_newton;
 pub mod loss;
 pub mod optim;
+pub mod parts;
 pub mod trainer;

@@ -23,6 +23,7 @@ use crate::train::collocation::{sample_domain_with, Sampling};
 use crate::train::gauss_newton::{self as gn, Damping};
 use crate::train::loss::{Loss, LossTerms};
 use crate::train::optim::{Adam, AdamConfig, Lbfgs, LbfgsError, LossProblem};
+use crate::train::parts::{LossSetup, PartResult, Pending, Work};
 
 /// What trains the `H_a` weights after Adam (R2 stays on Adam throughout).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -253,6 +254,8 @@ struct AdamPhase {
     /// Best loss in the current window and the Adam step it was seen at.
     best_in_window: (u64, f64),
     window_start_loss: f64,
+    /// The step's loss evaluation has been asked for.
+    awaiting: bool,
 }
 
 impl AdamPhase {
@@ -261,6 +264,7 @@ impl AdamPhase {
             adam: Adam::new(len),
             best_in_window: (adam_steps, f64::INFINITY),
             window_start_loss: f64::INFINITY,
+            awaiting: false,
         }
     }
 }
@@ -287,47 +291,32 @@ struct GnModel {
 }
 
 /// Where a Gauss–Newton iteration stands. An iteration is a few slices
-/// (the loss, the residual rows a batch of points at a time, `JᵀJ` a few
-/// column blocks at a time, the factorisation, the trial step), so that
-/// [`Trainer::run_for`] keeps to a frame budget; [`Trainer::step`] runs
-/// them all. The slicing does not change the result.
+/// (the loss, `JᵀJ` a block of points at a time, the factorisation, the
+/// trial step), so that [`Trainer::run_for`] keeps to a frame budget;
+/// [`Trainer::step`] runs them all. The loss and `JᵀJ` are [`Work`] in
+/// parts, which others may compute ([`Trainer::slice_shared`]). Neither
+/// the slicing nor who computes the parts changes the result.
 enum GnWork {
-    /// Evaluate the loss and its gradient at the current weights.
+    /// Ask for the loss and its gradient at the current weights.
     Start,
-    Rows {
-        terms: LossTerms,
-        grad: Vec<f64>,
-        build: gn::RowsBuild,
-    },
-    Gram {
-        terms: LossTerms,
-        grad: Vec<f64>,
-        rows: gn::Rows,
-        build: gn::GramBuild,
-    },
+    /// Waiting for them.
+    AwaitStart,
+    /// Waiting for `JᵀJ` at the current weights.
+    AwaitGram { terms: LossTerms, grad: Vec<f64> },
     /// Factor `JᵀJ + μ s I` and solve for a trial step.
     Solve(GnModel),
-    /// Evaluate the trial step; keep it if the gain ratio is positive.
+    /// Ask for the loss at the trial step.
     Trial {
         model: GnModel,
         delta: Vec<f64>,
         predicted: f64,
     },
-}
-
-/// Collocation points whose residual rows one slice computes.
-const GN_ROW_POINTS_PER_SLICE: usize = 128;
-
-/// Column blocks of `JᵀJ` one slice computes: one per thread.
-fn gram_blocks_per_slice() -> usize {
-    #[cfg(not(target_arch = "wasm32"))]
-    {
-        rayon::current_num_threads().max(1)
-    }
-    #[cfg(target_arch = "wasm32")]
-    {
-        1
-    }
+    /// Waiting for it; keep the step if the gain ratio is positive.
+    AwaitTrial {
+        model: GnModel,
+        trial: Vec<f64>,
+        predicted: f64,
+    },
 }
 
 /// Levenberg–Marquardt on the H_a weights with Adam on the R2 weights.
@@ -536,6 +525,10 @@ pub struct Trainer {
     phase: Phase,
     progress: Progress,
     record: Record,
+    /// The work the current step waits for.
+    pending: Option<Pending>,
+    /// Counts changes of the loss (new points, design, configuration).
+    loss_version: u64,
 }
 
 impl Trainer {
@@ -587,6 +580,8 @@ impl Trainer {
             phase: Phase::Adam(AdamPhase::new(len, 0)),
             progress: Progress::default(),
             record: Record::default(),
+            pending: None,
+            loss_version: 0,
             nets,
             design,
             config,
@@ -726,6 +721,7 @@ impl Trainer {
 
     /// A fresh loss for the current design and configuration, back to Adam.
     fn rebuild_loss(&mut self) {
+        self.loss_version += 1;
         self.loss = Rc::new(RefCell::new(Self::new_loss(
             &self.design,
             &self.config,
@@ -738,6 +734,7 @@ impl Trainer {
 
     /// Back to Adam from the current weights (fresh moments).
     pub fn restart_optimiser(&mut self) {
+        self.pending = None;
         self.learning_rate = self.config.adam.learning_rate;
         self.phase = Phase::Adam(AdamPhase::new(
             self.weights.theta.len(),
@@ -748,6 +745,8 @@ impl Trainer {
     /// Switch to L-BFGS (or Gauss–Newton, as the schedule says) now ("polish").
     pub fn polish(&mut self) {
         if !matches!(self.phase_kind(), PhaseKind::Lbfgs | PhaseKind::GaussNewton) {
+            // An Adam step waiting for its loss is dropped.
+            self.pending = None;
             self.start_after_adam(LbfgsCause::Polish);
         }
     }
@@ -812,17 +811,143 @@ impl Trainer {
         }
     }
 
-    /// One slice of work: a whole step, except for Gauss–Newton, whose
-    /// iterations are a few slices (see [`GnWork`]).
+    /// One slice of work: a step's own part (its parts of [`Work`] are
+    /// computed here, with the trainer's loss), or, for `JᵀJ`, one part.
     fn slice(&mut self) -> Slice {
+        if let Some(pending) = self.pending.as_ref() {
+            if !pending.is_complete() {
+                let start = Instant::now();
+                self.compute_missing();
+                self.progress.elapsed += start.elapsed();
+                if self.pending.as_ref().is_some_and(|p| !p.is_complete()) {
+                    return Slice::part();
+                }
+            }
+        }
+        self.own_slice()
+    }
+
+    /// Computes missing parts of the pending work: every block of a loss
+    /// at once (in parallel natively), one part of `JᵀJ` (a frame's worth).
+    fn compute_missing(&mut self) {
+        let Some(mut pending) = self.pending.take() else {
+            return;
+        };
+        let missing = pending.missing();
+        if let (Some(&first), Some(&last)) = (missing.first(), missing.last()) {
+            let parts = match pending.work {
+                Work::Loss { .. } => first..last + 1,
+                Work::Gram { .. } => first..first + 1,
+            };
+            let results = pending.work.compute(&mut self.loss(), parts.clone());
+            for (index, result) in parts.zip(results) {
+                if pending.parts[index].is_none() {
+                    pending.parts[index] = Some(result);
+                }
+            }
+        }
+        self.pending = Some(pending);
+    }
+
+    /// [`Self::slice`] for a caller that computes the parts of [`Work`]
+    /// itself, here or elsewhere ([`Self::pending_work`],
+    /// [`Self::supply`]): `None` while the work is incomplete.
+    pub fn slice_shared(&mut self) -> Option<SliceDone> {
+        if self.pending.as_ref().is_some_and(|p| !p.is_complete()) {
+            return None;
+        }
+        let slice = self.own_slice();
+        Some(SliceDone {
+            more: slice.more,
+            completed_step: slice.completed_step,
+        })
+    }
+
+    /// The work the current step waits for and its missing parts.
+    pub fn pending_work(&self) -> Option<(&Work, Vec<usize>)> {
+        self.pending
+            .as_ref()
+            .filter(|p| !p.is_complete())
+            .map(|p| (&p.work, p.missing()))
+    }
+
+    /// Computes part `part` of the pending work with the trainer's loss.
+    pub fn compute_part(&mut self, part: usize) {
+        if let Some(mut pending) = self.pending.take() {
+            if pending.parts.get(part).is_some_and(Option::is_none) {
+                let start = Instant::now();
+                let result = pending.work.compute(&mut self.loss(), part..part + 1);
+                pending.parts[part] = result.into_iter().next();
+                self.progress.elapsed += start.elapsed();
+            }
+            self.pending = Some(pending);
+        }
+    }
+
+    /// Hands in part `part` of the pending work, computed elsewhere from
+    /// this loss (same [`Self::loss_version`]). A part that does not fit
+    /// is refused.
+    pub fn supply(&mut self, part: usize, result: PartResult) -> Result<(), String> {
+        let pending = self.pending.as_mut().ok_or("no work is pending")?;
+        let fits = matches!(
+            (&pending.work, &result),
+            (Work::Loss { .. }, PartResult::Loss(_)) | (Work::Gram { .. }, PartResult::Gram(_))
+        );
+        let slot = pending
+            .parts
+            .get_mut(part)
+            .ok_or_else(|| format!("no part {part}"))?;
+        if !fits {
+            return Err(format!("part {part} is of another kind of work"));
+        }
+        if slot.is_none() {
+            *slot = Some(result);
+        }
+        Ok(())
+    }
+
+    /// Counts changes of the loss: parts computed elsewhere must come from
+    /// a copy of this version ([`Self::loss_setup`]).
+    pub fn loss_version(&self) -> u64 {
+        self.loss_version
+    }
+
+    /// What another worker needs to build this loss.
+    pub fn loss_setup(&self) -> LossSetup {
+        LossSetup::of(&self.loss.borrow())
+    }
+
+    /// Adds time spent waiting for parts computed elsewhere to the
+    /// training time.
+    pub fn add_elapsed(&mut self, waited: Duration) {
+        self.progress.elapsed += waited;
+    }
+
+    /// Asks for `work`; the step goes on when its parts are in.
+    fn request(&mut self, work: Work) {
+        let pending = Pending::new(work, &self.loss.borrow());
+        self.pending = Some(pending);
+    }
+
+    /// The loss (and the gradient into the weights' scratch) of the
+    /// completed loss request.
+    fn take_loss(&mut self) -> (LossTerms, Vec<f64>) {
+        let mut grad = std::mem::take(&mut self.weights.grad);
+        grad.resize(self.weights.theta.len(), 0.0);
+        let terms = match self.pending.take() {
+            Some(pending) => pending.loss(&self.loss.borrow(), Some(&mut grad)),
+            None => LossTerms::default(),
+        };
+        (terms, grad)
+    }
+
+    /// The phase's own work, its parts of [`Work`] done.
+    fn own_slice(&mut self) -> Slice {
         let start = Instant::now();
         // The step owns the phase's state while it runs and puts back the
         // phase it ends in.
         let slice = match std::mem::replace(&mut self.phase, Phase::Done) {
-            Phase::Adam(adam) => {
-                self.adam_step(adam);
-                Slice::step(true)
-            }
+            Phase::Adam(adam) => self.adam_slice(adam),
             Phase::Lbfgs(lbfgs) => Slice::step(self.lbfgs_step(lbfgs)),
             Phase::GaussNewton(state) => self.gn_slice(state),
             Phase::Done => Slice::step(false),
@@ -876,19 +1001,34 @@ impl Trainer {
         });
     }
 
-    /// One Adam step; sets the phase it ends in.
-    fn adam_step(&mut self, mut state: AdamPhase) {
+    /// An Adam step in two slices: ask for the loss and its gradient,
+    /// then the update. Sets the phase it ends in.
+    fn adam_slice(&mut self, mut state: AdamPhase) -> Slice {
         let schedule = self.config.schedule.clone();
-        let adam_steps = self.progress.adam_steps;
-        if schedule.resample_every > 0
-            && adam_steps > 0
-            && adam_steps.is_multiple_of(schedule.resample_every)
-        {
-            self.resample();
+        if !state.awaiting {
+            let adam_steps = self.progress.adam_steps;
+            if schedule.resample_every > 0
+                && adam_steps > 0
+                && adam_steps.is_multiple_of(schedule.resample_every)
+            {
+                self.resample();
+            }
+            self.request(Work::Loss {
+                theta: self.weights.theta.clone(),
+                gradient: true,
+            });
+            state.awaiting = true;
+            self.phase = Phase::Adam(state);
+            return Slice::part();
         }
-        let theta = self.weights.theta.clone();
-        let mut grad = std::mem::take(&mut self.weights.grad);
-        let terms = self.loss().evaluate(&theta, Some(&mut grad));
+        state.awaiting = false;
+        self.adam_update(state, &schedule);
+        Slice::step(true)
+    }
+
+    /// The rest of an Adam step, its loss in.
+    fn adam_update(&mut self, mut state: AdamPhase, schedule: &Schedule) {
+        let (terms, grad) = self.take_loss();
         if !terms.is_finite() || grad.iter().any(|g| !g.is_finite()) {
             self.weights.theta.clone_from(&self.weights.last_finite);
             self.learning_rate *= 0.5;
@@ -962,6 +1102,7 @@ impl Trainer {
             &self.config.sampling,
         );
         self.loss().set_points(x);
+        self.loss_version += 1;
     }
 
     /// One L-BFGS iteration; sets the phase it ends in.
@@ -1053,6 +1194,15 @@ impl Trainer {
     }
 }
 
+/// What a [`Trainer::slice_shared`] did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SliceDone {
+    /// Training goes on.
+    pub more: bool,
+    /// A step (Adam, L-BFGS or Gauss–Newton iteration) was completed.
+    pub completed_step: bool,
+}
+
 /// What one slice of work did.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Slice {
@@ -1083,7 +1233,14 @@ impl Trainer {
     fn gn_slice(&mut self, mut state: Box<GnPhase>) -> Slice {
         let n_h = self.nets.h_a.param_count();
         match std::mem::replace(&mut state.work, GnWork::Start) {
-            GnWork::Start => match self.gn_start() {
+            GnWork::Start => {
+                self.request(Work::Loss {
+                    theta: self.weights.theta.clone(),
+                    gradient: true,
+                });
+                state.work = GnWork::AwaitStart;
+            }
+            GnWork::AwaitStart => match self.gn_start() {
                 Some(work) => state.work = work,
                 None => {
                     return Slice::step(self.gn_finish(FinishReason::Stalled {
@@ -1091,53 +1248,19 @@ impl Trainer {
                     }))
                 }
             },
-            GnWork::Rows {
-                terms,
-                grad,
-                mut build,
-            } => {
-                build.advance(
-                    &self.loss.borrow(),
-                    &self.weights.theta[..n_h],
-                    GN_ROW_POINTS_PER_SLICE,
-                );
-                state.work = if build.is_done() {
-                    let rows = build.finish();
-                    GnWork::Gram {
-                        terms,
-                        grad,
-                        build: gn::GramBuild::new(rows.params),
-                        rows,
-                    }
-                } else {
-                    GnWork::Rows { terms, grad, build }
+            GnWork::AwaitGram { terms, grad } => {
+                let gram = match self.pending.take() {
+                    Some(pending) => pending.gram(n_h),
+                    None => gn::GramSum::new(n_h).finish(),
                 };
-            }
-            GnWork::Gram {
-                terms,
-                grad,
-                rows,
-                mut build,
-            } => {
-                build.advance(&rows, gram_blocks_per_slice());
-                state.work = if build.is_done() {
-                    let gram = build.finish();
-                    let weights = self.loss().term_weights;
-                    GnWork::Solve(GnModel {
-                        scale: gn::damping_scale(&gram),
-                        gram,
-                        grad,
-                        energy: crate::train::optim::energy_part(&terms, &weights),
-                        terms,
-                    })
-                } else {
-                    GnWork::Gram {
-                        terms,
-                        grad,
-                        rows,
-                        build,
-                    }
-                };
+                let weights = self.loss().term_weights;
+                state.work = GnWork::Solve(GnModel {
+                    scale: gn::damping_scale(&gram),
+                    gram,
+                    grad,
+                    energy: crate::train::optim::energy_part(&terms, &weights),
+                    terms,
+                });
             }
             GnWork::Solve(model) => {
                 match gn::solve(&model.gram, model.scale, &model.grad, state.damping.mu) {
@@ -1163,7 +1286,26 @@ impl Trainer {
                 delta,
                 predicted,
             } => {
-                let terms = self.gn_trial(&mut state, model, &delta, predicted);
+                let mut trial = self.weights.theta.clone();
+                for (t, s) in trial[..n_h].iter_mut().zip(&delta) {
+                    *t += s;
+                }
+                self.request(Work::Loss {
+                    theta: trial.clone(),
+                    gradient: true,
+                });
+                state.work = GnWork::AwaitTrial {
+                    model,
+                    trial,
+                    predicted,
+                };
+            }
+            GnWork::AwaitTrial {
+                model,
+                trial,
+                predicted,
+            } => {
+                let terms = self.gn_trial(&mut state, model, trial, predicted);
                 return self.gn_iteration_done(state, terms);
             }
         }
@@ -1171,14 +1313,12 @@ impl Trainer {
         Slice::part()
     }
 
-    /// The loss and its gradient at the current weights, and the residual
-    /// rows to build there; `None` (back to the last finite weights) if
-    /// they are not finite.
+    /// The loss and its gradient at the current weights are in: asks for
+    /// `JᵀJ` there; `None` (back to the last finite weights) if they are
+    /// not finite.
     fn gn_start(&mut self) -> Option<GnWork> {
         let n_h = self.nets.h_a.param_count();
-        let theta = self.weights.theta.clone();
-        let mut grad = std::mem::take(&mut self.weights.grad);
-        let terms = self.loss().evaluate(&theta, Some(&mut grad));
+        let (terms, grad) = self.take_loss();
         let finite = terms.is_finite() && grad.iter().all(|g| g.is_finite());
         let grad_h = grad[..n_h].to_vec();
         self.weights.grad = grad;
@@ -1187,31 +1327,27 @@ impl Trainer {
             return None;
         }
         self.weights.last_finite.clone_from(&self.weights.theta);
-        let build = gn::RowsBuild::new(&self.loss.borrow());
-        Some(GnWork::Rows {
+        self.request(Work::Gram {
+            theta_h: self.weights.theta[..n_h].to_vec(),
+        });
+        Some(GnWork::AwaitGram {
             terms,
             grad: grad_h,
-            build,
         })
     }
 
-    /// Evaluates the trial step `θ_Ha + δ` (and Adam on R2 there); keeps it
-    /// if the gain ratio is positive, else keeps the model for a retry at
-    /// a larger μ. Returns the terms to record.
+    /// The loss at the trial step `θ_Ha + δ` is in: Adam on R2 there; keeps
+    /// the step if the gain ratio is positive, else keeps the model for a
+    /// retry at a larger μ. Returns the terms to record.
     fn gn_trial(
         &mut self,
         state: &mut GnPhase,
         model: GnModel,
-        delta: &[f64],
+        mut trial: Vec<f64>,
         predicted: f64,
     ) -> LossTerms {
         let n_h = self.nets.h_a.param_count();
-        let mut trial = self.weights.theta.clone();
-        for (t, s) in trial[..n_h].iter_mut().zip(delta) {
-            *t += s;
-        }
-        let mut grad = std::mem::take(&mut self.weights.grad);
-        let trial_terms = self.loss().evaluate(&trial, Some(&mut grad));
+        let (trial_terms, grad) = self.take_loss();
         // Adam on R2 with its gradient here (R2 enters neither the energy
         // part nor the rows, so the model stays valid).
         if trial_terms.is_finite() && grad[n_h..].iter().all(|g| g.is_finite()) {
