@@ -13,6 +13,7 @@ pub mod diagnostics_panel;
 pub mod files;
 pub mod inbox;
 pub mod landscape_panel;
+pub mod lessons;
 pub mod loss_panel;
 pub mod meters;
 pub mod notices;

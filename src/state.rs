@@ -109,6 +109,8 @@ pub struct Session {
     pub dialogs: Dialogs,
     /// Loss when the current run started, to show progress.
     pub first_terms: Option<LossTerms>,
+    /// The guided lesson open, if one was started.
+    pub lesson: Option<crate::lessons::LessonProgress>,
 }
 
 /// The explorer's state: settings plus session. Drawing is in the panels.
@@ -535,5 +537,24 @@ impl ExplorerState {
             self.settings.loop_after_s,
             &self.settings.initial_state,
         );
+    }
+
+    /// Starts lesson `index` of `lessons::LESSONS` (past the end: nothing):
+    /// its preset, its design change (refused like any other edit if
+    /// infeasible), its landscape view, training on.
+    pub fn start_lesson(&mut self, index: usize) {
+        let Some(lesson) = crate::lessons::LESSONS.get(index) else {
+            return;
+        };
+        self.load_preset(&lesson.preset);
+        let design = lesson.design();
+        if design != self.settings.design {
+            self.set_design(design);
+        }
+        self.set_slice(lesson.slice);
+        self.set_map_kind(lesson.map_kind);
+        self.set_live_check(true);
+        self.set_running(true);
+        self.session.lesson = Some(crate::lessons::LessonProgress { index });
     }
 }
