@@ -1,5 +1,6 @@
 //! The design as a shareable URL fragment (`#design=…`): system, design and
-//! the training choices that make a run reproducible (points, seed, rate).
+//! the training choices that make a run reproducible (points, seed, rate);
+//! and a guided lesson as one (`#lesson=N`, see `lessons`).
 
 use serde::{Deserialize, Serialize};
 
@@ -7,6 +8,7 @@ use nidapbc_core::design::Design;
 use nidapbc_core::limits;
 use nidapbc_core::plant::System;
 
+use super::lessons::LESSONS;
 use super::state::{default_initial_state, Settings};
 
 /// What a shared link carries.
@@ -126,6 +128,31 @@ impl SharedDesign {
             )));
         }
         Ok(())
+    }
+}
+
+const LESSON_PREFIX: &str = "lesson=";
+
+/// The link to lesson `index` (from 0), without the leading `#`: `lesson=N`
+/// with N counted from 1, as the lessons window numbers them.
+pub fn lesson_fragment(index: usize) -> String {
+    format!("{LESSON_PREFIX}{}", index + 1)
+}
+
+/// The lesson a fragment (with or without `#`) names, as an index from 0;
+/// `Ok(None)` if it names none, `Err` with a message if its number is not a
+/// lesson.
+pub fn lesson_from_fragment(fragment: &str) -> Result<Option<usize>, String> {
+    let fragment = fragment.trim_start_matches('#');
+    let Some(number) = fragment.strip_prefix(LESSON_PREFIX) else {
+        return Ok(None);
+    };
+    let count = LESSONS.len();
+    match number.parse::<usize>() {
+        Ok(n) if (1..=count).contains(&n) => Ok(Some(n - 1)),
+        _ => Err(format!(
+            "the link names lesson '{number}', but the lessons are numbered 1 to {count}"
+        )),
     }
 }
 
@@ -307,6 +334,39 @@ mod tests {
             cases as f64 / secs
         );
         assert!(cases >= 200);
+    }
+
+    #[test]
+    fn every_lesson_link_names_its_lesson() {
+        for index in 0..LESSONS.len() {
+            let fragment = lesson_fragment(index);
+            assert_eq!(fragment, format!("lesson={}", index + 1));
+            assert_eq!(lesson_from_fragment(&fragment), Ok(Some(index)));
+            assert_eq!(
+                lesson_from_fragment(&format!("#{fragment}")),
+                Ok(Some(index))
+            );
+            // A lesson link is no design link, and the reverse.
+            assert_eq!(SharedDesign::from_fragment(&fragment), Ok(None));
+        }
+        let design = SharedDesign::from_settings(&Settings::default()).to_fragment();
+        assert_eq!(lesson_from_fragment(&design), Ok(None));
+        assert_eq!(lesson_from_fragment(""), Ok(None));
+    }
+
+    #[test]
+    fn a_lesson_link_without_a_lesson_is_an_error() {
+        let past_the_end = format!("#lesson={}", LESSONS.len() + 1);
+        for fragment in [
+            "lesson=0",
+            "lesson=",
+            "lesson=two",
+            "lesson=-1",
+            &past_the_end,
+        ] {
+            let error = lesson_from_fragment(fragment).expect_err(fragment);
+            assert!(error.contains("numbered 1 to"), "{error}");
+        }
     }
 
     #[test]

@@ -154,6 +154,11 @@ pub fn apply_shared_link(state: &mut ExplorerState) {
     let Some(hash) = web_sys::window().and_then(|w| w.location().hash().ok()) else {
         return;
     };
+    match super::share::lesson_from_fragment(&hash) {
+        Ok(Some(index)) => return state.start_lesson(index),
+        Ok(None) => {}
+        Err(message) => return state.notice(Level::Error, message),
+    }
     match SharedDesign::from_fragment(&hash) {
         Ok(Some(shared)) => {
             let mut settings = state.settings.clone();
