@@ -10,10 +10,17 @@ use nidapbc_core::plant::System;
 use nidapbc_core::train::trainer::{Optimizer, TrainConfig};
 
 use super::files;
+use super::lessons_panel;
+use super::method_window;
 use super::presets::{TrainingSize, PRESETS};
 use super::state::ExplorerState;
 
 pub fn controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
+    ui.horizontal(|ui| {
+        method_window::method_button_ui(ui);
+        lessons_panel::lessons_button_ui(ui, state);
+    });
+    ui.separator();
     training_ui(ui, state);
     ui.separator();
     system_ui(ui, state);

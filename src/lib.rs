@@ -14,8 +14,10 @@ pub mod files;
 pub mod inbox;
 pub mod landscape_panel;
 pub mod lessons;
+pub mod lessons_panel;
 pub mod loss_panel;
 pub mod meters;
+pub mod method_window;
 pub mod notices;
 pub mod pendulum_panel;
 pub mod presets;
@@ -86,6 +88,7 @@ impl ExplorerApp {
 
         let ctx = ui.ctx().clone();
         files::dialogs_ui(&ctx, &mut self.state);
+        lessons_panel::teaching_windows_ui(&ctx, &mut self.state);
         // Panels draw no fill of their own: the window is cleared to the
         // panel colour (`clear_color`). In software WebGL the frame rate
         // follows the pixels blended, and the fills were half of them.
