@@ -29,7 +29,11 @@ pub fn controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.separator();
     egui::CollapsingHeader::new("Advanced")
         .default_open(false)
-        .show(ui, |ui| advanced_ui(ui, state));
+        .show(ui, |ui| advanced_ui(ui, state))
+        .header_response
+        .on_hover_text(
+            "The rest of the design (x*, G_d, K_v, Ω, where two residuals are evaluated), the training settings and the plant's physical parameters",
+        );
     ui.separator();
     files::files_ui(ui, state);
 }
@@ -39,22 +43,44 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.horizontal_wrapped(|ui| {
         let running = state.settings.running;
         if running {
-            if ui.button("Pause").clicked() {
+            if ui
+                .button("Pause")
+                .on_hover_text("Stops training; the model, the pendulums and the check stay as they are")
+                .clicked()
+            {
                 state.set_running(false);
             }
-        } else if ui.button("Train").clicked() {
+        } else if ui
+            .button("Train")
+            .on_hover_text(
+                "Trains the networks a few milliseconds every frame; the loss curves, the map and the pendulums follow the model as it learns",
+            )
+            .clicked()
+        {
             state.set_running(true);
         }
-        if ui.button("Step").clicked() {
+        if ui
+            .button("Step")
+            .on_hover_text("One training step, then pause: see what a single step does to the loss")
+            .clicked()
+        {
             state.single_step();
         }
-        if ui.button("Reset").clicked() {
+        if ui
+            .button("Reset")
+            .on_hover_text(
+                "Starts the networks again from the seed, same design: training from scratch, the same start every time",
+            )
+            .clicked()
+        {
             state.reset();
         }
         let after_adam = state.settings.config.schedule.optimizer.title();
         if ui
             .button(format!("Polish ({after_adam})"))
-            .on_hover_text(format!("Switch from Adam to {after_adam} now"))
+            .on_hover_text(format!(
+                "Ends Adam's warm-up now and hands the H_a weights to {after_adam}, which converges faster near a solution (training switches by itself when Adam stalls)"
+            ))
             .clicked()
         {
             state.polish();
@@ -68,7 +94,7 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
             .text("speed (ms/frame)")
             .fixed_decimals(0),
     )
-    .on_hover_text("Training time per frame: more is faster training, fewer frames per second");
+    .on_hover_text("Training time per frame, ms: more is faster training, fewer frames per second");
     if budget_ms != state.settings.train_budget_ms {
         state.set_train_budget_ms(budget_ms);
     }
@@ -89,10 +115,16 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
             trainer.elapsed_s(),
             meters.steps_per_s,
             meters.fps
-        ));
+        ))
+        .on_hover_text(
+            "Training steps so far and the optimiser now at work, the training time, steps per second and frames per second",
+        );
         let total = trainer.last_terms().total;
         let first = state.session.first_terms.map_or(total, |t| t.total);
-        ui.label(format!("loss {total:.3e} (from {first:.3e})"));
+        ui.label(format!("loss {total:.3e} (from {first:.3e})"))
+            .on_hover_text(
+                "The total loss now, and when this run started: the sum of all residuals (Method, section 4), zero when every condition holds at the collocation points",
+            );
     }
 }
 
@@ -100,7 +132,9 @@ fn training_ui(ui: &mut Ui, state: &mut ExplorerState) {
 fn optimizer_ui(ui: &mut Ui, state: &mut ExplorerState) {
     let mut optimizer = state.settings.config.schedule.optimizer;
     ui.horizontal(|ui| {
-        ui.label("after Adam:");
+        ui.label("after Adam:").on_hover_text(
+            "Which optimiser takes over the H_a weights after Adam's warm-up (Adam keeps training R2)",
+        );
         ui.radio_value(
             &mut optimizer,
             Optimizer::GaussNewton,
@@ -125,20 +159,39 @@ fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.heading("System");
     let current = state.settings.system.dof();
     ui.horizontal(|ui| {
-        if ui.selectable_label(current == 1, "Pendulum").clicked() && current != 1 {
+        if ui
+            .selectable_label(current == 1, "Pendulum")
+            .on_hover_text(
+                "One link, state (q, p). Switching loads its default design and trains from the seed",
+            )
+            .clicked()
+            && current != 1
+        {
             state.set_system(System::pendulum());
         }
         if ui
             .selectable_label(current == 2, "Double pendulum")
+            .on_hover_text(
+                "Two links, state (q1, q2, p1, p2): a coupled mass matrix M(q), slower to train. Switching loads its default design and trains from the seed",
+            )
             .clicked()
             && current != 2
         {
             state.set_system(System::double_pendulum());
         }
     });
-    ui.label("The paper's cases:");
+    ui.label("The paper's cases:").on_hover_text(
+        "The four cases of the paper's results: system, J1 and c; the rest of the design at its defaults",
+    );
     for preset in PRESETS {
-        if ui.button(preset.label).clicked() {
+        if ui
+            .button(preset.label)
+            .on_hover_text(format!(
+                "Loads the paper's case \"{}\" and trains it from the seed",
+                preset.label
+            ))
+            .clicked()
+        {
             state.load_preset(&preset);
         }
     }
@@ -146,7 +199,9 @@ fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
     let current = TrainingSize::of(&system, &state.settings.config);
     let full = TrainConfig::for_optimizer(&system, state.settings.config.schedule.optimizer);
     ui.horizontal(|ui| {
-        ui.label("Size:");
+        ui.label("Size:").on_hover_text(
+            "How big the networks and the set of collocation points are: the shipped defaults, or small enough to watch it learn",
+        );
         let full_text = format!(
             "full ({}x{}, {} points)",
             full.net.hidden.len(),
@@ -185,7 +240,9 @@ fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
 }
 
 fn design_ui(ui: &mut Ui, state: &mut ExplorerState) {
-    ui.heading("Design");
+    ui.heading("Design").on_hover_text(
+        "The closed loop you ask for (Method, section 2). An edit retrains from the current weights; a design that cannot work is refused with a message in Diagnostics",
+    );
     let n = state.dof();
     let mut design = state.settings.design.clone();
     if n == 1 {
@@ -194,34 +251,52 @@ fn design_ui(ui: &mut Ui, state: &mut ExplorerState) {
                 .text("J1")
                 .step_by(0.05),
         )
-        .on_hover_text("Added interconnection; I + J1 must be invertible (J1 = -1 is refused)");
+        .on_hover_text(
+            "J1 couples position and momentum differently from the plant. With a = 1 + J1, the kinetic energy in H_d is p²/(2 a m l²): the closed loop moves as if the inertia were m l²/a (J1 = −0.5 doubles it, J1 = 1 halves it). It also sets which c is reachable (the line below). I + J1 must be invertible: J1 = −1 is refused, and Diagnostics says why",
+        );
     } else {
         for i in 0..n {
             ui.add(
                 Slider::new(&mut design.j1[(i, i)], -2.0..=3.0)
                     .text(format!("J1[{},{}]", i + 1, i + 1))
                     .step_by(0.05),
-            );
+            )
+            .on_hover_text(format!(
+                "Diagonal entry {} of J1: shapes how H_d depends on the momentum of joint {} (the matching equation fixes the p-Hessian of H_d to (I + J1)^-1 M(q)^-1). Unequal entries make that matrix non-symmetric, and then no H_d solves the matching equation exactly (Diagnostics warns). I + J1 must be invertible",
+                i + 1,
+                i + 1
+            ));
         }
         ui.collapsing("Full J1 matrix", |ui| {
             egui::Grid::new("j1_matrix").show(ui, |ui| {
                 for i in 0..n {
                     for j in 0..n {
-                        ui.add(DragValue::new(&mut design.j1[(i, j)]).speed(0.01));
+                        ui.add(DragValue::new(&mut design.j1[(i, j)]).speed(0.01))
+                            .on_hover_text(format!(
+                                "J1[{},{}]: off the diagonal, J1 couples the momentum of one joint to the position of the other",
+                                i + 1,
+                                j + 1
+                            ));
                     }
                     ui.end_row();
                 }
             });
-        });
+        })
+        .header_response
+        .on_hover_text("Every entry of J1, off-diagonal ones too");
     }
     ui.add(
         Slider::new(&mut design.c, 0.01..=2.0)
             .text("c")
             .logarithmic(true),
     )
-    .on_hover_text("Margin on σ(F_d) and on the eigenvalues of the Hessian of H_d");
+    .on_hover_text(
+        "c: the margin required on the closed-loop eigenvalues (every mode of F_d decays at least as fast as e^(−c t)) and on the Hessian of H_d (every eigenvalue ≥ c). Larger c = faster convergence, but a design can reach c only up to its bounds: see \"reachable c\" below and Diagnostics, Design feasibility",
+    );
     ui.add(Slider::new(&mut design.lambda, 0.0..=5.0).text("λ"))
-        .on_hover_text("Weight of the complementary residual (the paper's pendulum: 0)");
+        .on_hover_text(
+            "λ: the weight of the complementary residual, which asks H_d for the stiffness G_d around q* (the matching equation leaves the potential part of H_d free). Larger λ pulls ∂H_d/∂q towards G_d (q − q*); 0 leaves the potential to the other residuals",
+        );
     if let Some(trainer) = &state.session.trainer {
         ui.small(format!(
             "reachable c: transient ≤ {:.3}, Lyapunov ≤ {}",
@@ -229,7 +304,10 @@ fn design_ui(ui: &mut Ui, state: &mut ExplorerState) {
             design
                 .lyapunov_bound(trainer.system())
                 .map_or("—".to_string(), |b| format!("{b:.3}"))
-        ));
+        ))
+        .on_hover_text(
+            "The largest c each residual can meet with this J1. Transient: |det(I + J1)|^(1/n), the fastest decay any damping gives F_d. Lyapunov: the smallest eigenvalue of (I + J1)^-1 M(q)^-1, the p-curvature the matching equation fixes. Above either bound the residuals conflict, and Diagnostics warns",
+        );
     }
     if design != state.settings.design {
         state.set_design(design);
@@ -248,58 +326,83 @@ fn advanced_ui(ui: &mut Ui, state: &mut ExplorerState) {
 fn advanced_design_ui(ui: &mut Ui, state: &mut ExplorerState) {
     let n = state.dof();
     let mut design = state.settings.design.clone();
+    const Q_STAR: &str = "q*: the joint angle to hold, rad (π/2 = sideways). x* = (q*, 0) must lie inside Ω (the ranges below), else the design is refused";
+    const G_D: &str = "G_d: the stiffness around q* that the complementary residual asks of H_d, and the baseline's spring. Larger = a steeper bowl: a faster return and larger torques";
+    const K_V: &str = "K_v: the damping gain of the baseline only (the neural controller's damping R2 is learnt). Larger = slower but less oscillating baseline runs";
+    const Q_RANGE: &str = "Ω along this angle, rad (min, max): where the collocation points are drawn and the solved check measures. A wider box asks the conditions of more states: harder to learn";
+    const P_RANGE: &str = "Ω along this momentum, N·m·s (min, max): where the collocation points are drawn and the solved check measures";
     egui::Grid::new("advanced_design")
         .num_columns(2)
         .show(ui, |ui| {
             for i in 0..n {
-                ui.label(format!("q*[{}] (rad)", i + 1));
-                ui.add(DragValue::new(&mut design.q_star[i]).speed(0.01));
+                ui.label(format!("q*[{}] (rad)", i + 1))
+                    .on_hover_text(Q_STAR);
+                ui.add(DragValue::new(&mut design.q_star[i]).speed(0.01))
+                    .on_hover_text(Q_STAR);
                 ui.end_row();
             }
             for i in 0..n {
-                ui.label(format!("G_d[{},{}]", i + 1, i + 1));
+                ui.label(format!("G_d[{},{}]", i + 1, i + 1))
+                    .on_hover_text(G_D);
                 ui.add(
                     DragValue::new(&mut design.g_d[(i, i)])
                         .speed(0.05)
                         .range(0.01..=100.0),
-                );
+                )
+                .on_hover_text(G_D);
                 ui.end_row();
             }
             for i in 0..n {
-                ui.label(format!("K_v[{},{}]", i + 1, i + 1));
+                ui.label(format!("K_v[{},{}]", i + 1, i + 1))
+                    .on_hover_text(K_V);
                 ui.add(
                     DragValue::new(&mut design.k_v[(i, i)])
                         .speed(0.05)
                         .range(0.0..=100.0),
-                );
+                )
+                .on_hover_text(K_V);
                 ui.end_row();
             }
             for i in 0..n {
-                ui.label(format!("q{} range", i + 1));
+                ui.label(format!("q{} range", i + 1)).on_hover_text(Q_RANGE);
                 ui.horizontal(|ui| {
-                    ui.add(DragValue::new(&mut design.domain.q_min[i]).speed(0.01));
-                    ui.add(DragValue::new(&mut design.domain.q_max[i]).speed(0.01));
+                    ui.add(DragValue::new(&mut design.domain.q_min[i]).speed(0.01))
+                        .on_hover_text(Q_RANGE);
+                    ui.add(DragValue::new(&mut design.domain.q_max[i]).speed(0.01))
+                        .on_hover_text(Q_RANGE);
                 });
                 ui.end_row();
             }
             for i in 0..n {
-                ui.label(format!("p{} range", i + 1));
+                ui.label(format!("p{} range", i + 1)).on_hover_text(P_RANGE);
                 ui.horizontal(|ui| {
-                    ui.add(DragValue::new(&mut design.domain.p_min[i]).speed(0.01));
-                    ui.add(DragValue::new(&mut design.domain.p_max[i]).speed(0.01));
+                    ui.add(DragValue::new(&mut design.domain.p_min[i]).speed(0.01))
+                        .on_hover_text(P_RANGE);
+                    ui.add(DragValue::new(&mut design.domain.p_max[i]).speed(0.01))
+                        .on_hover_text(P_RANGE);
                 });
                 ui.end_row();
             }
         });
-    if ui.button("Default K_v (critically damped)").clicked() {
+    if ui
+        .button("Default K_v (critically damped)")
+        .on_hover_text(
+            "K_v = 2 √(G_d M(q*)) per joint: each joint of the linearised baseline alone critically damped",
+        )
+        .clicked()
+    {
         if let Some(trainer) = &state.session.trainer {
             design.k_v = design.default_k_v(trainer.system());
         }
     }
     let mut comp_zero = design.comp_points == ResidualPoints::ZeroMomentum;
     let mut lyap_zero = design.lyap_points == ResidualPoints::ZeroMomentum;
-    ui.checkbox(&mut comp_zero, "f_comp at p = 0");
-    ui.checkbox(&mut lyap_zero, "f_lyap at p = 0");
+    ui.checkbox(&mut comp_zero, "f_comp at p = 0").on_hover_text(
+        "Evaluate the complementary residual at (q_k, 0) instead of at the collocation points. Every exact solution of the matching equation on the double pendulum has a q-gradient growing like |p|², which f_comp at large |p| would forbid (so it is on there by default); off is the paper's literal loss",
+    );
+    ui.checkbox(&mut lyap_zero, "f_lyap at p = 0").on_hover_text(
+        "Evaluate the Lyapunov residual at (q_k, 0). On the double pendulum the exact solutions of the matching equation are not convex at large |p|, which f_lyap there would forbid (so it is on by default); off is the paper's literal loss",
+    );
     design.comp_points = if comp_zero {
         ResidualPoints::ZeroMomentum
     } else {
@@ -317,7 +420,8 @@ fn advanced_design_ui(ui: &mut Ui, state: &mut ExplorerState) {
 
 /// Points, learning rate, network size and seed.
 fn advanced_training_ui(ui: &mut Ui, state: &mut ExplorerState) {
-    ui.label(RichText::new("Training").strong());
+    ui.label(RichText::new("Training").strong())
+        .on_hover_text("How the networks are trained: where, how fast, how big, from which seed");
     let mut config = state.settings.config.clone();
     let dof = state.settings.system.dof();
     ui.add(
@@ -326,7 +430,7 @@ fn advanced_training_ui(ui: &mut Ui, state: &mut ExplorerState) {
             .text("points"),
     )
     .on_hover_text(format!(
-        "Collocation points: at most {} ({} MB of memory with this network; see nidapbc_core::limits)",
+        "Collocation points: the states in Ω where the residuals are evaluated, drawn from the seed. More points cover Ω better, each step costs more. At most {} ({} MB of memory with this network; see nidapbc_core::limits)",
         limits::MAX_POINTS,
         limits::MAX_TRAINING_BYTES >> 20
     ));
@@ -334,6 +438,9 @@ fn advanced_training_ui(ui: &mut Ui, state: &mut ExplorerState) {
         Slider::new(&mut config.adam.learning_rate, 1e-5..=1e-1)
             .logarithmic(true)
             .text("learning rate"),
+    )
+    .on_hover_text(
+        "Adam's step size: larger learns faster at first but may oscillate or diverge; smaller is steadier and slower",
     );
     let mut width = config.net.hidden.first().copied().unwrap_or(20);
     let mut depth = config.net.hidden.len();
@@ -341,12 +448,12 @@ fn advanced_training_ui(ui: &mut Ui, state: &mut ExplorerState) {
     let depth_cap = limits::MAX_HIDDEN_DEPTH.min(5);
     ui.add(Slider::new(&mut width, 4..=width_cap).text("width"))
         .on_hover_text(format!(
-            "Hidden width, up to {width_cap} here (weights files up to {})",
+            "Neurons per hidden layer of both networks: wider can fit a more complicated H_d, each step costs more. Changing it restarts training. Up to {width_cap} here (weights files up to {})",
             limits::MAX_HIDDEN_WIDTH
         ));
     ui.add(Slider::new(&mut depth, 1..=depth_cap).text("depth"))
         .on_hover_text(format!(
-            "Hidden layers, up to {depth_cap} here (weights files up to {})",
+            "Hidden layers of both networks; changing it restarts training. Up to {depth_cap} here (weights files up to {})",
             limits::MAX_HIDDEN_DEPTH
         ));
     config.net.hidden = vec![width.clamp(1, width_cap); depth.clamp(1, depth_cap)];
@@ -362,8 +469,9 @@ fn advanced_training_ui(ui: &mut Ui, state: &mut ExplorerState) {
         );
     }
     ui.horizontal(|ui| {
-        ui.label("seed");
-        ui.add(DragValue::new(&mut config.seed));
+        const SEED: &str = "The seed of the initial weights and of the collocation points: the same seed gives the same run. Changing it restarts training";
+        ui.label("seed").on_hover_text(SEED);
+        ui.add(DragValue::new(&mut config.seed)).on_hover_text(SEED);
     });
     if config != state.settings.config {
         let reinit = config.seed != state.settings.config.seed;
@@ -376,37 +484,45 @@ fn advanced_training_ui(ui: &mut Ui, state: &mut ExplorerState) {
 
 /// Masses, lengths, gravity and damping.
 fn physical_ui(ui: &mut Ui, state: &mut ExplorerState) {
-    ui.label(RichText::new("Physical parameters").strong());
+    ui.label(RichText::new("Physical parameters").strong())
+        .on_hover_text("The plant itself: what the controller must hold up");
     let n = state.dof();
     let mut system = state.settings.system.clone();
     egui::Grid::new("physical").num_columns(2).show(ui, |ui| {
-        let row = |ui: &mut Ui, name: &str, value: &mut f64| {
-            ui.label(name);
-            ui.add(DragValue::new(value).speed(0.01).range(0.01..=100.0));
+        let row = |ui: &mut Ui, name: &str, hover: &str, value: &mut f64| {
+            ui.label(name).on_hover_text(hover);
+            ui.add(DragValue::new(value).speed(0.01).range(0.01..=100.0))
+                .on_hover_text(hover);
             ui.end_row();
         };
+        const MASS: &str = "A point mass at the end of the link, kg: changes the mass matrix M(q) and the weight U(q). Training goes on from the current weights, which must now fit the new plant";
+        const LENGTH: &str = "The length of the link, m: changes M(q) and U(q). Training goes on from the current weights";
+        const GRAVITY: &str = "Gravity, m/s²: how hard the pendulum is pulled down, which the controller must hold against at q*";
         match &mut system {
             System::Pendulum(p) => {
-                row(ui, "m (kg)", &mut p.m);
-                row(ui, "l (m)", &mut p.l);
-                row(ui, "g (m/s²)", &mut p.g);
+                row(ui, "m (kg)", MASS, &mut p.m);
+                row(ui, "l (m)", LENGTH, &mut p.l);
+                row(ui, "g (m/s²)", GRAVITY, &mut p.g);
             }
             System::DoublePendulum(p) => {
-                row(ui, "m1 (kg)", &mut p.m1);
-                row(ui, "m2 (kg)", &mut p.m2);
-                row(ui, "l1 (m)", &mut p.l1);
-                row(ui, "l2 (m)", &mut p.l2);
-                row(ui, "g (m/s²)", &mut p.g);
+                row(ui, "m1 (kg)", MASS, &mut p.m1);
+                row(ui, "m2 (kg)", MASS, &mut p.m2);
+                row(ui, "l1 (m)", LENGTH, &mut p.l1);
+                row(ui, "l2 (m)", LENGTH, &mut p.l2);
+                row(ui, "g (m/s²)", GRAVITY, &mut p.g);
             }
         }
+        const FRICTION: &str = "D: the plant's natural friction at this joint, torque per unit of ∂H/∂p (the joint velocity), N·m·s. The controller u(x) accounts for it; the closed loop's damping is D + R2";
         let damping = system.damping_mut();
         for i in 0..n {
-            ui.label(format!("D[{},{}]", i + 1, i + 1));
+            ui.label(format!("D[{},{}]", i + 1, i + 1))
+                .on_hover_text(FRICTION);
             ui.add(
                 DragValue::new(&mut damping[(i, i)])
                     .speed(0.01)
                     .range(0.0..=10.0),
-            );
+            )
+            .on_hover_text(FRICTION);
             ui.end_row();
         }
     });

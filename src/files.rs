@@ -15,13 +15,31 @@ pub const EXPORT_FILE_NAME: &str = "nidapbc-weights.json";
 pub fn files_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.heading("Files");
     ui.horizontal_wrapped(|ui| {
-        if ui.button("Export weights").clicked() {
+        if ui
+            .button("Export weights")
+            .on_hover_text(
+                "Saves the trained H_a and R2 weights with the system and the design as a JSON file (the weights file of the README), which nidapbc and Python can load",
+            )
+            .clicked()
+        {
             export(state);
         }
-        if ui.button("Import weights…").clicked() {
+        if ui
+            .button("Import weights…")
+            .on_hover_text(
+                "Loads a weights file: its system, design and weights replace the current ones. A bad file is refused with a message and the current model kept",
+            )
+            .clicked()
+        {
             open_picker(state);
         }
-        if ui.button("Share link").clicked() {
+        if ui
+            .button("Share link")
+            .on_hover_text(
+                "Copies a link to this design (system, design, points, seed, learning rate): opening it trains the same run",
+            )
+            .clicked()
+        {
             share(ui.ctx(), state);
         }
     });
