@@ -29,13 +29,54 @@ fn term_name(term: Option<Residual>) -> &'static str {
     term.map_or("total", Residual::name)
 }
 
+/// What a curve measures, for its hover text.
+fn term_meaning(term: Option<Residual>) -> &'static str {
+    match term {
+        None => "the loss training minimises: damping + harmonic + eq + lyap + matching + λ comp",
+        Some(Residual::Damping) => {
+            "modes of F_d that decay slower than e^(−c t): the transient margin c not met"
+        }
+        Some(Residual::Harmonic) => {
+            "oscillation left in the closed loop (imaginary parts of the eigenvalues of F_d)"
+        }
+        Some(Residual::Eq) => {
+            "x* not a stationary point of H_d with H_d(x*) = 0, or H_d negative somewhere"
+        }
+        Some(Residual::Lyap) => {
+            "eigenvalues of the Hessian of H_d below c: H_d not convex enough for x* to be a strict minimum"
+        }
+        Some(Residual::Matching) => {
+            "(I + J1) ∂H_d/∂p − ∂H/∂p squared: how far the controller is from existing"
+        }
+        Some(Residual::Comp) => {
+            "∂H_d/∂q away from the stiffness G_d (q − q*); it counts λ times in the total"
+        }
+    }
+}
+
+/// The marker's name after the optimiser's title.
+const MARKER_SUFFIX: &str = " from here";
+
+/// The hover text of a curve or marker called `name`.
+fn hover_meaning(name: &str) -> Option<&'static str> {
+    TERMS
+        .iter()
+        .find(|(term, _)| term_name(*term) == name)
+        .map(|(term, _)| term_meaning(*term))
+        .or_else(|| {
+            name.ends_with(MARKER_SUFFIX)
+                .then_some("Adam's warm-up of the H_a weights ended here; Adam goes on training R2")
+        })
+}
+
 fn term_value(term: Option<Residual>, terms: &LossTerms) -> f64 {
     term.map_or(terms.total, |r| r.of(terms))
 }
 
-/// Steps where L-BFGS takes over from Adam (the plot's "L-BFGS from
-/// here" markers): the switch, and any later one after a design or
-/// configuration change sent training back to Adam, or a polish.
+/// Steps where the optimiser after Adam (L-BFGS or Gauss-Newton) takes
+/// over from it (the plot's "… from here" markers): the switch, and any
+/// later one after a design or configuration change sent training back to
+/// Adam, or a polish.
 pub fn lbfgs_markers(events: &[TrainEvent]) -> Vec<f64> {
     events
         .iter()
@@ -45,7 +86,9 @@ pub fn lbfgs_markers(events: &[TrainEvent]) -> Vec<f64> {
 }
 
 pub fn loss_ui(ui: &mut Ui, state: &ExplorerState) {
-    ui.strong("Loss (log10) per residual");
+    ui.strong("Loss (log10) per residual").on_hover_text(
+        "Each residual of the loss against the training step, on a log scale: one grid line down is ten times smaller. White is the total. A residual is zero when its condition holds at the collocation points (Method, section 4); one that stops falling far above zero is a condition the design cannot meet (Diagnostics says which). Hover a curve for what it measures",
+    );
     let Some(trainer) = &state.session.trainer else {
         ui.label("No trainer: fix the design first.");
         return;
@@ -53,6 +96,11 @@ pub fn loss_ui(ui: &mut Ui, state: &ExplorerState) {
     let history = trainer.history();
     let stride = history.len().div_ceil(MAX_POINTS).max(1);
     let markers = lbfgs_markers(trainer.events());
+    // The optimiser that takes over from Adam (Gauss-Newton or L-BFGS).
+    let marker_name = format!(
+        "{}{MARKER_SUFFIX}",
+        trainer.config().schedule.optimizer.title()
+    );
     let cell = ui.max_rect();
     let plot = Plot::new("loss_plot")
         .show_background(false)
@@ -67,9 +115,10 @@ pub fn loss_ui(ui: &mut Ui, state: &ExplorerState) {
                 position,
                 ..
             } => Some(format!(
-                "{plot_name}\nstep {:.0}: {:.3e}",
+                "{plot_name}\nstep {:.0}: {:.3e}\n{}",
                 position.x,
-                10f64.powf(position.y)
+                10f64.powf(position.y),
+                hover_meaning(plot_name).unwrap_or_default()
             )),
             HoverPosition::Elsewhere { .. } => None,
         })
@@ -86,7 +135,7 @@ pub fn loss_ui(ui: &mut Ui, state: &ExplorerState) {
                 plot_ui.line(Line::new(term_name(term), points).color(color).width(width));
             }
             for step in markers {
-                plot_ui.vline(VLine::new("L-BFGS from here", step).color(Color32::GRAY));
+                plot_ui.vline(VLine::new(marker_name.as_str(), step).color(Color32::GRAY));
             }
         });
     outline_plot(ui, plot.response.rect);
