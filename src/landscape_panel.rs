@@ -3,7 +3,9 @@
 //! animated pendulums' current states drawn over it.
 
 use egui::{Color32, ColorImage, TextureHandle, TextureOptions, Ui};
-use egui_plot::{Legend, Line, MarkerShape, Plot, PlotImage, PlotPoint, PlotPoints, Points};
+use egui_plot::{
+    HoverPosition, Legend, Line, MarkerShape, Plot, PlotImage, PlotPoint, PlotPoints, Points,
+};
 
 use super::analysis::{LandscapeMap, MAP_RESOLUTION};
 use super::slice::{MapKind, Slice};
@@ -36,15 +38,30 @@ pub fn landscape_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut Landscape
 fn choices_ui(ui: &mut Ui, state: &mut ExplorerState) {
     let n = state.dof();
     ui.horizontal_wrapped(|ui| {
-        ui.strong("Landscape");
+        ui.strong("Landscape").on_hover_text(
+            "A map of the current model over a 2-D slice of the state space through x*. Yellow cross: x*. White lines: closed-loop runs of the neural controller from the solved check's initial states. Dots: where the animated pendulums are now. Hover the map for the value under the pointer",
+        );
         let kinds = [
-            (MapKind::Energy, "H_d"),
-            (MapKind::Matching, "matching residual"),
-            (MapKind::Lyapunov, "Lyapunov λ_min(Hess H_d)"),
+            (
+                MapKind::Energy,
+                "H_d",
+                "The desired energy H_d = H + H_a. The closed loop only ever goes downhill in it, so it should be a bowl with its bottom at x* (the yellow cross)",
+            ),
+            (
+                MapKind::Matching,
+                "matching residual",
+                "log10 |(I + J1) ∂H_d/∂p − ∂H/∂p|: bright where the matching equation fails, and the controller does not produce the closed loop the design asked for",
+            ),
+            (
+                MapKind::Lyapunov,
+                "Lyapunov λ_min(Hess H_d)",
+                "The smallest eigenvalue of the Hessian of H_d: red where it is negative (H_d not convex there); the Lyapunov residual asks it to be at least c on the collocation points",
+            ),
         ];
         let mut chosen = state.settings.map_kind;
-        for (kind, label) in kinds {
-            ui.selectable_value(&mut chosen, kind, label);
+        for (kind, label, hover) in kinds {
+            ui.selectable_value(&mut chosen, kind, label)
+                .on_hover_text(hover);
         }
         if chosen != state.settings.map_kind {
             state.set_map_kind(chosen);
@@ -57,7 +74,11 @@ fn choices_ui(ui: &mut Ui, state: &mut ExplorerState) {
                     for slice in [Slice::Q1Q2, Slice::Q1P1, Slice::Q2P2] {
                         ui.selectable_value(&mut chosen, slice, slice.label());
                     }
-                });
+                })
+                .response
+                .on_hover_text(
+                    "The state (q1, q2, p1, p2) has four coordinates; the map shows a 2-D slice through x*. (q1, q2) at p = 0: the potential part of H_d. (q1, p1) and (q2, p2): one joint's angle and momentum, where the kinetic part the matching equation fixes shows",
+                );
             state.set_slice(chosen);
         }
     });
@@ -91,6 +112,11 @@ fn caption_ui(
     scale: (f64, f64),
 ) {
     let n = state.dof();
+    let scale_text = match kind {
+        MapKind::Energy => "on a square-root scale, so that the bottom of the well shows",
+        MapKind::Matching => "in decades (log10)",
+        MapKind::Lyapunov => "dark to bright for positive values; red where negative",
+    };
     ui.small(format!(
         "{} at step {} · colour {:.3} (dark) … {:.3} (bright){}",
         match kind {
@@ -106,6 +132,9 @@ fn caption_ui(
         } else {
             String::new()
         }
+    ))
+    .on_hover_text(format!(
+        "What the colours mean: the smallest value on this slice is dark, the largest bright, {scale_text}. The map is from the model at the step shown and is recomputed as training goes on"
     ));
 }
 
@@ -152,11 +181,12 @@ fn map_plot_ui(
         .width(cell.width())
         .height((cell.bottom() - ui.cursor().top()).max(80.0))
         .legend(Legend::default().position(egui_plot::Corner::LeftTop))
-        .x_axis_label(names.0)
-        .y_axis_label(names.1)
+        .x_axis_label(names.0.clone())
+        .y_axis_label(names.1.clone())
         .allow_scroll(false)
         .default_x_bounds(map.x_range.0, map.x_range.1)
         .default_y_bounds(map.y_range.0, map.y_range.1)
+        .label_formatter(|hover| Some(map_hover_text(map, state.settings.map_kind, &names, hover)))
         .show(ui, |plot_ui| {
             if let Some(id) = texture_id {
                 plot_ui.image(PlotImage::new("map", id, center, size));
@@ -193,6 +223,65 @@ fn map_plot_ui(
             }
         });
     outline_plot(ui, plot.response.rect);
+}
+
+/// The hover text over the map: what is under the pointer.
+fn map_hover_text(
+    map: &LandscapeMap,
+    kind: MapKind,
+    names: &(String, String),
+    hover: &HoverPosition<'_>,
+) -> String {
+    let (position, item) = match hover {
+        HoverPosition::NearDataPoint {
+            plot_name,
+            position,
+            ..
+        } => (position, *plot_name),
+        HoverPosition::Elsewhere { position } => (position, ""),
+    };
+    let what = match item {
+        "x*" => "x*: the state to stabilise, where H_d should have its minimum\n",
+        "closed loop (neural)" => {
+            "a closed-loop run of the neural controller, seen in this slice\n"
+        }
+        "neural (live)" => "the animated neural pendulum now\n",
+        "baseline (live)" => "the animated baseline pendulum now\n",
+        _ => "",
+    };
+    let value = map_value_at(map, kind, position.x, position.y).map_or(String::new(), |v| {
+        let name = match kind {
+            MapKind::Energy => "H_d",
+            MapKind::Matching => "|matching residual|",
+            MapKind::Lyapunov => "λ_min(Hess H_d)",
+        };
+        format!("\n{name} = {v:.3e}")
+    });
+    format!(
+        "{what}{} = {:.2}, {} = {:.2}{value}",
+        names.0, position.x, names.1, position.y
+    )
+}
+
+/// The map's value at the grid point nearest `(x, y)`, if inside it.
+fn map_value_at(map: &LandscapeMap, kind: MapKind, x: f64, y: f64) -> Option<f64> {
+    let res = MAP_RESOLUTION;
+    let index = |v: f64, (lo, hi): (f64, f64)| {
+        let t = (v - lo) / (hi - lo);
+        (0.0..=1.0)
+            .contains(&t)
+            .then(|| (t * (res - 1) as f64).round() as usize)
+    };
+    let (col, row) = (index(x, map.x_range)?, index(y, map.y_range)?);
+    let values = match kind {
+        MapKind::Energy => &map.h_d,
+        MapKind::Matching => &map.matching,
+        MapKind::Lyapunov => &map.lyap_min_eig,
+    };
+    values
+        .get(row * res + col)
+        .copied()
+        .filter(|v| v.is_finite())
 }
 
 /// A cheap fingerprint of the map's data (a new job with the same step,
