@@ -3,7 +3,7 @@
 //! a new initial state; both restart together when it is let go.
 
 use egui::{Color32, Painter, Pos2, Rect, Sense, Stroke, Ui, Vec2};
-use egui_plot::{Line, LineStyle, Plot, PlotPoints};
+use egui_plot::{HoverPosition, Line, LineStyle, Plot, PlotPoints};
 
 use super::animation::{Run, Sample};
 use super::state::ExplorerState;
@@ -13,16 +13,30 @@ use nidapbc_core::plant::System;
 const NEURAL_COLOR: Color32 = Color32::from_rgb(255, 110, 80);
 const BASELINE_COLOR: Color32 = Color32::from_rgb(140, 180, 255);
 
-pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
-    let cell = ui.max_rect();
+/// The buttons and the speed above the pendulums, and the time.
+fn pendulum_controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
+    let loop_after_s = state.settings.loop_after_s;
+    let restarts = if loop_after_s > 0.0 {
+        format!("Both restart every {loop_after_s:.0} s, the neural one with the controller learnt so far")
+    } else {
+        "The neural one picks up the controller learnt so far".to_string()
+    };
     ui.horizontal_wrapped(|ui| {
-        ui.strong("Closed loop");
-        if ui.button("Restart").clicked() {
+        ui.strong("Closed loop").on_hover_text(format!(
+            "The real plant under each controller, simulated live (RK4, dt = 0.01 s) from the same state. Left: the neural IDA-PBC controller u(x), read off the learnt H_d. Right: the baseline, potential compensation with J_a = 0. The grey outline is q*. {restarts}"
+        ));
+        if ui
+            .button("Restart")
+            .on_hover_text("Starts both runs again from the initial state, the neural one with the current model")
+            .clicked()
+        {
             state.restart_animation();
         }
         if ui
             .button("Push")
-            .on_hover_text("Add momentum to both")
+            .on_hover_text(
+                "Adds momentum (2 N·m·s per joint) to both: a kick, to see how each controller recovers",
+            )
             .clicked()
         {
             let n = state.dof();
@@ -33,6 +47,9 @@ pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
             egui::Slider::new(&mut rate, 0.1..=4.0)
                 .logarithmic(true)
                 .text("× real time"),
+        )
+        .on_hover_text(
+            "Animation speed against real time: below 1 slow motion, above 1 fast forward (the simulation's step stays 0.01 s)",
         );
         if rate != state.settings.playback_rate {
             state.set_playback_rate(rate);
@@ -41,10 +58,20 @@ pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
     let t = state.session.animation.t_s;
     ui.small(format!(
         "t = {t:.1} s · drag a pendulum to set a new start, let go to release both"
-    ));
+    ))
+    .on_hover_text("Simulated time since the runs last started");
+}
+
+pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
+    let cell = ui.max_rect();
+    pendulum_controls_ui(ui, state);
     let rect = Rect::from_min_max(ui.cursor().min, cell.max);
     let rect = Rect::from_min_size(rect.min, rect.size().max(Vec2::splat(120.0)));
-    let response = ui.allocate_rect(rect, Sense::click_and_drag());
+    let response = ui
+        .allocate_rect(rect, Sense::click_and_drag())
+        .on_hover_text(
+            "Drag a pendulum to a new starting angle (at rest): both hold there, and start from it together when you let go",
+        );
     let painter = ui.painter_at(rect);
     // An outline, not a fill: see `ui_root` on blended pixels.
     painter.rect_stroke(
@@ -203,6 +230,13 @@ fn format_vector(v: &[f64]) -> String {
         .join(", ")
 }
 
+/// The unit in a plot title such as "q (rad)".
+fn unit_of(title: &str) -> &str {
+    title
+        .split_once('(')
+        .map_or("", |(_, rest)| rest.trim_end_matches(')'))
+}
+
 /// `q(t)`, `p(t)`, `u(t)` and `H_d(t)` of both runs.
 pub fn time_plots_ui(ui: &mut Ui, state: &ExplorerState) {
     let n = state.dof();
@@ -210,31 +244,40 @@ pub fn time_plots_ui(ui: &mut Ui, state: &ExplorerState) {
     let height = ((ui.max_rect().height() - 8.0) / 2.0).max(60.0);
     let width = ((ui.max_rect().width() - 6.0) / 2.0).max(80.0);
     type Pick = fn(&Sample, usize, usize) -> f64;
-    let plots: [(&str, Pick, usize); 4] = [
+    let plots: [(&str, Pick, usize, &str); 4] = [
         (
             "q (rad)",
             |s, _, i| s.x.get(i).copied().unwrap_or(f64::NAN),
             n,
+            "Joint angles over time: both runs should settle at q*",
         ),
         (
             "p (N·m·s)",
             |s, n, i| s.x.get(n + i).copied().unwrap_or(f64::NAN),
             n,
+            "Momenta p = M(q) dq/dt over time: they should settle at 0",
         ),
         (
             "u (N·m)",
             |s, _, i| s.u.get(i).copied().unwrap_or(f64::NAN),
             n,
+            "Motor torques over time: what each controller asks of the motors (compare the peaks)",
         ),
-        ("H_d (J)", |s, _, _| s.h_d, 1),
+        (
+            "H_d (J)",
+            |s, _, _| s.h_d,
+            1,
+            "Each controller's desired energy along its own run (neural: the learnt H_d; baseline: its quadratic H_d⁰). It should only fall: a rise shows where the matching equation is not met or the torque saturates",
+        ),
     ];
     egui::Grid::new("time_plots")
         .num_columns(2)
         .spacing([6.0, 6.0])
         .show(ui, |ui| {
-            for (k, (title, pick, channels)) in plots.iter().enumerate() {
+            for (k, (title, pick, channels, meaning)) in plots.iter().enumerate() {
                 ui.vertical(|ui| {
-                    ui.small(format!("{title}: neural solid, baseline dashed"));
+                    ui.small(format!("{title}: neural solid, baseline dashed"))
+                        .on_hover_text(*meaning);
                     let plot = Plot::new(("time_plot", k))
                         .show_background(false)
                         .width(width)
@@ -242,6 +285,19 @@ pub fn time_plots_ui(ui: &mut Ui, state: &ExplorerState) {
                         .allow_scroll(false)
                         .allow_drag(false)
                         .allow_zoom(false)
+                        .label_formatter(|hover| match hover {
+                            HoverPosition::NearDataPoint {
+                                plot_name,
+                                position,
+                                ..
+                            } => Some(format!(
+                                "{plot_name}, t = {:.2} s: {:.3} {}",
+                                position.x,
+                                position.y,
+                                unit_of(title)
+                            )),
+                            HoverPosition::Elsewhere { .. } => None,
+                        })
                         .show(ui, |plot_ui| {
                             for channel in 0..*channels {
                                 let suffix = if *channels > 1 {
