@@ -1,9 +1,11 @@
 //! What a teacher needs to see: design feasibility, warnings, trainer
-//! events, and the SPEC §7 metrics computed live in the background.
+//! events, and the solved check computed live in the background.
 
 use egui::{Color32, RichText, Ui};
 
-use nidapbc_core::check::{CheckReport, GRADIENT_TOLERANCE, MATCHING_TOLERANCE};
+use nidapbc_core::check::{
+    CheckConfig, CheckReport, FINAL_STATE_TOLERANCE, GRADIENT_TOLERANCE, MATCHING_TOLERANCE,
+};
 
 use super::notices::Level;
 use super::state::ExplorerState;
@@ -13,16 +15,31 @@ const PASS: Color32 = Color32::from_rgb(90, 200, 110);
 const FAIL: Color32 = Color32::from_rgb(255, 110, 90);
 const WARN: Color32 = Color32::from_rgb(255, 190, 60);
 
-fn mark(ui: &mut Ui, ok: bool, text: String) {
+/// One criterion of the solved check: PASS or FAIL, its line, and what it
+/// means on hover.
+fn mark(ui: &mut Ui, ok: bool, text: String, hover: &str) {
     let (word, color) = if ok { ("PASS", PASS) } else { ("FAIL", FAIL) };
     ui.horizontal_wrapped(|ui| {
-        ui.label(RichText::new(word).color(color).strong().monospace());
-        ui.label(text);
+        ui.label(RichText::new(word).color(color).strong().monospace())
+            .on_hover_text(hover);
+        ui.label(text).on_hover_text(hover);
     });
 }
 
+/// A fraction as a percentage, readable from 100 % down to 1e-6 %.
+fn percent(fraction: f64) -> String {
+    let value = 100.0 * fraction;
+    if value == 0.0 || value.abs() >= 0.01 {
+        format!("{value:.2} %")
+    } else {
+        format!("{value:.1e} %")
+    }
+}
+
 pub fn diagnostics_ui(ui: &mut Ui, state: &mut ExplorerState) {
-    ui.heading("Diagnostics");
+    ui.heading("Diagnostics").on_hover_text(
+        "What can be said about the design and the model: messages, whether the design can work, what the trainer did, and the solved check",
+    );
     notices_ui(ui, state);
     ui.separator();
     feasibility_ui(ui, state);
@@ -37,53 +54,81 @@ fn notices_ui(ui: &mut Ui, state: &mut ExplorerState) {
             Level::Info => ui.visuals().text_color(),
             Level::Error => FAIL,
         };
-        ui.label(RichText::new(plain(&notice.text)).color(color));
+        ui.label(RichText::new(plain(&notice.text)).color(color))
+            .on_hover_text("A message about something you did (the last four are kept)");
     }
-    if !state.session.notices.is_empty() && ui.small_button("Clear messages").clicked() {
+    if !state.session.notices.is_empty()
+        && ui
+            .small_button("Clear messages")
+            .on_hover_text("Removes the messages above")
+            .clicked()
+    {
         state.clear_notices();
     }
 }
 
 /// Whether the design is accepted, the trainer's warnings and events.
 fn feasibility_ui(ui: &mut Ui, state: &ExplorerState) {
-    ui.strong("Design feasibility");
+    ui.strong("Design feasibility").on_hover_text(
+        "Whether the design can be trained at all (I + J1 invertible, J2 skew-symmetric, G_d positive definite, x* inside Ω, …), and warnings for what it asks that the residuals cannot deliver: a c above a reachable bound, a J1 with no matching solution",
+    );
     match &state.session.design_error {
         Some(error) => {
-            ui.label(RichText::new(plain(&format!("Refused: {error}"))).color(FAIL));
+            ui.label(RichText::new(plain(&format!("Refused: {error}"))).color(FAIL))
+                .on_hover_text(
+                    "The design in the controls cannot work, so it is not trained: change what the message names",
+                );
             ui.label(
                 "Training is paused until the design is feasible; the last feasible model is kept.",
+            )
+            .on_hover_text(
+                "The trainer, the pendulums and the maps keep the last design that was accepted, with its weights",
             );
         }
         None => {
-            ui.label(RichText::new("Feasible: I + J1 is invertible").color(PASS));
+            ui.label(RichText::new("Feasible: I + J1 is invertible").color(PASS))
+                .on_hover_text(
+                    "The design is accepted: I + J1 is invertible, so the matching equation can be solved for ∂H_d/∂p, and the other conditions on the design hold",
+                );
         }
     }
     if let Some(trainer) = &state.session.trainer {
         for warning in trainer.warnings() {
-            ui.label(RichText::new(plain(&format!("Warning: {}", warning.message))).color(WARN));
+            ui.label(RichText::new(plain(&format!("Warning: {}", warning.message))).color(WARN))
+                .on_hover_text(
+                    "Something the design asks that no H_d can deliver: training goes on, but the residuals named stay above zero (Method, section 4)",
+                );
         }
         if !trainer.events().is_empty() {
             ui.separator();
-            ui.strong("Training events");
+            ui.strong("Training events").on_hover_text(
+                "What the trainer did and why, newest first: optimiser switches, rejected steps, restarts after a design change",
+            );
             for event in trainer.events().iter().rev().take(4) {
-                ui.small(plain(&format!("step {}: {event}", event.step)));
+                ui.small(plain(&format!("step {}: {event}", event.step)))
+                    .on_hover_text("The training step it happened at, and what happened");
             }
         }
     }
 }
 
-/// The SPEC §7 metrics of the live check, criterion by criterion.
+/// The solved check (docs/METHOD.md §7), computed live, criterion by
+/// criterion, each named in words.
 fn live_check_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.horizontal(|ui| {
-        ui.strong("Solved check (live)");
+        ui.strong("Solved check (live)").on_hover_text(
+            "What \"solved\" means (Method, section 7), measured in the background on a snapshot of the model: on a grid over Ω that is not the training set, and in closed-loop runs of the real plant. Solved when all four criteria pass",
+        );
         let mut enabled = state.session.analysis.metrics_enabled;
-        ui.checkbox(&mut enabled, "run");
+        ui.checkbox(&mut enabled, "run")
+            .on_hover_text("Off: no check in the background, all the spare time goes to training");
         if enabled != state.session.analysis.metrics_enabled {
             state.set_live_check(enabled);
         }
     });
     if let Some(progress) = state.session.analysis.metrics_progress() {
-        ui.add(egui::ProgressBar::new(progress as f32).text("computing on a snapshot…"));
+        ui.add(egui::ProgressBar::new(progress as f32).text("computing on a snapshot…"))
+            .on_hover_text("The check runs a few milliseconds a frame on a copy of the model; the lines below are from the previous snapshot");
     }
     let Some(live) = &state.session.analysis.metrics else {
         ui.label("Not computed yet.");
@@ -93,41 +138,51 @@ fn live_check_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.small(format!(
         "model at step {}, {} grid points, took {:.1} s",
         live.at_step, m.grid_points, live.took_s
-    ));
+    ))
+    .on_hover_text(
+        "Which snapshot of the model these results are from; a newer one is checked next",
+    );
     mark(
         ui,
         m.matching_ok,
         format!(
-            "matching RMS {:.2e} (< {MATCHING_TOLERANCE:.0e}); {:.2e} off the faces of Ω",
-            m.matching_relative_rms, m.matching_interior_relative_rms
+            "Matching error (RMS, relative) < {:.0} %: {}; {} off the faces of Ω",
+            100.0 * MATCHING_TOLERANCE,
+            percent(m.matching_relative_rms),
+            percent(m.matching_interior_relative_rms)
         ),
+        "How far (I + J1) ∂H_d/∂p is from ∂H/∂p over the grid, as the RMS of the difference relative to the RMS of ∂H/∂p. Below 1 %, the controller produces (nearly) the closed loop the design asked for. Off the faces: the same without the grid points on the boundary of Ω, where the error is usually largest",
     );
     mark(
         ui,
         m.equilibrium_ok,
         format!(
-            "|grad H_d(x*)| = {:.2e} (< {GRADIENT_TOLERANCE:.0e}), minimiser {:.1} cells from x*",
+            "Equilibrium at x* (|grad H_d(x*)| < {GRADIENT_TOLERANCE:.0e}, minimum of H_d within one grid cell of x*): |grad H_d(x*)| = {:.2e}, minimum {:.1} cells from x*",
             m.grad_norm_at_star, m.minimiser_offset_cells
         ),
+        "x* must be where H_d is flat and lowest: its gradient there nearly zero, and the grid point where H_d is smallest at most one grid cell from x*",
     );
     mark(
         ui,
         m.lyapunov_ok,
         format!(
-            "strict minimum at x* ({} points not above), λ_min of the Hessian at x* = {:.2e}; Hessian >= 0 on {:.0}% of the grid",
+            "Strict minimum at x* (Lyapunov): H_d above H_d(x*) at every other grid point ({} are not), Hessian at x* positive definite (λ_min = {:.2e}); Hessian ≥ 0 on {:.0} % of the grid (reported, not required)",
             m.points_not_above_star,
             m.hessian_min_eig_at_star,
             100.0 * m.psd_fraction
         ),
+        "H_d is a Lyapunov function for x* when x* is its strict minimum: every other grid point higher, and the Hessian of H_d at x* positive definite. Where H_d is convex is shown but not required",
     );
+    let t_end_s = CheckConfig::default_for(state.dof()).sim.t_end_s;
     mark(
         ui,
         m.closed_loop_ok,
         format!(
-            "closed loop: {}/{} runs reach x*",
+            "Closed loop reaches x* (within {FINAL_STATE_TOLERANCE} after {t_end_s:.0} s): {}/{} runs",
             m.closed_loop.iter().filter(|c| c.passed).count(),
             m.closed_loop.len()
         ),
+        "The real plant under u(x), from initial states spread over Ω (the table below), must end close to x*. This is what the other three criteria promise, checked directly",
     );
     settling_ui(ui, m);
     let verdict = if m.passed {
@@ -137,7 +192,8 @@ fn live_check_ui(ui: &mut Ui, state: &mut ExplorerState) {
     } else {
         RichText::new("Not solved yet").color(FAIL).strong()
     };
-    ui.label(verdict);
+    ui.label(verdict)
+        .on_hover_text("Solved: all four criteria pass on the same snapshot of the model");
 }
 
 /// Settling time and peak torque per closed-loop run, neural vs baseline.
@@ -147,10 +203,17 @@ fn settling_ui(ui: &mut Ui, m: &CheckReport) {
         .default_open(true)
         .show(ui, |ui| {
             egui::Grid::new("settling").striped(true).show(ui, |ui| {
-                ui.small("x0");
-                ui.small("neural");
-                ui.small("baseline");
-                ui.small("peak |u| neural / baseline");
+                ui.small("x0")
+                    .on_hover_text("The initial state (q, p) of the run");
+                ui.small("neural").on_hover_text(format!(
+                    "When the neural run comes within {FINAL_STATE_TOLERANCE} of x* for good (never: it does not); green if it passes"
+                ));
+                ui.small("baseline").on_hover_text(
+                    "The same for the baseline (potential compensation, J_a = 0)",
+                );
+                ui.small("peak |u| neural / baseline").on_hover_text(
+                    "The largest torque each controller asks for along the run: the price of its speed",
+                );
                 ui.end_row();
                 for case in &m.closed_loop {
                     let x0: Vec<String> = case.x0.iter().map(|v| format!("{v:.2}")).collect();
@@ -169,5 +232,9 @@ fn settling_ui(ui: &mut Ui, m: &CheckReport) {
                     ui.end_row();
                 }
             });
-        });
+        })
+        .header_response
+        .on_hover_text(
+            "Each closed-loop run of the check, neural against baseline, from the same initial state",
+        );
 }
