@@ -62,6 +62,15 @@ impl Driver {
         }
     }
 
+    /// In a worker: the module that starts the worker, for its helpers.
+    pub fn helper_script(&self) -> Option<String> {
+        match self {
+            #[cfg(target_arch = "wasm32")]
+            Driver::Worker(worker) => Some(worker.script().to_string()),
+            _ => None,
+        }
+    }
+
     /// Sends a command (in the frame: carries it out now). A thread or
     /// worker that has stopped is noticed by the next [`Self::poll`].
     pub fn send(&mut self, command: Command) {

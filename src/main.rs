@@ -64,9 +64,10 @@ mod js {
         nidapbc_explorer::web::train_steps(u64::from(count))
     }
 
-    /// Where training runs: 0 (the page's main thread) or 1 (a Web
-    /// Worker, the default). Returns an empty string on success, else the
-    /// error message.
+    /// Where training runs: 0 (the page's main thread) or `count` Web
+    /// Workers that share each step (the default: one per core but one,
+    /// at most 4). Returns an empty string on success, else the error
+    /// message.
     #[wasm_bindgen]
     pub fn set_workers(count: u32) -> String {
         nidapbc_explorer::web::set_workers(count)

@@ -52,6 +52,9 @@ pub struct Settings {
     pub loop_after_s: f64,
     /// Initial state of the animation, `(q, p)`.
     pub initial_state: Vec<f64>,
+    /// Web Workers that train in the browser (the trainer and its
+    /// helpers); 0: one per core but one, at most [`MAX_AUTO_WORKERS`].
+    pub workers: u32,
 }
 
 impl Default for Settings {
@@ -77,6 +80,7 @@ impl Settings {
             playback_rate: 1.0,
             loop_after_s: 12.0,
             initial_state,
+            workers: 0,
         }
     }
 
@@ -97,6 +101,12 @@ pub fn default_initial_state(design: &Design) -> Vec<f64> {
     }
     design.state_from_offset(&offset)
 }
+
+/// Workers chosen by themselves at most (the factorisation of a
+/// Gauss–Newton step is not shared, so more gain little).
+pub const MAX_AUTO_WORKERS: u32 = 4;
+/// Workers that may be asked for.
+pub const MAX_WORKERS: u32 = 16;
 
 /// Restarts of a stopped thread or worker allowed per minute; after that,
 /// training falls back to the frame.
@@ -130,6 +140,10 @@ pub struct Session {
     next_request_id: u64,
     /// When the thread or worker was restarted lately.
     restarts: Vec<Instant>,
+    /// Workers the engine trains on (as it last said).
+    pub engine_workers: u32,
+    /// The guided lesson open, if one was started.
+    pub lesson: Option<crate::lessons::LessonProgress>,
 }
 
 /// The explorer's state: settings plus session. Drawing is in the panels.
@@ -239,6 +253,30 @@ impl ExplorerState {
         }
         self.send(Command::SetSlice(self.settings.slice));
         self.send(Command::SetLiveCheck(self.session.analysis.metrics_enabled));
+        self.send_worker_count();
+    }
+
+    /// Web Workers to train on: the setting, or if it is 0, one per core
+    /// but one for the page (at least 1, at most [`MAX_AUTO_WORKERS`]).
+    pub fn worker_count(&self) -> u32 {
+        if self.settings.workers > 0 {
+            return self.settings.workers.min(MAX_WORKERS);
+        }
+        let cores = hardware_concurrency();
+        cores.saturating_sub(1).clamp(1, MAX_AUTO_WORKERS)
+    }
+
+    /// Sets the number of Web Workers that train (0: automatic).
+    pub fn set_worker_count(&mut self, count: u32) {
+        self.settings.workers = count.min(MAX_WORKERS);
+        self.send_worker_count();
+    }
+
+    fn send_worker_count(&mut self) {
+        if let Some(script) = self.session.driver.helper_script() {
+            let count = self.worker_count();
+            self.send(Command::SetWorkers { count, script });
+        }
     }
 
     /// Sends a command to the engine; in the frame, its outcome is read at
@@ -296,6 +334,7 @@ impl ExplorerState {
             }
         }
         self.session.analysis.take(&snapshot);
+        self.session.engine_workers = snapshot.workers;
         for id in &snapshot.completed {
             self.session
                 .pending_requests
@@ -349,13 +388,25 @@ impl ExplorerState {
         }
     }
 
+    /// Shows (or clears) why the design in the settings is not trained;
+    /// training holds while one is shown, as the old design's model stays.
+    fn set_design_error(&mut self, error: Option<String>) {
+        let changed = error.is_some() != self.session.design_error.is_some();
+        self.session.design_error = error;
+        if changed {
+            let hold = self.session.design_error.is_some();
+            self.send(Command::Hold(hold));
+        }
+    }
+
     /// (Re)creates the trainer; from `warm` weights if given, else from the
     /// seed. The design error, if any, is shown and the old trainer kept.
     pub fn rebuild_trainer(&mut self, warm: Option<TrainedModel>) {
-        let settings = &self.settings;
-        match ValidDesign::new(settings.system.clone(), settings.design.clone()) {
+        let checked = ValidDesign::new(self.settings.system.clone(), self.settings.design.clone());
+        match checked {
             Ok(_) => {
-                self.session.design_error = None;
+                self.set_design_error(None);
+                let settings = &self.settings;
                 let command = Command::Rebuild(Box::new(Rebuild {
                     system: WireSystem(settings.system.clone()),
                     design: settings.design.clone(),
@@ -365,7 +416,7 @@ impl ExplorerState {
                 }));
                 self.send(command);
             }
-            Err(e) => self.session.design_error = Some(e.to_string()),
+            Err(e) => self.set_design_error(Some(e.to_string())),
         }
     }
 
@@ -384,10 +435,10 @@ impl ExplorerState {
         }
         match ValidDesign::new(self.settings.system.clone(), design.clone()) {
             Ok(_) => {
-                self.session.design_error = None;
+                self.set_design_error(None);
                 self.send(Command::SetDesign(design));
             }
-            Err(e) => self.session.design_error = Some(e.to_string()),
+            Err(e) => self.set_design_error(Some(e.to_string())),
         }
     }
 
@@ -431,7 +482,7 @@ impl ExplorerState {
             return;
         }
         if let Err(e) = system.validate() {
-            self.session.design_error = Some(e.to_string());
+            self.set_design_error(Some(e.to_string()));
             return;
         }
         self.settings.system = system;
@@ -621,7 +672,7 @@ impl ExplorerState {
                 self.settings.design = model.design.clone();
                 self.settings.config = config;
                 self.settings.running = false;
-                self.session.design_error = None;
+                self.set_design_error(None);
                 self.rebuild_trainer(Some(model));
                 self.notice(Level::Info, format!("Imported {name}"));
                 Ok(())
@@ -723,6 +774,38 @@ impl ExplorerState {
             self.settings.loop_after_s,
             &self.settings.initial_state,
         );
+    }
+
+    /// Starts lesson `index` of `lessons::LESSONS` (past the end: nothing):
+    /// its preset, its design change (refused like any other edit if
+    /// infeasible), its landscape view, training on.
+    pub fn start_lesson(&mut self, index: usize) {
+        let Some(lesson) = crate::lessons::LESSONS.get(index) else {
+            return;
+        };
+        self.load_preset(&lesson.preset);
+        let design = lesson.design();
+        if design != self.settings.design {
+            self.set_design(design);
+        }
+        self.set_slice(lesson.slice);
+        self.set_map_kind(lesson.map_kind);
+        self.set_live_check(true);
+        self.set_running(true);
+        self.session.lesson = Some(crate::lessons::LessonProgress { index });
+    }
+}
+
+/// The browser's `navigator.hardwareConcurrency` (1 natively: natively
+/// the engine shares its work over rayon's threads, not workers).
+fn hardware_concurrency() -> u32 {
+    #[cfg(target_arch = "wasm32")]
+    {
+        web_sys::window().map_or(1, |w| w.navigator().hardware_concurrency() as u32)
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        1
     }
 }
 

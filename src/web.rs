@@ -183,19 +183,22 @@ pub fn settle_requests(state: &mut ExplorerState) {
 }
 
 /// Where training runs: 0 workers (the page's main thread, in the frame)
-/// or 1 (the trainer worker). Returns an empty string on success.
+/// or `count` Web Workers (the trainer and `count - 1` helpers that share
+/// its steps). Returns an empty string on success.
 pub fn set_workers(count: u32) -> String {
-    let place = match count {
-        0 => Place::Frame,
-        1 => Place::Worker,
-        _ => {
-            return format!(
-            "{count} workers: this version trains in one worker (0: the main thread, 1: a worker)"
-        )
-        }
+    if count > super::state::MAX_WORKERS {
+        return format!("{count} workers: at most {}", super::state::MAX_WORKERS);
+    }
+    let place = if count == 0 {
+        Place::Frame
+    } else {
+        Place::Worker
     };
     match with_state(|state| {
         state.set_training_place(place);
+        if count > 0 {
+            state.set_worker_count(count);
+        }
         state.training_place() == place
     }) {
         Some(true) => String::new(),
@@ -218,6 +221,11 @@ pub fn apply_shared_link(state: &mut ExplorerState) {
     let Some(hash) = web_sys::window().and_then(|w| w.location().hash().ok()) else {
         return;
     };
+    match super::share::lesson_from_fragment(&hash) {
+        Ok(Some(index)) => return state.start_lesson(index),
+        Ok(None) => {}
+        Err(message) => return state.notice(Level::Error, message),
+    }
     match SharedDesign::from_fragment(&hash) {
         Ok(Some(shared)) => {
             let mut settings = state.settings.clone();

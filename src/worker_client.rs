@@ -38,6 +38,8 @@ pub struct WorkerClient {
     ready: bool,
     queued: Vec<Command>,
     started: Instant,
+    /// The module that starts the worker (its helpers start from it too).
+    script: String,
     script_url: String,
     _on_message: Closure<dyn FnMut(web_sys::MessageEvent)>,
     _on_error: Closure<dyn FnMut(web_sys::Event)>,
@@ -52,6 +54,7 @@ impl WorkerClient {
              await init({{ module_or_path: '{base}trainer_worker_bg.wasm?build={build_id}' }});\n"
         );
         let parts = Array::of1(&JsValue::from_str(&source));
+        // (The helpers' blob is made from the same source in the worker.)
         let options = web_sys::BlobPropertyBag::new();
         options.set_type("text/javascript");
         let blob =
@@ -93,6 +96,7 @@ impl WorkerClient {
             ready: false,
             queued: Vec::new(),
             started: Instant::now(),
+            script: source,
             script_url,
             _on_message: on_message,
             _on_error: on_error,
@@ -158,6 +162,10 @@ impl WorkerClient {
             }
         });
         Polled { snapshots, stopped }
+    }
+
+    pub fn script(&self) -> &str {
+        &self.script
     }
 
     /// Whether the worker has said it is ready.

@@ -143,12 +143,13 @@ try {
     benchRows.map((r) => `${r.system} N=${r.points}: ${r.ms_per_step.toFixed(2)} ms`).join(', '),
   );
 
-  // Training runs in the trainer Web Worker, and the result does not
-  // depend on where: the same preset, seed and steps in the worker and on
-  // the page's main thread give byte-identical weights files.
+  // Training runs in Web Workers, and the result does not depend on where
+  // or on how many: the same preset, seed and steps in one worker, in two
+  // (the trainer and a helper sharing each step's points) and on the
+  // page's main thread give byte-identical weights files.
   check(
     'training runs in a Web Worker',
-    last.training_on === 'worker' && last.workers === 1,
+    last.training_on === 'worker' && last.workers >= 1,
     `training_on ${last.training_on}, workers ${last.workers}`,
   );
   const DETERMINISM_STEPS = 150;
@@ -162,20 +163,22 @@ try {
     );
     const ms = Date.now() - t;
     const text = await page.evaluate(() => window.wasmBindings.export_weights());
-    return { text, ms, steps: done.steps, place: done.training_on };
+    return { text, ms, steps: done.steps, place: done.training_on, workers: done.workers };
   }
   const inWorker = await trainedFile(1);
+  const inTwo = await trainedFile(2);
   const onMain = await trainedFile(0);
   check(
-    `train_steps(${DETERMINISM_STEPS}) runs exactly that many steps, in the worker and on the main thread`,
-    inWorker.steps === DETERMINISM_STEPS && onMain.steps === DETERMINISM_STEPS &&
-      inWorker.place === 'worker' && onMain.place === 'main thread',
-    `worker ${inWorker.steps} steps in ${inWorker.ms} ms, main thread ${onMain.steps} steps in ${onMain.ms} ms`,
+    `train_steps(${DETERMINISM_STEPS}) runs exactly that many steps, in 1 and 2 workers and on the main thread`,
+    [inWorker, inTwo, onMain].every((r) => r.steps === DETERMINISM_STEPS) &&
+      inWorker.place === 'worker' && inWorker.workers === 1 &&
+      inTwo.place === 'worker' && inTwo.workers === 2 && onMain.place === 'main thread',
+    `1 worker ${inWorker.ms} ms, 2 workers ${inTwo.ms} ms (${(inWorker.ms / inTwo.ms).toFixed(2)}x), main thread ${onMain.ms} ms`,
   );
   check(
-    'the weights are byte-identical whether a worker or the main thread trained them',
-    inWorker.text.length > 1000 && inWorker.text === onMain.text,
-    `${inWorker.text.length} and ${onMain.text.length} bytes`,
+    'the weights are byte-identical for 1 worker, 2 workers and the main thread',
+    inWorker.text.length > 1000 && inWorker.text === inTwo.text && inWorker.text === onMain.text,
+    `${inWorker.text.length}, ${inTwo.text.length} and ${onMain.text.length} bytes`,
   );
 
   // A worker that dies: the page says so, starts a new one from the last
@@ -237,7 +240,7 @@ try {
     // Steps of the models the live SPEC §7 check finished on while training.
     live_checks_at_steps: [...new Set(samples.map((s) => s.check?.at_step).filter((v) => v !== undefined))],
     loss_total: { first: first.loss.total, last: last.loss.total },
-    train_steps_ms: { steps: DETERMINISM_STEPS, worker: inWorker.ms, main_thread: onMain.ms },
+    train_steps_ms: { steps: DETERMINISM_STEPS, one_worker: inWorker.ms, two_workers: inTwo.ms, main_thread: onMain.ms },
     main_thread_cpu_ms: { training: last.main_thread_cpu_ms, paused: idle.main_thread_cpu_ms },
     fps_paused: Number(idle.fps.toFixed(1)),
     wasm_step_ms: Object.fromEntries(benchRows.map((r) => [`${r.system}_${r.points}`, r.ms_per_step])),

@@ -14,14 +14,13 @@ use nidapbc_core::train::trainer::Trainer;
 use crate::analysis::Analysis;
 use crate::helper::HelperPool;
 use crate::protocol::{
-    Command, HelperCommand, HelperReply, Rebuild, Snapshot, TrainerStatus, WireLossSetup,
-    WireModel,
+    Command, HelperCommand, HelperReply, Rebuild, Snapshot, TrainerStatus, WireLossSetup, WireModel,
 };
 use crate::slice::Slice;
 
 /// How an engine off the UI thread (a worker, a thread) divides its time:
-/// training in slices of [`Pace::TRAIN`], each followed by up to
-/// [`Pace::ANALYSIS`] of analysis (more when nothing trains), and a
+/// training in slices of [`Pace::TRAIN`], and [`Pace::ANALYSIS`] of
+/// analysis every [`Pace::ANALYSIS_EVERY`] (more when nothing trains), and a
 /// snapshot at least every [`Pace::SNAPSHOT`] (also a heartbeat).
 pub struct Pace;
 
@@ -32,6 +31,9 @@ impl Pace {
     pub const ANALYSIS: Duration = Duration::from_millis(13);
     pub const ANALYSIS_IDLE: Duration = Duration::from_millis(40);
     pub const SNAPSHOT: Duration = Duration::from_millis(150);
+    /// While training, an analysis slice at most this often (a quarter of
+    /// the time with [`Pace::ANALYSIS`]).
+    pub const ANALYSIS_EVERY: Duration = Duration::from_millis(52);
     /// How long to wait for commands when there is nothing to do.
     pub const IDLE_WAIT: Duration = Duration::from_millis(30);
 }
@@ -74,6 +76,10 @@ pub struct Engine {
     error: Option<String>,
     /// Commands handled so far.
     handled: u64,
+    /// Training holds (the UI shows a design it cannot train).
+    held: bool,
+    /// When an analysis slice last ran (at [`Pace`]).
+    last_analysis: Option<web_time::Instant>,
     helpers: Option<Box<dyn HelperPool>>,
     /// The (generation, loss version) the helpers' copy of the loss is of.
     helper_setup: Option<(u64, u64)>,
@@ -118,6 +124,8 @@ impl Engine {
             completed: Vec::new(),
             error: None,
             handled: 0,
+            held: false,
+            last_analysis: None,
             helpers: None,
             helper_setup: None,
             setup_id: 0,
@@ -188,6 +196,7 @@ impl Engine {
                     self.steps_request = None;
                 }
             }
+            Command::Hold(hold) => self.held = hold,
             Command::Step => {
                 self.running = false;
                 self.steps_request = None;
@@ -240,7 +249,7 @@ impl Engine {
     /// Whether the trainer trains (running, or steps requested).
     pub fn is_training(&self) -> bool {
         let trainable = self.trainer.as_ref().is_some_and(|t| !t.is_done());
-        trainable && (self.running || self.steps_request.is_some())
+        trainable && !self.held && (self.running || self.steps_request.is_some())
     }
 
     /// Whether [`Self::work`] has anything to do.
@@ -264,7 +273,7 @@ impl Engine {
         let mut waiting = false;
         let request = self.steps_request.take();
         let trainable = self.trainer.as_ref().is_some_and(|t| !t.is_done());
-        if train.is_zero() || self.trainer.is_none() {
+        if train.is_zero() || self.trainer.is_none() || self.held {
             // Nothing trains (a slice would run even on a zero budget).
             self.steps_request = request;
         } else if let Some(mut request) = request {
@@ -333,8 +342,66 @@ impl Engine {
     /// one part of its own, or takes in what the helpers sent. `false`
     /// when only the helpers' parts are missing (the caller waits).
     fn share_work(&mut self) -> bool {
+        self.dispatch_work();
         let (Some(trainer), Some(helpers)) = (self.trainer.as_mut(), self.helpers.as_mut()) else {
             return true;
+        };
+        let Some(dispatch) = self.dispatch.as_mut() else {
+            return true;
+        };
+        if let Some(part) = dispatch.own.pop_front() {
+            trainer.compute_part(part);
+            return true;
+        }
+        let own_done_at = *dispatch
+            .own_done_at
+            .get_or_insert_with(web_time::Instant::now);
+        for (_, reply) in helpers.replies() {
+            match reply {
+                HelperReply::Part {
+                    work_id,
+                    part,
+                    result,
+                } if work_id == dispatch.work_id => {
+                    if let Err(message) = trainer.supply(part, result) {
+                        self.error = Some(format!("a helper's part was refused: {message}"));
+                    }
+                }
+                HelperReply::Refused { work_id, reason } if work_id == dispatch.work_id => {
+                    self.error = Some(format!("a helper refused its work: {reason}"));
+                }
+                _ => {}
+            }
+        }
+        let failure = helpers.failure();
+        let late = own_done_at.elapsed() > HELPER_TIMEOUT;
+        if failure.is_some() || late {
+            // Without its helpers the engine does the rest itself.
+            let why = failure
+                .unwrap_or_else(|| format!("no answer within {} s", HELPER_TIMEOUT.as_secs()));
+            self.error = Some(format!(
+                "a training helper stopped ({why}); training goes on in one worker"
+            ));
+            self.helpers = None;
+            if let Some((_, missing)) = trainer.pending_work() {
+                for part in missing {
+                    trainer.compute_part(part);
+                }
+            }
+        }
+        if trainer.pending_work().is_none() {
+            trainer.add_elapsed(own_done_at.elapsed());
+            self.dispatch = None;
+            return true;
+        }
+        false
+    }
+
+    /// Shares out the pending work (unless it is shared already): the
+    /// helpers get their copy of the loss if it changed, and their parts.
+    fn dispatch_work(&mut self) {
+        let (Some(trainer), Some(helpers)) = (self.trainer.as_mut(), self.helpers.as_mut()) else {
+            return;
         };
         let stale = match (&self.dispatch, trainer.pending_work()) {
             (Some(dispatch), Some((work, _))) => dispatch.work != *work,
@@ -346,7 +413,7 @@ impl Engine {
         }
         if self.dispatch.is_none() {
             let Some((work, missing)) = trainer.pending_work() else {
-                return true;
+                return;
             };
             let work = work.clone();
             let key = (self.generation, trainer.loss_version());
@@ -388,54 +455,6 @@ impl Engine {
                 own_done_at: None,
             });
         }
-        let Some(dispatch) = self.dispatch.as_mut() else {
-            return true;
-        };
-        if let Some(part) = dispatch.own.pop_front() {
-            trainer.compute_part(part);
-            return true;
-        }
-        let own_done_at = *dispatch.own_done_at.get_or_insert_with(web_time::Instant::now);
-        for (_, reply) in helpers.replies() {
-            match reply {
-                HelperReply::Part {
-                    work_id,
-                    part,
-                    result,
-                } if work_id == dispatch.work_id => {
-                    if let Err(message) = trainer.supply(part, result) {
-                        self.error = Some(format!("a helper's part was refused: {message}"));
-                    }
-                }
-                HelperReply::Refused { work_id, reason } if work_id == dispatch.work_id => {
-                    self.error = Some(format!("a helper refused its work: {reason}"));
-                }
-                _ => {}
-            }
-        }
-        let failure = helpers.failure();
-        let late = own_done_at.elapsed() > HELPER_TIMEOUT;
-        if failure.is_some() || late {
-            // Without its helpers the engine does the rest itself.
-            let why = failure.unwrap_or_else(|| {
-                format!("no answer within {} s", HELPER_TIMEOUT.as_secs())
-            });
-            self.error = Some(format!(
-                "a training helper stopped ({why}); training goes on in one worker"
-            ));
-            self.helpers = None;
-            if let Some((_, missing)) = trainer.pending_work() {
-                for part in missing {
-                    trainer.compute_part(part);
-                }
-            }
-        }
-        if trainer.pending_work().is_none() {
-            trainer.add_elapsed(own_done_at.elapsed());
-            self.dispatch = None;
-            return true;
-        }
-        false
     }
 
     /// Trains with `helpers` from now on (`None`: alone).
@@ -457,11 +476,23 @@ impl Engine {
         }
         let start = web_time::Instant::now();
         let training = self.is_training();
-        let analysis = if training {
+        // While training, the analyses get a slice at most every
+        // `ANALYSIS_EVERY`: not one per slice, which would delay every
+        // answer of the helpers (a step may be a few milliseconds).
+        let analysis_due = !training
+            || self
+                .last_analysis
+                .is_none_or(|t| t.elapsed() >= Pace::ANALYSIS_EVERY);
+        let analysis = if !analysis_due {
+            Duration::ZERO
+        } else if training {
             Pace::ANALYSIS
         } else {
             Pace::ANALYSIS_IDLE
         };
+        if analysis_due {
+            self.last_analysis = Some(start);
+        }
         let train = if training {
             Pace::TRAIN
         } else {

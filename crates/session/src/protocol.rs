@@ -32,6 +32,9 @@ pub enum Command {
     /// (same network shape).
     SetConfig(TrainConfig),
     SetRunning(bool),
+    /// Holds training (`true`) while the UI shows a design it cannot
+    /// train, and lets it go on (`false`); the play state stays.
+    Hold(bool),
     /// Pauses, then one step.
     Step,
     /// Leaves Adam for the optimiser after it now.
@@ -49,7 +52,10 @@ pub enum Command {
     /// Trains on `count` workers (this one and `count - 1` helpers
     /// started from `script`, the module that loads the worker). Only the
     /// trainer worker acts on it; elsewhere it is ignored.
-    SetWorkers { count: u32, script: String },
+    SetWorkers {
+        count: u32,
+        script: String,
+    },
 }
 
 /// What the trainer worker asks of a helper: build the loss (a setup),
@@ -79,7 +85,10 @@ pub enum HelperReply {
     },
     /// A compute order on a setup the helper does not have, or a message
     /// it could not read.
-    Refused { work_id: u64, reason: String },
+    Refused {
+        work_id: u64,
+        reason: String,
+    },
 }
 
 /// A loss setup on the wire (the system as its JSON).

@@ -132,10 +132,7 @@ impl ThreadHelpers {
                     while let Ok(bytes) = rx.recv() {
                         let replies_out = match decode::<HelperCommand>(&bytes) {
                             Ok(command) => helper.handle(command),
-                            Err(reason) => vec![HelperReply::Refused {
-                                work_id: 0,
-                                reason,
-                            }],
+                            Err(reason) => vec![HelperReply::Refused { work_id: 0, reason }],
                         };
                         for reply in replies_out {
                             match encode(&reply) {

@@ -29,8 +29,10 @@ struct WorkerState {
     scope: DedicatedWorkerGlobalScope,
     channel: MessageChannel,
     last_snapshot: Instant,
-    /// A slice is queued (through the channel or a timer).
+    /// A slice is queued through the channel.
     queued: bool,
+    /// A slice is queued on a timer.
+    timer: bool,
 }
 
 thread_local! {
@@ -67,7 +69,7 @@ pub fn start() -> Result<(), JsValue> {
             // The UI sees the outcome of a command at once.
             send_snapshot(state);
         });
-        queue_slice(false);
+        queue_slice();
     });
     scope.set_onmessage(Some(on_command.as_ref().unchecked_ref()));
     on_command.forget();
@@ -82,10 +84,11 @@ pub fn start() -> Result<(), JsValue> {
         channel,
         last_snapshot: Instant::now(),
         queued: false,
+        timer: false,
     };
     post(&state.scope, &Reply::Ready);
     STATE.with(|cell| *cell.borrow_mut() = Some(state));
-    queue_slice(false);
+    queue_slice();
     Ok(())
 }
 
@@ -108,7 +111,7 @@ fn tick() {
         }
     });
     match outcome {
-        Outcome::Busy => queue_slice(false),
+        Outcome::Busy => queue_slice(),
         // A helper's answer queues the next slice; the timer is the
         // heartbeat and the helpers' timeout.
         Outcome::Waiting => queue_timer(HELPER_POLL),
@@ -120,7 +123,7 @@ fn tick() {
 const HELPER_POLL: web_time::Duration = web_time::Duration::from_millis(50);
 
 /// Queues the next slice at once (several requests make one slice).
-fn queue_slice(_idle: bool) {
+fn queue_slice() {
     with_state(|state| {
         if state.queued {
             return;
@@ -133,11 +136,18 @@ fn queue_slice(_idle: bool) {
     });
 }
 
-/// A slice after `delay` (an extra slice is harmless: it finds the work
-/// where it is).
+/// A slice after `delay`, unless one is already set (an extra slice is
+/// harmless: it finds the work where it is).
 fn queue_timer(delay: web_time::Duration) {
     with_state(|state| {
-        let callback = Closure::once_into_js(tick);
+        if state.timer {
+            return;
+        }
+        state.timer = true;
+        let callback = Closure::once_into_js(|| {
+            with_state(|state| state.timer = false);
+            tick();
+        });
         if state
             .scope
             .set_timeout_with_callback_and_timeout_and_arguments_0(
@@ -183,10 +193,7 @@ fn start_helper(scope: DedicatedWorkerGlobalScope) -> Result<(), JsValue> {
         let bytes = Uint8Array::new(&event.data()).to_vec();
         let replies = match decode::<HelperCommand>(&bytes) {
             Ok(command) => HELPER.with(|helper| helper.borrow_mut().handle(command)),
-            Err(reason) => vec![HelperReply::Refused {
-                work_id: 0,
-                reason,
-            }],
+            Err(reason) => vec![HelperReply::Refused { work_id: 0, reason }],
         };
         for reply in &replies {
             post(&reply_scope, reply);
@@ -239,32 +246,34 @@ impl WorkerHelpers {
             let worker = web_sys::Worker::new_with_options(&script_url, &worker_options)
                 .map_err(|e| format!("a helper worker could not start: {e:?}"))?;
             let inbox = mailbox.clone();
-            let on_reply = Closure::<dyn FnMut(web_sys::Event)>::new(move |event: web_sys::Event| {
-                let Some(event) = event.dyn_ref::<MessageEvent>() else {
-                    return;
-                };
-                let bytes = Uint8Array::new(&event.data()).to_vec();
-                let mut mailbox = inbox.borrow_mut();
-                match decode::<HelperReply>(&bytes) {
-                    Ok(HelperReply::Ready) => mailbox.ready[index] = true,
-                    Ok(reply) => mailbox.replies.push((index, reply)),
-                    Err(reason) => mailbox.failure = Some(reason),
-                }
-                drop(mailbox);
-                // The trainer may be waiting for this.
-                queue_slice(false);
-            });
+            let on_reply =
+                Closure::<dyn FnMut(web_sys::Event)>::new(move |event: web_sys::Event| {
+                    let Some(event) = event.dyn_ref::<MessageEvent>() else {
+                        return;
+                    };
+                    let bytes = Uint8Array::new(&event.data()).to_vec();
+                    let mut mailbox = inbox.borrow_mut();
+                    match decode::<HelperReply>(&bytes) {
+                        Ok(HelperReply::Ready) => mailbox.ready[index] = true,
+                        Ok(reply) => mailbox.replies.push((index, reply)),
+                        Err(reason) => mailbox.failure = Some(reason),
+                    }
+                    drop(mailbox);
+                    // The trainer may be waiting for this.
+                    queue_slice();
+                });
             worker.set_onmessage(Some(on_reply.as_ref().unchecked_ref()));
             let inbox = mailbox.clone();
-            let on_error = Closure::<dyn FnMut(web_sys::Event)>::new(move |event: web_sys::Event| {
-                let message = event
-                    .dyn_ref::<web_sys::ErrorEvent>()
-                    .map(|e| e.message())
-                    .filter(|m| !m.is_empty())
-                    .unwrap_or_else(|| "it failed to load or crashed".to_string());
-                inbox.borrow_mut().failure = Some(format!("helper {index}: {message}"));
-                queue_slice(false);
-            });
+            let on_error =
+                Closure::<dyn FnMut(web_sys::Event)>::new(move |event: web_sys::Event| {
+                    let message = event
+                        .dyn_ref::<web_sys::ErrorEvent>()
+                        .map(|e| e.message())
+                        .filter(|m| !m.is_empty())
+                        .unwrap_or_else(|| "it failed to load or crashed".to_string());
+                    inbox.borrow_mut().failure = Some(format!("helper {index}: {message}"));
+                    queue_slice();
+                });
             worker.set_onerror(Some(on_error.as_ref().unchecked_ref()));
             workers.push(worker);
             handlers.push(on_reply);
@@ -313,7 +322,13 @@ impl HelperPool for WorkerHelpers {
 
     fn send(&mut self, helper: usize, command: &HelperCommand) {
         self.flush();
-        let ready = self.mailbox.borrow().ready.get(helper).copied().unwrap_or(false);
+        let ready = self
+            .mailbox
+            .borrow()
+            .ready
+            .get(helper)
+            .copied()
+            .unwrap_or(false);
         if ready {
             self.post_to(helper, command);
         } else if let Some(queue) = self.queued.get_mut(helper) {

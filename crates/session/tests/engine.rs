@@ -161,10 +161,15 @@ fn with_helpers(helpers: usize, steps: u64) -> TrainedModel {
     let mut engine = Engine::new();
     engine.handle(rebuild());
     if helpers > 0 {
-        engine.set_helpers(Some(Box::new(ThreadHelpers::spawn(helpers).expect("threads"))));
+        engine.set_helpers(Some(Box::new(
+            ThreadHelpers::spawn(helpers).expect("threads"),
+        )));
     }
     assert_eq!(engine.workers(), 1 + helpers as u32);
-    engine.handle(Command::TrainSteps { id: 1, count: steps });
+    engine.handle(Command::TrainSteps {
+        id: 1,
+        count: steps,
+    });
     let start = Instant::now();
     let mut done = false;
     while !done {

@@ -696,7 +696,11 @@ impl Loss {
         #[cfg(not(target_arch = "wasm32"))]
         {
             use rayon::prelude::*;
-            chunks.par_iter_mut().enumerate().map(evaluate_block).collect()
+            chunks
+                .par_iter_mut()
+                .enumerate()
+                .map(evaluate_block)
+                .collect()
         }
         #[cfg(target_arch = "wasm32")]
         chunks.iter_mut().enumerate().map(evaluate_block).collect()
