@@ -181,6 +181,11 @@ impl Animation {
     }
 
     fn record_with(&mut self, evaluator: &mut Evaluator) {
+        // A state of another system (the settings changed, the engine's
+        // new model is not in yet) is not evaluated: its model comes soon.
+        if self.neural.x.len() != 2 * evaluator.model.dof() {
+            return;
+        }
         let system = evaluator.model.system.clone();
         let design = evaluator.model.design.clone();
         if !self.neural.failed {

@@ -327,18 +327,16 @@ fn design_ui(ui: &mut Ui, state: &mut ExplorerState) {
         .on_hover_text(
             "λ: the weight of the complementary residual, which asks H_d for the stiffness G_d around q* (the matching equation leaves the potential part of H_d free). Larger λ pulls ∂H_d/∂q towards G_d (q − q*); 0 leaves the potential to the other residuals",
         );
-    if let Some(trainer) = &state.session.trainer {
-        ui.small(format!(
-            "reachable c: transient ≤ {:.3}, Lyapunov ≤ {}",
-            design.transient_bound(),
-            design
-                .lyapunov_bound(trainer.system())
-                .map_or("—".to_string(), |b| format!("{b:.3}"))
-        ))
-        .on_hover_text(
-            "The largest c each residual can meet with this J1. Transient: |det(I + J1)|^(1/n), the fastest decay any damping gives F_d. Lyapunov: the smallest eigenvalue of (I + J1)^-1 M(q)^-1, the p-curvature the matching equation fixes. Above either bound the residuals conflict, and Diagnostics warns",
-        );
-    }
+    ui.small(format!(
+        "reachable c: transient ≤ {:.3}, Lyapunov ≤ {}",
+        design.transient_bound(),
+        design
+            .lyapunov_bound(&state.settings.system)
+            .map_or("—".to_string(), |b| format!("{b:.3}"))
+    ))
+    .on_hover_text(
+        "The largest c each residual can meet with this J1. Transient: |det(I + J1)|^(1/n), the fastest decay any damping gives F_d. Lyapunov: the smallest eigenvalue of (I + J1)^-1 M(q)^-1, the p-curvature the matching equation fixes. Above either bound the residuals conflict, and Diagnostics warns",
+    );
     if design != state.settings.design {
         state.set_design(design);
     }
@@ -421,9 +419,7 @@ fn advanced_design_ui(ui: &mut Ui, state: &mut ExplorerState) {
         )
         .clicked()
     {
-        if let Some(trainer) = &state.session.trainer {
-            design.k_v = design.default_k_v(trainer.system());
-        }
+        design.k_v = design.default_k_v(&state.settings.system);
     }
     let mut comp_zero = design.comp_points == ResidualPoints::ZeroMomentum;
     let mut lyap_zero = design.lyap_points == ResidualPoints::ZeroMomentum;

@@ -1,0 +1,106 @@
+//! The explorer with training on a background thread, as `nidapbc gui`
+//! runs it: the UI keeps drawing while snapshots arrive late, and nothing
+//! that mixes the settings (already changed) with the trainer's snapshot
+//! (not yet) may break.
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use common::paused;
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+use nidapbc_explorer::driver::Place;
+use nidapbc_explorer::{ExplorerApp, ExplorerState};
+
+fn threaded_harness() -> Harness<'static, ExplorerApp> {
+    let mut state = ExplorerState::new(paused());
+    state.train_off_ui_thread();
+    assert_eq!(state.training_place(), Place::Thread);
+    Harness::builder()
+        .with_size(egui::vec2(1400.0, 900.0))
+        .with_accessibility_check(false)
+        .build_ui_state(
+            |ui, app: &mut ExplorerApp| app.ui_root(ui),
+            ExplorerApp::from_state(state),
+        )
+}
+
+/// Frames until `done` holds (the thread answers within milliseconds).
+fn frames_until(harness: &mut Harness<'_, ExplorerApp>, done: impl Fn(&ExplorerState) -> bool) {
+    let start = Instant::now();
+    while !done(&harness.state().state) {
+        harness.run_steps(1);
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the thread never answered"
+        );
+    }
+}
+
+#[test]
+fn presets_switch_while_the_thread_trains() {
+    let mut harness = threaded_harness();
+    harness.run_steps(1);
+    harness.get_by_label("Train").click();
+    frames_until(&mut harness, |s| {
+        s.session.trainer.as_ref().is_some_and(|t| t.steps() >= 5)
+    });
+    // Each click changes the settings at once and the trainer a few
+    // frames later; every frame in between draws both.
+    for label in [
+        "Double pendulum, J1 = diag(-0.5)",
+        "Pendulum, J1 = 1.0",
+        "Double pendulum, J1 = diag(1.0), c = 0.15",
+        "Pendulum, J1 = -0.5",
+    ] {
+        harness.get_by_label(label).click();
+        harness.run_steps(1);
+        let dof = harness.state().state.settings.system.dof();
+        frames_until(&mut harness, |s| {
+            s.session
+                .trainer
+                .as_ref()
+                .is_some_and(|t| t.system().dof() == dof && t.steps() >= 3)
+        });
+    }
+    let state = &harness.state().state;
+    assert_eq!(state.training_place(), Place::Thread);
+    assert_eq!(
+        state
+            .session
+            .trainer
+            .as_ref()
+            .map(|t| t.design().j1[(0, 0)]),
+        Some(-0.5)
+    );
+    let status: serde_json::Value =
+        serde_json::from_str(&state.status_json()).expect("status is JSON");
+    assert_eq!(status["training_on"], "thread");
+}
+
+#[test]
+fn train_steps_on_the_thread_gives_the_frames_weights() {
+    // The same steps in the frame and on the thread: identical files.
+    let in_frame = {
+        let mut state = ExplorerState::new(paused());
+        let id = state.train_steps(12);
+        let start = Instant::now();
+        while !state.session.completed_requests.contains(&id) {
+            state.tick(0.016);
+            assert!(start.elapsed() < Duration::from_secs(60));
+        }
+        state.export_weights().expect("a model")
+    };
+    let mut state = ExplorerState::new(paused());
+    state.train_off_ui_thread();
+    let id = state.train_steps(12);
+    let start = Instant::now();
+    while !state.session.completed_requests.contains(&id) {
+        state.tick(0.016);
+        std::thread::sleep(Duration::from_millis(2));
+        assert!(start.elapsed() < Duration::from_secs(60));
+    }
+    assert_eq!(state.session.trainer.as_ref().map(|t| t.steps()), Some(12));
+    assert_eq!(state.export_weights().expect("a model"), in_frame);
+}
