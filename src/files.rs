@@ -76,14 +76,20 @@ fn open_picker(state: &mut ExplorerState) {
 
 fn share(ctx: &Context, state: &mut ExplorerState) {
     let fragment = SharedDesign::from_settings(&state.settings).to_fragment();
+    copy_link(ctx, state, &fragment, "this design");
+}
+
+/// Puts `#fragment` in the address bar (in the browser) and the link on
+/// the clipboard, and says so: "Link to {what} copied …".
+pub fn copy_link(ctx: &Context, state: &mut ExplorerState, fragment: &str, what: &str) {
     #[cfg(target_arch = "wasm32")]
-    let link = super::web::set_fragment(&fragment).unwrap_or_else(|_| format!("#{fragment}"));
+    let link = super::web::set_fragment(fragment).unwrap_or_else(|_| format!("#{fragment}"));
     #[cfg(not(target_arch = "wasm32"))]
     let link = format!("#{fragment}");
     ctx.copy_text(link);
     state.notice(
         Level::Info,
-        "Link to this design copied to the clipboard (and set in the address bar)".into(),
+        format!("Link to {what} copied to the clipboard (and set in the address bar)"),
     );
 }
 

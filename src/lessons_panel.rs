@@ -6,7 +6,6 @@ use egui::{Context, Id, RichText, Ui};
 
 use super::lessons::{LessonProgress, LESSONS};
 use super::method_window;
-use super::notices::Level;
 use super::share;
 use super::state::ExplorerState;
 
@@ -125,16 +124,6 @@ fn lesson_ui(ui: &mut Ui, state: &mut ExplorerState, progress: LessonProgress) {
 
 fn copy_link(ctx: &Context, state: &mut ExplorerState, progress: LessonProgress) {
     let fragment = share::lesson_fragment(progress.index);
-    #[cfg(target_arch = "wasm32")]
-    let link = super::web::set_fragment(&fragment).unwrap_or_else(|_| format!("#{fragment}"));
-    #[cfg(not(target_arch = "wasm32"))]
-    let link = format!("#{fragment}");
-    ctx.copy_text(link);
-    state.notice(
-        Level::Info,
-        format!(
-            "Link to lesson {} copied to the clipboard",
-            progress.number()
-        ),
-    );
+    let what = format!("lesson {}", progress.number());
+    super::files::copy_link(ctx, state, &fragment, &what);
 }

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{paused, steps, total_loss, trainer};
+use common::{harness_from, paused, steps, total_loss, trainer};
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use nidapbc_explorer::lessons::LESSONS;
@@ -14,17 +14,6 @@ use nidapbc_explorer::{ExplorerApp, ExplorerState, Settings};
 
 /// Frames of training where a lesson's loss must fall (4 ms each).
 const TRAINING_FRAMES: usize = 40;
-
-/// The app from `state` in the common harness's 1400 × 900 window.
-fn harness_from(state: ExplorerState) -> Harness<'static, ExplorerApp> {
-    Harness::builder()
-        .with_size(egui::vec2(1400.0, 900.0))
-        .with_accessibility_check(false)
-        .build_ui_state(
-            |ui, app: &mut ExplorerApp| app.ui_root(ui),
-            ExplorerApp::from_state(state),
-        )
-}
 
 /// Clicks, then runs the frames a new window needs to show (the click, its
 /// sizing pass, the first drawn frame).

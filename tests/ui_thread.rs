@@ -7,7 +7,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::paused;
+use common::{harness_from, paused};
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use nidapbc_explorer::driver::Place;
@@ -17,13 +17,7 @@ fn threaded_harness() -> Harness<'static, ExplorerApp> {
     let mut state = ExplorerState::new(paused());
     state.train_off_ui_thread();
     assert_eq!(state.training_place(), Place::Thread);
-    Harness::builder()
-        .with_size(egui::vec2(1400.0, 900.0))
-        .with_accessibility_check(false)
-        .build_ui_state(
-            |ui, app: &mut ExplorerApp| app.ui_root(ui),
-            ExplorerApp::from_state(state),
-        )
+    harness_from(state)
 }
 
 /// Frames until `done` holds (the thread answers within milliseconds).

@@ -6,17 +6,22 @@
 
 use egui_kittest::Harness;
 use nidapbc_explorer::trainer_view::TrainerView;
-use nidapbc_explorer::{ExplorerApp, Settings};
+use nidapbc_explorer::{ExplorerApp, ExplorerState, Settings};
 
 /// The app with these settings in a 1400 × 900 window, one `ui_root` per
 /// frame.
 pub fn harness(settings: Settings) -> Harness<'static, ExplorerApp> {
+    harness_from(ExplorerState::new(settings))
+}
+
+/// The app from `state` in the same window.
+pub fn harness_from(state: ExplorerState) -> Harness<'static, ExplorerApp> {
     Harness::builder()
         .with_size(egui::vec2(1400.0, 900.0))
         .with_accessibility_check(false)
         .build_ui_state(
             |ui, app: &mut ExplorerApp| app.ui_root(ui),
-            ExplorerApp::from_settings(settings),
+            ExplorerApp::from_state(state),
         )
 }
 
