@@ -163,6 +163,23 @@ impl Animation {
         self.refreshed = Some(Instant::now());
     }
 
+    /// Share of the recorded samples of each run (neural, baseline) where
+    /// some torque sits on the limit; zero without a limit.
+    pub fn saturated_share(&self) -> (f64, f64) {
+        let Some(limit) = self.torque_limit else {
+            return (0.0, 0.0);
+        };
+        let share = |run: &Run| {
+            let on_limit = run
+                .samples
+                .iter()
+                .filter(|s| s.u.iter().any(|u| u.abs() >= limit.abs() * (1.0 - 1e-12)))
+                .count();
+            on_limit as f64 / run.samples.len().max(1) as f64
+        };
+        (share(&self.neural), share(&self.baseline))
+    }
+
     /// Whether the neural controller's weights are due for a refresh.
     pub fn wants_model(&self) -> bool {
         self.refreshed

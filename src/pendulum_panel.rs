@@ -2,8 +2,8 @@
 //! state, and their `q(t)`, `p(t)`, `u(t)`, `H_d(t)`. Drag a pendulum to set
 //! a new initial state; both restart together when it is let go.
 
-use egui::{Color32, Painter, Pos2, Rect, Sense, Stroke, Ui, Vec2};
-use egui_plot::{HoverPosition, Line, LineStyle, Plot, PlotPoints};
+use egui::{Color32, DragValue, Painter, Pos2, Rect, Sense, Stroke, Ui, Vec2};
+use egui_plot::{HLine, HoverPosition, Line, LineStyle, Plot, PlotPoints};
 
 use super::animation::{Run, Sample};
 use super::state::ExplorerState;
@@ -55,11 +55,61 @@ fn pendulum_controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
             state.set_playback_rate(rate);
         }
     });
+    torque_limit_ui(ui, state);
     let t = state.session.animation.t_s;
     ui.small(format!(
         "t = {t:.1} s · drag a pendulum to set a new start, let go to release both"
     ))
     .on_hover_text("Simulated time since the runs last started");
+}
+
+/// The motors' torque limit: none, or a limit in N·m on every joint that
+/// saturates both controllers in the animation and the map's runs.
+fn torque_limit_ui(ui: &mut Ui, state: &mut ExplorerState) {
+    ui.horizontal(|ui| {
+        let current = state.settings.torque_limit;
+        let mut limited = current.is_some();
+        let mut limit = current.unwrap_or(15.0);
+        ui.checkbox(&mut limited, "torque limit").on_hover_text(
+            "Real motors saturate: with a limit every torque is clipped to ±limit (N·m, each joint) in both runs and in the runs drawn over the landscape. The u(t) plot shows the limit and where a run sits on it; the energy-shaping guarantee holds only while no torque saturates",
+        );
+        if limited {
+            ui.add(
+                DragValue::new(&mut limit)
+                    .range(0.1..=limits_max_torque())
+                    .speed(0.2)
+                    .suffix(" N·m"),
+            )
+            .on_hover_text("The limit on each joint's torque, N·m");
+            let saturated = state.session.animation.saturated_share();
+            ui.small(format!(
+                "saturated {:.0} % (neural), {:.0} % (baseline) of this run",
+                saturated.0 * 100.0,
+                saturated.1 * 100.0
+            ))
+            .on_hover_text("Share of the recorded samples of each run where some torque sits on the limit");
+        }
+        let wanted = limited.then_some(limit);
+        if wanted != current {
+            state.set_torque_limit(wanted);
+        }
+    });
+}
+
+/// The torque limit, dotted at ±limit, in the u(t) plot.
+fn torque_limit_lines(plot_ui: &mut egui_plot::PlotUi<'_>, limit: Option<f64>) {
+    for bound in limit.into_iter().flat_map(|l| [l, -l]) {
+        plot_ui.hline(
+            HLine::new("torque limit", bound)
+                .color(Color32::from_gray(150))
+                .style(LineStyle::dotted_dense()),
+        );
+    }
+}
+
+/// The largest torque limit offered, N·m.
+fn limits_max_torque() -> f64 {
+    1000.0
 }
 
 pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
@@ -240,6 +290,7 @@ fn unit_of(title: &str) -> &str {
 /// `q(t)`, `p(t)`, `u(t)` and `H_d(t)` of both runs.
 pub fn time_plots_ui(ui: &mut Ui, state: &ExplorerState) {
     let n = state.dof();
+    let torque_limit = state.settings.torque_limit;
     let animation = &state.session.animation;
     let height = ((ui.max_rect().height() - 8.0) / 2.0).max(60.0);
     let width = ((ui.max_rect().width() - 6.0) / 2.0).max(80.0);
@@ -299,6 +350,9 @@ pub fn time_plots_ui(ui: &mut Ui, state: &ExplorerState) {
                             HoverPosition::Elsewhere { .. } => None,
                         })
                         .show(ui, |plot_ui| {
+                            if title.starts_with("u ") {
+                                torque_limit_lines(plot_ui, torque_limit);
+                            }
                             for channel in 0..*channels {
                                 let suffix = if *channels > 1 {
                                     format!(" {}", channel + 1)

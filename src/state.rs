@@ -55,6 +55,9 @@ pub struct Settings {
     /// Web Workers that train in the browser (the trainer and its
     /// helpers); 0: one per core but one, at most [`MAX_AUTO_WORKERS`].
     pub workers: u32,
+    /// The motors' limit on every torque, N·m (`None`: no limit): it
+    /// saturates both controllers in the animation and the map's runs.
+    pub torque_limit: Option<f64>,
 }
 
 impl Default for Settings {
@@ -81,6 +84,7 @@ impl Settings {
             loop_after_s: 12.0,
             initial_state,
             workers: 0,
+            torque_limit: None,
         }
     }
 
@@ -174,6 +178,7 @@ impl ExplorerState {
             session: Session::default(),
         };
         state.rebuild_trainer(None);
+        state.set_torque_limit(state.settings.torque_limit);
         state
     }
 
@@ -189,6 +194,7 @@ impl ExplorerState {
             .and_then(|text| weights::from_json(&text).ok())
             .filter(|model| model.system == self.settings.system);
         self.rebuild_trainer(warm);
+        self.set_torque_limit(self.settings.torque_limit);
         self
     }
 
@@ -253,6 +259,7 @@ impl ExplorerState {
         }
         self.send(Command::SetSlice(self.settings.slice));
         self.send(Command::SetLiveCheck(self.session.analysis.metrics_enabled));
+        self.send(Command::SetTorqueLimit(self.settings.torque_limit));
         self.send_worker_count();
     }
 
@@ -576,6 +583,15 @@ impl ExplorerState {
         self.send(Command::SetLiveCheck(enabled));
     }
 
+    /// The motors' torque limit, N·m (`None`: none); a negative or
+    /// non-finite limit counts as none.
+    pub fn set_torque_limit(&mut self, limit: Option<f64>) {
+        let limit = limit.filter(|l| l.is_finite() && *l > 0.0);
+        self.settings.torque_limit = limit;
+        self.session.animation.torque_limit = limit;
+        self.send(Command::SetTorqueLimit(limit));
+    }
+
     /// Animation speed relative to real time.
     pub fn set_playback_rate(&mut self, rate: f64) {
         self.settings.playback_rate = rate;
@@ -622,6 +638,7 @@ impl ExplorerState {
         self.settings = settings;
         self.rebuild_trainer(None);
         self.send(Command::SetSlice(self.settings.slice));
+        self.set_torque_limit(self.settings.torque_limit);
     }
 
     /// Queues a file for import; the next frame imports it.

@@ -244,3 +244,39 @@ fn quick_size_makes_the_double_pendulum_light_and_full_restores_it() {
         Optimizer::GaussNewton
     );
 }
+
+#[test]
+fn the_torque_limit_control_saturates_both_runs() {
+    let mut harness = harness(paused());
+    harness.run_steps(1);
+    harness.get_by_label("torque limit").click();
+    harness.run_steps(2);
+    let state = &harness.state().state;
+    assert_eq!(state.settings.torque_limit, Some(15.0), "the default limit");
+    assert_eq!(state.session.animation.torque_limit, Some(15.0));
+    // A limit the pendulum needs more than: every recorded torque sits
+    // within it, and some on it.
+    harness.state_mut().state.set_torque_limit(Some(2.0));
+    harness.state_mut().state.restart_animation();
+    for _ in 0..30 {
+        harness.state_mut().state.tick(0.05);
+    }
+    let animation = &harness.state().state.session.animation;
+    for run in [&animation.neural, &animation.baseline] {
+        assert!(run.samples.len() > 5);
+        for sample in &run.samples {
+            assert!(
+                sample.u.iter().all(|u| u.abs() <= 2.0 + 1e-12),
+                "{:?}",
+                sample.u
+            );
+        }
+    }
+    let (neural, baseline) = animation.saturated_share();
+    assert!(neural > 0.0 && baseline > 0.0, "{neural} {baseline}");
+    // Off again: no limit anywhere.
+    harness.get_by_label("torque limit").click();
+    harness.run_steps(2);
+    assert_eq!(harness.state().state.settings.torque_limit, None);
+    assert_eq!(harness.state().state.session.animation.torque_limit, None);
+}

@@ -3,8 +3,8 @@
 //! rows with the share of the CPU's FMA peak, read from `/proc/cpuinfo`.
 
 use nidapbc_core::bench::{
-    control_benchmark, forward_benchmark, gauss_newton_benchmark, solve_benchmark, step_benchmark,
-    BenchKind, BenchRow, SOLVE_CAP_S,
+    closed_loop_benchmark, control_benchmark, forward_benchmark, gauss_newton_benchmark,
+    solve_benchmark, step_benchmark, BenchKind, BenchRow, SOLVE_CAP_S,
 };
 use nidapbc_core::plant::System;
 use nidapbc_core::solve::CheckCadence;
@@ -223,6 +223,11 @@ fn micro_benchmarks(quick: bool, emit: &mut dyn FnMut(BenchRow)) {
         emit(control_benchmark(system, repeats));
     }
     for system in &systems {
+        for row in closed_loop_benchmark(system, 64, if quick { 20 } else { 60 }) {
+            emit(row);
+        }
+    }
+    for system in &systems {
         for row in gauss_newton_benchmark(system, if quick { 2 } else { 5 }) {
             emit(row);
         }
@@ -362,6 +367,7 @@ fn print_row(row: &BenchRow, peak: Option<&PeakEstimate>) {
         BenchKind::Control => "control",
         BenchKind::Solve => "solve",
         BenchKind::GaussNewton => "gn",
+        BenchKind::ClosedLoop => "sim",
     };
     let percent = match (row.gflops, peak) {
         (Some(g), Some(p)) => {
@@ -369,10 +375,10 @@ fn print_row(row: &BenchRow, peak: Option<&PeakEstimate>) {
         }
         _ => None,
     };
-    let case = if row.bench == BenchKind::Control {
-        "u(x)+RK4 step"
-    } else {
-        "-"
+    let case = match (row.bench, row.case.as_deref()) {
+        (BenchKind::Control, _) => "u(x)+RK4 step",
+        (BenchKind::ClosedLoop, Some(case)) => case,
+        _ => "-",
     };
     println!(
         "{:<8} {:<16} {:<15} {:>6} {:>7} {} {} {} {} {} {:>8}",

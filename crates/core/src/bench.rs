@@ -89,6 +89,9 @@ pub enum BenchKind {
     /// One part of a Gauss–Newton iteration (rows and Jacobian, `JᵀJ`,
     /// the damped solve) at the shipped defaults.
     GaussNewton,
+    /// One RK4 step of many closed-loop runs under the neural controller,
+    /// one run at a time or batched ([`crate::sim::BatchSimulation`]).
+    ClosedLoop,
 }
 
 /// One benchmark result; fields that do not apply to a kind are omitted
@@ -371,6 +374,60 @@ pub fn control_benchmark(system: &System, repeats: usize) -> BenchRow {
         };
     });
     BenchRow::new(BenchKind::Control, system).with_timing(seconds, 1, 0.0, repeats)
+}
+
+/// One RK4 step of `runs` closed-loop runs under the neural controller
+/// (from states spread over `Ω`), one run at a time and batched: two rows,
+/// medians of `repeats` steps, `points` = runs.
+pub fn closed_loop_benchmark(system: &System, runs: usize, repeats: usize) -> Vec<BenchRow> {
+    let (design, nets, theta) = default_setup(system);
+    let model = TrainedModel {
+        system: system.clone(),
+        design: design.clone(),
+        nets,
+        theta,
+        record: TrainingRecord::default(),
+    };
+    let d = 2 * system.dof();
+    let x0s: Vec<Vec<f64>> = (0..runs)
+        .map(|k| {
+            let offset: Vec<f64> = (0..d)
+                .map(|i| 0.8 * (((k * (i + 3) + i) % 17) as f64 / 8.0 - 1.0))
+                .collect();
+            design.state_from_offset(&offset)
+        })
+        .collect();
+    // Untrained weights need not stabilise: every repeat starts again from
+    // the same states, one step each (what is timed is the step).
+    let config = crate::sim::SimConfig {
+        t_end_s: 0.01,
+        ..crate::sim::SimConfig::default()
+    };
+    let mut evaluator = model.evaluator();
+    let one_at_a_time = time_median(repeats, || {
+        for x0 in &x0s {
+            let mut run = crate::sim::Simulation::new(x0, &config);
+            run.advance(system, 1, |x| evaluator.control(x), |_| 0.0);
+        }
+    });
+    let batched = time_median(repeats, || {
+        let mut batch = crate::sim::BatchSimulation::new(&x0s, &config);
+        batch.advance(
+            system,
+            1,
+            |xs| evaluator.controls(xs),
+            |xs| vec![0.0; xs.len() / d],
+        );
+    });
+    [("one at a time", one_at_a_time), ("batched", batched)]
+        .into_iter()
+        .map(|(case, seconds)| {
+            let mut row = BenchRow::new(BenchKind::ClosedLoop, system)
+                .with_timing(seconds, runs, 0.0, repeats);
+            row.case = Some(case.to_string());
+            row
+        })
+        .collect()
 }
 
 /// The parts of one Gauss–Newton iteration at the shipped defaults of a

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::design::spec_initial_offsets;
 use crate::model::{baseline_control, baseline_energy, Evaluator, TrainedModel};
 use crate::nn::kernel::{gradient_channel, hessian_channel, Order, Workspace, VALUE_CHANNEL};
-use crate::sim::{distance, neural_energy, SimConfig, Simulation, Trajectory};
+use crate::sim::{distance, BatchSimulation, SimConfig, Trajectory};
 
 /// Thresholds of SPEC §7.
 pub const MATCHING_TOLERANCE: f64 = 1e-2;
@@ -204,10 +204,10 @@ pub struct CheckJob {
     minimiser: Vec<f64>,
     points_not_above_star: usize,
     psd_count: usize,
-    /// Neural and baseline run per initial condition.
-    runs: Vec<(Simulation, Simulation)>,
-    /// Initial condition being simulated.
-    run_cursor: usize,
+    /// The neural runs from every initial condition, stepped together
+    /// (one batched forward pass per RK4 stage), then the baseline's.
+    neural_runs: BatchSimulation,
+    baseline_runs: BatchSimulation,
 }
 
 impl CheckJob {
@@ -216,16 +216,10 @@ impl CheckJob {
         let x_star = model.design.x_star();
         let mut evaluator = model.evaluator();
         let star = evaluator.desired_energy(&x_star);
-        let runs = config
+        let x0s: Vec<Vec<f64>> = config
             .initial_offsets
             .iter()
-            .map(|offset| {
-                let x0 = model.design.state_from_offset(offset);
-                (
-                    Simulation::new(&x0, &config.sim),
-                    Simulation::new(&x0, &config.sim),
-                )
-            })
+            .map(|offset| model.design.state_from_offset(offset))
             .collect();
         Self {
             energy_evaluator: evaluator.clone(),
@@ -243,8 +237,8 @@ impl CheckJob {
             minimiser: x_star,
             points_not_above_star: 0,
             psd_count: 0,
-            runs,
-            run_cursor: 0,
+            neural_runs: BatchSimulation::new(&x0s, &config.sim),
+            baseline_runs: BatchSimulation::new(&x0s, &config.sim),
             model,
             config,
         }
@@ -273,12 +267,7 @@ impl CheckJob {
     /// Work done, in [0, 1] (the grid counts for 30 %, the runs for 70 %).
     pub fn progress(&self) -> f64 {
         let grid_part = self.cursor as f64 / self.grid_points().max(1) as f64;
-        let runs_part = self
-            .runs
-            .iter()
-            .map(|(neural, baseline)| 0.5 * (neural.progress() + baseline.progress()))
-            .sum::<f64>()
-            / self.runs.len().max(1) as f64;
+        let runs_part = 0.5 * (self.neural_runs.progress() + self.baseline_runs.progress());
         0.3 * grid_part + 0.7 * runs_part
     }
 
@@ -288,30 +277,33 @@ impl CheckJob {
             self.advance_grid();
             return false;
         }
-        let Some((neural, baseline)) = self.runs.get_mut(self.run_cursor) else {
-            return true;
-        };
         let system = &self.model.system;
-        if !neural.is_finished() {
+        if !self.neural_runs.is_finished() {
             let (control, energy) = (&mut self.evaluator, &mut self.energy_evaluator);
-            neural.advance(
+            self.neural_runs.advance(
                 system,
                 SIM_PIECE_STEPS,
-                |x| control.control(x),
-                |x| neural_energy(energy, x),
+                |xs| control.controls(xs),
+                |xs| energy.h_d_values(xs),
             );
-        } else if !baseline.is_finished() {
-            let design = &self.model.design;
-            baseline.advance(
-                system,
-                SIM_PIECE_STEPS,
-                |x| baseline_control(system, design, x),
-                |x| baseline_energy(system, design, x),
-            );
-        } else {
-            self.run_cursor += 1;
+            return false;
         }
-        self.run_cursor >= self.runs.len()
+        let design = &self.model.design;
+        let d = 2 * system.dof();
+        self.baseline_runs.advance(
+            system,
+            SIM_PIECE_STEPS,
+            |xs| {
+                xs.chunks_exact(d)
+                    .map(|x| baseline_control(system, design, x))
+                    .collect()
+            },
+            |xs| {
+                xs.chunks_exact(d)
+                    .map(|x| baseline_energy(system, design, x))
+                    .collect()
+            },
+        )
     }
 
     fn advance_grid(&mut self) {
@@ -377,8 +369,10 @@ impl CheckJob {
             .map(|((m, s), c)| (m - s).abs() / c)
             .fold(0.0, f64::max);
         let closed_loop: Vec<ClosedLoopCase> = self
-            .runs
+            .neural_runs
+            .runs()
             .iter()
+            .zip(self.baseline_runs.runs())
             .map(|(neural, baseline)| {
                 let x0 = neural.trajectory().x.first().cloned().unwrap_or_default();
                 let finished = neural.is_finished() && baseline.is_finished();

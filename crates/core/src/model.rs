@@ -153,6 +153,43 @@ impl Evaluator {
         self.control_from_grad(x, &h_d_grad)
     }
 
+    /// [`Evaluator::control`] at many states (`points × 2n`): one batched
+    /// forward pass of each network for all of them.
+    pub fn controls(&mut self, x: &[f64]) -> Vec<DVector<f64>> {
+        let n = self.model.dof();
+        let d = 2 * n;
+        let (theta_h, theta_r) = self.model.nets.split(&self.model.theta);
+        self.model
+            .nets
+            .h_a
+            .forward(theta_h, x, Order::Gradient, &mut self.h_a_ws);
+        self.model
+            .nets
+            .r2
+            .forward(theta_r, x, Order::Value, &mut self.r2_ws);
+        let design = &self.model.design;
+        let damping = self.model.system.damping();
+        let a = design.interconnection();
+        x.chunks_exact(d)
+            .enumerate()
+            .map(|(k, state)| {
+                let h_grad = self.model.system.plant().energy_grad(state);
+                let h_d_grad = DVector::from_fn(d, |j, _| {
+                    h_grad[j] + self.h_a_ws.output(gradient_channel(j), k, 0)
+                });
+                let r2 = r2_from_output(self.r2_ws.point_outputs(VALUE_CHANNEL, k), n);
+                let dhd_dq = h_d_grad.rows(0, n);
+                let dhd_dp = h_d_grad.rows(n, n);
+                let dh_dq = h_grad.rows(0, n);
+                let dh_dp = h_grad.rows(n, n);
+                -a.transpose() * dhd_dq
+                    + (&design.j2 - damping - r2) * dhd_dp
+                    + dh_dq
+                    + damping * dh_dp
+            })
+            .collect()
+    }
+
     /// [`Evaluator::control`] with `∇H_d(x)` already at hand (from
     /// [`Evaluator::desired_energy`], say).
     pub fn control_from_grad(&mut self, x: &[f64], h_d_grad: &DVector<f64>) -> DVector<f64> {

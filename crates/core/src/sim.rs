@@ -273,3 +273,170 @@ pub fn simulate_baseline(
         |x| baseline_energy(system, design, x),
     )
 }
+
+/// Many closed-loop runs under one controller, stepped in lockstep: every
+/// RK4 stage asks the controller for the torques of all running states at
+/// once (`controls`: states `k × 2n` in, one torque each out), so a neural
+/// controller runs one batched forward pass per stage instead of one per
+/// run. Each run's trajectory is that of its own [`Simulation`]; like it,
+/// a batch can be advanced a few steps at a time.
+#[derive(Clone, Debug)]
+pub struct BatchSimulation {
+    runs: Vec<Simulation>,
+}
+
+impl BatchSimulation {
+    pub fn new(x0s: &[Vec<f64>], config: &SimConfig) -> Self {
+        Self {
+            runs: x0s.iter().map(|x0| Simulation::new(x0, config)).collect(),
+        }
+    }
+
+    pub fn is_finished(&self) -> bool {
+        self.runs.iter().all(Simulation::is_finished)
+    }
+
+    /// Fraction of the horizon simulated, in [0, 1] (the mean of the runs).
+    pub fn progress(&self) -> f64 {
+        let sum: f64 = self.runs.iter().map(Simulation::progress).sum();
+        sum / self.runs.len().max(1) as f64
+    }
+
+    pub fn runs(&self) -> &[Simulation] {
+        &self.runs
+    }
+
+    pub fn into_trajectories(self) -> Vec<Trajectory> {
+        self.runs
+            .into_iter()
+            .map(Simulation::into_trajectory)
+            .collect()
+    }
+
+    /// Takes up to `max_steps` RK4 steps of every running state under
+    /// `controls`; `energies` gives the desired energies to record (states
+    /// `k × 2n` in). Returns whether every run has finished.
+    pub fn advance(
+        &mut self,
+        system: &System,
+        max_steps: usize,
+        mut controls: impl FnMut(&[f64]) -> Vec<DVector<f64>>,
+        mut energies: impl FnMut(&[f64]) -> Vec<f64>,
+    ) -> bool {
+        let plant = system.plant();
+        let mut taken = 0;
+        while taken < max_steps {
+            let active: Vec<usize> = (0..self.runs.len())
+                .filter(|&i| !self.runs[i].finished)
+                .collect();
+            let Some(&first) = active.first() else {
+                break;
+            };
+            let config = self.runs[first].config.clone();
+            let limit = config.torque_limit;
+            let mut inputs = |states: &[&DVector<f64>]| -> Vec<DVector<f64>> {
+                let stacked: Vec<f64> = states.iter().flat_map(|x| x.iter().copied()).collect();
+                controls(&stacked)
+                    .into_iter()
+                    .map(|u| saturate(u, limit))
+                    .collect()
+            };
+            let states: Vec<&DVector<f64>> = active.iter().map(|&i| &self.runs[i].x).collect();
+            let torques = inputs(&states);
+            // What `Simulation::advance` does before its RK4 step, per run.
+            let mut recorded = Vec::new();
+            let mut stepping = Vec::new();
+            for (&i, u) in active.iter().zip(torques) {
+                let run = &mut self.runs[i];
+                let t = run.step as f64 * run.config.dt_s;
+                if is_blown_up(run.x.as_slice()) || u.iter().any(|v| !v.is_finite()) {
+                    run.trajectory.failure = Some(SimFailure::BlewUp { t_s: t });
+                    run.finished = true;
+                    continue;
+                }
+                if run.step.is_multiple_of(run.config.record_every.max(1)) || run.step == run.steps
+                {
+                    run.trajectory.t_s.push(t);
+                    run.trajectory.x.push(run.x.as_slice().to_vec());
+                    run.trajectory.u.push(u.as_slice().to_vec());
+                    recorded.push(i);
+                }
+                if run.step == run.steps {
+                    run.finished = true;
+                    continue;
+                }
+                stepping.push((i, u));
+            }
+            if !recorded.is_empty() {
+                let stacked: Vec<f64> = recorded
+                    .iter()
+                    .flat_map(|&i| self.runs[i].x.iter().copied())
+                    .collect();
+                for (&i, h_d) in recorded.iter().zip(energies(&stacked)) {
+                    self.runs[i].trajectory.h_d.push(h_d);
+                }
+            }
+            if stepping.is_empty() {
+                continue;
+            }
+            // `rk4_step`, stage by stage over all stepping runs.
+            let dt = config.dt_s;
+            let field =
+                |x: &DVector<f64>, u: &DVector<f64>| plant.dynamics(x.as_slice(), u.as_slice());
+            let x0: Vec<DVector<f64>> = stepping
+                .iter()
+                .map(|(i, _)| self.runs[*i].x.clone())
+                .collect();
+            let k1: Vec<DVector<f64>> = x0
+                .iter()
+                .zip(&stepping)
+                .map(|(x, (_, u))| field(x, u))
+                .collect();
+            let x2: Vec<DVector<f64>> = x0
+                .iter()
+                .zip(&k1)
+                .map(|(x, k)| x + k * (0.5 * dt))
+                .collect();
+            let u2 = inputs(&x2.iter().collect::<Vec<_>>());
+            let k2: Vec<DVector<f64>> = x2.iter().zip(&u2).map(|(x, u)| field(x, u)).collect();
+            let x3: Vec<DVector<f64>> = x0
+                .iter()
+                .zip(&k2)
+                .map(|(x, k)| x + k * (0.5 * dt))
+                .collect();
+            let u3 = inputs(&x3.iter().collect::<Vec<_>>());
+            let k3: Vec<DVector<f64>> = x3.iter().zip(&u3).map(|(x, u)| field(x, u)).collect();
+            let x4: Vec<DVector<f64>> = x0.iter().zip(&k3).map(|(x, k)| x + k * dt).collect();
+            let u4 = inputs(&x4.iter().collect::<Vec<_>>());
+            for (slot, (i, _)) in stepping.iter().enumerate() {
+                let k4 = field(&x4[slot], &u4[slot]);
+                let run = &mut self.runs[*i];
+                run.x = &x0[slot]
+                    + (k1[slot].clone() + &k2[slot] * 2.0 + &k3[slot] * 2.0 + k4) * (dt / 6.0);
+                run.step += 1;
+            }
+            taken += 1;
+        }
+        self.is_finished()
+    }
+}
+
+/// Every run of `x0s` under the Neural IDA-PBC law, batched
+/// ([`BatchSimulation`]); the same trajectories as [`simulate_neural`] on
+/// each.
+pub fn simulate_neural_batch(
+    evaluator: &mut Evaluator,
+    x0s: &[Vec<f64>],
+    config: &SimConfig,
+) -> Vec<Trajectory> {
+    let system = evaluator.model.system.clone();
+    let mut energy_eval = evaluator.clone();
+    let mut batch = BatchSimulation::new(x0s, config);
+    batch.advance(
+        &system,
+        usize::MAX,
+        |xs| evaluator.controls(xs),
+        |xs| energy_eval.h_d_values(xs),
+    );
+    batch.into_trajectories()
+}

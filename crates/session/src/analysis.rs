@@ -81,6 +81,13 @@ pub struct Analysis {
     metrics_job: Option<RunningCheck>,
     /// Whether the live check runs (it costs a little every frame).
     pub metrics_enabled: bool,
+    /// The map must be computed again though its step has not changed.
+    map_outdated: bool,
+    /// Maps finished so far (which one `map` is).
+    pub maps_finished: u64,
+    /// Torque limit of the map's closed-loop runs, N·m (the live check
+    /// runs without: it checks the design, not the motors).
+    pub torque_limit: Option<f64>,
 }
 
 impl Default for Analysis {
@@ -92,6 +99,9 @@ impl Default for Analysis {
             metrics: None,
             metrics_job: None,
             metrics_enabled: true,
+            torque_limit: None,
+            map_outdated: false,
+            maps_finished: 0,
         }
     }
 }
@@ -109,10 +119,12 @@ impl Analysis {
         self.map_started = None;
     }
 
-    /// Forces the map to be recomputed soon (a new slice was chosen).
+    /// Forces the map to be recomputed soon (a new slice was chosen, a
+    /// torque limit set), even of the same step.
     pub fn refresh_map(&mut self) {
         self.map_job = None;
         self.map_started = None;
+        self.map_outdated = true;
     }
 
     /// Does up to `budget` of work; a new map is of `slice`. `model` is
@@ -128,9 +140,10 @@ impl Analysis {
         let due = self
             .map_started
             .is_none_or(|t| t.elapsed().as_secs_f64() >= MAP_REFRESH_S);
-        let stale = self.map.as_ref().is_none_or(|m| m.at_step != step);
+        let stale = self.map_outdated || self.map.as_ref().is_none_or(|m| m.at_step != step);
         if self.map_job.is_none() && due && stale {
-            self.map_job = Some(MapJob::new(model(), step, slice));
+            self.map_outdated = false;
+            self.map_job = Some(MapJob::new(model(), step, slice, self.torque_limit));
             self.map_started = Some(Instant::now());
         }
         if self.metrics_enabled && self.metrics_job.is_none() {
@@ -178,6 +191,7 @@ impl Analysis {
             };
             if job.advance() {
                 self.map = self.map_job.take().map(MapJob::finish);
+                self.maps_finished += 1;
             }
         }
     }
@@ -185,7 +199,8 @@ impl Analysis {
     /// Whether nothing is left to do for the model at `step`: no job runs
     /// and the map (and the check, if enabled) are of that step.
     pub fn is_idle(&self, step: u64) -> bool {
-        let map_current = self.map.as_ref().is_some_and(|m| m.at_step == step);
+        let map_current =
+            !self.map_outdated && self.map.as_ref().is_some_and(|m| m.at_step == step);
         let metrics_current =
             !self.metrics_enabled || self.metrics.as_ref().is_some_and(|m| m.at_step == step);
         self.map_job.is_none() && self.metrics_job.is_none() && map_current && metrics_current
@@ -200,7 +215,7 @@ impl Analysis {
 }
 
 impl MapJob {
-    fn new(model: TrainedModel, at_step: u64, slice: Slice) -> Self {
+    fn new(model: TrainedModel, at_step: u64, slice: Slice, torque_limit: Option<f64>) -> Self {
         let n = model.dof();
         let axes = slice.axes(n);
         let lo = model.design.domain.lower();
@@ -243,6 +258,7 @@ impl MapJob {
         let sim = SimConfig {
             t_end_s,
             record_every: 5,
+            torque_limit,
             ..SimConfig::default()
         };
         let runs = offsets

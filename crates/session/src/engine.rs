@@ -68,8 +68,8 @@ pub struct Engine {
     /// History and events already sent.
     sent_history: usize,
     sent_events: usize,
-    /// The map and check already sent (by the step they are of, and
-    /// whether one was sent at all for the current revision).
+    /// The map (by the count of maps finished) and the check (by the step
+    /// it is of) already sent.
     sent_map: Option<u64>,
     sent_metrics: Option<u64>,
     completed: Vec<u64>,
@@ -232,6 +232,12 @@ impl Engine {
                 }
             }
             Command::SetLiveCheck(enabled) => self.analysis.metrics_enabled = enabled,
+            Command::SetTorqueLimit(limit) => {
+                if limit != self.analysis.torque_limit {
+                    self.analysis.torque_limit = limit;
+                    self.analysis.refresh_map();
+                }
+            }
             // The trainer worker starts its helpers itself (worker.rs).
             Command::SetWorkers { .. } => {}
         }
@@ -527,14 +533,15 @@ impl Engine {
         };
         self.sent_history = history_from + history.len();
         self.sent_events = events_from + events.len();
+        let maps_finished = self.analysis.maps_finished;
         let map = self
             .analysis
             .map
             .as_ref()
-            .filter(|m| self.sent_map != Some(m.at_step))
+            .filter(|_| self.sent_map != Some(maps_finished))
             .cloned();
-        if let Some(m) = &map {
-            self.sent_map = Some(m.at_step);
+        if map.is_some() {
+            self.sent_map = Some(maps_finished);
         }
         let metrics = self
             .analysis

@@ -49,6 +49,8 @@ pub enum Command {
     SetSlice(Slice),
     /// Whether the live solved check runs.
     SetLiveCheck(bool),
+    /// The torque limit of the runs drawn over the landscape, N·m.
+    SetTorqueLimit(Option<f64>),
     /// Trains on `count` workers (this one and `count - 1` helpers
     /// started from `script`, the module that loads the worker). Only the
     /// trainer worker acts on it; elsewhere it is ignored.

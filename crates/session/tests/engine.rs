@@ -192,3 +192,47 @@ fn helpers_share_the_work_and_change_no_bit() {
         assert_eq!(with_helpers(helpers, 30), alone, "{helpers} helpers");
     }
 }
+
+/// Works (paused: analyses only) until a map newer than `after` arrives.
+fn next_map(
+    engine: &mut Engine,
+    after: Option<&nidapbc_session::analysis::LandscapeMap>,
+) -> nidapbc_session::analysis::LandscapeMap {
+    let start = Instant::now();
+    loop {
+        engine.work(Duration::ZERO, Duration::from_millis(20));
+        if let Some(map) = engine.snapshot().map {
+            if after.is_none_or(|old| *old != map) {
+                return map;
+            }
+        }
+        assert!(start.elapsed() < Duration::from_secs(60), "no new map");
+    }
+}
+
+#[test]
+fn a_torque_limit_redraws_the_map_of_the_same_step() {
+    let mut engine = Engine::new();
+    let (system, design, mut config) = setup();
+    config.points = 128;
+    engine.handle(Command::Rebuild(Box::new(Rebuild {
+        system: WireSystem(system.clone()),
+        design,
+        config,
+        warm: None,
+        running: false,
+    })));
+    let free = next_map(&mut engine, None);
+    engine.handle(Command::SetTorqueLimit(Some(0.5)));
+    let limited = next_map(&mut engine, Some(&free));
+    assert_eq!(limited.at_step, free.at_step, "paused: the same model");
+    assert_ne!(
+        limited.trajectories, free.trajectories,
+        "0.5 N·m changes the runs"
+    );
+    // The same limit again changes nothing; no limit gives the first runs.
+    engine.handle(Command::SetTorqueLimit(Some(0.5)));
+    engine.handle(Command::SetTorqueLimit(None));
+    let again = next_map(&mut engine, Some(&limited));
+    assert_eq!(again.trajectories, free.trajectories);
+}
