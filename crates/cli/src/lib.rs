@@ -4,6 +4,7 @@
 //! crate does the terminal and the files.
 
 pub mod args;
+pub mod basin;
 pub mod bench_table;
 pub mod figures;
 pub mod simulate;

@@ -82,6 +82,35 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Basins of attraction: from every cell of a grid over a slice of Ω,
+    /// does the real plant reach x* (and how fast) under the neural
+    /// controller and under the baseline? A PNG, and a CSV if asked.
+    Basin {
+        /// The weights file (neural-ida-pbc JSON).
+        #[arg(long)]
+        weights: PathBuf,
+        /// The slice: qp (pendulum); q1q2 (at p = 0), q1p1, q2p2 (double
+        /// pendulum; the other coordinates at x*). Default: qp or q1q2.
+        #[arg(long)]
+        slice: Option<String>,
+        /// Grid points per axis.
+        #[arg(long, default_value_t = 41)]
+        grid: usize,
+        /// Horizon of every run, s; a run reaches x* if it stays within
+        /// 0.01 of it to the end.
+        #[arg(long, allow_negative_numbers = true, default_value_t = 20.0)]
+        t_end: f64,
+        /// Symmetric torque limit on every joint, N·m (default: none).
+        #[arg(long, allow_negative_numbers = true)]
+        torque_limit: Option<f64>,
+        /// The PNG to write (neural and baseline side by side).
+        #[arg(long)]
+        out: PathBuf,
+        /// Also the CSV: x, y, then reaches (0/1) and settling time (s) of
+        /// the neural run and of the baseline's, per cell.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+    },
     /// Write the paper's figures (PNG and SVG) for a trained file.
     Figures {
         /// The weights file (neural-ida-pbc JSON) to draw.
@@ -179,6 +208,35 @@ fn run(cli: Cli) -> Result<ExitCode> {
             } else {
                 ExitCode::FAILURE
             })
+        }
+        Command::Basin {
+            weights,
+            slice,
+            grid,
+            t_end,
+            torque_limit,
+            out,
+            csv,
+        } => {
+            let model = read_weights(&weights)?;
+            let map = nidapbc::basin::basin_to_files(
+                &model,
+                slice.as_deref(),
+                grid,
+                t_end,
+                torque_limit,
+                &out,
+                csv.as_deref(),
+            )?;
+            let (neural, baseline) = map.fractions();
+            print_stdout(&format!(
+                "basin: {:.1} % of the slice reaches x* under the neural controller, {:.1} % under the baseline ({} cells)\n{}",
+                neural * 100.0,
+                baseline * 100.0,
+                map.starts.len(),
+                out.display()
+            ));
+            Ok(ExitCode::SUCCESS)
         }
         Command::Figures { weights, out } => {
             let model = read_weights(&weights)?;

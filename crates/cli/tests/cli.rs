@@ -86,7 +86,54 @@ fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
         );
         assert_eq!(rows.iter().filter(|r| r[0] == controller).count(), 1501);
     }
+
+    basin_covers_the_plane(&weights, &dir);
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `nidapbc basin` on the trained pendulum: over the (q, p) plane of Ω,
+/// both controllers reach x* from every cell of a coarse grid; a PNG and a
+/// CSV of every cell; a slice of the other system is refused.
+fn basin_covers_the_plane(weights: &std::path::Path, dir: &std::path::Path) {
+    let (png, cells) = (dir.join("basin.png"), dir.join("basin.csv"));
+    let basin = nidapbc()
+        .args(["basin", "--grid", "7", "--t-end", "15"])
+        .arg("--weights")
+        .arg(weights)
+        .arg("--out")
+        .arg(&png)
+        .arg("--csv")
+        .arg(&cells)
+        .output()
+        .expect("run basin");
+    let stdout = String::from_utf8_lossy(&basin.stdout);
+    assert!(
+        basin.status.success(),
+        "{}",
+        String::from_utf8_lossy(&basin.stderr)
+    );
+    assert!(
+        stdout.contains("100.0 % of the slice reaches x* under the neural controller, 100.0 % under the baseline (49 cells)"),
+        "{stdout}"
+    );
+    assert!(std::fs::metadata(&png).expect("png").len() > 10_000);
+    let text = std::fs::read_to_string(&cells).expect("csv");
+    assert!(text.starts_with("x,y,neural_reaches,neural_settling_s,baseline_reaches"));
+    assert_eq!(text.lines().count(), 50);
+    assert!(text
+        .lines()
+        .skip(1)
+        .all(|l| l.split(',').nth(2) == Some("1")));
+    let wrong_slice = nidapbc()
+        .args(["basin", "--slice", "q1q2"])
+        .arg("--weights")
+        .arg(weights)
+        .arg("--out")
+        .arg(&png)
+        .output()
+        .expect("run basin");
+    assert!(!wrong_slice.status.success());
+    assert!(String::from_utf8_lossy(&wrong_slice.stderr).contains("the slices are qp"));
 }
 
 #[test]

@@ -6,6 +6,7 @@
 //! CLI, the tests) hand it data and get data back. `pub` here means "for
 //! the faces". See ARCHITECTURE.md for the data flow.
 
+pub mod basin;
 pub mod bench;
 pub mod check;
 pub mod design;
