@@ -2,12 +2,15 @@
 //! the live solved check), which the engine computes
 //! (`nidapbc_session::analysis`) and sends in its snapshots.
 
-pub use nidapbc_session::analysis::{LandscapeMap, LiveCheck, MAP_RESOLUTION};
+pub use nidapbc_session::analysis::{LandscapeMap, LiveCheck, LiveRegion, MAP_RESOLUTION};
 use nidapbc_session::protocol::Snapshot;
 
 pub struct AnalysisView {
     pub map: Option<LandscapeMap>,
     pub metrics: Option<LiveCheck>,
+    /// The latest Lyapunov region estimates (neural, baseline).
+    pub region: Option<LiveRegion>,
+    region_progress: Option<f64>,
     /// Whether the live check runs (the engine is told so).
     pub metrics_enabled: bool,
     progress: Option<f64>,
@@ -18,6 +21,8 @@ impl Default for AnalysisView {
         Self {
             map: None,
             metrics: None,
+            region: None,
+            region_progress: None,
             metrics_enabled: true,
             progress: None,
         }
@@ -30,6 +35,8 @@ impl AnalysisView {
         self.map = None;
         self.metrics = None;
         self.progress = None;
+        self.region = None;
+        self.region_progress = None;
     }
 
     /// Takes in what a snapshot brought.
@@ -41,6 +48,15 @@ impl AnalysisView {
             self.metrics = Some(metrics.clone());
         }
         self.progress = snapshot.metrics_progress;
+        if let Some(region) = &snapshot.region {
+            self.region = Some(region.clone());
+        }
+        self.region_progress = snapshot.region_progress;
+    }
+
+    /// Progress of the region estimate in [0, 1], if one is running.
+    pub fn region_progress(&self) -> Option<f64> {
+        self.region_progress
     }
 
     /// Progress of the live check in [0, 1], if one is running.

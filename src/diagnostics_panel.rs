@@ -6,6 +6,7 @@ use egui::{Color32, RichText, Ui};
 use nidapbc_core::check::{
     CheckConfig, CheckReport, FINAL_STATE_TOLERANCE, GRADIENT_TOLERANCE, MATCHING_TOLERANCE,
 };
+use nidapbc_core::region::RegionLimit;
 
 use super::notices::Level;
 use super::state::ExplorerState;
@@ -45,7 +46,61 @@ pub fn diagnostics_ui(ui: &mut Ui, state: &mut ExplorerState) {
     feasibility_ui(ui, state);
     ui.separator();
     live_check_ui(ui, state);
+    ui.separator();
+    region_ui(ui, state);
 }
+
+/// What the Lyapunov region estimate says, neural against baseline.
+fn region_ui(ui: &mut Ui, state: &ExplorerState) {
+    ui.strong("Lyapunov region estimate")
+        .on_hover_text(REGION_HOVER);
+    if let Some(progress) = state.session.analysis.region_progress() {
+        ui.add(egui::ProgressBar::new(progress as f32).text("estimating on a snapshot…"))
+            .on_hover_text("It follows each live check, on the same kind of snapshot of the model");
+    }
+    let Some(live) = &state.session.analysis.region else {
+        ui.label(if state.session.analysis.metrics_enabled {
+            "Not estimated yet."
+        } else {
+            "Runs with the live check (switched off)."
+        });
+        return;
+    };
+    let limit = live
+        .torque_limit
+        .map_or("no torque limit".to_string(), |u| {
+            format!("torque limit {u} N·m")
+        });
+    ui.small(format!(
+        "model at step {}, {} grid points per axis, {limit}, took {:.1} s",
+        live.at_step, live.report.neural.grid_per_axis, live.took_s
+    ))
+    .on_hover_text("Which snapshot of the model and which torque limit the estimate is of");
+    for estimate in [&live.report.neural, &live.report.baseline] {
+        let stop = match estimate.limited_by {
+            RegionLimit::Boundary => "reaches the boundary of Ω",
+            RegionLimit::EnergyIncrease => "stops where H_d would rise",
+            RegionLimit::NotFinite => "stops where H_d is not finite",
+        };
+        let text = format!(
+            "{}: level {:.3}, {} of Ω, {}/{} of the check's initial states inside, {stop}; runs from its edge: {}/{} stay inside, {}/{} reach x*",
+            estimate.controller.name(),
+            estimate.level,
+            percent(estimate.volume_fraction),
+            estimate.initial_inside,
+            estimate.initial_states,
+            estimate.edge_runs_stayed,
+            estimate.edge_runs,
+            estimate.edge_runs_settled,
+            estimate.edge_runs,
+        );
+        let color = if estimate.verified() { PASS } else { WARN };
+        ui.label(RichText::new(text).color(color).small())
+            .on_hover_text(REGION_HOVER);
+    }
+}
+
+const REGION_HOVER: &str = "The largest level l such that the part of {H_d ≤ l} around x* stays inside Ω and H_d does not rise along the real closed loop (dH_d/dt ≤ 0, with the torque limit if set) at any point of a grid finer than the check's, or, where it does (where matching or the torque limit falls short), is lower again 0.5 s later; then tested by closed-loop runs from its edge. Drawn over the map (red: neural; dashed white: baseline). What it does say: if the grid is fine enough, a run that starts inside stays inside and, as the damping acts on every momentum, ends at x*. What it does not prove: nothing is checked between the grid points, and the runs from the edge are samples. Outside it the controller may still work (see the basins): H_d just does not show it";
 
 /// Messages for the user, and a button to clear them.
 fn notices_ui(ui: &mut Ui, state: &mut ExplorerState) {
@@ -237,4 +292,18 @@ fn settling_ui(ui: &mut Ui, m: &CheckReport) {
         .on_hover_text(
             "Each closed-loop run of the check, neural against baseline, from the same initial state",
         );
+}
+
+#[cfg(test)]
+mod tests {
+    /// The default fonts draw every character of the region's text.
+    #[test]
+    fn the_region_text_has_glyphs() {
+        let line = "neural: level 0.123, 12.0 % of Ω, 2/8 of the check's initial states inside, stops where H_d would rise; runs from its edge: 16/16 stay inside, 16/16 reach x*";
+        let missing = crate::widgets::missing_glyphs(
+            &[super::REGION_HOVER, line],
+            &egui::FontId::proportional(13.0),
+        );
+        assert!(missing.is_empty(), "no glyph for {missing:?}");
+    }
 }

@@ -7,7 +7,8 @@ use egui_plot::{
     HoverPosition, Legend, Line, MarkerShape, Plot, PlotImage, PlotPoint, PlotPoints, Points,
 };
 
-use super::analysis::{LandscapeMap, MAP_RESOLUTION};
+use super::analysis::{LandscapeMap, LiveRegion, MAP_RESOLUTION};
+use super::region_contour::component_contour;
 use super::slice::{MapKind, Slice};
 use super::state::ExplorerState;
 use super::widgets::outline_plot;
@@ -57,6 +58,11 @@ fn choices_ui(ui: &mut Ui, state: &mut ExplorerState) {
                 "Lyapunov λ_min(Hess H_d)",
                 "The smallest eigenvalue of the Hessian of H_d: red where it is negative (H_d not convex there); the Lyapunov residual asks it to be at least c on the collocation points",
             ),
+            (
+                MapKind::Basin,
+                "basins",
+                "Basins of attraction: from every cell of a grid over the slice, the real plant runs under the neural controller and under the baseline (with the torque limit, if set). Green: both bring it to x* (brighter: the neural one faster); blue: only the neural one; orange: only the baseline; dark: neither within the horizon. Computed in the background; it takes a few seconds",
+            ),
         ];
         let mut chosen = state.settings.map_kind;
         for (kind, label, hover) in kinds {
@@ -91,7 +97,12 @@ impl LandscapeView {
         if self.drawn == Some(key) && self.texture.is_some() {
             return;
         }
-        let (image, scale) = image_from_map(map, kind);
+        let (image, scale) = match (kind, &map.basin) {
+            (MapKind::Basin, Some(basin)) => basin_image(basin),
+            // Until the basins arrive, the energy shows.
+            (MapKind::Basin, None) => image_from_map(map, MapKind::Energy),
+            _ => image_from_map(map, kind),
+        };
         match self.texture.as_mut() {
             Some(texture) => texture.set(image, TextureOptions::LINEAR),
             None => {
@@ -112,15 +123,20 @@ fn caption_ui(
     scale: (f64, f64),
 ) {
     let n = state.dof();
+    if kind == MapKind::Basin {
+        basin_caption_ui(ui, state, map);
+        return;
+    }
     let scale_text = match kind {
         MapKind::Energy => "on a square-root scale, so that the bottom of the well shows",
         MapKind::Matching => "in decades (log10)",
         MapKind::Lyapunov => "dark to bright for positive values; red where negative",
+        MapKind::Basin => "",
     };
     ui.small(format!(
         "{} at step {} · colour {:.3} (dark) … {:.3} (bright){}",
         match kind {
-            MapKind::Energy => "H_d",
+            MapKind::Energy | MapKind::Basin => "H_d",
             MapKind::Matching => "log10 |matching residual|",
             MapKind::Lyapunov => "λ_min(Hess H_d), red where < 0",
         },
@@ -136,6 +152,40 @@ fn caption_ui(
     .on_hover_text(format!(
         "What the colours mean: the smallest value on this slice is dark, the largest bright, {scale_text}. The map is from the model at the step shown and is recomputed as training goes on"
     ));
+}
+
+/// What the basin colours mean, and how much of the slice each basin is.
+fn basin_caption_ui(ui: &mut Ui, state: &ExplorerState, map: &LandscapeMap) {
+    let Some(basin) = &map.basin else {
+        ui.small("Computing the basins of attraction (every cell of the grid, both controllers)…")
+            .on_hover_text("The closed loop from every cell of the grid, neural and baseline, in the background; the energy map shows until it is done");
+        return;
+    };
+    let (neural, baseline) = basin.fractions();
+    let limit = state
+        .settings
+        .torque_limit
+        .map_or("no torque limit".to_string(), |u| {
+            format!("torque limit {u} N·m")
+        });
+    ui.small(format!(
+        "Basins at step {} · reaches x*: neural {:.0} %, baseline {:.0} % of the slice · {}×{} cells, {:.0} s horizon, {limit}",
+        map.at_step,
+        100.0 * neural,
+        100.0 * baseline,
+        basin.per_axis,
+        basin.per_axis,
+        basin_horizon_s(state.dof()),
+    ))
+    .on_hover_text(
+        "Green: both controllers bring the plant to x* from that cell (within 0.01, and staying there, by the end of the horizon), brighter where the neural controller settles sooner; blue: only the neural one; orange: only the baseline; dark: neither. It shows where the controllers work, not a proof: the cells are sampled, the horizon is finite",
+    );
+}
+
+fn basin_horizon_s(n: usize) -> f64 {
+    nidapbc_session::analysis::basin_config(n, (0, 1), None)
+        .sim
+        .t_end_s
 }
 
 /// The map as an image, with `x*`, the closed-loop trajectories and the
@@ -158,6 +208,8 @@ fn map_plot_ui(
         (map.y_range.1 - map.y_range.0) as f32,
     );
     let texture_id = view.texture.as_ref().map(TextureHandle::id);
+    let region = state.session.analysis.region.as_ref();
+    let contours = region_contours(map, region);
     let animation = &state.session.animation;
     let (a, b) = map.axes;
     let live: Vec<(Vec<f64>, Color32, &str)> = [
@@ -207,6 +259,22 @@ fn map_plot_ui(
                     );
                 }
             }
+            for (k, (path, neural)) in contours.iter().enumerate() {
+                let first_of_kind = contours[..k].iter().all(|(_, other)| other != neural);
+                let (name, color) = if *neural {
+                    ("region estimate (neural)", Color32::from_rgb(255, 80, 60))
+                } else {
+                    ("region estimate (baseline)", Color32::from_gray(235))
+                };
+                let line = Line::new(if first_of_kind { name } else { "" }, path.clone())
+                    .color(color)
+                    .width(2.0);
+                plot_ui.line(if *neural {
+                    line
+                } else {
+                    line.style(egui_plot::LineStyle::dashed_loose())
+                });
+            }
             plot_ui.points(
                 Points::new("x*", vec![map.x_star])
                     .shape(MarkerShape::Cross)
@@ -246,17 +314,24 @@ fn map_hover_text(
             "a closed-loop run of the neural controller, seen in this slice\n"
         }
         "neural (live)" => "the animated neural pendulum now\n",
+        "region estimate (neural)" | "region estimate (baseline)" => {
+            "the Lyapunov region estimate in this slice: inside it H_d never rises along the real closed loop (checked on a grid), so a run that starts inside stays inside\n"
+        }
         "baseline (live)" => "the animated baseline pendulum now\n",
         _ => "",
     };
-    let value = map_value_at(map, kind, position.x, position.y).map_or(String::new(), |v| {
-        let name = match kind {
-            MapKind::Energy => "H_d",
-            MapKind::Matching => "|matching residual|",
-            MapKind::Lyapunov => "λ_min(Hess H_d)",
-        };
-        format!("\n{name} = {v:.3e}")
-    });
+    let value = if kind == MapKind::Basin && map.basin.is_some() {
+        basin_value_at(map, position.x, position.y)
+    } else {
+        map_value_at(map, kind, position.x, position.y).map_or(String::new(), |v| {
+            let name = match kind {
+                MapKind::Energy | MapKind::Basin => "H_d",
+                MapKind::Matching => "|matching residual|",
+                MapKind::Lyapunov => "λ_min(Hess H_d)",
+            };
+            format!("\n{name} = {v:.3e}")
+        })
+    };
     format!(
         "{what}{} = {:.2}, {} = {:.2}{value}",
         names.0, position.x, names.1, position.y
@@ -274,7 +349,7 @@ fn map_value_at(map: &LandscapeMap, kind: MapKind, x: f64, y: f64) -> Option<f64
     };
     let (col, row) = (index(x, map.x_range)?, index(y, map.y_range)?);
     let values = match kind {
-        MapKind::Energy => &map.h_d,
+        MapKind::Energy | MapKind::Basin => &map.h_d,
         MapKind::Matching => &map.matching,
         MapKind::Lyapunov => &map.lyap_min_eig,
     };
@@ -288,7 +363,104 @@ fn map_value_at(map: &LandscapeMap, kind: MapKind, x: f64, y: f64) -> Option<f64
 /// e.g. after a slice change, must redraw).
 fn map_identity(map: &LandscapeMap) -> u64 {
     let sum: f64 = map.h_d.iter().step_by(97).sum();
-    sum.to_bits() ^ (map.trajectories.len() as u64)
+    let basin: f64 = map.basin.as_ref().map_or(0.0, |b| {
+        b.neural
+            .iter()
+            .chain(&b.baseline)
+            .map(|t| t.map_or(-1.0, |t| t))
+            .sum()
+    });
+    sum.to_bits() ^ basin.to_bits().rotate_left(17) ^ (map.trajectories.len() as u64)
+}
+
+/// Settling times under the pointer, neural and baseline.
+fn basin_value_at(map: &LandscapeMap, x: f64, y: f64) -> String {
+    let Some(basin) = &map.basin else {
+        return String::new();
+    };
+    let res = basin.per_axis;
+    let index = |v: f64, (lo, hi): (f64, f64)| {
+        let t = (v - lo) / (hi - lo);
+        (0.0..=1.0)
+            .contains(&t)
+            .then(|| (t * (res - 1) as f64).round() as usize)
+    };
+    let (Some(col), Some(row)) = (index(x, basin.x_range), index(y, basin.y_range)) else {
+        return String::new();
+    };
+    let k = row * res + col;
+    let fmt = |t: Option<&Option<f64>>| match t.copied().flatten() {
+        Some(t) => format!("reaches x* in {t:.1} s"),
+        None => "does not reach x*".to_string(),
+    };
+    format!(
+        "\nfrom this cell: neural {}; baseline {}",
+        fmt(basin.neural.get(k)),
+        fmt(basin.baseline.get(k))
+    )
+}
+
+/// Contours of the region estimates in this slice: the edge of the slice's
+/// component of `{H_d ≤ ℓ}` around `x*`, `(path, neural?)` per piece.
+fn region_contours(map: &LandscapeMap, region: Option<&LiveRegion>) -> Vec<(Vec<[f64; 2]>, bool)> {
+    let Some(region) = region else {
+        return vec![];
+    };
+    let mut out = vec![];
+    for (values, level, neural) in [
+        (&map.h_d, region.report.neural.level, true),
+        (&map.baseline_h_d, region.report.baseline.level, false),
+    ] {
+        if values.len() != MAP_RESOLUTION * MAP_RESOLUTION || !level.is_finite() {
+            continue;
+        }
+        for path in component_contour(
+            values,
+            MAP_RESOLUTION,
+            map.x_range,
+            map.y_range,
+            map.x_star,
+            level,
+        ) {
+            out.push((path, neural));
+        }
+    }
+    out
+}
+
+/// The basins as an image (see [`MapKind::Basin`]'s hover text); the
+/// scale is the neural settling time's range, s.
+fn basin_image(basin: &nidapbc_core::basin::BasinMap) -> (ColorImage, (f64, f64)) {
+    let res = basin.per_axis;
+    let times = basin.neural.iter().flatten().copied();
+    let slowest = times.clone().fold(0.0, f64::max).max(1e-9);
+    let fastest = times.fold(f64::INFINITY, f64::min).min(slowest);
+    let mut pixels = Vec::with_capacity(res * res * 4);
+    for row in (0..res).rev() {
+        for col in 0..res {
+            let k = row * res + col;
+            let neural = basin.neural.get(k).copied().flatten();
+            let baseline = basin.baseline.get(k).copied().flatten();
+            let speed = |t: f64| 1.0 - 0.6 * (t / slowest).clamp(0.0, 1.0);
+            let c = match (neural, baseline) {
+                (Some(t), Some(_)) => {
+                    let s = speed(t);
+                    Color32::from_rgb((40.0 * s) as u8, (230.0 * s) as u8, (90.0 * s) as u8)
+                }
+                (Some(t), None) => {
+                    let s = speed(t);
+                    Color32::from_rgb((60.0 * s) as u8, (120.0 * s) as u8, (255.0 * s) as u8)
+                }
+                (None, Some(_)) => Color32::from_rgb(235, 140, 30),
+                (None, None) => Color32::from_gray(35),
+            };
+            pixels.extend_from_slice(&[c.r(), c.g(), c.b(), 255]);
+        }
+    }
+    (
+        ColorImage::from_rgba_unmultiplied([res, res], &pixels),
+        (fastest.min(slowest), slowest),
+    )
 }
 
 fn axis_names(n: usize, axes: (usize, usize)) -> (String, String) {
@@ -311,7 +483,7 @@ fn axis_names(n: usize, axes: (usize, usize)) -> (String, String) {
 fn image_from_map(map: &LandscapeMap, kind: MapKind) -> (ColorImage, (f64, f64)) {
     let res = MAP_RESOLUTION;
     let (values, colour): (Vec<f64>, fn(f64) -> Color32) = match kind {
-        MapKind::Energy => {
+        MapKind::Energy | MapKind::Basin => {
             // Relative to H_d(x*) on a square-root scale so the well shows.
             (map.h_d.clone(), viridis)
         }
@@ -334,7 +506,7 @@ fn image_from_map(map: &LandscapeMap, kind: MapKind) -> (ColorImage, (f64, f64))
                 Color32::from_gray(40)
             } else {
                 match kind {
-                    MapKind::Energy => colour(((v - min) / span).sqrt()),
+                    MapKind::Energy | MapKind::Basin => colour(((v - min) / span).sqrt()),
                     MapKind::Matching => colour((v - min) / span),
                     MapKind::Lyapunov if v < 0.0 => {
                         let t = (v / min.min(-1e-12)).clamp(0.0, 1.0);

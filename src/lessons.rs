@@ -97,7 +97,7 @@ const DOUBLE_PENDULUM_J1_ONE: Preset = PRESETS[3];
 
 /// The lessons in order. Text in the proportional font's glyphs (a test
 /// checks): `^T` and `^-1` rather than superscripts it lacks.
-pub const LESSONS: [Lesson; 6] = [
+pub const LESSONS: [Lesson; 7] = [
     Lesson {
         title: "The neural controller against the baseline",
         caption: "The paper's first case: a pendulum to be held sideways at q* = π/2 (90°), with J1 = −0.5. \
@@ -203,6 +203,15 @@ pub const LESSONS: [Lesson; 6] = [
         },
         slice: Slice::Q1P1,
         map_kind: MapKind::Matching,
+    },
+    Lesson {
+        title: "How far does it reach? Basins and the region H_d proves",
+        caption: "The solved check tries eight initial states. The basins map tries every cell of a grid over             Ω: from each, the real plant runs under the neural controller and under the baseline, and the cell             is coloured by which of them bring it to x*. The Lyapunov region estimate asks what H_d itself             guarantees: the largest part of {H_d ≤ l} around x* in which H_d does not rise along the closed             loop. A run that starts inside it cannot leave it.",
+        look_at: "The basins map (top left): green where both controllers reach x*, blue only the neural one,             orange only the baseline. The red contour is the neural region estimate, the dashed white one the             baseline's; Diagnostics, at the bottom, gives their size. Then set a torque limit of a few N·m             under the closed loop (gravity needs 9.81 N·m at q*): the basins shrink, and the region stops             where the motors cannot hold the pendulum.",
+        preset: PENDULUM_J1_ONE,
+        change: DesignChange::NONE,
+        slice: Slice::Q1Q2,
+        map_kind: MapKind::Basin,
     },
 ];
 

@@ -23,6 +23,7 @@ pub mod method_window;
 pub mod notices;
 pub mod pendulum_panel;
 pub mod presets;
+pub mod region_contour;
 pub mod share;
 /// The landscape's choices (defined beside the analyses, in the session).
 pub mod slice {

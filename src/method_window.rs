@@ -264,6 +264,28 @@ const SECTIONS: &[Section] = &[
             ),
         ],
     },
+    Section {
+        title: "8. How far it reaches: basins and the region estimate",
+        blocks: &[
+            Block::Text(
+                "Basins of attraction (the \"basins\" map, nidapbc basin): from every cell of a grid over a \
+                 slice of Ω the real plant runs under each controller, with the torque limit if set; a cell \
+                 is in the basin if its run ends within 0.01 of x* and stays there. A measurement, cell by \
+                 cell, over a finite horizon.",
+            ),
+            Block::Math("dH_d/dt = (∇H_d)^T dx/dt,   dx/dt = F ∇H + g u(x)   (the real plant)"),
+            Block::Text(
+                "The Lyapunov region estimate: the largest level l such that the part of {H_d ≤ l} around x* \
+                 lies inside Ω and H_d does not rise along the real closed loop at any point of a grid finer \
+                 than the check's (or, where it does, is lower again 0.5 s later); then tested by runs from \
+                 its edge. A run that starts inside stays inside, and ends at x* when the damping acts on \
+                 every momentum. It is an estimate: nothing is checked between grid points. For the neural \
+                 controller the matching error makes dH_d/dt slightly positive near p = 0, and a torque \
+                 limit makes it positive where the motor saturates; outside the region the controller may \
+                 still work (the basins show where), H_d just does not prove it.",
+            ),
+        ],
+    },
 ];
 
 fn open_id() -> Id {

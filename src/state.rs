@@ -260,6 +260,7 @@ impl ExplorerState {
         self.send(Command::SetSlice(self.settings.slice));
         self.send(Command::SetLiveCheck(self.session.analysis.metrics_enabled));
         self.send(Command::SetTorqueLimit(self.settings.torque_limit));
+        self.send(Command::SetBasin(self.settings.map_kind == MapKind::Basin));
         self.send_worker_count();
     }
 
@@ -566,6 +567,10 @@ impl ExplorerState {
 
     /// Which map the landscape view shows.
     pub fn set_map_kind(&mut self, kind: MapKind) {
+        let basin = kind == MapKind::Basin;
+        if basin != (self.settings.map_kind == MapKind::Basin) {
+            self.send(Command::SetBasin(basin));
+        }
         self.settings.map_kind = kind;
     }
 
@@ -638,6 +643,7 @@ impl ExplorerState {
         self.settings = settings;
         self.rebuild_trainer(None);
         self.send(Command::SetSlice(self.settings.slice));
+        self.send(Command::SetBasin(self.settings.map_kind == MapKind::Basin));
         self.set_torque_limit(self.settings.torque_limit);
     }
 

@@ -144,14 +144,21 @@ fn the_lessons_walk_through_with_next_and_back() {
         .query_by_label_contains("is not symmetric (relative asymmetry")
         .is_some());
 
-    // The last lesson has no next; Back goes to lesson 5 again.
+    // 7: the pendulum again, on the basins map.
+    click(&mut harness, "Next");
+    assert_lesson_shown(&harness, 7);
+    assert_eq!(settings(&harness).system.dof(), 1);
+    assert_j1_diagonal(&harness, &[1.0]);
+    assert_eq!(settings(&harness).map_kind, MapKind::Basin);
+
+    // The last lesson has no next; Back goes to lesson 6 again.
     let last = settings(&harness);
     click(&mut harness, "Next");
-    assert_lesson_shown(&harness, 6);
+    assert_lesson_shown(&harness, 7);
     assert_eq!(settings(&harness).design, last.design);
     click(&mut harness, "Back");
-    assert_lesson_shown(&harness, 5);
-    assert_j1_diagonal(&harness, &[1.0, 1.0]);
+    assert_lesson_shown(&harness, 6);
+    assert_j1_diagonal(&harness, &[-0.5, 1.0]);
 }
 
 /// `#lesson=N` → lesson index → the settings the walk with Next reaches.

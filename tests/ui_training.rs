@@ -280,3 +280,52 @@ fn the_torque_limit_control_saturates_both_runs() {
     assert_eq!(harness.state().state.settings.torque_limit, None);
     assert_eq!(harness.state().state.session.animation.torque_limit, None);
 }
+
+#[test]
+fn the_basin_view_and_the_region_estimate_reach_the_state() {
+    use nidapbc_explorer::slice::MapKind;
+    let mut harness = harness(paused());
+    harness.run_steps(1);
+    harness.get_by_label("torque limit").click();
+    harness.run_steps(1);
+    harness.get_by_label("basins").click();
+    harness.run_steps(1);
+    assert_eq!(harness.state().state.settings.map_kind, MapKind::Basin);
+    // The engine computes them in the background, a little every frame.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
+    let ready = |harness: &Harness<'_, ExplorerApp>| {
+        let analysis = &harness.state().state.session.analysis;
+        let basin = analysis.map.as_ref().is_some_and(|m| m.basin.is_some());
+        let region = analysis
+            .region
+            .as_ref()
+            .is_some_and(|r| r.torque_limit == Some(15.0));
+        basin && region
+    };
+    while !ready(&harness) && std::time::Instant::now() < deadline {
+        harness.step();
+    }
+    assert!(ready(&harness), "the basins and the region estimate arrive");
+    harness.run_steps(2);
+    let analysis = &harness.state().state.session.analysis;
+    let basin = analysis
+        .map
+        .as_ref()
+        .and_then(|m| m.basin.as_ref())
+        .expect("basins");
+    assert_eq!(basin.neural.len(), basin.per_axis * basin.per_axis);
+    // 15 N·m holds the pendulum (9.81 N·m of gravity at x*): the baseline
+    // reaches x* from most of the slice.
+    let (_, baseline) = basin.fractions();
+    assert!(baseline > 0.5, "{baseline}");
+    let region = analysis.region.as_ref().expect("region");
+    assert!(region.report.baseline.level > region.report.baseline.star_level);
+    assert!(harness.query_by_label_contains("Basins at step").is_some());
+    assert!(harness
+        .query_by_label_contains("Lyapunov region estimate")
+        .is_some());
+    // Back to the energy: the maps leave the basins out again.
+    harness.get_by_label("H_d").click();
+    harness.run_steps(1);
+    assert_eq!(harness.state().state.settings.map_kind, MapKind::Energy);
+}

@@ -13,6 +13,7 @@ use nidapbc_core::check::{check, CheckConfig};
 use nidapbc_core::design::ValidDesign;
 use nidapbc_core::limits;
 use nidapbc_core::model::TrainedModel;
+use nidapbc_core::region::{region_estimate, RegionConfig};
 use nidapbc_core::solve::{train_until_solved, CheckCadence};
 use nidapbc_core::train::trainer::Trainer;
 use nidapbc_core::weights;
@@ -65,9 +66,18 @@ enum Command {
         /// The weights file (neural-ida-pbc JSON) to check.
         #[arg(long)]
         weights: PathBuf,
-        /// Also print the report as JSON on stdout.
+        /// Also print the report as JSON on stdout (with the region
+        /// estimate under "region").
         #[arg(long)]
         json: bool,
+        /// Torque limit of the Lyapunov region estimate's closed loop, N·m
+        /// (default: none; the solved check itself runs without).
+        #[arg(long, allow_negative_numbers = true)]
+        torque_limit: Option<f64>,
+        /// Skip the Lyapunov region estimate (it takes a few seconds on the
+        /// double pendulum).
+        #[arg(long)]
+        no_region: bool,
     },
     /// Evaluate H_d, its gradient and u(x) of a trained file at given states
     /// (CSV, full precision: every number reads back to the same f64).
@@ -194,21 +204,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             eval(&weights, &states, &out)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Check { weights, json } => {
-            let model = read_weights(&weights)?;
-            let report = check(&model, &CheckConfig::default_for(model.dof()));
-            let mut text = report.lines().join("\n");
-            if json {
-                text.push('\n');
-                text.push_str(&serde_json::to_string(&report)?);
-            }
-            print_stdout(&text);
-            Ok(if report.passed {
-                ExitCode::SUCCESS
-            } else {
-                ExitCode::FAILURE
-            })
-        }
+        Command::Check {
+            weights,
+            json,
+            torque_limit,
+            no_region,
+        } => check_command(&weights, json, torque_limit, no_region),
         Command::Basin {
             weights,
             slice,
@@ -359,6 +360,45 @@ fn read_weights(path: &PathBuf) -> Result<TrainedModel> {
 
 /// Refuses an output path whose folder does not exist before any work is
 /// done (a long run should not end in "cannot write").
+/// `nidapbc check`: the solved check, then the region estimate.
+fn check_command(
+    weights: &PathBuf,
+    json: bool,
+    torque_limit: Option<f64>,
+    no_region: bool,
+) -> Result<ExitCode> {
+    let model = read_weights(weights)?;
+    let report = check(&model, &CheckConfig::default_for(model.dof()));
+    let mut text = report.lines().join("\n");
+    let region = (!no_region).then(|| {
+        region_estimate(
+            &model,
+            &RegionConfig::default_for(model.dof(), torque_limit),
+        )
+    });
+    if let Some(region) = &region {
+        text.push_str("\nLyapunov region estimate (not part of the solved check; an estimate on a grid, see docs/METHOD.md):");
+        for line in region.lines() {
+            text.push_str("\n  ");
+            text.push_str(&line);
+        }
+    }
+    if json {
+        let mut value = serde_json::to_value(&report)?;
+        if let (Some(region), Some(object)) = (&region, value.as_object_mut()) {
+            object.insert("region".into(), serde_json::to_value(region)?);
+        }
+        text.push('\n');
+        text.push_str(&serde_json::to_string(&value)?);
+    }
+    print_stdout(&text);
+    Ok(if report.passed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
 fn check_out_dir(out: &std::path::Path) -> Result<()> {
     let parent = match out.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,

@@ -50,6 +50,30 @@ fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
             .count(),
         8
     );
+    // The region estimate follows, both controllers; the baseline's
+    // reaches the boundary of Ω without a torque limit.
+    assert!(
+        stdout.contains("region estimate (neural): ℓ = "),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("region estimate (baseline)")
+            && stdout
+                .lines()
+                .any(|l| l.contains("(baseline)") && l.contains("reaches the boundary of Ω")),
+        "{stdout}"
+    );
+    let limited = nidapbc()
+        .args(["check", "--json", "--torque-limit", "12"])
+        .arg("--weights")
+        .arg(&weights)
+        .output()
+        .expect("run check");
+    let stdout = String::from_utf8_lossy(&limited.stdout);
+    let json: serde_json::Value =
+        serde_json::from_str(stdout.lines().last().expect("a JSON line")).expect("JSON");
+    assert_eq!(json["region"]["baseline"]["torque_limit"], 12.0);
+    assert_eq!(json["region"]["baseline"]["limited_by"], "energy_increase");
 
     // simulate: neural and baseline from the same state, the real plant.
     let csv = dir.join("traj.csv");

@@ -7,7 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::{baseline_control, baseline_energy, TrainedModel};
+use crate::model::{baseline_control, baseline_energy, Evaluator, TrainedModel};
 use crate::sim::{BatchSimulation, SimConfig, Trajectory};
 
 /// What to compute.
@@ -106,54 +106,100 @@ fn settled(trajectory: &Trajectory, x_star: &[f64], tolerance: f64) -> Option<f6
 
 /// Simulates the grid of `config` under both controllers.
 pub fn basin_map(model: &TrainedModel, config: &BasinConfig) -> BasinMap {
-    let Grid {
-        states: starts,
-        x_range,
-        y_range,
-    } = grid_states(model, config);
-    let system = &model.system;
-    let design = &model.design;
-    let d = 2 * system.dof();
-    let x_star = design.x_star();
+    let mut job = BasinJob::new(model.clone(), config.clone());
+    while !job.advance(usize::MAX) {}
+    job.finish()
+}
 
-    let mut evaluator = model.evaluator();
-    let mut energy = model.evaluator();
-    let mut neural = BatchSimulation::new(&starts, &config.sim);
-    neural.advance(
-        system,
-        usize::MAX,
-        |xs| evaluator.controls(xs),
-        |xs| energy.h_d_values(xs),
-    );
-    let mut baseline = BatchSimulation::new(&starts, &config.sim);
-    baseline.advance(
-        system,
-        usize::MAX,
-        |xs| {
-            xs.chunks_exact(d)
-                .map(|x| baseline_control(system, design, x))
+/// [`basin_map`] as a job that advances a few integration steps at a time
+/// (the explorer computes it in the background, within a time budget): the
+/// neural runs first, then the baseline's.
+pub struct BasinJob {
+    model: TrainedModel,
+    config: BasinConfig,
+    grid: Grid,
+    control: Evaluator,
+    energy: Evaluator,
+    neural: BatchSimulation,
+    baseline: BatchSimulation,
+}
+
+impl BasinJob {
+    pub fn new(model: TrainedModel, config: BasinConfig) -> Self {
+        let grid = grid_states(&model, &config);
+        let control = model.evaluator();
+        Self {
+            energy: control.clone(),
+            control,
+            neural: BatchSimulation::new(&grid.states, &config.sim),
+            baseline: BatchSimulation::new(&grid.states, &config.sim),
+            grid,
+            model,
+            config,
+        }
+    }
+
+    /// Work done, in [0, 1].
+    pub fn progress(&self) -> f64 {
+        0.5 * (self.neural.progress() + self.baseline.progress())
+    }
+
+    /// Takes up to `max_steps` integration steps; returns whether both
+    /// controllers' runs have finished.
+    pub fn advance(&mut self, max_steps: usize) -> bool {
+        let system = &self.model.system;
+        if !self.neural.is_finished() {
+            let (control, energy) = (&mut self.control, &mut self.energy);
+            self.neural.advance(
+                system,
+                max_steps,
+                |xs| control.controls(xs),
+                |xs| energy.h_d_values(xs),
+            );
+            return false;
+        }
+        let design = &self.model.design;
+        let d = 2 * system.dof();
+        self.baseline.advance(
+            system,
+            max_steps,
+            |xs| {
+                xs.chunks_exact(d)
+                    .map(|x| baseline_control(system, design, x))
+                    .collect()
+            },
+            |xs| {
+                xs.chunks_exact(d)
+                    .map(|x| baseline_energy(system, design, x))
+                    .collect()
+            },
+        )
+    }
+
+    /// The map; call once `advance` has returned `true` (earlier, the
+    /// unfinished runs count as not reaching `x*`).
+    pub fn finish(self) -> BasinMap {
+        let x_star = self.model.design.x_star();
+        let tolerance = self.config.tolerance;
+        let times = |batch: BatchSimulation| -> Vec<Option<f64>> {
+            batch
+                .runs()
+                .iter()
+                .map(|run| {
+                    run.is_finished()
+                        .then(|| settled(run.trajectory(), &x_star, tolerance))
+                        .flatten()
+                })
                 .collect()
-        },
-        |xs| {
-            xs.chunks_exact(d)
-                .map(|x| baseline_energy(system, design, x))
-                .collect()
-        },
-    );
-    let times = |batch: BatchSimulation| -> Vec<Option<f64>> {
-        batch
-            .into_trajectories()
-            .iter()
-            .map(|t| settled(t, &x_star, config.tolerance))
-            .collect()
-    };
-    BasinMap {
-        axes: config.axes,
-        per_axis: config.per_axis.max(2),
-        x_range,
-        y_range,
-        starts,
-        neural: times(neural),
-        baseline: times(baseline),
+        };
+        BasinMap {
+            axes: self.config.axes,
+            per_axis: self.config.per_axis.max(2),
+            x_range: self.grid.x_range,
+            y_range: self.grid.y_range,
+            neural: times(self.neural),
+            baseline: times(self.baseline),
+            starts: self.grid.states,
+        }
     }
 }

@@ -14,6 +14,7 @@ pub mod limits;
 pub mod model;
 pub mod nn;
 pub mod plant;
+pub mod region;
 pub mod sim;
 pub mod solve;
 pub mod train;

@@ -37,6 +37,14 @@ pub struct DesiredEnergy {
     pub h_d_hess: DMatrix<f64>,
 }
 
+/// `H_d`, `∇H_d` and `u(x)` at many states.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EnergyAndControls {
+    pub h_d: Vec<f64>,
+    pub h_d_grad: Vec<DVector<f64>>,
+    pub controls: Vec<DVector<f64>>,
+}
+
 /// Evaluates a trained model; holds reusable buffers.
 #[derive(Clone, Debug)]
 pub struct Evaluator {
@@ -190,6 +198,42 @@ impl Evaluator {
             .collect()
     }
 
+    /// `H_d`, `∇H_d` and `u(x)` at many states (`points × 2n`), from one
+    /// batched forward pass of each network (the region estimate needs all
+    /// three).
+    pub fn energy_and_controls(&mut self, x: &[f64]) -> EnergyAndControls {
+        let n = self.model.dof();
+        let d = 2 * n;
+        let (theta_h, theta_r) = self.model.nets.split(&self.model.theta);
+        self.model
+            .nets
+            .h_a
+            .forward(theta_h, x, Order::Gradient, &mut self.h_a_ws);
+        self.model
+            .nets
+            .r2
+            .forward(theta_r, x, Order::Value, &mut self.r2_ws);
+        let design = &self.model.design;
+        let damping = self.model.system.damping();
+        let a = design.interconnection();
+        let mut out = EnergyAndControls::default();
+        for (k, state) in x.chunks_exact(d).enumerate() {
+            let e = self.model.system.plant().energy(state);
+            let h_d_grad = DVector::from_fn(d, |j, _| {
+                e.h_grad[j] + self.h_a_ws.output(gradient_channel(j), k, 0)
+            });
+            let r2 = r2_from_output(self.r2_ws.point_outputs(VALUE_CHANNEL, k), n);
+            let u = -a.transpose() * h_d_grad.rows(0, n)
+                + (&design.j2 - damping - r2) * h_d_grad.rows(n, n)
+                + e.h_grad.rows(0, n)
+                + damping * e.h_grad.rows(n, n);
+            out.h_d.push(e.h + self.h_a_ws.output(VALUE_CHANNEL, k, 0));
+            out.h_d_grad.push(h_d_grad);
+            out.controls.push(u);
+        }
+        out
+    }
+
     /// [`Evaluator::control`] with `∇H_d(x)` already at hand (from
     /// [`Evaluator::desired_energy`], say).
     pub fn control_from_grad(&mut self, x: &[f64], h_d_grad: &DVector<f64>) -> DVector<f64> {
@@ -220,6 +264,20 @@ pub fn baseline_control(system: &System, design: &Design, x: &[f64]) -> DVector<
         .unwrap_or_else(|| DVector::from_element(n, f64::NAN));
     let q_err = DVector::from_fn(n, |i, _| q[i] - design.q_star[i]);
     plant.potential_grad(q) - &design.g_d * q_err - &design.k_v * velocity
+}
+
+/// `∇H_d⁰`: the plant's `∇H` with `∇U` replaced by `G_d (q - q*)`.
+pub fn baseline_energy_grad(system: &System, design: &Design, x: &[f64]) -> DVector<f64> {
+    let n = system.dof();
+    let plant = system.plant();
+    let mut grad = plant.energy_grad(x);
+    let potential_grad = plant.potential_grad(&x[..n]);
+    let q_err = DVector::from_fn(n, |i, _| x[i] - design.q_star[i]);
+    let spring = &design.g_d * q_err;
+    for i in 0..n {
+        grad[i] += spring[i] - potential_grad[i];
+    }
+    grad
 }
 
 /// The baseline's desired energy `H_d⁰ = ½ pᵀ M⁻¹ p + ½ (q-q*)ᵀ G_d (q-q*)`.

@@ -7,9 +7,11 @@
 use serde::{Deserialize, Serialize};
 use web_time::{Duration, Instant};
 
+use nidapbc_core::basin::{BasinConfig, BasinJob, BasinMap};
 use nidapbc_core::check::{grid_values, CheckConfig, CheckJob, CheckReport};
 use nidapbc_core::design::spec_initial_offsets;
-use nidapbc_core::model::TrainedModel;
+use nidapbc_core::model::{baseline_energy, TrainedModel};
+use nidapbc_core::region::{Controller, RegionConfig, RegionEstimate, RegionJob, RegionReport};
 use nidapbc_core::sim::{SimConfig, Simulation};
 
 use crate::slice::Slice;
@@ -20,6 +22,22 @@ pub const MAP_RESOLUTION: usize = 48;
 const GRID_CHUNK: usize = 96;
 /// Integration steps per piece of a trajectory job.
 const SIM_PIECE_STEPS: usize = 10;
+/// Integration steps per piece of the basin map's runs (all cells at once).
+const BASIN_PIECE_STEPS: usize = 2;
+
+/// The explorer's basin map: coarser and shorter than `nidapbc basin`'s
+/// defaults (21² cells for the pendulum, 15² for a slice of the double
+/// pendulum, 15 s at 0.02 s steps), so that it is ready within seconds in
+/// a browser (measured natively in the note of issue 13).
+pub fn basin_config(n: usize, axes: (usize, usize), torque_limit: Option<f64>) -> BasinConfig {
+    let mut config = BasinConfig::new(if n == 1 { 21 } else { 15 });
+    config.axes = axes;
+    config.sim.t_end_s = 15.0;
+    config.sim.dt_s = 0.02;
+    config.sim.record_every = 5;
+    config.sim.torque_limit = torque_limit;
+    config
+}
 
 /// The landscape over one 2-D slice of the state space.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -34,6 +52,12 @@ pub struct LandscapeMap {
     pub matching: Vec<f64>,
     /// `λ_min(∇²H_d)` per point.
     pub lyap_min_eig: Vec<f64>,
+    /// The baseline's `H_d⁰` per point (its region is drawn over the map).
+    #[serde(default)]
+    pub baseline_h_d: Vec<f64>,
+    /// Basins of attraction over the slice (computed when asked for).
+    #[serde(default)]
+    pub basin: Option<BasinMap>,
     /// Closed-loop trajectories from SPEC §7's initial conditions,
     /// projected onto the slice.
     pub trajectories: Vec<Vec<[f64; 2]>>,
@@ -51,6 +75,8 @@ struct MapJob {
     h_d: Vec<f64>,
     matching: Vec<f64>,
     lyap_min_eig: Vec<f64>,
+    baseline_h_d: Vec<f64>,
+    basin: Option<BasinJob>,
     /// Neural closed-loop runs drawn over the map, under this job's own
     /// model (a job outlives a change of system or design).
     runs: Vec<Simulation>,
@@ -72,6 +98,67 @@ struct RunningCheck {
     started: Instant,
 }
 
+/// The latest Lyapunov region estimates, neural and baseline.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LiveRegion {
+    pub at_step: u64,
+    pub report: RegionReport,
+    /// Torque limit of its closed loop, N·m.
+    pub torque_limit: Option<f64>,
+    pub took_s: f64,
+}
+
+struct RunningRegion {
+    /// The neural estimate's job, then the baseline's.
+    jobs: Vec<RegionJob>,
+    done: Vec<RegionEstimate>,
+    at_step: u64,
+    torque_limit: Option<f64>,
+    started: Instant,
+}
+
+impl RunningRegion {
+    fn new(model: &TrainedModel, at_step: u64, torque_limit: Option<f64>) -> Self {
+        let config = RegionConfig::default_for(model.dof(), torque_limit);
+        Self {
+            jobs: [Controller::Neural, Controller::Baseline]
+                .into_iter()
+                .map(|controller| RegionJob::new(model.clone(), config.clone(), controller))
+                .collect(),
+            done: vec![],
+            at_step,
+            torque_limit,
+            started: Instant::now(),
+        }
+    }
+
+    /// One piece of work; the result once both estimates are done.
+    fn advance(&mut self) -> Option<LiveRegion> {
+        if let Some(job) = self.jobs.first_mut() {
+            if job.advance() {
+                let job = self.jobs.remove(0);
+                self.done.push(job.finish());
+            }
+        }
+        if !self.jobs.is_empty() || self.done.len() < 2 {
+            return None;
+        }
+        let baseline = self.done.pop()?;
+        let neural = self.done.pop()?;
+        Some(LiveRegion {
+            at_step: self.at_step,
+            report: RegionReport { neural, baseline },
+            torque_limit: self.torque_limit,
+            took_s: self.started.elapsed().as_secs_f64(),
+        })
+    }
+
+    fn progress(&self) -> f64 {
+        let running = self.jobs.first().map_or(0.0, RegionJob::progress);
+        (self.done.len() as f64 + running) / 2.0
+    }
+}
+
 /// Every background analysis and its latest results.
 pub struct Analysis {
     pub map: Option<LandscapeMap>,
@@ -85,9 +172,17 @@ pub struct Analysis {
     map_outdated: bool,
     /// Maps finished so far (which one `map` is).
     pub maps_finished: u64,
-    /// Torque limit of the map's closed-loop runs, N·m (the live check
-    /// runs without: it checks the design, not the motors).
+    /// Torque limit of the map's closed-loop runs and of the region
+    /// estimate, N·m (the live check runs without: it checks the design,
+    /// not the motors).
     pub torque_limit: Option<f64>,
+    /// Whether maps include the basins of attraction (costly: asked for
+    /// only while the basin view is shown).
+    pub basin_wanted: bool,
+    pub region: Option<LiveRegion>,
+    region_job: Option<RunningRegion>,
+    /// Region estimates finished so far.
+    pub regions_finished: u64,
 }
 
 impl Default for Analysis {
@@ -102,6 +197,10 @@ impl Default for Analysis {
             torque_limit: None,
             map_outdated: false,
             maps_finished: 0,
+            basin_wanted: false,
+            region: None,
+            region_job: None,
+            regions_finished: 0,
         }
     }
 }
@@ -117,6 +216,8 @@ impl Analysis {
         self.map = None;
         self.metrics = None;
         self.map_started = None;
+        self.region_job = None;
+        self.region = None;
     }
 
     /// Forces the map to be recomputed soon (a new slice was chosen, a
@@ -143,10 +244,16 @@ impl Analysis {
         let stale = self.map_outdated || self.map.as_ref().is_none_or(|m| m.at_step != step);
         if self.map_job.is_none() && due && stale {
             self.map_outdated = false;
-            self.map_job = Some(MapJob::new(model(), step, slice, self.torque_limit));
+            self.map_job = Some(MapJob::new(
+                model(),
+                step,
+                slice,
+                self.torque_limit,
+                self.basin_wanted,
+            ));
             self.map_started = Some(Instant::now());
         }
-        if self.metrics_enabled && self.metrics_job.is_none() {
+        if self.metrics_enabled && self.metrics_job.is_none() && self.region_job.is_none() {
             let stale = self.metrics.as_ref().is_none_or(|m| m.at_step != step);
             if stale {
                 let model = model();
@@ -158,10 +265,18 @@ impl Analysis {
                 });
             }
         }
+        // The region estimate follows each live check (it runs with it).
+        if self.metrics_enabled
+            && self.metrics_job.is_none()
+            && self.region_job.is_none()
+            && !self.region_current(step)
+        {
+            self.region_job = Some(RunningRegion::new(&model(), step, self.torque_limit));
+        }
         // Half the time each, measured in time rather than pieces (a map
         // piece costs several check pieces); what one leaves, the other
         // gets.
-        let map_until = if self.metrics_job.is_some() {
+        let map_until = if self.metrics_job.is_some() || self.region_job.is_some() {
             budget / 2
         } else {
             budget
@@ -177,6 +292,16 @@ impl Analysis {
                     took_s: running.started.elapsed().as_secs_f64(),
                     report: running.job.finish(),
                 });
+            }
+        }
+        while self.metrics_job.is_none() && start.elapsed() < budget {
+            let Some(running) = self.region_job.as_mut() else {
+                break;
+            };
+            if let Some(region) = running.advance() {
+                self.region = Some(region);
+                self.region_job = None;
+                self.regions_finished += 1;
             }
         }
         // A finished check leaves time the map can use.
@@ -196,14 +321,33 @@ impl Analysis {
         }
     }
 
+    /// Whether the region estimate is of the model at `step` and of the
+    /// current torque limit.
+    fn region_current(&self, step: u64) -> bool {
+        self.region
+            .as_ref()
+            .is_some_and(|r| r.at_step == step && r.torque_limit == self.torque_limit)
+    }
+
     /// Whether nothing is left to do for the model at `step`: no job runs
-    /// and the map (and the check, if enabled) are of that step.
+    /// and the map (and the check and region estimate, if enabled) are of
+    /// that step.
     pub fn is_idle(&self, step: u64) -> bool {
         let map_current =
             !self.map_outdated && self.map.as_ref().is_some_and(|m| m.at_step == step);
-        let metrics_current =
-            !self.metrics_enabled || self.metrics.as_ref().is_some_and(|m| m.at_step == step);
-        self.map_job.is_none() && self.metrics_job.is_none() && map_current && metrics_current
+        let metrics_current = !self.metrics_enabled
+            || (self.metrics.as_ref().is_some_and(|m| m.at_step == step)
+                && self.region_current(step));
+        self.map_job.is_none()
+            && self.metrics_job.is_none()
+            && self.region_job.is_none()
+            && map_current
+            && metrics_current
+    }
+
+    /// Progress of the region estimate in [0, 1], if one is running.
+    pub fn region_progress(&self) -> Option<f64> {
+        self.region_job.as_ref().map(RunningRegion::progress)
     }
 
     /// Progress of the live check in [0, 1], if one is running.
@@ -215,7 +359,13 @@ impl Analysis {
 }
 
 impl MapJob {
-    fn new(model: TrainedModel, at_step: u64, slice: Slice, torque_limit: Option<f64>) -> Self {
+    fn new(
+        model: TrainedModel,
+        at_step: u64,
+        slice: Slice,
+        torque_limit: Option<f64>,
+        with_basin: bool,
+    ) -> Self {
         let n = model.dof();
         let axes = slice.axes(n);
         let lo = model.design.domain.lower();
@@ -265,6 +415,8 @@ impl MapJob {
             .iter()
             .map(|o| Simulation::new(&model.design.state_from_offset(o), &sim))
             .collect();
+        let basin =
+            with_basin.then(|| BasinJob::new(model.clone(), basin_config(n, axes, torque_limit)));
         Self {
             at_step,
             axes,
@@ -275,6 +427,8 @@ impl MapJob {
             h_d: vec![],
             matching: vec![],
             lyap_min_eig: vec![],
+            baseline_h_d: vec![],
+            basin,
             runs,
             evaluator: model.evaluator(),
             model,
@@ -299,20 +453,27 @@ impl MapJob {
             }
             self.h_d.extend(values.h_d);
             self.lyap_min_eig.extend(values.hess_min_eig);
+            let (system, design) = (&self.model.system, &self.model.design);
+            self.baseline_h_d.extend(
+                chunk
+                    .chunks_exact(d)
+                    .map(|x| baseline_energy(system, design, x)),
+            );
             self.cursor = end;
             return false;
         }
         let evaluator = &mut self.evaluator;
-        match self.runs.iter_mut().find(|run| !run.is_finished()) {
-            Some(run) => {
-                run.advance(
-                    &self.model.system,
-                    SIM_PIECE_STEPS,
-                    |x| evaluator.control(x),
-                    |_| 0.0,
-                );
-                false
-            }
+        if let Some(run) = self.runs.iter_mut().find(|run| !run.is_finished()) {
+            run.advance(
+                &self.model.system,
+                SIM_PIECE_STEPS,
+                |x| evaluator.control(x),
+                |_| 0.0,
+            );
+            return false;
+        }
+        match self.basin.as_mut() {
+            Some(basin) => basin.advance(BASIN_PIECE_STEPS),
             None => true,
         }
     }
@@ -328,6 +489,8 @@ impl MapJob {
             h_d: self.h_d,
             matching: self.matching,
             lyap_min_eig: self.lyap_min_eig,
+            baseline_h_d: self.baseline_h_d,
+            basin: self.basin.map(BasinJob::finish),
             trajectories: self
                 .runs
                 .iter()

@@ -72,6 +72,7 @@ pub struct Engine {
     /// it is of) already sent.
     sent_map: Option<u64>,
     sent_metrics: Option<u64>,
+    sent_region: Option<u64>,
     completed: Vec<u64>,
     error: Option<String>,
     /// Commands handled so far.
@@ -121,6 +122,7 @@ impl Engine {
             sent_events: 0,
             sent_map: None,
             sent_metrics: None,
+            sent_region: None,
             completed: Vec::new(),
             error: None,
             handled: 0,
@@ -143,34 +145,7 @@ impl Engine {
     pub fn handle(&mut self, command: Command) {
         self.handled += 1;
         match command {
-            Command::Rebuild(rebuild) => {
-                let Rebuild {
-                    system,
-                    design,
-                    config,
-                    warm,
-                    running,
-                } = *rebuild;
-                match ValidDesign::new(system.0, design) {
-                    Ok(design) => {
-                        let trainer = match warm {
-                            Some(WireModel(model)) => {
-                                Trainer::with_weights(design, config, model.nets, model.theta)
-                            }
-                            None => Trainer::new(design, config),
-                        };
-                        self.first_terms = trainer.last_terms();
-                        self.trainer = Some(trainer);
-                        self.generation += 1;
-                        self.sent_history = 0;
-                        self.sent_events = 0;
-                        self.running = running;
-                        self.steps_request = None;
-                        self.model_changed();
-                    }
-                    Err(e) => self.error = Some(e.to_string()),
-                }
-            }
+            Command::Rebuild(rebuild) => self.rebuild(*rebuild),
             Command::SetDesign(design) => {
                 if let Some(trainer) = self.trainer.as_mut() {
                     match trainer.set_design(design) {
@@ -238,8 +213,45 @@ impl Engine {
                     self.analysis.refresh_map();
                 }
             }
+            Command::SetBasin(wanted) => {
+                if wanted != self.analysis.basin_wanted {
+                    self.analysis.basin_wanted = wanted;
+                    self.analysis.refresh_map();
+                }
+            }
             // The trainer worker starts its helpers itself (worker.rs).
             Command::SetWorkers { .. } => {}
+        }
+    }
+
+    /// A new trainer for a new system, design or network (warm from
+    /// `rebuild.warm`, if given).
+    fn rebuild(&mut self, rebuild: Rebuild) {
+        let Rebuild {
+            system,
+            design,
+            config,
+            warm,
+            running,
+        } = rebuild;
+        match ValidDesign::new(system.0, design) {
+            Ok(design) => {
+                let trainer = match warm {
+                    Some(WireModel(model)) => {
+                        Trainer::with_weights(design, config, model.nets, model.theta)
+                    }
+                    None => Trainer::new(design, config),
+                };
+                self.first_terms = trainer.last_terms();
+                self.trainer = Some(trainer);
+                self.generation += 1;
+                self.sent_history = 0;
+                self.sent_events = 0;
+                self.running = running;
+                self.steps_request = None;
+                self.model_changed();
+            }
+            Err(e) => self.error = Some(e.to_string()),
         }
     }
 
@@ -250,6 +262,7 @@ impl Engine {
         self.analysis.invalidate();
         self.sent_map = None;
         self.sent_metrics = None;
+        self.sent_region = None;
     }
 
     /// Whether the trainer trains (running, or steps requested).
@@ -552,6 +565,16 @@ impl Engine {
         if let Some(m) = &metrics {
             self.sent_metrics = Some(m.at_step);
         }
+        let regions_finished = self.analysis.regions_finished;
+        let region = self
+            .analysis
+            .region
+            .as_ref()
+            .filter(|_| self.sent_region != Some(regions_finished))
+            .cloned();
+        if region.is_some() {
+            self.sent_region = Some(regions_finished);
+        }
         Snapshot {
             generation: self.generation,
             revision: self.revision,
@@ -578,6 +601,8 @@ impl Engine {
             map,
             metrics,
             metrics_progress: self.analysis.metrics_progress(),
+            region,
+            region_progress: self.analysis.region_progress(),
             completed: std::mem::take(&mut self.completed),
             error: self.error.take(),
             workers: self.workers(),

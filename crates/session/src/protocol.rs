@@ -18,7 +18,7 @@ use nidapbc_core::train::loss::{LossTerms, TermWeights};
 use nidapbc_core::train::parts::{LossSetup, PartResult, Work};
 use nidapbc_core::train::trainer::{HistoryPoint, PhaseKind, TrainConfig, TrainEvent};
 
-use crate::analysis::{LandscapeMap, LiveCheck};
+use crate::analysis::{LandscapeMap, LiveCheck, LiveRegion};
 use crate::slice::Slice;
 
 /// What the UI asks of the engine.
@@ -51,6 +51,9 @@ pub enum Command {
     SetLiveCheck(bool),
     /// The torque limit of the runs drawn over the landscape, N·m.
     SetTorqueLimit(Option<f64>),
+    /// Whether the maps include the basins of attraction (the basin view
+    /// is shown).
+    SetBasin(bool),
     /// Trains on `count` workers (this one and `count - 1` helpers
     /// started from `script`, the module that loads the worker). Only the
     /// trainer worker acts on it; elsewhere it is ignored.
@@ -174,6 +177,12 @@ pub struct Snapshot {
     pub metrics: Option<LiveCheck>,
     /// Progress of the running live check in [0, 1].
     pub metrics_progress: Option<f64>,
+    /// A Lyapunov region estimate finished since the last snapshot.
+    #[serde(default)]
+    pub region: Option<LiveRegion>,
+    /// Progress of the running region estimate in [0, 1].
+    #[serde(default)]
+    pub region_progress: Option<f64>,
     /// [`Command::TrainSteps`] requests finished.
     pub completed: Vec<u64>,
     /// A command the engine could not carry out, in words.

@@ -45,4 +45,7 @@ pub enum MapKind {
     Matching,
     /// `λ_min(∇²H_d)`, where the Lyapunov (convexity) condition fails.
     Lyapunov,
+    /// Basins of attraction: which starting states the closed loop brings
+    /// to `x*`, neural against baseline.
+    Basin,
 }

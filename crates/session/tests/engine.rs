@@ -236,3 +236,53 @@ fn a_torque_limit_redraws_the_map_of_the_same_step() {
     let again = next_map(&mut engine, Some(&limited));
     assert_eq!(again.trajectories, free.trajectories);
 }
+
+#[test]
+fn basins_and_the_region_estimate_arrive_with_the_torque_limit() {
+    let mut engine = Engine::new();
+    let (system, design, mut config) = setup();
+    config.points = 128;
+    engine.handle(Command::Rebuild(Box::new(Rebuild {
+        system: WireSystem(system),
+        design,
+        config,
+        warm: None,
+        running: false,
+    })));
+    engine.handle(Command::SetTorqueLimit(Some(12.0)));
+    engine.handle(Command::SetBasin(true));
+    let start = Instant::now();
+    let (mut basin, mut region) = (None, None);
+    while basin.is_none() || region.is_none() {
+        engine.work(Duration::ZERO, Duration::from_millis(20));
+        let snapshot = engine.snapshot();
+        if let Some(map) = snapshot.map {
+            basin = basin.or(map.basin);
+        }
+        region = region.or(snapshot.region);
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "no basins or region"
+        );
+    }
+    let basin = basin.expect("basins");
+    let region = region.expect("region");
+    // The same computations as the core's, in pieces.
+    let model = engine.trainer().expect("a trainer").model();
+    let n = model.dof();
+    let whole = nidapbc_core::basin::basin_map(
+        &model,
+        &nidapbc_session::analysis::basin_config(n, (0, 1), Some(12.0)),
+    );
+    assert_eq!(basin, whole);
+    assert_eq!(region.torque_limit, Some(12.0));
+    let config = nidapbc_core::region::RegionConfig::default_for(n, Some(12.0));
+    assert_eq!(
+        region.report,
+        nidapbc_core::region::region_estimate(&model, &config)
+    );
+    // Without the basin view the maps leave them out.
+    engine.handle(Command::SetBasin(false));
+    let map = next_map(&mut engine, None);
+    assert!(map.basin.is_none());
+}
