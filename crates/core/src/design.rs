@@ -81,6 +81,12 @@ pub struct Design {
     pub comp_points: ResidualPoints,
     /// Where `f_lyap` is evaluated.
     pub lyap_points: ResidualPoints,
+    /// `c_cl`, s⁻¹: the closed-loop rate residual
+    /// `max{0, c_cl + max Re σ(F_d(x*) ∇²H_d(x*))}` asks every mode of the
+    /// closed loop linearised at `x*` to decay at least as fast as
+    /// `e^(−c_cl t)`. Beyond the paper; `None` (the default) leaves it out.
+    #[serde(default)]
+    pub rate: Option<f64>,
 }
 
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -97,6 +103,8 @@ pub enum DesignError {
     NonPositiveC(f64),
     #[error("λ must be non-negative (got {0})")]
     NegativeLambda(f64),
+    #[error("the closed-loop rate c_cl must be a positive number of s⁻¹ when set (got {0})")]
+    NonPositiveRate(f64),
     #[error("x* = {0:?} lies outside the domain Ω")]
     StarOutsideDomain(Vec<f64>),
     #[error("the domain Ω is empty or inverted in coordinate {0}")]
@@ -159,6 +167,7 @@ impl Design {
             domain,
             comp_points: points,
             lyap_points: points,
+            rate: None,
         };
         design.k_v = design.default_k_v(system);
         design
@@ -268,6 +277,12 @@ impl Design {
         if self.lambda < 0.0 {
             return Err(DesignError::NegativeLambda(self.lambda));
         }
+        if let Some(rate) = self.rate {
+            // Written so that NaN fails too.
+            if !(rate.is_finite() && rate > 0.0) {
+                return Err(DesignError::NonPositiveRate(rate));
+            }
+        }
         let a = self.interconnection();
         let det = a.determinant();
         let scale = a.amax().max(1.0).powi(n as i32);
@@ -335,6 +350,33 @@ impl Design {
         Some(min_eig)
     }
 
+    /// The closed-loop rate at `x*` that the transient residual leaves to
+    /// the heaviest mode, s⁻¹, for `J1 = (a − 1) I` and `J2 = 0` (`None`
+    /// for other designs). With matching (`∇²_p H_d = M⁻¹/a` at `x*`) the
+    /// closed loop linearised at `x*` is `M ÿ + (B/a) ẏ + a ∇²_q H_d y = 0`,
+    /// `B = D + R2`, so the mode along the top eigenvector of `M(x*)` (mass
+    /// `m`) decays at most at `β / (2 |a| m)`, `β` the eigenvalue of `B`
+    /// along it. Where `f_damping` is zero every eigenvalue of `B` is at
+    /// most `(a² + c²)/c` (the slower root of `λ² + βλ + a²` at most `-c`),
+    /// which bounds that rate: `(a² + c²) / (2 c |a| m)`. Above it
+    /// `f_rate` and `f_damping` conflict (SPEC §4 notes: the double
+    /// pendulum with `J1 = diag(-0.5)`, `c = 0.4`, gives 0.39 s⁻¹).
+    pub fn rate_bound(&self, system: &System) -> Option<f64> {
+        let n = self.dof();
+        let a = self.j1[(0, 0)] + 1.0;
+        let scalar_j1 = (&self.j1 - DMatrix::identity(n, n) * (a - 1.0)).amax() < 1e-12;
+        if !scalar_j1 || self.j2.amax() > 1e-12 || a == 0.0 {
+            return None;
+        }
+        let heaviest = system
+            .plant()
+            .mass_matrix(&self.q_star)
+            .symmetric_eigenvalues()
+            .max();
+        let beta_max = (a * a + self.c * self.c) / self.c;
+        Some(beta_max / (2.0 * a.abs() * heaviest))
+    }
+
     /// How far `(I + J1)⁻¹ M(q)⁻¹` is from symmetric over the q box: where
     /// it is not symmetric it cannot be the p-Hessian of any `H_d`, so the
     /// matching residual cannot reach zero (SPEC §4).
@@ -386,6 +428,23 @@ impl Design {
                     message: format!(
                         "c = {:.3} exceeds the p-curvature the matching equation fixes (min λ((I+J1)⁻¹M⁻¹) = {:.3}): f_lyap and f_matching conflict",
                         self.c, lyap
+                    ),
+                });
+            }
+        }
+        if let (Some(rate), Some(bound)) = (self.rate, self.rate_bound(system)) {
+            if rate > bound + 1e-12 {
+                // The largest c that leaves the damping room for this rate:
+                // (a² + c²)/(2 c a m) = c_cl solved for c.
+                // c² − K c + a² ≥ 0 with K = 2|a| m c_cl, and
+                // 2|a| m = (a² + c²)/(c · bound).
+                let a = (self.j1[(0, 0)] + 1.0).abs();
+                let k = rate * (a * a + self.c * self.c) / (self.c * bound);
+                let c_max = 0.5 * (k - (k * k - 4.0 * a * a).max(0.0).sqrt());
+                warnings.push(DesignWarning {
+                    message: format!(
+                        "c_cl = {rate:.3} s⁻¹ exceeds the closed-loop rate the transient margin c = {:.3} leaves the heaviest mode at x* ((a²+c²)/(2c·a·m) = {bound:.3} s⁻¹): f_rate and f_damping conflict, and the rate is met by bending H_d against f_matching; c ≤ {c_max:.3} removes the conflict",
+                        self.c
                     ),
                 });
             }

@@ -76,6 +76,10 @@ struct FileDesign {
     /// Extra field: where `f_comp` and `f_lyap` were evaluated.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     residual_points: Option<FileResidualPoints>,
+    /// Extra field: `c_cl` of the closed-loop rate residual, s⁻¹ (absent
+    /// when it was off).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    rate: Option<f64>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -159,6 +163,7 @@ pub fn to_json(model: &TrainedModel) -> String {
                 comp: design.comp_points,
                 lyap: design.lyap_points,
             }),
+            rate: design.rate,
         },
         h_a: FileNetwork {
             activation: "tanh".into(),
@@ -349,6 +354,7 @@ pub fn from_json(text: &str) -> Result<TrainedModel, WeightsError> {
             .residual_points
             .as_ref()
             .map_or(defaults.lyap_points, |r| r.lyap),
+        rate: fd.rate,
     };
     design
         .validate(&system)

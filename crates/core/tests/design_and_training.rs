@@ -54,6 +54,14 @@ fn infeasible_designs_are_refused_with_clear_messages() {
     assert!(e.to_string().contains("wrong size"), "{e}");
     let e = error_of(&pendulum, |d| d.domain.p_max = vec![-6.0]);
     assert!(e.to_string().contains("domain"), "{e}");
+    for rate in [0.0, -0.8, f64::NAN, f64::INFINITY] {
+        let e = error_of(&double, |d| d.rate = Some(rate));
+        assert!(matches!(e, DesignError::NonPositiveRate(_)), "{e}");
+        assert!(e.to_string().contains("c_cl must be a positive"), "{e}");
+    }
+    let mut design = Design::default_for(&double);
+    design.rate = Some(0.8);
+    assert!(ValidDesign::new(double, design).is_ok());
 }
 
 #[test]
@@ -92,6 +100,34 @@ fn unreachable_designs_are_warned_about() {
         .warnings(&double)
         .iter()
         .any(|w| w.message.contains("not symmetric")));
+
+    // The closed-loop rate: with J1 = diag(-0.5) and c = 0.4 the damping
+    // leaves the heavy mode about 0.39 s⁻¹; c_cl = 0.8 needs c ≤ 0.127.
+    let rate_warnings = |design: &Design| -> Vec<String> {
+        design
+            .warnings(&double)
+            .into_iter()
+            .map(|w| w.message)
+            .filter(|m| m.contains("c_cl"))
+            .collect()
+    };
+    let mut design = Design::paper_case(&double, -0.5);
+    let bound = design.rate_bound(&double).expect("bound");
+    assert!((bound - 0.3915).abs() < 1e-3, "bound {bound}");
+    design.rate = Some(0.8);
+    let warnings = rate_warnings(&design);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("c ≤ 0.127"), "{warnings:?}");
+    design.c = 0.1;
+    assert!(rate_warnings(&design).is_empty());
+    let mut design = Design::paper_case(&double, 1.0);
+    design.rate = Some(0.8);
+    assert!(rate_warnings(&design).is_empty());
+    for j1 in [1.0, -0.5] {
+        let mut design = Design::paper_case(&pendulum, j1);
+        design.rate = Some(0.8);
+        assert!(design.warnings(&pendulum).is_empty());
+    }
 }
 
 fn short_run(seed: u64, optimizer: Optimizer) -> String {

@@ -1,5 +1,7 @@
 //! The hand-derived kernel against an independent AD (num-dual) and the
-//! loss gradient against central finite differences, per residual.
+//! loss gradient against central finite differences, per residual (the
+//! closed-loop rate included); the rate residual off leaves the loss as it
+//! was.
 
 use nalgebra::{DVector, Dyn};
 use nidapbc_core::design::{Design, ResidualPoints};
@@ -176,17 +178,36 @@ fn small_loss(
         Residual::Lyap => 80.0,   // every Hessian eigenvalue below 80
         _ => 0.4,
     };
+    if term == Residual::Rate {
+        // max Re σ(F_d ∇²H_d)(x*) above -60: the rate hinge active.
+        design.rate = Some(60.0);
+    }
     let config = NetworkConfig {
         hidden: vec![9, 8, 7],
         scale_inputs: true,
         h_a_output_scale: 2.0,
     };
     let nets = Networks::new(system.dof(), &config, &design);
-    let theta = nets.init(11);
+    let mut theta = nets.init(11);
+    if term == Residual::Rate {
+        perturb(&mut theta, 11);
+    }
     let x = sample_domain(&design, 10, 3);
     let mut loss = Loss::new(system, design, nets, x);
     loss.term_weights = TermWeights::only(term);
     (loss, theta)
+}
+
+/// Adds a small random offset to every weight and bias. Glorot leaves the
+/// biases at zero, and `x*` is the centre of `Ω`, where the scaled input is
+/// zero: an odd network there has `∇²H_a(x*) = 0` and `R2(x*) = εI` with
+/// `L = 0`, where `R2 = L Lᵀ + εI` has no first-order dependence on the
+/// weights, a degenerate point for the closed-loop rate.
+fn perturb(theta: &mut [f64], seed: u64) {
+    let mut rng = nidapbc_core::nn::kernel::seeded_rng(seed);
+    for v in theta.iter_mut() {
+        *v += 0.3 * (nidapbc_core::nn::kernel::uniform01(&mut rng) - 0.5);
+    }
 }
 
 #[test]
@@ -312,5 +333,120 @@ fn parallel_loss_is_bit_identical_whatever_the_thread_count() {
                 .all(|(a, b)| a.to_bits() == b.to_bits()),
             "{threads} threads: gradient differs"
         );
+    }
+}
+
+/// Central differences of the total against the loss's own gradient over
+/// `indices`: the largest error relative to the largest difference.
+fn gradient_error(loss: &mut Loss, theta: &[f64], indices: &[usize]) -> (f64, f64) {
+    let mut grad = vec![0.0; theta.len()];
+    loss.evaluate(theta, Some(&mut grad));
+    let h = 1e-6;
+    let (mut worst, mut scale): (f64, f64) = (0.0, 0.0);
+    for &i in indices {
+        let mut plus = theta.to_vec();
+        plus[i] += h;
+        let mut minus = theta.to_vec();
+        minus[i] -= h;
+        let fd = (loss.evaluate(&plus, None).total - loss.evaluate(&minus, None).total) / (2.0 * h);
+        worst = worst.max((fd - grad[i]).abs());
+        scale = scale.max(fd.abs());
+    }
+    (worst / scale.max(1e-300), scale)
+}
+
+/// The closed-loop rate alone, hinge active, at a random θ of the shipped
+/// networks' shape, for both systems and both of the paper's `J1`: the
+/// gradient reaches both networks (`∇²H_a(x*)` and `R2(x*)`) and agrees
+/// with central differences.
+#[test]
+fn rate_gradient_matches_central_differences() {
+    for system in [System::pendulum(), System::double_pendulum()] {
+        for j1 in [1.0, -0.5] {
+            let mut design = Design::paper_case(&system, j1);
+            design.rate = Some(40.0);
+            let config = NetworkConfig {
+                hidden: vec![9, 8, 7],
+                scale_inputs: true,
+                h_a_output_scale: 10.0,
+            };
+            let nets = Networks::new(system.dof(), &config, &design);
+            let mut theta = nets.init(23);
+            perturb(&mut theta, 23);
+            let n_h = nets.h_a.param_count();
+            let x = sample_domain(&design, 16, 4);
+            let mut loss = Loss::new(system.clone(), design, nets, x);
+            loss.term_weights = TermWeights::only(Residual::Rate);
+            let terms = loss.evaluate(&theta, None);
+            assert!(terms.rate > 0.0 && terms.total == terms.rate, "{terms:?}");
+            let mut grad = vec![0.0; theta.len()];
+            loss.evaluate(&theta, Some(&mut grad));
+            let norm = |g: &[f64]| g.iter().map(|v| v * v).sum::<f64>().sqrt();
+            assert!(
+                norm(&grad[..n_h]) > 0.0 && norm(&grad[n_h..]) > 0.0,
+                "{} J1 = {j1}: {} {} {terms:?}",
+                system.name(),
+                norm(&grad[..n_h]),
+                norm(&grad[n_h..])
+            );
+            let all: Vec<usize> = (0..theta.len()).collect();
+            let (rel, scale) = gradient_error(&mut loss, &theta, &all);
+            assert!(
+                rel <= 1e-6,
+                "{} J1 = {j1}: rate gradient relative error {rel:.2e} (scale {scale:.2e})",
+                system.name()
+            );
+        }
+    }
+}
+
+/// With the rate residual off (the default) its term is 0, the total is
+/// the sum of the other terms exactly as before it existed, and its weight
+/// changes nothing, bit for bit; on with an inactive hinge it changes the
+/// other terms only by rounding.
+#[test]
+fn rate_off_leaves_the_loss_unchanged() {
+    for system in [System::pendulum(), System::double_pendulum()] {
+        let design = Design::default_for(&system);
+        assert_eq!(design.rate, None);
+        let nets = Networks::new(system.dof(), &NetworkConfig::default(), &design);
+        let theta = nets.init(3);
+        let x = sample_domain(&design, 40, 2);
+        let evaluate = |design: &Design, rate_weight: f64| {
+            let mut loss = Loss::new(system.clone(), design.clone(), nets.clone(), x.clone());
+            loss.term_weights.rate = rate_weight;
+            let mut grad = vec![0.0; theta.len()];
+            let terms = loss.evaluate(&theta, Some(&mut grad));
+            (terms, grad)
+        };
+        let (terms, grad) = evaluate(&design, 1.0);
+        assert_eq!(terms.rate.to_bits(), 0.0_f64.to_bits());
+        let before = terms.damping
+            + terms.harmonic
+            + terms.eq
+            + terms.lyap
+            + terms.matching
+            + design.lambda * terms.comp;
+        assert_eq!(terms.total.to_bits(), before.to_bits());
+        let (terms_0, grad_0) = evaluate(&design, 0.0);
+        assert_eq!(terms, terms_0);
+        assert!(grad
+            .iter()
+            .zip(&grad_0)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+
+        // On but weighted 0: the other terms see only the pass at x* at
+        // Hessian order, which may round differently.
+        let mut on = design.clone();
+        on.rate = Some(0.5);
+        let (terms_on, grad_on) = evaluate(&on, 0.0);
+        assert!(terms_on.rate >= 0.0);
+        assert!((terms_on.total - terms.total).abs() <= 1e-12 * terms.total);
+        let scale = grad.iter().fold(0.0_f64, |m, g| m.max(g.abs()));
+        let diff = grad
+            .iter()
+            .zip(&grad_on)
+            .fold(0.0_f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(diff <= 1e-10 * scale, "{diff:.2e} of {scale:.2e}");
     }
 }

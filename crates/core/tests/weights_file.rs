@@ -159,3 +159,36 @@ fn bad_files_give_clear_errors() {
     let extra = edit(&|d| d["comment"] = "made by hand".into());
     assert!(from_json(&extra).is_ok());
 }
+
+/// The closed-loop rate `c_cl` is part of the design in the file: it
+/// round-trips when set, and a file written before it existed (or with it
+/// off) has no such field and loads with the rate off.
+#[test]
+fn the_rate_round_trips_and_is_off_when_absent() {
+    let mut model = common::trained_steps(System::pendulum(), 64, 3);
+    assert_eq!(model.design.rate, None);
+    let off = to_json(&model);
+    let doc: Value = serde_json::from_str(&off).expect("json");
+    assert!(doc["design"].get("rate").is_none(), "no field when off");
+    assert_eq!(from_json(&off).expect("imports").design.rate, None);
+
+    model.design.rate = Some(0.8);
+    let on = to_json(&model);
+    let doc: Value = serde_json::from_str(&on).expect("json");
+    assert_eq!(doc["design"]["rate"], 0.8);
+    let imported = from_json(&on).expect("imports");
+    assert_eq!(imported.design.rate, Some(0.8));
+    assert_eq!(imported.design, model.design);
+    assert_eq!(to_json(&imported), on);
+
+    // Removing the field is the file of an earlier release.
+    let mut old = doc.clone();
+    old["design"].as_object_mut().expect("obj").remove("rate");
+    let old = serde_json::to_string(&old).expect("json");
+    assert_eq!(from_json(&old).expect("imports").design.rate, None);
+
+    // A rate that is not positive is refused with a message naming it.
+    let mut bad = doc;
+    bad["design"]["rate"] = (-1.0).into();
+    expect_error(&serde_json::to_string(&bad).expect("json"), "c_cl");
+}

@@ -7,8 +7,12 @@
 //! `p'(λ) = tr(adj(Q) (2λI + B))`. For n ≤ 2 the adjugate is closed-form.
 //! At a repeated eigenvalue `p'(λ) = 0` and the derivative does not exist;
 //! there the documented subgradient is zero for that eigenvalue.
+//!
+//! The closed-loop rate residual needs the largest real part of the
+//! eigenvalues of the closed-loop Jacobian `F_d(x*) ∇²H_d(x*)`, a general
+//! real matrix: see [`max_real_eigenvalue`].
 
-use nalgebra::{Complex, Matrix2, Matrix4, SymmetricEigen};
+use nalgebra::{Complex, DMatrix, Matrix2, Matrix4, SymmetricEigen};
 
 /// Relative size of `|p'(λ)|` under which an eigenvalue counts as repeated.
 const REPEATED_ROOT_TOLERANCE: f64 = 1e-7;
@@ -199,6 +203,100 @@ pub(crate) fn symmetric_spectrum(d: usize, h: &Matrix4<f64>) -> Option<([f64; 4]
     }
 }
 
+/// Eigenvalues of the closed-loop Jacobian this close to the slowest one,
+/// relative to `1 + max |M_ij|`, count as one repeated eigenvalue. A double
+/// eigenvalue computed in floating point splits by about `√ε ≈ 1e-8` of
+/// the scale; below this the exact derivative of the slowest root (which
+/// grows like the inverse of the split) is no longer trusted.
+const CLUSTER_TOLERANCE: f64 = 1e-6;
+
+/// The largest real part `ρ = max_i Re λ_i(M)` of a real `d × d` matrix
+/// (`d ≤ 4`: the closed-loop Jacobian at `x*`) and `∂ρ/∂M` (`d × d`,
+/// entry `(i, j)` the derivative with respect to `M_ij`). `None` if `M` is
+/// not finite or the QR iteration does not converge.
+///
+/// For a simple slowest eigenvalue `λ` (or one of a complex pair: both have
+/// the same real part, and the same derivative of it), Jacobi's formula on
+/// `p(λ) = det(λI − M)` gives `∂λ/∂M_ij = adj(λI − M)_ji / tr adj(λI − M)`;
+/// `adj(λI − M) / tr adj(λI − M)` is the spectral projector `v uᵀ / uᵀv`.
+///
+/// When `k ≥ 2` eigenvalues lie within [`CLUSTER_TOLERANCE`] of the slowest
+/// one (a critically damped mode, or a complex pair about to split into
+/// two real roots), `ρ` has no derivative: on the complex side it is the
+/// cluster's mean real part, on the real side the larger root, whose slope
+/// is unbounded. The subgradient used is the derivative of the cluster's
+/// mean, `P_Cᵀ / k` with `P_C` the spectral projector onto the cluster
+/// (`I` minus the projectors of the other, simple, eigenvalues): it is the
+/// exact gradient on the complex side, the mean of the roots' derivatives
+/// on the real side (like [`fd_spectrum`]'s `-1/2` at `√disc = 0` for the
+/// pendulum), and finite. If the other eigenvalues are repeated too (two
+/// double roots at once) the subgradient is zero.
+pub(crate) fn max_real_eigenvalue(m: &DMatrix<f64>) -> Option<(f64, DMatrix<f64>)> {
+    let d = m.nrows();
+    if d == 0 || m.ncols() != d || m.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let eigenvalues: Vec<Complex<f64>> = nalgebra::Schur::try_new(m.clone(), 1e-14, 500)?
+        .complex_eigenvalues()
+        .iter()
+        .copied()
+        .collect();
+    let slowest = (0..d).max_by(|&i, &j| eigenvalues[i].re.total_cmp(&eigenvalues[j].re))?;
+    let lambda = eigenvalues[slowest];
+    let tolerance = CLUSTER_TOLERANCE * (1.0 + m.amax());
+    let near = |a: Complex<f64>, b: Complex<f64>| (a - b).norm() <= tolerance;
+    let cluster: Vec<usize> = (0..d).filter(|&i| near(eigenvalues[i], lambda)).collect();
+    let m_c = m.map(|v| Complex::new(v, 0.0));
+    let projector = |l: Complex<f64>| {
+        let adj = adjugate(&(DMatrix::identity(d, d) * l - &m_c));
+        let trace = adj.trace();
+        (trace.norm() > 0.0).then(|| adj / trace)
+    };
+    let zero = DMatrix::zeros(d, d);
+    let grad = if cluster.len() == 1 {
+        match projector(lambda) {
+            Some(p) => p.transpose().map(|v| v.re),
+            None => zero,
+        }
+    } else {
+        let others: Vec<usize> = (0..d).filter(|i| !cluster.contains(i)).collect();
+        let others_simple = others
+            .iter()
+            .all(|&i| (0..d).all(|j| j == i || !near(eigenvalues[i], eigenvalues[j])));
+        let mut p_cluster = Some(DMatrix::<Complex<f64>>::identity(d, d));
+        if others_simple {
+            for &i in &others {
+                p_cluster = match (p_cluster, projector(eigenvalues[i])) {
+                    (Some(p), Some(p_i)) => Some(p - p_i),
+                    _ => None,
+                };
+            }
+        } else {
+            p_cluster = None;
+        }
+        match p_cluster {
+            Some(p) => p.transpose().map(|v| v.re / cluster.len() as f64),
+            None => zero,
+        }
+    };
+    Some((lambda.re, grad))
+}
+
+/// `adj(A)` of a small complex matrix, by cofactors: exact in form at a
+/// singular `A` (`λI − M` at an eigenvalue), where an inverse is not.
+fn adjugate(a: &DMatrix<Complex<f64>>) -> DMatrix<Complex<f64>> {
+    let d = a.nrows();
+    if d == 1 {
+        return DMatrix::from_element(1, 1, Complex::new(1.0, 0.0));
+    }
+    DMatrix::from_fn(d, d, |i, j| {
+        // adj(A)_ij = (-1)^(i+j) det(A without row j and column i)
+        let minor = a.clone().remove_row(j).remove_column(i);
+        let sign = if (i + j) % 2 == 0 { 1.0 } else { -1.0 };
+        minor.determinant() * sign
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -253,5 +351,82 @@ mod tests {
                 analytic[(r, c)]
             );
         }
+    }
+
+    fn max_re(m: &DMatrix<f64>) -> f64 {
+        max_real_eigenvalue(m).expect("spectrum").0
+    }
+
+    /// Central differences of `max Re σ(M)` with respect to every entry.
+    fn central_differences(m: &DMatrix<f64>) -> DMatrix<f64> {
+        let h = 1e-6;
+        DMatrix::from_fn(m.nrows(), m.ncols(), |i, j| {
+            let (mut plus, mut minus) = (m.clone(), m.clone());
+            plus[(i, j)] += h;
+            minus[(i, j)] -= h;
+            (max_re(&plus) - max_re(&minus)) / (2.0 * h)
+        })
+    }
+
+    /// A simple slowest eigenvalue, real or one of a complex pair: Jacobi's
+    /// formula against central differences.
+    #[test]
+    fn max_real_eigenvalue_derivative_matches_central_differences() {
+        let real_slowest = DMatrix::from_row_slice(
+            4,
+            4,
+            &[
+                -1.0, 0.3, 0.2, 0.0, 0.1, -2.0, 0.4, 0.5, 0.0, 0.7, -3.5, 0.2, 0.3, 0.0, 0.1, -5.0,
+            ],
+        );
+        let complex_slowest = DMatrix::from_row_slice(
+            4,
+            4,
+            &[
+                0.0, 0.0, 0.8, 0.1, 0.0, 0.0, 0.2, 1.1, -2.0, -0.5, -0.9, 0.3, -0.4, -3.0, 0.1,
+                -1.7,
+            ],
+        );
+        let pendulum = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -2.5, -2.0]);
+        for m in [real_slowest, complex_slowest, pendulum] {
+            let (_, grad) = max_real_eigenvalue(&m).expect("spectrum");
+            let fd = central_differences(&m);
+            let err = (&grad - &fd).amax();
+            assert!(err < 1e-7, "error {err:.2e}\n{grad}\n{fd}");
+            assert!(grad.amax() > 0.1);
+        }
+    }
+
+    /// At a double eigenvalue (a critically damped mode) the subgradient is
+    /// the derivative of the cluster's mean: the exact gradient just on
+    /// the complex side, where the slowest real part is that mean.
+    #[test]
+    fn max_real_eigenvalue_at_a_double_root_is_the_cluster_mean() {
+        // λ² + 2λ + k: double root -1 at k = 1, complex for k > 1.
+        let critical = |k: f64| {
+            let mut m = DMatrix::zeros(4, 4);
+            m[(0, 1)] = 1.0;
+            m[(1, 0)] = -k;
+            m[(1, 1)] = -2.0;
+            m[(2, 2)] = -3.0;
+            m[(3, 3)] = -5.0;
+            m[(2, 0)] = 0.4; // couples the fast modes to the slow one
+            m
+        };
+        let (rho, grad) = max_real_eigenvalue(&critical(1.0)).expect("spectrum");
+        assert!((rho + 1.0).abs() < 1e-6, "{rho}");
+        // The gradient just on the complex side differs from the limit by
+        // O(k - 1) (1.25e-5 at k - 1 = 1e-3).
+        let complex_side = central_differences(&critical(1.0 + 1e-4));
+        let err = (&grad - &complex_side).amax();
+        assert!(err < 1e-5, "error {err:.2e}\n{grad}\n{complex_side}");
+        assert!((grad[(0, 0)] - 0.5).abs() < 1e-9 && (grad[(1, 1)] - 0.5).abs() < 1e-9);
+        // n = 1: the whole spectrum is the cluster, ∂/∂M of tr(M)/2.
+        let m = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -1.0, -2.0]);
+        let (_, grad) = max_real_eigenvalue(&m).expect("spectrum");
+        assert!(
+            (&grad - DMatrix::identity(2, 2) * 0.5).amax() < 1e-12,
+            "{grad}"
+        );
     }
 }

@@ -12,11 +12,18 @@
 //!
 //! With these scalings `Σ r² = w_m f_matching + w_c λ f_comp +
 //! w_e (H_d(x*)² + ‖∇H_d(x*)‖²)`, exactly the squared part of
-//! [`Loss::evaluate`]'s total. The hinge terms (`f_lyap` and the
-//! `max{0, −H_d}` part of `f_eq`) vanish at a solution and are handled to
-//! first order: the step uses the loss's exact gradient `g` (which is
-//! `2Jᵀr` plus the hinges' gradient; the transient residual does not
-//! depend on `θ_Ha`) with the Gauss–Newton curvature `2JᵀJ`.
+//! [`Loss::evaluate`]'s total. The hinge terms (`f_lyap`, the
+//! `max{0, −H_d}` part of `f_eq` and, when the design sets it, the
+//! closed-loop rate `max{0, c_cl + max Re σ(F_d ∇²H_d)(x*)}`) are not
+//! squares and have no rows: they are handled to first order, the
+//! Gauss–Newton model of a term linear in its argument (their own
+//! curvature is zero but at the kink). The step uses the loss's exact
+//! gradient `g` (which is `2Jᵀr` plus the hinges' exact gradient; the
+//! transient residual does not depend on `θ_Ha`) with the Gauss–Newton
+//! curvature `2JᵀJ`, and the gain ratio compares the whole energy part,
+//! hinges included, with that model. A square-root row `√(w f_rate)` would
+//! give the same `2Jᵀr` but a curvature `w ∇f ∇fᵀ / (4 f)` that grows
+//! without bound as the hinge closes, a barrier the residual does not have.
 //!
 //! The Jacobian is exact: each point is run forward at gradient order once
 //! (batch 1), and each of its rows is one reverse pass of the kernel seeded

@@ -6,6 +6,11 @@
 //! gradient and, where a residual needs it, Hessian channels) and the `R2`
 //! network (value) forward, forms every residual per point, and runs the
 //! networks' adjoints with the per-point sensitivities.
+//!
+//! Beyond SPEC §4, an optional closed-loop rate residual ([`Design::rate`])
+//! bounds the spectrum of the closed-loop Jacobian `F_d(x*) ∇²H_d(x*)`
+//! instead of `σ(F_d)`: at `x*` it needs the Hessian channels of `H_a` and
+//! an extra `R2` pass.
 
 use nalgebra::{DMatrix, Matrix2, Matrix4};
 use serde::{Deserialize, Serialize};
@@ -18,8 +23,9 @@ use crate::nn::kernel::{
 use crate::nn::networks::{add_lower_adjoint, lower_fixed, r2_from_lower, Networks};
 use crate::plant::System;
 use crate::train::collocation::PointSet;
-use crate::train::eig::{fd_spectrum, symmetric_spectrum};
-/// Every residual of SPEC §4, reported separately.
+use crate::train::eig::{fd_spectrum, max_real_eigenvalue, symmetric_spectrum};
+/// Every residual of SPEC §4, reported separately, and the optional
+/// closed-loop rate.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct LossTerms {
@@ -31,7 +37,10 @@ pub struct LossTerms {
     pub lyap: f64,
     pub matching: f64,
     pub comp: f64,
-    /// `transient + eq + lyap + matching + λ comp`.
+    /// `max{0, c_cl + max Re σ(F_d(x*) ∇²H_d(x*))}` with `c_cl` the
+    /// design's [`Design::rate`]; 0 when that is off.
+    pub rate: f64,
+    /// `transient + eq + lyap + matching + λ comp + rate`.
     pub total: f64,
 }
 
@@ -45,6 +54,7 @@ impl LossTerms {
                 self.lyap,
                 self.matching,
                 self.comp,
+                self.rate,
             ]
             .iter()
             .all(|v| v.is_finite())
@@ -63,6 +73,7 @@ pub struct TermWeights {
     pub lyap: f64,
     pub matching: f64,
     pub comp: f64,
+    pub rate: f64,
 }
 
 impl Default for TermWeights {
@@ -74,11 +85,13 @@ impl Default for TermWeights {
             lyap: 1.0,
             matching: 1.0,
             comp: 1.0,
+            rate: 1.0,
         }
     }
 }
 
-/// One residual of SPEC §4 (a weighted term of the total).
+/// One residual of SPEC §4, or the closed-loop rate (a weighted term of
+/// the total).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Residual {
@@ -88,16 +101,19 @@ pub enum Residual {
     Lyap,
     Matching,
     Comp,
+    /// The closed-loop rate at `x*` (off unless the design sets `rate`).
+    Rate,
 }
 
 impl Residual {
-    pub const ALL: [Residual; 6] = [
+    pub const ALL: [Residual; 7] = [
         Residual::Damping,
         Residual::Harmonic,
         Residual::Eq,
         Residual::Lyap,
         Residual::Matching,
         Residual::Comp,
+        Residual::Rate,
     ];
 
     /// The name of its [`LossTerms`] and [`TermWeights`] field.
@@ -109,6 +125,7 @@ impl Residual {
             Residual::Lyap => "lyap",
             Residual::Matching => "matching",
             Residual::Comp => "comp",
+            Residual::Rate => "rate",
         }
     }
 
@@ -121,6 +138,7 @@ impl Residual {
             Residual::Lyap => terms.lyap,
             Residual::Matching => terms.matching,
             Residual::Comp => terms.comp,
+            Residual::Rate => terms.rate,
         }
     }
 }
@@ -141,6 +159,7 @@ impl TermWeights {
             lyap: 0.0,
             matching: 0.0,
             comp: 0.0,
+            rate: 0.0,
         };
         *w.weight_mut(residual) = 1.0;
         w
@@ -155,6 +174,7 @@ impl TermWeights {
             Residual::Lyap => self.lyap,
             Residual::Matching => self.matching,
             Residual::Comp => self.comp,
+            Residual::Rate => self.rate,
         }
     }
 
@@ -166,6 +186,7 @@ impl TermWeights {
             Residual::Lyap => &mut self.lyap,
             Residual::Matching => &mut self.matching,
             Residual::Comp => &mut self.comp,
+            Residual::Rate => &mut self.rate,
         }
     }
 }
@@ -200,6 +221,8 @@ struct ChunkLoss {
     zero_p_buf: SetBuffers,
     star_buf: SetBuffers,
     r2_buf: SetBuffers,
+    /// `R2` at `x*` (only with the rate residual).
+    r2_star_buf: SetBuffers,
 }
 
 impl ChunkLoss {
@@ -231,6 +254,7 @@ impl ChunkLoss {
             zero_p_buf: SetBuffers::default(),
             star_buf: SetBuffers::default(),
             r2_buf: SetBuffers::default(),
+            r2_star_buf: SetBuffers::default(),
         };
         loss.set_points(colloc_x);
         loss
@@ -248,6 +272,15 @@ impl ChunkLoss {
             PointSet::new(&self.system, x0)
         });
         self.colloc = PointSet::new(&self.system, colloc_x);
+    }
+
+    /// The order of the pass at `x*`: the rate residual needs `∇²H_a(x*)`.
+    fn star_order(&self) -> Order {
+        if self.design.rate.is_some() {
+            Order::Hessian
+        } else {
+            Order::Gradient
+        }
     }
 
     /// Orders each point set's forward pass needs.
@@ -283,6 +316,7 @@ impl ChunkLoss {
         let matching = self.matching(inv_n);
         let comp = self.complementary(inv_n);
         let lyap = self.lyapunov(inv_n);
+        let rate = if include_star { self.rate() } else { 0.0 };
         if let Some(grad) = grad {
             self.backward_passes(theta, grad, include_star);
         }
@@ -293,13 +327,14 @@ impl ChunkLoss {
             lyap,
             matching,
             comp,
+            rate,
             ..LossTerms::default()
         }
     }
 
     /// `H_a` at the collocation points, at their `p = 0` copies (if a
     /// residual is taken there) and at `x*` (with `include_star`); `R2`
-    /// at the collocation points.
+    /// at the collocation points, and at `x*` for the rate residual.
     fn forward_passes(&mut self, theta: &[f64], include_star: bool) {
         let (theta_h, theta_r) = self.nets.split(theta);
         let (colloc_order, zero_p_order) = self.orders();
@@ -315,12 +350,18 @@ impl ChunkLoss {
                 .forward(theta_h, &zero_p.x, zero_p_order, &mut self.zero_p_buf.ws);
         }
         if include_star {
-            self.nets.h_a.forward(
-                theta_h,
-                &self.star.x,
-                Order::Gradient,
-                &mut self.star_buf.ws,
-            );
+            let star_order = self.star_order();
+            self.nets
+                .h_a
+                .forward(theta_h, &self.star.x, star_order, &mut self.star_buf.ws);
+            if self.design.rate.is_some() {
+                self.nets.r2.forward(
+                    theta_r,
+                    &self.star.x,
+                    Order::Value,
+                    &mut self.r2_star_buf.ws,
+                );
+            }
         }
         self.nets
             .r2
@@ -335,6 +376,7 @@ impl ChunkLoss {
             &mut self.zero_p_buf,
             &mut self.star_buf,
             &mut self.r2_buf,
+            &mut self.r2_star_buf,
         ] {
             buf.out_adj.clear();
             buf.out_adj.resize(buf.ws.out.len(), 0.0);
@@ -533,6 +575,76 @@ impl ChunkLoss {
         lyap
     }
 
+    /// The closed-loop rate at `x*`: `max{0, c_cl + ρ}` with `ρ` the
+    /// largest real part of the eigenvalues of `M = F_d(x*) H*`,
+    /// `H* = ∇²H(x*) + ∇²H_a(x*)` (0 when the design has no `rate`).
+    /// `σ(F_d)` alone does not bound this: the transient residual leaves
+    /// the double pendulum's heavy mode at about 0.38 s⁻¹ (SPEC §4 notes).
+    ///
+    /// The gradient is exact where `ρ` is differentiable
+    /// ([`max_real_eigenvalue`] documents the subgradient at a repeated
+    /// slowest eigenvalue): `M̄ = w ∂ρ/∂M`, then `H̄* = F_dᵀ M̄` into the
+    /// Hessian channels of `H_a` and `F̄_d = M̄ H*ᵀ`, whose lower-right
+    /// block is `-B̄`, into the `R2` pass at `x*`.
+    fn rate(&mut self) -> f64 {
+        let Some(c_cl) = self.design.rate else {
+            return 0.0;
+        };
+        let n = self.system.dof();
+        let d = 2 * n;
+        let ws = &self.star_buf.ws;
+        let hess = DMatrix::from_fn(d, d, |i, j| {
+            self.star.h_hess[i * d + j] + ws.output(hessian_channel(d, i, j), 0, 0)
+        });
+        let lower = lower_fixed(self.r2_star_buf.ws.point_outputs(VALUE_CHANNEL, 0), n);
+        let b = self.damping_fixed + r2_from_lower(&lower, n) - self.j2_fixed;
+        // F_d = [[0, A], [-Aᵀ, -B]]
+        let fd = DMatrix::from_fn(d, d, |i, j| match (i < n, j < n) {
+            (true, true) => 0.0,
+            (true, false) => self.a[(i, j - n)],
+            (false, true) => -self.a[(j, i - n)],
+            (false, false) => -b[(i - n, j - n)],
+        });
+        let closed_loop = &fd * &hess;
+        let Some((rho, d_rho_d_m)) = max_real_eigenvalue(&closed_loop) else {
+            return f64::NAN;
+        };
+        let hinge = c_cl + rho;
+        if hinge <= 0.0 {
+            return 0.0;
+        }
+        let m_adj = d_rho_d_m * self.term_weights.rate;
+        let h_adj = fd.transpose() * &m_adj;
+        let fd_adj = &m_adj * hess.transpose();
+        // Each stored pair (a ≤ b) is both entries (a, b) and (b, a).
+        for &(a, b) in &self.pairs {
+            let adj = if a == b {
+                h_adj[(a, a)]
+            } else {
+                h_adj[(a, b)] + h_adj[(b, a)]
+            };
+            self.star_buf.out_adj[ws.output_index(hessian_channel(d, a, b), 0, 0)] += adj;
+        }
+        // B = D + R2 - J2 enters F_d as -B: R̄2 = B̄ = -F̄_d[n.., n..];
+        // then L̄ = (R̄2 + R̄2ᵀ) L.
+        let r2_adj = Matrix2::from_fn(|i, j| {
+            if i < n && j < n {
+                -fd_adj[(n + i, n + j)]
+            } else {
+                0.0
+            }
+        });
+        let l_adj = (r2_adj + r2_adj.transpose()) * lower;
+        let start = self.r2_star_buf.ws.output_index(VALUE_CHANNEL, 0, 0);
+        let r2_outputs = n * (n + 1) / 2;
+        add_lower_adjoint(
+            &mut self.r2_star_buf.out_adj[start..start + r2_outputs],
+            &l_adj,
+            n,
+        );
+        hinge
+    }
+
     /// The adjoints of the forward passes, adding `∂L/∂θ` into `grad`.
     fn backward_passes(&mut self, theta: &[f64], grad: &mut [f64], include_star: bool) {
         let (grad_h, grad_r) = self.nets.split_mut(grad);
@@ -563,6 +675,14 @@ impl ChunkLoss {
         self.nets
             .r2
             .backward(theta_r, &mut self.r2_buf.ws, &self.r2_buf.out_adj, grad_r);
+        if include_star && self.design.rate.is_some() {
+            self.nets.r2.backward(
+                theta_r,
+                &mut self.r2_star_buf.ws,
+                &self.r2_star_buf.out_adj,
+                grad_r,
+            );
+        }
     }
 }
 
@@ -718,6 +838,7 @@ impl Loss {
             terms.lyap += part.lyap;
             terms.matching += part.matching;
             terms.comp += part.comp;
+            terms.rate += part.rate;
         }
         if let Some(grad) = grad {
             grad.iter_mut().for_each(|v| *v = 0.0);
@@ -734,7 +855,8 @@ impl Loss {
             + w.eq * terms.eq
             + w.lyap * terms.lyap
             + w.matching * terms.matching
-            + w.comp * self.design.lambda * terms.comp;
+            + w.comp * self.design.lambda * terms.comp
+            + w.rate * terms.rate;
         terms
     }
 

@@ -75,7 +75,9 @@ impl Adam {
 /// residual (a function of `θ_R2` only, with unbounded derivatives at
 /// critical damping that break line searches) and the rest (a function of
 /// `θ_Ha` only), so the `R2` weights are held at `theta_r2` and trained by
-/// Adam alongside.
+/// Adam alongside. The closed-loop rate residual (off by default) depends on
+/// both; with it on, the cost L-BFGS sees moves a little with each Adam
+/// step on `R2` between its iterations, which its memory does not know of.
 pub struct LossProblem {
     pub loss: Rc<RefCell<Loss>>,
     pub theta_r2: Vec<f64>,
@@ -89,7 +91,8 @@ impl LossProblem {
     }
 }
 
-/// The part of the loss that depends on `θ_Ha`.
+/// The part of the loss that depends on `θ_Ha`: all but the transient
+/// residual (the rate residual, when on, depends on `θ_R2` as well).
 pub(crate) fn energy_part(terms: &LossTerms, weights: &TermWeights) -> f64 {
     terms.total - weights.damping * terms.damping - weights.harmonic * terms.harmonic
 }

@@ -1348,9 +1348,24 @@ impl Trainer {
     ) -> LossTerms {
         let n_h = self.nets.h_a.param_count();
         let (trial_terms, grad) = self.take_loss();
-        // Adam on R2 with its gradient here (R2 enters neither the energy
-        // part nor the rows, so the model stays valid).
-        if trial_terms.is_finite() && grad[n_h..].iter().all(|g| g.is_finite()) {
+        let weights = self.loss().term_weights;
+        let energy = crate::train::optim::energy_part(&trial_terms, &weights);
+        let actual = model.energy - energy;
+        let rho = if energy.is_finite() && predicted > 0.0 {
+            actual / predicted
+        } else {
+            -1.0
+        };
+        // Adam on R2 with its gradient here. Without the rate residual R2
+        // enters neither the energy part nor the rows, so the model stays
+        // valid whatever R2 does. The rate couples them: R2 then moves only
+        // with an accepted step, so that a retry's energy is compared with
+        // the model's at the same R2.
+        let r2_in_energy = self.design().rate.is_some();
+        if (rho > 0.0 || !r2_in_energy)
+            && trial_terms.is_finite()
+            && grad[n_h..].iter().all(|g| g.is_finite())
+        {
             state.adam_r2.update(
                 &self.config.adam,
                 self.learning_rate,
@@ -1360,14 +1375,6 @@ impl Trainer {
             trial[n_h..].copy_from_slice(&self.weights.theta[n_h..]);
         }
         self.weights.grad = grad;
-        let weights = self.loss().term_weights;
-        let energy = crate::train::optim::energy_part(&trial_terms, &weights);
-        let actual = model.energy - energy;
-        let rho = if energy.is_finite() && predicted > 0.0 {
-            actual / predicted
-        } else {
-            -1.0
-        };
         if rho > 0.0 {
             state.damping.accept(rho);
             self.weights.theta = trial;
