@@ -11,7 +11,7 @@ use nidapbc_core::train::gauss_newton::{
     damping_scale, gram, predicted_reduction, residual_rows, rows_per_point, solve, Damping,
     GramBuild, Rows, RowsBuild,
 };
-use nidapbc_core::train::loss::{Loss, TermWeights};
+use nidapbc_core::train::loss::{Loss, Residual, TermWeights};
 
 /// A small loss, with the output bias of `H_a` raised so that `H_d > 0`
 /// at every point (the `max{0, −H_d}` hinge inactive).
@@ -215,6 +215,73 @@ fn failed_factorisation_raises_mu_and_recovers() {
     assert!(damping.mu.is_finite() && damping.mu > 0.0 && damping.nu == 2.0);
 }
 
+/// The closed-loop rate is a hinge: it has no rows (they are those of the
+/// rate off, bit for bit) and enters the step through the loss's exact
+/// gradient, `g = 2Jᵀr + ∂f_rate/∂θ_Ha`, and the energy part the gain ratio
+/// compares, `Σr² + f_rate`.
+#[test]
+fn the_rate_enters_gauss_newton_through_the_gradient_only() {
+    for (system, points) in cases() {
+        let (loss_off, mut theta) = small_loss(system.clone(), points);
+        // Off the centre of Ω's degenerate point of an odd network
+        // (see tests/gradients.rs).
+        let mut rng = nidapbc_core::nn::kernel::seeded_rng(4);
+        for v in theta.iter_mut() {
+            *v += 0.3 * (nidapbc_core::nn::kernel::uniform01(&mut rng) - 0.5);
+        }
+        let mut design = loss_off.design().clone();
+        design.rate = Some(40.0);
+        let x = loss_off.points();
+        let make = |weights: TermWeights| {
+            let mut loss = Loss::new(
+                system.clone(),
+                design.clone(),
+                loss_off.nets().clone(),
+                x.clone(),
+            );
+            loss.term_weights = weights;
+            loss
+        };
+        // Weighted up so that its share of g is as large as the squares'.
+        let rate_weight = 1e4;
+        let mut loss = make(TermWeights {
+            rate: rate_weight,
+            ..loss_off.term_weights
+        });
+        let n_h = loss.nets().h_a.param_count();
+        let mut grad = vec![0.0; theta.len()];
+        let terms = loss.evaluate(&theta, Some(&mut grad));
+        assert!(terms.rate > 0.0, "the hinge is active");
+        let rows = residual_rows(&loss, &theta[..n_h]);
+        let rows_off = residual_rows(&loss_off, &theta[..n_h]);
+        assert_eq!(rows.residuals, rows_off.residuals);
+        assert_eq!(rows.jacobian, rows_off.jacobian);
+        let squares = rows.sum_of_squares();
+        let energy = terms.total - rate_weight * terms.rate;
+        assert!(
+            (squares - energy).abs() <= 1e-12 * energy,
+            "{squares} vs {energy}"
+        );
+        let mut rate_grad = vec![0.0; theta.len()];
+        make(TermWeights {
+            rate: rate_weight,
+            ..TermWeights::only(Residual::Rate)
+        })
+        .evaluate(&theta, Some(&mut rate_grad));
+        let jt_r = rows.jt_r();
+        let scale = grad[..n_h].iter().fold(0.0_f64, |m, g| m.max(g.abs()));
+        let rate_scale = rate_grad[..n_h].iter().fold(0.0_f64, |m, g| m.max(g.abs()));
+        assert!(
+            rate_scale > 0.1 * scale,
+            "the rate moves H_a: {rate_scale:.2e} of {scale:.2e}"
+        );
+        for i in 0..n_h {
+            let err = (2.0 * jt_r[i] + rate_grad[i] - grad[i]).abs() / scale;
+            assert!(err <= 1e-10, "param {i}: {err:.2e}");
+        }
+    }
+}
+
 mod trained {
     use nidapbc_core::check::{check, CheckConfig};
     use nidapbc_core::design::{Design, ValidDesign};
@@ -297,6 +364,39 @@ mod trained {
         }
         assert!(slices > 6 * 3, "{slices} slices for 6 iterations");
         assert_eq!(to_json(&whole.model()), to_json(&sliced.model()));
+    }
+
+    /// Pendulum J1 = 1.0: the shipped loss leaves the closed loop at x*
+    /// decaying at about 1 s⁻¹; asked for 2 s⁻¹ (below the 2.6 s⁻¹ that
+    /// c leaves the damping), Gauss–Newton with Adam on R2 meets it while
+    /// the matching residual stays small, the same on one thread or two.
+    #[test]
+    fn gauss_newton_meets_a_closed_loop_rate() {
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            pool.install(|| {
+                let system = System::pendulum();
+                let mut design = Design::paper_case(&system, 1.0);
+                design.rate = Some(2.0);
+                let valid = ValidDesign::new(system.clone(), design).expect("valid");
+                assert!(valid.warnings().is_empty(), "{:?}", valid.warnings());
+                let mut config = TrainConfig::default_for(&system);
+                config.points = 256;
+                let mut trainer = Trainer::new(valid, config);
+                trainer.run_steps(1);
+                let first = trainer.last_terms();
+                while trainer.gn_iterations() < 120 && trainer.step() {}
+                (first, trainer.last_terms(), to_json(&trainer.model()))
+            })
+        };
+        let (first, last, weights) = run(2);
+        assert!(first.rate > 0.5, "the rate starts unmet: {first:?}");
+        assert!(last.rate < 1e-3, "{last:?}");
+        assert!(last.matching < 1e-4, "{last:?}");
+        assert_eq!(weights, run(1).2);
     }
 
     #[test]

@@ -21,7 +21,10 @@
 //! gradient `g` (which is `2Jᵀr` plus the hinges' exact gradient; the
 //! transient residual does not depend on `θ_Ha`) with the Gauss–Newton
 //! curvature `2JᵀJ`, and the gain ratio compares the whole energy part,
-//! hinges included, with that model. A square-root row `√(w f_rate)` would
+//! hinges included, with that model (the rate depends on `R2` too, which
+//! Adam moves at every trial: after a rejected one the trainer takes the
+//! loss and `g` again before the retry, keeping `JᵀJ`). A square-root row
+//! `√(w f_rate)` would
 //! give the same `2Jᵀr` but a curvature `w ∇f ∇fᵀ / (4 f)` that grows
 //! without bound as the hinge closes, a barrier the residual does not have.
 //!

@@ -305,6 +305,13 @@ enum GnWork {
     AwaitGram { terms: LossTerms, grad: Vec<f64> },
     /// Factor `JᵀJ + μ s I` and solve for a trial step.
     Solve(GnModel),
+    /// After a rejected trial with the closed-loop rate on: R2 has moved
+    /// (Adam) and the rate depends on it, so the model's energy and
+    /// gradient are taken again at the current weights (`JᵀJ` does not
+    /// depend on R2 and is kept); a retry then compares like with like.
+    Refresh(GnModel),
+    /// Waiting for that loss.
+    AwaitRefresh(GnModel),
     /// Ask for the loss at the trial step.
     Trial {
         model: GnModel,
@@ -1281,6 +1288,14 @@ impl Trainer {
                     }
                 }
             }
+            GnWork::Refresh(model) => {
+                self.request(Work::Loss {
+                    theta: self.weights.theta.clone(),
+                    gradient: true,
+                });
+                state.work = GnWork::AwaitRefresh(model);
+            }
+            GnWork::AwaitRefresh(model) => state.work = self.gn_refresh(model),
             GnWork::Trial {
                 model,
                 delta,
@@ -1336,6 +1351,28 @@ impl Trainer {
         })
     }
 
+    /// The loss at the current weights is in ([`GnWork::Refresh`]): the
+    /// model with its energy and gradient, `JᵀJ` kept; or, if they are not
+    /// finite, back to the last finite weights and a fresh model.
+    fn gn_refresh(&mut self, mut model: GnModel) -> GnWork {
+        let n_h = self.nets.h_a.param_count();
+        let (terms, grad) = self.take_loss();
+        let finite = terms.is_finite() && grad.iter().all(|g| g.is_finite());
+        let work = if finite {
+            self.weights.last_finite.clone_from(&self.weights.theta);
+            let weights = self.loss().term_weights;
+            model.energy = crate::train::optim::energy_part(&terms, &weights);
+            model.grad = grad[..n_h].to_vec();
+            model.terms = terms;
+            GnWork::Solve(model)
+        } else {
+            self.weights.theta.clone_from(&self.weights.last_finite);
+            GnWork::Start
+        };
+        self.weights.grad = grad;
+        work
+    }
+
     /// The loss at the trial step `θ_Ha + δ` is in: Adam on R2 there; keeps
     /// the step if the gain ratio is positive, else keeps the model for a
     /// retry at a larger μ. Returns the terms to record.
@@ -1356,16 +1393,10 @@ impl Trainer {
         } else {
             -1.0
         };
-        // Adam on R2 with its gradient here. Without the rate residual R2
-        // enters neither the energy part nor the rows, so the model stays
-        // valid whatever R2 does. The rate couples them: R2 then moves only
-        // with an accepted step, so that a retry's energy is compared with
-        // the model's at the same R2.
-        let r2_in_energy = self.design().rate.is_some();
-        if (rho > 0.0 || !r2_in_energy)
-            && trial_terms.is_finite()
-            && grad[n_h..].iter().all(|g| g.is_finite())
-        {
+        // Adam on R2 with its gradient here. R2 enters neither the rows
+        // nor, without the rate residual, the energy part, so the model
+        // stays valid for a retry (see `GnWork::Refresh` for the rate).
+        if trial_terms.is_finite() && grad[n_h..].iter().all(|g| g.is_finite()) {
             state.adam_r2.update(
                 &self.config.adam,
                 self.learning_rate,
@@ -1385,7 +1416,11 @@ impl Trainer {
         } else {
             state.damping.reject();
             let terms = model.terms;
-            state.work = GnWork::Solve(model);
+            state.work = if self.design().rate.is_some() {
+                GnWork::Refresh(model)
+            } else {
+                GnWork::Solve(model)
+            };
             terms
         }
     }
