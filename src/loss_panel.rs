@@ -15,7 +15,7 @@ const MAX_POINTS: usize = 1500;
 /// A curve: a residual, or the total (`None`), and its colour.
 type Term = (Option<Residual>, Color32);
 
-const TERMS: [Term; 7] = [
+const TERMS: [Term; 8] = [
     (None, Color32::WHITE),
     (Some(Residual::Damping), Color32::from_rgb(102, 170, 255)),
     (Some(Residual::Harmonic), Color32::from_rgb(80, 220, 220)),
@@ -23,6 +23,7 @@ const TERMS: [Term; 7] = [
     (Some(Residual::Lyap), Color32::from_rgb(190, 120, 255)),
     (Some(Residual::Matching), Color32::from_rgb(255, 100, 100)),
     (Some(Residual::Comp), Color32::from_rgb(120, 220, 120)),
+    (Some(Residual::Rate), Color32::from_rgb(255, 150, 220)),
 ];
 
 fn term_name(term: Option<Residual>) -> &'static str {
@@ -32,7 +33,7 @@ fn term_name(term: Option<Residual>) -> &'static str {
 /// What a curve measures, for its hover text.
 fn term_meaning(term: Option<Residual>) -> &'static str {
     match term {
-        None => "the loss training minimises: damping + harmonic + eq + lyap + matching + λ comp",
+        None => "the loss training minimises: damping + harmonic + eq + lyap + matching + λ comp (+ rate, when the design sets c_cl)",
         Some(Residual::Damping) => {
             "modes of F_d that decay slower than e^(−c t): the transient margin c not met"
         }
@@ -50,6 +51,9 @@ fn term_meaning(term: Option<Residual>) -> &'static str {
         }
         Some(Residual::Comp) => {
             "∂H_d/∂q away from the stiffness G_d (q − q*); it counts λ times in the total"
+        }
+        Some(Residual::Rate) => {
+            "the slowest mode of the closed loop linearised at x* decays slower than e^(−c_cl t) (off unless the design sets c_cl)"
         }
     }
 }
@@ -124,7 +128,11 @@ pub fn loss_ui(ui: &mut Ui, state: &ExplorerState) {
         })
         .allow_scroll(false)
         .show(ui, |plot_ui| {
+            let rate_on = trainer.design().rate.is_some();
             for (term, color) in TERMS {
+                if term == Some(Residual::Rate) && !rate_on {
+                    continue;
+                }
                 let points: PlotPoints = history
                     .iter()
                     .step_by(stride)

@@ -70,6 +70,9 @@ pub struct TrainArgs {
     /// λ ≥ 0, the weight of the complementary residual (default: 1).
     #[arg(long, allow_negative_numbers = true)]
     pub lambda: Option<f64>,
+    /// c_cl > 0, s⁻¹: add the closed-loop rate residual max{0, c_cl + max Re σ(F_d ∇²H_d)(x*)} (off by default).
+    #[arg(long, allow_negative_numbers = true)]
+    pub rate: Option<f64>,
     /// G_d (SPD), the potential gain of the complementary target, same forms
     /// as --j1 (default: 5 I).
     #[arg(long)]
@@ -193,6 +196,7 @@ pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)
     if let Some(lambda) = args.lambda {
         design.lambda = lambda;
     }
+    design.rate = args.rate;
     let g_d_given = args.g_d.is_some();
     if let Some(text) = &args.g_d {
         design.g_d = matrix(text, "g-d")?;

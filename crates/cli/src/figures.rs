@@ -247,12 +247,15 @@ impl FigureData {
             1 => "Pendulum",
             _ => "Double pendulum",
         };
-        let case_label = format!(
+        let mut case_label = format!(
             "{system_label}, J₁ = {}, c = {}, λ = {}",
             matrix_label(&design.j1),
             design.c,
             design.lambda
         );
+        if let Some(rate) = design.rate {
+            case_label.push_str(&format!(", c_cl = {rate} s⁻¹"));
+        }
         let (x_range, y_range, x_desc, y_desc, star_on_map) = if n == 1 {
             (
                 (domain.q_min[0], domain.q_max[0]),

@@ -451,8 +451,14 @@ fn train(args: TrainArgs) -> Result<ExitCode> {
 fn report_progress(trainer: &Trainer, elapsed_s: f64) {
     let t = &trainer.last_terms();
     let phase = trainer.phase_kind().label();
+    // The rate residual only when the design has it (off by default).
+    let rate = if trainer.design().rate.is_some() {
+        format!(" rate {:.2e}", t.rate)
+    } else {
+        String::new()
+    };
     eprintln!(
-        "step {:>6} [{phase:>5}] {elapsed_s:>7.1} s  total {:.3e}  damping {:.2e} harmonic {:.2e} eq {:.2e} lyap {:.2e} matching {:.2e} comp {:.2e}",
+        "step {:>6} [{phase:>5}] {elapsed_s:>7.1} s  total {:.3e}  damping {:.2e} harmonic {:.2e} eq {:.2e} lyap {:.2e} matching {:.2e} comp {:.2e}{rate}",
         trainer.steps(),
         t.total,
         t.damping,

@@ -224,3 +224,31 @@ fn same_seed_gives_byte_identical_files_from_the_binary() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `--rate` puts `c_cl` into the design and the file; without it the file
+/// has no such field (the rate is off).
+#[test]
+fn the_rate_flag_reaches_the_weights_file() {
+    let dir = common::scratch_dir("rate");
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        let status = nidapbc()
+            .args(["train", "--points", "32", "--max-steps", "3"])
+            .args(extra)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .expect("run train");
+        assert!(
+            status.status.success(),
+            "{}",
+            String::from_utf8_lossy(&status.stderr)
+        );
+        let text = std::fs::read_to_string(out).expect("weights");
+        let doc: serde_json::Value = serde_json::from_str(&text).expect("json");
+        doc["design"].get("rate").cloned()
+    };
+    assert_eq!(run("on.json", &["--rate", "1.5"]), Some(1.5.into()));
+    assert_eq!(run("off.json", &[]), None);
+    std::fs::remove_dir_all(&dir).ok();
+}
