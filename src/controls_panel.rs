@@ -327,6 +327,7 @@ fn design_ui(ui: &mut Ui, state: &mut ExplorerState) {
         .on_hover_text(
             "λ: the weight of the complementary residual, which asks H_d for the stiffness G_d around q* (the matching equation leaves the potential part of H_d free). Larger λ pulls ∂H_d/∂q towards G_d (q − q*); 0 leaves the potential to the other residuals",
         );
+    rate_ui(ui, &mut design);
     ui.small(format!(
         "reachable c: transient ≤ {:.3}, Lyapunov ≤ {}",
         design.transient_bound(),
@@ -340,6 +341,31 @@ fn design_ui(ui: &mut Ui, state: &mut ExplorerState) {
     if design != state.settings.design {
         state.set_design(design);
     }
+}
+
+/// The optional closed-loop rate residual (beyond the paper; off by
+/// default): a checkbox and its `c_cl`.
+fn rate_ui(ui: &mut Ui, design: &mut nidapbc_core::design::Design) {
+    const HOVER: &str = "Closed-loop rate (beyond the paper, off by default): an extra residual max{0, c_cl + max Re σ(F_d(x*) Hess H_d(x*))} that asks the closed loop linearised at x* to decay at least as fast as e^(−c_cl t). The transient residual only bounds F_d, so a heavy mode can stay slow whatever G_d is; this asks for speed directly. Measured: neural settling within 1.5× of the baseline's on three of the paper's four cases (pendulum c_cl = 1.2, with c = 0.2 for J1 = −0.5; double pendulum c_cl = 0.8); on the double pendulum with J1 = diag(−0.5) it needs c = 0.1 and the solved check then failed on three of four seeds";
+    ui.horizontal(|ui| {
+        let mut on = design.rate.is_some();
+        if ui
+            .checkbox(&mut on, "closed-loop rate")
+            .on_hover_text(HOVER)
+            .changed()
+        {
+            design.rate = on.then_some(1.0);
+        }
+        if let Some(rate) = design.rate.as_mut() {
+            ui.add(
+                DragValue::new(rate)
+                    .range(0.05..=5.0)
+                    .speed(0.01)
+                    .suffix(" 1/s"),
+            )
+            .on_hover_text(format!("c_cl: {HOVER}"));
+        }
+    });
 }
 
 fn advanced_ui(ui: &mut Ui, state: &mut ExplorerState) {

@@ -329,3 +329,21 @@ fn the_basin_view_and_the_region_estimate_reach_the_state() {
     harness.run_steps(1);
     assert_eq!(harness.state().state.settings.map_kind, MapKind::Energy);
 }
+
+#[test]
+fn the_closed_loop_rate_control_reaches_the_trainer() {
+    let mut harness = harness(paused());
+    harness.run_steps(1);
+    assert_eq!(trainer(&harness).design().rate, None, "off by default");
+    harness.get_by_label("closed-loop rate").click();
+    harness.run_steps(3);
+    assert_eq!(harness.state().state.settings.design.rate, Some(1.0));
+    assert_eq!(trainer(&harness).design().rate, Some(1.0));
+    // It is part of the loss now: the rate residual has a value.
+    harness.get_by_label("Step").click();
+    harness.run_steps(3);
+    assert!(trainer(&harness).last_terms().rate.is_finite());
+    harness.get_by_label("closed-loop rate").click();
+    harness.run_steps(3);
+    assert_eq!(trainer(&harness).design().rate, None);
+}
