@@ -32,6 +32,35 @@ impl ExplorerState {
                 "passed": m.passed,
             })
         });
+        let analysis = &self.session.analysis;
+        let basin = analysis.map.as_ref().and_then(|map| {
+            map.basin.as_ref().map(|basin| {
+                let (neural, baseline) = basin.fractions();
+                serde_json::json!({
+                    "at_step": map.at_step,
+                    "cells": basin.neural.len(),
+                    "neural_fraction": neural,
+                    "baseline_fraction": baseline,
+                })
+            })
+        });
+        let region = analysis.region.as_ref().map(|live| {
+            let estimate = |e: &nidapbc_core::region::RegionEstimate| {
+                serde_json::json!({
+                    "level": e.level,
+                    "volume_fraction": e.volume_fraction,
+                    "limited_by": e.limited_by,
+                    "initial_inside": e.initial_inside,
+                    "verified": e.verified(),
+                })
+            };
+            serde_json::json!({
+                "at_step": live.at_step,
+                "torque_limit": live.torque_limit,
+                "neural": estimate(&live.report.neural),
+                "baseline": estimate(&live.report.baseline),
+            })
+        });
         let value = serde_json::json!({
             "steps": trainer.map_or(0, TrainerView::steps),
             "adam_steps": trainer.map_or(0, TrainerView::adam_steps),
@@ -58,6 +87,9 @@ impl ExplorerState {
             "warnings": trainer.map(|t| t.warnings().iter().map(|w| w.message.clone()).collect::<Vec<_>>()),
             "loss": loss,
             "check": metrics,
+            "map_kind": format!("{:?}", self.settings.map_kind),
+            "basin": basin,
+            "region": region,
             "notices": self.session.notices.iter().map(|n| n.text.clone()).collect::<Vec<_>>(),
         });
         value.to_string()

@@ -229,6 +229,40 @@ try {
     restarted.training_on === 'worker' && restarted.steps > restartedFrom.steps + 10,
     `${restartedFrom.steps} -> ${restarted.steps} steps`,
   );
+
+  // Lesson 7 (a link): the basins map and the region estimate, computed in
+  // the worker, reach the page.
+  const tLesson = Date.now();
+  // (A hash-only change would not reload the page.)
+  await page.goto('about:blank');
+  await page.goto(`${url}#lesson=7`, { waitUntil: 'load' });
+  await waitForApp(page, START_TIMEOUT_MS);
+  let reach = null;
+  try {
+    await page.waitForFunction(
+      () => {
+        const s = JSON.parse(window.wasmBindings.status());
+        return s.basin !== null && s.region !== null;
+      },
+      null,
+      { timeout: 240_000, polling: 500 },
+    );
+    reach = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+  } catch {
+    reach = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+  }
+  const reachS = (Date.now() - tLesson) / 1000;
+  check(
+    'lesson 7 shows the basins and the region estimate (computed in the worker)',
+    reach.map_kind === 'Basin' &&
+      reach.basin !== null &&
+      reach.basin.cells > 100 &&
+      reach.basin.baseline_fraction > 0.5 &&
+      reach.region !== null &&
+      reach.region.baseline.limited_by === 'boundary' &&
+      reach.region.neural.volume_fraction > 0,
+    `${reachS.toFixed(1)} s: ${JSON.stringify({ basin: reach.basin, region: reach.region })}`,
+  );
   check('no page errors', errors.length === 0, errors.slice(0, 3).join(' | '));
 
   const measurements = {
@@ -243,6 +277,7 @@ try {
     train_steps_ms: { steps: DETERMINISM_STEPS, one_worker: inWorker.ms, two_workers: inTwo.ms, main_thread: onMain.ms },
     main_thread_cpu_ms: { training: last.main_thread_cpu_ms, paused: idle.main_thread_cpu_ms },
     fps_paused: Number(idle.fps.toFixed(1)),
+    lesson_7_basin_and_region_s: Number(reachS.toFixed(1)),
     wasm_step_ms: Object.fromEntries(benchRows.map((r) => [`${r.system}_${r.points}`, r.ms_per_step])),
   };
   console.log(`measurements: ${JSON.stringify(measurements)}`);

@@ -73,6 +73,14 @@ pub struct CheckReport {
     /// Fraction of the grid where `∇²H_d ⪰ 0` (reported, not required).
     pub psd_fraction: f64,
     pub closed_loop: Vec<ClosedLoopCase>,
+    /// `max Re σ(F_d(x*) ∇²H_d(x*))`, s⁻¹: the slowest mode of the closed
+    /// loop linearised at `x*` (what the optional rate residual bounds);
+    /// reported, not required.
+    #[serde(default)]
+    pub rate_at_star: f64,
+    /// The same for the baseline.
+    #[serde(default)]
+    pub baseline_rate_at_star: f64,
     pub matching_ok: bool,
     pub equilibrium_ok: bool,
     pub lyapunov_ok: bool,
@@ -208,6 +216,35 @@ pub struct CheckJob {
     /// (one batched forward pass per RK4 stage), then the baseline's.
     neural_runs: BatchSimulation,
     baseline_runs: BatchSimulation,
+    rate_at_star: f64,
+    baseline_rate_at_star: f64,
+}
+
+/// The slowest linearised mode at `x*`, s⁻¹, of the neural closed loop and
+/// of the baseline's (NaN if not computable).
+fn rates_at_star(model: &TrainedModel, evaluator: &mut Evaluator) -> (f64, f64) {
+    let x_star = model.design.x_star();
+    let n = model.dof();
+    let slowest = |m: nalgebra::DMatrix<f64>| {
+        crate::train::eig::max_real_eigenvalue(&m).map_or(f64::NAN, |(rho, _)| rho)
+    };
+    let star = evaluator.desired_energy(&x_star);
+    let neural = slowest(evaluator.f_d(&x_star) * &star.h_d_hess);
+    // Baseline: F_d⁰ = [[0, I], [-I, -(D + K_v)]], ∇²H_d⁰ = ∇²H with the
+    // potential's Hessian replaced by G_d.
+    let plant = model.system.plant();
+    let mut hess = plant.energy(&x_star).h_hess;
+    let potential_hess = plant.potential_hess(&x_star[..n]);
+    let mut f_d = nalgebra::DMatrix::zeros(2 * n, 2 * n);
+    for i in 0..n {
+        f_d[(i, n + i)] = 1.0;
+        f_d[(n + i, i)] = -1.0;
+        for j in 0..n {
+            hess[(i, j)] += model.design.g_d[(i, j)] - potential_hess[(i, j)];
+            f_d[(n + i, n + j)] = -(model.system.damping()[(i, j)] + model.design.k_v[(i, j)]);
+        }
+    }
+    (neural, slowest(f_d * hess))
 }
 
 impl CheckJob {
@@ -221,7 +258,10 @@ impl CheckJob {
             .iter()
             .map(|offset| model.design.state_from_offset(offset))
             .collect();
+        let (rate_at_star, baseline_rate_at_star) = rates_at_star(&model, &mut evaluator);
         Self {
+            rate_at_star,
+            baseline_rate_at_star,
             energy_evaluator: evaluator.clone(),
             evaluator,
             grid,
@@ -399,6 +439,8 @@ impl CheckJob {
             hessian_min_eig_at_star: self.hessian_min_eig_at_star,
             psd_fraction: self.psd_count as f64 / points.max(1) as f64,
             closed_loop,
+            rate_at_star: self.rate_at_star,
+            baseline_rate_at_star: self.baseline_rate_at_star,
             matching_ok,
             equilibrium_ok,
             lyapunov_ok,
@@ -476,6 +518,10 @@ impl CheckReport {
                 if case.blew_up { " — simulation blew up" } else { "" }
             ));
         }
+        lines.push(format!(
+            "     closed-loop rate at x* (slowest linearised mode, max Re σ(F_d ∇²H_d)): {:.3} s⁻¹ (baseline {:.3} s⁻¹); reported, not required",
+            self.rate_at_star, self.baseline_rate_at_star
+        ));
         lines.push(format!("{} overall", mark(self.passed)));
         lines
     }

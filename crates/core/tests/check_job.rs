@@ -95,3 +95,23 @@ fn check_job_reports_what_check_reports_and_unfinished_runs_fail() {
     assert!(!partial.closed_loop_ok);
     assert!(!partial.passed);
 }
+
+/// The baseline's linearised closed loop at x* is a critically damped
+/// spring: λ² + (K_v/m l²) λ + G_d/(m l²) with K_v = 2 √(G_d m l²), so its
+/// slowest mode is −√(G_d/(m l²)) = −√5 s⁻¹ for the pendulum's defaults.
+#[test]
+fn the_check_reports_the_closed_loop_rate_at_x_star() {
+    let model = common::trained_steps(nidapbc_core::plant::System::pendulum(), 64, 2);
+    let report =
+        nidapbc_core::check::check(&model, &nidapbc_core::check::CheckConfig::default_for(1));
+    assert!(
+        (report.baseline_rate_at_star + 5f64.sqrt()).abs() < 1e-6,
+        "{}",
+        report.baseline_rate_at_star
+    );
+    assert!(report.rate_at_star.is_finite());
+    assert!(report
+        .lines()
+        .iter()
+        .any(|l| l.contains("closed-loop rate at x*")));
+}
