@@ -11,6 +11,31 @@ use nidapbc_core::plant::System;
 use super::lessons::LESSONS;
 use super::state::{default_initial_state, Settings};
 
+/// Whether every matrix in `value` (nalgebra writes `[entries, rows,
+/// columns]`) has as many entries as rows × columns. Checked before
+/// nalgebra reads it: its reader multiplies the two sizes unchecked, which
+/// overflows (a panic in debug builds) for a link that claims huge ones.
+fn matrix_sizes_fit(value: &serde_json::Value) -> bool {
+    use serde_json::Value;
+    match value {
+        Value::Array(items) => {
+            if let [Value::Array(entries), rows, cols] = items.as_slice() {
+                if let (Some(rows), Some(cols)) = (rows.as_u64(), cols.as_u64()) {
+                    let fits = rows
+                        .checked_mul(cols)
+                        .is_some_and(|count| count == entries.len() as u64);
+                    if !fits {
+                        return false;
+                    }
+                }
+            }
+            items.iter().all(matrix_sizes_fit)
+        }
+        Value::Object(fields) => fields.values().all(matrix_sizes_fit),
+        _ => true,
+    }
+}
+
 /// What a shared link carries.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SharedDesign {
@@ -73,7 +98,14 @@ impl SharedDesign {
         };
         let json =
             percent_decode(encoded).ok_or("the shared link is not valid percent-encoding")?;
-        let shared: SharedDesign = serde_json::from_str(&json)
+        let value: serde_json::Value = serde_json::from_str(&json)
+            .map_err(|e| format!("the shared link does not hold a design: {e}"))?;
+        if !matrix_sizes_fit(&value) {
+            return Err(
+                "the shared link is broken: a matrix's size does not match its entries".into(),
+            );
+        }
+        let shared: SharedDesign = serde_json::from_value(value)
             .map_err(|e| format!("the shared link does not hold a design: {e}"))?;
         if shared.design.dof() != shared.system.dof() {
             return Err("the shared design does not fit its system".into());
@@ -198,6 +230,22 @@ mod tests {
         let fragment = shared.to_fragment();
         let back = SharedDesign::from_fragment(&format!("#{fragment}"));
         assert_eq!(back, Ok(Some(shared)));
+    }
+
+    /// Sizes whose product overflows are refused before nalgebra reads
+    /// them (found by `mutated_links_never_panic` once the design grew a
+    /// field and the seeded mutations shifted).
+    #[test]
+    fn a_matrix_claiming_a_huge_size_is_refused() {
+        let shared = SharedDesign::from_settings(&Settings::for_system(System::pendulum()));
+        let mut value = serde_json::to_value(&shared).expect("serialises");
+        value["design"]["j1"] = serde_json::json!([[1.0], 4_294_967_296u64, 4_294_967_297u64]);
+        let fragment = format!("{PREFIX}{}", percent_encode(&value.to_string()));
+        let result = SharedDesign::from_fragment(&fragment);
+        assert_eq!(
+            result,
+            Err("the shared link is broken: a matrix's size does not match its entries".into())
+        );
     }
 
     use rand_chacha::rand_core::{RngCore, SeedableRng};
