@@ -26,11 +26,11 @@ const SIM_PIECE_STEPS: usize = 10;
 const BASIN_PIECE_STEPS: usize = 2;
 
 /// The explorer's basin map: coarser and shorter than `nidapbc basin`'s
-/// defaults (21² cells for the pendulum, 15² for a slice of the double
+/// defaults (17² cells for the pendulum, 13² for a slice of the double
 /// pendulum, 15 s at 0.02 s steps), so that it is ready within seconds in
 /// a browser (measured natively in the note of issue 13).
 pub fn basin_config(n: usize, axes: (usize, usize), torque_limit: Option<f64>) -> BasinConfig {
-    let mut config = BasinConfig::new(if n == 1 { 21 } else { 15 });
+    let mut config = BasinConfig::new(if n == 1 { 17 } else { 13 });
     config.axes = axes;
     config.sim.t_end_s = 15.0;
     config.sim.dt_s = 0.02;
@@ -181,6 +181,7 @@ pub struct Analysis {
     pub basin_wanted: bool,
     pub region: Option<LiveRegion>,
     region_job: Option<RunningRegion>,
+    region_started: Option<Instant>,
     /// Region estimates finished so far.
     pub regions_finished: u64,
 }
@@ -200,6 +201,7 @@ impl Default for Analysis {
             basin_wanted: false,
             region: None,
             region_job: None,
+            region_started: None,
             regions_finished: 0,
         }
     }
@@ -207,6 +209,8 @@ impl Default for Analysis {
 
 /// Time between map refreshes while training, s.
 const MAP_REFRESH_S: f64 = 0.6;
+/// Least time between the starts of two region estimates, s.
+const REGION_REFRESH_S: f64 = 3.0;
 
 impl Analysis {
     /// Drops work on an outdated model (the design or system changed).
@@ -265,12 +269,22 @@ impl Analysis {
                 });
             }
         }
-        // The region estimate follows each live check (it runs with it).
+        // The region estimate follows a live check (it runs with it), at
+        // most every REGION_REFRESH_S while the model changes: it costs
+        // several checks (a grid finer than the check's).
+        let region_due = self.region.as_ref().is_none_or(|r| {
+            r.torque_limit != self.torque_limit
+                || self
+                    .region_started
+                    .is_none_or(|t| t.elapsed().as_secs_f64() >= REGION_REFRESH_S)
+        });
         if self.metrics_enabled
             && self.metrics_job.is_none()
             && self.region_job.is_none()
             && !self.region_current(step)
+            && region_due
         {
+            self.region_started = Some(Instant::now());
             self.region_job = Some(RunningRegion::new(&model(), step, self.torque_limit));
         }
         // Half the time each, measured in time rather than pieces (a map
