@@ -338,25 +338,33 @@ fn map_hover_text(
     )
 }
 
-/// The map's value at the grid point nearest `(x, y)`, if inside it.
-fn map_value_at(map: &LandscapeMap, kind: MapKind, x: f64, y: f64) -> Option<f64> {
-    let res = MAP_RESOLUTION;
+/// The row-major index of the point nearest `(x, y)` on a `res × res`
+/// grid spanning the ranges, if inside them.
+fn grid_index(
+    res: usize,
+    x: f64,
+    y: f64,
+    x_range: (f64, f64),
+    y_range: (f64, f64),
+) -> Option<usize> {
     let index = |v: f64, (lo, hi): (f64, f64)| {
         let t = (v - lo) / (hi - lo);
         (0.0..=1.0)
             .contains(&t)
             .then(|| (t * (res - 1) as f64).round() as usize)
     };
-    let (col, row) = (index(x, map.x_range)?, index(y, map.y_range)?);
+    Some(index(y, y_range)? * res + index(x, x_range)?)
+}
+
+/// The map's value at the grid point nearest `(x, y)`, if inside it.
+fn map_value_at(map: &LandscapeMap, kind: MapKind, x: f64, y: f64) -> Option<f64> {
+    let k = grid_index(MAP_RESOLUTION, x, y, map.x_range, map.y_range)?;
     let values = match kind {
         MapKind::Energy | MapKind::Basin => &map.h_d,
         MapKind::Matching => &map.matching,
         MapKind::Lyapunov => &map.lyap_min_eig,
     };
-    values
-        .get(row * res + col)
-        .copied()
-        .filter(|v| v.is_finite())
+    values.get(k).copied().filter(|v| v.is_finite())
 }
 
 /// A cheap fingerprint of the map's data (a new job with the same step,
@@ -378,17 +386,9 @@ fn basin_value_at(map: &LandscapeMap, x: f64, y: f64) -> String {
     let Some(basin) = &map.basin else {
         return String::new();
     };
-    let res = basin.per_axis;
-    let index = |v: f64, (lo, hi): (f64, f64)| {
-        let t = (v - lo) / (hi - lo);
-        (0.0..=1.0)
-            .contains(&t)
-            .then(|| (t * (res - 1) as f64).round() as usize)
-    };
-    let (Some(col), Some(row)) = (index(x, basin.x_range), index(y, basin.y_range)) else {
+    let Some(k) = grid_index(basin.per_axis, x, y, basin.x_range, basin.y_range) else {
         return String::new();
     };
-    let k = row * res + col;
     let fmt = |t: Option<&Option<f64>>| match t.copied().flatten() {
         Some(t) => format!("reaches x* in {t:.1} s"),
         None => "does not reach x*".to_string(),

@@ -7,7 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::{baseline_control, baseline_energy, Evaluator, TrainedModel};
+use crate::model::{Evaluator, TrainedModel};
 use crate::sim::{BatchSimulation, SimConfig, Trajectory};
 
 /// What to compute.
@@ -147,33 +147,13 @@ impl BasinJob {
     /// Takes up to `max_steps` integration steps; returns whether both
     /// controllers' runs have finished.
     pub fn advance(&mut self, max_steps: usize) -> bool {
-        let system = &self.model.system;
         if !self.neural.is_finished() {
-            let (control, energy) = (&mut self.control, &mut self.energy);
-            self.neural.advance(
-                system,
-                max_steps,
-                |xs| control.controls(xs),
-                |xs| energy.h_d_values(xs),
-            );
+            self.neural
+                .advance_neural(&mut self.control, &mut self.energy, max_steps);
             return false;
         }
-        let design = &self.model.design;
-        let d = 2 * system.dof();
-        self.baseline.advance(
-            system,
-            max_steps,
-            |xs| {
-                xs.chunks_exact(d)
-                    .map(|x| baseline_control(system, design, x))
-                    .collect()
-            },
-            |xs| {
-                xs.chunks_exact(d)
-                    .map(|x| baseline_energy(system, design, x))
-                    .collect()
-            },
-        )
+        self.baseline
+            .advance_baseline(&self.model.system, &self.model.design, max_steps)
     }
 
     /// The map; call once `advance` has returned `true` (earlier, the

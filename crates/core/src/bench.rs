@@ -315,6 +315,19 @@ fn default_setup(system: &System) -> (Design, Networks, Vec<f64>) {
     (design, nets, theta)
 }
 
+/// [`default_setup`]'s untrained networks as a model, for the closed-loop
+/// rows.
+fn default_model(system: &System) -> TrainedModel {
+    let (design, nets, theta) = default_setup(system);
+    TrainedModel {
+        system: system.clone(),
+        design,
+        nets,
+        theta,
+        record: TrainingRecord::default(),
+    }
+}
+
 /// One full training step (loss with every residual, exact gradient, Adam
 /// update) at `points` collocation points: median of `repeats`.
 pub fn step_benchmark(system: &System, points: usize, repeats: usize) -> BenchRow {
@@ -350,14 +363,8 @@ pub fn forward_benchmark(system: &System, points: usize, repeats: usize) -> Benc
 /// evaluations and four plant vector fields), from a state inside `Ω`:
 /// median of `repeats` steps.
 pub fn control_benchmark(system: &System, repeats: usize) -> BenchRow {
-    let (design, nets, theta) = default_setup(system);
-    let model = TrainedModel {
-        system: system.clone(),
-        design: design.clone(),
-        nets,
-        theta,
-        record: TrainingRecord::default(),
-    };
+    let model = default_model(system);
+    let design = model.design.clone();
     let mut evaluator = model.evaluator();
     let dt = 0.01;
     let x0 = design.state_from_offset(&vec![0.3; 2 * system.dof()]);
@@ -380,14 +387,8 @@ pub fn control_benchmark(system: &System, repeats: usize) -> BenchRow {
 /// (from states spread over `Ω`), one run at a time and batched: two rows,
 /// medians of `repeats` steps, `points` = runs.
 pub fn closed_loop_benchmark(system: &System, runs: usize, repeats: usize) -> Vec<BenchRow> {
-    let (design, nets, theta) = default_setup(system);
-    let model = TrainedModel {
-        system: system.clone(),
-        design: design.clone(),
-        nets,
-        theta,
-        record: TrainingRecord::default(),
-    };
+    let model = default_model(system);
+    let design = model.design.clone();
     let d = 2 * system.dof();
     let x0s: Vec<Vec<f64>> = (0..runs)
         .map(|k| {

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::design::spec_initial_offsets;
-use crate::model::{baseline_control, baseline_energy, Evaluator, TrainedModel};
+use crate::model::{Evaluator, TrainedModel};
 use crate::nn::kernel::{gradient_channel, hessian_channel, Order, Workspace, VALUE_CHANNEL};
 use crate::sim::{distance, BatchSimulation, SimConfig, Trajectory};
 
@@ -317,33 +317,16 @@ impl CheckJob {
             self.advance_grid();
             return false;
         }
-        let system = &self.model.system;
         if !self.neural_runs.is_finished() {
-            let (control, energy) = (&mut self.evaluator, &mut self.energy_evaluator);
-            self.neural_runs.advance(
-                system,
+            self.neural_runs.advance_neural(
+                &mut self.evaluator,
+                &mut self.energy_evaluator,
                 SIM_PIECE_STEPS,
-                |xs| control.controls(xs),
-                |xs| energy.h_d_values(xs),
             );
             return false;
         }
-        let design = &self.model.design;
-        let d = 2 * system.dof();
-        self.baseline_runs.advance(
-            system,
-            SIM_PIECE_STEPS,
-            |xs| {
-                xs.chunks_exact(d)
-                    .map(|x| baseline_control(system, design, x))
-                    .collect()
-            },
-            |xs| {
-                xs.chunks_exact(d)
-                    .map(|x| baseline_energy(system, design, x))
-                    .collect()
-            },
-        )
+        self.baseline_runs
+            .advance_baseline(&self.model.system, &self.model.design, SIM_PIECE_STEPS)
     }
 
     fn advance_grid(&mut self) {

@@ -164,36 +164,14 @@ impl Evaluator {
     /// [`Evaluator::control`] at many states (`points × 2n`): one batched
     /// forward pass of each network for all of them.
     pub fn controls(&mut self, x: &[f64]) -> Vec<DVector<f64>> {
-        let n = self.model.dof();
-        let d = 2 * n;
-        let (theta_h, theta_r) = self.model.nets.split(&self.model.theta);
-        self.model
-            .nets
-            .h_a
-            .forward(theta_h, x, Order::Gradient, &mut self.h_a_ws);
-        self.model
-            .nets
-            .r2
-            .forward(theta_r, x, Order::Value, &mut self.r2_ws);
-        let design = &self.model.design;
-        let damping = self.model.system.damping();
-        let a = design.interconnection();
+        let d = 2 * self.model.dof();
+        let a = self.model.design.interconnection();
+        self.batched_forward(x);
         x.chunks_exact(d)
             .enumerate()
             .map(|(k, state)| {
                 let h_grad = self.model.system.plant().energy_grad(state);
-                let h_d_grad = DVector::from_fn(d, |j, _| {
-                    h_grad[j] + self.h_a_ws.output(gradient_channel(j), k, 0)
-                });
-                let r2 = r2_from_output(self.r2_ws.point_outputs(VALUE_CHANNEL, k), n);
-                let dhd_dq = h_d_grad.rows(0, n);
-                let dhd_dp = h_d_grad.rows(n, n);
-                let dh_dq = h_grad.rows(0, n);
-                let dh_dp = h_grad.rows(n, n);
-                -a.transpose() * dhd_dq
-                    + (&design.j2 - damping - r2) * dhd_dp
-                    + dh_dq
-                    + damping * dh_dp
+                self.h_d_grad_and_control(&a, k, &h_grad).1
             })
             .collect()
     }
@@ -202,8 +180,24 @@ impl Evaluator {
     /// batched forward pass of each network (the region estimate needs all
     /// three).
     pub fn energy_and_controls(&mut self, x: &[f64]) -> EnergyAndControls {
-        let n = self.model.dof();
-        let d = 2 * n;
+        let d = 2 * self.model.dof();
+        let a = self.model.design.interconnection();
+        self.batched_forward(x);
+        let mut out = EnergyAndControls::default();
+        for (k, state) in x.chunks_exact(d).enumerate() {
+            let plant = self.model.system.plant();
+            let h_grad = plant.energy_grad(state);
+            let (h_d_grad, u) = self.h_d_grad_and_control(&a, k, &h_grad);
+            out.h_d
+                .push(plant.hamiltonian(state) + self.h_a_ws.output(VALUE_CHANNEL, k, 0));
+            out.h_d_grad.push(h_d_grad);
+            out.controls.push(u);
+        }
+        out
+    }
+
+    /// Both networks at many states: `H_a` with its gradient, `R2`.
+    fn batched_forward(&mut self, x: &[f64]) {
         let (theta_h, theta_r) = self.model.nets.split(&self.model.theta);
         self.model
             .nets
@@ -213,42 +207,51 @@ impl Evaluator {
             .nets
             .r2
             .forward(theta_r, x, Order::Value, &mut self.r2_ws);
-        let design = &self.model.design;
-        let damping = self.model.system.damping();
-        let a = design.interconnection();
-        let mut out = EnergyAndControls::default();
-        for (k, state) in x.chunks_exact(d).enumerate() {
-            let e = self.model.system.plant().energy(state);
-            let h_d_grad = DVector::from_fn(d, |j, _| {
-                e.h_grad[j] + self.h_a_ws.output(gradient_channel(j), k, 0)
-            });
-            let r2 = r2_from_output(self.r2_ws.point_outputs(VALUE_CHANNEL, k), n);
-            let u = -a.transpose() * h_d_grad.rows(0, n)
-                + (&design.j2 - damping - r2) * h_d_grad.rows(n, n)
-                + e.h_grad.rows(0, n)
-                + damping * e.h_grad.rows(n, n);
-            out.h_d.push(e.h + self.h_a_ws.output(VALUE_CHANNEL, k, 0));
-            out.h_d_grad.push(h_d_grad);
-            out.controls.push(u);
-        }
-        out
+    }
+
+    /// `∇H_d` and `u` at point `k` of the last [`Self::batched_forward`],
+    /// given `a = I + J1` and the plant's `∇H` there.
+    fn h_d_grad_and_control(
+        &self,
+        a: &DMatrix<f64>,
+        k: usize,
+        h_grad: &DVector<f64>,
+    ) -> (DVector<f64>, DVector<f64>) {
+        let n = self.model.dof();
+        let h_d_grad = DVector::from_fn(2 * n, |j, _| {
+            h_grad[j] + self.h_a_ws.output(gradient_channel(j), k, 0)
+        });
+        let r2 = r2_from_output(self.r2_ws.point_outputs(VALUE_CHANNEL, k), n);
+        let u = control_law(&self.model, a, &h_d_grad, h_grad, r2);
+        (h_d_grad, u)
     }
 
     /// [`Evaluator::control`] with `∇H_d(x)` already at hand (from
     /// [`Evaluator::desired_energy`], say).
     pub fn control_from_grad(&mut self, x: &[f64], h_d_grad: &DVector<f64>) -> DVector<f64> {
-        let n = self.model.dof();
         let h_grad = self.model.system.plant().energy_grad(x);
         let r2 = self.r2(x);
-        let design = &self.model.design;
-        let damping = self.model.system.damping();
-        let a = design.interconnection();
-        let dhd_dq = h_d_grad.rows(0, n);
-        let dhd_dp = h_d_grad.rows(n, n);
-        let dh_dq = h_grad.rows(0, n);
-        let dh_dp = h_grad.rows(n, n);
-        -a.transpose() * dhd_dq + (&design.j2 - damping - r2) * dhd_dp + dh_dq + damping * dh_dp
+        let a = self.model.design.interconnection();
+        control_law(&self.model, &a, h_d_grad, &h_grad, r2)
     }
+}
+
+/// The Neural IDA-PBC law (SPEC §5) from `a = I + J1`, `∇H_d`, the
+/// plant's `∇H` and `R2`:
+/// `u = -(I+J1)ᵀ ∂H_d/∂q + (J2 - D - R2) ∂H_d/∂p + ∂H/∂q + D ∂H/∂p`.
+fn control_law(
+    model: &TrainedModel,
+    a: &DMatrix<f64>,
+    h_d_grad: &DVector<f64>,
+    h_grad: &DVector<f64>,
+    r2: DMatrix<f64>,
+) -> DVector<f64> {
+    let n = model.dof();
+    let damping = model.system.damping();
+    -a.transpose() * h_d_grad.rows(0, n)
+        + (&model.design.j2 - damping - r2) * h_d_grad.rows(n, n)
+        + h_grad.rows(0, n)
+        + damping * h_grad.rows(n, n)
 }
 
 /// Pure potential-energy compensation (SPEC §6):

@@ -719,28 +719,11 @@ fn advance_runs(
     energy: &mut Evaluator,
     max_steps: usize,
 ) -> bool {
-    let (system, design) = (control.model.system.clone(), control.model.design.clone());
-    let d = 2 * system.dof();
     match controller {
-        Controller::Neural => runs.advance(
-            &system,
-            max_steps,
-            |xs| control.controls(xs),
-            |xs| energy.h_d_values(xs),
-        ),
-        Controller::Baseline => runs.advance(
-            &system,
-            max_steps,
-            |xs| {
-                xs.chunks_exact(d)
-                    .map(|x| baseline_control(&system, &design, x))
-                    .collect()
-            },
-            |xs| {
-                xs.chunks_exact(d)
-                    .map(|x| baseline_energy(&system, &design, x))
-                    .collect()
-            },
-        ),
+        Controller::Neural => runs.advance_neural(control, energy, max_steps),
+        Controller::Baseline => {
+            let model = &control.model;
+            runs.advance_baseline(&model.system, &model.design, max_steps)
+        }
     }
 }

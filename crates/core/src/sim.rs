@@ -421,6 +421,45 @@ impl BatchSimulation {
     }
 }
 
+impl BatchSimulation {
+    /// [`BatchSimulation::advance`] under the Neural IDA-PBC law;
+    /// `energy` records `H_d` (a second evaluator, since both closures
+    /// need one mutably).
+    pub fn advance_neural(
+        &mut self,
+        control: &mut Evaluator,
+        energy: &mut Evaluator,
+        max_steps: usize,
+    ) -> bool {
+        let system = control.model.system.clone();
+        self.advance(
+            &system,
+            max_steps,
+            |xs| control.controls(xs),
+            |xs| energy.h_d_values(xs),
+        )
+    }
+
+    /// [`BatchSimulation::advance`] under the analytical baseline.
+    pub fn advance_baseline(&mut self, system: &System, design: &Design, max_steps: usize) -> bool {
+        let d = 2 * system.dof();
+        self.advance(
+            system,
+            max_steps,
+            |xs| {
+                xs.chunks_exact(d)
+                    .map(|x| baseline_control(system, design, x))
+                    .collect()
+            },
+            |xs| {
+                xs.chunks_exact(d)
+                    .map(|x| baseline_energy(system, design, x))
+                    .collect()
+            },
+        )
+    }
+}
+
 /// Every run of `x0s` under the Neural IDA-PBC law, batched
 /// ([`BatchSimulation`]); the same trajectories as [`simulate_neural`] on
 /// each.
@@ -429,14 +468,8 @@ pub fn simulate_neural_batch(
     x0s: &[Vec<f64>],
     config: &SimConfig,
 ) -> Vec<Trajectory> {
-    let system = evaluator.model.system.clone();
     let mut energy_eval = evaluator.clone();
     let mut batch = BatchSimulation::new(x0s, config);
-    batch.advance(
-        &system,
-        usize::MAX,
-        |xs| evaluator.controls(xs),
-        |xs| energy_eval.h_d_values(xs),
-    );
+    batch.advance_neural(evaluator, &mut energy_eval, usize::MAX);
     batch.into_trajectories()
 }
