@@ -18,4 +18,5 @@ pub mod region;
 pub mod sim;
 pub mod solve;
 pub mod train;
+pub mod under;
 pub mod weights;

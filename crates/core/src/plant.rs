@@ -1,6 +1,8 @@
-//! Fully actuated mechanical plants in port-Hamiltonian form (SPEC §1).
+//! Mechanical plants in port-Hamiltonian form (SPEC §1, §9).
 //!
-//! A plant supplies its inertia matrix `M(q)`, potential `U(q)` and their
+//! `ṗ = −∂H/∂q − D ∂H/∂p + G u`: the fully actuated plants of the paper
+//! have `G = I`; the underactuated ones of SPEC §9 (`crate::under`) give an
+//! `n × m` input matrix of rank `m < n`. A plant supplies its inertia matrix `M(q)`, potential `U(q)` and their
 //! analytic q-derivatives; the exact `H`, `∇H` and `∇²H` (including the
 //! q-dependence of `M(q)⁻¹`) are assembled generically from those.
 
@@ -37,6 +39,18 @@ pub trait MechanicalSystem {
     fn potential_hess(&self, q: &[f64]) -> DMatrix<f64>;
     /// Natural damping `D` (n × n, symmetric PSD).
     fn damping(&self) -> &DMatrix<f64>;
+    /// Number of inputs `m` (`n` when fully actuated).
+    fn input_count(&self) -> usize {
+        self.dof()
+    }
+    /// Input matrix `G` (n × m); the identity when fully actuated.
+    fn input_matrix(&self) -> DMatrix<f64> {
+        DMatrix::identity(self.dof(), self.dof())
+    }
+    /// Generalised force `(G u)_i` of the inputs on coordinate `i`.
+    fn input_force(&self, u: &[f64], i: usize) -> f64 {
+        u[i]
+    }
 
     /// Exact `H`, `∇H`, `∇²H` at `x = (q, p)`.
     fn energy(&self, x: &[f64]) -> EnergyDerivatives {
@@ -89,7 +103,7 @@ pub trait MechanicalSystem {
         EnergyDerivatives { h, h_grad, h_hess }
     }
 
-    /// Open-loop vector field `ẋ = (J - R) ∇H + g u` of the real plant.
+    /// Open-loop vector field `ẋ = (J - R) ∇H + (0, G u)` of the real plant.
     fn dynamics(&self, x: &[f64], u: &[f64]) -> DVector<f64> {
         let n = self.dof();
         let e = self.energy_grad(x);
@@ -101,7 +115,7 @@ pub trait MechanicalSystem {
             for k in 0..n {
                 damp += d[(i, k)] * e[n + k];
             }
-            xdot[n + i] = -e[i] - damp + u[i];
+            xdot[n + i] = -e[i] - damp + self.input_force(u, i);
         }
         xdot
     }
@@ -272,7 +286,7 @@ impl MechanicalSystem for DoublePendulum {
     }
 }
 
-/// The plants this tool knows, as one serialisable value.
+/// The fully actuated plants of the paper, as one serialisable value.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "name", rename_all = "snake_case")]
 pub enum System {
@@ -349,6 +363,35 @@ impl System {
             return Err(SystemError::DampingIndefinite { min_eig });
         }
         Ok(())
+    }
+}
+
+/// A `System` is the plant it holds (so the closed loop integrates either a
+/// `System` or an underactuated plant through one RK4).
+impl MechanicalSystem for System {
+    fn dof(&self) -> usize {
+        self.plant().dof()
+    }
+    fn mass_matrix(&self, q: &[f64]) -> DMatrix<f64> {
+        self.plant().mass_matrix(q)
+    }
+    fn mass_matrix_grad(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
+        self.plant().mass_matrix_grad(q)
+    }
+    fn mass_matrix_hess(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
+        self.plant().mass_matrix_hess(q)
+    }
+    fn potential(&self, q: &[f64]) -> f64 {
+        self.plant().potential(q)
+    }
+    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
+        self.plant().potential_grad(q)
+    }
+    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
+        self.plant().potential_hess(q)
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        self.plant().damping()
     }
 }
 

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::design::Design;
 use crate::model::{baseline_control, baseline_energy, Evaluator};
-use crate::plant::System;
+use crate::plant::{MechanicalSystem, System};
 
 /// Integration settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -115,13 +115,12 @@ pub fn saturate(mut u: DVector<f64>, torque_limit: Option<f64>) -> DVector<f64> 
 /// project: the check, the CLI, the figures, the explorer's animation and
 /// the benchmark all step with it.
 pub fn rk4_step(
-    system: &System,
+    plant: &dyn MechanicalSystem,
     x: &DVector<f64>,
     u_at_x: &DVector<f64>,
     dt_s: f64,
     mut input: impl FnMut(&[f64]) -> DVector<f64>,
 ) -> DVector<f64> {
-    let plant = system.plant();
     let field = |x: &DVector<f64>, u: &DVector<f64>| plant.dynamics(x.as_slice(), u.as_slice());
     let k1 = field(x, u_at_x);
     let x2 = x + &k1 * (0.5 * dt_s);
@@ -185,7 +184,7 @@ impl Simulation {
     /// has finished (horizon reached or blown up).
     pub fn advance(
         &mut self,
-        system: &System,
+        plant: &dyn MechanicalSystem,
         max_steps: usize,
         mut control: impl FnMut(&[f64]) -> DVector<f64>,
         mut energy: impl FnMut(&[f64]) -> f64,
@@ -215,7 +214,7 @@ impl Simulation {
                 self.finished = true;
                 break;
             }
-            *x = rk4_step(system, x, &u, dt, &mut input);
+            *x = rk4_step(plant, x, &u, dt, &mut input);
             self.step += 1;
             taken += 1;
         }
@@ -226,14 +225,14 @@ impl Simulation {
 /// Integrates the real plant under `control` from `x0`; `energy` gives the
 /// desired energy to record.
 pub fn simulate(
-    system: &System,
+    plant: &dyn MechanicalSystem,
     x0: &[f64],
     config: &SimConfig,
     control: impl FnMut(&[f64]) -> DVector<f64>,
     energy: impl FnMut(&[f64]) -> f64,
 ) -> Trajectory {
     let mut run = Simulation::new(x0, config);
-    run.advance(system, usize::MAX, control, energy);
+    run.advance(plant, usize::MAX, control, energy);
     run.into_trajectory()
 }
 
@@ -318,12 +317,11 @@ impl BatchSimulation {
     /// `k × 2n` in). Returns whether every run has finished.
     pub fn advance(
         &mut self,
-        system: &System,
+        plant: &dyn MechanicalSystem,
         max_steps: usize,
         mut controls: impl FnMut(&[f64]) -> Vec<DVector<f64>>,
         mut energies: impl FnMut(&[f64]) -> Vec<f64>,
     ) -> bool {
-        let plant = system.plant();
         let mut taken = 0;
         while taken < max_steps {
             let active: Vec<usize> = (0..self.runs.len())

@@ -1,0 +1,252 @@
+//! What the user fixes for an underactuated design (SPEC §9): the target
+//! inertia `M_d` (constant, analytic or learned), the damping gain `K_v`,
+//! the Lyapunov margin `c` on `∇²V_d(q*)`, the training domain over `q`
+//! and the loss weights. `q* = 0` (upright wheel pendulum; ball at the
+//! beam's centre, beam level): the equilibria an underactuated plant can be
+//! given are those with `G⊥ ∇V(q*) = 0`, and the analytic baselines are
+//! written for the origin.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::plant::SystemError;
+use crate::under::plant::UnderPlant;
+
+/// How `M_d` (and `J2`) are obtained.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum InertiaDesign {
+    /// A constant `M_d = [[a1, a2], [a2, a3]]` with `J2 = 0`: the
+    /// inertia-wheel pendulum's design, where the kinetic equation holds
+    /// identically and the network learns `V_d` only.
+    Constant { a1: f64, a2: f64, a3: f64 },
+    /// Ortega et al.'s `M_d(q)`, `J2(q, p)` for the ball and beam (SPEC §9);
+    /// the network learns `V_d`.
+    BallBeamAnalytic,
+    /// `M_d(q) = L(q) L(q)ᵀ + εI` and `J2 = [[0, j], [−j, 0]]`,
+    /// `j = j(q)·p`, learned with `V_d`; `M_d11(q*)` is held at
+    /// `m_d11_star` because `(αM_d, αV_d)` matches whenever `(M_d, V_d)` does.
+    Learned { m_d11_star: f64 },
+}
+
+/// Weights of the loss terms (SPEC §9 "Loss").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct UnderWeights {
+    pub potential: f64,
+    pub kinetic: f64,
+    /// `‖∇V_d(q*)‖² + V_d(q*)²`.
+    pub eq: f64,
+    /// `max{0, c − λ_min(∇²V_d(q*))}`.
+    pub lyap: f64,
+    /// `(M_d11(q*) − m_d11_star)²` when `M_d` is learned.
+    pub scale: f64,
+}
+
+impl Default for UnderWeights {
+    fn default() -> Self {
+        Self {
+            potential: 1.0,
+            kinetic: 1.0,
+            eq: 1.0,
+            lyap: 1.0,
+            scale: 1.0,
+        }
+    }
+}
+
+/// An underactuated design.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct UnderDesign {
+    pub inertia: InertiaDesign,
+    /// Damping injection `u_di = −K_v Gᵀ ∇_p H_d`.
+    pub k_v: f64,
+    /// Required `λ_min(∇²V_d(q*))`.
+    pub c: f64,
+    /// The analytic baseline's free gain: `k` of `(k/2) z²` (wheel) or
+    /// `k_p` (ball and beam).
+    pub baseline_gain: f64,
+    /// Training and check domain over `q`.
+    pub q_min: Vec<f64>,
+    pub q_max: Vec<f64>,
+    pub weights: UnderWeights,
+}
+
+/// `ε` of a learned `M_d = L Lᵀ + εI`.
+pub const M_D_EPSILON: f64 = 1e-2;
+
+impl UnderDesign {
+    /// The defaults of each plant: the paper values for the wheel
+    /// (`a = (1, −1.5, 6)`, `k = 0.1`, `K_v = 10`, SPEC §9); the analytic
+    /// `M_d` for the ball and beam with the gains measured to converge
+    /// (`k_p = 5`, `K_v = 150`, docs/METHOD.md §9).
+    pub fn default_for(plant: &UnderPlant) -> Self {
+        match plant {
+            UnderPlant::InertiaWheel(_) => Self {
+                inertia: InertiaDesign::Constant {
+                    a1: 1.0,
+                    a2: -1.5,
+                    a3: 6.0,
+                },
+                k_v: 10.0,
+                c: 0.05,
+                baseline_gain: 0.1,
+                q_min: vec![-std::f64::consts::PI, -12.0],
+                q_max: vec![std::f64::consts::PI, 12.0],
+                weights: UnderWeights::default(),
+            },
+            UnderPlant::BallBeam(_) => Self {
+                inertia: InertiaDesign::BallBeamAnalytic,
+                k_v: 150.0,
+                c: 0.05,
+                baseline_gain: 5.0,
+                q_min: vec![-3.0, -1.0],
+                q_max: vec![3.0, 1.0],
+                weights: UnderWeights {
+                    eq: 100.0,
+                    ..UnderWeights::default()
+                },
+            },
+        }
+    }
+
+    pub fn q_star(&self) -> [f64; 2] {
+        [0.0, 0.0]
+    }
+    pub fn x_star(&self) -> Vec<f64> {
+        vec![0.0; 4]
+    }
+    pub fn learns_inertia(&self) -> bool {
+        matches!(self.inertia, InertiaDesign::Learned { .. })
+    }
+    pub fn domain_center(&self) -> Vec<f64> {
+        self.q_min
+            .iter()
+            .zip(&self.q_max)
+            .map(|(a, b)| 0.5 * (a + b))
+            .collect()
+    }
+    pub fn domain_half_width(&self) -> Vec<f64> {
+        self.q_min
+            .iter()
+            .zip(&self.q_max)
+            .map(|(a, b)| 0.5 * (b - a))
+            .collect()
+    }
+
+    /// `γ2` of the wheel's analytic `V_d` (`z = q2 + γ2 q1`), if `M_d` is
+    /// constant and the plant is the wheel.
+    pub fn wheel_gamma2(&self, plant: &UnderPlant) -> Option<f64> {
+        match (plant, &self.inertia) {
+            (UnderPlant::InertiaWheel(w), InertiaDesign::Constant { a1, a2, a3 }) => {
+                Some(-w.i1 * (a2 + a3) / (w.i2 * (a1 + a2)))
+            }
+            _ => None,
+        }
+    }
+
+    /// Checks the design against the plant; each error says what to change.
+    pub fn validate(&self, plant: &UnderPlant) -> Result<(), UnderDesignError> {
+        plant.validate().map_err(UnderDesignError::Plant)?;
+        for (name, value) in [
+            ("K_v", self.k_v),
+            ("c", self.c),
+            ("baseline gain", self.baseline_gain),
+        ] {
+            if !value.is_finite() || value <= 0.0 {
+                return Err(UnderDesignError::Positive { name, value });
+            }
+        }
+        if self.q_min.len() != 2 || self.q_max.len() != 2 {
+            return Err(UnderDesignError::Domain(
+                "q_min and q_max need two entries".into(),
+            ));
+        }
+        for i in 0..2 {
+            let (lo, hi) = (self.q_min[i], self.q_max[i]);
+            if !(lo.is_finite() && hi.is_finite() && lo < 0.0 && hi > 0.0) {
+                return Err(UnderDesignError::Domain(format!(
+                    "q{} must range over a finite interval around q* = 0 (got [{lo}, {hi}])",
+                    i + 1
+                )));
+            }
+        }
+        let w = &self.weights;
+        for (name, value) in [
+            ("potential", w.potential),
+            ("kinetic", w.kinetic),
+            ("eq", w.eq),
+            ("lyap", w.lyap),
+            ("scale", w.scale),
+        ] {
+            if !value.is_finite() || value < 0.0 {
+                return Err(UnderDesignError::Weight { name, value });
+            }
+        }
+        match (plant, &self.inertia) {
+            (UnderPlant::InertiaWheel(_), InertiaDesign::Constant { a1, a2, a3 }) => {
+                let (a1, a2, a3) = (*a1, *a2, *a3);
+                if ![a1, a2, a3].iter().all(|v| v.is_finite()) {
+                    return Err(UnderDesignError::NotFinite);
+                }
+                if a1 <= 0.0 || a1 * a3 <= a2 * a2 {
+                    return Err(UnderDesignError::NotPositiveDefinite {
+                        a1,
+                        det: a1 * a3 - a2 * a2,
+                    });
+                }
+                if a1 + a2 >= 0.0 {
+                    return Err(UnderDesignError::NoMinimum { sum: a1 + a2 });
+                }
+                if (a2 + a3).abs() < 1e-12 {
+                    return Err(UnderDesignError::WheelUncoupled);
+                }
+                Ok(())
+            }
+            (UnderPlant::BallBeam(_), InertiaDesign::BallBeamAnalytic) => Ok(()),
+            (UnderPlant::BallBeam(_), InertiaDesign::Learned { m_d11_star }) => {
+                if !m_d11_star.is_finite() || *m_d11_star <= M_D_EPSILON {
+                    return Err(UnderDesignError::Positive {
+                        name: "M_d11(q*)",
+                        value: *m_d11_star,
+                    });
+                }
+                Ok(())
+            }
+            (plant, _) => Err(UnderDesignError::Unsupported {
+                plant: plant.title(),
+            }),
+        }
+    }
+}
+
+/// An underactuated design the tool cannot train.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum UnderDesignError {
+    #[error("{0}")]
+    Plant(SystemError),
+    #[error("{name} = {value} must be a positive finite number")]
+    Positive { name: &'static str, value: f64 },
+    #[error("loss weight {name} = {value} must be finite and non-negative")]
+    Weight { name: &'static str, value: f64 },
+    #[error("domain: {0}")]
+    Domain(String),
+    #[error("M_d has a non-finite entry")]
+    NotFinite,
+    #[error(
+        "M_d = [[a1, a2], [a2, a3]] must be positive definite: a1 = {a1} must be > 0 and \
+         a1·a3 − a2² = {det:.4} must be > 0 (the desired kinetic energy ½ pᵀM_d⁻¹p is the \
+         closed loop's kinetic energy)"
+    )]
+    NotPositiveDefinite { a1: f64, det: f64 },
+    #[error(
+        "a1 + a2 = {sum} must be < 0: matching forces wᵀ∇²V_d(q*) w = −m3 (a1 + a2) / I1 along \
+         w = (1, 1) M_d M⁻¹, so no V_d has a minimum at the upright position otherwise"
+    )]
+    NoMinimum { sum: f64 },
+    #[error(
+        "a2 + a3 = 0 leaves the wheel angle out of V_d (γ2 = 0): nothing brings the wheel back"
+    )]
+    WheelUncoupled,
+    #[error("this inertia design does not apply to the {plant}")]
+    Unsupported { plant: &'static str },
+}

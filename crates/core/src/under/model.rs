@@ -1,0 +1,277 @@
+//! The networks of an underactuated design and the trained model: `V_d(q)`
+//! always, and when `M_d` is learned one more network whose five outputs
+//! are `L(q)` (three entries of the lower triangle, `M_d = L Lᵀ + εI`) and
+//! the two `J2` coefficients `j(q)` (`J2 = [[0, j·p], [−j·p, 0]]`).
+
+use nalgebra::{Matrix2, Vector2};
+use serde::{Deserialize, Serialize};
+
+use crate::nn::kernel::{hessian_channel, seeded_rng, Mlp, Order, Workspace, VALUE_CHANNEL};
+use crate::under::design::UnderDesign;
+use crate::under::plant::UnderPlant;
+use crate::under::shaping::{
+    analytic_v_d, baseline_design, control_law, fixed_shaping, learned_shaping, linearisation,
+    Shaping,
+};
+
+/// Outputs of the shape network: `L` (3) then `j` (2).
+pub const SHAPE_OUTPUTS: usize = 5;
+
+/// Network shapes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct UnderNetworkConfig {
+    pub hidden: Vec<usize>,
+    /// Output scale of `V_d` in training (folded on export).
+    pub v_d_output_scale: f64,
+}
+
+impl Default for UnderNetworkConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![16, 16],
+            v_d_output_scale: 10.0,
+        }
+    }
+}
+
+/// `V_d` and, when learned, the shape network; `θ = [θ_Vd | θ_shape]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct UnderNetworks {
+    pub v_d: Mlp,
+    pub shape: Option<Mlp>,
+}
+
+impl UnderNetworks {
+    pub fn new(config: &UnderNetworkConfig, design: &UnderDesign) -> Self {
+        let center = design.domain_center();
+        let scale: Vec<f64> = design.domain_half_width().iter().map(|h| 1.0 / h).collect();
+        let build = |outputs: usize| {
+            let mut sizes = vec![2];
+            sizes.extend(&config.hidden);
+            sizes.push(outputs);
+            let mut net = Mlp::new(sizes);
+            net.input_center = center.clone();
+            net.input_scale = scale.clone();
+            net
+        };
+        let mut v_d = build(1);
+        v_d.output_scale = config.v_d_output_scale;
+        let shape = design.learns_inertia().then(|| build(SHAPE_OUTPUTS));
+        Self { v_d, shape }
+    }
+    pub fn param_count(&self) -> usize {
+        self.v_d.param_count() + self.shape.as_ref().map_or(0, Mlp::param_count)
+    }
+    pub fn split<'a>(&self, theta: &'a [f64]) -> (&'a [f64], &'a [f64]) {
+        theta.split_at(self.v_d.param_count())
+    }
+    /// Glorot initialisation from one seed.
+    pub fn init(&self, seed: u64) -> Vec<f64> {
+        let mut rng = seeded_rng(seed);
+        let mut theta = self.v_d.glorot_init(&mut rng);
+        if let Some(shape) = &self.shape {
+            theta.extend(shape.glorot_init(&mut rng));
+        }
+        theta
+    }
+}
+
+/// What the training left on record.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct UnderRecord {
+    pub seed: u64,
+    pub iterations: u64,
+    pub loss: f64,
+}
+
+/// A trained (or training) underactuated controller.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct UnderModel {
+    pub plant: UnderPlant,
+    pub design: UnderDesign,
+    pub nets: UnderNetworks,
+    pub theta: Vec<f64>,
+    pub record: UnderRecord,
+}
+
+/// The learned quantities at one `q`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PointValues {
+    pub v_d: f64,
+    pub v_d_grad: Vector2<f64>,
+    pub shaping: Shaping<f64>,
+}
+
+/// Which controller.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Controller {
+    Neural,
+    Analytic,
+}
+
+impl Controller {
+    pub fn label(self) -> &'static str {
+        match self {
+            Controller::Neural => "neural",
+            Controller::Analytic => "analytic",
+        }
+    }
+}
+
+/// Reusable buffers for evaluating a model.
+#[derive(Clone, Debug, Default)]
+pub struct UnderEvaluator {
+    ws_v: Workspace,
+    ws_shape: Workspace,
+}
+
+impl UnderModel {
+    pub fn evaluator(&self) -> UnderEvaluator {
+        UnderEvaluator::default()
+    }
+
+    /// `V_d`, `∇V_d` and the shaping at each `q` (`points × 2`).
+    pub fn point_values(&self, ev: &mut UnderEvaluator, qs: &[f64]) -> Vec<PointValues> {
+        let points = qs.len() / 2;
+        let (theta_v, theta_s) = self.nets.split(&self.theta);
+        self.nets
+            .v_d
+            .forward(theta_v, qs, Order::Gradient, &mut ev.ws_v);
+        if let Some(shape) = &self.nets.shape {
+            shape.forward(theta_s, qs, Order::Gradient, &mut ev.ws_shape);
+        }
+        (0..points)
+            .map(|k| {
+                let q = &qs[2 * k..2 * k + 2];
+                let shaping = match &self.nets.shape {
+                    None => fixed_shaping(&self.plant, &self.design, q).unwrap_or_else(nan_shaping),
+                    Some(_) => {
+                        let o = |ch: usize, i: usize| ev.ws_shape.output(ch, k, i);
+                        learned_shaping(
+                            [o(0, 0), o(0, 1), o(0, 2)],
+                            [[o(1, 0), o(1, 1), o(1, 2)], [o(2, 0), o(2, 1), o(2, 2)]],
+                            [o(0, 3), o(0, 4)],
+                        )
+                    }
+                };
+                PointValues {
+                    v_d: ev.ws_v.output(VALUE_CHANNEL, k, 0),
+                    v_d_grad: Vector2::new(ev.ws_v.output(1, k, 0), ev.ws_v.output(2, k, 0)),
+                    shaping,
+                }
+            })
+            .collect()
+    }
+
+    /// `V_d` only, at each `q`.
+    pub fn v_d_values(&self, ev: &mut UnderEvaluator, qs: &[f64]) -> Vec<f64> {
+        let (theta_v, _) = self.nets.split(&self.theta);
+        self.nets
+            .v_d
+            .forward(theta_v, qs, Order::Value, &mut ev.ws_v);
+        (0..qs.len() / 2)
+            .map(|k| ev.ws_v.output(VALUE_CHANNEL, k, 0))
+            .collect()
+    }
+
+    /// `V_d(q*)`, `∇V_d(q*)`, `∇²V_d(q*)`.
+    pub fn v_d_at_star(&self, ev: &mut UnderEvaluator) -> (f64, Vector2<f64>, Matrix2<f64>) {
+        let (theta_v, _) = self.nets.split(&self.theta);
+        let q = self.design.q_star();
+        self.nets
+            .v_d
+            .forward(theta_v, &q, Order::Hessian, &mut ev.ws_v);
+        let out = |ch: usize| ev.ws_v.output(ch, 0, 0);
+        let h01 = out(hessian_channel(2, 0, 1));
+        (
+            out(VALUE_CHANNEL),
+            Vector2::new(out(1), out(2)),
+            Matrix2::new(
+                out(hessian_channel(2, 0, 0)),
+                h01,
+                h01,
+                out(hessian_channel(2, 1, 1)),
+            ),
+        )
+    }
+
+    /// `(u, H_d)` of a controller at each state (`k × 4`).
+    pub fn controls(
+        &self,
+        ev: &mut UnderEvaluator,
+        controller: Controller,
+        xs: &[f64],
+    ) -> Vec<(f64, f64)> {
+        let states: Vec<&[f64]> = xs.chunks_exact(4).collect();
+        match controller {
+            Controller::Neural => {
+                let qs: Vec<f64> = states.iter().flat_map(|x| x[..2].iter().copied()).collect();
+                let values = self.point_values(ev, &qs);
+                states
+                    .iter()
+                    .zip(values)
+                    .map(|(x, v)| {
+                        control_law(
+                            &self.plant,
+                            &v.shaping,
+                            v.v_d,
+                            v.v_d_grad,
+                            self.design.k_v,
+                            x,
+                        )
+                    })
+                    .collect()
+            }
+            Controller::Analytic => states
+                .iter()
+                .map(|x| analytic_control(&self.plant, &self.design, x))
+                .collect(),
+        }
+    }
+
+    /// The neural closed loop linearised at `x*`.
+    pub fn linearisation(&self, ev: &mut UnderEvaluator) -> nalgebra::Matrix4<f64> {
+        let (_, grad, hess) = self.v_d_at_star(ev);
+        let q = self.design.q_star();
+        let shaping = self.point_values(ev, &q)[0].shaping;
+        linearisation(&self.plant, &shaping, grad, hess, self.design.k_v)
+    }
+}
+
+fn nan_shaping() -> Shaping<f64> {
+    Shaping {
+        m_d: [[f64::NAN; 2]; 2],
+        m_d_grad: [[[f64::NAN; 2]; 2]; 2],
+        j2_coef: [f64::NAN; 2],
+    }
+}
+
+/// `(u, H_d)` of the analytic IDA-PBC baseline (SPEC §9) at `x`.
+pub fn analytic_control(plant: &UnderPlant, design: &UnderDesign, x: &[f64]) -> (f64, f64) {
+    let baseline = baseline_design(design);
+    let q = &x[..2];
+    match (
+        fixed_shaping(plant, &baseline, q),
+        analytic_v_d(plant, &baseline, q),
+    ) {
+        (Some(shaping), Some((v_d, grad, _))) => {
+            control_law(plant, &shaping, v_d, grad, baseline.k_v, x)
+        }
+        _ => (f64::NAN, f64::NAN),
+    }
+}
+
+/// The analytic closed loop linearised at `x*`.
+pub fn analytic_linearisation(plant: &UnderPlant, design: &UnderDesign) -> nalgebra::Matrix4<f64> {
+    let baseline = baseline_design(design);
+    let q = baseline.q_star();
+    match (
+        fixed_shaping(plant, &baseline, &q),
+        analytic_v_d(plant, &baseline, &q),
+    ) {
+        (Some(shaping), Some((_, grad, hess))) => {
+            linearisation(plant, &shaping, grad, hess, baseline.k_v)
+        }
+        _ => nalgebra::Matrix4::from_element(f64::NAN),
+    }
+}

@@ -1,0 +1,268 @@
+//! The underactuated plants of SPEC §9: two degrees of freedom, one input.
+//!
+//! Both implement [`MechanicalSystem`] (so `H`, `∇H`, `∇²H` come exactly
+//! from `M(q)`, `V(q)` and their closed-form derivatives, and the closed
+//! loop is integrated by the project's one RK4) and add their input matrix
+//! `G` and its left annihilator `G⊥` (`G⊥ G = 0`).
+
+use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
+use serde::{Deserialize, Serialize};
+
+use crate::plant::{MechanicalSystem, SystemError};
+
+/// Inertia-wheel pendulum: `q1` pendulum angle from upright, `q2` wheel
+/// angle; the motor between them gives `G = (−1, 1)ᵀ`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InertiaWheel {
+    /// Pendulum (with the wheel's mass) inertia about the pivot, kg·m².
+    pub i1: f64,
+    /// Wheel inertia, kg·m².
+    pub i2: f64,
+    /// Gravity torque scale `m g l` of the pendulum, N·m (`V = m3 (cos q1 − 1)`).
+    pub m3: f64,
+    /// Natural damping `D` (2 × 2), N·m·s.
+    pub damping: DMatrix<f64>,
+}
+
+impl Default for InertiaWheel {
+    /// The paper values of SPEC §9.
+    fn default() -> Self {
+        Self {
+            i1: 0.1,
+            i2: 0.2,
+            m3: 10.0,
+            damping: DMatrix::zeros(2, 2),
+        }
+    }
+}
+
+impl MechanicalSystem for InertiaWheel {
+    fn dof(&self) -> usize {
+        2
+    }
+    fn mass_matrix(&self, _q: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_row_slice(2, 2, &[self.i1, 0.0, 0.0, self.i2])
+    }
+    fn mass_matrix_grad(&self, _q: &[f64]) -> Vec<DMatrix<f64>> {
+        vec![DMatrix::zeros(2, 2); 2]
+    }
+    fn mass_matrix_hess(&self, _q: &[f64]) -> Vec<DMatrix<f64>> {
+        vec![DMatrix::zeros(2, 2); 4]
+    }
+    fn potential(&self, q: &[f64]) -> f64 {
+        self.m3 * (q[0].cos() - 1.0)
+    }
+    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
+        DVector::from_column_slice(&[-self.m3 * q[0].sin(), 0.0])
+    }
+    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_row_slice(2, 2, &[-self.m3 * q[0].cos(), 0.0, 0.0, 0.0])
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        &self.damping
+    }
+    fn input_count(&self) -> usize {
+        1
+    }
+    fn input_matrix(&self) -> DMatrix<f64> {
+        DMatrix::from_column_slice(2, 1, &[-1.0, 1.0])
+    }
+    fn input_force(&self, u: &[f64], i: usize) -> f64 {
+        if i == 0 {
+            -u[0]
+        } else {
+            u[0]
+        }
+    }
+}
+
+/// Ball and beam: `q1` ball position along the beam, `q2` beam angle; the
+/// torque acts on the beam, `G = (0, 1)ᵀ`. `M = diag(1, L² + q1²)`,
+/// `V = g₀ q1 sin q2` (unit ball mass, as in Ortega et al. 2002).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BallBeam {
+    /// `L` of the beam inertia `L² + q1²`, m.
+    pub l: f64,
+    /// Gravitational acceleration, m/s².
+    pub g: f64,
+    /// Natural damping `D` (2 × 2).
+    pub damping: DMatrix<f64>,
+}
+
+impl Default for BallBeam {
+    /// `L = 5`, as in swankun/MLBasedESC.jl's example (SPEC §9).
+    fn default() -> Self {
+        Self {
+            l: 5.0,
+            g: 9.81,
+            damping: DMatrix::zeros(2, 2),
+        }
+    }
+}
+
+impl MechanicalSystem for BallBeam {
+    fn dof(&self) -> usize {
+        2
+    }
+    fn mass_matrix(&self, q: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, self.l * self.l + q[0] * q[0]])
+    }
+    fn mass_matrix_grad(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
+        vec![
+            DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, 2.0 * q[0]]),
+            DMatrix::zeros(2, 2),
+        ]
+    }
+    fn mass_matrix_hess(&self, _q: &[f64]) -> Vec<DMatrix<f64>> {
+        let mut hess = vec![DMatrix::zeros(2, 2); 4];
+        hess[0][(1, 1)] = 2.0;
+        hess
+    }
+    fn potential(&self, q: &[f64]) -> f64 {
+        self.g * q[0] * q[1].sin()
+    }
+    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
+        DVector::from_column_slice(&[self.g * q[1].sin(), self.g * q[0] * q[1].cos()])
+    }
+    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
+        let (s, c) = q[1].sin_cos();
+        DMatrix::from_row_slice(2, 2, &[0.0, self.g * c, self.g * c, -self.g * q[0] * s])
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        &self.damping
+    }
+    fn input_count(&self) -> usize {
+        1
+    }
+    fn input_matrix(&self) -> DMatrix<f64> {
+        DMatrix::from_column_slice(2, 1, &[0.0, 1.0])
+    }
+    fn input_force(&self, u: &[f64], i: usize) -> f64 {
+        if i == 1 {
+            u[0]
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The underactuated plants, as one serialisable value.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "name", rename_all = "snake_case")]
+pub enum UnderPlant {
+    InertiaWheel(InertiaWheel),
+    BallBeam(BallBeam),
+}
+
+impl UnderPlant {
+    pub fn inertia_wheel() -> Self {
+        UnderPlant::InertiaWheel(InertiaWheel::default())
+    }
+    pub fn ball_beam() -> Self {
+        UnderPlant::BallBeam(BallBeam::default())
+    }
+    /// The name used in files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            UnderPlant::InertiaWheel(_) => "inertia_wheel",
+            UnderPlant::BallBeam(_) => "ball_beam",
+        }
+    }
+    /// The name used on the command line and in the explorer.
+    pub fn title(&self) -> &'static str {
+        match self {
+            UnderPlant::InertiaWheel(_) => "inertia-wheel pendulum",
+            UnderPlant::BallBeam(_) => "ball and beam",
+        }
+    }
+    pub fn plant(&self) -> &dyn MechanicalSystem {
+        match self {
+            UnderPlant::InertiaWheel(p) => p,
+            UnderPlant::BallBeam(p) => p,
+        }
+    }
+    /// `G` as a 2-vector (`m = 1`).
+    pub fn g(&self) -> Vector2<f64> {
+        match self {
+            UnderPlant::InertiaWheel(_) => Vector2::new(-1.0, 1.0),
+            UnderPlant::BallBeam(_) => Vector2::new(0.0, 1.0),
+        }
+    }
+    /// `G⊥` (1 × 2, `G⊥ G = 0`) as a 2-vector.
+    pub fn g_perp(&self) -> Vector2<f64> {
+        match self {
+            UnderPlant::InertiaWheel(_) => Vector2::new(1.0, 1.0),
+            UnderPlant::BallBeam(_) => Vector2::new(1.0, 0.0),
+        }
+    }
+    /// `M(q)`.
+    pub fn mass(&self, q: &[f64]) -> Matrix2<f64> {
+        let m = self.plant().mass_matrix(q);
+        Matrix2::new(m[(0, 0)], m[(0, 1)], m[(1, 0)], m[(1, 1)])
+    }
+    /// `∂M/∂q_i`.
+    pub fn mass_grad(&self, q: &[f64]) -> [Matrix2<f64>; 2] {
+        let dm = self.plant().mass_matrix_grad(q);
+        let fixed = |m: &DMatrix<f64>| Matrix2::new(m[(0, 0)], m[(0, 1)], m[(1, 0)], m[(1, 1)]);
+        [fixed(&dm[0]), fixed(&dm[1])]
+    }
+    /// `∇V(q)`.
+    pub fn potential_grad(&self, q: &[f64]) -> Vector2<f64> {
+        let g = self.plant().potential_grad(q);
+        Vector2::new(g[0], g[1])
+    }
+    /// `∇²V(q)`.
+    pub fn potential_hess(&self, q: &[f64]) -> Matrix2<f64> {
+        let h = self.plant().potential_hess(q);
+        Matrix2::new(h[(0, 0)], h[(0, 1)], h[(1, 0)], h[(1, 1)])
+    }
+    /// Physical parameters by name, as written to the weights file.
+    pub fn params(&self) -> Vec<(&'static str, f64)> {
+        match self {
+            UnderPlant::InertiaWheel(p) => vec![("i1", p.i1), ("i2", p.i2), ("m3", p.m3)],
+            UnderPlant::BallBeam(p) => vec![("l", p.l), ("g", p.g)],
+        }
+    }
+    /// Sets a physical parameter by its file name; false if unknown.
+    pub fn set_param(&mut self, name: &str, value: f64) -> bool {
+        let slot = match (self, name) {
+            (UnderPlant::InertiaWheel(p), "i1") => &mut p.i1,
+            (UnderPlant::InertiaWheel(p), "i2") => &mut p.i2,
+            (UnderPlant::InertiaWheel(p), "m3") => &mut p.m3,
+            (UnderPlant::BallBeam(p), "l") => &mut p.l,
+            (UnderPlant::BallBeam(p), "g") => &mut p.g,
+            _ => return false,
+        };
+        *slot = value;
+        true
+    }
+    pub fn damping_mut(&mut self) -> &mut DMatrix<f64> {
+        match self {
+            UnderPlant::InertiaWheel(p) => &mut p.damping,
+            UnderPlant::BallBeam(p) => &mut p.damping,
+        }
+    }
+    /// Every parameter finite and positive, `D` 2×2 symmetric PSD.
+    pub fn validate(&self) -> Result<(), SystemError> {
+        for (name, value) in self.params() {
+            if !value.is_finite() || value <= 0.0 {
+                return Err(SystemError::Parameter { name, value });
+            }
+        }
+        let d = self.plant().damping();
+        if d.nrows() != 2 || d.ncols() != 2 {
+            return Err(SystemError::DampingSize { n: 2 });
+        }
+        if d.iter().any(|v| !v.is_finite()) {
+            return Err(SystemError::DampingNonFinite);
+        }
+        if (d - d.transpose()).amax() > 1e-12 {
+            return Err(SystemError::DampingAsymmetric);
+        }
+        let min_eig = d.clone().symmetric_eigenvalues().min();
+        if min_eig < -1e-12 {
+            return Err(SystemError::DampingIndefinite { min_eig });
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,324 @@
+//! The matching equations of SPEC §9 and the analytic IDA-PBC solutions.
+//!
+//! The residuals are written once, generic over `num_dual::DualNum`, so the
+//! trainer gets their exact derivatives with respect to the networks'
+//! outputs by forward-mode dual numbers (a dozen inputs per point) and the
+//! check evaluates the same code on `f64`.
+
+use nalgebra::{Matrix2, Vector2};
+use num_dual::DualNum;
+
+use crate::under::design::{InertiaDesign, UnderDesign, M_D_EPSILON};
+use crate::under::plant::UnderPlant;
+
+/// 2 × 2 matrices over any dual number.
+pub type Mat<D> = [[D; 2]; 2];
+
+/// `M_d(q)`, `∂M_d/∂q_i` and the `J2` coefficients `j(q)` at one `q`
+/// (`J2 = [[0, j·p], [−j·p, 0]]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shaping<D> {
+    pub m_d: Mat<D>,
+    pub m_d_grad: [Mat<D>; 2],
+    pub j2_coef: [D; 2],
+}
+
+/// The plant's data at one `q`, shared by every residual there.
+#[derive(Clone, Copy, Debug)]
+pub struct PlantAt {
+    pub m: Matrix2<f64>,
+    pub m_inv: Matrix2<f64>,
+    pub m_grad: [Matrix2<f64>; 2],
+    pub v_grad: Vector2<f64>,
+    pub g_perp: Vector2<f64>,
+}
+
+impl PlantAt {
+    pub fn new(plant: &UnderPlant, q: &[f64]) -> Self {
+        let m = plant.mass(q);
+        Self {
+            m,
+            m_inv: m.try_inverse().unwrap_or(Matrix2::from_element(f64::NAN)),
+            m_grad: plant.mass_grad(q),
+            v_grad: plant.potential_grad(q),
+            g_perp: plant.g_perp(),
+        }
+    }
+}
+
+pub fn inverse<D: DualNum<f64> + Copy>(m: &Mat<D>) -> Mat<D> {
+    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+    let inv = det.recip();
+    [
+        [m[1][1] * inv, -m[0][1] * inv],
+        [-m[1][0] * inv, m[0][0] * inv],
+    ]
+}
+
+fn mat_vec<D: DualNum<f64> + Copy>(m: &Mat<D>, v: [D; 2]) -> [D; 2] {
+    [
+        m[0][0] * v[0] + m[0][1] * v[1],
+        m[1][0] * v[0] + m[1][1] * v[1],
+    ]
+}
+
+/// `M_d M⁻¹` (a dual matrix times a plant matrix).
+fn times_plant<D: DualNum<f64> + Copy>(m_d: &Mat<D>, m_inv: &Matrix2<f64>) -> Mat<D> {
+    let mut out = [[m_d[0][0]; 2]; 2];
+    for (i, row) in out.iter_mut().enumerate() {
+        for (j, entry) in row.iter_mut().enumerate() {
+            *entry = m_d[i][0] * m_inv[(0, j)] + m_d[i][1] * m_inv[(1, j)];
+        }
+    }
+    out
+}
+
+/// Potential matching residual `G⊥ {∇V − M_d M⁻¹ ∇V_d}` (one row, `m = 1`).
+pub fn potential_residual<D: DualNum<f64> + Copy>(
+    at: &PlantAt,
+    shaping: &Shaping<D>,
+    v_d_grad: [D; 2],
+) -> D {
+    let w = mat_vec(&times_plant(&shaping.m_d, &at.m_inv), v_d_grad);
+    (-w[0] + at.v_grad[0]) * at.g_perp[0] + (-w[1] + at.v_grad[1]) * at.g_perp[1]
+}
+
+/// Kinetic matching residual at momentum `p`:
+/// `G⊥ {∇_q(pᵀM⁻¹p) − M_d M⁻¹ ∇_q(pᵀM_d⁻¹p) + 2 J2 M_d⁻¹ p}`.
+pub fn kinetic_residual<D: DualNum<f64> + Copy>(
+    at: &PlantAt,
+    shaping: &Shaping<D>,
+    p: [f64; 2],
+) -> D {
+    let pv = Vector2::new(p[0], p[1]);
+    let v = at.m_inv * pv;
+    let plant_part = [-v.dot(&(at.m_grad[0] * v)), -v.dot(&(at.m_grad[1] * v))];
+    let zero = shaping.m_d[0][0] * 0.0;
+    let p_d = [zero + p[0], zero + p[1]];
+    let y = mat_vec(&inverse(&shaping.m_d), p_d);
+    let quad = |m: &Mat<D>| {
+        let my = mat_vec(m, y);
+        -(y[0] * my[0] + y[1] * my[1])
+    };
+    let desired_part = [quad(&shaping.m_d_grad[0]), quad(&shaping.m_d_grad[1])];
+    let w = mat_vec(&times_plant(&shaping.m_d, &at.m_inv), desired_part);
+    let j = shaping.j2_coef[0] * p[0] + shaping.j2_coef[1] * p[1];
+    let gyro = [j * y[1] * 2.0, -j * y[0] * 2.0];
+    let row = |i: usize| -w[i] + gyro[i] + plant_part[i];
+    row(0) * at.g_perp[0] + row(1) * at.g_perp[1]
+}
+
+/// The momenta at which the kinetic residual, quadratic in `p`, is sampled:
+/// its three coefficients.
+pub const KINETIC_MOMENTA: [[f64; 2]; 3] = [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]];
+
+/// A learned `M_d = L Lᵀ + εI`, `L = [[l0, 0], [l1, l2]]`, with its
+/// q-derivatives from those of `l` (`l_grad[i]` = `∂l/∂q_i`).
+pub fn learned_shaping<D: DualNum<f64> + Copy>(
+    l: [D; 3],
+    l_grad: [[D; 3]; 2],
+    j2_coef: [D; 2],
+) -> Shaping<D> {
+    let lower = |l: &[D; 3]| [[l[0], l[0] * 0.0], [l[1], l[2]]];
+    let product = |a: &Mat<D>, b: &Mat<D>| {
+        // a bᵀ
+        let mut out = [[a[0][0] * 0.0; 2]; 2];
+        for (i, row) in out.iter_mut().enumerate() {
+            for (j, entry) in row.iter_mut().enumerate() {
+                *entry = a[i][0] * b[j][0] + a[i][1] * b[j][1];
+            }
+        }
+        out
+    };
+    let big_l = lower(&l);
+    let mut m_d = product(&big_l, &big_l);
+    m_d[0][0] += M_D_EPSILON;
+    m_d[1][1] += M_D_EPSILON;
+    let grad = |i: usize| {
+        let dl = lower(&l_grad[i]);
+        let a = product(&dl, &big_l);
+        let b = product(&big_l, &dl);
+        [
+            [a[0][0] + b[0][0], a[0][1] + b[0][1]],
+            [a[1][0] + b[1][0], a[1][1] + b[1][1]],
+        ]
+    };
+    Shaping {
+        m_d,
+        m_d_grad: [grad(0), grad(1)],
+        j2_coef,
+    }
+}
+
+/// The fixed (not learned) `M_d`, `J2` of a design at `q`, or `None` when
+/// they are learned.
+pub fn fixed_shaping(plant: &UnderPlant, design: &UnderDesign, q: &[f64]) -> Option<Shaping<f64>> {
+    match (&design.inertia, plant) {
+        (InertiaDesign::Constant { a1, a2, a3 }, _) => Some(Shaping {
+            m_d: [[*a1, *a2], [*a2, *a3]],
+            m_d_grad: [[[0.0; 2]; 2]; 2],
+            j2_coef: [0.0; 2],
+        }),
+        (InertiaDesign::BallBeamAnalytic, UnderPlant::BallBeam(b)) => {
+            Some(ball_beam_shaping(b.l, q[0]))
+        }
+        _ => None,
+    }
+}
+
+/// Ortega et al.'s ball-and-beam `M_d`, `J2`: `s = L² + q1²`,
+/// `M_d = s [[√(2/s), 1], [1, √(2s)]]`, `j = q1 (p1 − √(2/s) p2)`.
+pub fn ball_beam_shaping(l: f64, q1: f64) -> Shaping<f64> {
+    let s = l * l + q1 * q1;
+    let root = s.sqrt();
+    let sqrt2 = std::f64::consts::SQRT_2;
+    let m_d = [[sqrt2 * root, s], [s, sqrt2 * s * root]];
+    // d/dq1: ds = 2 q1.
+    let dm = [
+        [sqrt2 * q1 / root, 2.0 * q1],
+        [2.0 * q1, 3.0 * sqrt2 * q1 * root],
+    ];
+    Shaping {
+        m_d,
+        m_d_grad: [dm, [[0.0; 2]; 2]],
+        j2_coef: [q1, -q1 * sqrt2 / root],
+    }
+}
+
+/// `V_d`, `∇V_d`, `∇²V_d` of a plant's analytic baseline at `q`
+/// (`V_d(q*) = 0`), or `None` where the design has none (learned `M_d`: the
+/// ball and beam's baseline is then Ortega et al.'s design with the
+/// analytic `M_d`, see [`baseline_design`]).
+pub fn analytic_v_d(
+    plant: &UnderPlant,
+    design: &UnderDesign,
+    q: &[f64],
+) -> Option<(f64, Vector2<f64>, Matrix2<f64>)> {
+    let k = design.baseline_gain;
+    match (plant, &design.inertia) {
+        (UnderPlant::InertiaWheel(w), InertiaDesign::Constant { a1, a2, .. }) => {
+            let gamma2 = design.wheel_gamma2(plant)?;
+            let amp = w.i1 * w.m3 / (a1 + a2);
+            let z = q[1] + gamma2 * q[0];
+            let (s, c) = q[0].sin_cos();
+            Some((
+                amp * (c - 1.0) + 0.5 * k * z * z,
+                Vector2::new(-amp * s + k * z * gamma2, k * z),
+                Matrix2::new(-amp * c + k * gamma2 * gamma2, k * gamma2, k * gamma2, k),
+            ))
+        }
+        (UnderPlant::BallBeam(b), InertiaDesign::BallBeamAnalytic) => {
+            let g = b.g;
+            let s = b.l * b.l + q[0] * q[0];
+            let root = s.sqrt();
+            let sqrt2 = std::f64::consts::SQRT_2;
+            let e = q[1] - (q[0] / b.l).asinh() / sqrt2;
+            let de_dq1 = -1.0 / (sqrt2 * root);
+            let (sn, cs) = q[1].sin_cos();
+            Some((
+                g * (1.0 - cs) + 0.5 * k * e * e,
+                Vector2::new(k * e * de_dq1, g * sn + k * e),
+                Matrix2::new(
+                    k * de_dq1 * de_dq1 + k * e * q[0] / (sqrt2 * s * root),
+                    k * de_dq1,
+                    k * de_dq1,
+                    g * cs + k,
+                ),
+            ))
+        }
+        _ => None,
+    }
+}
+
+/// The design the analytic baseline uses: the design itself, or for a
+/// learned `M_d` the analytic ball-and-beam design with the same gains.
+pub fn baseline_design(design: &UnderDesign) -> UnderDesign {
+    let mut baseline = design.clone();
+    if design.learns_inertia() {
+        baseline.inertia = InertiaDesign::BallBeamAnalytic;
+    }
+    baseline
+}
+
+/// The IDA-PBC control law of SPEC §9 (`m = 1`):
+/// `u = (GᵀG)⁻¹Gᵀ(∇_qH − M_d M⁻¹∇_qH_d + J2 M_d⁻¹p) − K_v Gᵀ M_d⁻¹ p`,
+/// and `H_d = ½ pᵀM_d⁻¹p + V_d`. Returns `(u, H_d)`.
+pub fn control_law(
+    plant: &UnderPlant,
+    shaping: &Shaping<f64>,
+    v_d: f64,
+    v_d_grad: Vector2<f64>,
+    k_v: f64,
+    x: &[f64],
+) -> (f64, f64) {
+    let h_grad = plant.plant().energy_grad(x);
+    let p = [x[2], x[3]];
+    let m_d_inv = inverse(&shaping.m_d);
+    let y = mat_vec(&m_d_inv, p);
+    let quad = |m: &Mat<f64>| {
+        let my = mat_vec(m, y);
+        -(y[0] * my[0] + y[1] * my[1])
+    };
+    let h_d_q = [
+        v_d_grad[0] + 0.5 * quad(&shaping.m_d_grad[0]),
+        v_d_grad[1] + 0.5 * quad(&shaping.m_d_grad[1]),
+    ];
+    let m_inv = plant
+        .mass(&x[..2])
+        .try_inverse()
+        .unwrap_or(Matrix2::from_element(f64::NAN));
+    let w = mat_vec(&times_plant(&shaping.m_d, &m_inv), h_d_q);
+    let j = shaping.j2_coef[0] * p[0] + shaping.j2_coef[1] * p[1];
+    let t = [h_grad[0] - w[0] + j * y[1], h_grad[1] - w[1] - j * y[0]];
+    let g = plant.g();
+    let u = (g[0] * t[0] + g[1] * t[1]) / g.norm_squared() - k_v * (g[0] * y[0] + g[1] * y[1]);
+    let h_d = 0.5 * (p[0] * y[0] + p[1] * y[1]) + v_d;
+    (u, h_d)
+}
+
+/// The real closed loop linearised at `x* = 0`, exactly:
+/// `A = [[0, M⁻¹], [−∇²V + G ∂u/∂q, −D M⁻¹ + G ∂u/∂p]]` with, at `p = 0`,
+/// `∂u/∂q_j = (GᵀG)⁻¹Gᵀ(∂_j∇V − ∂_j(M_d M⁻¹)∇V_d − M_d M⁻¹ ∂_j∇V_d)` and
+/// `∂u/∂p = −K_v Gᵀ M_d⁻¹` (every other term is quadratic in `p`).
+pub fn linearisation(
+    plant: &UnderPlant,
+    shaping: &Shaping<f64>,
+    v_d_grad: Vector2<f64>,
+    v_d_hess: Matrix2<f64>,
+    k_v: f64,
+) -> nalgebra::Matrix4<f64> {
+    let q = [0.0, 0.0];
+    let at = PlantAt::new(plant, &q);
+    let m_d = Matrix2::new(
+        shaping.m_d[0][0],
+        shaping.m_d[0][1],
+        shaping.m_d[1][0],
+        shaping.m_d[1][1],
+    );
+    let dm_d = |i: usize| {
+        let d = shaping.m_d_grad[i];
+        Matrix2::new(d[0][0], d[0][1], d[1][0], d[1][1])
+    };
+    let g = plant.g();
+    let gg = g.norm_squared();
+    let v_hess = plant.potential_hess(&q);
+    let w = m_d * at.m_inv;
+    let mut du_dq = Vector2::zeros();
+    for j in 0..2 {
+        let d_m_inv = -at.m_inv * at.m_grad[j] * at.m_inv;
+        let d_w = dm_d(j) * at.m_inv + m_d * d_m_inv;
+        let col = v_hess.column(j) - d_w * v_d_grad - w * v_d_hess.column(j);
+        du_dq[j] = g.dot(&col) / gg;
+    }
+    let m_d_inv = m_d.try_inverse().unwrap_or(Matrix2::from_element(f64::NAN));
+    let du_dp = -(m_d_inv * g) * k_v; // (Gᵀ M_d⁻¹)ᵀ, M_d symmetric
+    let d = plant.plant().damping();
+    let d = Matrix2::new(d[(0, 0)], d[(0, 1)], d[(1, 0)], d[(1, 1)]);
+    let mut a = nalgebra::Matrix4::zeros();
+    a.fixed_view_mut::<2, 2>(0, 2).copy_from(&at.m_inv);
+    a.fixed_view_mut::<2, 2>(2, 0)
+        .copy_from(&(-v_hess + g * du_dq.transpose()));
+    a.fixed_view_mut::<2, 2>(2, 2)
+        .copy_from(&(-d * at.m_inv + g * du_dp.transpose()));
+    a
+}

@@ -1,0 +1,645 @@
+//! Training an underactuated design (SPEC §9 "Loss") by Gauss–Newton
+//! (Levenberg–Marquardt), as the fully actuated trainer does by default.
+//!
+//! Every squared term is a sum of residual rows:
+//!
+//! - potential, per collocation point: `√(w_p/N) G⊥{∇V − M_d M⁻¹∇V_d}`;
+//! - kinetic (learned `M_d`), per point and `p ∈ {e1, e2, e1+e2}`:
+//!   `√(w_k/3N) G⊥{∇_q(pᵀM⁻¹p) − M_d M⁻¹∇_q(pᵀM_d⁻¹p) + 2J2M_d⁻¹p}`;
+//! - at `q*`: `√w_e ∇V_d(q*)`, `√w_e V_d(q*)`, and with a learned `M_d`
+//!   the scale row `√w_s (M_d11(q*) − m_d11_star)`.
+//!
+//! - the Lyapunov row `√w_l max{0, c − λ_min(∇²V_d(q*))}`: squared, unlike
+//!   the fully actuated trainer's first-order hinge. Measured on the ball
+//!   and beam (`k_p = 5`, `K_v = 150`, `c = 0.05`): with the hinge taken to
+//!   first order the damping climbed past 10¹⁰ within 70–150 iterations at
+//!   a matching error of 1–2 % (no pass), because the gain ratio fails
+//!   at the kink every time the hinge switches; as a squared row (C¹) the
+//!   same runs reach 1e-4 and pass. The zero set is the same.
+//!
+//! Row derivatives are exact: a row's derivative with respect to
+//! the networks' outputs at its point comes from forward-mode dual numbers
+//! through [`crate::under::shaping`]'s residuals, and its derivative with
+//! respect to the weights is one reverse pass of the kernel per network,
+//! seeded with that. Points are taken one after the other: the run is the
+//! same for any thread count.
+
+use nalgebra::Matrix2;
+use num_dual::{Dual64, DualNum};
+use serde::{Deserialize, Serialize};
+use web_time::Instant;
+
+use crate::nn::kernel::{hessian_channel, seeded_rng, uniform01, Order, Workspace, VALUE_CHANNEL};
+use crate::train::gauss_newton::{
+    damping_scale, gram, predicted_reduction, solve, Damping, Gram, Rows,
+};
+use crate::under::design::{InertiaDesign, UnderDesign, UnderDesignError, M_D_EPSILON};
+use crate::under::model::{
+    UnderModel, UnderNetworkConfig, UnderNetworks, UnderRecord, SHAPE_OUTPUTS,
+};
+use crate::under::plant::UnderPlant;
+use crate::under::shaping::{
+    fixed_shaping, kinetic_residual, learned_shaping, potential_residual, PlantAt, Shaping,
+    KINETIC_MOMENTA,
+};
+
+/// Settings of a training run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct UnderTrainConfig {
+    pub network: UnderNetworkConfig,
+    /// Collocation points over the q-domain.
+    pub points: usize,
+    pub seed: u64,
+    /// Gauss–Newton iterations (accepted or not) before the run stops.
+    pub max_iterations: u64,
+}
+
+impl UnderTrainConfig {
+    pub fn default_for(design: &UnderDesign) -> Self {
+        let learned = design.learns_inertia();
+        Self {
+            network: UnderNetworkConfig::default(),
+            points: if learned { 768 } else { 512 },
+            seed: 0,
+            max_iterations: if learned { 400 } else { 200 },
+        }
+    }
+}
+
+/// The loss terms (SPEC §9), unweighted, and the weighted total.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct UnderTerms {
+    /// Mean squared potential residual.
+    pub potential: f64,
+    /// Mean squared kinetic residual (0 unless `M_d` is learned).
+    pub kinetic: f64,
+    /// `‖∇V_d(q*)‖² + V_d(q*)²`.
+    pub eq: f64,
+    /// `max{0, c − λ_min(∇²V_d(q*))}`.
+    pub lyap: f64,
+    /// `(M_d11(q*) − m_d11_star)²` (0 unless learned).
+    pub scale: f64,
+    pub total: f64,
+}
+
+impl UnderTerms {
+    pub fn is_finite(&self) -> bool {
+        [
+            self.potential,
+            self.kinetic,
+            self.eq,
+            self.lyap,
+            self.scale,
+            self.total,
+        ]
+        .iter()
+        .all(|v| v.is_finite())
+    }
+}
+
+/// Why a run stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum UnderFinish {
+    /// The iteration budget was used.
+    Budget,
+    /// The damping grew past any useful step: the loss is at a minimum.
+    Converged,
+    /// The loss became non-finite at the start (nothing to train from).
+    Diverged,
+}
+
+/// One record of the loss curve.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct UnderHistoryPoint {
+    pub iteration: u64,
+    pub elapsed_s: f64,
+    pub terms: UnderTerms,
+}
+
+/// `J`, the loss gradient and `JᵀJ` at the accepted weights.
+struct Linearised {
+    terms: UnderTerms,
+    grad: Vec<f64>,
+    gram: Gram,
+    scale: f64,
+}
+
+/// A Gauss–Newton training run, one iteration per [`UnderTrainer::step`].
+pub struct UnderTrainer {
+    model: UnderModel,
+    config: UnderTrainConfig,
+    points: Vec<f64>,
+    at: Vec<PlantAt>,
+    fixed: Vec<Option<Shaping<f64>>>,
+    damping: Damping,
+    linearised: Option<Linearised>,
+    iterations: u64,
+    history: Vec<UnderHistoryPoint>,
+    last_terms: UnderTerms,
+    finish: Option<UnderFinish>,
+    elapsed_s: f64,
+    ws: [Workspace; 2],
+}
+
+/// Collocation points: uniform over the q-domain from the seed's stream.
+pub fn sample_q(design: &UnderDesign, points: usize, seed: u64) -> Vec<f64> {
+    let mut rng = seeded_rng(seed ^ 0x5eed_0009);
+    let mut q = Vec::with_capacity(2 * points);
+    for _ in 0..points {
+        for i in 0..2 {
+            let u = uniform01(&mut rng);
+            q.push(design.q_min[i] + u * (design.q_max[i] - design.q_min[i]));
+        }
+    }
+    q
+}
+
+impl UnderTrainer {
+    /// A fresh run (Glorot weights from `config.seed`).
+    pub fn new(
+        plant: UnderPlant,
+        design: UnderDesign,
+        config: UnderTrainConfig,
+    ) -> Result<Self, UnderDesignError> {
+        design.validate(&plant)?;
+        let nets = UnderNetworks::new(&config.network, &design);
+        let theta = nets.init(config.seed);
+        let model = UnderModel {
+            plant,
+            design,
+            nets,
+            theta,
+            record: UnderRecord {
+                seed: config.seed,
+                ..UnderRecord::default()
+            },
+        };
+        Ok(Self::from_model(model, config))
+    }
+
+    /// Continues from a model's weights.
+    pub fn from_model(model: UnderModel, config: UnderTrainConfig) -> Self {
+        let points = sample_q(&model.design, config.points, config.seed);
+        let at = points
+            .chunks_exact(2)
+            .map(|q| PlantAt::new(&model.plant, q))
+            .collect();
+        let fixed = points
+            .chunks_exact(2)
+            .map(|q| fixed_shaping(&model.plant, &model.design, q))
+            .collect();
+        let mut trainer = Self {
+            model,
+            config,
+            points,
+            at,
+            fixed,
+            damping: Damping::default(),
+            linearised: None,
+            iterations: 0,
+            history: Vec::new(),
+            last_terms: UnderTerms::default(),
+            finish: None,
+            elapsed_s: 0.0,
+            ws: [Workspace::default(), Workspace::default()],
+        };
+        let theta = trainer.model.theta.clone();
+        trainer.last_terms = trainer.terms(&theta);
+        if !trainer.last_terms.is_finite() {
+            trainer.finish = Some(UnderFinish::Diverged);
+        }
+        trainer.history.push(UnderHistoryPoint {
+            iteration: 0,
+            elapsed_s: 0.0,
+            terms: trainer.last_terms,
+        });
+        trainer
+    }
+
+    pub fn model(&self) -> UnderModel {
+        let mut model = self.model.clone();
+        model.record.iterations = self.iterations;
+        model.record.loss = self.last_terms.total;
+        model
+    }
+    pub fn model_ref(&self) -> &UnderModel {
+        &self.model
+    }
+    pub fn config(&self) -> &UnderTrainConfig {
+        &self.config
+    }
+    pub fn iterations(&self) -> u64 {
+        self.iterations
+    }
+    pub fn history(&self) -> &[UnderHistoryPoint] {
+        &self.history
+    }
+    pub fn last_terms(&self) -> UnderTerms {
+        self.last_terms
+    }
+    pub fn finish(&self) -> Option<UnderFinish> {
+        self.finish
+    }
+    pub fn is_done(&self) -> bool {
+        self.finish.is_some()
+    }
+    pub fn elapsed_s(&self) -> f64 {
+        self.elapsed_s
+    }
+    pub fn damping(&self) -> f64 {
+        self.damping.mu
+    }
+
+    fn weights(&self) -> &crate::under::design::UnderWeights {
+        &self.model.design.weights
+    }
+
+    fn m_d11_target(&self) -> Option<f64> {
+        match self.model.design.inertia {
+            InertiaDesign::Learned { m_d11_star } => Some(m_d11_star),
+            _ => None,
+        }
+    }
+
+    /// The loss terms at `theta` (values only, one batched pass).
+    pub fn terms(&mut self, theta: &[f64]) -> UnderTerms {
+        let nets = &self.model.nets;
+        let (theta_v, theta_s) = nets.split(theta);
+        let [ws_v, ws_s] = &mut self.ws;
+        nets.v_d
+            .forward(theta_v, &self.points, Order::Gradient, ws_v);
+        if let Some(shape) = &nets.shape {
+            shape.forward(theta_s, &self.points, Order::Gradient, ws_s);
+        }
+        let n = self.at.len();
+        let (mut potential, mut kinetic) = (0.0, 0.0);
+        for k in 0..n {
+            let v_grad = [ws_v.output(1, k, 0), ws_v.output(2, k, 0)];
+            let shaping = match &nets.shape {
+                Some(_) => {
+                    let o = |ch: usize, i: usize| ws_s.output(ch, k, i);
+                    learned_shaping(
+                        [o(0, 0), o(0, 1), o(0, 2)],
+                        [[o(1, 0), o(1, 1), o(1, 2)], [o(2, 0), o(2, 1), o(2, 2)]],
+                        [o(0, 3), o(0, 4)],
+                    )
+                }
+                None => match self.fixed[k] {
+                    Some(s) => s,
+                    None => return nan_terms(),
+                },
+            };
+            let r = potential_residual(&self.at[k], &shaping, v_grad);
+            potential += r * r;
+            if nets.shape.is_some() {
+                for p in KINETIC_MOMENTA {
+                    let r = kinetic_residual(&self.at[k], &shaping, p);
+                    kinetic += r * r;
+                }
+            }
+        }
+        potential /= n.max(1) as f64;
+        kinetic /= (3 * n).max(1) as f64;
+        let star = self.star_values(theta);
+        let w = self.weights().clone();
+        let scale = match (self.m_d11_target(), star.m_d11) {
+            (Some(target), Some(m11)) => (m11 - target).powi(2),
+            _ => 0.0,
+        };
+        let eq = star.grad[0].powi(2) + star.grad[1].powi(2) + star.value.powi(2);
+        let lyap = (self.model.design.c - star.lambda_min).max(0.0);
+        UnderTerms {
+            potential,
+            kinetic,
+            eq,
+            lyap,
+            scale,
+            total: w.potential * potential
+                + w.kinetic * kinetic
+                + w.eq * eq
+                + w.lyap * lyap * lyap
+                + w.scale * scale,
+        }
+    }
+
+    fn star_values(&mut self, theta: &[f64]) -> StarValues {
+        let nets = &self.model.nets;
+        let (theta_v, theta_s) = nets.split(theta);
+        let q = self.model.design.q_star();
+        let [ws_v, ws_s] = &mut self.ws;
+        nets.v_d.forward(theta_v, &q, Order::Hessian, ws_v);
+        let out = |ch: usize| ws_v.output(ch, 0, 0);
+        let hess = Matrix2::new(
+            out(hessian_channel(2, 0, 0)),
+            out(hessian_channel(2, 0, 1)),
+            out(hessian_channel(2, 0, 1)),
+            out(hessian_channel(2, 1, 1)),
+        );
+        let eig = hess.symmetric_eigen();
+        let (i_min, lambda_min) = if eig.eigenvalues[0] <= eig.eigenvalues[1] {
+            (0, eig.eigenvalues[0])
+        } else {
+            (1, eig.eigenvalues[1])
+        };
+        let v = eig.eigenvectors.column(i_min);
+        let m_d11 = nets.shape.as_ref().map(|shape| {
+            shape.forward(theta_s, &q, Order::Value, ws_s);
+            ws_s.output(VALUE_CHANNEL, 0, 0).powi(2) + M_D_EPSILON
+        });
+        StarValues {
+            value: out(VALUE_CHANNEL),
+            grad: [out(1), out(2)],
+            lambda_min,
+            eigenvector: [v[0], v[1]],
+            m_d11,
+        }
+    }
+
+    /// Rows, their Jacobian and the hinge's gradient at `theta`.
+    fn linearise(&mut self, theta: &[f64]) -> Rows {
+        let nets = self.model.nets.clone();
+        let p_v = nets.v_d.param_count();
+        let params = nets.param_count();
+
+        let n = self.at.len();
+        let w = self.weights().clone();
+        let s_p = (w.potential / n.max(1) as f64).sqrt();
+        let s_k = (w.kinetic / (3 * n).max(1) as f64).sqrt();
+        let (theta_v, theta_s) = nets.split(theta);
+        let mut residuals = Vec::new();
+        let mut jacobian = Vec::new();
+        for k in 0..n {
+            self.push_point_rows(k, &nets, theta, [s_p, s_k], &mut residuals, &mut jacobian);
+        }
+        // Rows at q*, then the hinge.
+        let star = self.star_values(theta);
+        let target = self.m_d11_target();
+        let s_e = w.eq.sqrt();
+        let [ws_v, ws_s] = &mut self.ws;
+        let channels = 6;
+        nets.v_d
+            .forward(theta_v, &self.model.design.q_star(), Order::Hessian, ws_v);
+        for (channel, value) in [
+            (1, star.grad[0]),
+            (2, star.grad[1]),
+            (VALUE_CHANNEL, star.value),
+        ] {
+            residuals.push(s_e * value);
+            let mut adj = vec![0.0; channels];
+            adj[channel] = s_e;
+            let start = jacobian.len();
+            jacobian.resize(start + params, 0.0);
+            nets.v_d
+                .backward(theta_v, ws_v, &adj, &mut jacobian[start..start + p_v]);
+        }
+        // The Lyapunov row √w_l max{0, c − λ_min}; d λ_min = vᵀ dH v.
+        let s_l = w.lyap.sqrt();
+        let gap = (self.model.design.c - star.lambda_min).max(0.0);
+        residuals.push(s_l * gap);
+        let start = jacobian.len();
+        jacobian.resize(start + params, 0.0);
+        if gap > 0.0 {
+            let [v0, v1] = star.eigenvector;
+            let mut adj = vec![0.0; channels];
+            adj[hessian_channel(2, 0, 0)] = -s_l * v0 * v0;
+            adj[hessian_channel(2, 0, 1)] = -s_l * 2.0 * v0 * v1;
+            adj[hessian_channel(2, 1, 1)] = -s_l * v1 * v1;
+            nets.v_d
+                .backward(theta_v, ws_v, &adj, &mut jacobian[start..start + p_v]);
+        }
+        if let (Some(shape), Some(target), Some(m11)) = (&nets.shape, target, star.m_d11) {
+            let s_s = w.scale.sqrt();
+            shape.forward(theta_s, &self.model.design.q_star(), Order::Value, ws_s);
+            let l0 = ws_s.output(VALUE_CHANNEL, 0, 0);
+            residuals.push(s_s * (m11 - target));
+            let mut adj = vec![0.0; SHAPE_OUTPUTS];
+            adj[0] = s_s * 2.0 * l0;
+            let start = jacobian.len();
+            jacobian.resize(start + params, 0.0);
+            shape.backward(
+                theta_s,
+                ws_s,
+                &adj,
+                &mut jacobian[start + p_v..start + params],
+            );
+        }
+        Rows {
+            residuals,
+            jacobian,
+            params,
+        }
+    }
+
+    /// The rows of collocation point `k` and their Jacobian (appended).
+    fn push_point_rows(
+        &mut self,
+        k: usize,
+        nets: &UnderNetworks,
+        theta: &[f64],
+        [s_p, s_k]: [f64; 2],
+        residuals: &mut Vec<f64>,
+        jacobian: &mut Vec<f64>,
+    ) {
+        let (theta_v, theta_s) = nets.split(theta);
+        let p_v = nets.v_d.param_count();
+        let params = nets.param_count();
+        let learned = nets.shape.is_some();
+        let inputs = if learned { 13 } else { 2 };
+        let mut adj_v = vec![0.0; 3];
+        let mut adj_s = vec![0.0; 3 * SHAPE_OUTPUTS];
+        let q = &self.points[2 * k..2 * k + 2];
+        let [ws_v, ws_s] = &mut self.ws;
+        nets.v_d.forward(theta_v, q, Order::Gradient, ws_v);
+        let mut z = vec![ws_v.output(1, 0, 0), ws_v.output(2, 0, 0)];
+        if let Some(shape) = &nets.shape {
+            shape.forward(theta_s, q, Order::Gradient, ws_s);
+            for ch in 0..3 {
+                for o in 0..3 {
+                    z.push(ws_s.output(ch, 0, o));
+                }
+            }
+            z.push(ws_s.output(0, 0, 3));
+            z.push(ws_s.output(0, 0, 4));
+        }
+        // Each row and its derivative with respect to every input.
+        let row_count = if learned { 4 } else { 1 };
+        let per_input: Vec<Vec<Dual64>> = (0..inputs)
+            .map(|i| {
+                let zd: Vec<Dual64> = z
+                    .iter()
+                    .enumerate()
+                    .map(|(j, &v)| Dual64::new(v, if i == j { 1.0 } else { 0.0 }))
+                    .collect();
+                point_rows(&self.at[k], self.fixed[k], &zd)
+            })
+            .collect();
+        let values: Vec<f64> = per_input[0].iter().map(|r| r.re).collect();
+        let derivs: Vec<Vec<f64>> = (0..row_count)
+            .map(|r| per_input.iter().map(|rows| rows[r].eps).collect())
+            .collect();
+        for r in 0..row_count {
+            let s = if r == 0 { s_p } else { s_k };
+            residuals.push(s * values[r]);
+            let start = jacobian.len();
+            jacobian.resize(start + params, 0.0);
+            let row = &mut jacobian[start..];
+            adj_v.fill(0.0);
+            adj_v[1] = s * derivs[r][0];
+            adj_v[2] = s * derivs[r][1];
+            nets.v_d.backward(theta_v, ws_v, &adj_v, &mut row[..p_v]);
+            if let Some(shape) = &nets.shape {
+                adj_s.fill(0.0);
+                for ch in 0..3 {
+                    for o in 0..3 {
+                        adj_s[ch * SHAPE_OUTPUTS + o] = s * derivs[r][2 + 3 * ch + o];
+                    }
+                }
+                adj_s[3] = s * derivs[r][11];
+                adj_s[4] = s * derivs[r][12];
+                shape.backward(theta_s, ws_s, &adj_s, &mut row[p_v..]);
+            }
+        }
+    }
+
+    /// The loss's exact gradient at `theta`, `2Jᵀr`.
+    pub fn gradient(&mut self, theta: &[f64]) -> Vec<f64> {
+        self.linearise(theta)
+            .jt_r()
+            .iter()
+            .map(|v| 2.0 * v)
+            .collect()
+    }
+
+    /// One Levenberg–Marquardt iteration; false once the run has stopped.
+    pub fn step(&mut self) -> bool {
+        if self.finish.is_some() {
+            return false;
+        }
+        let started = Instant::now();
+        let theta = self.model.theta.clone();
+        if self.linearised.is_none() {
+            let rows = self.linearise(&theta);
+            let grad: Vec<f64> = rows.jt_r().iter().map(|v| 2.0 * v).collect();
+            let gram = gram(&rows);
+            let scale = damping_scale(&gram);
+            self.linearised = Some(Linearised {
+                terms: self.last_terms,
+                grad,
+                gram,
+                scale,
+            });
+        }
+        let mu = self.damping.mu;
+        let step = self.linearised.as_ref().and_then(|lin| {
+            solve(&lin.gram, lin.scale, &lin.grad, mu).map(|delta| {
+                let predicted = predicted_reduction(&lin.gram, &lin.grad, &delta);
+                (delta, predicted, lin.terms.total)
+            })
+        });
+        match step {
+            Some((delta, predicted, current)) => {
+                let trial: Vec<f64> = theta.iter().zip(&delta).map(|(t, d)| t + d).collect();
+                let terms = self.terms(&trial);
+                let rho = (current - terms.total) / predicted;
+                if terms.is_finite() && predicted > 0.0 && rho > 0.0 {
+                    self.model.theta = trial;
+                    self.last_terms = terms;
+                    self.damping.accept(rho);
+                    self.linearised = None;
+                } else {
+                    self.damping.reject();
+                }
+            }
+            None => self.damping.reject(),
+        }
+        self.iterations += 1;
+        self.elapsed_s += started.elapsed().as_secs_f64();
+        self.history.push(UnderHistoryPoint {
+            iteration: self.iterations,
+            elapsed_s: self.elapsed_s,
+            terms: self.last_terms,
+        });
+        if self.iterations >= self.config.max_iterations {
+            self.finish = Some(UnderFinish::Budget);
+        } else if self.damping.mu > 1e10 {
+            self.finish = Some(UnderFinish::Converged);
+        }
+        self.finish.is_none()
+    }
+
+    /// Runs until it stops; returns the iterations taken.
+    pub fn run(&mut self) -> u64 {
+        let before = self.iterations;
+        while self.step() {}
+        self.iterations - before
+    }
+
+    /// Runs for at most `budget` (at least one iteration).
+    pub fn run_for(&mut self, budget: std::time::Duration) -> u64 {
+        let started = Instant::now();
+        let before = self.iterations;
+        while self.step() && started.elapsed() < budget {}
+        self.iterations - before
+    }
+}
+
+struct StarValues {
+    value: f64,
+    grad: [f64; 2],
+    lambda_min: f64,
+    eigenvector: [f64; 2],
+    m_d11: Option<f64>,
+}
+
+fn nan_terms() -> UnderTerms {
+    UnderTerms {
+        potential: f64::NAN,
+        kinetic: f64::NAN,
+        eq: f64::NAN,
+        lyap: f64::NAN,
+        scale: f64::NAN,
+        total: f64::NAN,
+    }
+}
+
+/// The residual rows of one point from its local inputs `z`
+/// (`[∇V_d (2)]`, then with a learned `M_d`: `l (3)`, `∂l/∂q1 (3)`,
+/// `∂l/∂q2 (3)`, `j (2)`): the potential row, then the three kinetic rows.
+pub fn point_rows<D: DualNum<f64> + Copy>(
+    at: &PlantAt,
+    fixed: Option<Shaping<f64>>,
+    z: &[D],
+) -> Vec<D> {
+    let v_grad = [z[0], z[1]];
+    match fixed {
+        Some(s) if z.len() == 2 => {
+            let lift = |v: f64| z[0] * 0.0 + v;
+            let m = |m: [[f64; 2]; 2]| {
+                [
+                    [lift(m[0][0]), lift(m[0][1])],
+                    [lift(m[1][0]), lift(m[1][1])],
+                ]
+            };
+            let shaping = Shaping {
+                m_d: m(s.m_d),
+                m_d_grad: [m(s.m_d_grad[0]), m(s.m_d_grad[1])],
+                j2_coef: [lift(s.j2_coef[0]), lift(s.j2_coef[1])],
+            };
+            vec![potential_residual(at, &shaping, v_grad)]
+        }
+        _ => {
+            let shaping = learned_shaping(
+                [z[2], z[3], z[4]],
+                [[z[5], z[6], z[7]], [z[8], z[9], z[10]]],
+                [z[11], z[12]],
+            );
+            let mut rows = vec![potential_residual(at, &shaping, v_grad)];
+            rows.extend(
+                KINETIC_MOMENTA
+                    .iter()
+                    .map(|p| kinetic_residual(at, &shaping, *p)),
+            );
+            rows
+        }
+    }
+}
