@@ -10,19 +10,42 @@ use nidapbc_core::design::{Design, ResidualPoints};
 use nidapbc_core::limits;
 use nidapbc_core::plant::System;
 use nidapbc_core::train::trainer::{Optimizer, Schedule, TrainConfig};
+use nidapbc_core::under::plant::UnderPlant;
 
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
 pub enum SystemArg {
     Pendulum,
     DoublePendulum,
+    /// Underactuated (SPEC §9): the inertia-wheel pendulum.
+    InertiaWheel,
+    /// Underactuated (SPEC §9): the ball and beam.
+    BallBeam,
 }
 
 impl SystemArg {
-    pub fn system(self) -> System {
+    /// The paper's plant, or `None` for an underactuated one.
+    pub fn fully_actuated(self) -> Option<System> {
         match self {
-            SystemArg::Pendulum => System::pendulum(),
-            SystemArg::DoublePendulum => System::double_pendulum(),
+            SystemArg::Pendulum => Some(System::pendulum()),
+            SystemArg::DoublePendulum => Some(System::double_pendulum()),
+            SystemArg::InertiaWheel | SystemArg::BallBeam => None,
         }
+    }
+    /// The underactuated plant, or `None` for the paper's.
+    pub fn underactuated(self) -> Option<UnderPlant> {
+        match self {
+            SystemArg::InertiaWheel => Some(UnderPlant::inertia_wheel()),
+            SystemArg::BallBeam => Some(UnderPlant::ball_beam()),
+            SystemArg::Pendulum | SystemArg::DoublePendulum => None,
+        }
+    }
+    /// The paper's plant; an underactuated one is refused with its reason.
+    pub fn system(self) -> Result<System> {
+        self.fully_actuated().ok_or_else(|| {
+            anyhow::anyhow!(
+                "this command covers the paper's fully actuated plants (pendulum, double-pendulum)"
+            )
+        })
     }
 }
 
@@ -56,6 +79,21 @@ pub struct TrainArgs {
     /// The plant.
     #[arg(long, value_enum, default_value = "pendulum")]
     pub system: SystemArg,
+    /// M_d of the inertia-wheel pendulum, a1,a2,a3 for [[a1, a2], [a2, a3]]
+    /// (default: the paper's 1,-1.5,6; needs a1 > 0, a1·a3 > a2², a1 + a2 < 0).
+    #[arg(long, allow_hyphen_values = true, value_delimiter = ',')]
+    pub m_d: Option<Vec<f64>>,
+    /// The analytic baseline's gain of an underactuated plant: k of (k/2)z²
+    /// (wheel, default 0.1) or k_p (ball and beam, default 5).
+    #[arg(long, allow_negative_numbers = true)]
+    pub baseline_gain: Option<f64>,
+    /// Ball and beam: learn M_d(q) = L Lᵀ + εI and J2 too (experimental;
+    /// default: Ortega et al.'s analytic M_d, J2).
+    #[arg(long)]
+    pub learn_inertia: bool,
+    /// With --learn-inertia: M_d11(q*), which fixes the scale (default √(2L²)).
+    #[arg(long, allow_negative_numbers = true)]
+    pub m_d11: Option<f64>,
     /// J1, the added interconnection: a number (diag), a list (diagonal) or
     /// rows, e.g. '[[-0.5,0],[0,-0.5]]' (default: diag(-0.5)).
     #[arg(long, allow_hyphen_values = true)]
@@ -178,7 +216,17 @@ fn apply_optimizer_args(args: &TrainArgs, schedule: &mut Schedule) {
 
 /// The design and training configuration the arguments describe.
 pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)> {
-    let system = args.system.system();
+    let system = args.system.system()?;
+    for (given, flag) in [
+        (args.m_d.is_some(), "--m-d"),
+        (args.baseline_gain.is_some(), "--baseline-gain"),
+        (args.learn_inertia, "--learn-inertia"),
+        (args.m_d11.is_some(), "--m-d11"),
+    ] {
+        if given {
+            bail!("{flag} applies to the underactuated plants (inertia-wheel, ball-beam) only");
+        }
+    }
     let n = system.dof();
     let mut design = Design::default_for(&system);
     let matrix = |text: &str, name: &str| {

@@ -32,7 +32,7 @@ use nidapbc_core::sim::{simulate_baseline, simulate_neural, SimConfig, Trajector
 
 /// DejaVu Sans 2.37 (Bitstream Vera licence, see `assets/fonts/`).
 static FONT_BYTES: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
-const FAMILY: &str = "sans-serif";
+pub(crate) const FAMILY: &str = "sans-serif";
 
 /// Heat-map cells per axis: fine for the PNG, coarser for the SVG so the
 /// vector file stays a few hundred kilobytes.
@@ -46,7 +46,7 @@ const MAX_LINE_POINTS: usize = 800;
 const SETTLE_TOLERANCE: f64 = 1e-2;
 
 /// Tableau-10 colours, one per initial condition.
-const RUN_COLOURS: [RGBColor; 8] = [
+pub(crate) const RUN_COLOURS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -144,7 +144,7 @@ pub enum FigureError {
 }
 
 /// Registers the bundled font once per process.
-fn ensure_font() -> Result<(), FigureError> {
+pub(crate) fn ensure_font() -> Result<(), FigureError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let registered =
         *REGISTERED.get_or_init(|| register_font(FAMILY, FontStyle::Normal, FONT_BYTES).is_ok());
@@ -155,7 +155,7 @@ fn ensure_font() -> Result<(), FigureError> {
     }
 }
 
-fn draw_error(e: impl std::fmt::Display) -> FigureError {
+pub(crate) fn draw_error(e: impl std::fmt::Display) -> FigureError {
     FigureError::Draw(e.to_string())
 }
 
@@ -371,7 +371,7 @@ fn matrix_label(m: &DMatrix<f64>) -> String {
     format!("[{}]", rows.join(", "))
 }
 
-fn viridis(t: f64) -> RGBColor {
+pub(crate) fn viridis(t: f64) -> RGBColor {
     let t = if t.is_finite() {
         t.clamp(0.0, 1.0)
     } else {
@@ -387,7 +387,7 @@ fn viridis(t: f64) -> RGBColor {
 
 /// Smallest and largest finite value (a unit range if there is none or
 /// all are equal).
-fn finite_range(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
+pub(crate) fn finite_range(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values
         .into_iter()
         .filter(|v| v.is_finite())
@@ -531,7 +531,7 @@ fn draw_heat_map<DB: DrawingBackend>(
 
 /// The colour bar beside a heat map, with the same vertical layout as the
 /// map so they align.
-fn draw_colour_bar<DB: DrawingBackend>(
+pub(crate) fn draw_colour_bar<DB: DrawingBackend>(
     bar_area: &DrawingArea<DB, Shift>,
     vmin: f64,
     vmax: f64,
@@ -576,7 +576,7 @@ fn draw_colour_bar<DB: DrawingBackend>(
 
 /// Tick labels with as many decimals as the axis span needs (the same for
 /// every tick of an axis), in scientific notation for extreme magnitudes.
-fn tick_label(v: f64, span: f64) -> String {
+pub(crate) fn tick_label(v: f64, span: f64) -> String {
     let magnitude = v.abs().max(span.abs());
     if magnitude != 0.0 && !(1e-3..1e5).contains(&magnitude) {
         return format!("{v:.1e}");
@@ -602,7 +602,7 @@ type Segment = ((f64, f64), (f64, f64));
 
 /// Marching squares: line segments of the level set `values = level` over
 /// the lattice of cell centres (`values` row-major, first axis fastest).
-fn contour_segments(
+pub(crate) fn contour_segments(
     values: &[f64],
     cells: usize,
     level: f64,

@@ -8,3 +8,5 @@ pub mod basin;
 pub mod bench_table;
 pub mod figures;
 pub mod simulate;
+pub mod under;
+pub mod under_figures;

@@ -16,7 +16,8 @@ use nidapbc_core::model::TrainedModel;
 use nidapbc_core::region::{region_estimate, RegionConfig};
 use nidapbc_core::solve::{train_until_solved, CheckCadence};
 use nidapbc_core::train::trainer::Trainer;
-use nidapbc_core::weights;
+use nidapbc_core::under::model::UnderModel;
+use nidapbc_core::weights::{self, AnyModel};
 
 use nidapbc::args::{setup_from_args, TrainArgs};
 use nidapbc::{bench_table, figures, simulate};
@@ -240,7 +241,16 @@ fn run(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Figures { weights, out } => {
-            let model = read_weights(&weights)?;
+            let model = match read_any_weights(&weights)? {
+                AnyModel::Full(model) => *model,
+                AnyModel::Under(model) => {
+                    let written = nidapbc::under_figures::write_figures(&model, &out)?;
+                    let list: Vec<String> =
+                        written.iter().map(|p| p.display().to_string()).collect();
+                    print_stdout(&list.join("\n"));
+                    return Ok(ExitCode::SUCCESS);
+                }
+            };
             let written = figures::write_figures(&model, &out)?;
             let list: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
             print_stdout(&list.join("\n"));
@@ -266,7 +276,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 systems: systems
                     .into_iter()
                     .map(nidapbc::args::SystemArg::system)
-                    .collect(),
+                    .collect::<Result<Vec<_>>>()?,
             });
             Ok(ExitCode::SUCCESS)
         }
@@ -352,10 +362,42 @@ fn eval(weights: &PathBuf, states: &PathBuf, out: &PathBuf) -> Result<()> {
 }
 
 fn read_weights(path: &PathBuf) -> Result<TrainedModel> {
+    match read_any_weights(path)? {
+        AnyModel::Full(model) => Ok(*model),
+        AnyModel::Under(model) => bail!(
+            "{} holds an underactuated model ({}): this command covers the paper's plants; \
+             `nidapbc check` and `nidapbc figures` read both",
+            path.display(),
+            model.plant.title()
+        ),
+    }
+}
+
+fn read_any_weights(path: &PathBuf) -> Result<AnyModel> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    weights::from_json(&text)
+    weights::from_json_any(&text)
         .with_context(|| format!("{} is not a usable weights file", path.display()))
+}
+
+/// `nidapbc check` of an underactuated model (SPEC §9's "solved").
+fn under_check_command(model: &UnderModel, json: bool) -> Result<ExitCode> {
+    let report = nidapbc::under::check_report(model);
+    let mut text = format!(
+        "{} (underactuated, SPEC §9)\n{}",
+        model.plant.title(),
+        report.lines().join("\n")
+    );
+    if json {
+        text.push('\n');
+        text.push_str(&serde_json::to_string(&report)?);
+    }
+    print_stdout(&text);
+    Ok(if report.passed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }
 
 /// Refuses an output path whose folder does not exist before any work is
@@ -367,7 +409,10 @@ fn check_command(
     torque_limit: Option<f64>,
     no_region: bool,
 ) -> Result<ExitCode> {
-    let model = read_weights(weights)?;
+    let model = match read_any_weights(weights)? {
+        AnyModel::Full(model) => *model,
+        AnyModel::Under(model) => return under_check_command(&model, json),
+    };
     let report = check(&model, &CheckConfig::default_for(model.dof()));
     let mut text = report.lines().join("\n");
     let region = (!no_region).then(|| {
@@ -415,6 +460,10 @@ fn check_out_dir(out: &std::path::Path) -> Result<()> {
 }
 
 fn train(args: TrainArgs) -> Result<ExitCode> {
+    if let Some(plant) = args.system.underactuated() {
+        check_out_dir(&args.out)?;
+        return nidapbc::under::train(&args, plant);
+    }
     let (system, design, config) = setup_from_args(&args)?;
     check_out_dir(&args.out)?;
     let design = ValidDesign::new(system, design).map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -27,15 +27,19 @@ pub enum WeightsError {
     Foreign(String),
     #[error("unsupported neural-ida-pbc version {0} (this tool reads version 1)")]
     Version(String),
-    #[error("unknown system '{0}' (expected 'pendulum' or 'double_pendulum')")]
+    #[error(
+        "unknown system '{0}' (expected 'pendulum', 'double_pendulum', 'inertia_wheel' or 'ball_beam')"
+    )]
     UnknownSystem(String),
+    #[error("'{0}' is an underactuated model: open it where underactuated models are read (nidapbc check reads both)")]
+    Underactuated(String),
     #[error("invalid field {field}: {message}")]
     Invalid { field: String, message: String },
     #[error("inconsistent file: {0}")]
     Inconsistent(String),
 }
 
-fn invalid(field: &str, message: impl Into<String>) -> WeightsError {
+pub(crate) fn invalid(field: &str, message: impl Into<String>) -> WeightsError {
     WeightsError::Invalid {
         field: field.to_string(),
         message: message.into(),
@@ -83,11 +87,11 @@ struct FileDesign {
 }
 
 #[derive(Serialize, Deserialize)]
-struct FileNetwork {
-    activation: String,
+pub(crate) struct FileNetwork {
+    pub(crate) activation: String,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    epsilon: Option<f64>,
-    layers: Vec<Layer>,
+    pub(crate) epsilon: Option<f64>,
+    pub(crate) layers: Vec<Layer>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -110,13 +114,13 @@ struct WeightsFile {
     training: FileTraining,
 }
 
-fn rows_from_matrix(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+pub(crate) fn rows_from_matrix(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
     (0..m.nrows())
         .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
         .collect()
 }
 
-fn matrix_from_rows(
+pub(crate) fn matrix_from_rows(
     field: &str,
     rows: &[Vec<f64>],
     n: usize,
@@ -191,7 +195,7 @@ pub fn to_json(model: &TrainedModel) -> String {
     serde_json::to_string_pretty(&file).unwrap_or_else(|_| "{}".into())
 }
 
-fn param(params: &Map<String, Value>, name: &str) -> Result<f64, WeightsError> {
+pub(crate) fn param(params: &Map<String, Value>, name: &str) -> Result<f64, WeightsError> {
     let field = format!("system.params.{name}");
     let value = params
         .get(name)
@@ -204,7 +208,7 @@ fn param(params: &Map<String, Value>, name: &str) -> Result<f64, WeightsError> {
     Ok(value)
 }
 
-fn check_network(
+pub(crate) fn check_network(
     field: &str,
     net: &FileNetwork,
     inputs: usize,
@@ -305,6 +309,13 @@ pub fn from_json(text: &str) -> Result<TrainedModel, WeightsError> {
         Some(v) => return Err(WeightsError::Version(v.to_string())),
         None => return Err(WeightsError::Version("(missing)".into())),
     }
+    let name = object
+        .get("system")
+        .and_then(|system| system.get("name"))
+        .and_then(Value::as_str);
+    if let Some(name) = name.filter(|n| crate::under::file::is_underactuated_name(n)) {
+        return Err(WeightsError::Underactuated(name.to_string()));
+    }
     let file: WeightsFile =
         serde_json::from_value(value).map_err(|e| invalid("document", e.to_string()))?;
     check_training_counts(&file.training)?;
@@ -383,4 +394,25 @@ pub fn from_json(text: &str) -> Result<TrainedModel, WeightsError> {
             loss: file.training.loss,
         },
     })
+}
+
+/// A weights file of either kind.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AnyModel {
+    /// The paper's fully actuated plants.
+    Full(Box<TrainedModel>),
+    /// An underactuated plant (SPEC §9).
+    Under(Box<crate::under::model::UnderModel>),
+}
+
+/// Reads a `neural-ida-pbc` v1 document of either kind (the system's name
+/// decides).
+pub fn from_json_any(text: &str) -> Result<AnyModel, WeightsError> {
+    match from_json(text) {
+        Ok(model) => Ok(AnyModel::Full(Box::new(model))),
+        Err(WeightsError::Underactuated(_)) => {
+            crate::under::file::from_json(text).map(|m| AnyModel::Under(Box::new(m)))
+        }
+        Err(e) => Err(e),
+    }
 }

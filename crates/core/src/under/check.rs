@@ -10,7 +10,9 @@ use serde::{Deserialize, Serialize};
 use crate::sim::{distance, BatchSimulation, SimConfig, Trajectory};
 use crate::under::model::{analytic_linearisation, Controller, UnderModel};
 use crate::under::plant::UnderPlant;
-use crate::under::shaping::{kinetic_residual, potential_residual, PlantAt, KINETIC_MOMENTA};
+use crate::under::shaping::{
+    kinetic_residual, kinetic_scale, potential_residual, PlantAt, KINETIC_MOMENTA,
+};
 
 pub const MATCHING_TOLERANCE: f64 = 1e-2;
 pub const GRADIENT_TOLERANCE: f64 = 1e-3;
@@ -170,7 +172,10 @@ pub struct UnderCheckReport {
     pub plant: String,
     /// RMS of the potential residual over RMS of `G⊥∇V` on the grid.
     pub potential_relative_rms: f64,
-    /// The same for the kinetic residual over `G⊥∇_q(pᵀM⁻¹p)` (learned `M_d`).
+    /// The same for the kinetic residual (learned `M_d`), over the RMS of
+    /// the sum of its three terms' magnitudes: `G⊥∇_q(pᵀM⁻¹p)` alone is
+    /// nearly zero on the ball and beam (`−2q1p2²/s²`), so the residual is
+    /// measured against the terms that must cancel.
     pub kinetic_relative_rms: Option<f64>,
     pub grad_norm_at_star: f64,
     pub hessian_min_eig_at_star: f64,
@@ -221,13 +226,7 @@ pub fn matching_on(model: &UnderModel, qs: &[f64]) -> (f64, Option<f64>, f64) {
         if model.nets.shape.is_some() {
             for p in KINETIC_MOMENTA {
                 kin += kinetic_residual(&at, &v.shaping, p).powi(2);
-                let pv = nalgebra::Vector2::new(p[0], p[1]);
-                let vel = at.m_inv * pv;
-                let plant_part = nalgebra::Vector2::new(
-                    -vel.dot(&(at.m_grad[0] * vel)),
-                    -vel.dot(&(at.m_grad[1] * vel)),
-                );
-                kin_ref += at.g_perp.dot(&plant_part).powi(2);
+                kin_ref += kinetic_scale(&at, &v.shaping, p).powi(2);
             }
         }
         let m = v.shaping.m_d;
@@ -276,94 +275,242 @@ pub fn basin_states(model: &UnderModel, per_axis: usize) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// The whole check.
+/// The whole check at once ([`UnderCheckJob`] run to its end).
 pub fn check(model: &UnderModel, config: &UnderCheckConfig) -> UnderCheckReport {
+    let mut job = UnderCheckJob::new(model.clone(), config.clone());
+    while !job.advance(usize::MAX) {}
+    job.finish()
+}
+
+/// The static part of the check: matching, the minimum, `M_d`, Hurwitz.
+#[derive(Clone, Debug, PartialEq)]
+struct StaticMetrics {
+    potential: f64,
+    kinetic: Option<f64>,
+    grad_norm: f64,
+    hess_min: f64,
+    m_d_min: f64,
+    max_re: f64,
+    analytic_max_re: f64,
+}
+
+fn static_metrics(model: &UnderModel, config: &UnderCheckConfig) -> StaticMetrics {
     let qs = q_grid(model, config.grid_per_axis);
     let (potential, kinetic, m_d_min) = matching_on(model, &qs);
     let mut ev = model.evaluator();
     let (_, grad, hess) = model.v_d_at_star(&mut ev);
     let eig = hess.symmetric_eigenvalues();
-    let hess_min = eig[0].min(eig[1]);
-    let max_re = max_real(&model.linearisation(&mut ev));
-    let analytic_max_re = max_real(&analytic_linearisation(&model.plant, &model.design));
-    let neural = simulate(
-        model,
-        Controller::Neural,
-        &config.initial_states,
-        &config.sim,
-    );
-    let analytic = simulate(
-        model,
-        Controller::Analytic,
-        &config.initial_states,
-        &config.sim,
-    );
-    let final_error = |t: &Trajectory| match t.x.last() {
-        Some(x) if t.failure.is_none() => distance(x, &nearest_equilibrium(model, x)),
-        _ => f64::INFINITY,
-    };
-    let cases: Vec<UnderCase> = config
-        .initial_states
-        .iter()
-        .zip(neural.iter().zip(&analytic))
-        .map(|(x0, (n, a))| {
-            let settling = settling_time(model, n, FINAL_STATE_TOLERANCE);
-            UnderCase {
-                x0: x0.clone(),
-                settling_time_s: settling,
-                final_error: final_error(n),
-                peak_input: n.peak_torque(),
-                analytic_settling_time_s: settling_time(model, a, FINAL_STATE_TOLERANCE),
-                analytic_final_error: final_error(a),
-                analytic_peak_input: a.peak_torque(),
-                passed: settling.is_some(),
+    StaticMetrics {
+        potential,
+        kinetic,
+        grad_norm: grad.norm(),
+        hess_min: eig[0].min(eig[1]),
+        m_d_min,
+        max_re: max_real(&model.linearisation(&mut ev)),
+        analytic_max_re: max_real(&analytic_linearisation(&model.plant, &model.design)),
+    }
+}
+
+/// The closed-loop batches of the check, in order: the initial states
+/// (neural, analytic), then the basin grid (neural, analytic).
+const BATCHES: [(Controller, bool); 4] = [
+    (Controller::Neural, false),
+    (Controller::Analytic, false),
+    (Controller::Neural, true),
+    (Controller::Analytic, true),
+];
+
+/// The check in pieces, so the explorer can spread it over frames; run to
+/// its end it gives exactly [`check`]'s report.
+pub struct UnderCheckJob {
+    model: UnderModel,
+    config: UnderCheckConfig,
+    metrics: Option<StaticMetrics>,
+    batch: usize,
+    running: Option<BatchSimulation>,
+    done: Vec<Vec<Trajectory>>,
+    basin_states: Vec<Vec<f64>>,
+}
+
+impl UnderCheckJob {
+    pub fn new(model: UnderModel, config: UnderCheckConfig) -> Self {
+        let basin_states = if config.basin_grid >= 2 {
+            basin_states(&model, config.basin_grid)
+        } else {
+            Vec::new()
+        };
+        Self {
+            model,
+            config,
+            metrics: None,
+            batch: 0,
+            running: None,
+            done: Vec::new(),
+            basin_states,
+        }
+    }
+
+    pub fn model(&self) -> &UnderModel {
+        &self.model
+    }
+
+    fn batch_count(&self) -> usize {
+        if self.basin_states.is_empty() {
+            2
+        } else {
+            4
+        }
+    }
+
+    /// Fraction done, in [0, 1] (the basin batches weigh by their runs).
+    pub fn progress(&self) -> f64 {
+        let runs = |basin: bool| {
+            if basin {
+                self.basin_states.len()
+            } else {
+                self.config.initial_states.len()
             }
-        })
-        .collect();
-    let (basin, analytic_basin) = if config.basin_grid >= 2 {
-        let states = basin_states(model, config.basin_grid);
-        (
-            Some(basin_fraction(
-                model,
-                Controller::Neural,
-                &states,
-                &config.sim,
-            )),
-            Some(basin_fraction(
-                model,
-                Controller::Analytic,
-                &states,
-                &config.sim,
-            )),
-        )
-    } else {
-        (None, None)
-    };
-    let matching_ok =
-        potential < MATCHING_TOLERANCE && kinetic.is_none_or(|k| k < MATCHING_TOLERANCE);
-    let minimum_ok = grad.norm() < GRADIENT_TOLERANCE && hess_min > 0.0;
-    let m_d_ok = m_d_min > 0.0;
-    let hurwitz_ok = max_re < 0.0;
-    let closed_loop_ok = cases.iter().all(|c| c.passed);
-    UnderCheckReport {
-        plant: model.plant.name().to_string(),
-        potential_relative_rms: potential,
-        kinetic_relative_rms: kinetic,
-        grad_norm_at_star: grad.norm(),
-        hessian_min_eig_at_star: hess_min,
-        m_d_min_eig: m_d_min,
-        max_real_eig: max_re,
-        analytic_max_real_eig: analytic_max_re,
-        cases,
-        t_end_s: config.sim.t_end_s,
-        basin_fraction: basin,
-        analytic_basin_fraction: analytic_basin,
-        matching_ok,
-        minimum_ok,
-        m_d_ok,
-        hurwitz_ok,
-        closed_loop_ok,
-        passed: matching_ok && minimum_ok && m_d_ok && hurwitz_ok && closed_loop_ok,
+        } as f64;
+        let total: f64 = BATCHES[..self.batch_count()]
+            .iter()
+            .map(|b| runs(b.1))
+            .sum();
+        let mut done: f64 = BATCHES[..self.batch.min(self.batch_count())]
+            .iter()
+            .map(|b| runs(b.1))
+            .sum();
+        if let (Some(run), Some(b)) = (&self.running, BATCHES.get(self.batch)) {
+            done += run.progress() * runs(b.1);
+        }
+        if total > 0.0 {
+            (done / total).clamp(0.0, 1.0)
+        } else {
+            1.0
+        }
+    }
+
+    /// Takes up to `max_steps` RK4 steps (of every run of the current
+    /// batch); the static metrics come first. Returns whether it is done.
+    pub fn advance(&mut self, max_steps: usize) -> bool {
+        if self.metrics.is_none() {
+            self.metrics = Some(static_metrics(&self.model, &self.config));
+            return false;
+        }
+        if self.batch >= self.batch_count() {
+            return true;
+        }
+        let (controller, basin) = BATCHES[self.batch];
+        let states = if basin {
+            &self.basin_states
+        } else {
+            &self.config.initial_states
+        };
+        let run = self
+            .running
+            .get_or_insert_with(|| BatchSimulation::new(states, &self.config.sim));
+        let model = &self.model;
+        let mut ev = model.evaluator();
+        let mut ev_energy = model.evaluator();
+        let finished = run.advance(
+            model.plant.plant(),
+            max_steps,
+            |xs| {
+                model
+                    .controls(&mut ev, controller, xs)
+                    .into_iter()
+                    .map(|(u, _)| DVector::from_element(1, u))
+                    .collect()
+            },
+            |xs| {
+                model
+                    .controls(&mut ev_energy, controller, xs)
+                    .into_iter()
+                    .map(|(_, h_d)| h_d)
+                    .collect()
+            },
+        );
+        if finished {
+            if let Some(run) = self.running.take() {
+                self.done.push(run.into_trajectories());
+            }
+            self.batch += 1;
+        }
+        self.batch >= self.batch_count()
+    }
+
+    /// The report (what is not done yet counts as failed).
+    pub fn finish(self) -> UnderCheckReport {
+        let model = &self.model;
+        let metrics = self
+            .metrics
+            .clone()
+            .unwrap_or_else(|| static_metrics(model, &self.config));
+        let empty = Vec::new();
+        let batch = |i: usize| self.done.get(i).unwrap_or(&empty);
+        let final_error = |t: &Trajectory| match t.x.last() {
+            Some(x) if t.failure.is_none() => distance(x, &nearest_equilibrium(model, x)),
+            _ => f64::INFINITY,
+        };
+        let blank = Trajectory::default();
+        let cases: Vec<UnderCase> = self
+            .config
+            .initial_states
+            .iter()
+            .enumerate()
+            .map(|(i, x0)| {
+                let n = batch(0).get(i).unwrap_or(&blank);
+                let a = batch(1).get(i).unwrap_or(&blank);
+                let settling = settling_time(model, n, FINAL_STATE_TOLERANCE);
+                UnderCase {
+                    x0: x0.clone(),
+                    settling_time_s: settling,
+                    final_error: final_error(n),
+                    peak_input: n.peak_torque(),
+                    analytic_settling_time_s: settling_time(model, a, FINAL_STATE_TOLERANCE),
+                    analytic_final_error: final_error(a),
+                    analytic_peak_input: a.peak_torque(),
+                    passed: settling.is_some(),
+                }
+            })
+            .collect();
+        let fraction = |runs: &Vec<Trajectory>| {
+            let reached = runs
+                .iter()
+                .filter(|t| settling_time(model, t, FINAL_STATE_TOLERANCE).is_some())
+                .count();
+            reached as f64 / self.basin_states.len().max(1) as f64
+        };
+        let (basin, analytic_basin) = if self.basin_states.is_empty() {
+            (None, None)
+        } else {
+            (Some(fraction(batch(2))), Some(fraction(batch(3))))
+        };
+        let matching_ok = metrics.potential < MATCHING_TOLERANCE
+            && metrics.kinetic.is_none_or(|k| k < MATCHING_TOLERANCE);
+        let minimum_ok = metrics.grad_norm < GRADIENT_TOLERANCE && metrics.hess_min > 0.0;
+        let m_d_ok = metrics.m_d_min > 0.0;
+        let hurwitz_ok = metrics.max_re < 0.0;
+        let closed_loop_ok = !cases.is_empty() && cases.iter().all(|c| c.passed);
+        UnderCheckReport {
+            plant: model.plant.name().to_string(),
+            potential_relative_rms: metrics.potential,
+            kinetic_relative_rms: metrics.kinetic,
+            grad_norm_at_star: metrics.grad_norm,
+            hessian_min_eig_at_star: metrics.hess_min,
+            m_d_min_eig: metrics.m_d_min,
+            max_real_eig: metrics.max_re,
+            analytic_max_real_eig: metrics.analytic_max_re,
+            cases,
+            t_end_s: self.config.sim.t_end_s,
+            basin_fraction: basin,
+            analytic_basin_fraction: analytic_basin,
+            matching_ok,
+            minimum_ok,
+            m_d_ok,
+            hurwitz_ok,
+            closed_loop_ok,
+            passed: matching_ok && minimum_ok && m_d_ok && hurwitz_ok && closed_loop_ok,
+        }
     }
 }
 

@@ -194,11 +194,11 @@ impl UnderDesign {
                         det: a1 * a3 - a2 * a2,
                     });
                 }
+                // With M_d positive definite and a1 + a2 < 0, a2 + a3 > 0
+                // follows (a1·a3 > a2² > a1·(−a2)): the wheel always enters
+                // V_d through z = q2 + γ2 q1.
                 if a1 + a2 >= 0.0 {
                     return Err(UnderDesignError::NoMinimum { sum: a1 + a2 });
-                }
-                if (a2 + a3).abs() < 1e-12 {
-                    return Err(UnderDesignError::WheelUncoupled);
                 }
                 Ok(())
             }

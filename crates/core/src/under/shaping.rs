@@ -108,6 +108,29 @@ pub fn kinetic_residual<D: DualNum<f64> + Copy>(
     row(0) * at.g_perp[0] + row(1) * at.g_perp[1]
 }
 
+/// The size of the kinetic residual's terms at `p`: the sum of the
+/// magnitudes of its three terms (after `G⊥`), the scale its residual is
+/// measured against.
+pub fn kinetic_scale(at: &PlantAt, shaping: &Shaping<f64>, p: [f64; 2]) -> f64 {
+    let pv = Vector2::new(p[0], p[1]);
+    let v = at.m_inv * pv;
+    let plant_part = Vector2::new(-v.dot(&(at.m_grad[0] * v)), -v.dot(&(at.m_grad[1] * v)));
+    let y = mat_vec(&inverse(&shaping.m_d), p);
+    let quad = |m: &Mat<f64>| {
+        let my = mat_vec(m, y);
+        -(y[0] * my[0] + y[1] * my[1])
+    };
+    let desired = mat_vec(
+        &times_plant(&shaping.m_d, &at.m_inv),
+        [quad(&shaping.m_d_grad[0]), quad(&shaping.m_d_grad[1])],
+    );
+    let j = shaping.j2_coef[0] * p[0] + shaping.j2_coef[1] * p[1];
+    let gyro = Vector2::new(2.0 * j * y[1], -2.0 * j * y[0]);
+    at.g_perp.dot(&plant_part).abs()
+        + (at.g_perp[0] * desired[0] + at.g_perp[1] * desired[1]).abs()
+        + at.g_perp.dot(&gyro).abs()
+}
+
 /// The momenta at which the kinetic residual, quadratic in `p`, is sampled:
 /// its three coefficients.
 pub const KINETIC_MOMENTA: [[f64; 2]; 3] = [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]];
