@@ -536,7 +536,7 @@ fn lerp_stops(stops: &[[f32; 3]], t: f64) -> Color32 {
     )
 }
 
-fn viridis(t: f64) -> Color32 {
+pub(crate) fn viridis(t: f64) -> Color32 {
     lerp_stops(
         &[
             [0.267, 0.005, 0.329],
@@ -549,7 +549,7 @@ fn viridis(t: f64) -> Color32 {
     )
 }
 
-fn magma(t: f64) -> Color32 {
+pub(crate) fn magma(t: f64) -> Color32 {
     lerp_stops(
         &[
             [0.001, 0.000, 0.014],

@@ -32,6 +32,7 @@ pub mod slice {
 pub mod state;
 pub mod status;
 pub mod trainer_view;
+pub mod under;
 #[cfg(target_arch = "wasm32")]
 pub mod web;
 pub mod widgets;
@@ -48,6 +49,7 @@ pub use state::{ExplorerState, Settings};
 pub struct ExplorerApp {
     pub state: ExplorerState,
     landscape: landscape_panel::LandscapeView,
+    under_view: under::layout::UnderView,
     last_frame: Option<Instant>,
     /// Where `nidapbc gui --status-log` writes the status once a second.
     #[cfg(not(target_arch = "wasm32"))]
@@ -64,6 +66,7 @@ impl ExplorerApp {
         Self {
             state,
             landscape: landscape_panel::LandscapeView::default(),
+            under_view: under::layout::UnderView::default(),
             last_frame: None,
             #[cfg(not(target_arch = "wasm32"))]
             status_log: None,
@@ -95,6 +98,22 @@ impl ExplorerApp {
             .last_frame
             .map_or(0.0, |t| now.duration_since(t).as_secs_f64());
         self.last_frame = Some(now);
+        if let Some(under) = self.state.session.under.as_mut() {
+            under.tick(frame_dt_s);
+            // The paper's engine is paused; its messages are still read.
+            self.state.sync();
+            under::layout::under_root_ui(ui, &mut self.state, &mut self.under_view);
+        } else {
+            self.paper_ui(ui, frame_dt_s);
+        }
+        self.state.session.meters.ui_ms = now.elapsed().as_secs_f64() * 1000.0;
+        #[cfg(not(target_arch = "wasm32"))]
+        self.write_status_log();
+        ui.ctx().request_repaint();
+    }
+
+    /// The paper's plants: one frame of the fully actuated explorer.
+    fn paper_ui(&mut self, ui: &mut Ui, frame_dt_s: f64) {
         self.state.tick(frame_dt_s);
 
         let ctx = ui.ctx().clone();
@@ -169,10 +188,6 @@ impl ExplorerApp {
                 );
                 ui.allocate_rect(full, egui::Sense::hover());
             });
-        self.state.session.meters.ui_ms = now.elapsed().as_secs_f64() * 1000.0;
-        #[cfg(not(target_arch = "wasm32"))]
-        self.write_status_log();
-        ctx.request_repaint();
     }
 
     #[cfg(not(target_arch = "wasm32"))]

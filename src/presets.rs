@@ -104,3 +104,63 @@ impl TrainingSize {
             })
     }
 }
+
+/// The underactuated plants of SPEC §9, beyond the paper: their buttons
+/// open the explorer's underactuated mode (`crate::under`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct UnderPreset {
+    /// The name in the link (`#system=inertia-wheel`).
+    pub id: &'static str,
+    /// Button text.
+    pub label: &'static str,
+    ball_beam: bool,
+}
+
+pub const UNDER_PRESETS: [UnderPreset; 2] = [
+    UnderPreset {
+        id: "inertia-wheel",
+        label: "Inertia-wheel pendulum",
+        ball_beam: false,
+    },
+    UnderPreset {
+        id: "ball-beam",
+        label: "Ball and beam",
+        ball_beam: true,
+    },
+];
+
+impl UnderPreset {
+    pub fn find(name: &str) -> Option<UnderPreset> {
+        let name = name.trim();
+        UNDER_PRESETS
+            .iter()
+            .find(|p| p.id.eq_ignore_ascii_case(name) || p.label == name)
+            .copied()
+    }
+
+    /// The plant at its default parameters.
+    pub fn plant(&self) -> nidapbc_core::under::plant::UnderPlant {
+        use nidapbc_core::under::plant::UnderPlant;
+        if self.ball_beam {
+            UnderPlant::ball_beam()
+        } else {
+            UnderPlant::inertia_wheel()
+        }
+    }
+
+    /// The preset a link fragment (with or without `#`) names with
+    /// `system=…`; `Ok(None)` when it names none.
+    pub fn from_fragment(fragment: &str) -> Result<Option<UnderPreset>, String> {
+        let fragment = fragment.trim_start_matches('#');
+        let Some(name) = fragment.strip_prefix("system=") else {
+            return Ok(None);
+        };
+        Self::find(name).map(Some).ok_or_else(|| {
+            let known: Vec<&str> = UNDER_PRESETS.iter().map(|p| p.id).collect();
+            format!(
+                "the link names the system '{name}', but the explorer knows {}",
+                known.join(" and ")
+            )
+        })
+    }
+}

@@ -148,6 +148,9 @@ pub struct Session {
     pub engine_workers: u32,
     /// The guided lesson open, if one was started.
     pub lesson: Option<crate::lessons::LessonProgress>,
+    /// The underactuated mode, when one of its plants is open (the paper's
+    /// session then waits, paused, as it was).
+    pub under: Option<crate::under::UnderExplorer>,
 }
 
 /// The explorer's state: settings plus session. Drawing is in the panels.

@@ -91,6 +91,7 @@ impl ExplorerState {
             "basin": basin,
             "region": region,
             "notices": self.session.notices.iter().map(|n| n.text.clone()).collect::<Vec<_>>(),
+            "under": self.session.under.as_ref().map(crate::under::UnderExplorer::status),
         });
         value.to_string()
     }

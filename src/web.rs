@@ -112,6 +112,13 @@ pub fn export_weights() -> String {
 }
 
 pub fn load_preset(name: &str, train: bool) -> String {
+    // The underactuated plants open their own mode (always training).
+    if let Some(preset) = super::presets::UnderPreset::find(name) {
+        return match with_state(|state| state.open_underactuated(&preset)) {
+            Some(()) => String::new(),
+            None => "the app is not running yet".to_string(),
+        };
+    }
     let Some(preset) = Preset::find(name) else {
         let names: Vec<&str> = PRESETS.iter().map(|p| p.id).collect();
         return format!(
@@ -221,6 +228,11 @@ pub fn apply_shared_link(state: &mut ExplorerState) {
     let Some(hash) = web_sys::window().and_then(|w| w.location().hash().ok()) else {
         return;
     };
+    match super::presets::UnderPreset::from_fragment(&hash) {
+        Ok(Some(preset)) => return state.open_underactuated(&preset),
+        Ok(None) => {}
+        Err(message) => return state.notice(Level::Error, message),
+    }
     match super::share::lesson_from_fragment(&hash) {
         Ok(Some(index)) => return state.start_lesson(index),
         Ok(None) => {}

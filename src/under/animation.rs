@@ -1,0 +1,295 @@
+//! The animated underactuated plants, neural beside analytic from the
+//! same state: the pendulum with its spinning wheel (spokes show `q2`),
+//! the ball rolling on the tilting beam. Dragging sets the state (at
+//! rest) of both; they start together when let go. Below: `q(t)`, `u(t)`
+//! and `H_d(t)` of both runs.
+
+use egui::{Color32, Painter, Pos2, Rect, Sense, Stroke, Ui, Vec2};
+use egui_plot::{Line, LineStyle, Plot, PlotPoints};
+
+use nidapbc_core::under::model::Controller;
+use nidapbc_core::under::plant::UnderPlant;
+
+use super::super::widgets::outline_plot;
+use super::closed_loop::{UnderRun, UnderSample};
+use super::UnderExplorer;
+
+const NEURAL_COLOR: Color32 = Color32::from_rgb(255, 110, 80);
+const ANALYTIC_COLOR: Color32 = Color32::from_rgb(140, 180, 255);
+/// Half the drawn beam, in units of `q1` (m); the domain is ±3.
+const BEAM_HALF_LENGTH: f64 = 3.5;
+/// The steepest tilt a drag sets, rad.
+const MAX_DRAG_TILT: f64 = 1.2;
+
+/// What a drag on the ball and beam moves, chosen when it starts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Grab {
+    #[default]
+    Beam,
+    Ball,
+}
+
+/// What the animation panel remembers between frames (drawing state).
+#[derive(Default)]
+pub struct UnderAnimationView {
+    grab: Grab,
+}
+
+/// Where the plant sits in one half of the panel and its scale.
+struct Geometry {
+    pivot: Pos2,
+    /// Pendulum length, px (wheel); pixels per metre along the beam.
+    scale: f32,
+}
+
+impl Geometry {
+    fn new(rect: Rect, plant: &UnderPlant) -> Self {
+        let size = rect.width().min(rect.height());
+        match plant {
+            UnderPlant::InertiaWheel(_) => Self {
+                pivot: rect.center() + Vec2::new(0.0, 0.15 * rect.height()),
+                scale: 0.36 * size,
+            },
+            UnderPlant::BallBeam(_) => Self {
+                pivot: rect.center(),
+                scale: 0.46 * rect.width() / BEAM_HALF_LENGTH as f32,
+            },
+        }
+    }
+
+    fn pendulum_end(&self, q1: f64) -> Pos2 {
+        self.pivot + self.scale * Vec2::new(q1.sin() as f32, -(q1.cos() as f32))
+    }
+
+    /// The beam's direction on screen (screen y points down).
+    fn beam_direction(q2: f64) -> Vec2 {
+        Vec2::new(q2.cos() as f32, -(q2.sin() as f32))
+    }
+
+    fn ball_radius(&self) -> f32 {
+        (0.18 * self.scale).clamp(5.0, 16.0)
+    }
+
+    fn ball_center(&self, q1: f64, q2: f64) -> Pos2 {
+        let dir = Self::beam_direction(q2);
+        let up = Vec2::new(dir.y, -dir.x);
+        self.pivot + dir * (q1 as f32 * self.scale) + up * (self.ball_radius() + 2.0)
+    }
+}
+
+fn draw_wheel_pendulum(painter: &Painter, g: &Geometry, q: [f64; 2], color: Color32, ghost: bool) {
+    let stroke = Stroke::new(if ghost { 1.5 } else { 4.0 }, color);
+    let end = g.pendulum_end(q[0]);
+    painter.line_segment([g.pivot, end], stroke);
+    let radius = 0.3 * g.scale;
+    painter.circle_stroke(end, radius, stroke);
+    if !ghost {
+        // Four spokes at the wheel angle: its spin shows.
+        for k in 0..4 {
+            let angle = q[1] + f64::from(k) * std::f64::consts::FRAC_PI_2;
+            let spoke = Vec2::new(angle.cos() as f32, angle.sin() as f32) * radius;
+            painter.line_segment([end, end + spoke], Stroke::new(2.0, color));
+        }
+        painter.circle_filled(end, 4.0, color);
+    }
+    painter.circle_filled(g.pivot, 3.0, Color32::from_gray(200));
+}
+
+fn draw_ball_beam(painter: &Painter, g: &Geometry, q: [f64; 2], color: Color32, ghost: bool) {
+    let stroke = Stroke::new(if ghost { 1.5 } else { 4.0 }, color);
+    let half = Geometry::beam_direction(q[1]) * (BEAM_HALF_LENGTH as f32 * g.scale);
+    painter.line_segment([g.pivot - half, g.pivot + half], stroke);
+    let ball = g.ball_center(q[0], q[1]);
+    if ghost {
+        painter.circle_stroke(ball, g.ball_radius(), stroke);
+    } else {
+        painter.circle_filled(ball, g.ball_radius(), color);
+    }
+    // The pivot's stand.
+    let base = g.pivot + Vec2::new(0.0, 0.4 * g.scale);
+    painter.line_segment([g.pivot, base], Stroke::new(2.0, Color32::from_gray(120)));
+    painter.circle_filled(g.pivot, 3.0, Color32::from_gray(200));
+}
+
+fn draw(
+    painter: &Painter,
+    g: &Geometry,
+    plant: &UnderPlant,
+    q: [f64; 2],
+    color: Color32,
+    ghost: bool,
+) {
+    match plant {
+        UnderPlant::InertiaWheel(_) => draw_wheel_pendulum(painter, g, q, color, ghost),
+        UnderPlant::BallBeam(_) => draw_ball_beam(painter, g, q, color, ghost),
+    }
+}
+
+/// The state a drag at `pointer` sets (at rest), from the state `x`.
+fn state_from_pointer(
+    g: &Geometry,
+    plant: &UnderPlant,
+    grab: Grab,
+    x: &[f64],
+    pointer: Pos2,
+) -> Vec<f64> {
+    let d = pointer - g.pivot;
+    let (mut q1, mut q2) = (x[0], x[1]);
+    match (plant, grab) {
+        (UnderPlant::InertiaWheel(_), _) => q1 = f64::from(d.x).atan2(f64::from(-d.y)),
+        (UnderPlant::BallBeam(_), Grab::Ball) => {
+            let along = d.dot(Geometry::beam_direction(q2)) / g.scale;
+            q1 = f64::from(along).clamp(-BEAM_HALF_LENGTH, BEAM_HALF_LENGTH);
+        }
+        (UnderPlant::BallBeam(_), Grab::Beam) => {
+            // Either end of the beam can be grabbed.
+            let (dx, dy) = (f64::from(d.x), f64::from(d.y));
+            let tilt = if dx >= 0.0 {
+                (-dy).atan2(dx)
+            } else {
+                dy.atan2(-dx)
+            };
+            q2 = tilt.clamp(-MAX_DRAG_TILT, MAX_DRAG_TILT);
+        }
+    }
+    vec![q1, q2, 0.0, 0.0]
+}
+
+pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnimationView) {
+    let cell = ui.max_rect();
+    ui.horizontal_wrapped(|ui| {
+        ui.strong("Closed loop: neural against analytic").on_hover_text(
+            "The real plant under each controller, simulated live (the core's RK4, dt = 0.01 s) from the same state. Left: the IDA-PBC controller of the learnt V_d; right: the analytic solution's. Grey: q* = 0",
+        );
+        if ui.button("Restart").on_hover_text("Both from the start again").clicked() {
+            under.closed_loop.restart();
+        }
+    });
+    let loop_state = &under.closed_loop;
+    ui.small(format!(
+        "t = {:.1} s · drag to set a start at rest (the beam: tilt it, or move the ball)",
+        loop_state.t_s
+    ));
+    if let Some(message) = &loop_state.message {
+        ui.colored_label(Color32::from_rgb(255, 160, 90), message);
+    }
+    let rect = Rect::from_min_max(ui.cursor().min, cell.max);
+    let rect = Rect::from_min_size(rect.min, rect.size().max(Vec2::splat(120.0)));
+    let response = ui.allocate_rect(rect, Sense::click_and_drag());
+    let painter = ui.painter_at(rect);
+    painter.rect_stroke(
+        rect,
+        4.0,
+        ui.visuals().widgets.noninteractive.bg_stroke,
+        egui::StrokeKind::Inside,
+    );
+    let halves = [
+        Rect::from_min_max(rect.min, Pos2::new(rect.center().x, rect.max.y)),
+        Rect::from_min_max(Pos2::new(rect.center().x, rect.min.y), rect.max),
+    ];
+    let plant = under.plant.clone();
+    let runs: [(&UnderRun, &str, Color32); 2] = [
+        (&loop_state.neural, "Neural IDA-PBC", NEURAL_COLOR),
+        (&loop_state.analytic, "Analytic IDA-PBC", ANALYTIC_COLOR),
+    ];
+    for ((run, title, color), half) in runs.iter().zip(halves) {
+        let g = Geometry::new(half, &plant);
+        draw(
+            &painter,
+            &g,
+            &plant,
+            [0.0, 0.0],
+            Color32::from_gray(90),
+            true,
+        );
+        if run.x.len() == 4 {
+            draw(&painter, &g, &plant, [run.x[0], run.x[1]], *color, false);
+        }
+        painter.text(
+            half.left_top() + Vec2::new(8.0, 6.0),
+            egui::Align2::LEFT_TOP,
+            *title,
+            egui::FontId::proportional(13.0),
+            *color,
+        );
+        painter.text(
+            half.left_bottom() + Vec2::new(8.0, -6.0),
+            egui::Align2::LEFT_BOTTOM,
+            format!("u = {:+.2}", run.u),
+            egui::FontId::monospace(11.0),
+            Color32::from_gray(200),
+        );
+    }
+    let Some(pointer) = response.interact_pointer_pos() else {
+        return;
+    };
+    let half = if pointer.x < rect.center().x {
+        halves[0]
+    } else {
+        halves[1]
+    };
+    let g = Geometry::new(half, &plant);
+    let x = under.closed_loop.neural.x.clone();
+    if x.len() != 4 {
+        return;
+    }
+    if response.drag_started() || response.clicked() {
+        let near_ball = (pointer - g.ball_center(x[0], x[1])).length() < 2.0 * g.ball_radius();
+        view.grab = if near_ball { Grab::Ball } else { Grab::Beam };
+    }
+    if response.dragged() || response.clicked() || response.drag_started() {
+        let held = state_from_pointer(&g, &plant, view.grab, &x, pointer);
+        under.closed_loop.hold_at(held);
+    }
+    if response.drag_stopped() || response.clicked() {
+        under.closed_loop.release();
+    }
+}
+
+/// `q1(t)`, `q2(t)`, `u(t)` and `H_d(t)` of both runs.
+pub fn time_plots_ui(ui: &mut Ui, under: &UnderExplorer) {
+    type Pick = fn(&UnderSample) -> f64;
+    let plots: [(&str, Pick); 4] = [
+        ("q1 (rad or m)", |s| s.x[0]),
+        ("q2 (rad)", |s| s.x[1]),
+        ("u", |s| s.u),
+        ("H_d", |s| s.h_d),
+    ];
+    let height = ((ui.max_rect().height() - 8.0) / 2.0).max(60.0);
+    let width = ((ui.max_rect().width() - 6.0) / 2.0).max(80.0);
+    egui::Grid::new("under_time_plots")
+        .num_columns(2)
+        .spacing([6.0, 6.0])
+        .show(ui, |ui| {
+            for (k, (title, pick)) in plots.iter().enumerate() {
+                ui.vertical(|ui| {
+                    ui.small(format!("{title}: neural solid, analytic dashed"));
+                    let plot = Plot::new(("under_time_plot", k))
+                        .show_background(false)
+                        .width(width)
+                        .height(height - 16.0)
+                        .allow_scroll(false)
+                        .allow_drag(false)
+                        .allow_zoom(false)
+                        .show(ui, |plot_ui| {
+                            for controller in [Controller::Neural, Controller::Analytic] {
+                                let run = under.closed_loop.run(controller);
+                                let points: PlotPoints =
+                                    run.samples.iter().map(|s| [s.t_s, pick(s)]).collect();
+                                let line = Line::new(controller.label(), points);
+                                plot_ui.line(match controller {
+                                    Controller::Neural => line.color(NEURAL_COLOR),
+                                    Controller::Analytic => {
+                                        line.color(ANALYTIC_COLOR).style(LineStyle::dashed_loose())
+                                    }
+                                });
+                            }
+                        });
+                    outline_plot(ui, plot.response.rect);
+                });
+                if k % 2 == 1 {
+                    ui.end_row();
+                }
+            }
+        });
+}

@@ -1,0 +1,228 @@
+//! The underactuated mode's left panel: back to the paper's plants, the
+//! two plants, training, the design and the plant's parameters. Widgets
+//! edit a copy of the draft; a change goes through
+//! `UnderExplorer::set_draft`, which validates it and restarts training.
+
+use egui::{DragValue, RichText, Ui};
+
+use nidapbc_core::under::design::{InertiaDesign, UnderDesign};
+use nidapbc_core::under::plant::UnderPlant;
+
+use super::super::presets::UNDER_PRESETS;
+use super::super::state::ExplorerState;
+use super::{display_text, learned_inertia, UnderExplorer};
+
+pub fn controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
+    if ui
+        .button("Back to the paper's plants")
+        .on_hover_text(
+            "Leaves the underactuated plants: the pendulum and double pendulum of the paper, as you left them",
+        )
+        .clicked()
+    {
+        state.close_underactuated();
+        return;
+    }
+    ui.label("Underactuated plants (beyond the paper):")
+        .on_hover_text(
+        "Two degrees of freedom, one motor: the matching equations become PDEs (Method, section 9)",
+    );
+    ui.horizontal_wrapped(|ui| {
+        for preset in UNDER_PRESETS {
+            if ui
+                .button(preset.label)
+                .on_hover_text(format!(
+                    "Loads the {} at its default design and trains it from the seed",
+                    preset.label.to_lowercase()
+                ))
+                .clicked()
+            {
+                state.open_underactuated(&preset);
+            }
+        }
+    });
+    let Some(under) = state.session.under.as_mut() else {
+        return;
+    };
+    ui.separator();
+    training_ui(ui, under);
+    ui.separator();
+    design_ui(ui, under);
+    ui.separator();
+    plant_ui(ui, under);
+}
+
+fn training_ui(ui: &mut Ui, under: &mut UnderExplorer) {
+    ui.heading("Training");
+    ui.horizontal_wrapped(|ui| {
+        if under.running {
+            if ui.button("Pause").on_hover_text("Stops training").clicked() {
+                under.set_running(false);
+            }
+        } else if ui
+            .button("Train")
+            .on_hover_text("Gauss-Newton iterations, a few milliseconds of them every frame")
+            .clicked()
+        {
+            under.set_running(true);
+        }
+        if ui
+            .button("Step")
+            .on_hover_text("One Gauss-Newton iteration, then pause")
+            .clicked()
+        {
+            under.single_step();
+        }
+        if ui
+            .button("Reset")
+            .on_hover_text("Trains again from the seed, same design")
+            .clicked()
+        {
+            under.restart_training();
+        }
+    });
+    let state = if under.is_done() {
+        "done"
+    } else if under.running {
+        "training"
+    } else {
+        "paused"
+    };
+    ui.label(format!(
+        "iteration {} ({state}) · loss {:.3e} (from {:.3e})",
+        under.iterations(),
+        under.loss(),
+        under.first_loss()
+    ))
+    .on_hover_text(
+        "Gauss-Newton iterations so far (on the UI thread: this trainer does not run in the worker), the loss now and at the start",
+    );
+}
+
+/// A labelled number: the prefix names the widget.
+fn number_ui(ui: &mut Ui, name: &str, value: &mut f64, speed: f64, hover: &str) {
+    ui.add(
+        DragValue::new(value)
+            .prefix(format!("{name} "))
+            .speed(speed)
+            .max_decimals(4),
+    )
+    .on_hover_text(hover);
+}
+
+fn design_ui(ui: &mut Ui, under: &mut UnderExplorer) {
+    ui.heading("Design").on_hover_text(
+        "The closed loop asked for. A change retrains from the seed; a design that cannot work is refused with the reason, and the last valid one keeps training",
+    );
+    let mut design = under.draft_design.clone();
+    let plant = under.draft_plant.clone();
+    match (&plant, &mut design.inertia) {
+        (UnderPlant::InertiaWheel(_), InertiaDesign::Constant { a1, a2, a3 }) => {
+            ui.label("M_d = [[a1, a2], [a2, a3]] (constant, J2 = 0)").on_hover_text(
+                "The desired inertia: the closed loop moves as if its mass matrix were M_d. Needs a1 > 0, a1·a3 > a2² (positive definite) and a1 + a2 < 0 (else no V_d has a minimum upright)",
+            );
+            ui.horizontal(|ui| {
+                number_ui(ui, "a1", a1, 0.01, "M_d[1,1]: must be > 0");
+                number_ui(ui, "a2", a2, 0.01, "M_d[1,2]: a1 + a2 < 0");
+                number_ui(ui, "a3", a3, 0.01, "M_d[2,2]: a1·a3 > a2²");
+            });
+        }
+        (UnderPlant::BallBeam(_), inertia) => {
+            let analytic = matches!(inertia, InertiaDesign::BallBeamAnalytic);
+            if ui
+                .radio(analytic, "analytic M_d, J2")
+                .on_hover_text(
+                    "Ortega et al.'s M_d(q) and J2(q, p); the network learns V_d from the potential PDE",
+                )
+                .clicked()
+                && !analytic
+            {
+                *inertia = InertiaDesign::BallBeamAnalytic;
+            }
+            if ui
+                .radio(!analytic, "learned M_d, J2 (experimental)")
+                .on_hover_text(
+                    "M_d = L L^T + εI and J2 learned too, from both PDEs, with M_d11(q*) fixed to √2 L (the scale matching leaves free)",
+                )
+                .clicked()
+                && analytic
+            {
+                *inertia = learned_inertia(&plant);
+            }
+        }
+        _ => {}
+    }
+    let gain_name = match plant {
+        UnderPlant::InertiaWheel(_) => "k",
+        UnderPlant::BallBeam(_) => "k_p",
+    };
+    ui.horizontal_wrapped(|ui| {
+        number_ui(
+            ui,
+            "K_v",
+            &mut design.k_v,
+            0.1,
+            "Damping injection u_di = −K_v G^T M_d^-1 p: more damps faster along the actuated direction",
+        );
+        number_ui(
+            ui,
+            "c",
+            &mut design.c,
+            0.005,
+            "Required smallest eigenvalue of Hess V_d(q*): how strict the minimum must be",
+        );
+        number_ui(
+            ui,
+            gain_name,
+            &mut design.baseline_gain,
+            0.01,
+            "The analytic baseline's free gain (the stiffness of (k/2) z² for the wheel, k_p for the ball and beam)",
+        );
+    });
+    if let Some(gamma2) = design.wheel_gamma2(&plant) {
+        ui.small(format!(
+            "γ2 = {gamma2:.3}: the analytic V_d depends on z = q2 + γ2 q1"
+        ));
+    }
+    if let Some(error) = &under.design_error {
+        ui.label(
+            RichText::new(display_text(&format!("Refused: {error}")))
+                .color(egui::Color32::from_rgb(255, 120, 100)),
+        )
+        .on_hover_text("The last valid design keeps training");
+    }
+    if design != under.draft_design {
+        under.set_draft(plant, design);
+    }
+}
+
+fn plant_ui(ui: &mut Ui, under: &mut UnderExplorer) {
+    ui.label(RichText::new("Physical parameters").strong())
+        .on_hover_text("The plant itself; a change retrains from the seed");
+    let mut plant = under.draft_plant.clone();
+    ui.horizontal_wrapped(|ui| match &mut plant {
+        UnderPlant::InertiaWheel(w) => {
+            number_ui(
+                ui,
+                "I1",
+                &mut w.i1,
+                0.005,
+                "Pendulum inertia about the pivot, kg·m²",
+            );
+            number_ui(ui, "I2", &mut w.i2, 0.005, "Wheel inertia, kg·m²");
+            number_ui(ui, "m3", &mut w.m3, 0.05, "Gravity torque scale m g l, N·m");
+        }
+        UnderPlant::BallBeam(b) => {
+            number_ui(ui, "L", &mut b.l, 0.05, "L of the beam inertia L² + q1², m");
+            number_ui(ui, "g", &mut b.g, 0.05, "Gravity, m/s²");
+        }
+    });
+    if plant != under.draft_plant {
+        let mut design: UnderDesign = under.draft_design.clone();
+        // The learned M_d keeps the analytic scale of the new beam.
+        if design.learns_inertia() {
+            design.inertia = learned_inertia(&plant);
+        }
+        under.set_draft(plant, design);
+    }
+}

@@ -1,0 +1,135 @@
+//! UI test of the underactuated mode (SPEC §9): the inertia-wheel
+//! pendulum trains to a passed check from its preset button, an invalid
+//! M_d is refused with its reason while the last valid design stays, and
+//! the ball and beam trains; then back to the paper's plants.
+
+mod common;
+
+use common::{harness, paused};
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+use nidapbc_explorer::under::UnderExplorer;
+use nidapbc_explorer::ExplorerApp;
+
+/// Most frames to wait for the wheel's check (each trains ~6 ms).
+const MAX_FRAMES_TO_PASS: usize = 1500;
+
+fn under<'h>(harness: &'h Harness<'_, ExplorerApp>) -> &'h UnderExplorer {
+    harness
+        .state()
+        .state
+        .session
+        .under
+        .as_ref()
+        .expect("the underactuated mode is open")
+}
+
+fn status(harness: &Harness<'_, ExplorerApp>) -> serde_json::Value {
+    serde_json::from_str(&harness.state().state.status_json()).expect("status JSON")
+}
+
+#[test]
+fn the_underactuated_plants_train_from_their_presets() {
+    let mut harness = harness(paused());
+    harness.run_steps(1);
+    assert!(
+        status(&harness)["under"].is_null(),
+        "no underactuated mode at start"
+    );
+
+    harness.get_by_label("Inertia-wheel pendulum").click();
+    harness.run_steps(2);
+    assert_eq!(under(&harness).plant.name(), "inertia_wheel");
+    let first_loss = under(&harness).first_loss();
+    assert!(
+        harness
+            .query_by_label("Closed loop: neural against analytic")
+            .is_some(),
+        "the animation panel is shown"
+    );
+
+    let mut frames = 0;
+    while under(&harness).check_passed() != Some(true) && frames < MAX_FRAMES_TO_PASS {
+        harness.run_steps(10);
+        frames += 10;
+    }
+    let wheel = under(&harness);
+    println!(
+        "wheel: passed after {frames} frames, {} iterations, {:?} s",
+        wheel.iterations(),
+        wheel.seconds_to_pass
+    );
+    assert_eq!(
+        wheel.check_passed(),
+        Some(true),
+        "the wheel's check passes within {MAX_FRAMES_TO_PASS} frames; report: {:?}",
+        wheel.report.as_ref().map(|r| r.report.lines())
+    );
+    assert!(
+        wheel.loss() < 1e-3 * first_loss,
+        "the loss fell: {first_loss:.3e} -> {:.3e}",
+        wheel.loss()
+    );
+    let wheel_status = &status(&harness)["under"];
+    assert_eq!(wheel_status["plant"], "inertia_wheel");
+    assert_eq!(wheel_status["check_passed"], true);
+    assert!(wheel_status["seconds_to_pass"]
+        .as_f64()
+        .is_some_and(|s| s > 0.0));
+    assert!(harness.query_by_label("Check passed: solved").is_some());
+    assert!(wheel.closed_loop.message.is_none(), "no blow-up");
+
+    // a1 = -1 makes M_d indefinite: refused with its reason, the last
+    // valid design trains on.
+    let iterations = wheel.iterations();
+    harness
+        .get_by_role_and_label(egui::accesskit::Role::SpinButton, "a1")
+        .set_value_accesskit(-1.0);
+    harness.run_steps(3);
+    let refused = under(&harness);
+    let error = refused.design_error.clone().expect("the design is refused");
+    assert!(error.contains("positive definite"), "the reason: {error}");
+    assert!(
+        harness
+            .query_all_by_label_contains("must be positive definite")
+            .next()
+            .is_some(),
+        "the reason is on screen"
+    );
+    assert_eq!(
+        refused.design.inertia,
+        nidapbc_core::under::design::UnderDesign::default_for(&refused.plant).inertia,
+        "the last valid design stays"
+    );
+    assert_eq!(refused.iterations(), iterations, "no restart");
+
+    harness.get_by_label("Ball and beam").click();
+    harness.run_steps(2);
+    assert_eq!(under(&harness).plant.name(), "ball_beam");
+    assert!(under(&harness).design_error.is_none());
+    let start = under(&harness).first_loss();
+    harness.run_steps(60);
+    let beam = under(&harness);
+    assert!(beam.iterations() > 0, "the ball and beam trains");
+    assert!(
+        beam.loss() < 0.1 * start,
+        "the ball and beam's loss falls: {start:.3e} -> {:.3e}",
+        beam.loss()
+    );
+
+    harness.get_by_label("Back to the paper's plants").click();
+    harness.run_steps(2);
+    assert!(harness.state().state.session.under.is_none());
+    assert!(harness.query_by_label("Pendulum, J1 = -0.5").is_some());
+}
+
+#[test]
+fn a_link_names_an_underactuated_plant() {
+    use nidapbc_explorer::presets::UnderPreset;
+    let wheel = UnderPreset::from_fragment("#system=inertia-wheel").expect("known");
+    assert_eq!(wheel.map(|p| p.id), Some("inertia-wheel"));
+    let beam = UnderPreset::from_fragment("system=ball-beam").expect("known");
+    assert_eq!(beam.map(|p| p.id), Some("ball-beam"));
+    assert_eq!(UnderPreset::from_fragment("#lesson=2"), Ok(None));
+    assert!(UnderPreset::from_fragment("#system=cart-pole").is_err());
+}
