@@ -422,3 +422,38 @@ fn weights_files_round_trip_and_old_files_still_load() {
         other => panic!("a pendulum file: {other:?}"),
     }
 }
+
+#[test]
+fn the_fully_learned_ball_and_beam_matches_and_passes() {
+    let plant = UnderPlant::ball_beam();
+    let mut design = UnderDesign::default_for(&plant);
+    design.inertia = InertiaDesign::Learned {
+        m_d11_star: 50f64.sqrt(),
+    };
+    let mut config = UnderTrainConfig::default_for(&design);
+    config.points = 384;
+    config.max_iterations = 260;
+    let mut trainer = UnderTrainer::new(plant.clone(), design, config).expect("valid");
+    trainer.run();
+    let model = trainer.model();
+    let report = check(
+        &model,
+        &UnderCheckConfig {
+            basin_grid: 0,
+            ..UnderCheckConfig::default_for(&plant)
+        },
+    );
+    assert!(report.passed, "{}", report.lines().join("\n"));
+    let kinetic = report
+        .kinetic_relative_rms
+        .expect("the kinetic residual is measured");
+    assert!(kinetic < 1e-2, "{kinetic}");
+    // M_d really varies with q (it is learned, not the constant start).
+    let mut ev = model.evaluator();
+    let values = model.point_values(&mut ev, &[0.0, 0.0, 2.5, 0.0]);
+    let (at_0, at_2) = (values[0].shaping.m_d, values[1].shaping.m_d);
+    assert!(
+        (at_2[1][1] - at_0[1][1]).abs() > 0.05 * at_0[1][1],
+        "{at_0:?} {at_2:?}"
+    );
+}

@@ -11,5 +11,6 @@ pub mod protocol;
 pub mod slice;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod thread;
+pub mod under;
 #[cfg(target_arch = "wasm32")]
 pub mod worker;

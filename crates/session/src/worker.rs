@@ -23,6 +23,8 @@ use crate::protocol::{decode, encode, Command, HelperCommand, HelperReply, Reply
 
 /// The name the trainer gives its helper workers.
 const HELPER_NAME: &str = "helper";
+/// The name of the worker that trains the underactuated plants.
+pub const UNDER_NAME: &str = "under";
 
 struct WorkerState {
     engine: Engine,
@@ -45,6 +47,9 @@ pub fn start() -> Result<(), JsValue> {
     let scope: DedicatedWorkerGlobalScope = js_sys::global().dyn_into()?;
     if scope.name() == HELPER_NAME {
         return start_helper(scope);
+    }
+    if scope.name() == UNDER_NAME {
+        return start_under(scope);
     }
     let channel = MessageChannel::new()?;
     let on_command = Closure::<dyn FnMut(MessageEvent)>::new(|event: MessageEvent| {
@@ -353,6 +358,97 @@ impl Drop for WorkerHelpers {
         }
         let _: Result<(), JsValue> = web_sys::Url::revoke_object_url(&self.script_url);
     }
+}
+
+struct UnderWorker {
+    engine: crate::under::UnderEngine,
+    scope: DedicatedWorkerGlobalScope,
+    channel: MessageChannel,
+    last_snapshot: Instant,
+    queued: bool,
+}
+
+thread_local! {
+    static UNDER: RefCell<Option<UnderWorker>> = const { RefCell::new(None) };
+}
+
+fn with_under(f: impl FnOnce(&mut UnderWorker)) {
+    UNDER.with(|cell| {
+        if let Some(state) = cell.borrow_mut().as_mut() {
+            f(state);
+        }
+    });
+}
+
+/// The underactuated engine ([`crate::under`]): commands as they come,
+/// slices queued through a channel while there is work, a snapshot after
+/// each command and at least every [`Pace::SNAPSHOT`] while working.
+fn start_under(scope: DedicatedWorkerGlobalScope) -> Result<(), JsValue> {
+    use crate::under::{UnderCommand, UnderReply};
+    let channel = MessageChannel::new()?;
+    let on_command = Closure::<dyn FnMut(MessageEvent)>::new(|event: MessageEvent| {
+        let bytes = Uint8Array::new(&event.data()).to_vec();
+        with_under(|state| {
+            match decode::<UnderCommand>(&bytes) {
+                Ok(command) => state.engine.handle(command),
+                Err(message) => log(&format!("under worker: {message}")),
+            }
+            send_under_snapshot(state);
+        });
+        queue_under_slice();
+    });
+    scope.set_onmessage(Some(on_command.as_ref().unchecked_ref()));
+    on_command.forget();
+    let on_tick = Closure::<dyn FnMut(MessageEvent)>::new(|_: MessageEvent| {
+        let mut busy = false;
+        with_under(|state| {
+            state.queued = false;
+            busy = state.engine.work_slice(crate::under::UnderEngine::SLICE);
+            if !busy || state.last_snapshot.elapsed() >= Pace::SNAPSHOT {
+                send_under_snapshot(state);
+            }
+        });
+        if busy {
+            queue_under_slice();
+        }
+    });
+    channel
+        .port1()
+        .set_onmessage(Some(on_tick.as_ref().unchecked_ref()));
+    on_tick.forget();
+    post(&scope, &UnderReply::Ready);
+    UNDER.with(|cell| {
+        *cell.borrow_mut() = Some(UnderWorker {
+            engine: crate::under::UnderEngine::default(),
+            scope,
+            channel,
+            last_snapshot: Instant::now(),
+            queued: false,
+        });
+    });
+    Ok(())
+}
+
+fn queue_under_slice() {
+    with_under(|state| {
+        if state.queued {
+            return;
+        }
+        state.queued = true;
+        if state.channel.port2().post_message(&JsValue::NULL).is_err() {
+            state.queued = false;
+            log("under worker: could not queue the next slice");
+        }
+    });
+}
+
+fn send_under_snapshot(state: &mut UnderWorker) {
+    state.last_snapshot = Instant::now();
+    let snapshot = state.engine.snapshot();
+    post(
+        &state.scope,
+        &crate::under::UnderReply::Snapshot(Box::new(snapshot)),
+    );
 }
 
 fn log(message: &str) {

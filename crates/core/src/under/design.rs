@@ -26,6 +26,8 @@ pub enum InertiaDesign {
     /// `M_d(q) = L(q) L(q)ᵀ + εI` and `J2 = [[0, j], [−j, 0]]`,
     /// `j = j(q)·p`, learned with `V_d`; `M_d11(q*)` is held at
     /// `m_d11_star` because `(αM_d, αV_d)` matches whenever `(M_d, V_d)` does.
+    /// Training starts from Ortega et al.'s `M_d(q*)` scaled to that value
+    /// (a constant; see `under::train` for the starts measured).
     Learned { m_d11_star: f64 },
 }
 

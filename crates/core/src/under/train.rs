@@ -141,6 +141,34 @@ pub struct UnderTrainer {
     ws: [Workspace; 2],
 }
 
+/// Where a learned `M_d` starts: the network's outputs at Glorot weights
+/// are near zero, and from there `M_d` collapsed to `εI` on part of the
+/// domain and matching stalled at 9 % (measured, seed 0); from
+/// `M_d = M_d11(q*)·I` it matched (kinetic 6e-3) but the closed loop was
+/// ten times slower than the baseline's and settled from none of the
+/// states. So the shape network's output bias starts at the Cholesky
+/// factor of Ortega et al.'s `M_d(q*)` scaled to `M_d11(q*) = m_d11_star`
+/// (a constant, `J2 = 0`): the network learns the q-dependence and `J2`.
+/// Returns `L` (3) and `j` (2).
+fn learned_start(plant: &UnderPlant, design: &UnderDesign) -> Option<[f64; SHAPE_OUTPUTS]> {
+    let (InertiaDesign::Learned { m_d11_star }, UnderPlant::BallBeam(beam)) =
+        (&design.inertia, plant)
+    else {
+        return None;
+    };
+    let analytic = crate::under::shaping::ball_beam_shaping(beam.l, 0.0).m_d;
+    let k = m_d11_star / analytic[0][0];
+    let (a, b, c) = (
+        k * analytic[0][0] - M_D_EPSILON,
+        k * analytic[0][1],
+        k * analytic[1][1] - M_D_EPSILON,
+    );
+    let l0 = a.max(M_D_EPSILON).sqrt();
+    let l1 = b / l0;
+    let l2 = (c - l1 * l1).max(M_D_EPSILON).sqrt();
+    Some([l0, l1, l2, 0.0, 0.0])
+}
+
 /// Collocation points: uniform over the q-domain from the seed's stream.
 pub fn sample_q(design: &UnderDesign, points: usize, seed: u64) -> Vec<f64> {
     let mut rng = seeded_rng(seed ^ 0x5eed_0009);
@@ -163,7 +191,15 @@ impl UnderTrainer {
     ) -> Result<Self, UnderDesignError> {
         design.validate(&plant)?;
         let nets = UnderNetworks::new(&config.network, &design);
-        let theta = nets.init(config.seed);
+        let mut theta = nets.init(config.seed);
+        if let Some(start) = learned_start(&plant, &design) {
+            // The shape network is last in θ and its output bias last in it.
+            let bias_start = theta.len() - SHAPE_OUTPUTS;
+            let scale = nets.shape.as_ref().map_or(1.0, |s| s.output_scale);
+            for (slot, value) in theta[bias_start..].iter_mut().zip(start) {
+                *slot = value / scale;
+            }
+        }
         let model = UnderModel {
             plant,
             design,

@@ -1,0 +1,320 @@
+//! The underactuated plants' training session without its UI (SPEC §9):
+//! an [`UnderEngine`] that trains an `UnderTrainer` in slices and then runs
+//! the solved check in pieces, the messages it speaks, and a native thread
+//! that runs it ([`UnderThread`]); in the browser the `trainer_worker`
+//! binary runs it as a worker named `under` (`crate::worker`). The explorer
+//! drives all three the same way.
+//!
+//! On the wire the plant and the design cross as JSON (they are internally
+//! tagged, which postcard cannot read back) and the model as its weights
+//! file; everything else is postcard, every `f64` bit for bit.
+
+use serde::{Deserialize, Serialize};
+use web_time::{Duration, Instant};
+
+use nidapbc_core::under::check::{UnderCheckConfig, UnderCheckJob, UnderCheckReport};
+use nidapbc_core::under::design::UnderDesign;
+use nidapbc_core::under::file;
+use nidapbc_core::under::model::UnderModel;
+use nidapbc_core::under::plant::UnderPlant;
+use nidapbc_core::under::train::{
+    UnderFinish, UnderHistoryPoint, UnderTerms, UnderTrainConfig, UnderTrainer,
+};
+
+/// What the UI asks of the engine.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum UnderCommand {
+    /// A new run (a new generation), trained from the seed.
+    Start {
+        generation: u64,
+        plant_json: String,
+        design_json: String,
+        config: UnderTrainConfig,
+    },
+    /// Pauses (`false`) or resumes training.
+    SetRunning(bool),
+}
+
+impl UnderCommand {
+    /// A start command for this plant and design.
+    pub fn start(
+        generation: u64,
+        plant: &UnderPlant,
+        design: &UnderDesign,
+        config: UnderTrainConfig,
+    ) -> Self {
+        UnderCommand::Start {
+            generation,
+            plant_json: serde_json::to_string(plant).unwrap_or_default(),
+            design_json: serde_json::to_string(design).unwrap_or_default(),
+            config,
+        }
+    }
+}
+
+/// What the engine tells the UI.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct UnderSnapshot {
+    pub generation: u64,
+    pub running: bool,
+    pub iterations: u64,
+    pub elapsed_s: f64,
+    pub terms: UnderTerms,
+    /// The whole loss curve so far (a few hundred points).
+    pub history: Vec<UnderHistoryPoint>,
+    /// The model as its weights file, when it changed since the last one
+    /// sent (at most every [`UnderEngine::MODEL_EVERY`]).
+    pub model_json: Option<String>,
+    pub finish: Option<UnderFinish>,
+    /// The solved check of the final model, once done.
+    pub check: Option<UnderCheckReport>,
+    /// Its progress while it runs.
+    pub check_progress: Option<f64>,
+    /// A command that could not be carried out, in words.
+    pub error: Option<String>,
+}
+
+/// Replies on the wire.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum UnderReply {
+    Ready,
+    Snapshot(Box<UnderSnapshot>),
+}
+
+/// The trainer and the check of its final model.
+#[derive(Default)]
+pub struct UnderEngine {
+    generation: u64,
+    trainer: Option<UnderTrainer>,
+    running: bool,
+    check_job: Option<UnderCheckJob>,
+    check: Option<UnderCheckReport>,
+    error: Option<String>,
+    model_sent: Option<Instant>,
+    model_dirty: bool,
+}
+
+impl UnderEngine {
+    /// How much work one slice does.
+    pub const SLICE: Duration = Duration::from_millis(30);
+    /// The model crosses at most this often while it changes.
+    pub const MODEL_EVERY: Duration = Duration::from_millis(400);
+    /// RK4 steps of the check per slice piece.
+    const CHECK_STEPS: usize = 40;
+
+    pub fn handle(&mut self, command: UnderCommand) {
+        match command {
+            UnderCommand::Start {
+                generation,
+                plant_json,
+                design_json,
+                config,
+            } => {
+                self.generation = generation;
+                self.check_job = None;
+                self.check = None;
+                self.error = None;
+                self.trainer = None;
+                let parsed = serde_json::from_str::<UnderPlant>(&plant_json)
+                    .map_err(|e| format!("plant: {e}"))
+                    .and_then(|plant| {
+                        serde_json::from_str::<UnderDesign>(&design_json)
+                            .map(|design| (plant, design))
+                            .map_err(|e| format!("design: {e}"))
+                    });
+                match parsed.and_then(|(plant, design)| {
+                    UnderTrainer::new(plant, design, config).map_err(|e| e.to_string())
+                }) {
+                    Ok(trainer) => {
+                        self.trainer = Some(trainer);
+                        self.running = true;
+                        self.model_dirty = true;
+                    }
+                    Err(message) => self.error = Some(message),
+                }
+            }
+            UnderCommand::SetRunning(running) => self.running = running,
+        }
+    }
+
+    /// Whether a slice has work to do.
+    pub fn is_busy(&self) -> bool {
+        match &self.trainer {
+            None => false,
+            Some(trainer) if !trainer.is_done() => self.running,
+            Some(_) => self.check.is_none(),
+        }
+    }
+
+    /// One slice: training until `budget`, or, once training is done, the
+    /// check. Returns whether more work is left.
+    pub fn work_slice(&mut self, budget: Duration) -> bool {
+        let started = Instant::now();
+        let Some(trainer) = self.trainer.as_mut() else {
+            return false;
+        };
+        if !trainer.is_done() {
+            if self.running {
+                trainer.run_for(budget);
+                self.model_dirty = true;
+            }
+            return self.is_busy();
+        }
+        if self.check.is_none() {
+            let job = self.check_job.get_or_insert_with(|| {
+                let model = trainer.model();
+                let config = UnderCheckConfig::default_for(&model.plant);
+                UnderCheckJob::new(model, config)
+            });
+            while started.elapsed() < budget {
+                if job.advance(Self::CHECK_STEPS) {
+                    if let Some(job) = self.check_job.take() {
+                        self.check = Some(job.finish());
+                    }
+                    break;
+                }
+            }
+        }
+        self.is_busy()
+    }
+
+    /// The current model (for the frame driver, which needs no JSON).
+    pub fn model(&self) -> Option<UnderModel> {
+        self.trainer.as_ref().map(UnderTrainer::model)
+    }
+
+    /// The snapshot to send now.
+    pub fn snapshot(&mut self) -> UnderSnapshot {
+        let model_due = self.model_dirty
+            && self
+                .model_sent
+                .is_none_or(|t| t.elapsed() >= Self::MODEL_EVERY);
+        let Some(trainer) = self.trainer.as_ref() else {
+            return UnderSnapshot {
+                generation: self.generation,
+                error: self.error.clone(),
+                ..UnderSnapshot::default()
+            };
+        };
+        let finished = trainer.is_done();
+        let model_json =
+            (model_due || (finished && self.model_dirty)).then(|| file::to_json(&trainer.model()));
+        if model_json.is_some() {
+            self.model_sent = Some(Instant::now());
+            self.model_dirty = false;
+        }
+        UnderSnapshot {
+            generation: self.generation,
+            running: self.running,
+            iterations: trainer.iterations(),
+            elapsed_s: trainer.elapsed_s(),
+            terms: trainer.last_terms(),
+            history: trainer.history().to_vec(),
+            model_json,
+            finish: trainer.finish(),
+            check: self.check.clone(),
+            check_progress: self.check_job.as_ref().map(UnderCheckJob::progress),
+            error: self.error.clone(),
+        }
+    }
+}
+
+/// The engine on a native thread (`nidapbc gui`), speaking the wire
+/// format so that the tests exercise what crosses to a worker.
+#[cfg(not(target_arch = "wasm32"))]
+pub struct UnderThread {
+    commands: std::sync::mpsc::Sender<Vec<u8>>,
+    replies: std::sync::mpsc::Receiver<Vec<u8>>,
+    _thread: std::thread::JoinHandle<()>,
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+impl UnderThread {
+    pub fn spawn() -> Result<Self, String> {
+        use std::sync::mpsc;
+        let (command_tx, command_rx) = mpsc::channel::<Vec<u8>>();
+        let (reply_tx, reply_rx) = mpsc::channel::<Vec<u8>>();
+        let thread = std::thread::Builder::new()
+            .name("nidapbc-under".into())
+            .spawn(move || run_thread(&command_rx, &reply_tx))
+            .map_err(|e| format!("could not start the training thread: {e}"))?;
+        Ok(Self {
+            commands: command_tx,
+            replies: reply_rx,
+            _thread: thread,
+        })
+    }
+
+    /// Sends a command; `false` if the thread has stopped.
+    pub fn send(&self, command: &UnderCommand) -> bool {
+        crate::protocol::encode(command)
+            .ok()
+            .is_some_and(|bytes| self.commands.send(bytes).is_ok())
+    }
+
+    /// The snapshots that arrived, or why the thread is gone.
+    pub fn poll(&self) -> Result<Vec<UnderSnapshot>, String> {
+        use std::sync::mpsc::TryRecvError;
+        let mut out = Vec::new();
+        loop {
+            match self.replies.try_recv() {
+                Ok(bytes) => match crate::protocol::decode::<UnderReply>(&bytes)? {
+                    UnderReply::Snapshot(snapshot) => out.push(*snapshot),
+                    UnderReply::Ready => {}
+                },
+                Err(TryRecvError::Empty) => return Ok(out),
+                Err(TryRecvError::Disconnected) => {
+                    return Err("the training thread stopped (it panicked)".into())
+                }
+            }
+        }
+    }
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+fn run_thread(
+    commands: &std::sync::mpsc::Receiver<Vec<u8>>,
+    replies: &std::sync::mpsc::Sender<Vec<u8>>,
+) {
+    use std::sync::mpsc::{RecvTimeoutError, TryRecvError};
+    let mut engine = UnderEngine::default();
+    let mut last_snapshot = Instant::now();
+    let send = |engine: &mut UnderEngine| {
+        crate::protocol::encode(&UnderReply::Snapshot(Box::new(engine.snapshot())))
+            .ok()
+            .is_some_and(|bytes| replies.send(bytes).is_ok())
+    };
+    loop {
+        let mut changed = false;
+        loop {
+            match commands.try_recv() {
+                Ok(bytes) => {
+                    if let Ok(command) = crate::protocol::decode::<UnderCommand>(&bytes) {
+                        engine.handle(command);
+                        changed = true;
+                    }
+                }
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Disconnected) => return,
+            }
+        }
+        if !engine.work_slice(UnderEngine::SLICE) {
+            match commands.recv_timeout(Duration::from_millis(30)) {
+                Ok(bytes) => {
+                    if let Ok(command) = crate::protocol::decode::<UnderCommand>(&bytes) {
+                        engine.handle(command);
+                        changed = true;
+                    }
+                }
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => return,
+            }
+        }
+        if changed || last_snapshot.elapsed() >= Duration::from_millis(150) {
+            last_snapshot = Instant::now();
+            if !send(&mut engine) {
+                return;
+            }
+        }
+    }
+}

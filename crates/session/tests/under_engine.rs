@@ -1,0 +1,88 @@
+//! The underactuated engine behind its thread: a start command trains the
+//! wheel to the end, the check of the final model passes, and the model
+//! that crosses (as its weights file) is the one a trainer in this thread
+//! reaches from the same seed.
+
+use std::time::{Duration, Instant};
+
+use nidapbc_core::under::design::{InertiaDesign, UnderDesign};
+use nidapbc_core::under::file;
+use nidapbc_core::under::plant::UnderPlant;
+use nidapbc_core::under::train::{UnderTrainConfig, UnderTrainer};
+use nidapbc_session::under::{UnderCommand, UnderEngine, UnderThread};
+
+#[test]
+fn the_thread_trains_the_wheel_and_checks_it() {
+    let plant = UnderPlant::inertia_wheel();
+    let design = UnderDesign::default_for(&plant);
+    let config = UnderTrainConfig::default_for(&design);
+    let thread = UnderThread::spawn().expect("a thread");
+    assert!(thread.send(&UnderCommand::start(7, &plant, &design, config.clone())));
+    let started = Instant::now();
+    let mut last: Option<nidapbc_session::under::UnderSnapshot> = None;
+    let mut model_json = None;
+    while started.elapsed() < Duration::from_secs(120) {
+        for snapshot in thread.poll().expect("the thread runs") {
+            model_json = snapshot.model_json.clone().or(model_json);
+            last = Some(snapshot);
+        }
+        if last.as_ref().is_some_and(|s| s.check.is_some()) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let last = last.expect("snapshots");
+    assert_eq!(last.generation, 7);
+    let report = last.check.expect("the check ran");
+    assert!(report.passed, "{}", report.lines().join("\n"));
+    let mut direct = UnderTrainer::new(plant, design, config).expect("valid");
+    direct.run();
+    assert_eq!(last.iterations, direct.iterations());
+    assert_eq!(last.history.len(), direct.history().len());
+    assert_eq!(last.terms, direct.last_terms(), "same seed, same run");
+    // The final model crossed once training stopped, as its weights file.
+    assert_eq!(model_json.expect("a model"), file::to_json(&direct.model()));
+}
+
+#[test]
+fn an_infeasible_start_is_reported_not_trained() {
+    let plant = UnderPlant::inertia_wheel();
+    let mut design = UnderDesign::default_for(&plant);
+    design.inertia = InertiaDesign::Constant {
+        a1: 1.0,
+        a2: 1.0,
+        a3: 6.0,
+    };
+    let mut engine = UnderEngine::default();
+    engine.handle(UnderCommand::start(
+        1,
+        &plant,
+        &design,
+        UnderTrainConfig::default_for(&design),
+    ));
+    assert!(!engine.work_slice(UnderEngine::SLICE));
+    let snapshot = engine.snapshot();
+    assert!(snapshot.error.expect("an error").contains("a1 + a2"));
+    // Garbage on the wire is an error too, not a panic.
+    engine.handle(UnderCommand::Start {
+        generation: 2,
+        plant_json: "{".into(),
+        design_json: String::new(),
+        config: UnderTrainConfig::default_for(&design),
+    });
+    assert!(engine.snapshot().error.expect("an error").contains("plant"));
+    // A model crosses as a weights file that reads back.
+    let good = UnderDesign::default_for(&plant);
+    engine.handle(UnderCommand::start(
+        3,
+        &plant,
+        &good,
+        UnderTrainConfig::default_for(&good),
+    ));
+    engine.work_slice(UnderEngine::SLICE);
+    let json = engine
+        .snapshot()
+        .model_json
+        .expect("the first model crosses");
+    assert!(file::from_json(&json).is_ok());
+}
