@@ -117,6 +117,19 @@ fn the_underactuated_plants_train_from_their_presets() {
         beam.loss()
     );
 
+    // The experimental learned M_d, J2 trains too (a few iterations here).
+    harness
+        .get_by_label("learned M_d, J2 (experimental)")
+        .click();
+    harness.run_steps(3);
+    let learned = under(&harness);
+    assert!(learned.design.learns_inertia(), "the learned design trains");
+    assert!(learned.design_error.is_none());
+    let learned_start = learned.iterations();
+    harness.run_steps(5);
+    assert!(under(&harness).iterations() > learned_start);
+    assert!(under(&harness).loss().is_finite());
+
     harness.get_by_label("Back to the paper's plants").click();
     harness.run_steps(2);
     assert!(harness.state().state.session.under.is_none());

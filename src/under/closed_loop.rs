@@ -214,3 +214,68 @@ impl UnderClosedLoop {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::UnderClosedLoop;
+    use nidapbc_core::under::design::UnderDesign;
+    use nidapbc_core::under::plant::UnderPlant;
+    use nidapbc_core::under::train::{UnderTrainConfig, UnderTrainer};
+
+    fn closed_loop(plant: UnderPlant, x0: Vec<f64>) -> UnderClosedLoop {
+        let design = UnderDesign::default_for(&plant);
+        let config = UnderTrainConfig::default_for(&design);
+        let trainer =
+            UnderTrainer::new(plant, design, config).expect("the default design is valid");
+        let mut closed_loop = UnderClosedLoop::new(x0, 0.0);
+        closed_loop.set_model(trainer.model());
+        closed_loop
+    }
+
+    /// The analytic wheel controller brings a small swing back, in real time.
+    #[test]
+    fn the_runs_advance_in_real_time() {
+        let mut closed_loop = closed_loop(UnderPlant::inertia_wheel(), vec![0.3, 0.0, 0.0, 0.0]);
+        for _ in 0..100 {
+            closed_loop.advance(1.0 / 60.0);
+        }
+        assert!(
+            (closed_loop.t_s - 100.0 / 60.0).abs() < 0.03,
+            "t = {}",
+            closed_loop.t_s
+        );
+        assert!(closed_loop.message.is_none());
+        assert!(closed_loop.analytic.samples.len() > 10);
+        assert!(
+            closed_loop.analytic.x[0].abs() < 0.3,
+            "the analytic run moves toward q*"
+        );
+    }
+
+    /// A state past the blow-up bound resets both runs with a message.
+    #[test]
+    fn a_blow_up_resets_with_a_message() {
+        let mut closed_loop = closed_loop(UnderPlant::ball_beam(), vec![0.0, 0.0, 0.0, 0.0]);
+        closed_loop.hold_at(vec![0.0, 0.0, 2e6, 0.0]);
+        closed_loop.release();
+        closed_loop.advance(0.05);
+        let message = closed_loop.message.clone().expect("a message");
+        assert!(message.contains("blew up"), "{message}");
+        assert_eq!(closed_loop.t_s, 0.0, "restarted");
+    }
+
+    /// Holding stops the clock at the held state; letting go starts both there.
+    #[test]
+    fn dragging_holds_then_releases_both() {
+        let mut closed_loop = closed_loop(UnderPlant::inertia_wheel(), vec![0.3, 0.0, 0.0, 0.0]);
+        closed_loop.hold_at(vec![-1.0, 2.0, 0.0, 0.0]);
+        closed_loop.advance(0.05);
+        assert_eq!(closed_loop.t_s, 0.0, "held");
+        assert_eq!(closed_loop.neural.x, vec![-1.0, 2.0, 0.0, 0.0]);
+        closed_loop.release();
+        closed_loop.advance(0.05);
+        assert!(closed_loop.t_s > 0.0);
+        assert_eq!(closed_loop.neural.samples[0].x, [-1.0, 2.0, 0.0, 0.0]);
+        assert_eq!(closed_loop.analytic.samples[0].x, [-1.0, 2.0, 0.0, 0.0]);
+    }
+}

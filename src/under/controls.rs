@@ -142,7 +142,7 @@ fn design_ui(ui: &mut Ui, under: &mut UnderExplorer) {
             if ui
                 .radio(!analytic, "learned M_d, J2 (experimental)")
                 .on_hover_text(
-                    "M_d = L L^T + εI and J2 learned too, from both PDEs, with M_d11(q*) fixed to √2 L (the scale matching leaves free)",
+                    "M_d = L L^T + εI and J2 learned too, from both PDEs, with M_d11(q*) fixed to √2 L (the scale matching leaves free). Slow: an iteration takes ~70 ms natively (one per frame, so the frame rate drops while it trains) and 400 of them did not yet meet the kinetic matching tolerance here",
                 )
                 .clicked()
                 && analytic

@@ -36,10 +36,11 @@ use super::state::ExplorerState;
 
 /// Training time per frame, ms (at least one iteration runs).
 pub const TRAIN_BUDGET_MS: f64 = 6.0;
-/// Check time per frame, ms, once the check can be spread over frames.
-const CHECK_BUDGET_MS: f64 = 6.0;
-/// RK4 steps the check job may take per call of `advance`.
-const CHECK_STEPS_PER_CALL: usize = 2000;
+/// Check time per frame, ms (the job runs in pieces until it is spent).
+const CHECK_BUDGET_MS: f64 = 8.0;
+/// RK4 steps (of every run of a batch: up to 81 runs) per call of the
+/// job's `advance`: small, so that the budget is kept.
+const CHECK_STEPS_PER_CALL: usize = 20;
 /// How often the views pick up the model while it trains, s.
 const MODEL_REFRESH_S: f64 = 0.5;
 /// How often the check runs while training goes on, s.
@@ -376,5 +377,54 @@ impl ExplorerState {
                 self.set_running(true);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nidapbc_core::under::design::UnderDesignError;
+
+    use super::display_text;
+    use crate::widgets::missing_glyphs;
+
+    /// Every text the panels draw or hover has glyphs in the default
+    /// fonts (a missing one panics in the UI tests' font setup).
+    #[test]
+    fn the_panels_texts_have_glyphs() {
+        let sources = [
+            include_str!("controls.rs"),
+            include_str!("loss.rs"),
+            include_str!("landscape.rs"),
+            include_str!("animation.rs"),
+            include_str!("diagnostics.rs"),
+            include_str!("layout.rs"),
+        ];
+        let code: Vec<&str> = sources
+            .iter()
+            .flat_map(|s| s.lines())
+            .filter(|l| !l.trim_start().starts_with("//"))
+            .collect();
+        let missing = missing_glyphs(&code, &egui::FontId::proportional(13.0));
+        assert!(missing.is_empty(), "no glyph for {missing:?}");
+        let errors = [
+            UnderDesignError::NotPositiveDefinite { a1: 1.0, det: -1.0 },
+            UnderDesignError::NoMinimum { sum: 0.5 },
+            UnderDesignError::WheelUncoupled,
+            UnderDesignError::NotFinite,
+            UnderDesignError::Positive {
+                name: "K_v",
+                value: 0.0,
+            },
+        ];
+        let texts: Vec<String> = errors
+            .iter()
+            .map(|e| display_text(&e.to_string()))
+            .collect();
+        let texts: Vec<&str> = texts.iter().map(String::as_str).collect();
+        let missing = missing_glyphs(&texts, &egui::FontId::proportional(13.0));
+        assert!(
+            missing.is_empty(),
+            "no glyph for {missing:?} in the design errors"
+        );
     }
 }
