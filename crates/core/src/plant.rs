@@ -347,23 +347,26 @@ impl System {
                 return Err(SystemError::Parameter { name, value });
             }
         }
-        let d = self.damping();
-        let n = self.dof();
-        if d.nrows() != n || d.ncols() != n {
-            return Err(SystemError::DampingSize { n });
-        }
-        if d.iter().any(|v| !v.is_finite()) {
-            return Err(SystemError::DampingNonFinite);
-        }
-        if (d - d.transpose()).amax() > 1e-12 {
-            return Err(SystemError::DampingAsymmetric);
-        }
-        let min_eig = d.clone().symmetric_eigenvalues().min();
-        if min_eig < -1e-12 {
-            return Err(SystemError::DampingIndefinite { min_eig });
-        }
-        Ok(())
+        validate_damping(self.damping(), self.dof())
     }
+}
+
+/// `D` is `n × n`, finite, symmetric and positive semidefinite.
+pub fn validate_damping(d: &DMatrix<f64>, n: usize) -> Result<(), SystemError> {
+    if d.nrows() != n || d.ncols() != n {
+        return Err(SystemError::DampingSize { n });
+    }
+    if d.iter().any(|v| !v.is_finite()) {
+        return Err(SystemError::DampingNonFinite);
+    }
+    if (d - d.transpose()).amax() > 1e-12 {
+        return Err(SystemError::DampingAsymmetric);
+    }
+    let min_eig = d.clone().symmetric_eigenvalues().min();
+    if min_eig < -1e-12 {
+        return Err(SystemError::DampingIndefinite { min_eig });
+    }
+    Ok(())
 }
 
 /// A `System` is the plant it holds (so the closed loop integrates either a

@@ -130,11 +130,23 @@ pub fn simulate(
     config: &SimConfig,
 ) -> Vec<Trajectory> {
     let mut batch = BatchSimulation::new(x0s, config);
+    advance_batch(model, controller, &mut batch, usize::MAX);
+    batch.into_trajectories()
+}
+
+/// Up to `max_steps` RK4 steps of every run of `batch` under one
+/// controller (one batched evaluation of the networks per stage).
+fn advance_batch(
+    model: &UnderModel,
+    controller: Controller,
+    batch: &mut BatchSimulation,
+    max_steps: usize,
+) -> bool {
     let mut ev = model.evaluator();
     let mut ev_energy = model.evaluator();
     batch.advance(
         model.plant.plant(),
-        usize::MAX,
+        max_steps,
         |xs| {
             model
                 .controls(&mut ev, controller, xs)
@@ -149,8 +161,7 @@ pub fn simulate(
                 .map(|(_, h_d)| h_d)
                 .collect()
         },
-    );
-    batch.into_trajectories()
+    )
 }
 
 /// One initial state, both controllers.
@@ -408,27 +419,7 @@ impl UnderCheckJob {
         let run = self
             .running
             .get_or_insert_with(|| BatchSimulation::new(states, &self.config.sim));
-        let model = &self.model;
-        let mut ev = model.evaluator();
-        let mut ev_energy = model.evaluator();
-        let finished = run.advance(
-            model.plant.plant(),
-            max_steps,
-            |xs| {
-                model
-                    .controls(&mut ev, controller, xs)
-                    .into_iter()
-                    .map(|(u, _)| DVector::from_element(1, u))
-                    .collect()
-            },
-            |xs| {
-                model
-                    .controls(&mut ev_energy, controller, xs)
-                    .into_iter()
-                    .map(|(_, h_d)| h_d)
-                    .collect()
-            },
-        );
+        let finished = advance_batch(&self.model, controller, run, max_steps);
         if finished {
             if let Some(run) = self.running.take() {
                 self.done.push(run.into_trajectories());

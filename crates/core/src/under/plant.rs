@@ -8,7 +8,7 @@
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
-use crate::plant::{MechanicalSystem, SystemError};
+use crate::plant::{validate_damping, MechanicalSystem, SystemError};
 
 /// Inertia-wheel pendulum: `q1` pendulum angle from upright, `q2` wheel
 /// angle; the motor between them gives `G = (−1, 1)ᵀ`.
@@ -249,20 +249,6 @@ impl UnderPlant {
                 return Err(SystemError::Parameter { name, value });
             }
         }
-        let d = self.plant().damping();
-        if d.nrows() != 2 || d.ncols() != 2 {
-            return Err(SystemError::DampingSize { n: 2 });
-        }
-        if d.iter().any(|v| !v.is_finite()) {
-            return Err(SystemError::DampingNonFinite);
-        }
-        if (d - d.transpose()).amax() > 1e-12 {
-            return Err(SystemError::DampingAsymmetric);
-        }
-        let min_eig = d.clone().symmetric_eigenvalues().min();
-        if min_eig < -1e-12 {
-            return Err(SystemError::DampingIndefinite { min_eig });
-        }
-        Ok(())
+        validate_damping(self.plant().damping(), 2)
     }
 }
