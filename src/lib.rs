@@ -224,7 +224,14 @@ impl eframe::App for ExplorerApp {
             .state
             .model()
             .map(|m| nidapbc_core::weights::to_json(&m));
+        // The underactuated mode paused the paper's session: what persists
+        // is that session as the user left it.
+        let running_now = self.state.settings.running;
+        if let Some(under) = &self.state.session.under {
+            self.state.settings.running = under.paper_was_running;
+        }
         eframe::set_value(storage, eframe::APP_KEY, &self.state);
+        self.state.settings.running = running_now;
     }
 
     fn auto_save_interval(&self) -> std::time::Duration {
