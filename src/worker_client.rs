@@ -1,5 +1,8 @@
-//! The page's end of the trainer Web Worker: starts it, queues commands
-//! until it is ready, and collects its replies and its death.
+//! The page's end of a Web Worker: starts it, queues commands until it is
+//! ready, and collects its replies and its death. Two run from the same
+//! `trainer_worker` binary: the trainer (the paper's plants,
+//! [`WorkerClient`]) and the underactuated engine (a [`WorkerPort`] named
+//! `under`).
 //!
 //! The worker's files (`trainer_worker.js`, `trainer_worker_bg.wasm`) have
 //! fixed names (Trunk does not hash worker files, trunk-rs/trunk#405), so
@@ -11,43 +14,73 @@ use std::cell::RefCell;
 use std::rc::Rc;
 
 use js_sys::{Array, Uint8Array};
+use serde::de::DeserializeOwned;
+use serde::Serialize;
 use wasm_bindgen::closure::Closure;
 use wasm_bindgen::{JsCast, JsValue};
 use web_time::{Duration, Instant};
 
 use nidapbc_session::protocol::{decode, encode, Command, Reply};
+use nidapbc_session::under::UnderReply;
 
 use crate::driver::Polled;
 
 /// A worker that has not said `Ready` within this is taken as failed.
 const START_TIMEOUT: Duration = Duration::from_secs(30);
-/// A ready worker sends a snapshot at least every 150 ms; one silent for
+/// A ready trainer sends a snapshot at least every 150 ms; one silent for
 /// this long has died (a worker closed or terminated fires no event).
 const SILENCE_TIMEOUT: Duration = Duration::from_secs(5);
 
-#[derive(Default)]
-struct Mailbox {
-    replies: Vec<Reply>,
+/// A reply that says the worker listens.
+pub trait ReadyReply {
+    fn is_ready(&self) -> bool;
+}
+
+impl ReadyReply for Reply {
+    fn is_ready(&self) -> bool {
+        matches!(self, Reply::Ready)
+    }
+}
+
+impl ReadyReply for UnderReply {
+    fn is_ready(&self) -> bool {
+        matches!(self, UnderReply::Ready)
+    }
+}
+
+struct Mailbox<R> {
+    replies: Vec<R>,
     failure: Option<String>,
     last_message: Option<Instant>,
 }
 
-pub struct WorkerClient {
+impl<R> Default for Mailbox<R> {
+    fn default() -> Self {
+        Self {
+            replies: Vec::new(),
+            failure: None,
+            last_message: None,
+        }
+    }
+}
+
+/// One worker speaking commands `C` and replies `R` (postcard bytes).
+pub struct WorkerPort<C, R> {
     worker: web_sys::Worker,
-    mailbox: Rc<RefCell<Mailbox>>,
+    mailbox: Rc<RefCell<Mailbox<R>>>,
     ready: bool,
-    queued: Vec<Command>,
+    queued: Vec<C>,
     started: Instant,
-    /// The module that starts the worker (its helpers start from it too).
+    /// The module that starts the worker (helpers start from it too).
     script: String,
     script_url: String,
     _on_message: Closure<dyn FnMut(web_sys::MessageEvent)>,
     _on_error: Closure<dyn FnMut(web_sys::Event)>,
 }
 
-impl WorkerClient {
-    /// Starts the trainer worker.
-    pub fn start() -> Result<Self, String> {
+impl<C: Serialize, R: DeserializeOwned + ReadyReply + 'static> WorkerPort<C, R> {
+    /// Starts the `trainer_worker` binary as a worker named `name`.
+    pub fn start(name: &str) -> Result<Self, String> {
         let (base, build_id) = worker_base_and_build_id()?;
         let source = format!(
             "import init from '{base}trainer_worker.js?build={build_id}';\n\
@@ -62,18 +95,18 @@ impl WorkerClient {
         let script_url = web_sys::Url::create_object_url_with_blob(&blob).map_err(js_error)?;
         let worker_options = web_sys::WorkerOptions::new();
         worker_options.set_type(web_sys::WorkerType::Module);
-        worker_options.set_name("trainer");
+        worker_options.set_name(name);
         let worker = web_sys::Worker::new_with_options(&script_url, &worker_options)
             .map_err(|e| format!("the browser refused the worker: {}", js_error(e)))?;
 
-        let mailbox = Rc::new(RefCell::new(Mailbox::default()));
+        let mailbox = Rc::new(RefCell::new(Mailbox::<R>::default()));
         let inbox = mailbox.clone();
         let on_message = Closure::<dyn FnMut(web_sys::MessageEvent)>::new(
             move |event: web_sys::MessageEvent| {
                 let bytes = Uint8Array::new(&event.data()).to_vec();
                 let mut mailbox = inbox.borrow_mut();
                 mailbox.last_message = Some(Instant::now());
-                match decode::<Reply>(&bytes) {
+                match decode::<R>(&bytes) {
                     Ok(reply) => mailbox.replies.push(reply),
                     Err(message) => mailbox.failure = Some(message),
                 }
@@ -103,7 +136,7 @@ impl WorkerClient {
         })
     }
 
-    pub fn send(&mut self, command: Command) {
+    pub fn send(&mut self, command: C) {
         if self.ready {
             self.post(&command);
         } else {
@@ -112,7 +145,7 @@ impl WorkerClient {
         }
     }
 
-    fn post(&mut self, command: &Command) {
+    fn post(&mut self, command: &C) {
         let result = encode(command).and_then(|bytes| {
             let array = Uint8Array::from(&bytes[..]);
             let transfer = Array::of1(&array.buffer());
@@ -125,7 +158,10 @@ impl WorkerClient {
         }
     }
 
-    pub fn poll(&mut self) -> Polled {
+    /// The replies that arrived (`Ready` taken here), and why the worker
+    /// is gone if it is; `silence` is how long a ready worker may say
+    /// nothing before it counts as dead (`None`: it may idle silently).
+    pub fn poll(&mut self, silence: Option<Duration>) -> (Vec<R>, Option<String>) {
         let (replies, failure, last_message) = {
             let mut mailbox = self.mailbox.borrow_mut();
             (
@@ -134,16 +170,15 @@ impl WorkerClient {
                 mailbox.last_message,
             )
         };
-        let mut snapshots = Vec::new();
+        let mut out = Vec::new();
         for reply in replies {
-            match reply {
-                Reply::Ready => {
-                    self.ready = true;
-                    for command in std::mem::take(&mut self.queued) {
-                        self.post(&command);
-                    }
+            if reply.is_ready() {
+                self.ready = true;
+                for command in std::mem::take(&mut self.queued) {
+                    self.post(&command);
                 }
-                Reply::Snapshot(snapshot) => snapshots.push(*snapshot),
+            } else {
+                out.push(reply);
             }
         }
         let stopped = failure.or_else(|| {
@@ -152,16 +187,20 @@ impl WorkerClient {
                     "it did not start within {} s",
                     START_TIMEOUT.as_secs()
                 ))
-            } else if self.ready && last_message.is_some_and(|t| t.elapsed() > SILENCE_TIMEOUT) {
-                Some(format!(
-                    "it stopped answering ({} s without a message)",
-                    SILENCE_TIMEOUT.as_secs()
-                ))
+            } else if let Some(silence) = silence.filter(|_| self.ready) {
+                last_message
+                    .is_some_and(|t| t.elapsed() > silence)
+                    .then(|| {
+                        format!(
+                            "it stopped answering ({} s without a message)",
+                            silence.as_secs()
+                        )
+                    })
             } else {
                 None
             }
         });
-        Polled { snapshots, stopped }
+        (out, stopped)
     }
 
     pub fn script(&self) -> &str {
@@ -174,10 +213,45 @@ impl WorkerClient {
     }
 }
 
-impl Drop for WorkerClient {
+impl<C, R> Drop for WorkerPort<C, R> {
     fn drop(&mut self) {
         self.worker.terminate();
         let _: Result<(), JsValue> = web_sys::Url::revoke_object_url(&self.script_url);
+    }
+}
+
+/// The trainer worker (the paper's plants).
+pub struct WorkerClient(WorkerPort<Command, Reply>);
+
+impl WorkerClient {
+    /// Starts the trainer worker.
+    pub fn start() -> Result<Self, String> {
+        WorkerPort::start("trainer").map(WorkerClient)
+    }
+
+    pub fn send(&mut self, command: Command) {
+        self.0.send(command);
+    }
+
+    pub fn poll(&mut self) -> Polled {
+        let (replies, stopped) = self.0.poll(Some(SILENCE_TIMEOUT));
+        let snapshots = replies
+            .into_iter()
+            .filter_map(|reply| match reply {
+                Reply::Snapshot(snapshot) => Some(*snapshot),
+                Reply::Ready => None,
+            })
+            .collect();
+        Polled { snapshots, stopped }
+    }
+
+    pub fn script(&self) -> &str {
+        self.0.script()
+    }
+
+    /// Whether the worker has said it is ready.
+    pub fn is_ready(&self) -> bool {
+        self.0.is_ready()
     }
 }
 

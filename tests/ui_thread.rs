@@ -98,3 +98,34 @@ fn train_steps_on_the_thread_gives_the_frames_weights() {
     assert_eq!(state.session.trainer.as_ref().map(|t| t.steps()), Some(12));
     assert_eq!(state.export_weights().expect("a model"), in_frame);
 }
+
+#[test]
+fn the_underactuated_engine_runs_on_its_thread_too() {
+    let mut harness = threaded_harness();
+    harness.run_steps(1);
+    harness.get_by_label("Inertia-wheel pendulum").click();
+    harness.run_steps(1);
+    let under = |s: &ExplorerState| {
+        s.session
+            .under
+            .as_ref()
+            .map(|u| (u.place_label(), u.check_passed()))
+    };
+    assert_eq!(under(&harness.state().state).map(|u| u.0), Some("thread"));
+    let start = Instant::now();
+    while under(&harness.state().state).and_then(|u| u.1).is_none() {
+        harness.run_steps(1);
+        std::thread::sleep(Duration::from_millis(5));
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "no check from the thread"
+        );
+    }
+    assert_eq!(under(&harness.state().state).and_then(|u| u.1), Some(true));
+    let state = &harness.state().state;
+    let wheel = state.session.under.as_ref().expect("open");
+    // The frame did no training: the thread did.
+    assert_eq!(wheel.train_ms, 0.0);
+    assert!(wheel.model.is_some(), "the model crossed from the thread");
+    assert!(harness.query_by_label("Check passed: solved").is_some());
+}

@@ -61,7 +61,7 @@ fn training_ui(ui: &mut Ui, under: &mut UnderExplorer) {
             }
         } else if ui
             .button("Train")
-            .on_hover_text("Gauss-Newton iterations, a few milliseconds of them every frame")
+            .on_hover_text("Gauss-Newton iterations, in the worker (or a few milliseconds every frame on the main thread)")
             .clicked()
         {
             under.set_running(true);
@@ -95,7 +95,7 @@ fn training_ui(ui: &mut Ui, under: &mut UnderExplorer) {
         under.first_loss()
     ))
     .on_hover_text(
-        "Gauss-Newton iterations so far (on the UI thread: this trainer does not run in the worker), the loss now and at the start",
+        "Gauss-Newton iterations so far, the loss now and at the start; training runs off the page's main thread (a Web Worker in the browser, a thread natively) when the paper's does",
     );
 }
 

@@ -10,7 +10,7 @@ const FAIL_COLOR: Color32 = Color32::from_rgb(255, 120, 100);
 
 pub fn diagnostics_ui(ui: &mut Ui, under: &UnderExplorer) {
     ui.heading("Solved check").on_hover_text(
-        "SPEC §9's \"solved\": matching on a held-out grid, a strict minimum at q*, M_d positive definite, a Hurwitz linearisation, and the real plant brought to x* from published initial states, beside the analytic baseline. It runs when training stops, and every few seconds while it goes on",
+        "SPEC §9's \"solved\": matching on a held-out grid, a strict minimum at q*, M_d positive definite, a Hurwitz linearisation, and the real plant brought to x* from published initial states, beside the analytic baseline. It runs when training stops",
     );
     if let Some(error) = &under.design_error {
         ui.label(
@@ -19,11 +19,16 @@ pub fn diagnostics_ui(ui: &mut Ui, under: &UnderExplorer) {
         ui.small("The last valid design keeps training.");
         ui.separator();
     }
+    ui.small(format!("training on: {}", under.place_label()))
+        .on_hover_text("Where the Gauss-Newton iterations and the check run: a Web Worker in the browser, a thread natively, the main thread in tests or when neither starts");
+    if let Some(notice) = &under.driver_notice {
+        ui.label(RichText::new(display_text(notice)).color(FAIL_COLOR));
+    }
     if let Some(progress) = under.check_progress() {
         ui.label(format!("checking… {:.0} %", 100.0 * progress));
     }
     let Some(checked) = &under.report else {
-        if under.check.is_none() {
+        if !under.check_running() {
             ui.label("No check yet: it runs when training stops.");
         }
         return;

@@ -31,11 +31,11 @@ pub fn loss_ui(ui: &mut Ui, under: &UnderExplorer) {
     ui.strong("Loss (log10) per term").on_hover_text(
         "potential: the potential matching PDE squared over the collocation points; kinetic: the kinetic PDE (learned M_d only); eq: V_d(q*) and grad V_d(q*); lyap: Hess V_d(q*) short of c; scale: M_d11(q*) off its fixed value (learned M_d only)",
     );
-    let Some(trainer) = &under.trainer else {
-        ui.label("No trainer: fix the design first.");
+    let history = under.history();
+    if history.is_empty() {
+        ui.label("No loss yet: training starts.");
         return;
-    };
-    let history = trainer.history();
+    }
     let stride = history.len().div_ceil(MAX_POINTS).max(1);
     let learned = under.design.learns_inertia();
     let cell = ui.max_rect();

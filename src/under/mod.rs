@@ -5,15 +5,16 @@
 //! the panels are `controls`, `loss`, `landscape`, `animation`,
 //! `diagnostics`, laid out by `layout`.
 //!
-//! Training runs in the frame, on the UI thread, within a time budget: the
-//! core's `UnderTrainer` is not wired into the session's worker/thread
-//! protocol (`nidapbc_session`), which speaks the paper's plants only.
+//! Training runs where the paper's does: in a Web Worker in the browser, on
+//! a thread natively, in the frame in the UI tests ([`driver`]); the
+//! engine (`nidapbc_session::under`) trains, then runs the solved check in
+//! pieces, and the views read its snapshots.
 
 pub mod animation;
-pub mod check_run;
 pub mod closed_loop;
 pub mod controls;
 pub mod diagnostics;
+pub mod driver;
 pub mod landscape;
 pub mod layout;
 pub mod loss;
@@ -21,42 +22,30 @@ pub mod maps;
 
 use web_time::{Duration, Instant};
 
-use nidapbc_core::under::check::{UnderCheckConfig, UnderCheckReport};
+use nidapbc_core::under::check::UnderCheckReport;
 use nidapbc_core::under::design::{InertiaDesign, UnderDesign};
+use nidapbc_core::under::file;
 use nidapbc_core::under::model::UnderModel;
 use nidapbc_core::under::plant::UnderPlant;
-use nidapbc_core::under::train::{UnderTrainConfig, UnderTrainer};
+use nidapbc_core::under::train::{UnderHistoryPoint, UnderTrainConfig};
+use nidapbc_session::under::{UnderCommand, UnderSnapshot};
 
-use self::check_run::CheckJob;
 use self::closed_loop::UnderClosedLoop;
+use self::driver::UnderDriver;
 use self::maps::UnderMaps;
 use super::notices::Level;
 use super::presets::UnderPreset;
 use super::state::ExplorerState;
 
-/// Training time per frame, ms (at least one iteration runs).
+/// The engine's work per frame when it runs in the frame, ms (at least one
+/// iteration runs).
 pub const TRAIN_BUDGET_MS: f64 = 6.0;
-/// Check time per frame, ms (the job runs in pieces until it is spent).
-const CHECK_BUDGET_MS: f64 = 8.0;
-/// RK4 steps (of every run of a batch: up to 81 runs) per call of the
-/// job's `advance`: small, so that the budget is kept.
-const CHECK_STEPS_PER_CALL: usize = 20;
-/// How often the views pick up the model while it trains, s.
-const MODEL_REFRESH_S: f64 = 0.5;
-/// How often the check runs while training goes on, s.
-const CHECK_EVERY_S: f64 = 5.0;
 /// The animation restarts by itself after this long, s.
 const LOOP_AFTER_S: f64 = 30.0;
 
 /// A finished check and the training iteration it checked.
 pub struct CheckedReport {
     pub report: UnderCheckReport,
-    pub at_iteration: u64,
-}
-
-/// A check under way.
-pub struct RunningCheck {
-    pub job: CheckJob,
     pub at_iteration: u64,
 }
 
@@ -70,28 +59,31 @@ pub struct UnderExplorer {
     pub draft_design: UnderDesign,
     /// Why the draft is not what trains.
     pub design_error: Option<String>,
-    pub trainer: Option<UnderTrainer>,
+    /// Where the engine runs.
+    pub driver: UnderDriver,
+    /// The run the engine is on (snapshots of older ones are dropped).
+    pub generation: u64,
+    /// The engine's last snapshot of this run (its model taken out).
+    pub snapshot: UnderSnapshot,
     pub running: bool,
-    /// The model the views draw, refreshed every [`MODEL_REFRESH_S`] while
-    /// training and when training stops.
+    /// The model the views draw, as the engine last sent it (about every
+    /// 0.4 s while training, and when training stops).
     pub model: Option<UnderModel>,
     /// Bumped whenever `model` changes: the views redraw on it.
     pub model_version: u64,
     pub maps: Option<UnderMaps>,
-    pub check: Option<RunningCheck>,
     pub report: Option<CheckedReport>,
     pub closed_loop: UnderClosedLoop,
     /// Wall time from the start of this training run to its first passed
     /// check, s.
     pub seconds_to_pass: Option<f64>,
-    /// This frame's training and check time, ms.
+    /// This frame's engine time in the frame (0 off the UI thread), ms.
     pub train_ms: f64,
-    pub check_ms: f64,
     /// Whether the paper's session was training when this mode opened.
     pub paper_was_running: bool,
+    /// Why the engine left its thread or worker for the frame, if it did.
+    pub driver_notice: Option<String>,
     run_started: Instant,
-    model_taken: Option<Instant>,
-    last_check_started: Option<Instant>,
 }
 
 /// The core's messages for the default fonts, which lack `ᵀ` and `⊥`
@@ -124,8 +116,13 @@ pub fn learned_inertia(plant: &UnderPlant) -> InertiaDesign {
 }
 
 impl UnderExplorer {
-    /// A plant at its default design, training from the seed.
+    /// A plant at its default design, training from the seed in the frame.
     pub fn new(plant: UnderPlant) -> Self {
+        Self::with_driver(plant, UnderDriver::default())
+    }
+
+    /// The same, the engine in `driver`.
+    pub fn with_driver(plant: UnderPlant, driver: UnderDriver) -> Self {
         let design = UnderDesign::default_for(&plant);
         let mut explorer = Self {
             draft_plant: plant.clone(),
@@ -134,20 +131,19 @@ impl UnderExplorer {
             plant,
             design,
             design_error: None,
-            trainer: None,
+            driver,
+            generation: 0,
+            snapshot: UnderSnapshot::default(),
             running: true,
             model: None,
             model_version: 0,
             maps: None,
-            check: None,
             report: None,
             seconds_to_pass: None,
             train_ms: 0.0,
-            check_ms: 0.0,
             paper_was_running: false,
+            driver_notice: None,
             run_started: Instant::now(),
-            model_taken: None,
-            last_check_started: None,
         };
         explorer.restart_training();
         explorer
@@ -173,62 +169,68 @@ impl UnderExplorer {
 
     /// Training from the seed with the current (valid) plant and design.
     pub fn restart_training(&mut self) {
-        let config = UnderTrainConfig::default_for(&self.design);
-        match UnderTrainer::new(self.plant.clone(), self.design.clone(), config) {
-            Ok(trainer) => {
-                self.trainer = Some(trainer);
-                self.design_error = None;
-            }
-            Err(error) => {
-                // Only a design that validated reaches here; keep the old
-                // trainer rather than none.
-                self.design_error = Some(error.to_string());
-                return;
-            }
+        if let Err(error) = self.design.validate(&self.plant) {
+            // Only a design that validated reaches here; keep the old run.
+            self.design_error = Some(error.to_string());
+            return;
         }
-        self.check = None;
+        self.generation += 1;
+        let config = UnderTrainConfig::default_for(&self.design);
+        self.driver.send(UnderCommand::start(
+            self.generation,
+            &self.plant,
+            &self.design,
+            config,
+        ));
+        self.running = true;
+        self.snapshot = UnderSnapshot {
+            generation: self.generation,
+            ..UnderSnapshot::default()
+        };
         self.report = None;
         self.seconds_to_pass = None;
         self.run_started = Instant::now();
-        self.last_check_started = None;
-        self.take_model();
         self.closed_loop.restart();
     }
 
     pub fn set_running(&mut self, running: bool) {
         self.running = running;
+        self.driver.send(UnderCommand::SetRunning(running));
     }
 
     /// One iteration, then pause.
     pub fn single_step(&mut self) {
         self.running = false;
-        if let Some(trainer) = self.trainer.as_mut() {
-            trainer.step();
-        }
-        self.take_model();
+        self.driver.send(UnderCommand::Step);
     }
 
     pub fn iterations(&self) -> u64 {
-        self.trainer.as_ref().map_or(0, UnderTrainer::iterations)
+        self.snapshot.iterations
     }
 
-    /// The last total loss (NaN without a trainer).
+    /// The last total loss (NaN before the first snapshot).
     pub fn loss(&self) -> f64 {
-        self.trainer
-            .as_ref()
-            .map_or(f64::NAN, |t| t.last_terms().total)
+        self.snapshot
+            .history
+            .last()
+            .map_or(f64::NAN, |h| h.terms.total)
     }
 
     /// The loss at the start of this run.
     pub fn first_loss(&self) -> f64 {
-        self.trainer
-            .as_ref()
-            .and_then(|t| t.history().first())
+        self.snapshot
+            .history
+            .first()
             .map_or(f64::NAN, |h| h.terms.total)
     }
 
+    /// The loss curve of this run.
+    pub fn history(&self) -> &[UnderHistoryPoint] {
+        &self.snapshot.history
+    }
+
     pub fn is_done(&self) -> bool {
-        self.trainer.as_ref().is_some_and(UnderTrainer::is_done)
+        self.snapshot.finish.is_some()
     }
 
     /// Whether the last finished check passed (`None`: none yet).
@@ -236,102 +238,86 @@ impl UnderExplorer {
         self.report.as_ref().map(|r| r.report.passed)
     }
 
-    /// The trainer's model becomes what the views show.
-    fn take_model(&mut self) {
-        let Some(trainer) = &self.trainer else {
-            return;
-        };
-        let model = trainer.model();
+    /// The check's progress, 0 to 1, while one runs.
+    pub fn check_progress(&self) -> Option<f64> {
+        self.snapshot.check_progress
+    }
+
+    /// A model from the engine becomes what the views show.
+    fn take_model(&mut self, model: UnderModel) {
         self.model_version += 1;
         self.maps = Some(UnderMaps::compute(&model, self.model_version));
         self.closed_loop.set_model(model.clone());
         self.model = Some(model);
-        self.model_taken = Some(Instant::now());
     }
 
-    /// The frame's work: train within the budget, refresh the views'
-    /// model, advance the check and the animation.
+    /// The frame's work: the engine's snapshots (in the frame: its work
+    /// within the budget first), then the animation.
     pub fn tick(&mut self, frame_dt_s: f64) {
         let start = Instant::now();
-        let mut trained = false;
-        if self.running {
-            if let Some(trainer) = self.trainer.as_mut().filter(|t| !t.is_done()) {
-                trainer.run_for(Duration::from_secs_f64(TRAIN_BUDGET_MS / 1000.0));
-                trained = true;
+        let polled = self
+            .driver
+            .poll(Duration::from_secs_f64(TRAIN_BUDGET_MS / 1000.0));
+        if self.driver.place() == crate::driver::Place::Frame {
+            self.train_ms = start.elapsed().as_secs_f64() * 1000.0;
+        }
+        match polled {
+            Ok(snapshots) => {
+                for snapshot in snapshots {
+                    self.receive(snapshot);
+                }
+            }
+            Err(reason) => {
+                // The thread or worker is gone: the frame takes over, from
+                // the seed (deterministic: the same run again).
+                self.driver_notice = Some(format!(
+                    "Training moved to the main thread: the underactuated engine stopped ({reason})"
+                ));
+                self.driver = UnderDriver::default();
+                self.restart_training();
             }
         }
-        self.train_ms = start.elapsed().as_secs_f64() * 1000.0;
-        let due = self
-            .model_taken
-            .is_none_or(|t| t.elapsed().as_secs_f64() >= MODEL_REFRESH_S);
-        if trained && (due || self.is_done()) {
-            self.take_model();
-        }
-        let check_start = Instant::now();
-        self.advance_check();
-        self.check_ms = check_start.elapsed().as_secs_f64() * 1000.0;
         self.closed_loop.advance(frame_dt_s);
     }
 
-    /// Whether a check should start now: training has stopped and this
-    /// model is unchecked, or it goes on and the last check is old.
-    fn check_due(&self) -> bool {
-        let Some(trainer) = &self.trainer else {
-            return false;
-        };
-        let iteration = trainer.iterations();
-        let checked = self.report.as_ref().map(|r| r.at_iteration);
-        if checked == Some(iteration) || iteration == 0 {
-            return false;
+    fn receive(&mut self, mut snapshot: UnderSnapshot) {
+        if snapshot.generation != self.generation {
+            return;
         }
-        trainer.is_done()
-            || (self.running
-                && self
-                    .last_check_started
-                    .unwrap_or(self.run_started)
-                    .elapsed()
-                    .as_secs_f64()
-                    >= CHECK_EVERY_S)
-    }
-
-    fn advance_check(&mut self) {
-        if self.check.is_none() && self.check_due() {
-            if let Some(trainer) = &self.trainer {
-                let model = trainer.model();
-                let config = UnderCheckConfig::default_for(&model.plant);
-                self.check = Some(RunningCheck {
-                    at_iteration: trainer.iterations(),
-                    job: CheckJob::new(model, config),
+        if let Some(json) = snapshot.model_json.take() {
+            match file::from_json(&json) {
+                Ok(model) => self.take_model(model),
+                Err(error) => {
+                    self.driver_notice =
+                        Some(format!("a model from the engine did not read: {error}"))
+                }
+            }
+        }
+        if let Some(report) = snapshot.check.clone() {
+            if self.report.is_none() {
+                if report.passed && self.seconds_to_pass.is_none() {
+                    self.seconds_to_pass = Some(self.run_started.elapsed().as_secs_f64());
+                }
+                self.report = Some(CheckedReport {
+                    report,
+                    at_iteration: snapshot.iterations,
                 });
-                self.last_check_started = Some(Instant::now());
             }
         }
-        let Some(running) = self.check.as_mut() else {
-            return;
-        };
-        let start = Instant::now();
-        let mut finished = false;
-        while !finished && start.elapsed().as_secs_f64() * 1000.0 < CHECK_BUDGET_MS {
-            finished = running.job.advance(CHECK_STEPS_PER_CALL);
+        if let Some(error) = &snapshot.error {
+            self.design_error = Some(error.clone());
         }
-        if !finished {
-            return;
-        }
-        if let Some(done) = self.check.take() {
-            let report = done.job.finish();
-            if report.passed && self.seconds_to_pass.is_none() {
-                self.seconds_to_pass = Some(self.run_started.elapsed().as_secs_f64());
-            }
-            self.report = Some(CheckedReport {
-                report,
-                at_iteration: done.at_iteration,
-            });
-        }
+        self.snapshot = snapshot;
     }
 
-    /// The check's progress, 0 to 1, while one runs.
-    pub fn check_progress(&self) -> Option<f64> {
-        self.check.as_ref().map(|c| c.job.progress())
+    /// Whether a check is under way.
+    pub fn check_running(&self) -> bool {
+        self.snapshot.check_progress.is_some()
+    }
+
+    /// Where training runs, in words.
+    pub fn place_label(&self) -> &'static str {
+        self.driver.place().label()
     }
 
     /// The mode's part of the status JSON.
@@ -344,7 +330,8 @@ impl UnderExplorer {
             "running": self.running,
             "done": self.is_done(),
             "design_error": self.design_error,
-            "check_running": self.check.is_some(),
+            "check_running": self.check_running(),
+            "training_on": self.place_label(),
             "check_passed": self.check_passed(),
             "checked_at_iteration": self.report.as_ref().map(|r| r.at_iteration),
             "seconds_to_pass": self.seconds_to_pass,
@@ -364,8 +351,24 @@ impl ExplorerState {
         if self.settings.running {
             self.set_running(false);
         }
-        let mut under = UnderExplorer::new(preset.plant());
+        // The engine runs where the paper's does: a worker or a thread
+        // once the app runs them, the frame in the UI tests. Switching
+        // plants keeps the one already started.
+        let (driver, notice) = match self.session.under.take() {
+            Some(old) => (old.driver, None),
+            None if self.session.driver.place() != crate::driver::Place::Frame => {
+                UnderDriver::off_ui_thread()
+            }
+            None => (UnderDriver::default(), None),
+        };
+        let mut under = UnderExplorer::with_driver(preset.plant(), driver);
         under.paper_was_running = paper_was_running;
+        if let Some(reason) = notice {
+            self.notice(
+                Level::Error,
+                format!("The underactuated engine runs on the main thread: {reason}"),
+            );
+        }
         self.session.under = Some(under);
         self.notice(Level::Info, format!("Preset: {}", preset.label));
     }
@@ -409,7 +412,6 @@ mod tests {
         let errors = [
             UnderDesignError::NotPositiveDefinite { a1: 1.0, det: -1.0 },
             UnderDesignError::NoMinimum { sum: 0.5 },
-            UnderDesignError::WheelUncoupled,
             UnderDesignError::NotFinite,
             UnderDesignError::Positive {
                 name: "K_v",

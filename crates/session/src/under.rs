@@ -33,6 +33,8 @@ pub enum UnderCommand {
     },
     /// Pauses (`false`) or resumes training.
     SetRunning(bool),
+    /// Pauses, then one iteration.
+    Step,
 }
 
 impl UnderCommand {
@@ -134,6 +136,13 @@ impl UnderEngine {
                 }
             }
             UnderCommand::SetRunning(running) => self.running = running,
+            UnderCommand::Step => {
+                self.running = false;
+                if let Some(trainer) = self.trainer.as_mut() {
+                    trainer.step();
+                    self.model_dirty = true;
+                }
+            }
         }
     }
 
