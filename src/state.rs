@@ -219,6 +219,12 @@ impl ExplorerState {
         #[cfg(target_arch = "wasm32")]
         let place = Place::Worker;
         self.set_training_place(place);
+        // An underactuated plant opened before (from a link) follows.
+        if let Some(under) = self.session.under.as_mut() {
+            if under.driver.place() == Place::Frame && self.session.driver.place() != Place::Frame {
+                under.move_off_ui_thread();
+            }
+        }
     }
 
     /// Moves the engine to `place` (nothing if it is there), continuing

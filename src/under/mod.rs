@@ -315,6 +315,17 @@ impl UnderExplorer {
         self.snapshot.check_progress.is_some()
     }
 
+    /// The engine moves to a thread or worker and trains this design again
+    /// from the seed (the same run: training is deterministic).
+    pub fn move_off_ui_thread(&mut self) {
+        let (driver, notice) = UnderDriver::off_ui_thread();
+        self.driver = driver;
+        self.driver_notice = notice.map(|reason| {
+            format!("Training stays on the main thread: the underactuated engine could not start ({reason})")
+        });
+        self.restart_training();
+    }
+
     /// Where training runs, in words.
     pub fn place_label(&self) -> &'static str {
         self.driver.place().label()

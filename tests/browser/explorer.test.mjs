@@ -263,6 +263,41 @@ try {
       reach.region.neural.volume_fraction > 0,
     `${reachS.toFixed(1)} s: ${JSON.stringify({ basin: reach.basin, region: reach.region })}`,
   );
+  // The inertia-wheel pendulum (SPEC §9) from a link: trained in its own
+  // worker, it reaches a passed solved check; the time from the page load
+  // to the pass is reported (the issue's target: 60 s).
+  const tWheel = Date.now();
+  await page.goto('about:blank');
+  await page.goto(`${url}#system=inertia-wheel`, { waitUntil: 'load' });
+  await waitForApp(page, START_TIMEOUT_MS);
+  let wheel = null;
+  const wheelSamples = [];
+  try {
+    await page.waitForFunction(
+      () => {
+        const s = JSON.parse(window.wasmBindings.status());
+        window.__wheelCpu = (window.__wheelCpu || []).concat([s.main_thread_cpu_ms]);
+        return s.under !== null && s.under.check_passed !== null;
+      },
+      null,
+      { timeout: 180_000, polling: 250 },
+    );
+  } catch {
+    // Reported below with what the status says.
+  }
+  wheel = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+  wheelSamples.push(...(await page.evaluate(() => window.__wheelCpu || [])).filter((v) => typeof v === 'number'));
+  const wheelS = (Date.now() - tWheel) / 1000;
+  check(
+    'the inertia-wheel preset trains in its worker to a passed check',
+    wheel.under !== null &&
+      wheel.under.plant === 'inertia_wheel' &&
+      wheel.under.training_on === 'worker' &&
+      wheel.under.check_passed === true,
+    `${wheelS.toFixed(1)} s from the link: ${JSON.stringify(wheel.under)}`,
+  );
+  const wheelCpu = wheelSamples.length ? Math.max(...wheelSamples) : null;
+
   check('no page errors', errors.length === 0, errors.slice(0, 3).join(' | '));
 
   const measurements = {
@@ -278,6 +313,9 @@ try {
     main_thread_cpu_ms: { training: last.main_thread_cpu_ms, paused: idle.main_thread_cpu_ms },
     fps_paused: Number(idle.fps.toFixed(1)),
     lesson_7_basin_and_region_s: Number(reachS.toFixed(1)),
+    inertia_wheel_pass_s_from_link: Number(wheelS.toFixed(1)),
+    inertia_wheel_seconds_to_pass: wheel?.under?.seconds_to_pass ?? null,
+    inertia_wheel_main_thread_cpu_ms_max: wheelCpu,
     wasm_step_ms: Object.fromEntries(benchRows.map((r) => [`${r.system}_${r.points}`, r.ms_per_step])),
   };
   console.log(`measurements: ${JSON.stringify(measurements)}`);
