@@ -76,12 +76,30 @@ fn the_underactuated_plants_train_from_their_presets() {
     assert!(wheel_status["seconds_to_pass"]
         .as_f64()
         .is_some_and(|s| s > 0.0));
-    assert!(harness.query_by_label("Check passed: solved").is_some());
     assert!(wheel.closed_loop.message.is_none(), "no blow-up");
+    assert!(harness.query_by_label("Check passed: solved").is_some());
+    // The basins of the check, over the q-plane, replace the residual map.
+    harness.get_by_label("basins").click();
+    harness.run_steps(2);
+    assert!(
+        harness
+            .query_all_by_label_contains("basins: neural")
+            .next()
+            .is_some(),
+        "the basin map's caption gives both shares"
+    );
+    let report = &under(&harness).report.as_ref().expect("checked").report;
+    assert_eq!(
+        report.basin_neural.len(),
+        report.basin_grid * report.basin_grid
+    );
+    // (The shares are measured, not required: far from q* the loss leaves
+    // Φ(z) free, see docs/METHOD.md §9.)
+    assert!(report.basin_neural.iter().any(|r| *r) && report.basin_analytic.iter().any(|r| *r));
 
     // a1 = -1 makes M_d indefinite: refused with its reason, the last
     // valid design trains on.
-    let iterations = wheel.iterations();
+    let iterations = under(&harness).iterations();
     harness
         .get_by_role_and_label(egui::accesskit::Role::SpinButton, "a1")
         .set_value_accesskit(-1.0);

@@ -7,6 +7,8 @@ use egui_plot::{HoverPosition, MarkerShape, Plot, PlotImage, PlotPoint, Points};
 
 use super::super::landscape_panel::{magma, viridis};
 use super::super::widgets::outline_plot;
+use nidapbc_core::under::check::UnderCheckReport;
+
 use super::maps::UnderMaps;
 use super::UnderExplorer;
 
@@ -18,6 +20,41 @@ pub struct UnderLandscapeView {
     /// Colour scales: `V_d` (both) and log10 of the residual.
     v_d_scale: (f64, f64),
     residual_scale: (f64, f64),
+    /// Whether the third map shows the basins of the last check instead of
+    /// the matching residual.
+    pub show_basins: bool,
+    basin_texture: Option<TextureHandle>,
+    /// The check (run and iteration) the basin texture shows.
+    basin_drawn: Option<(u64, u64)>,
+}
+
+/// The basins' colours, as on the paper's basin map: both controllers
+/// reach x*, the neural only, the analytic only, neither.
+const BOTH: Color32 = Color32::from_rgb(60, 170, 90);
+const NEURAL_ONLY: Color32 = Color32::from_rgb(70, 130, 230);
+const ANALYTIC_ONLY: Color32 = Color32::from_rgb(235, 150, 50);
+const NEITHER: Color32 = Color32::from_gray(35);
+
+/// The basin cells of a report as an image (`q1` across, `q2` up).
+fn basin_image(report: &UnderCheckReport) -> Option<ColorImage> {
+    let n = report.basin_grid;
+    if n < 2 || report.basin_neural.len() != n * n || report.basin_analytic.len() != n * n {
+        return None;
+    }
+    let mut pixels = Vec::with_capacity(n * n * 4);
+    for row in 0..n {
+        for col in 0..n {
+            let k = col * n + (n - 1 - row);
+            let c = match (report.basin_neural[k], report.basin_analytic[k]) {
+                (true, true) => BOTH,
+                (true, false) => NEURAL_ONLY,
+                (false, true) => ANALYTIC_ONLY,
+                (false, false) => NEITHER,
+            };
+            pixels.extend_from_slice(&[c.r(), c.g(), c.b(), 255]);
+        }
+    }
+    Some(ColorImage::from_rgba_unmultiplied([n, n], &pixels))
 }
 
 fn finite_range<'a>(values: impl Iterator<Item = &'a f64>) -> (f64, f64) {
@@ -82,14 +119,25 @@ impl UnderLandscapeView {
         self.residual_scale = (r_lo, r_hi);
         self.drawn = Some(maps.version);
     }
+
+    /// The basin texture of the last check, rebuilt when a new one lands.
+    fn update_basins(&mut self, ctx: &egui::Context, under: &UnderExplorer) {
+        let Some(checked) = &under.report else {
+            self.basin_texture = None;
+            self.basin_drawn = None;
+            return;
+        };
+        let key = (under.generation, checked.at_iteration);
+        if self.basin_drawn == Some(key) && self.basin_texture.is_some() {
+            return;
+        }
+        self.basin_texture = basin_image(&checked.report)
+            .map(|image| ctx.load_texture("under_basins", image, TextureOptions::NEAREST));
+        self.basin_drawn = Some(key);
+    }
 }
 
-pub fn landscape_ui(ui: &mut Ui, under: &UnderExplorer, view: &mut UnderLandscapeView) {
-    let Some(maps) = under.maps.as_ref() else {
-        ui.label("Computing the landscape…");
-        return;
-    };
-    view.update(ui.ctx(), maps);
+fn header_ui(ui: &mut Ui, view: &mut UnderLandscapeView) {
     ui.horizontal_wrapped(|ui| {
         ui.strong("V_d over q").on_hover_text(
             "The desired potential V_d(q1, q2): learnt (left) and the analytic solution (middle), on one colour scale (square root, yellow high). V_d is not unique: any Φ(z) may be added on the wheel, so the two may differ and both be right. Right: |G_perp(grad V − M_d M^-1grad V_d)|, where the learnt V_d misses the potential matching PDE (log scale). Dots: the animated states (neural red, analytic white)",
@@ -98,7 +146,44 @@ pub fn landscape_ui(ui: &mut Ui, under: &UnderExplorer, view: &mut UnderLandscap
             "V_d from {:.2} to {:.2} · residual 1e{:.1} to 1e{:.1}",
             view.v_d_scale.0, view.v_d_scale.1, view.residual_scale.0, view.residual_scale.1
         ));
+        ui.checkbox(&mut view.show_basins, "basins").on_hover_text(
+            "The third map shows the basins of the last check instead: from each state of a grid over q at p = 0, whether the real plant reaches x* (or, on the wheel, a member of its family) within the check's horizon. Green both controllers, blue the neural only, orange the analytic only, dark neither",
+        );
     });
+}
+
+/// The three maps' captions (the third: the residual or the basins).
+fn titles(under: &UnderExplorer, view: &UnderLandscapeView) -> [String; 3] {
+    let basin_caption = under
+        .report
+        .as_ref()
+        .and_then(|c| Some((c.report.basin_fraction?, c.report.analytic_basin_fraction?)))
+        .map_or("basins (after the first check)".to_string(), |(n, a)| {
+            format!(
+                "basins: neural {:.0} %, analytic {:.0} %",
+                100.0 * n,
+                100.0 * a
+            )
+        });
+    [
+        "neural V_d".to_string(),
+        "analytic V_d".to_string(),
+        if view.show_basins {
+            basin_caption
+        } else {
+            "|matching residual|".to_string()
+        },
+    ]
+}
+
+pub fn landscape_ui(ui: &mut Ui, under: &UnderExplorer, view: &mut UnderLandscapeView) {
+    let Some(maps) = under.maps.as_ref() else {
+        ui.label("Computing the landscape…");
+        return;
+    };
+    view.update(ui.ctx(), maps);
+    view.update_basins(ui.ctx(), under);
+    header_ui(ui, view);
     let cell = ui.max_rect();
     let gap = 6.0;
     let width = ((cell.width() - 2.0 * gap) / 3.0).max(60.0);
@@ -111,7 +196,12 @@ pub fn landscape_ui(ui: &mut Ui, under: &UnderExplorer, view: &mut UnderLandscap
         (maps.q1_range.1 - maps.q1_range.0) as f32,
         (maps.q2_range.1 - maps.q2_range.0) as f32,
     );
-    let titles = ["neural V_d", "analytic V_d", "|matching residual|"];
+    let basins = view
+        .basin_texture
+        .as_ref()
+        .filter(|_| view.show_basins)
+        .map(TextureHandle::id);
+    let titles = titles(under, view);
     let values = [&maps.neural_v_d, &maps.analytic_v_d, &maps.residual];
     let live = [
         (&under.closed_loop.neural.x, Color32::from_rgb(255, 80, 60)),
@@ -120,9 +210,12 @@ pub fn landscape_ui(ui: &mut Ui, under: &UnderExplorer, view: &mut UnderLandscap
     ui.horizontal(|ui| {
         ui.spacing_mut().item_spacing.x = gap;
         for (k, title) in titles.iter().enumerate() {
-            let texture_id = view.textures[k].as_ref().map(TextureHandle::id);
+            let texture_id = match (k, basins) {
+                (2, Some(id)) => Some(id),
+                _ => view.textures[k].as_ref().map(TextureHandle::id),
+            };
             ui.vertical(|ui| {
-                ui.small(*title);
+                ui.small(title.as_str());
                 let plot = Plot::new(("under_landscape", k))
                     .show_background(false)
                     .width(width)
@@ -137,6 +230,9 @@ pub fn landscape_ui(ui: &mut Ui, under: &UnderExplorer, view: &mut UnderLandscap
                             HoverPosition::NearDataPoint { position, .. }
                             | HoverPosition::Elsewhere { position } => position,
                         };
+                        if k == 2 && basins.is_some() {
+                            return None;
+                        }
                         let v = maps.at(values[k], p.x, p.y)?;
                         Some(format!("q = ({:.2}, {:.2})\n{title} = {v:.3e}", p.x, p.y))
                     })

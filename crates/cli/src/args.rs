@@ -91,6 +91,10 @@ pub struct TrainArgs {
     /// default: Ortega et al.'s analytic M_d, J2).
     #[arg(long)]
     pub learn_inertia: bool,
+    /// A physical parameter of an underactuated plant, name=value, repeatable:
+    /// i1, i2, m3 (wheel; default 0.1, 0.2, 10) or l, g (ball and beam; 5, 9.81).
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    pub params: Vec<String>,
     /// With --learn-inertia: M_d11(q*), which fixes the scale (default √(2L²)).
     #[arg(long, allow_negative_numbers = true)]
     pub m_d11: Option<f64>,
@@ -222,6 +226,7 @@ pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)
         (args.baseline_gain.is_some(), "--baseline-gain"),
         (args.learn_inertia, "--learn-inertia"),
         (args.m_d11.is_some(), "--m-d11"),
+        (!args.params.is_empty(), "--param"),
     ] {
         if given {
             bail!("{flag} applies to the underactuated plants (inertia-wheel, ball-beam) only");

@@ -46,16 +46,37 @@ fn refuse_fully_actuated_flags(args: &TrainArgs) -> Result<()> {
     if let Some((_, flag)) = given.iter().find(|(g, _)| *g) {
         bail!(
             "{flag} applies to the fully actuated plants only; the underactuated ones take \
-             --m-d, --k-v, --c, --baseline-gain, --learn-inertia, --m-d11, --seed, --points, \
-             --hidden, --max-steps, --until-solved"
+             --param, --m-d, --k-v, --c, --baseline-gain, --learn-inertia, --m-d11, --seed, \
+             --points, --hidden, --max-steps, --until-solved"
         );
     }
     Ok(())
 }
 
 /// The design and training configuration the arguments describe.
-pub fn setup(args: &TrainArgs, plant: &UnderPlant) -> Result<(UnderDesign, UnderTrainConfig)> {
+pub fn setup(args: &TrainArgs, plant: &mut UnderPlant) -> Result<(UnderDesign, UnderTrainConfig)> {
     refuse_fully_actuated_flags(args)?;
+    for text in &args.params {
+        let Some((name, value)) = text.split_once('=') else {
+            bail!("--param takes name=value (got '{text}')");
+        };
+        let value: f64 = value
+            .trim()
+            .parse()
+            .with_context(|| format!("--param {name}: '{value}' is not a number"))?;
+        if !plant.set_param(name.trim(), value) {
+            let known: Vec<&str> = plant.params().iter().map(|(n, _)| *n).collect();
+            bail!(
+                "--param: the {} has no parameter '{}' (it has {})",
+                plant.title(),
+                name.trim(),
+                known.join(", ")
+            );
+        }
+    }
+    plant
+        .validate()
+        .map_err(|e| anyhow::anyhow!("--param: {e}"))?;
     let mut design = UnderDesign::default_for(plant);
     if let Some(m_d) = &args.m_d {
         if !matches!(plant, UnderPlant::InertiaWheel(_)) {
@@ -107,8 +128,8 @@ pub fn setup(args: &TrainArgs, plant: &UnderPlant) -> Result<(UnderDesign, Under
 const CHECK_EVERY: u64 = 20;
 
 /// `nidapbc train` for an underactuated plant.
-pub fn train(args: &TrainArgs, plant: UnderPlant) -> Result<ExitCode> {
-    let (design, config) = setup(args, &plant)?;
+pub fn train(args: &TrainArgs, mut plant: UnderPlant) -> Result<ExitCode> {
+    let (design, config) = setup(args, &mut plant)?;
     let check_config = UnderCheckConfig {
         // The basins are reported by `nidapbc check`; not needed to stop.
         basin_grid: 0,

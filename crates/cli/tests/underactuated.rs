@@ -32,6 +32,8 @@ fn the_wheel_trains_until_solved_and_check_figures_read_the_file() {
         "inertia-wheel",
         "--m-d",
         "1,-2,8",
+        "--param",
+        "m3=8",
         "--seed",
         "4",
         "--until-solved",
@@ -55,6 +57,12 @@ fn the_wheel_trains_until_solved_and_check_figures_read_the_file() {
     let json_line = stdout.lines().last().expect("a JSON line");
     let report: serde_json::Value = serde_json::from_str(json_line).expect("JSON report");
     assert_eq!(report["passed"], true);
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).expect("the file")).expect("JSON");
+    assert_eq!(
+        file["system"]["params"]["m3"], 8.0,
+        "--param reached the file"
+    );
     assert!(report["basin_fraction"].as_f64().is_some());
     let figures = dir.join("figures");
     let drawn = nidapbc(&[

@@ -200,6 +200,12 @@ pub struct UnderCheckReport {
     /// Share of basin-grid states each controller brings to `x*`.
     pub basin_fraction: Option<f64>,
     pub analytic_basin_fraction: Option<f64>,
+    /// The basin grid's points per axis (0 without basins) and, per point
+    /// (row-major as [`q_grid`], `q1` outer), whether each controller
+    /// brought it to `x*`.
+    pub basin_grid: usize,
+    pub basin_neural: Vec<bool>,
+    pub basin_analytic: Vec<bool>,
     pub matching_ok: bool,
     pub minimum_ok: bool,
     pub m_d_ok: bool,
@@ -464,17 +470,25 @@ impl UnderCheckJob {
                 }
             })
             .collect();
-        let fraction = |runs: &Vec<Trajectory>| {
-            let reached = runs
-                .iter()
-                .filter(|t| settling_time(model, t, FINAL_STATE_TOLERANCE).is_some())
-                .count();
-            reached as f64 / self.basin_states.len().max(1) as f64
+        let reached = |runs: &Vec<Trajectory>| -> Vec<bool> {
+            (0..self.basin_states.len())
+                .map(|i| {
+                    runs.get(i)
+                        .is_some_and(|t| settling_time(model, t, FINAL_STATE_TOLERANCE).is_some())
+                })
+                .collect()
+        };
+        let (basin_neural, basin_analytic) = (reached(batch(2)), reached(batch(3)));
+        let fraction = |cells: &[bool]| {
+            cells.iter().filter(|r| **r).count() as f64 / cells.len().max(1) as f64
         };
         let (basin, analytic_basin) = if self.basin_states.is_empty() {
             (None, None)
         } else {
-            (Some(fraction(batch(2))), Some(fraction(batch(3))))
+            (
+                Some(fraction(&basin_neural)),
+                Some(fraction(&basin_analytic)),
+            )
         };
         let matching_ok = metrics.potential < MATCHING_TOLERANCE
             && metrics.kinetic.is_none_or(|k| k < MATCHING_TOLERANCE);
@@ -495,6 +509,13 @@ impl UnderCheckJob {
             t_end_s: self.config.sim.t_end_s,
             basin_fraction: basin,
             analytic_basin_fraction: analytic_basin,
+            basin_grid: if self.basin_states.is_empty() {
+                0
+            } else {
+                self.config.basin_grid
+            },
+            basin_neural,
+            basin_analytic,
             matching_ok,
             minimum_ok,
             m_d_ok,
