@@ -296,7 +296,10 @@ try {
       wheel.under.check_passed === true,
     `${wheelS.toFixed(1)} s from the link: ${JSON.stringify(wheel.under)}`,
   );
-  const wheelCpu = wheelSamples.length ? Math.max(...wheelSamples) : null;
+  const sortedCpu = [...wheelSamples].sort((a, b) => a - b);
+  const wheelCpu = sortedCpu.length
+    ? { median: sortedCpu[Math.floor(sortedCpu.length / 2)], max: sortedCpu[sortedCpu.length - 1], samples: sortedCpu.length }
+    : null;
 
   check('no page errors', errors.length === 0, errors.slice(0, 3).join(' | '));
 
@@ -315,7 +318,7 @@ try {
     lesson_7_basin_and_region_s: Number(reachS.toFixed(1)),
     inertia_wheel_pass_s_from_link: Number(wheelS.toFixed(1)),
     inertia_wheel_seconds_to_pass: wheel?.under?.seconds_to_pass ?? null,
-    inertia_wheel_main_thread_cpu_ms_max: wheelCpu,
+    inertia_wheel_main_thread_cpu_ms: wheelCpu,
     wasm_step_ms: Object.fromEntries(benchRows.map((r) => [`${r.system}_${r.points}`, r.ms_per_step])),
   };
   console.log(`measurements: ${JSON.stringify(measurements)}`);
