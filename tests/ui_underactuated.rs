@@ -97,29 +97,7 @@ fn the_underactuated_plants_train_from_their_presets() {
     // Φ(z) free, see docs/METHOD.md §9.)
     assert!(report.basin_neural.iter().any(|r| *r) && report.basin_analytic.iter().any(|r| *r));
 
-    // a1 = -1 makes M_d indefinite: refused with its reason, the last
-    // valid design trains on.
-    let iterations = under(&harness).iterations();
-    harness
-        .get_by_role_and_label(egui::accesskit::Role::SpinButton, "a1")
-        .set_value_accesskit(-1.0);
-    harness.run_steps(3);
-    let refused = under(&harness);
-    let error = refused.design_error.clone().expect("the design is refused");
-    assert!(error.contains("positive definite"), "the reason: {error}");
-    assert!(
-        harness
-            .query_all_by_label_contains("must be positive definite")
-            .next()
-            .is_some(),
-        "the reason is on screen"
-    );
-    assert_eq!(
-        refused.design.inertia,
-        nidapbc_core::under::design::UnderDesign::default_for(&refused.plant).inertia,
-        "the last valid design stays"
-    );
-    assert_eq!(refused.iterations(), iterations, "no restart");
+    assert_an_indefinite_m_d_is_refused(&mut harness);
 
     harness.get_by_label("Ball and beam").click();
     harness.run_steps(2);
@@ -152,6 +130,32 @@ fn the_underactuated_plants_train_from_their_presets() {
     harness.run_steps(2);
     assert!(harness.state().state.session.under.is_none());
     assert!(harness.query_by_label("Pendulum, J1 = -0.5").is_some());
+}
+
+/// a1 = -1 makes M_d indefinite: refused with its reason, the last valid
+/// design trains on.
+fn assert_an_indefinite_m_d_is_refused(harness: &mut Harness<'_, ExplorerApp>) {
+    let iterations = under(harness).iterations();
+    harness
+        .get_by_role_and_label(egui::accesskit::Role::SpinButton, "a1")
+        .set_value_accesskit(-1.0);
+    harness.run_steps(3);
+    let refused = under(harness);
+    let error = refused.design_error.clone().expect("the design is refused");
+    assert!(error.contains("positive definite"), "the reason: {error}");
+    assert!(
+        harness
+            .query_all_by_label_contains("must be positive definite")
+            .next()
+            .is_some(),
+        "the reason is on screen"
+    );
+    assert_eq!(
+        refused.design.inertia,
+        nidapbc_core::under::design::UnderDesign::default_for(&refused.plant).inertia,
+        "the last valid design stays"
+    );
+    assert_eq!(refused.iterations(), iterations, "no restart");
 }
 
 #[test]
