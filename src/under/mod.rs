@@ -244,9 +244,12 @@ impl UnderExplorer {
     }
 
     /// A model from the engine becomes what the views show.
-    fn take_model(&mut self, model: UnderModel) {
+    fn take_model(&mut self, model: UnderModel, maps: Option<UnderMaps>) {
         self.model_version += 1;
-        self.maps = Some(UnderMaps::compute(&model, self.model_version));
+        self.maps = maps.map(|maps| UnderMaps {
+            version: self.model_version,
+            ..maps
+        });
         self.closed_loop.set_model(model.clone());
         self.model = Some(model);
     }
@@ -286,7 +289,7 @@ impl UnderExplorer {
         }
         if let Some(json) = snapshot.model_json.take() {
             match file::from_json(&json) {
-                Ok(model) => self.take_model(model),
+                Ok(model) => self.take_model(model, snapshot.maps.take()),
                 Err(error) => {
                     self.driver_notice =
                         Some(format!("a model from the engine did not read: {error}"))
