@@ -298,7 +298,13 @@ try {
   );
   const sortedCpu = [...wheelSamples].sort((a, b) => a - b);
   const wheelCpu = sortedCpu.length
-    ? { median: sortedCpu[Math.floor(sortedCpu.length / 2)], max: sortedCpu[sortedCpu.length - 1], samples: sortedCpu.length }
+    ? {
+        median: sortedCpu[Math.floor(sortedCpu.length / 2)],
+        max: sortedCpu[sortedCpu.length - 1],
+        samples: sortedCpu.length,
+        // In time order, rounded: where the slow frames fall.
+        series: wheelSamples.map((v) => Math.round(v * 10) / 10),
+      }
     : null;
 
   check('no page errors', errors.length === 0, errors.slice(0, 3).join(' | '));
