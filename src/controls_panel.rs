@@ -13,7 +13,7 @@ use super::driver::Place;
 use super::files;
 use super::lessons_panel;
 use super::method_window;
-use super::presets::{TrainingSize, PRESETS, UNDER_PRESETS};
+use super::presets::{TrainingSize, PRESETS};
 use super::state::{ExplorerState, MAX_WORKERS};
 
 pub fn controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
@@ -225,23 +225,13 @@ fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
             state.load_preset(&preset);
         }
     }
-    ui.label("Underactuated (beyond the paper):").on_hover_text(
+    crate::under::controls::preset_buttons_ui(
+        ui,
+        state,
+        "Underactuated (beyond the paper):",
         "Two degrees of freedom and one motor: the matching equations become PDEs (Method, section 9). Opens their own view; a button there brings you back here as you left it",
+        " (this session pauses meanwhile)",
     );
-    ui.horizontal_wrapped(|ui| {
-        for preset in UNDER_PRESETS {
-            if ui
-                .button(preset.label)
-                .on_hover_text(format!(
-                    "Opens the {} with its default design and trains it from the seed (this session pauses meanwhile)",
-                    preset.label.to_lowercase()
-                ))
-                .clicked()
-            {
-                state.open_underactuated(&preset);
-            }
-        }
-    });
     let system = state.settings.system.clone();
     let current = TrainingSize::of(&system, &state.settings.config);
     let full = TrainConfig::for_optimizer(&system, state.settings.config.schedule.optimizer);

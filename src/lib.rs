@@ -42,6 +42,8 @@ pub mod worker_client;
 use egui::Ui;
 use web_time::Instant;
 
+use crate::widgets::{in_cell, unfilled};
+
 pub use presets::{Preset, PRESETS};
 pub use state::{ExplorerState, Settings};
 
@@ -119,12 +121,8 @@ impl ExplorerApp {
         let ctx = ui.ctx().clone();
         files::dialogs_ui(&ctx, &mut self.state);
         lessons_panel::teaching_windows_ui(&ctx, &mut self.state);
-        // Panels draw no fill of their own: the window is cleared to the
-        // panel colour (`clear_color`). In software WebGL the frame rate
-        // follows the pixels blended, and the fills were half of them.
-        let no_fill = |frame: egui::Frame| frame.fill(egui::Color32::TRANSPARENT);
         egui::Panel::left("controls")
-            .frame(no_fill(egui::Frame::side_top_panel(ui.style())))
+            .frame(unfilled(egui::Frame::side_top_panel(ui.style())))
             .resizable(true)
             .default_size(300.0)
             .show(ui, |ui| {
@@ -134,7 +132,7 @@ impl ExplorerApp {
                 });
             });
         egui::Panel::right("diagnostics")
-            .frame(no_fill(egui::Frame::side_top_panel(ui.style())))
+            .frame(unfilled(egui::Frame::side_top_panel(ui.style())))
             .resizable(true)
             .default_size(330.0)
             .show(ui, |ui| {
@@ -143,7 +141,7 @@ impl ExplorerApp {
                 });
             });
         egui::CentralPanel::default()
-            .frame(no_fill(egui::Frame::central_panel(ui.style())))
+            .frame(unfilled(egui::Frame::central_panel(ui.style())))
             .show(ui, |ui| {
                 let full = ui.available_rect_before_wrap();
                 let gap = 8.0;
@@ -154,35 +152,27 @@ impl ExplorerApp {
                 };
                 let bottom_y = top_h + gap;
                 let bottom_h = (full.height() - bottom_y).max(100.0);
-                let mut child = |rect: egui::Rect, id: &str, add: &mut dyn FnMut(&mut Ui)| {
-                    let mut child_ui = ui.new_child(
-                        egui::UiBuilder::new()
-                            .max_rect(rect)
-                            .id_salt(id)
-                            .layout(egui::Layout::top_down(egui::Align::Min)),
-                    );
-                    child_ui.set_clip_rect(rect);
-                    add(&mut child_ui);
-                };
                 let state = &mut self.state;
                 let landscape = &mut self.landscape;
-                child(cell(0.0, 0.0, half_w, top_h), "landscape", &mut |ui| {
+                in_cell(ui, cell(0.0, 0.0, half_w, top_h), "landscape", |ui| {
                     landscape_panel::landscape_ui(ui, state, landscape);
                 });
-                child(cell(half_w + gap, 0.0, half_w, top_h), "loss", &mut |ui| {
+                in_cell(ui, cell(half_w + gap, 0.0, half_w, top_h), "loss", |ui| {
                     loss_panel::loss_ui(ui, state);
                 });
-                child(
+                in_cell(
+                    ui,
                     cell(0.0, bottom_y, half_w, bottom_h),
                     "pendulums",
-                    &mut |ui| {
+                    |ui| {
                         pendulum_panel::pendulums_ui(ui, state);
                     },
                 );
-                child(
+                in_cell(
+                    ui,
                     cell(half_w + gap, bottom_y, half_w, bottom_h),
                     "time_plots",
-                    &mut |ui| {
+                    |ui| {
                         pendulum_panel::time_plots_ui(ui, state);
                     },
                 );

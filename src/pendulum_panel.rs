@@ -2,7 +2,7 @@
 //! state, and their `q(t)`, `p(t)`, `u(t)`, `H_d(t)`. Drag a pendulum to set
 //! a new initial state; both restart together when it is let go.
 
-use egui::{Color32, DragValue, Painter, Pos2, Rect, Sense, Stroke, Ui, Vec2};
+use egui::{Color32, DragValue, Painter, Pos2, Rect, Stroke, Ui, Vec2};
 use egui_plot::{HLine, HoverPosition, Line, LineStyle, Plot, PlotPoints};
 
 use super::animation::{Run, Sample};
@@ -115,25 +115,10 @@ fn limits_max_torque() -> f64 {
 pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
     let cell = ui.max_rect();
     pendulum_controls_ui(ui, state);
-    let rect = Rect::from_min_max(ui.cursor().min, cell.max);
-    let rect = Rect::from_min_size(rect.min, rect.size().max(Vec2::splat(120.0)));
-    let response = ui
-        .allocate_rect(rect, Sense::click_and_drag())
-        .on_hover_text(
-            "Drag a pendulum to a new starting angle (at rest): both hold there, and start from it together when you let go",
-        );
-    let painter = ui.painter_at(rect);
-    // An outline, not a fill: see `ui_root` on blended pixels.
-    painter.rect_stroke(
-        rect,
-        4.0,
-        ui.visuals().widgets.noninteractive.bg_stroke,
-        egui::StrokeKind::Inside,
+    let (response, painter, halves) = crate::widgets::two_stage(ui, cell);
+    let response = response.on_hover_text(
+        "Drag a pendulum to a new starting angle (at rest): both hold there, and start from it together when you let go",
     );
-    let halves = [
-        Rect::from_min_max(rect.min, Pos2::new(rect.center().x, rect.max.y)),
-        Rect::from_min_max(Pos2::new(rect.center().x, rect.min.y), rect.max),
-    ];
     let system = state.settings.system.clone();
     let q_star = state.settings.design.q_star.clone();
     let n = system.dof();
@@ -173,7 +158,7 @@ pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
     }
     // Dragging either half sets the state of both.
     if let Some(pointer) = response.interact_pointer_pos() {
-        let half = if pointer.x < rect.center().x {
+        let half = if pointer.x < response.rect.center().x {
             halves[0]
         } else {
             halves[1]

@@ -13,8 +13,7 @@ pub fn plain(text: &str) -> String {
         .replace('≈', "~")
 }
 
-/// Outlines a plot drawn without its background fill (see
-/// `ExplorerApp::ui_root`).
+/// Outlines a plot drawn without its background fill (see [`unfilled`]).
 pub fn outline_plot(ui: &Ui, rect: egui::Rect) {
     ui.painter().rect_stroke(
         rect,
@@ -22,6 +21,52 @@ pub fn outline_plot(ui: &Ui, rect: egui::Rect) {
         ui.visuals().widgets.noninteractive.bg_stroke,
         egui::StrokeKind::Inside,
     );
+}
+
+/// A panel frame without its fill: the window is cleared to the panel
+/// colour (`clear_color`). In software WebGL the frame rate follows the
+/// pixels blended, and the fills were half of them.
+pub fn unfilled(frame: egui::Frame) -> egui::Frame {
+    frame.fill(egui::Color32::TRANSPARENT)
+}
+
+/// Draws `add` in a child of `ui` confined (and clipped) to `rect`: one
+/// cell of a panel grid.
+pub fn in_cell(ui: &mut Ui, rect: egui::Rect, id: &str, add: impl FnOnce(&mut Ui)) {
+    let mut child_ui = ui.new_child(
+        egui::UiBuilder::new()
+            .max_rect(rect)
+            .id_salt(id)
+            .layout(egui::Layout::top_down(egui::Align::Min)),
+    );
+    child_ui.set_clip_rect(rect);
+    add(&mut child_ui);
+}
+
+/// The stage of two animations side by side: the rest of `cell` below the
+/// cursor (at least 120 points square), taking clicks and drags, outlined
+/// (not filled, see [`unfilled`]); returns its response, its painter and
+/// its left and right halves.
+pub fn two_stage(
+    ui: &mut Ui,
+    cell: egui::Rect,
+) -> (egui::Response, egui::Painter, [egui::Rect; 2]) {
+    use egui::{Pos2, Rect, Vec2};
+    let rect = Rect::from_min_max(ui.cursor().min, cell.max);
+    let rect = Rect::from_min_size(rect.min, rect.size().max(Vec2::splat(120.0)));
+    let response = ui.allocate_rect(rect, egui::Sense::click_and_drag());
+    let painter = ui.painter_at(rect);
+    painter.rect_stroke(
+        rect,
+        4.0,
+        ui.visuals().widgets.noninteractive.bg_stroke,
+        egui::StrokeKind::Inside,
+    );
+    let halves = [
+        Rect::from_min_max(rect.min, Pos2::new(rect.center().x, rect.max.y)),
+        Rect::from_min_max(Pos2::new(rect.center().x, rect.min.y), rect.max),
+    ];
+    (response, painter, halves)
 }
 
 /// For each character of `texts` (but spaces), the default fonts of

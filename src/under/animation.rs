@@ -4,7 +4,7 @@
 //! rest) of both; they start together when let go. Below: `q(t)`, `u(t)`
 //! and `H_d(t)` of both runs.
 
-use egui::{Color32, Painter, Pos2, Rect, Sense, Stroke, Ui, Vec2};
+use egui::{Color32, Painter, Pos2, Rect, Stroke, Ui, Vec2};
 use egui_plot::{Line, LineStyle, Plot, PlotPoints};
 
 use nidapbc_core::under::model::Controller;
@@ -173,20 +173,7 @@ pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnim
     if let Some(message) = &loop_state.message {
         ui.colored_label(Color32::from_rgb(255, 160, 90), message);
     }
-    let rect = Rect::from_min_max(ui.cursor().min, cell.max);
-    let rect = Rect::from_min_size(rect.min, rect.size().max(Vec2::splat(120.0)));
-    let response = ui.allocate_rect(rect, Sense::click_and_drag());
-    let painter = ui.painter_at(rect);
-    painter.rect_stroke(
-        rect,
-        4.0,
-        ui.visuals().widgets.noninteractive.bg_stroke,
-        egui::StrokeKind::Inside,
-    );
-    let halves = [
-        Rect::from_min_max(rect.min, Pos2::new(rect.center().x, rect.max.y)),
-        Rect::from_min_max(Pos2::new(rect.center().x, rect.min.y), rect.max),
-    ];
+    let (response, painter, halves) = crate::widgets::two_stage(ui, cell);
     let plant = under.plant.clone();
     let runs: [(&UnderRun, &str, Color32); 2] = [
         (&loop_state.neural, "Neural IDA-PBC", NEURAL_COLOR),
@@ -223,7 +210,7 @@ pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnim
     let Some(pointer) = response.interact_pointer_pos() else {
         return;
     };
-    let half = if pointer.x < rect.center().x {
+    let half = if pointer.x < response.rect.center().x {
         halves[0]
     } else {
         halves[1]

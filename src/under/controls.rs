@@ -10,7 +10,34 @@ use nidapbc_core::under::plant::UnderPlant;
 
 use super::super::presets::UNDER_PRESETS;
 use super::super::state::ExplorerState;
-use super::{display_text, learned_inertia, UnderExplorer};
+use super::{display_text, UnderExplorer};
+
+/// The underactuated presets' buttons, under `heading` (with `about` on
+/// hover); each button's hover ends in `suffix`. The paper's controls
+/// show them too.
+pub fn preset_buttons_ui(
+    ui: &mut Ui,
+    state: &mut ExplorerState,
+    heading: &str,
+    about: &str,
+    suffix: &str,
+) {
+    ui.label(heading).on_hover_text(about);
+    ui.horizontal_wrapped(|ui| {
+        for preset in UNDER_PRESETS {
+            if ui
+                .button(preset.label)
+                .on_hover_text(format!(
+                    "Opens the {} with its default design and trains it from the seed{suffix}",
+                    preset.label.to_lowercase()
+                ))
+                .clicked()
+            {
+                state.open_underactuated(&preset);
+            }
+        }
+    });
+}
 
 pub fn controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
     if ui
@@ -23,24 +50,13 @@ pub fn controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
         state.close_underactuated();
         return;
     }
-    ui.label("Underactuated plants (beyond the paper):")
-        .on_hover_text(
+    preset_buttons_ui(
+        ui,
+        state,
+        "Underactuated plants (beyond the paper):",
         "Two degrees of freedom, one motor: the matching equations become PDEs (Method, section 9)",
+        "",
     );
-    ui.horizontal_wrapped(|ui| {
-        for preset in UNDER_PRESETS {
-            if ui
-                .button(preset.label)
-                .on_hover_text(format!(
-                    "Loads the {} at its default design and trains it from the seed",
-                    preset.label.to_lowercase()
-                ))
-                .clicked()
-            {
-                state.open_underactuated(&preset);
-            }
-        }
-    });
     let Some(under) = state.session.under.as_mut() else {
         return;
     };
@@ -142,12 +158,14 @@ fn design_ui(ui: &mut Ui, under: &mut UnderExplorer) {
             if ui
                 .radio(!analytic, "learned M_d, J2 (experimental)")
                 .on_hover_text(
-                    "M_d = L L^T + εI and J2 learned too, from both PDEs, with M_d11(q*) fixed to √2 L (the scale matching leaves free). Slow: an iteration takes ~70 ms natively (one per frame, so the frame rate drops while it trains) and 400 of them did not yet meet the kinetic matching tolerance here",
+                    "M_d = L L^T + εI and J2 learned too, from both PDEs, with M_d11(q*) fixed to √2 L (the scale matching leaves free), starting from the analytic M_d at q*. Slow: an iteration takes ~70 ms natively, and it passed the check after 240 of them (about 17 s natively, minutes in the browser); it then settles about twice as slowly as the analytic design",
                 )
                 .clicked()
                 && analytic
             {
-                *inertia = learned_inertia(&plant);
+                if let Some(learned) = InertiaDesign::learned_for(&plant) {
+                    *inertia = learned;
+                }
             }
         }
         _ => {}
@@ -220,8 +238,10 @@ fn plant_ui(ui: &mut Ui, under: &mut UnderExplorer) {
     if plant != under.draft_plant {
         let mut design: UnderDesign = under.draft_design.clone();
         // The learned M_d keeps the analytic scale of the new beam.
-        if design.learns_inertia() {
-            design.inertia = learned_inertia(&plant);
+        if let Some(learned) =
+            InertiaDesign::learned_for(&plant).filter(|_| design.learns_inertia())
+        {
+            design.inertia = learned;
         }
         under.set_draft(plant, design);
     }

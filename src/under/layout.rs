@@ -5,6 +5,7 @@
 use egui::Ui;
 
 use super::super::state::ExplorerState;
+use super::super::widgets::{in_cell, unfilled};
 use super::animation::{self, UnderAnimationView};
 use super::controls;
 use super::diagnostics;
@@ -20,9 +21,8 @@ pub struct UnderView {
 
 /// Draws the mode (the state's `session.under` must be set; else nothing).
 pub fn under_root_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut UnderView) {
-    let no_fill = |frame: egui::Frame| frame.fill(egui::Color32::TRANSPARENT);
     egui::Panel::left("under_controls")
-        .frame(no_fill(egui::Frame::side_top_panel(ui.style())))
+        .frame(unfilled(egui::Frame::side_top_panel(ui.style())))
         .resizable(true)
         .default_size(300.0)
         .show(ui, |ui| {
@@ -39,7 +39,7 @@ pub fn under_root_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut UnderVie
         return;
     };
     egui::Panel::right("under_diagnostics")
-        .frame(no_fill(egui::Frame::side_top_panel(ui.style())))
+        .frame(unfilled(egui::Frame::side_top_panel(ui.style())))
         .resizable(true)
         .default_size(360.0)
         .show(ui, |ui| {
@@ -48,7 +48,7 @@ pub fn under_root_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut UnderVie
             });
         });
     egui::CentralPanel::default()
-        .frame(no_fill(egui::Frame::central_panel(ui.style())))
+        .frame(unfilled(egui::Frame::central_panel(ui.style())))
         .show(ui, |ui| {
             let full = ui.available_rect_before_wrap();
             let gap = 8.0;
@@ -60,24 +60,16 @@ pub fn under_root_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut UnderVie
             };
             let bottom_y = top_h + gap;
             let bottom_h = (full.height() - bottom_y).max(100.0);
-            let mut child = |rect: egui::Rect, id: &str, add: &mut dyn FnMut(&mut Ui)| {
-                let mut child_ui = ui.new_child(
-                    egui::UiBuilder::new()
-                        .max_rect(rect)
-                        .id_salt(id)
-                        .layout(egui::Layout::top_down(egui::Align::Min)),
-                );
-                child_ui.set_clip_rect(rect);
-                add(&mut child_ui);
-            };
-            child(
+            in_cell(
+                ui,
                 cell(0.0, 0.0, landscape_w, top_h),
                 "under_landscape",
-                &mut |ui| {
+                |ui| {
                     landscape::landscape_ui(ui, under, &mut view.landscape);
                 },
             );
-            child(
+            in_cell(
+                ui,
                 cell(
                     landscape_w + gap,
                     0.0,
@@ -85,19 +77,21 @@ pub fn under_root_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut UnderVie
                     top_h,
                 ),
                 "under_loss",
-                &mut |ui| loss::loss_ui(ui, under),
+                |ui| loss::loss_ui(ui, under),
             );
-            child(
+            in_cell(
+                ui,
                 cell(0.0, bottom_y, half_w, bottom_h),
                 "under_animation",
-                &mut |ui| {
+                |ui| {
                     animation::animation_ui(ui, under, &mut view.animation);
                 },
             );
-            child(
+            in_cell(
+                ui,
                 cell(half_w + gap, bottom_y, half_w, bottom_h),
                 "under_time_plots",
-                &mut |ui| animation::time_plots_ui(ui, under),
+                |ui| animation::time_plots_ui(ui, under),
             );
             ui.allocate_rect(full, egui::Sense::hover());
         });

@@ -23,7 +23,7 @@ pub mod maps;
 use web_time::{Duration, Instant};
 
 use nidapbc_core::under::check::UnderCheckReport;
-use nidapbc_core::under::design::{InertiaDesign, UnderDesign};
+use nidapbc_core::under::design::UnderDesign;
 use nidapbc_core::under::file;
 use nidapbc_core::under::model::UnderModel;
 use nidapbc_core::under::plant::UnderPlant;
@@ -100,18 +100,6 @@ pub fn default_start(plant: &UnderPlant) -> Vec<f64> {
     match plant {
         UnderPlant::InertiaWheel(_) => vec![1.5, 0.0, 0.0, 0.0],
         UnderPlant::BallBeam(_) => vec![2.0, 0.0, 0.0, 0.0],
-    }
-}
-
-/// The learned-`M_d` choice for the ball and beam, scaled like the
-/// analytic `M_d`: its `M_d11(q*) = √2 L`.
-pub fn learned_inertia(plant: &UnderPlant) -> InertiaDesign {
-    let l = match plant {
-        UnderPlant::BallBeam(b) => b.l,
-        UnderPlant::InertiaWheel(_) => 1.0,
-    };
-    InertiaDesign::Learned {
-        m_d11_star: std::f64::consts::SQRT_2 * l,
     }
 }
 

@@ -88,11 +88,13 @@ pub fn setup(args: &TrainArgs, plant: &mut UnderPlant) -> Result<(UnderDesign, U
         design.inertia = InertiaDesign::Constant { a1, a2, a3 };
     }
     if args.learn_inertia {
-        let UnderPlant::BallBeam(beam) = plant else {
+        let Some(learned) = InertiaDesign::learned_for(plant) else {
             bail!("--learn-inertia applies to the ball and beam");
         };
-        let m_d11_star = args.m_d11.unwrap_or_else(|| (2.0 * beam.l * beam.l).sqrt());
-        design.inertia = InertiaDesign::Learned { m_d11_star };
+        design.inertia = match args.m_d11 {
+            Some(m_d11_star) => InertiaDesign::Learned { m_d11_star },
+            None => learned,
+        };
     } else if args.m_d11.is_some() {
         bail!("--m-d11 needs --learn-inertia");
     }

@@ -14,7 +14,6 @@ use plotters::prelude::*;
 use nidapbc_core::sim::Trajectory;
 use nidapbc_core::under::check::{simulate, UnderCheckConfig};
 use nidapbc_core::under::model::{Controller, UnderModel};
-use nidapbc_core::under::shaping::{analytic_v_d, baseline_design, potential_residual, PlantAt};
 
 use crate::figures::{
     contour_segments, draw_colour_bar, draw_error, ensure_font, finite_range, tick_label, viridis,
@@ -40,26 +39,15 @@ fn maps(model: &UnderModel) -> Maps {
     let qs: Vec<f64> = (0..CELLS * CELLS)
         .flat_map(|k| cell_q(model, k % CELLS, k / CELLS))
         .collect();
-    let mut ev = model.evaluator();
-    let values = model.point_values(&mut ev, &qs);
-    let baseline = baseline_design(&model.design);
-    let analytic = qs
-        .chunks_exact(2)
-        .map(|q| analytic_v_d(&model.plant, &baseline, q).map_or(f64::NAN, |v| v.0))
-        .collect();
-    let log_residual = qs
-        .chunks_exact(2)
-        .zip(&values)
-        .map(|(q, v)| {
-            let at = PlantAt::new(&model.plant, q);
-            let r = potential_residual(&at, &v.shaping, [v.v_d_grad[0], v.v_d_grad[1]]);
-            r.abs().max(1e-12).log10()
-        })
-        .collect();
+    let landscape = model.landscape(&qs);
     Maps {
-        neural: values.iter().map(|v| v.v_d).collect(),
-        analytic,
-        log_residual,
+        neural: landscape.v_d,
+        analytic: landscape.analytic_v_d,
+        log_residual: landscape
+            .residual
+            .iter()
+            .map(|r| r.max(1e-12).log10())
+            .collect(),
     }
 }
 

@@ -17,7 +17,6 @@ use nidapbc_core::under::design::UnderDesign;
 use nidapbc_core::under::file;
 use nidapbc_core::under::model::UnderModel;
 use nidapbc_core::under::plant::UnderPlant;
-use nidapbc_core::under::shaping::{analytic_v_d, baseline_design, potential_residual, PlantAt};
 use nidapbc_core::under::train::{
     UnderFinish, UnderHistoryPoint, UnderTerms, UnderTrainConfig, UnderTrainer,
 };
@@ -191,11 +190,6 @@ impl UnderEngine {
         self.is_busy()
     }
 
-    /// The current model (for the frame driver, which needs no JSON).
-    pub fn model(&self) -> Option<UnderModel> {
-        self.trainer.as_ref().map(UnderTrainer::model)
-    }
-
     /// The snapshot to send now.
     pub fn snapshot(&mut self) -> UnderSnapshot {
         let model_due = self.model_dirty
@@ -210,11 +204,15 @@ impl UnderEngine {
             };
         };
         let finished = trainer.is_done();
-        let model_json =
-            (model_due || (finished && self.model_dirty)).then(|| file::to_json(&trainer.model()));
-        let maps = model_json
-            .is_some()
-            .then(|| UnderMaps::compute(&trainer.model(), 0));
+        let (model_json, maps) = if model_due || (finished && self.model_dirty) {
+            let model = trainer.model();
+            (
+                Some(file::to_json(&model)),
+                Some(UnderMaps::compute(&model, 0)),
+            )
+        } else {
+            (None, None)
+        };
         if model_json.is_some() {
             self.model_sent = Some(Instant::now());
             self.model_dirty = false;
@@ -262,27 +260,15 @@ impl UnderMaps {
     pub fn compute(model: &UnderModel, version: u64) -> Self {
         let per_axis = MAP_PER_AXIS;
         let qs = q_grid(model, per_axis);
-        let mut ev = model.evaluator();
-        let values = model.point_values(&mut ev, &qs);
-        let baseline = baseline_design(&model.design);
-        let mut neural_v_d = Vec::with_capacity(values.len());
-        let mut analytic = Vec::with_capacity(values.len());
-        let mut residual = Vec::with_capacity(values.len());
-        for (q, v) in qs.chunks_exact(2).zip(&values) {
-            neural_v_d.push(v.v_d);
-            analytic.push(analytic_v_d(&model.plant, &baseline, q).map_or(f64::NAN, |a| a.0));
-            let at = PlantAt::new(&model.plant, q);
-            residual
-                .push(potential_residual(&at, &v.shaping, [v.v_d_grad[0], v.v_d_grad[1]]).abs());
-        }
+        let landscape = model.landscape(&qs);
         let design = &model.design;
         Self {
             per_axis,
             q1_range: (design.q_min[0], design.q_max[0]),
             q2_range: (design.q_min[1], design.q_max[1]),
-            neural_v_d,
-            analytic_v_d: analytic,
-            residual,
+            neural_v_d: landscape.v_d,
+            analytic_v_d: landscape.analytic_v_d,
+            residual: landscape.residual,
             version,
         }
     }

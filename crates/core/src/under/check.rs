@@ -269,21 +269,6 @@ fn max_real(a: &nalgebra::Matrix4<f64>) -> f64 {
         .fold(f64::NEG_INFINITY, f64::max)
 }
 
-/// The share of `x0s` a controller brings to an equilibrium of `x*`'s family.
-pub fn basin_fraction(
-    model: &UnderModel,
-    controller: Controller,
-    x0s: &[Vec<f64>],
-    config: &SimConfig,
-) -> f64 {
-    let runs = simulate(model, controller, x0s, config);
-    let reached = runs
-        .iter()
-        .filter(|t| settling_time(model, t, FINAL_STATE_TOLERANCE).is_some())
-        .count();
-    reached as f64 / x0s.len().max(1) as f64
-}
-
 /// Basin-grid states: the q-plane at `p = 0`, inside the domain.
 pub fn basin_states(model: &UnderModel, per_axis: usize) -> Vec<Vec<f64>> {
     q_grid(model, per_axis)

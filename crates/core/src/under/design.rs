@@ -31,6 +31,20 @@ pub enum InertiaDesign {
     Learned { m_d11_star: f64 },
 }
 
+impl InertiaDesign {
+    /// The learned `M_d` at the analytic design's scale: Ortega et al.'s
+    /// `M_d11(q*) = √(2L²)` (the ball and beam only; `None` for the wheel,
+    /// whose `M_d` is the user's constant).
+    pub fn learned_for(plant: &UnderPlant) -> Option<Self> {
+        match plant {
+            UnderPlant::BallBeam(beam) => Some(InertiaDesign::Learned {
+                m_d11_star: (2.0 * beam.l * beam.l).sqrt(),
+            }),
+            UnderPlant::InertiaWheel(_) => None,
+        }
+    }
+}
+
 /// Weights of the loss terms (SPEC §9 "Loss").
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct UnderWeights {

@@ -11,7 +11,7 @@ use crate::under::design::UnderDesign;
 use crate::under::plant::UnderPlant;
 use crate::under::shaping::{
     analytic_v_d, baseline_design, control_law, fixed_shaping, learned_shaping, linearisation,
-    Shaping,
+    potential_residual, PlantAt, Shaping,
 };
 
 /// Outputs of the shape network: `L` (3) then `j` (2).
@@ -102,6 +102,16 @@ pub struct PointValues {
     pub shaping: Shaping<f64>,
 }
 
+/// What a map of a model over `q` shows, per point: the learned `V_d`,
+/// the analytic baseline's `V_d`, and `|G⊥{∇V − M_d M⁻¹∇V_d}|` of the
+/// learned one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Landscape {
+    pub v_d: Vec<f64>,
+    pub analytic_v_d: Vec<f64>,
+    pub residual: Vec<f64>,
+}
+
 /// Which controller.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Controller {
@@ -145,14 +155,7 @@ impl UnderModel {
                 let q = &qs[2 * k..2 * k + 2];
                 let shaping = match &self.nets.shape {
                     None => fixed_shaping(&self.plant, &self.design, q).unwrap_or_else(nan_shaping),
-                    Some(_) => {
-                        let o = |ch: usize, i: usize| ev.ws_shape.output(ch, k, i);
-                        learned_shaping(
-                            [o(0, 0), o(0, 1), o(0, 2)],
-                            [[o(1, 0), o(1, 1), o(1, 2)], [o(2, 0), o(2, 1), o(2, 2)]],
-                            [o(0, 3), o(0, 4)],
-                        )
-                    }
+                    Some(_) => shaping_from_outputs(&ev.ws_shape, k),
                 };
                 PointValues {
                     v_d: ev.ws_v.output(VALUE_CHANNEL, k, 0),
@@ -161,6 +164,30 @@ impl UnderModel {
                 }
             })
             .collect()
+    }
+
+    /// The [`Landscape`] at each `q` (`points × 2`).
+    pub fn landscape(&self, qs: &[f64]) -> Landscape {
+        let mut ev = self.evaluator();
+        let values = self.point_values(&mut ev, qs);
+        let baseline = baseline_design(&self.design);
+        let mut landscape = Landscape {
+            v_d: Vec::with_capacity(values.len()),
+            analytic_v_d: Vec::with_capacity(values.len()),
+            residual: Vec::with_capacity(values.len()),
+        };
+        for (q, v) in qs.chunks_exact(2).zip(&values) {
+            landscape.v_d.push(v.v_d);
+            landscape
+                .analytic_v_d
+                .push(analytic_v_d(&self.plant, &baseline, q).map_or(f64::NAN, |a| a.0));
+            let at = PlantAt::new(&self.plant, q);
+            let grad = [v.v_d_grad[0], v.v_d_grad[1]];
+            landscape
+                .residual
+                .push(potential_residual(&at, &v.shaping, grad).abs());
+        }
+        landscape
     }
 
     /// `V_d` only, at each `q`.
@@ -222,10 +249,13 @@ impl UnderModel {
                     })
                     .collect()
             }
-            Controller::Analytic => states
-                .iter()
-                .map(|x| analytic_control(&self.plant, &self.design, x))
-                .collect(),
+            Controller::Analytic => {
+                let baseline = baseline_design(&self.design);
+                states
+                    .iter()
+                    .map(|x| baseline_control(&self.plant, &baseline, x))
+                    .collect()
+            }
         }
     }
 
@@ -238,6 +268,17 @@ impl UnderModel {
     }
 }
 
+/// The learned `M_d`, `∂M_d/∂q` and `J2` at point `k` of a gradient-order
+/// pass of the shape network.
+pub(crate) fn shaping_from_outputs(ws: &Workspace, k: usize) -> Shaping<f64> {
+    let o = |ch: usize, i: usize| ws.output(ch, k, i);
+    learned_shaping(
+        [o(0, 0), o(0, 1), o(0, 2)],
+        [[o(1, 0), o(1, 1), o(1, 2)], [o(2, 0), o(2, 1), o(2, 2)]],
+        [o(0, 3), o(0, 4)],
+    )
+}
+
 fn nan_shaping() -> Shaping<f64> {
     Shaping {
         m_d: [[f64::NAN; 2]; 2],
@@ -246,13 +287,14 @@ fn nan_shaping() -> Shaping<f64> {
     }
 }
 
-/// `(u, H_d)` of the analytic IDA-PBC baseline (SPEC §9) at `x`.
-pub fn analytic_control(plant: &UnderPlant, design: &UnderDesign, x: &[f64]) -> (f64, f64) {
-    let baseline = baseline_design(design);
+/// `(u, H_d)` of the analytic IDA-PBC baseline (SPEC §9) at `x`, for the
+/// baseline's own design ([`baseline_design`]; made once per batch, not
+/// per state).
+fn baseline_control(plant: &UnderPlant, baseline: &UnderDesign, x: &[f64]) -> (f64, f64) {
     let q = &x[..2];
     match (
-        fixed_shaping(plant, &baseline, q),
-        analytic_v_d(plant, &baseline, q),
+        fixed_shaping(plant, baseline, q),
+        analytic_v_d(plant, baseline, q),
     ) {
         (Some(shaping), Some((v_d, grad, _))) => {
             control_law(plant, &shaping, v_d, grad, baseline.k_v, x)

@@ -83,17 +83,20 @@ pub fn potential_residual<D: DualNum<f64> + Copy>(
     (-w[0] + at.v_grad[0]) * at.g_perp[0] + (-w[1] + at.v_grad[1]) * at.g_perp[1]
 }
 
-/// Kinetic matching residual at momentum `p`:
-/// `G⊥ {∇_q(pᵀM⁻¹p) − M_d M⁻¹ ∇_q(pᵀM_d⁻¹p) + 2 J2 M_d⁻¹ p}`.
-pub fn kinetic_residual<D: DualNum<f64> + Copy>(
+/// The three terms of the kinetic residual at momentum `p`, before `G⊥`:
+/// `∇_q(pᵀM⁻¹p)`, `−M_d M⁻¹ ∇_q(pᵀM_d⁻¹p)` and `2 J2 M_d⁻¹ p`.
+fn kinetic_terms<D: DualNum<f64> + Copy>(
     at: &PlantAt,
     shaping: &Shaping<D>,
     p: [f64; 2],
-) -> D {
+) -> [[D; 2]; 3] {
     let pv = Vector2::new(p[0], p[1]);
     let v = at.m_inv * pv;
-    let plant_part = [-v.dot(&(at.m_grad[0] * v)), -v.dot(&(at.m_grad[1] * v))];
     let zero = shaping.m_d[0][0] * 0.0;
+    let plant_part = [
+        zero - v.dot(&(at.m_grad[0] * v)),
+        zero - v.dot(&(at.m_grad[1] * v)),
+    ];
     let p_d = [zero + p[0], zero + p[1]];
     let y = mat_vec(&inverse(&shaping.m_d), p_d);
     let quad = |m: &Mat<D>| {
@@ -104,7 +107,18 @@ pub fn kinetic_residual<D: DualNum<f64> + Copy>(
     let w = mat_vec(&times_plant(&shaping.m_d, &at.m_inv), desired_part);
     let j = shaping.j2_coef[0] * p[0] + shaping.j2_coef[1] * p[1];
     let gyro = [j * y[1] * 2.0, -j * y[0] * 2.0];
-    let row = |i: usize| -w[i] + gyro[i] + plant_part[i];
+    [plant_part, [-w[0], -w[1]], gyro]
+}
+
+/// Kinetic matching residual at momentum `p`:
+/// `G⊥ {∇_q(pᵀM⁻¹p) − M_d M⁻¹ ∇_q(pᵀM_d⁻¹p) + 2 J2 M_d⁻¹ p}`.
+pub fn kinetic_residual<D: DualNum<f64> + Copy>(
+    at: &PlantAt,
+    shaping: &Shaping<D>,
+    p: [f64; 2],
+) -> D {
+    let [plant_part, desired, gyro] = kinetic_terms(at, shaping, p);
+    let row = |i: usize| desired[i] + gyro[i] + plant_part[i];
     row(0) * at.g_perp[0] + row(1) * at.g_perp[1]
 }
 
@@ -112,23 +126,10 @@ pub fn kinetic_residual<D: DualNum<f64> + Copy>(
 /// magnitudes of its three terms (after `G⊥`), the scale its residual is
 /// measured against.
 pub fn kinetic_scale(at: &PlantAt, shaping: &Shaping<f64>, p: [f64; 2]) -> f64 {
-    let pv = Vector2::new(p[0], p[1]);
-    let v = at.m_inv * pv;
-    let plant_part = Vector2::new(-v.dot(&(at.m_grad[0] * v)), -v.dot(&(at.m_grad[1] * v)));
-    let y = mat_vec(&inverse(&shaping.m_d), p);
-    let quad = |m: &Mat<f64>| {
-        let my = mat_vec(m, y);
-        -(y[0] * my[0] + y[1] * my[1])
-    };
-    let desired = mat_vec(
-        &times_plant(&shaping.m_d, &at.m_inv),
-        [quad(&shaping.m_d_grad[0]), quad(&shaping.m_d_grad[1])],
-    );
-    let j = shaping.j2_coef[0] * p[0] + shaping.j2_coef[1] * p[1];
-    let gyro = Vector2::new(2.0 * j * y[1], -2.0 * j * y[0]);
-    at.g_perp.dot(&plant_part).abs()
-        + (at.g_perp[0] * desired[0] + at.g_perp[1] * desired[1]).abs()
-        + at.g_perp.dot(&gyro).abs()
+    kinetic_terms(at, shaping, p)
+        .iter()
+        .map(|term| (at.g_perp[0] * term[0] + at.g_perp[1] * term[1]).abs())
+        .sum()
 }
 
 /// The momenta at which the kinetic residual, quadratic in `p`, is sampled:

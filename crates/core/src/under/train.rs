@@ -35,7 +35,7 @@ use crate::train::gauss_newton::{
 };
 use crate::under::design::{InertiaDesign, UnderDesign, UnderDesignError, M_D_EPSILON};
 use crate::under::model::{
-    UnderModel, UnderNetworkConfig, UnderNetworks, UnderRecord, SHAPE_OUTPUTS,
+    shaping_from_outputs, UnderModel, UnderNetworkConfig, UnderNetworks, UnderRecord, SHAPE_OUTPUTS,
 };
 use crate::under::plant::UnderPlant;
 use crate::under::shaping::{
@@ -312,14 +312,7 @@ impl UnderTrainer {
         for k in 0..n {
             let v_grad = [ws_v.output(1, k, 0), ws_v.output(2, k, 0)];
             let shaping = match &nets.shape {
-                Some(_) => {
-                    let o = |ch: usize, i: usize| ws_s.output(ch, k, i);
-                    learned_shaping(
-                        [o(0, 0), o(0, 1), o(0, 2)],
-                        [[o(1, 0), o(1, 1), o(1, 2)], [o(2, 0), o(2, 1), o(2, 2)]],
-                        [o(0, 3), o(0, 4)],
-                    )
-                }
+                Some(_) => shaping_from_outputs(ws_s, k),
                 None => match self.fixed[k] {
                     Some(s) => s,
                     None => return nan_terms(),
