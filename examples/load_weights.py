@@ -2,22 +2,35 @@
 """Rebuild H_d, its gradient and the controller u(x) from a weights file alone.
 
 The file is the `neural-ida-pbc` JSON (version 1) that `nidapbc train` and
-the explorer write. Nothing of the project is imported: numpy and the file
-are enough, which is the point (any tool can use a trained controller).
+the explorer write, of either family: the paper's fully actuated plants
+(`pendulum`, `double_pendulum`) or the underactuated ones (`inertia_wheel`,
+`ball_beam`). Nothing of the project is imported: numpy and the file are
+enough, which is the point (any tool can use a trained controller).
 
     python3 examples/load_weights.py WEIGHTS.json STATES.csv OUT.csv
 
 STATES.csv holds one state per line, q..., p... separated by commas; OUT.csv
-gets h_d, dh_d_dx1..dh_d_dx2n, u1..un per state (the columns of
-`nidapbc eval`).
+gets h_d, dh_d_dx1..dh_d_dx2n, u1..um per state (the columns of
+`nidapbc eval`; m = n inputs for the paper's plants, m = 1 for the
+underactuated ones, n = 2).
 
-The method (see SPEC §5 and §8 beside the repository):
+The method (docs/METHOD.md; the file's layout: README.md, "The weights file"):
+
+Fully actuated (§1, §3, §5):
     H_d = H + H_a,   H = 1/2 p' M(q)^-1 p + U(q)
     u = -(I + J1)' dH_d/dq + (J2 - D - R2) dH_d/dp + dH/dq + D dH/dp
     R2 = L L' + eps I, L lower-triangular, filled row by row from the r_a output
+
+Underactuated (§9), one input G (2 x 1):
+    H_d = 1/2 p' M_d(q)^-1 p + V_d(q),   V_d from the v_d network
+    M_d, J2 = [[0, j(q).p], [-j(q).p, 0]]: constant (J2 = 0), Ortega et al.'s
+        ball-and-beam M_d(q), J2, or learned: M_d = L L' + eps I,
+        L = [[L11, 0], [L21, L22]] and j = (j1, j2) from the shape network
+    u = (G'G)^-1 G' (dH/dq - M_d M^-1 dH_d/dq + J2 M_d^-1 p) - K_v G' M_d^-1 p
 """
 
 import json
+import math
 import sys
 
 import numpy as np
@@ -42,7 +55,7 @@ def mlp(layers, x):
 
 
 def plant_energy_gradient(system, q, p):
-    """dH/dq and dH/dp of the pendulum or the double pendulum (SPEC §1)."""
+    """dH/dq and dH/dp of the pendulum or the double pendulum (docs/METHOD.md §1)."""
     params = system["params"]
     if system["name"] == "pendulum":
         m, l, g = params["m"], params["l"], params["g"]
@@ -101,22 +114,179 @@ def evaluate(doc, x):
     return h_d, h_d_grad, u
 
 
+# ---------------------------------------------------------------------------
+# Underactuated plants (docs/METHOD.md §9): n = 2, one input. Plain floats
+# and 2 x 2 lists, the operations in the order the tool does them.
+
+UNDERACTUATED = ("inertia_wheel", "ball_beam")
+SQRT_2 = math.sqrt(2.0)
+M_D_EPSILON = 1e-2  # eps of a learned M_d, when a file does not say
+
+
+def inverse2(m):
+    """A 2 x 2 inverse by the adjugate, entries divided by the determinant."""
+    det = m[0][0] * m[1][1] - m[1][0] * m[0][1]
+    return [[m[1][1] / det, -m[0][1] / det], [-m[1][0] / det, m[0][0] / det]]
+
+
+def inverse2_recip(m):
+    """A 2 x 2 inverse by the adjugate times 1/det (how M_d^-1 is formed)."""
+    inv = 1.0 / (m[0][0] * m[1][1] - m[0][1] * m[1][0])
+    return [[m[1][1] * inv, -m[0][1] * inv], [-m[1][0] * inv, m[0][0] * inv]]
+
+
+def mat_vec2(m, v):
+    return [m[0][0] * v[0] + m[0][1] * v[1], m[1][0] * v[0] + m[1][1] * v[1]]
+
+
+def under_plant(system, q):
+    """M(q), dM/dq_i, dV/dq and G of the wheel pendulum or the ball and beam."""
+    params = system["params"]
+    if system["name"] == "inertia_wheel":
+        i1, i2, m3 = params["i1"], params["i2"], params["m3"]
+        mass = [[i1, 0.0], [0.0, i2]]
+        mass_grad = [[[0.0, 0.0], [0.0, 0.0]], [[0.0, 0.0], [0.0, 0.0]]]
+        v_grad = [-m3 * math.sin(q[0]), 0.0]  # V = m3 (cos q1 - 1)
+        g_in = [-1.0, 1.0]
+    else:
+        l, g = params["l"], params["g"]
+        mass = [[1.0, 0.0], [0.0, l * l + q[0] * q[0]]]
+        mass_grad = [[[0.0, 0.0], [0.0, 2.0 * q[0]]], [[0.0, 0.0], [0.0, 0.0]]]
+        v_grad = [g * math.sin(q[1]), g * q[0] * math.cos(q[1])]  # V = g q1 sin q2
+        g_in = [0.0, 1.0]
+    written = system.get("input_matrix")
+    if written is not None and any(abs(row[0] - gi) > 1e-12 for row, gi in zip(written, g_in)):
+        raise ValueError(f"system.input_matrix {written} is not the {system['name']}'s G = {g_in}")
+    return mass, mass_grad, v_grad, g_in
+
+
+def inertia_kind(inertia):
+    """("constant", {a1, a2, a3}), ("ball_beam_analytic", {}) or ("learned", {...})."""
+    if isinstance(inertia, str):  # an externally tagged unit variant
+        return {"BallBeamAnalytic": "ball_beam_analytic"}.get(inertia, inertia), {}
+    if "kind" in inertia:
+        return inertia["kind"], inertia
+    ((name, fields),) = inertia.items()  # externally tagged {"Constant": {...}}
+    names = {"Constant": "constant", "BallBeamAnalytic": "ball_beam_analytic", "Learned": "learned"}
+    return names.get(name, name), fields or {}
+
+
+def shaping(doc, q):
+    """M_d(q), [dM_d/dq1, dM_d/dq2] and the J2 coefficients j(q)."""
+    system, design = doc["system"], doc["design"]
+    kind, fields = inertia_kind(design["inertia"])
+    if kind == "constant":
+        a1, a2, a3 = fields["a1"], fields["a2"], fields["a3"]
+        zero = [[0.0, 0.0], [0.0, 0.0]]
+        return [[a1, a2], [a2, a3]], [zero, zero], [0.0, 0.0]
+    if kind == "ball_beam_analytic":
+        if system["name"] != "ball_beam":
+            raise ValueError(f"the analytic M_d is the ball and beam's, not the {system['name']}'s")
+        l, q1 = system["params"]["l"], q[0]
+        s = l * l + q1 * q1
+        root = math.sqrt(s)
+        m_d = [[SQRT_2 * root, s], [s, SQRT_2 * s * root]]
+        dm = [[SQRT_2 * q1 / root, 2.0 * q1], [2.0 * q1, 3.0 * SQRT_2 * q1 * root]]
+        return m_d, [dm, [[0.0, 0.0], [0.0, 0.0]]], [q1, -q1 * SQRT_2 / root]
+    if kind == "learned":
+        shape = doc["shape"]
+        eps = shape.get("epsilon", M_D_EPSILON)
+        out, jac = mlp(shape["layers"], q)
+        out = [float(v) for v in out]
+
+        def lower(v):
+            return [[v[0], 0.0], [v[1], v[2]]]
+
+        def times_transpose(a, b):  # a b'
+            return [[a[i][0] * b[j][0] + a[i][1] * b[j][1] for j in range(2)] for i in range(2)]
+
+        big_l = lower(out[:3])
+        m_d = times_transpose(big_l, big_l)
+        m_d[0][0] += eps
+        m_d[1][1] += eps
+        m_d_grad = []
+        for i in range(2):
+            d_l = lower([float(jac[k, i]) for k in range(3)])
+            a, b = times_transpose(d_l, big_l), times_transpose(big_l, d_l)
+            m_d_grad.append([[a[r][c] + b[r][c] for c in range(2)] for r in range(2)])
+        return m_d, m_d_grad, [out[3], out[4]]
+    raise ValueError(f"design.inertia: unknown kind {kind!r}")
+
+
+def evaluate_under(doc, x):
+    """(H_d, dH_d/dx, [u]) of an underactuated model at x = (q1, q2, p1, p2)."""
+    system, design = doc["system"], doc["design"]
+    q, p = [float(v) for v in x[:2]], [float(v) for v in x[2:]]
+    mass, mass_grad, v_grad, g_in = under_plant(system, q)
+    # dH/dq_i = -1/2 v' (dM/dq_i) v + dV/dq_i,  v = M^-1 p
+    m_inv = inverse2(mass)
+    v = mat_vec2(m_inv, p)
+    h_q = []
+    for i in range(2):
+        mv = mat_vec2(mass_grad[i], v)
+        h_q.append(-0.5 * (v[0] * mv[0] + v[1] * mv[1]) + v_grad[i])
+    m_d, m_d_grad, j_coef = shaping(doc, q)
+    v_d, v_d_jacobian = mlp(doc["v_d"]["layers"], q)
+    v_d = float(v_d[0])
+    v_d_grad = [float(v_d_jacobian[0, 0]), float(v_d_jacobian[0, 1])]
+    # H_d = 1/2 p' y + V_d, y = M_d^-1 p = dH_d/dp,
+    # dH_d/dq_i = dV_d/dq_i - 1/2 y' (dM_d/dq_i) y
+    y = mat_vec2(inverse2_recip(m_d), p)
+    h_d_q = []
+    for i in range(2):
+        my = mat_vec2(m_d_grad[i], y)
+        h_d_q.append(v_d_grad[i] + 0.5 * -(y[0] * my[0] + y[1] * my[1]))
+    # t = dH/dq - M_d M^-1 dH_d/dq + J2 M_d^-1 p,  J2 = [[0, j.p], [-j.p, 0]]
+    m_d_m_inv = [
+        [m_d[r][0] * m_inv[0][c] + m_d[r][1] * m_inv[1][c] for c in range(2)] for r in range(2)
+    ]
+    w = mat_vec2(m_d_m_inv, h_d_q)
+    j = j_coef[0] * p[0] + j_coef[1] * p[1]
+    t = [h_q[0] - w[0] + j * y[1], h_q[1] - w[1] - j * y[0]]
+    # u = (G'G)^-1 G' t - K_v G' y
+    gg = g_in[0] * g_in[0] + g_in[1] * g_in[1]
+    u = (g_in[0] * t[0] + g_in[1] * t[1]) / gg - design["k_v"] * (g_in[0] * y[0] + g_in[1] * y[1])
+    h_d = 0.5 * (p[0] * y[0] + p[1] * y[1]) + v_d
+    return h_d, [h_d_q[0], h_d_q[1], y[0], y[1]], [u]
+
+
+def dimensions(doc):
+    """(n, m): degrees of freedom and inputs."""
+    if doc["system"]["name"] in UNDERACTUATED:
+        return len(doc["design"].get("q_star", [0.0, 0.0])), 1
+    n = len(doc["design"]["q_star"])
+    return n, n
+
+
 def main(argv):
     if len(argv) != 4:
-        print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
+        usage = next(line for line in __doc__.splitlines() if "load_weights.py" in line)
+        print("usage: " + usage.strip(), file=sys.stderr)
         return 2
     with open(argv[1]) as f:
         doc = json.load(f)
     if doc.get("format") != "neural-ida-pbc" or doc.get("version") != 1:
         print(f"{argv[1]}: not a neural-ida-pbc version 1 file", file=sys.stderr)
         return 1
-    n = len(doc["design"]["q_star"])
+    name = doc.get("system", {}).get("name")
+    if name not in ("pendulum", "double_pendulum") + UNDERACTUATED:
+        print(f"{argv[1]}: unknown system {name!r}", file=sys.stderr)
+        return 1
+    n, m = dimensions(doc)
+    law = evaluate_under if name in UNDERACTUATED else evaluate
     states = np.loadtxt(argv[2], delimiter=",", ndmin=2)
-    header = ["h_d"] + [f"dh_d_dx{j + 1}" for j in range(2 * n)] + [f"u{i + 1}" for i in range(n)]
+    if states.size and states.shape[1] != 2 * n:
+        print(f"{argv[2]}: {states.shape[1]} numbers per state, expected {2 * n}", file=sys.stderr)
+        return 1
+    header = ["h_d"] + [f"dh_d_dx{j + 1}" for j in range(2 * n)] + [f"u{i + 1}" for i in range(m)]
     with open(argv[3], "w") as out:
         out.write(",".join(header) + "\n")
         for x in states:
-            h_d, h_d_grad, u = evaluate(doc, x)
+            try:
+                h_d, h_d_grad, u = law(doc, x)
+            except (KeyError, ValueError) as e:
+                print(f"{argv[1]}: {e}", file=sys.stderr)
+                return 1
             values = [h_d, *h_d_grad, *u]
             out.write(",".join(repr(float(v)) for v in values) + "\n")
     return 0

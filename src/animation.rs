@@ -1,6 +1,10 @@
 //! The live closed loop: the real plant under the neural controller and
 //! under the analytical baseline, from the same initial state, stepped in
-//! real time with RK4 and restarted together.
+//! real time with the check's RK4 step and restarted together. The neural
+//! controller is the model the live check judged (what the diagnostics
+//! say about it holds for what moves on screen): it restarts when a newer
+//! check arrives, and waits, standing, until the first one. With the live
+//! check off, the latest model runs instead, said to be unchecked.
 
 use nalgebra::DVector;
 use web_time::Instant;
@@ -10,9 +14,10 @@ use nidapbc_core::model::{baseline_control, baseline_energy, Evaluator, TrainedM
 use nidapbc_core::plant::System;
 use nidapbc_core::sim::{is_blown_up, rk4_step, saturate};
 
-/// Integration step, s.
+/// Integration step, s: the solved check's.
 pub const DT_S: f64 = 0.01;
-/// How often the neural controller picks up the latest weights, s.
+/// With the live check off, how often the neural controller picks up the
+/// latest weights, s.
 const MODEL_REFRESH_S: f64 = 0.3;
 /// Most RK4 steps per frame (a slow frame does not stall the next).
 const MAX_STEPS_PER_FRAME: usize = 20;
@@ -114,6 +119,13 @@ pub struct Animation {
     /// Symmetric limit on each torque, N·m (none: unlimited), as in
     /// `nidapbc simulate --torque-limit`.
     pub torque_limit: Option<f64>,
+    /// The training step of the live check whose model the neural run
+    /// is (`None`: no check yet; the neural pendulum waits).
+    pub checked_at_step: Option<u64>,
+    /// The live check is off: the latest model runs, unchecked.
+    pub unchecked: bool,
+    /// Where both runs started, `(q, p)`.
+    pub x0: Vec<f64>,
     evaluator: Option<Evaluator>,
     refreshed: Option<Instant>,
     sample_accumulator: usize,
@@ -121,14 +133,31 @@ pub struct Animation {
 }
 
 impl Animation {
-    /// Both runs from `x0`, with the given model.
-    pub fn restart(&mut self, model: &TrainedModel, x0: &[f64]) {
+    /// A new run or design: the baseline starts from `x0` with `model`'s
+    /// plant and design; the neural pendulum waits for a check.
+    pub fn wait_for_check(&mut self, model: &TrainedModel, x0: &[f64]) {
         self.set_model(model);
+        self.checked_at_step = None;
         self.restart_from(x0);
+    }
+
+    /// The model the live check of step `at_step` judged: both restart
+    /// from `x0` with it.
+    pub fn show_checked(&mut self, model: &TrainedModel, at_step: u64, x0: &[f64]) {
+        self.set_model(model);
+        self.checked_at_step = Some(at_step);
+        self.unchecked = false;
+        self.restart_from(x0);
+    }
+
+    /// Whether the neural run moves (a checked model, or unchecked mode).
+    pub fn neural_runs(&self) -> bool {
+        self.checked_at_step.is_some() || self.unchecked
     }
 
     /// Both runs from `x0`, same model.
     pub fn restart_from(&mut self, x0: &[f64]) {
+        self.x0 = x0.to_vec();
         self.neural = Run::start(x0);
         self.baseline = Run::start(x0);
         self.t_s = 0.0;
@@ -158,6 +187,8 @@ impl Animation {
         }
     }
 
+    /// The controller's model, the runs going on (unchecked mode's
+    /// refresh; a new check restarts them instead).
     pub fn set_model(&mut self, model: &TrainedModel) {
         self.evaluator = Some(model.evaluator());
         self.refreshed = Some(Instant::now());
@@ -180,10 +211,12 @@ impl Animation {
         (share(&self.neural), share(&self.baseline))
     }
 
-    /// Whether the neural controller's weights are due for a refresh.
+    /// In unchecked mode, whether the weights are due for a refresh.
     pub fn wants_model(&self) -> bool {
-        self.refreshed
-            .is_none_or(|t| t.elapsed().as_secs_f64() >= MODEL_REFRESH_S)
+        self.unchecked
+            && self
+                .refreshed
+                .is_none_or(|t| t.elapsed().as_secs_f64() >= MODEL_REFRESH_S)
     }
 
     pub fn model(&self) -> Option<&TrainedModel> {
@@ -205,7 +238,7 @@ impl Animation {
         }
         let system = evaluator.model.system.clone();
         let design = evaluator.model.design.clone();
-        if !self.neural.failed {
+        if !self.neural.failed && self.neural_runs() {
             self.neural.record(
                 self.t_s,
                 self.torque_limit,
@@ -241,9 +274,12 @@ impl Animation {
         let system = evaluator.model.system.clone();
         let design = evaluator.model.design.clone();
         let limit = self.torque_limit;
+        let neural_runs = self.neural_runs();
         for _ in 0..steps {
-            self.neural
-                .step(&system, limit, &mut Controller::Neural(&mut evaluator));
+            if neural_runs {
+                self.neural
+                    .step(&system, limit, &mut Controller::Neural(&mut evaluator));
+            }
             self.baseline
                 .step(&system, limit, &mut Controller::Baseline(&system, &design));
             self.t_s += DT_S;

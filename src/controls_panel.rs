@@ -7,7 +7,7 @@ use egui::{DragValue, RichText, Slider, Ui};
 use nidapbc_core::design::ResidualPoints;
 use nidapbc_core::limits;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::{Optimizer, TrainConfig};
+use nidapbc_core::train::config::{Optimizer, TrainConfig};
 
 use super::driver::Place;
 use super::files;

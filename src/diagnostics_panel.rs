@@ -3,9 +3,8 @@
 
 use egui::{Color32, RichText, Ui};
 
-use nidapbc_core::check::{
-    CheckConfig, CheckReport, FINAL_STATE_TOLERANCE, GRADIENT_TOLERANCE, MATCHING_TOLERANCE,
-};
+use nidapbc_core::check::full::{CheckConfig, CheckReport};
+use nidapbc_core::check::verdict::{FINAL_STATE_TOLERANCE, GRADIENT_TOLERANCE, MATCHING_TOLERANCE};
 use nidapbc_core::region::RegionLimit;
 
 use super::notices::Level;

@@ -9,9 +9,9 @@ use egui_plot::{
 
 use super::analysis::{LandscapeMap, LiveRegion, MAP_RESOLUTION};
 use super::region_contour::component_contour;
-use super::slice::{MapKind, Slice};
 use super::state::ExplorerState;
 use super::widgets::outline_plot;
+use nidapbc_session::slice::{MapKind, Slice};
 
 /// The texture of the last map drawn, rebuilt when the map changes.
 #[derive(Default)]

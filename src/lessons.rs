@@ -6,7 +6,7 @@
 use nidapbc_core::design::Design;
 
 use super::presets::{Preset, PRESETS};
-use super::slice::{MapKind, Slice};
+use nidapbc_session::slice::{MapKind, Slice};
 
 /// What a lesson changes in its preset's design (`None`: the preset's).
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -3,8 +3,8 @@
 use egui::{Color32, Ui};
 use egui_plot::{HoverPosition, Legend, Line, Plot, PlotPoints, VLine};
 
+use nidapbc_core::train::events::TrainEvent;
 use nidapbc_core::train::loss::{LossTerms, Residual};
-use nidapbc_core::train::trainer::TrainEvent;
 
 use super::state::ExplorerState;
 use super::widgets::outline_plot;
@@ -154,7 +154,9 @@ mod tests {
     use super::lbfgs_markers;
     use nidapbc_core::design::{Design, ValidDesign};
     use nidapbc_core::plant::System;
-    use nidapbc_core::train::trainer::{Optimizer, PhaseKind, TrainConfig, Trainer};
+    use nidapbc_core::train::config::{Optimizer, TrainConfig};
+    use nidapbc_core::train::events::PhaseKind;
+    use nidapbc_core::train::trainer::Trainer;
 
     /// A tiny pendulum trained past the Adam → L-BFGS switch gets one
     /// marker, at the switch (the marker once looked for a text the

@@ -56,11 +56,53 @@ fn pendulum_controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
         }
     });
     torque_limit_ui(ui, state);
-    let t = state.session.animation.t_s;
+    let animation = &state.session.animation;
+    let t = animation.t_s;
     ui.small(format!(
         "t = {t:.1} s · drag a pendulum to set a new start, let go to release both"
     ))
     .on_hover_text("Simulated time since the runs last started");
+    ui.small(which_model_text(state)).on_hover_text(
+        "The neural pendulum is the model the live solved check judged, restarted when a newer check arrives, at the check's step (0.01 s); the diagnostics' verdict is about what moves here",
+    );
+}
+
+/// Which model the neural pendulum is, and from where both start.
+fn which_model_text(state: &ExplorerState) -> String {
+    let animation = &state.session.animation;
+    let start = animation
+        .x0
+        .iter()
+        .map(|v| format!("{v:.2}"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let verdict = state
+        .session
+        .analysis
+        .metrics
+        .as_ref()
+        .filter(|m| Some(m.at_step) == animation.checked_at_step)
+        .map(|m| {
+            if m.report.passed {
+                "passed"
+            } else {
+                "not passed"
+            }
+        });
+    match (animation.unchecked, animation.checked_at_step, verdict) {
+        (true, _, _) => format!(
+            "neural: the latest model, unchecked (the live check is off) · from x0 = ({start})"
+        ),
+        (false, Some(step), Some(verdict)) => format!(
+            "neural: the checked model of step {step} (check {verdict}) · from x0 = ({start})"
+        ),
+        (false, Some(step), None) => {
+            format!("neural: the checked model of step {step} · from x0 = ({start})")
+        }
+        (false, None, _) => {
+            format!("neural: waits for the first live check of this design · from x0 = ({start})")
+        }
+    }
 }
 
 /// The motors' torque limit: none, or a limit in N·m on every joint that

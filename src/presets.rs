@@ -3,7 +3,7 @@
 
 use nidapbc_core::design::Design;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::TrainConfig;
+use nidapbc_core::train::config::TrainConfig;
 
 /// One of the paper's four cases (SPEC §2 and §4 notes).
 #[derive(Clone, Copy, Debug, PartialEq)]

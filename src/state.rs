@@ -15,8 +15,9 @@ use web_time::{Duration, Instant};
 use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::{Optimizer, TrainConfig};
+use nidapbc_core::train::config::{Optimizer, TrainConfig};
 use nidapbc_core::weights;
+use nidapbc_session::engine::Engine;
 use nidapbc_session::protocol::{Command, Rebuild, Snapshot, WireModel, WireSystem};
 
 use super::analysis::AnalysisView;
@@ -25,10 +26,12 @@ use super::budget;
 use super::driver::{Driver, Place};
 use super::inbox::{Dialogs, Inbox, IncomingFile};
 use super::meters::Meters;
+use super::mode::{ActiveMode, Arrangement};
 use super::notices::{Level, Notice};
-use super::presets::{Preset, TrainingSize};
-use super::slice::{MapKind, Slice};
+use super::presets::{Preset, TrainingSize, UnderPreset};
 use super::trainer_view::{RunId, TrainerView, ViewChange};
+use super::under::UnderExplorer;
+use nidapbc_session::slice::{MapKind, Slice};
 
 /// Everything the user chose; persisted by eframe and shared in the URL.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -120,7 +123,7 @@ const RESTARTS_PER_MINUTE: usize = 3;
 /// animation. Rebuilt from [`Settings`].
 #[derive(Default)]
 pub struct Session {
-    pub driver: Driver,
+    pub driver: Driver<Engine>,
     /// Engines started so far (a restarted worker is a new engine).
     pub engine_count: u64,
     /// Commands sent to the current engine.
@@ -148,9 +151,11 @@ pub struct Session {
     pub engine_workers: u32,
     /// The guided lesson open, if one was started.
     pub lesson: Option<crate::lessons::LessonProgress>,
-    /// The underactuated mode, when one of its plants is open (the paper's
-    /// session then waits, paused, as it was).
-    pub under: Option<crate::under::UnderExplorer>,
+    /// Which plants are on screen: the paper's, or an underactuated one
+    /// (the paper's session then waits, paused, as it was).
+    pub mode: ActiveMode,
+    /// How the layout arranged the panels in the last frame.
+    pub arrangement: Arrangement,
 }
 
 /// The explorer's state: settings plus session. Drawing is in the panels.
@@ -194,7 +199,7 @@ impl ExplorerState {
         let warm = self
             .saved_weights
             .take()
-            .and_then(|text| weights::from_json(&text).ok())
+            .and_then(|text| weights::full::from_json(&text).ok())
             .filter(|model| model.system == self.settings.system);
         self.rebuild_trainer(warm);
         self.set_torque_limit(self.settings.torque_limit);
@@ -214,13 +219,9 @@ impl ExplorerState {
     /// thread natively. If that fails, training stays in the frame and a
     /// notice says why.
     pub fn train_off_ui_thread(&mut self) {
-        #[cfg(not(target_arch = "wasm32"))]
-        let place = Place::Thread;
-        #[cfg(target_arch = "wasm32")]
-        let place = Place::Worker;
-        self.set_training_place(place);
+        self.set_training_place(Place::off_ui_thread());
         // An underactuated plant opened before (from a link) follows.
-        if let Some(under) = self.session.under.as_mut() {
+        if let Some(under) = self.session.mode.under_mut() {
             if under.driver.place() == Place::Frame && self.session.driver.place() != Place::Frame {
                 under.move_off_ui_thread();
             }
@@ -234,7 +235,7 @@ impl ExplorerState {
         if place == self.training_place() {
             return;
         }
-        match start_driver(place) {
+        match Driver::start(place) {
             Ok(driver) => self.install_driver(driver),
             Err(reason) => self.notice(
                 Level::Error,
@@ -249,7 +250,7 @@ impl ExplorerState {
 
     /// Replaces the engine's driver and gives the new engine the state:
     /// the model on screen (warm) and the choices.
-    pub fn install_driver(&mut self, driver: Driver) {
+    pub fn install_driver(&mut self, driver: Driver<Engine>) {
         self.session.driver = driver;
         self.session.engine_count += 1;
         self.session.commands_sent = 0;
@@ -338,14 +339,12 @@ impl ExplorerState {
         };
         if let (Some(change), Some(view)) = (change, self.session.trainer.as_ref()) {
             match change {
-                ViewChange::NewRun => {
+                // Old checks judged another model: the neural pendulum
+                // waits for this one's.
+                ViewChange::NewRun | ViewChange::NewRevision => {
                     self.session.analysis.clear();
                     let x0 = self.settings.initial_state.clone();
-                    self.session.animation.restart(view.model_ref(), &x0);
-                }
-                ViewChange::NewRevision => {
-                    self.session.analysis.clear();
-                    self.session.animation.set_model(view.model_ref());
+                    self.session.animation.wait_for_check(view.model_ref(), &x0);
                 }
                 ViewChange::Progress => {}
             }
@@ -374,7 +373,7 @@ impl ExplorerState {
             .restarts
             .retain(|t| t.elapsed() < Duration::from_secs(60));
         let restarted = if self.session.restarts.len() < RESTARTS_PER_MINUTE {
-            start_driver(place)
+            Driver::start(place)
         } else {
             Err(format!(
                 "it stopped {RESTARTS_PER_MINUTE} times within a minute"
@@ -678,14 +677,14 @@ impl ExplorerState {
 
     /// The weights file of the current model.
     pub fn export_weights(&mut self) -> Option<String> {
-        let text = self.model().map(|model| weights::to_json(&model))?;
+        let text = self.model().map(|model| weights::full::to_json(&model))?;
         self.session.last_export = Some(text.clone());
         Some(text)
     }
 
     /// Imports a weights document; on any error the current model stays.
     pub fn import_weights(&mut self, name: &str, text: &str) -> Result<(), String> {
-        let outcome = weights::from_json(text)
+        let outcome = weights::full::from_json(text)
             .map_err(|e| e.to_string())
             .and_then(|model| {
                 ValidDesign::new(model.system.clone(), model.design.clone())
@@ -763,6 +762,12 @@ impl ExplorerState {
     /// advance the animation. `frame_dt_s` is the wall time since the last
     /// frame.
     pub fn tick(&mut self, frame_dt_s: f64) {
+        if let Some(under) = self.session.mode.under_mut() {
+            under.tick(frame_dt_s);
+            // The paper's engine is paused; its messages are still read.
+            self.sync();
+            return;
+        }
         self.drain_inbox();
         let before = self.session.trainer.as_ref().map(|v| (v.run, v.steps()));
         let (mut train_ms, mut analysis_ms) = (0.0, 0.0);
@@ -795,17 +800,85 @@ impl ExplorerState {
         self.session.meters.train_ms = train_ms;
         self.session.meters.analysis_ms = analysis_ms;
         self.session.meters.frame(steps);
-        if let Some(view) = &self.session.trainer {
-            if self.session.animation.wants_model() {
-                self.session.animation.set_model(view.model_ref());
-            }
-        }
+        self.follow_checked_model();
         self.session.animation.advance(
             frame_dt_s,
             self.settings.playback_rate,
             self.settings.loop_after_s,
             &self.settings.initial_state,
         );
+    }
+
+    /// Opens the underactuated mode on `preset`'s plant. The paper's
+    /// session pauses and stays as it is for [`Self::close_underactuated`].
+    pub fn open_underactuated(&mut self, preset: &UnderPreset) {
+        let paper_was_running = match self.session.mode.under() {
+            Some(under) => under.paper_was_running,
+            None => self.settings.running,
+        };
+        if self.settings.running {
+            self.set_running(false);
+        }
+        // The engine runs where the paper's does: a worker or a thread
+        // once the app runs them, the frame in the UI tests. Switching
+        // plants keeps the one already started.
+        let previous = std::mem::take(&mut self.session.mode);
+        let (driver, notice) = match previous {
+            ActiveMode::Under(old) => (old.driver, None),
+            ActiveMode::Paper if self.session.driver.place() != Place::Frame => {
+                match Driver::start(Place::off_ui_thread()) {
+                    Ok(driver) => (driver, None),
+                    Err(reason) => (Driver::default(), Some(reason)),
+                }
+            }
+            ActiveMode::Paper => (Driver::default(), None),
+        };
+        let mut under = UnderExplorer::with_driver(preset.plant(), driver);
+        under.paper_was_running = paper_was_running;
+        if let Some(reason) = notice {
+            self.notice(
+                Level::Error,
+                format!("The underactuated engine runs on the main thread: {reason}"),
+            );
+        }
+        self.session.mode = ActiveMode::Under(Box::new(under));
+        self.notice(Level::Info, format!("Preset: {}", preset.label));
+    }
+
+    /// Back to the paper's plants, training again if they were.
+    pub fn close_underactuated(&mut self) {
+        if let ActiveMode::Under(under) = std::mem::take(&mut self.session.mode) {
+            if under.paper_was_running {
+                self.set_running(true);
+            }
+        }
+    }
+
+    /// The animation runs the model the live check judged: a newer check
+    /// restarts it with that check's weights; with the live check off,
+    /// the latest model runs, unchecked.
+    fn follow_checked_model(&mut self) {
+        let Some(view) = &self.session.trainer else {
+            return;
+        };
+        let animation = &mut self.session.animation;
+        animation.unchecked = !self.session.analysis.metrics_enabled;
+        if animation.unchecked {
+            if animation.wants_model() {
+                animation.set_model(view.model_ref());
+            }
+            return;
+        }
+        let Some(check) = &self.session.analysis.metrics else {
+            return;
+        };
+        let theta_fits = check.theta.len() == view.model_ref().theta.len();
+        if animation.checked_at_step != Some(check.at_step) && theta_fits {
+            let mut model = view.model();
+            model.theta.clone_from(&check.theta);
+            let x0 = self.settings.initial_state.clone();
+            animation.show_checked(&model, check.at_step, &x0);
+        }
     }
 
     /// Starts lesson `index` of `lessons::LESSONS` (past the end: nothing):
@@ -838,18 +911,5 @@ fn hardware_concurrency() -> u32 {
     #[cfg(not(target_arch = "wasm32"))]
     {
         1
-    }
-}
-
-/// A driver for `place`, started.
-fn start_driver(place: Place) -> Result<Driver, String> {
-    match place {
-        Place::Frame => Ok(Driver::default()),
-        #[cfg(not(target_arch = "wasm32"))]
-        Place::Thread => nidapbc_session::thread::EngineThread::spawn().map(Driver::Thread),
-        #[cfg(target_arch = "wasm32")]
-        Place::Worker => crate::worker_client::WorkerClient::start().map(Driver::Worker),
-        #[allow(unreachable_patterns)]
-        other => Err(format!("no {} on this platform", other.label())),
     }
 }

@@ -9,92 +9,99 @@ use super::driver::Place;
 use super::state::ExplorerState;
 use super::trainer_view::TrainerView;
 
-impl ExplorerState {
-    /// Training status for automation (the JS `status()`).
-    pub fn status_json(&self) -> String {
-        let trainer = self.session.trainer.as_ref();
-        let terms = trainer.map(TrainerView::last_terms).unwrap_or_default();
-        let phase = trainer.map(|t| t.phase_kind().label());
-        let mut loss: serde_json::Map<String, serde_json::Value> = Residual::ALL
-            .iter()
-            .map(|r| (r.name().to_string(), serde_json::json!(r.of(&terms))))
-            .collect();
-        loss.insert("transient".into(), serde_json::json!(terms.transient));
-        loss.insert("total".into(), serde_json::json!(terms.total));
-        let metrics = self.session.analysis.metrics.as_ref().map(|live| {
-            let m = &live.report;
+/// Training status for automation (the JS `status()`).
+pub fn status_json(state: &ExplorerState) -> String {
+    let trainer = state.session.trainer.as_ref();
+    let terms = trainer.map(TrainerView::last_terms).unwrap_or_default();
+    let phase = trainer.map(|t| t.phase_kind().label());
+    let mut loss: serde_json::Map<String, serde_json::Value> = Residual::ALL
+        .iter()
+        .map(|r| (r.name().to_string(), serde_json::json!(r.of(&terms))))
+        .collect();
+    loss.insert("transient".into(), serde_json::json!(terms.transient));
+    loss.insert("total".into(), serde_json::json!(terms.total));
+    let metrics = state.session.analysis.metrics.as_ref().map(|live| {
+        let m = &live.report;
+        serde_json::json!({
+            "at_step": live.at_step,
+            "matching_relative_rms": m.matching_relative_rms,
+            "grad_norm_at_star": m.grad_norm_at_star,
+            "lyapunov_ok": m.lyapunov_ok,
+            "closed_loop_ok": m.closed_loop_ok,
+            "passed": m.passed,
+        })
+    });
+    let analysis = &state.session.analysis;
+    let basin = analysis.map.as_ref().and_then(|map| {
+        map.basin.as_ref().map(|basin| {
+            let (neural, baseline) = basin.fractions();
             serde_json::json!({
-                "at_step": live.at_step,
-                "matching_relative_rms": m.matching_relative_rms,
-                "grad_norm_at_star": m.grad_norm_at_star,
-                "lyapunov_ok": m.lyapunov_ok,
-                "closed_loop_ok": m.closed_loop_ok,
-                "passed": m.passed,
+                "at_step": map.at_step,
+                "cells": basin.neural.len(),
+                "neural_fraction": neural,
+                "baseline_fraction": baseline,
             })
-        });
-        let analysis = &self.session.analysis;
-        let basin = analysis.map.as_ref().and_then(|map| {
-            map.basin.as_ref().map(|basin| {
-                let (neural, baseline) = basin.fractions();
-                serde_json::json!({
-                    "at_step": map.at_step,
-                    "cells": basin.neural.len(),
-                    "neural_fraction": neural,
-                    "baseline_fraction": baseline,
-                })
-            })
-        });
-        let region = analysis.region.as_ref().map(|live| {
-            let estimate = |e: &nidapbc_core::region::RegionEstimate| {
-                serde_json::json!({
-                    "level": e.level,
-                    "volume_fraction": e.volume_fraction,
-                    "limited_by": e.limited_by,
-                    "initial_inside": e.initial_inside,
-                    "verified": e.verified(),
-                })
-            };
+        })
+    });
+    let region = analysis.region.as_ref().map(|live| {
+        let estimate = |e: &nidapbc_core::region::RegionEstimate| {
             serde_json::json!({
-                "at_step": live.at_step,
-                "torque_limit": live.torque_limit,
-                "neural": estimate(&live.report.neural),
-                "baseline": estimate(&live.report.baseline),
+                "level": e.level,
+                "volume_fraction": e.volume_fraction,
+                "limited_by": e.limited_by,
+                "initial_inside": e.initial_inside,
+                "verified": e.verified(),
             })
-        });
-        let value = serde_json::json!({
-            "steps": trainer.map_or(0, TrainerView::steps),
-            "adam_steps": trainer.map_or(0, TrainerView::adam_steps),
-            "lbfgs_iterations": trainer.map_or(0, TrainerView::lbfgs_iterations),
-            "phase": phase,
-            "running": self.settings.running,
-            "elapsed_s": trainer.map_or(0.0, TrainerView::elapsed_s),
-            "training_on": self.training_place().label(),
-            "workers": if self.training_place() == Place::Worker { self.session.engine_workers } else { 0 },
-            "workers_wanted": self.worker_count(),
-            "main_thread_cpu_ms": self.session.meters.frame_cpu_ms,
-            "fps": self.session.meters.fps,
-            "steps_per_s": self.session.meters.steps_per_s,
-            "frame_ms": {
-                "train": self.session.meters.train_ms,
-                "analysis": self.session.meters.analysis_ms,
-                "logic_and_layout": self.session.meters.ui_ms,
-                "cpu_total": self.session.meters.frame_cpu_ms,
-            },
-            "system": self.settings.system.name(),
-            "design": self.settings.design,
-            "j1": rows(&self.settings.design.j1),
-            "design_error": self.session.design_error,
-            "warnings": trainer.map(|t| t.warnings().iter().map(|w| w.message.clone()).collect::<Vec<_>>()),
-            "loss": loss,
-            "check": metrics,
-            "map_kind": format!("{:?}", self.settings.map_kind),
-            "basin": basin,
-            "region": region,
-            "notices": self.session.notices.iter().map(|n| n.text.clone()).collect::<Vec<_>>(),
-            "under": self.session.under.as_ref().map(crate::under::UnderExplorer::status),
-        });
-        value.to_string()
-    }
+        };
+        serde_json::json!({
+            "at_step": live.at_step,
+            "torque_limit": live.torque_limit,
+            "neural": estimate(&live.report.neural),
+            "baseline": estimate(&live.report.baseline),
+        })
+    });
+    let value = serde_json::json!({
+        "steps": trainer.map_or(0, TrainerView::steps),
+        "adam_steps": trainer.map_or(0, TrainerView::adam_steps),
+        "lbfgs_iterations": trainer.map_or(0, TrainerView::lbfgs_iterations),
+        "phase": phase,
+        "running": state.settings.running,
+        "elapsed_s": trainer.map_or(0.0, TrainerView::elapsed_s),
+        "training_on": state.training_place().label(),
+        "workers": if state.training_place() == Place::Worker { state.session.engine_workers } else { 0 },
+        "workers_wanted": state.worker_count(),
+        "main_thread_cpu_ms": state.session.meters.frame_cpu_ms,
+        "fps": state.session.meters.fps,
+        "steps_per_s": state.session.meters.steps_per_s,
+        "frame_ms": {
+            "train": state.session.meters.train_ms,
+            "analysis": state.session.meters.analysis_ms,
+            "logic_and_layout": state.session.meters.ui_ms,
+            "cpu_total": state.session.meters.frame_cpu_ms,
+        },
+        "system": state.settings.system.name(),
+        "design": state.settings.design,
+        "j1": rows(&state.settings.design.j1),
+        "design_error": state.session.design_error,
+        "warnings": trainer.map(|t| t.warnings().iter().map(|w| w.message.clone()).collect::<Vec<_>>()),
+        "loss": loss,
+        "check": metrics,
+        "map_kind": format!("{:?}", state.settings.map_kind),
+        "basin": basin,
+        "region": region,
+        "notices": state.session.notices.iter().map(|n| n.text.clone()).collect::<Vec<_>>(),
+        "under": state.session.mode.under().map(crate::under::UnderExplorer::status),
+        "mode": state.session.mode.name(),
+        "layout": state.session.arrangement.name(),
+        "animation": {
+            "checked_at_step": state.session.animation.checked_at_step,
+            "unchecked": state.session.animation.unchecked,
+            "t_s": state.session.animation.t_s,
+            "x0": state.session.animation.x0,
+            "neural_x": state.session.animation.neural.x,
+        },
+    });
+    value.to_string()
 }
 
 fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {

@@ -5,8 +5,9 @@
 use nidapbc_core::design::{Design, DesignWarning};
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
+use nidapbc_core::train::config::TrainConfig;
+use nidapbc_core::train::events::{HistoryPoint, PhaseKind, TrainEvent};
 use nidapbc_core::train::loss::LossTerms;
-use nidapbc_core::train::trainer::{HistoryPoint, PhaseKind, TrainConfig, TrainEvent};
 use nidapbc_session::protocol::{Snapshot, TrainerStatus};
 
 /// Which run a snapshot belongs to: the engine (a restarted worker is a

@@ -8,7 +8,7 @@ use std::cell::RefCell;
 use wasm_bindgen::closure::Closure;
 use wasm_bindgen::{JsCast, JsValue};
 
-use nidapbc_core::train::trainer::Optimizer;
+use nidapbc_core::train::config::Optimizer;
 
 use super::driver::Place;
 use super::inbox::{Inbox, IncomingFile};
@@ -103,7 +103,7 @@ fn with_state<T>(f: impl FnOnce(&mut ExplorerState) -> T) -> Option<T> {
 }
 
 pub fn status() -> String {
-    with_state(|state| state.status_json())
+    with_state(|state| crate::status::status_json(state))
         .unwrap_or_else(|| r#"{"error":"the app is not running yet"}"#.to_string())
 }
 
@@ -176,7 +176,7 @@ pub fn settle_requests(state: &mut ExplorerState) {
         return;
     }
     let completed = std::mem::take(&mut state.session.completed_requests);
-    let status = JsValue::from_str(&state.status_json());
+    let status = JsValue::from_str(&crate::status::status_json(state));
     WAITING.with(|waiting| {
         waiting.borrow_mut().retain(|(id, resolve)| {
             if completed.contains(id) {

@@ -1,8 +1,7 @@
 //! The page's end of a Web Worker: starts it, queues commands until it is
-//! ready, and collects its replies and its death. Two run from the same
-//! `trainer_worker` binary: the trainer (the paper's plants,
-//! [`WorkerClient`]) and the underactuated engine (a [`WorkerPort`] named
-//! `under`).
+//! ready, and collects its snapshots and its death. One [`WorkerPort`] for
+//! every engine ([`Stepped`]); all run from the same `trainer_worker`
+//! binary, the worker's name saying which engine it is.
 //!
 //! The worker's files (`trainer_worker.js`, `trainer_worker_bg.wasm`) have
 //! fixed names (Trunk does not hash worker files, trunk-rs/trunk#405), so
@@ -14,39 +13,19 @@ use std::cell::RefCell;
 use std::rc::Rc;
 
 use js_sys::{Array, Uint8Array};
-use serde::de::DeserializeOwned;
-use serde::Serialize;
 use wasm_bindgen::closure::Closure;
 use wasm_bindgen::{JsCast, JsValue};
 use web_time::{Duration, Instant};
 
-use nidapbc_session::protocol::{decode, encode, Command, Reply};
-use nidapbc_session::under::UnderReply;
-
-use crate::driver::Polled;
+use nidapbc_session::protocol::{decode, encode};
+use nidapbc_session::stepped::{Polled, Reply, Stepped};
 
 /// A worker that has not said `Ready` within this is taken as failed.
 const START_TIMEOUT: Duration = Duration::from_secs(30);
-/// A ready trainer sends a snapshot at least every 150 ms; one silent for
-/// this long has died (a worker closed or terminated fires no event).
+/// A ready engine sends a snapshot at least every 150 ms (its heartbeat);
+/// one silent for this long has died (a worker closed or terminated fires
+/// no event).
 const SILENCE_TIMEOUT: Duration = Duration::from_secs(5);
-
-/// A reply that says the worker listens.
-pub trait ReadyReply {
-    fn is_ready(&self) -> bool;
-}
-
-impl ReadyReply for Reply {
-    fn is_ready(&self) -> bool {
-        matches!(self, Reply::Ready)
-    }
-}
-
-impl ReadyReply for UnderReply {
-    fn is_ready(&self) -> bool {
-        matches!(self, UnderReply::Ready)
-    }
-}
 
 struct Mailbox<R> {
     replies: Vec<R>,
@@ -64,12 +43,12 @@ impl<R> Default for Mailbox<R> {
     }
 }
 
-/// One worker speaking commands `C` and replies `R` (postcard bytes).
-pub struct WorkerPort<C, R> {
+/// One worker running the engine `E` (postcard bytes each way).
+pub struct WorkerPort<E: Stepped> {
     worker: web_sys::Worker,
-    mailbox: Rc<RefCell<Mailbox<R>>>,
+    mailbox: Rc<RefCell<Mailbox<Reply<E::Snapshot>>>>,
     ready: bool,
-    queued: Vec<C>,
+    queued: Vec<E::Command>,
     started: Instant,
     /// The module that starts the worker (helpers start from it too).
     script: String,
@@ -78,9 +57,10 @@ pub struct WorkerPort<C, R> {
     _on_error: Closure<dyn FnMut(web_sys::Event)>,
 }
 
-impl<C: Serialize, R: DeserializeOwned + ReadyReply + 'static> WorkerPort<C, R> {
-    /// Starts the `trainer_worker` binary as a worker named `name`.
-    pub fn start(name: &str) -> Result<Self, String> {
+impl<E: Stepped> WorkerPort<E> {
+    /// Starts the `trainer_worker` binary as the worker of `E`.
+    pub fn start() -> Result<Self, String> {
+        let name = E::NAME;
         let (base, build_id) = worker_base_and_build_id()?;
         let source = format!(
             "import init from '{base}trainer_worker.js?build={build_id}';\n\
@@ -99,14 +79,14 @@ impl<C: Serialize, R: DeserializeOwned + ReadyReply + 'static> WorkerPort<C, R> 
         let worker = web_sys::Worker::new_with_options(&script_url, &worker_options)
             .map_err(|e| format!("the browser refused the worker: {}", js_error(e)))?;
 
-        let mailbox = Rc::new(RefCell::new(Mailbox::<R>::default()));
+        let mailbox = Rc::new(RefCell::new(Mailbox::<Reply<E::Snapshot>>::default()));
         let inbox = mailbox.clone();
         let on_message = Closure::<dyn FnMut(web_sys::MessageEvent)>::new(
             move |event: web_sys::MessageEvent| {
                 let bytes = Uint8Array::new(&event.data()).to_vec();
                 let mut mailbox = inbox.borrow_mut();
                 mailbox.last_message = Some(Instant::now());
-                match decode::<R>(&bytes) {
+                match decode::<Reply<E::Snapshot>>(&bytes) {
                     Ok(reply) => mailbox.replies.push(reply),
                     Err(message) => mailbox.failure = Some(message),
                 }
@@ -136,7 +116,7 @@ impl<C: Serialize, R: DeserializeOwned + ReadyReply + 'static> WorkerPort<C, R> 
         })
     }
 
-    pub fn send(&mut self, command: C) {
+    pub fn send(&mut self, command: E::Command) {
         if self.ready {
             self.post(&command);
         } else {
@@ -145,7 +125,7 @@ impl<C: Serialize, R: DeserializeOwned + ReadyReply + 'static> WorkerPort<C, R> 
         }
     }
 
-    fn post(&mut self, command: &C) {
+    fn post(&mut self, command: &E::Command) {
         let result = encode(command).and_then(|bytes| {
             let array = Uint8Array::from(&bytes[..]);
             let transfer = Array::of1(&array.buffer());
@@ -158,10 +138,10 @@ impl<C: Serialize, R: DeserializeOwned + ReadyReply + 'static> WorkerPort<C, R> 
         }
     }
 
-    /// The replies that arrived (`Ready` taken here), and why the worker
-    /// is gone if it is; `silence` is how long a ready worker may say
-    /// nothing before it counts as dead (`None`: it may idle silently).
-    pub fn poll(&mut self, silence: Option<Duration>) -> (Vec<R>, Option<String>) {
+    /// The snapshots that arrived (`Ready` taken here), and why the worker
+    /// is gone if it is.
+    pub fn poll(&mut self) -> Polled<E::Snapshot> {
+        let silence = SILENCE_TIMEOUT;
         let (replies, failure, last_message) = {
             let mut mailbox = self.mailbox.borrow_mut();
             (
@@ -170,15 +150,16 @@ impl<C: Serialize, R: DeserializeOwned + ReadyReply + 'static> WorkerPort<C, R> 
                 mailbox.last_message,
             )
         };
-        let mut out = Vec::new();
+        let mut snapshots = Vec::new();
         for reply in replies {
-            if reply.is_ready() {
-                self.ready = true;
-                for command in std::mem::take(&mut self.queued) {
-                    self.post(&command);
+            match reply {
+                Reply::Ready => {
+                    self.ready = true;
+                    for command in std::mem::take(&mut self.queued) {
+                        self.post(&command);
+                    }
                 }
-            } else {
-                out.push(reply);
+                Reply::Snapshot(snapshot) => snapshots.push(*snapshot),
             }
         }
         let stopped = failure.or_else(|| {
@@ -187,7 +168,7 @@ impl<C: Serialize, R: DeserializeOwned + ReadyReply + 'static> WorkerPort<C, R> 
                     "it did not start within {} s",
                     START_TIMEOUT.as_secs()
                 ))
-            } else if let Some(silence) = silence.filter(|_| self.ready) {
+            } else if self.ready {
                 last_message
                     .is_some_and(|t| t.elapsed() > silence)
                     .then(|| {
@@ -200,7 +181,7 @@ impl<C: Serialize, R: DeserializeOwned + ReadyReply + 'static> WorkerPort<C, R> 
                 None
             }
         });
-        (out, stopped)
+        Polled { snapshots, stopped }
     }
 
     pub fn script(&self) -> &str {
@@ -213,45 +194,10 @@ impl<C: Serialize, R: DeserializeOwned + ReadyReply + 'static> WorkerPort<C, R> 
     }
 }
 
-impl<C, R> Drop for WorkerPort<C, R> {
+impl<E: Stepped> Drop for WorkerPort<E> {
     fn drop(&mut self) {
         self.worker.terminate();
         let _: Result<(), JsValue> = web_sys::Url::revoke_object_url(&self.script_url);
-    }
-}
-
-/// The trainer worker (the paper's plants).
-pub struct WorkerClient(WorkerPort<Command, Reply>);
-
-impl WorkerClient {
-    /// Starts the trainer worker.
-    pub fn start() -> Result<Self, String> {
-        WorkerPort::start("trainer").map(WorkerClient)
-    }
-
-    pub fn send(&mut self, command: Command) {
-        self.0.send(command);
-    }
-
-    pub fn poll(&mut self) -> Polled {
-        let (replies, stopped) = self.0.poll(Some(SILENCE_TIMEOUT));
-        let snapshots = replies
-            .into_iter()
-            .filter_map(|reply| match reply {
-                Reply::Snapshot(snapshot) => Some(*snapshot),
-                Reply::Ready => None,
-            })
-            .collect();
-        Polled { snapshots, stopped }
-    }
-
-    pub fn script(&self) -> &str {
-        self.0.script()
-    }
-
-    /// Whether the worker has said it is ready.
-    pub fn is_ready(&self) -> bool {
-        self.0.is_ready()
     }
 }
 

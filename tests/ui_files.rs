@@ -74,7 +74,7 @@ fn export_then_import_gives_identical_outputs() {
         .last_export
         .clone()
         .expect("export produced a document");
-    let model = weights::from_json(&exported).expect("the export is a valid SPEC §8 file");
+    let model = weights::full::from_json(&exported).expect("the export is a valid SPEC §8 file");
     assert_eq!(model.system.name(), "pendulum");
     // The native save dialog opened with a default file name.
     assert!(harness.query_by_label("Save").is_some());
@@ -117,10 +117,10 @@ fn export_then_import_gives_identical_outputs() {
         .last_export
         .clone()
         .expect("export");
-    let reimported = weights::from_json(&again).expect("valid");
+    let reimported = weights::full::from_json(&again).expect("valid");
     assert_eq!(
         reimported.theta,
-        weights::from_json(&exported).expect("valid").theta
+        weights::full::from_json(&exported).expect("valid").theta
     );
 }
 

@@ -9,8 +9,8 @@ use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use nidapbc_explorer::lessons::LESSONS;
 use nidapbc_explorer::share::{lesson_fragment, lesson_from_fragment};
-use nidapbc_explorer::slice::{MapKind, Slice};
 use nidapbc_explorer::{ExplorerApp, ExplorerState, Settings};
+use nidapbc_session::slice::{MapKind, Slice};
 
 /// Frames of training where a lesson's loss must fall (4 ms each).
 const TRAINING_FRAMES: usize = 40;

@@ -69,7 +69,8 @@ fn presets_switch_while_the_thread_trains() {
         Some(-0.5)
     );
     let status: serde_json::Value =
-        serde_json::from_str(&state.status_json()).expect("status is JSON");
+        serde_json::from_str(&nidapbc_explorer::status::status_json(&state))
+            .expect("status is JSON");
     assert_eq!(status["training_on"], "thread");
 }
 
@@ -107,8 +108,8 @@ fn the_underactuated_engine_runs_on_its_thread_too() {
     harness.run_steps(1);
     let under = |s: &ExplorerState| {
         s.session
-            .under
-            .as_ref()
+            .mode
+            .under()
             .map(|u| (u.place_label(), u.check_passed()))
     };
     assert_eq!(under(&harness.state().state).map(|u| u.0), Some("thread"));
@@ -123,7 +124,7 @@ fn the_underactuated_engine_runs_on_its_thread_too() {
     }
     assert_eq!(under(&harness.state().state).and_then(|u| u.1), Some(true));
     let state = &harness.state().state;
-    let wheel = state.session.under.as_ref().expect("open");
+    let wheel = state.session.mode.under().expect("open");
     // The frame did no training: the thread did.
     assert_eq!(wheel.train_ms, 0.0);
     assert!(wheel.model.is_some(), "the model crossed from the thread");

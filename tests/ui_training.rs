@@ -5,7 +5,7 @@ mod common;
 use common::{harness, paused, steps, total_loss, trainer};
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
-use nidapbc_core::train::trainer::Optimizer;
+use nidapbc_core::train::config::Optimizer;
 use nidapbc_explorer::{ExplorerApp, Settings};
 
 fn slider<'h>(harness: &'h Harness<'_, ExplorerApp>, label: &'h str) -> egui_kittest::Node<'h> {
@@ -91,7 +91,8 @@ fn presets_switch_system_and_design() {
     assert_eq!(state.settings.design.c, 0.15);
     assert_eq!(state.settings.design.j1[(1, 1)], 1.0);
     let status: serde_json::Value =
-        serde_json::from_str(&state.status_json()).expect("status is JSON");
+        serde_json::from_str(&nidapbc_explorer::status::status_json(&state))
+            .expect("status is JSON");
     assert_eq!(status["system"], "double_pendulum");
     assert!(status["loss"]["total"].as_f64().is_some());
     for key in ["steps", "elapsed_s", "fps", "design"] {
@@ -257,13 +258,30 @@ fn the_torque_limit_control_saturates_both_runs() {
     // A limit the pendulum needs more than: every recorded torque sits
     // within it, and some on it.
     harness.state_mut().state.set_torque_limit(Some(2.0));
+    // The neural pendulum moves once a live check has judged its model
+    // (here the untrained one: training is paused).
+    let start = std::time::Instant::now();
+    while harness
+        .state()
+        .state
+        .session
+        .animation
+        .checked_at_step
+        .is_none()
+    {
+        harness.state_mut().state.tick(0.0);
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(60),
+            "a live check of the paused model arrives"
+        );
+    }
     harness.state_mut().state.restart_animation();
     for _ in 0..30 {
         harness.state_mut().state.tick(0.05);
     }
     let animation = &harness.state().state.session.animation;
     for run in [&animation.neural, &animation.baseline] {
-        assert!(run.samples.len() > 5);
+        assert!(run.samples.len() > 5, "both runs recorded samples");
         for sample in &run.samples {
             assert!(
                 sample.u.iter().all(|u| u.abs() <= 2.0 + 1e-12),
@@ -283,7 +301,7 @@ fn the_torque_limit_control_saturates_both_runs() {
 
 #[test]
 fn the_basin_view_and_the_region_estimate_reach_the_state() {
-    use nidapbc_explorer::slice::MapKind;
+    use nidapbc_session::slice::MapKind;
     let mut harness = harness(paused());
     harness.run_steps(1);
     harness.get_by_label("torque limit").click();

@@ -19,13 +19,16 @@ fn under<'h>(harness: &'h Harness<'_, ExplorerApp>) -> &'h UnderExplorer {
         .state()
         .state
         .session
-        .under
-        .as_ref()
+        .mode
+        .under()
         .expect("the underactuated mode is open")
 }
 
 fn status(harness: &Harness<'_, ExplorerApp>) -> serde_json::Value {
-    serde_json::from_str(&harness.state().state.status_json()).expect("status JSON")
+    serde_json::from_str(&nidapbc_explorer::status::status_json(
+        &harness.state().state,
+    ))
+    .expect("status JSON")
 }
 
 #[test]
@@ -128,7 +131,7 @@ fn the_underactuated_plants_train_from_their_presets() {
 
     harness.get_by_label("Back to the paper's plants").click();
     harness.run_steps(2);
-    assert!(harness.state().state.session.under.is_none());
+    assert!(harness.state().state.session.mode.under().is_none());
     assert!(harness.query_by_label("Pendulum, J1 = -0.5").is_some());
 }
 

@@ -7,7 +7,8 @@
 use egui::{Color32, Painter, Pos2, Rect, Stroke, Ui, Vec2};
 use egui_plot::{Line, LineStyle, Plot, PlotPoints};
 
-use nidapbc_core::under::model::Controller;
+use nidapbc_core::closed_loop::Controller;
+use nidapbc_core::under::model::controller_label;
 use nidapbc_core::under::plant::UnderPlant;
 
 use super::super::widgets::outline_plot;
@@ -170,6 +171,24 @@ pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnim
         "t = {:.1} s · drag to set a start at rest (the beam: tilt it, or move the ball)",
         loop_state.t_s
     ));
+    let start = loop_state
+        .x0
+        .iter()
+        .map(|v| format!("{v:.2}"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let which = match (loop_state.checked, under.check_passed()) {
+        (true, Some(true)) => "neural: the checked model (check passed)",
+        (true, _) => "neural: the checked model (check not passed)",
+        (false, _) => "neural: waits for the solved check of the trained model",
+    };
+    ui.small(format!(
+        "{which} · from x0 = ({start}) · loops after {:.0} s, the check's horizon",
+        loop_state.loop_after_s
+    ))
+    .on_hover_text(
+        "The neural plant is the model the solved check judged, at the check's step (0.01 s): what the diagnostics say holds for what moves here",
+    );
     if let Some(message) = &loop_state.message {
         ui.colored_label(Color32::from_rgb(255, 160, 90), message);
     }
@@ -259,14 +278,14 @@ pub fn time_plots_ui(ui: &mut Ui, under: &UnderExplorer) {
                         .allow_drag(false)
                         .allow_zoom(false)
                         .show(ui, |plot_ui| {
-                            for controller in [Controller::Neural, Controller::Analytic] {
+                            for controller in [Controller::Neural, Controller::Baseline] {
                                 let run = under.closed_loop.run(controller);
                                 let points: PlotPoints =
                                     run.samples.iter().map(|s| [s.t_s, pick(s)]).collect();
-                                let line = Line::new(controller.label(), points);
+                                let line = Line::new(controller_label(controller), points);
                                 plot_ui.line(match controller {
                                     Controller::Neural => line.color(NEURAL_COLOR),
-                                    Controller::Analytic => {
+                                    Controller::Baseline => {
                                         line.color(ANALYTIC_COLOR).style(LineStyle::dashed_loose())
                                     }
                                 });

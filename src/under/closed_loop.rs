@@ -1,14 +1,17 @@
 //! The live closed loop of an underactuated plant: the real plant under
 //! the neural controller and under the analytic IDA-PBC baseline, from the
-//! same state, stepped in real time with the core's RK4 and restarted
-//! together. No drawing here (that is `animation`).
+//! same state, stepped in real time with the core's RK4 at the check's
+//! step and restarted together. The neural controller is the model the
+//! solved check judged: until a check has, the neural plant waits where it
+//! starts. No drawing here (that is `animation`).
 
 use nalgebra::DVector;
 
+use nidapbc_core::closed_loop::Controller;
 use nidapbc_core::sim::{is_blown_up, rk4_step};
-use nidapbc_core::under::model::{Controller, UnderEvaluator, UnderModel};
+use nidapbc_core::under::model::{controller_label, UnderEvaluator, UnderModel};
 
-/// Integration step, s.
+/// Integration step, s: the solved check's.
 pub const DT_S: f64 = 0.01;
 /// Most RK4 steps per frame: a slow frame does not stall the next.
 const MAX_STEPS_PER_FRAME: usize = 12;
@@ -60,6 +63,8 @@ pub struct UnderClosedLoop {
     pub message: Option<String>,
     /// Both restart from `x0` after this long, s (0: never).
     pub loop_after_s: f64,
+    /// The neural run is the model the check judged (else it waits).
+    pub checked: bool,
     model: Option<UnderModel>,
     evaluator: UnderEvaluator,
     step_accumulator_s: f64,
@@ -77,11 +82,31 @@ impl UnderClosedLoop {
         closed_loop
     }
 
-    /// The neural controller picks up `model` (the analytic one follows its
-    /// design); the runs go on from where they are.
-    pub fn set_model(&mut self, model: UnderModel) {
+    /// The plant and design of a new run (the analytic controller follows
+    /// them): the first model of a run starts the analytic plant; the
+    /// neural one waits for the check.
+    pub fn set_baseline_model(&mut self, model: &UnderModel) {
+        if self.model.is_none() {
+            self.evaluator = model.evaluator();
+            self.model = Some(model.clone());
+            self.restart();
+        }
+    }
+
+    /// The model the check judged: both restart from `x0` with it.
+    pub fn show_checked(&mut self, model: &UnderModel) {
         self.evaluator = model.evaluator();
-        self.model = Some(model);
+        self.model = Some(model.clone());
+        self.checked = true;
+        self.message = None;
+        self.restart();
+    }
+
+    /// A new run: no model yet (its first one starts the analytic plant).
+    pub fn forget_models(&mut self) {
+        self.model = None;
+        self.checked = false;
+        self.restart();
     }
 
     /// Both runs from `x0`.
@@ -122,7 +147,10 @@ impl UnderClosedLoop {
 
     fn record(&mut self) {
         let t_s = self.t_s;
-        for controller in [Controller::Neural, Controller::Analytic] {
+        for controller in [Controller::Neural, Controller::Baseline] {
+            if controller == Controller::Neural && !self.checked {
+                continue;
+            }
             let x = self.run(controller).x.clone();
             if x.len() != 4 {
                 continue;
@@ -145,19 +173,22 @@ impl UnderClosedLoop {
     pub fn run(&self, controller: Controller) -> &UnderRun {
         match controller {
             Controller::Neural => &self.neural,
-            Controller::Analytic => &self.analytic,
+            Controller::Baseline => &self.analytic,
         }
     }
 
     fn run_mut(&mut self, controller: Controller) -> &mut UnderRun {
         match controller {
             Controller::Neural => &mut self.neural,
-            Controller::Analytic => &mut self.analytic,
+            Controller::Baseline => &mut self.analytic,
         }
     }
 
     /// One RK4 step of one run; false if it blew up.
     fn step(&mut self, controller: Controller) -> bool {
+        if controller == Controller::Neural && !self.checked {
+            return true;
+        }
         let Some(model) = self.model.take() else {
             return true;
         };
@@ -190,11 +221,11 @@ impl UnderClosedLoop {
         let steps = ((self.step_accumulator_s / DT_S) as usize).min(MAX_STEPS_PER_FRAME);
         self.step_accumulator_s = (self.step_accumulator_s - steps as f64 * DT_S).min(2.0 * DT_S);
         for _ in 0..steps {
-            for controller in [Controller::Neural, Controller::Analytic] {
+            for controller in [Controller::Neural, Controller::Baseline] {
                 if !self.step(controller) {
                     self.message = Some(format!(
                         "the {} closed loop blew up at t = {:.1} s: both restarted from the start",
-                        controller.label(),
+                        controller_label(controller),
                         self.t_s
                     ));
                     self.restart();
@@ -228,7 +259,7 @@ mod tests {
         let trainer =
             UnderTrainer::new(plant, design, config).expect("the default design is valid");
         let mut closed_loop = UnderClosedLoop::new(x0, 0.0);
-        closed_loop.set_model(trainer.model());
+        closed_loop.show_checked(&trainer.model());
         closed_loop
     }
 

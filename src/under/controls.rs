@@ -57,7 +57,7 @@ pub fn controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
         "Two degrees of freedom, one motor: the matching equations become PDEs (Method, section 9)",
         "",
     );
-    let Some(under) = state.session.under.as_mut() else {
+    let Some(under) = state.session.mode.under_mut() else {
         return;
     };
     ui.separator();

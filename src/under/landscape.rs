@@ -7,7 +7,7 @@ use egui_plot::{HoverPosition, MarkerShape, Plot, PlotImage, PlotPoint, Points};
 
 use super::super::landscape_panel::{magma, viridis};
 use super::super::widgets::outline_plot;
-use nidapbc_core::under::check::UnderCheckReport;
+use nidapbc_core::check::under::UnderCheckReport;
 
 use super::maps::UnderMaps;
 use super::UnderExplorer;

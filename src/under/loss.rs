@@ -4,7 +4,7 @@
 use egui::{Color32, Ui};
 use egui_plot::{Legend, Line, Plot, PlotPoints};
 
-use nidapbc_core::under::train::UnderTerms;
+use nidapbc_core::under::model::UnderTerms;
 
 use super::super::widgets::outline_plot;
 use super::UnderExplorer;

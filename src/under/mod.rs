@@ -5,43 +5,37 @@
 //! the panels are `controls`, `loss`, `landscape`, `animation`,
 //! `diagnostics`, laid out by `layout`.
 //!
-//! Training runs where the paper's does: in a Web Worker in the browser, on
-//! a thread natively, in the frame in the UI tests ([`driver`]); the
-//! engine (`nidapbc_session::under`) trains, then runs the solved check in
-//! pieces, and the views read its snapshots.
+//! Training runs where the paper's does, behind the same driver
+//! (`crate::driver`): in a Web Worker in the browser, on a thread natively,
+//! in the frame in the UI tests; the engine (`nidapbc_session::under`)
+//! trains, then runs the solved check in pieces, and the views read its
+//! snapshots. The animation runs the model the check judged.
 
 pub mod animation;
 pub mod closed_loop;
 pub mod controls;
 pub mod diagnostics;
-pub mod driver;
 pub mod landscape;
-pub mod layout;
 pub mod loss;
 pub mod maps;
 
 use web_time::{Duration, Instant};
 
-use nidapbc_core::under::check::UnderCheckReport;
+use nidapbc_core::check::under::{UnderCheckConfig, UnderCheckReport};
 use nidapbc_core::under::design::UnderDesign;
-use nidapbc_core::under::file;
 use nidapbc_core::under::model::UnderModel;
 use nidapbc_core::under::plant::UnderPlant;
 use nidapbc_core::under::train::{UnderHistoryPoint, UnderTrainConfig};
-use nidapbc_session::under::{UnderCommand, UnderSnapshot};
+use nidapbc_core::weights::under as file;
+use nidapbc_session::under::{UnderCommand, UnderEngine, UnderSnapshot};
 
 use self::closed_loop::UnderClosedLoop;
-use self::driver::UnderDriver;
 use self::maps::UnderMaps;
-use super::notices::Level;
-use super::presets::UnderPreset;
-use super::state::ExplorerState;
+use crate::driver::{Driver, Place};
 
 /// The engine's work per frame when it runs in the frame, ms (at least one
 /// iteration runs).
 pub const TRAIN_BUDGET_MS: f64 = 6.0;
-/// The animation restarts by itself after this long, s.
-const LOOP_AFTER_S: f64 = 30.0;
 
 /// A finished check and the training iteration it checked.
 pub struct CheckedReport {
@@ -60,7 +54,7 @@ pub struct UnderExplorer {
     /// Why the draft is not what trains.
     pub design_error: Option<String>,
     /// Where the engine runs.
-    pub driver: UnderDriver,
+    pub driver: Driver<UnderEngine>,
     /// The run the engine is on (snapshots of older ones are dropped).
     pub generation: u64,
     /// The engine's last snapshot of this run (its model taken out).
@@ -95,7 +89,7 @@ pub fn display_text(text: &str) -> String {
 }
 
 /// The animation's start for each plant: a wide swing of the pendulum, the
-/// ball off centre.
+/// ball off centre (both among the solved check's initial states).
 pub fn default_start(plant: &UnderPlant) -> Vec<f64> {
     match plant {
         UnderPlant::InertiaWheel(_) => vec![1.5, 0.0, 0.0, 0.0],
@@ -106,16 +100,18 @@ pub fn default_start(plant: &UnderPlant) -> Vec<f64> {
 impl UnderExplorer {
     /// A plant at its default design, training from the seed in the frame.
     pub fn new(plant: UnderPlant) -> Self {
-        Self::with_driver(plant, UnderDriver::default())
+        Self::with_driver(plant, Driver::default())
     }
 
-    /// The same, the engine in `driver`.
-    pub fn with_driver(plant: UnderPlant, driver: UnderDriver) -> Self {
+    /// The same, the engine in `driver`. The animation loops over the
+    /// check's horizon, so that it shows what the check judged.
+    pub fn with_driver(plant: UnderPlant, driver: Driver<UnderEngine>) -> Self {
         let design = UnderDesign::default_for(&plant);
+        let horizon_s = UnderCheckConfig::default_for(&plant).sim.t_end_s;
         let mut explorer = Self {
             draft_plant: plant.clone(),
             draft_design: design.clone(),
-            closed_loop: UnderClosedLoop::new(default_start(&plant), LOOP_AFTER_S),
+            closed_loop: UnderClosedLoop::new(default_start(&plant), horizon_s),
             plant,
             design,
             design_error: None,
@@ -178,7 +174,8 @@ impl UnderExplorer {
         self.report = None;
         self.seconds_to_pass = None;
         self.run_started = Instant::now();
-        self.closed_loop.restart();
+        self.closed_loop.forget_models();
+        self.closed_loop.loop_after_s = UnderCheckConfig::default_for(&self.plant).sim.t_end_s;
     }
 
     pub fn set_running(&mut self, running: bool) {
@@ -231,14 +228,15 @@ impl UnderExplorer {
         self.snapshot.check_progress
     }
 
-    /// A model from the engine becomes what the views show.
+    /// A model from the engine becomes what the maps and the loss show
+    /// (the animation waits for the check's).
     fn take_model(&mut self, model: UnderModel, maps: Option<UnderMaps>) {
         self.model_version += 1;
         self.maps = maps.map(|maps| UnderMaps {
             version: self.model_version,
             ..maps
         });
-        self.closed_loop.set_model(model.clone());
+        self.closed_loop.set_baseline_model(&model);
         self.model = Some(model);
     }
 
@@ -246,27 +244,23 @@ impl UnderExplorer {
     /// within the budget first), then the animation.
     pub fn tick(&mut self, frame_dt_s: f64) {
         let start = Instant::now();
-        let polled = self
-            .driver
-            .poll(Duration::from_secs_f64(TRAIN_BUDGET_MS / 1000.0));
-        if self.driver.place() == crate::driver::Place::Frame {
+        let budget = Duration::from_secs_f64(TRAIN_BUDGET_MS / 1000.0);
+        self.driver.work_in_frame(budget, Duration::ZERO);
+        let polled = self.driver.poll();
+        if self.driver.place() == Place::Frame {
             self.train_ms = start.elapsed().as_secs_f64() * 1000.0;
         }
-        match polled {
-            Ok(snapshots) => {
-                for snapshot in snapshots {
-                    self.receive(snapshot);
-                }
-            }
-            Err(reason) => {
-                // The thread or worker is gone: the frame takes over, from
-                // the seed (deterministic: the same run again).
-                self.driver_notice = Some(format!(
-                    "Training moved to the main thread: the underactuated engine stopped ({reason})"
-                ));
-                self.driver = UnderDriver::default();
-                self.restart_training();
-            }
+        for snapshot in polled.snapshots {
+            self.receive(snapshot);
+        }
+        if let Some(reason) = polled.stopped {
+            // The thread or worker is gone: the frame takes over, from the
+            // seed (deterministic: the same run again).
+            self.driver_notice = Some(format!(
+                "Training moved to the main thread: the underactuated engine stopped ({reason})"
+            ));
+            self.driver = Driver::default();
+            self.restart_training();
         }
         self.closed_loop.advance(frame_dt_s);
     }
@@ -293,6 +287,10 @@ impl UnderExplorer {
                     report,
                     at_iteration: snapshot.iterations,
                 });
+                // The check judged the final model, the one on screen.
+                if let Some(model) = &self.model {
+                    self.closed_loop.show_checked(model);
+                }
             }
         }
         if let Some(error) = &snapshot.error {
@@ -309,11 +307,17 @@ impl UnderExplorer {
     /// The engine moves to a thread or worker and trains this design again
     /// from the seed (the same run: training is deterministic).
     pub fn move_off_ui_thread(&mut self) {
-        let (driver, notice) = UnderDriver::off_ui_thread();
-        self.driver = driver;
-        self.driver_notice = notice.map(|reason| {
-            format!("Training stays on the main thread: the underactuated engine could not start ({reason})")
-        });
+        match Driver::start(Place::off_ui_thread()) {
+            Ok(driver) => {
+                self.driver = driver;
+                self.driver_notice = None;
+            }
+            Err(reason) => {
+                self.driver_notice = Some(format!(
+                    "Training stays on the main thread: the underactuated engine could not start ({reason})"
+                ));
+            }
+        }
         self.restart_training();
     }
 
@@ -342,49 +346,6 @@ impl UnderExplorer {
     }
 }
 
-impl ExplorerState {
-    /// Opens the underactuated mode on `preset`'s plant. The paper's
-    /// session pauses and stays as it is for [`Self::close_underactuated`].
-    pub fn open_underactuated(&mut self, preset: &UnderPreset) {
-        let paper_was_running = match &self.session.under {
-            Some(under) => under.paper_was_running,
-            None => self.settings.running,
-        };
-        if self.settings.running {
-            self.set_running(false);
-        }
-        // The engine runs where the paper's does: a worker or a thread
-        // once the app runs them, the frame in the UI tests. Switching
-        // plants keeps the one already started.
-        let (driver, notice) = match self.session.under.take() {
-            Some(old) => (old.driver, None),
-            None if self.session.driver.place() != crate::driver::Place::Frame => {
-                UnderDriver::off_ui_thread()
-            }
-            None => (UnderDriver::default(), None),
-        };
-        let mut under = UnderExplorer::with_driver(preset.plant(), driver);
-        under.paper_was_running = paper_was_running;
-        if let Some(reason) = notice {
-            self.notice(
-                Level::Error,
-                format!("The underactuated engine runs on the main thread: {reason}"),
-            );
-        }
-        self.session.under = Some(under);
-        self.notice(Level::Info, format!("Preset: {}", preset.label));
-    }
-
-    /// Back to the paper's plants, training again if they were.
-    pub fn close_underactuated(&mut self) {
-        if let Some(under) = self.session.under.take() {
-            if under.paper_was_running {
-                self.set_running(true);
-            }
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use nidapbc_core::under::design::UnderDesignError;
@@ -402,7 +363,8 @@ mod tests {
             include_str!("landscape.rs"),
             include_str!("animation.rs"),
             include_str!("diagnostics.rs"),
-            include_str!("layout.rs"),
+            include_str!("../layout.rs"),
+            include_str!("../mode.rs"),
         ];
         let code: Vec<&str> = sources
             .iter()

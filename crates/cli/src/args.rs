@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use nidapbc_core::design::{Design, ResidualPoints};
 use nidapbc_core::limits;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::{Optimizer, Schedule, TrainConfig};
+use nidapbc_core::train::config::{Optimizer, Schedule, TrainConfig};
 use nidapbc_core::under::plant::UnderPlant;
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]

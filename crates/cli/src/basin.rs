@@ -1,52 +1,55 @@
-//! `nidapbc basin`: the basins of attraction of a trained file, neural
-//! against baseline, over a slice of Ω, as a PNG and a CSV.
+//! `nidapbc basin`: the basins of attraction of a trained file of either
+//! family, neural against baseline, over a slice of Ω, as a PNG and a CSV.
 
 use std::io::Write;
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 
-use nidapbc_core::basin::{basin_map, BasinConfig, BasinMap};
+use nidapbc_core::basin::{BasinConfig, BasinMap};
+use nidapbc_core::family::{AnyModel, Family};
 use nidapbc_core::limits;
-use nidapbc_core::model::TrainedModel;
 
-use crate::figures::write_basin_png;
+use crate::figures::basin::write_basin_png;
 
 /// The slices `--slice` accepts, and their axes in the state `(q, p)`.
-pub fn slice_axes(name: &str, dof: usize) -> Result<(usize, usize)> {
+pub fn slice_axes(name: &str, dof: usize, plant: &str) -> Result<(usize, usize)> {
     match (name, dof) {
         ("qp", 1) => Ok((0, 1)),
         ("q1q2", 2) => Ok((0, 1)),
         ("q1p1", 2) => Ok((0, 2)),
         ("q2p2", 2) => Ok((1, 3)),
         _ => bail!(
-            "--slice {name}: for the {} the slices are {}",
-            if dof == 1 {
-                "pendulum"
-            } else {
-                "double pendulum"
-            },
+            "--slice {name}: for the {plant} the slices are {}",
             if dof == 1 { "qp" } else { "q1q2, q1p1, q2p2" }
         ),
     }
 }
 
-fn axis_name(index: usize, dof: usize) -> String {
-    let (kind, joint, unit) = if index < dof {
-        ("q", index, "rad")
+/// An axis's name, with its unit where every plant of the family shares
+/// it (the paper's joints are angles; the underactuated plants mix
+/// positions and angles).
+fn axis_name(index: usize, dof: usize, family: Family) -> String {
+    let (kind, joint) = if index < dof {
+        ("q", index)
     } else {
-        ("p", index - dof, "N·m·s")
+        ("p", index - dof)
+    };
+    let unit = match (family, kind) {
+        (Family::FullyActuated, "q") => " (rad)",
+        (Family::FullyActuated, _) => " (N·m·s)",
+        (Family::Underactuated, _) => "",
     };
     if dof == 1 {
-        format!("{kind} ({unit})")
+        format!("{kind}{unit}")
     } else {
-        format!("{kind}{} ({unit})", joint + 1)
+        format!("{kind}{}{unit}", joint + 1)
     }
 }
 
 /// Computes the basins and writes `out` (PNG) and, if given, `csv`.
 pub fn basin_to_files(
-    model: &TrainedModel,
+    model: &AnyModel,
     slice: Option<&str>,
     grid: usize,
     t_end: f64,
@@ -54,8 +57,13 @@ pub fn basin_to_files(
     out: &Path,
     csv: Option<&Path>,
 ) -> Result<BasinMap> {
-    let dof = model.dof();
-    let axes = slice_axes(slice.unwrap_or(if dof == 1 { "qp" } else { "q1q2" }), dof)?;
+    let dof = model.state_dim() / 2;
+    let title = model.title().to_lowercase();
+    let axes = slice_axes(
+        slice.unwrap_or(if dof == 1 { "qp" } else { "q1q2" }),
+        dof,
+        &title,
+    )?;
     if grid < 2 {
         bail!("--grid must be at least 2 (got {grid})");
     }
@@ -70,11 +78,15 @@ pub fn basin_to_files(
         }
     }
     config.sim.torque_limit = torque_limit;
-    let map = basin_map(model, &config);
-    let x_star = model.design.x_star();
+    let map = model.basin_map(&config);
+    let x_star = model.x_star();
+    let family = model.family();
     write_basin_png(
         &map,
-        (&axis_name(axes.0, dof), &axis_name(axes.1, dof)),
+        (
+            &axis_name(axes.0, dof, family),
+            &axis_name(axes.1, dof, family),
+        ),
         t_end,
         (x_star[axes.0], x_star[axes.1]),
         out,

@@ -8,7 +8,7 @@ use nidapbc_core::bench::{
 };
 use nidapbc_core::plant::System;
 use nidapbc_core::solve::CheckCadence;
-use nidapbc_core::train::trainer::Optimizer;
+use nidapbc_core::train::config::Optimizer;
 use serde::Serialize;
 
 /// A double-precision FMA peak and how it was derived.

@@ -9,4 +9,3 @@ pub mod bench_table;
 pub mod figures;
 pub mod simulate;
 pub mod under;
-pub mod under_figures;

@@ -9,15 +9,12 @@ use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use web_time::{Duration, Instant};
 
-use nidapbc_core::check::{check, CheckConfig};
 use nidapbc_core::design::ValidDesign;
+use nidapbc_core::family::AnyModel;
 use nidapbc_core::limits;
-use nidapbc_core::model::TrainedModel;
-use nidapbc_core::region::{region_estimate, RegionConfig};
 use nidapbc_core::solve::{train_until_solved, CheckCadence};
 use nidapbc_core::train::trainer::Trainer;
-use nidapbc_core::under::model::UnderModel;
-use nidapbc_core::weights::{self, AnyModel};
+use nidapbc_core::weights;
 
 use nidapbc::args::{setup_from_args, TrainArgs};
 use nidapbc::{bench_table, figures, simulate};
@@ -48,8 +45,9 @@ enum Command {
         /// solved check's set of initial states.
         #[arg(long, allow_hyphen_values = true)]
         x0: Option<String>,
-        /// Simulated time, s (default: 20 for the pendulum, 30 for the
-        /// double pendulum).
+        /// Simulated time, s (default: the solved check's horizon: 20 for
+        /// the pendulum, 30 for the double pendulum, 60 for the
+        /// inertia-wheel pendulum, 40 for the ball and beam).
         #[arg(long, allow_negative_numbers = true)]
         t_end: Option<f64>,
         /// RK4 time step, s.
@@ -89,7 +87,7 @@ enum Command {
         /// States, one per line: q…, p… separated by commas (rad, kg·m²/s).
         #[arg(long)]
         states: PathBuf,
-        /// The CSV file to write: h_d, dh_d_dx1…dh_d_dx2n, u1…un per state.
+        /// The CSV file to write: h_d, dh_d_dx1…dh_d_dx2n, u1…um per state.
         #[arg(long)]
         out: PathBuf,
     },
@@ -100,17 +98,18 @@ enum Command {
         /// The weights file (neural-ida-pbc JSON).
         #[arg(long)]
         weights: PathBuf,
-        /// The slice: qp (pendulum); q1q2 (at p = 0), q1p1, q2p2 (double
-        /// pendulum; the other coordinates at x*). Default: qp or q1q2.
+        /// The slice: qp (pendulum); q1q2 (at p = 0), q1p1, q2p2 (plants
+        /// with two coordinates; the others at x*). Default: qp or q1q2.
         #[arg(long)]
         slice: Option<String>,
         /// Grid points per axis.
         #[arg(long, default_value_t = 41)]
         grid: usize,
         /// Horizon of every run, s; a run reaches x* if it stays within
-        /// 0.01 of it to the end.
-        #[arg(long, allow_negative_numbers = true, default_value_t = 20.0)]
-        t_end: f64,
+        /// 0.01 of it to the end (default: 20, or the solved check's
+        /// horizon for an underactuated plant: 60 wheel, 40 ball and beam).
+        #[arg(long, allow_negative_numbers = true)]
+        t_end: Option<f64>,
         /// Symmetric torque limit on every joint, N·m (default: none).
         #[arg(long, allow_negative_numbers = true)]
         torque_limit: Option<f64>,
@@ -122,7 +121,8 @@ enum Command {
         #[arg(long)]
         csv: Option<PathBuf>,
     },
-    /// Write the paper's figures (PNG and SVG) for a trained file.
+    /// Write the figures (PNG and SVG) of a trained file: the paper's for
+    /// its plants, V_d maps and trajectories for an underactuated one.
     Figures {
         /// The weights file (neural-ida-pbc JSON) to draw.
         #[arg(long)]
@@ -193,7 +193,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             torque_limit,
             out,
         } => {
-            let model = read_weights(&weights)?;
+            let model = read_any_weights(&weights)?;
             simulate::simulate_to_csv(&model, x0.as_deref(), t_end, dt, torque_limit, &out)?;
             Ok(ExitCode::SUCCESS)
         }
@@ -220,7 +220,11 @@ fn run(cli: Cli) -> Result<ExitCode> {
             out,
             csv,
         } => {
-            let model = read_weights(&weights)?;
+            let model = read_any_weights(&weights)?;
+            let t_end = t_end.unwrap_or(match model {
+                AnyModel::Full(_) => 20.0,
+                AnyModel::Under(_) => model.check_sim().t_end_s,
+            });
             let map = nidapbc::basin::basin_to_files(
                 &model,
                 slice.as_deref(),
@@ -244,7 +248,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let model = match read_any_weights(&weights)? {
                 AnyModel::Full(model) => *model,
                 AnyModel::Under(model) => {
-                    let written = nidapbc::under_figures::write_figures(&model, &out)?;
+                    let written = nidapbc::figures::under::write_figures(&model, &out)?;
                     let list: Vec<String> =
                         written.iter().map(|p| p.display().to_string()).collect();
                     print_stdout(&list.join("\n"));
@@ -308,8 +312,8 @@ fn gui(_status_log: Option<PathBuf>) -> Result<ExitCode> {
 
 /// `nidapbc eval`: `H_d`, `∇H_d` and `u(x)` at each state of a CSV file.
 fn eval(weights: &PathBuf, states: &PathBuf, out: &PathBuf) -> Result<()> {
-    let model = read_weights(weights)?;
-    let d = 2 * model.dof();
+    let model = read_any_weights(weights)?;
+    let d = model.state_dim();
     let size = std::fs::metadata(states)
         .with_context(|| format!("cannot read {}", states.display()))?
         .len();
@@ -322,12 +326,11 @@ fn eval(weights: &PathBuf, states: &PathBuf, out: &PathBuf) -> Result<()> {
     }
     let text = std::fs::read_to_string(states)
         .with_context(|| format!("cannot read {}", states.display()))?;
-    let mut evaluator = model.evaluator();
     let mut csv = String::from("h_d");
     for j in 1..=d {
         csv.push_str(&format!(",dh_d_dx{j}"));
     }
-    for i in 1..=model.dof() {
+    for i in 1..=model.input_count() {
         csv.push_str(&format!(",u{i}"));
     }
     csv.push('\n');
@@ -348,29 +351,16 @@ fn eval(weights: &PathBuf, states: &PathBuf, out: &PathBuf) -> Result<()> {
                 number + 1
             );
         };
-        let energy = evaluator.desired_energy(&x);
-        let u = evaluator.control_from_grad(&x, &energy.h_d_grad);
-        let values: Vec<String> = std::iter::once(energy.h_d)
-            .chain(energy.h_d_grad.iter().copied())
-            .chain(u.iter().copied())
+        let evaluation = model.evaluate(&x);
+        let values: Vec<String> = std::iter::once(evaluation.h_d)
+            .chain(evaluation.h_d_grad.iter().copied())
+            .chain(evaluation.u.iter().copied())
             .map(|v| v.to_string())
             .collect();
         csv.push_str(&values.join(","));
         csv.push('\n');
     }
     std::fs::write(out, csv).with_context(|| format!("cannot write {}", out.display()))
-}
-
-fn read_weights(path: &PathBuf) -> Result<TrainedModel> {
-    match read_any_weights(path)? {
-        AnyModel::Full(model) => Ok(*model),
-        AnyModel::Under(model) => bail!(
-            "{} holds an underactuated model ({}): this command covers the paper's plants; \
-             `nidapbc check` and `nidapbc figures` read both",
-            path.display(),
-            model.plant.title()
-        ),
-    }
 }
 
 fn read_any_weights(path: &PathBuf) -> Result<AnyModel> {
@@ -380,47 +370,25 @@ fn read_any_weights(path: &PathBuf) -> Result<AnyModel> {
         .with_context(|| format!("{} is not a usable weights file", path.display()))
 }
 
-/// `nidapbc check` of an underactuated model (SPEC §9's "solved").
-fn under_check_command(model: &UnderModel, json: bool) -> Result<ExitCode> {
-    let report = nidapbc::under::check_report(model);
-    let mut text = format!(
-        "{} (underactuated, SPEC §9)\n{}",
-        model.plant.title(),
-        report.lines().join("\n")
-    );
-    if json {
-        text.push('\n');
-        text.push_str(&serde_json::to_string(&report)?);
-    }
-    print_stdout(&text);
-    Ok(if report.passed {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
-}
-
-/// Refuses an output path whose folder does not exist before any work is
-/// done (a long run should not end in "cannot write").
-/// `nidapbc check`: the solved check, then the region estimate.
+/// `nidapbc check`: the solved check of either family, then the Lyapunov
+/// region estimate.
 fn check_command(
     weights: &PathBuf,
     json: bool,
     torque_limit: Option<f64>,
     no_region: bool,
 ) -> Result<ExitCode> {
-    let model = match read_any_weights(weights)? {
-        AnyModel::Full(model) => *model,
-        AnyModel::Under(model) => return under_check_command(&model, json),
+    let model = read_any_weights(weights)?;
+    let report = model.check();
+    let mut text = match &model {
+        AnyModel::Full(_) => String::new(),
+        AnyModel::Under(model) => format!(
+            "{} (underactuated, docs/METHOD.md §9)\n",
+            model.plant.title()
+        ),
     };
-    let report = check(&model, &CheckConfig::default_for(model.dof()));
-    let mut text = report.lines().join("\n");
-    let region = (!no_region).then(|| {
-        region_estimate(
-            &model,
-            &RegionConfig::default_for(model.dof(), torque_limit),
-        )
-    });
+    text.push_str(&report.lines().join("\n"));
+    let region = (!no_region).then(|| model.region_estimate(torque_limit));
     if let Some(region) = &region {
         text.push_str("\nLyapunov region estimate (not part of the solved check; an estimate on a grid, see docs/METHOD.md):");
         for line in region.lines() {
@@ -437,13 +405,15 @@ fn check_command(
         text.push_str(&serde_json::to_string(&value)?);
     }
     print_stdout(&text);
-    Ok(if report.passed {
+    Ok(if report.passed() {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE
     })
 }
 
+/// Refuses an output path whose folder does not exist before any work is
+/// done (a long run should not end in "cannot write").
 fn check_out_dir(out: &std::path::Path) -> Result<()> {
     let parent = match out.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
@@ -491,7 +461,7 @@ fn train(args: TrainArgs) -> Result<ExitCode> {
         let n = trainer.system().dof();
         let outcome = train_until_solved(
             &mut trainer,
-            &CheckConfig::default_for(n),
+            &nidapbc_core::check::full::CheckConfig::default_for(n),
             CheckCadence::default(),
             f64::INFINITY,
             after_step,
@@ -519,7 +489,7 @@ fn train(args: TrainArgs) -> Result<ExitCode> {
     }
     report_progress(&trainer, start.elapsed().as_secs_f64());
     let model = trainer.model();
-    let json = weights::to_json(&model);
+    let json = weights::full::to_json(&model);
     std::fs::write(&args.out, json)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     eprintln!(

@@ -5,13 +5,13 @@ use anyhow::{bail, Context, Result};
 use std::process::ExitCode;
 use web_time::Instant;
 
+use nidapbc_core::check::under::{check, UnderCheckConfig, UnderCheckReport};
 use nidapbc_core::limits;
-use nidapbc_core::under::check::{check, UnderCheckConfig, UnderCheckReport};
 use nidapbc_core::under::design::{InertiaDesign, UnderDesign};
-use nidapbc_core::under::file;
 use nidapbc_core::under::model::UnderModel;
 use nidapbc_core::under::plant::UnderPlant;
 use nidapbc_core::under::train::{UnderTrainConfig, UnderTrainer};
+use nidapbc_core::weights::under as file;
 
 use crate::args::TrainArgs;
 

@@ -1,6 +1,8 @@
 //! A weights file any tool can read: `examples/load_weights.py` (numpy and
 //! the file, no project code) rebuilds `H_d`, `∇H_d` and `u(x)` and agrees
-//! with `nidapbc eval` to 1e-12 at a few hundred states, on both systems.
+//! with `nidapbc eval` to 1e-12 at a few hundred states, for every family:
+//! the paper's pendulum and double pendulum, the inertia-wheel pendulum,
+//! the ball and beam, and the ball and beam with a learned `M_d`.
 
 mod common;
 
@@ -8,34 +10,220 @@ use std::path::Path;
 use std::process::Command;
 
 use nidapbc_core::plant::System;
-use nidapbc_core::weights::to_json;
+use nidapbc_core::under::design::{InertiaDesign, UnderDesign};
+use nidapbc_core::under::plant::UnderPlant;
+use nidapbc_core::under::train::{UnderTrainConfig, UnderTrainer};
+use nidapbc_core::weights::{full, under};
 use rand_chacha::rand_core::{RngCore, SeedableRng};
 
-/// Largest relative difference, each entry against the larger of the two
-/// values and a floor of 1e-12 of its column's largest magnitude (a `u`
-/// that is nearly zero carries the error of the terms it cancels).
+/// States compared per file.
+const STATES: usize = 300;
+
+/// Gauss–Newton iterations an underactuated model is trained for.
+const UNDER_STEPS: usize = 20;
+
+/// Largest difference per column over that column's largest magnitude
+/// (normwise relative error, worst column): an entry that is the
+/// difference of nearly equal terms (an underactuated model's `∂H_d/∂q`
+/// where `½ yᵀ ∂M_d/∂q y` cancels `∂V_d/∂q`, a `u` near zero) carries the
+/// rounding of the terms it cancels, in either tool.
 fn worst_relative(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
     let columns = a[0].len();
     let mut worst: f64 = 0.0;
     for c in 0..columns {
-        let scale = a.iter().map(|r| r[c].abs()).fold(0.0, f64::max);
+        let scale = a
+            .iter()
+            .chain(b)
+            .map(|r| r[c].abs())
+            .fold(0.0, f64::max)
+            .max(1e-300);
         for (ra, rb) in a.iter().zip(b) {
-            let err =
-                (ra[c] - rb[c]).abs() / ra[c].abs().max(rb[c].abs()).max(1e-12 * scale).max(1e-300);
-            worst = worst.max(err);
+            worst = worst.max((ra[c] - rb[c]).abs() / scale);
         }
     }
     worst
 }
 
 fn read_csv(path: &Path) -> (String, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(path).expect("csv");
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
     let mut lines = text.lines();
-    let header = lines.next().expect("header").to_string();
+    let header = lines
+        .next()
+        .unwrap_or_else(|| panic!("{} has no header", path.display()))
+        .to_string();
     let rows = lines
-        .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
+        .map(|l| {
+            l.split(',')
+                .map(|v| {
+                    v.parse().unwrap_or_else(|e| {
+                        panic!("{}: '{v}' is not a number: {e}", path.display())
+                    })
+                })
+                .collect()
+        })
         .collect();
     (header, rows)
+}
+
+/// One weights file to compare, with the box its states are drawn from.
+struct Case {
+    name: String,
+    json: String,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    /// Inputs `m` (the number of `u` columns).
+    inputs: usize,
+}
+
+/// A paper plant's default design, trained a little: weights of every kind
+/// of magnitude, `R2` away from its start.
+fn full_case(system: System) -> Case {
+    let model = common::trained_steps(system.clone(), 64, 40);
+    Case {
+        name: system.name().to_string(),
+        json: full::to_json(&model),
+        lower: model.design.domain.lower(),
+        upper: model.design.domain.upper(),
+        inputs: model.design.domain.lower().len() / 2,
+    }
+}
+
+/// An underactuated plant's default design (`learned`: with `M_d` and `J2`
+/// learned too), after [`UNDER_STEPS`] Gauss–Newton iterations; states over
+/// `q ∈ [q_min, q_max]`, `p ∈ [−p_max, p_max]`.
+fn under_case(plant: UnderPlant, learned: bool) -> Case {
+    let mut design = UnderDesign::default_for(&plant);
+    if learned {
+        design.inertia = InertiaDesign::learned_for(&plant)
+            .unwrap_or_else(|| panic!("the {} has no learned M_d", plant.title()));
+    }
+    let name = format!("{}{}", plant.name(), if learned { "-learned" } else { "" });
+    let config = UnderTrainConfig::default_for(&design);
+    let mut trainer = UnderTrainer::new(plant, design, config)
+        .unwrap_or_else(|e| panic!("{name}: the default design is refused: {e}"));
+    let start = trainer.model_ref().theta.clone();
+    for _ in 0..UNDER_STEPS {
+        trainer.step();
+    }
+    let model = trainer.model();
+    assert!(
+        model.theta != start,
+        "{name}: {UNDER_STEPS} Gauss–Newton iterations left the weights at their start"
+    );
+    assert!(
+        model.nets.shape.is_some() == learned,
+        "{name}: a shape network exactly when M_d is learned"
+    );
+    let design = &model.design;
+    let lower = vec![
+        design.q_min[0],
+        design.q_min[1],
+        -design.p_max[0],
+        -design.p_max[1],
+    ];
+    let upper = vec![
+        design.q_max[0],
+        design.q_max[1],
+        design.p_max[0],
+        design.p_max[1],
+    ];
+    Case {
+        name,
+        json: under::to_json(&model),
+        lower,
+        upper,
+        inputs: 1,
+    }
+}
+
+/// Writes the case's weights and states, runs `nidapbc eval` and the numpy
+/// loader on them, and returns the worst relative difference.
+fn compare(case: &Case, script: &Path, dir: &Path, rng: &mut rand_chacha::ChaCha8Rng) -> f64 {
+    let name = &case.name;
+    let weights = dir.join(format!("{name}.json"));
+    std::fs::write(&weights, &case.json).expect("write the weights file");
+    let mut states = String::new();
+    for _ in 0..STATES {
+        let x: Vec<String> = case
+            .lower
+            .iter()
+            .zip(&case.upper)
+            .map(|(l, h)| {
+                let t = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+                (l + (h - l) * t).to_string()
+            })
+            .collect();
+        states.push_str(&x.join(","));
+        states.push('\n');
+    }
+    let states_file = dir.join(format!("{name}-states.csv"));
+    std::fs::write(&states_file, states).expect("write the states file");
+    let ours = dir.join(format!("{name}-nidapbc.csv"));
+    let theirs = dir.join(format!("{name}-numpy.csv"));
+    let eval = Command::new(env!("CARGO_BIN_EXE_nidapbc"))
+        .arg("eval")
+        .arg("--weights")
+        .arg(&weights)
+        .arg("--states")
+        .arg(&states_file)
+        .arg("--out")
+        .arg(&ours)
+        .output()
+        .expect("run nidapbc eval");
+    assert!(
+        eval.status.success(),
+        "{name}: nidapbc eval failed: {}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
+    let numpy = Command::new("python3")
+        .arg(script)
+        .args([&weights, &states_file, &theirs])
+        .output()
+        .expect("run the numpy loader");
+    assert!(
+        numpy.status.success(),
+        "{name}: the numpy loader failed: {}",
+        String::from_utf8_lossy(&numpy.stderr)
+    );
+    let (header_ours, rows_ours) = read_csv(&ours);
+    let (header_theirs, rows_theirs) = read_csv(&theirs);
+    let n = case.lower.len() / 2;
+    let expected: Vec<String> = std::iter::once("h_d".to_string())
+        .chain((1..=2 * n).map(|j| format!("dh_d_dx{j}")))
+        .chain((1..=case.inputs).map(|i| format!("u{i}")))
+        .collect();
+    assert_eq!(
+        header_ours,
+        expected.join(","),
+        "{name}: nidapbc eval's columns"
+    );
+    assert_eq!(
+        header_ours, header_theirs,
+        "{name}: the numpy loader's columns differ from nidapbc eval's"
+    );
+    for (who, rows) in [
+        ("nidapbc eval", &rows_ours),
+        ("the numpy loader", &rows_theirs),
+    ] {
+        assert_eq!(
+            rows.len(),
+            STATES,
+            "{name}: {who} wrote {} rows",
+            rows.len()
+        );
+        assert!(
+            rows.iter().all(|r| r.len() == expected.len()),
+            "{name}: {who} wrote a row without {} numbers",
+            expected.len()
+        );
+        // A NaN would slip through the comparison (f64::max drops it).
+        assert!(
+            rows.iter().flatten().all(|v| v.is_finite()),
+            "{name}: {who} wrote a non-finite value"
+        );
+    }
+    worst_relative(&rows_ours, &rows_theirs)
 }
 
 #[test]
@@ -52,67 +240,28 @@ fn numpy_loader_agrees_with_nidapbc_eval() {
     let script = root.join("examples/load_weights.py");
     let dir = common::scratch_dir("python-loader");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
-    for system in [System::pendulum(), System::double_pendulum()] {
-        // Trained a little: weights of every kind of magnitude, R2 away from
-        // its start.
-        let model = common::trained_steps(system.clone(), 64, 40);
-        let weights = dir.join(format!("{}.json", system.name()));
-        std::fs::write(&weights, to_json(&model)).expect("weights");
-        let lo = model.design.domain.lower();
-        let hi = model.design.domain.upper();
-        let mut states = String::new();
-        for _ in 0..300 {
-            let x: Vec<String> = lo
-                .iter()
-                .zip(&hi)
-                .map(|(l, h)| {
-                    let t = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-                    (l + (h - l) * t).to_string()
-                })
-                .collect();
-            states.push_str(&x.join(","));
-            states.push('\n');
-        }
-        let states_file = dir.join(format!("{}-states.csv", system.name()));
-        std::fs::write(&states_file, states).expect("states");
-        let ours = dir.join(format!("{}-nidapbc.csv", system.name()));
-        let theirs = dir.join(format!("{}-numpy.csv", system.name()));
-        let eval = Command::new(env!("CARGO_BIN_EXE_nidapbc"))
-            .arg("eval")
-            .arg("--weights")
-            .arg(&weights)
-            .arg("--states")
-            .arg(&states_file)
-            .arg("--out")
-            .arg(&ours)
-            .output()
-            .expect("run nidapbc eval");
-        assert!(
-            eval.status.success(),
-            "{}",
-            String::from_utf8_lossy(&eval.stderr)
-        );
-        let numpy = Command::new("python3")
-            .arg(&script)
-            .args([&weights, &states_file, &theirs])
-            .output()
-            .expect("run the numpy loader");
-        assert!(
-            numpy.status.success(),
-            "{}",
-            String::from_utf8_lossy(&numpy.stderr)
-        );
-        let (header_ours, rows_ours) = read_csv(&ours);
-        let (header_theirs, rows_theirs) = read_csv(&theirs);
-        assert_eq!(header_ours, header_theirs);
-        assert_eq!(rows_ours.len(), 300);
-        assert_eq!(rows_theirs.len(), 300);
-        let worst = worst_relative(&rows_ours, &rows_theirs);
-        assert!(
-            worst <= 1e-12,
-            "{}: worst relative difference {worst:e}",
-            system.name()
-        );
+    let cases = [
+        full_case(System::pendulum()),
+        full_case(System::double_pendulum()),
+        under_case(UnderPlant::inertia_wheel(), false),
+        under_case(UnderPlant::ball_beam(), false),
+        under_case(UnderPlant::ball_beam(), true),
+    ];
+    let mut report = Vec::new();
+    for case in &cases {
+        let worst = compare(case, &script, &dir, &mut rng);
+        eprintln!("{}: worst relative difference {worst:e}", case.name);
+        report.push((case.name.clone(), worst));
     }
     std::fs::remove_dir_all(&dir).ok();
+    let failed: Vec<String> = report
+        .iter()
+        .filter(|(_, worst)| *worst > 1e-12)
+        .map(|(name, worst)| format!("{name}: {worst:e}"))
+        .collect();
+    assert!(
+        failed.is_empty(),
+        "worst relative difference above 1e-12 (nidapbc eval against examples/load_weights.py): {}",
+        failed.join("; ")
+    );
 }

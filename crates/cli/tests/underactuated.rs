@@ -1,8 +1,11 @@
-//! `nidapbc` on the underactuated plants (SPEC §9): train to a pass,
-//! check, figures, and the flags that do not apply refused by name.
+//! `nidapbc` on the underactuated plants (docs/METHOD.md §9): train to a
+//! pass, check (with the region estimate), figures, simulate, and the flags
+//! that do not apply refused by name.
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
+
+mod common;
 
 fn temp_dir() -> PathBuf {
     let dir = std::env::temp_dir().join(format!("nidapbc-under-{}", std::process::id()));
@@ -51,19 +54,58 @@ fn the_wheel_trains_until_solved_and_check_figures_read_the_file() {
         text(&checked.stderr)
     );
     assert!(
-        stdout.contains("inertia-wheel pendulum") && stdout.contains("SOLVED"),
+        stdout.contains("inertia-wheel pendulum") && stdout.contains("PASS overall"),
         "{stdout}"
+    );
+    assert!(
+        stdout.contains("region estimate (neural)"),
+        "the region estimate runs for every family: {stdout}"
     );
     let json_line = stdout.lines().last().expect("a JSON line");
     let report: serde_json::Value = serde_json::from_str(json_line).expect("JSON report");
-    assert_eq!(report["passed"], true);
+    assert_eq!(report["passed"], true, "the JSON agrees with the exit code");
     let file: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out).expect("the file")).expect("JSON");
     assert_eq!(
         file["system"]["params"]["m3"], 8.0,
         "--param reached the file"
     );
-    assert!(report["basin_fraction"].as_f64().is_some());
+    // The common record: q*, the network sizes, the optimiser's count.
+    assert_eq!(
+        file["design"]["q_star"],
+        serde_json::json!([0.0, 0.0]),
+        "q* is written"
+    );
+    assert_eq!(
+        file["v_d"]["sizes"],
+        serde_json::json!([2, 16, 16, 1]),
+        "the V_d network's sizes are written"
+    );
+    let training = &file["training"];
+    assert_eq!(
+        training["steps"], training["gauss_newton_iterations"],
+        "an underactuated run is Gauss–Newton iterations alone"
+    );
+    assert!(
+        training["loss"]["potential"]
+            .as_f64()
+            .is_some_and(|v| v >= 0.0),
+        "the loss is recorded per term: {training}"
+    );
+    // The basin fraction is the share of the basin cells reached.
+    let cells = report["basin_neural"].as_array().expect("the basin cells");
+    assert_eq!(cells.len(), 81, "a 9 × 9 basin grid");
+    let reached = cells.iter().filter(|c| c.as_bool() == Some(true)).count();
+    let fraction = report["basin_fraction"].as_f64().expect("a basin fraction");
+    assert!(
+        (fraction - reached as f64 / 81.0).abs() < 1e-12,
+        "basin fraction {fraction} against {reached} of 81 cells"
+    );
+    assert_eq!(
+        cells[40].as_bool(),
+        Some(true),
+        "the cell at q* = 0 (the grid's centre) is in the neural basin"
+    );
     let figures = dir.join("figures");
     let drawn = nidapbc(&[
         "figures",
@@ -73,31 +115,56 @@ fn the_wheel_trains_until_solved_and_check_figures_read_the_file() {
         figures.to_str().expect("path"),
     ]);
     assert!(drawn.status.success(), "{}", text(&drawn.stderr));
-    for name in [
-        "v_d_maps.png",
-        "v_d_maps.svg",
-        "trajectories.png",
-        "trajectories.svg",
-    ] {
-        let size = std::fs::metadata(figures.join(name))
-            .map(|m| m.len())
-            .unwrap_or(0);
-        assert!(size > 10_000, "{name}: {size} bytes");
+    for (stem, size) in [("v_d_maps", (1800, 560)), ("trajectories", (1200, 1000))] {
+        let png = figures.join(format!("{stem}.png"));
+        assert_eq!(
+            common::png_dimensions(&png),
+            size,
+            "{} is a well-formed PNG of its size",
+            png.display()
+        );
+        let svg = std::fs::read_to_string(figures.join(format!("{stem}.svg"))).expect("an SVG");
+        assert!(
+            svg.trim_start().starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+            "{stem}.svg is a whole SVG document"
+        );
+        assert!(
+            svg.contains("q₁") || svg.contains("t (s)"),
+            "{stem}.svg labels its axes"
+        );
     }
-    // Commands of the paper's plants name what the file is.
+    // simulate and eval read every family: the wheel's runs reach x*.
+    let csv = dir.join("s.csv");
     let simulated = nidapbc(&[
         "simulate",
         "--weights",
         out_s,
         "--out",
-        dir.join("s.csv").to_str().expect("path"),
+        csv.to_str().expect("path"),
     ]);
-    assert!(!simulated.status.success());
-    assert!(
-        text(&simulated.stderr).contains("underactuated"),
-        "{}",
-        text(&simulated.stderr)
+    assert!(simulated.status.success(), "{}", text(&simulated.stderr));
+    let table = std::fs::read_to_string(&csv).expect("the CSV");
+    let header = table.lines().next().expect("a header");
+    assert_eq!(
+        header, "controller,ic,t_s,q1,q2,p1,p2,u1,h_d",
+        "one input column for one input"
     );
+    let last_neural: Vec<f64> = table
+        .lines()
+        .filter(|l| l.starts_with("neural,0,"))
+        .last()
+        .expect("rows of the first neural run")
+        .split(',')
+        .skip(3)
+        .take(4)
+        .map(|v| v.parse().expect("a number"))
+        .collect();
+    let distance = last_neural.iter().map(|v| v * v).sum::<f64>().sqrt();
+    assert!(
+        distance < 1e-2,
+        "the first simulated run ends at x* = 0: {last_neural:?}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

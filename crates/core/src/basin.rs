@@ -1,5 +1,5 @@
-//! Basins of attraction: from every state of a grid over a 2-D slice of
-//! `Ω`, the real plant under the neural controller and under the baseline
+//! Basins of attraction, for every plant family ([`ClosedLoop`]): from
+//! every state of a grid over a 2-D slice of `Ω`, the real plant under the neural controller and under the baseline
 //! (with the torque limit, if any); each cell records whether its run
 //! reaches `x*` within the horizon, and how fast. The runs of a grid are
 //! stepped together ([`BatchSimulation`]: one batched forward pass per RK4
@@ -7,8 +7,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::{Evaluator, TrainedModel};
-use crate::sim::{BatchSimulation, SimConfig, Trajectory};
+use crate::closed_loop::{advance, settling_time, ClosedLoop, Controller};
+use crate::job::{run_to_end, Job};
+use crate::sim::{BatchSimulation, SimConfig};
 
 /// What to compute.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -76,11 +77,10 @@ struct Grid {
     y_range: (f64, f64),
 }
 
-fn grid_states(model: &TrainedModel, config: &BasinConfig) -> Grid {
+fn grid_states<M: ClosedLoop>(model: &M, config: &BasinConfig) -> Grid {
     let (a, b) = config.axes;
-    let lo = model.design.domain.lower();
-    let hi = model.design.domain.upper();
-    let base = model.design.x_star();
+    let (lo, hi) = model.state_bounds();
+    let base = model.x_star();
     let per_axis = config.per_axis.max(2);
     let at = |lo: f64, hi: f64, i: usize| lo + (hi - lo) * i as f64 / (per_axis - 1) as f64;
     let mut states = Vec::with_capacity(per_axis * per_axis);
@@ -99,38 +99,26 @@ fn grid_states(model: &TrainedModel, config: &BasinConfig) -> Grid {
     }
 }
 
-/// Settling time of a run that ends within `tolerance` of `x_star`.
-fn settled(trajectory: &Trajectory, x_star: &[f64], tolerance: f64) -> Option<f64> {
-    trajectory.settling_time(x_star, tolerance)
-}
-
 /// Simulates the grid of `config` under both controllers.
-pub fn basin_map(model: &TrainedModel, config: &BasinConfig) -> BasinMap {
-    let mut job = BasinJob::new(model.clone(), config.clone());
-    while !job.advance(usize::MAX) {}
-    job.finish()
+pub fn basin_map<M: ClosedLoop>(model: &M, config: &BasinConfig) -> BasinMap {
+    run_to_end(BasinJob::new(model.clone(), config.clone()))
 }
 
 /// [`basin_map`] as a job that advances a few integration steps at a time
 /// (the explorer computes it in the background, within a time budget): the
 /// neural runs first, then the baseline's.
-pub struct BasinJob {
-    model: TrainedModel,
+pub struct BasinJob<M: ClosedLoop> {
+    model: M,
     config: BasinConfig,
     grid: Grid,
-    control: Evaluator,
-    energy: Evaluator,
     neural: BatchSimulation,
     baseline: BatchSimulation,
 }
 
-impl BasinJob {
-    pub fn new(model: TrainedModel, config: BasinConfig) -> Self {
+impl<M: ClosedLoop> BasinJob<M> {
+    pub fn new(model: M, config: BasinConfig) -> Self {
         let grid = grid_states(&model, &config);
-        let control = model.evaluator();
         Self {
-            energy: control.clone(),
-            control,
             neural: BatchSimulation::new(&grid.states, &config.sim),
             baseline: BatchSimulation::new(&grid.states, &config.sim),
             grid,
@@ -138,36 +126,41 @@ impl BasinJob {
             config,
         }
     }
+}
 
-    /// Work done, in [0, 1].
-    pub fn progress(&self) -> f64 {
+impl<M: ClosedLoop> Job for BasinJob<M> {
+    type Output = BasinMap;
+
+    fn progress(&self) -> f64 {
         0.5 * (self.neural.progress() + self.baseline.progress())
     }
 
     /// Takes up to `max_steps` integration steps; returns whether both
     /// controllers' runs have finished.
-    pub fn advance(&mut self, max_steps: usize) -> bool {
+    fn advance(&mut self, max_steps: usize) -> bool {
         if !self.neural.is_finished() {
-            self.neural
-                .advance_neural(&mut self.control, &mut self.energy, max_steps);
+            advance(&self.model, Controller::Neural, &mut self.neural, max_steps);
             return false;
         }
-        self.baseline
-            .advance_baseline(&self.model.system, &self.model.design, max_steps)
+        advance(
+            &self.model,
+            Controller::Baseline,
+            &mut self.baseline,
+            max_steps,
+        )
     }
 
-    /// The map; call once `advance` has returned `true` (earlier, the
-    /// unfinished runs count as not reaching `x*`).
-    pub fn finish(self) -> BasinMap {
-        let x_star = self.model.design.x_star();
+    /// The map (the unfinished runs count as not reaching `x*`).
+    fn finish(self) -> BasinMap {
         let tolerance = self.config.tolerance;
+        let model = &self.model;
         let times = |batch: BatchSimulation| -> Vec<Option<f64>> {
             batch
                 .runs()
                 .iter()
                 .map(|run| {
                     run.is_finished()
-                        .then(|| settled(run.trajectory(), &x_star, tolerance))
+                        .then(|| settling_time(model, run.trajectory(), tolerance))
                         .flatten()
                 })
                 .collect()

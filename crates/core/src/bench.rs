@@ -60,7 +60,7 @@
 use serde::Serialize;
 use web_time::Instant;
 
-use crate::check::CheckConfig;
+use crate::check::full::CheckConfig;
 use crate::design::{Design, ValidDesign};
 use crate::model::{TrainedModel, TrainingRecord};
 use crate::nn::kernel::{channel_count, Mlp, Order, Workspace};
@@ -69,10 +69,11 @@ use crate::plant::System;
 use crate::sim::{is_blown_up, rk4_step};
 use crate::solve::{train_until_solved, CheckCadence};
 use crate::train::collocation::sample_domain;
+use crate::train::config::{Optimizer, TrainConfig};
 use crate::train::gauss_newton as gn;
 use crate::train::loss::Loss;
 use crate::train::optim::{Adam, AdamConfig};
-use crate::train::trainer::{Optimizer, TrainConfig, Trainer};
+use crate::train::trainer::Trainer;
 
 /// What a row measures.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]

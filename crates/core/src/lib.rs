@@ -9,7 +9,10 @@
 pub mod basin;
 pub mod bench;
 pub mod check;
+pub mod closed_loop;
 pub mod design;
+pub mod family;
+pub mod job;
 pub mod limits;
 pub mod model;
 pub mod nn;

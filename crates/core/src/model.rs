@@ -4,10 +4,12 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use crate::design::Design;
+use crate::closed_loop::{BatchLaw, ClosedLoop, Controller, EnergyAndControls};
+use crate::design::{spec_initial_offsets, Design};
 use crate::nn::kernel::{gradient_channel, hessian_channel, Order, Workspace, VALUE_CHANNEL};
 use crate::nn::networks::{r2_from_output, Networks};
-use crate::plant::System;
+use crate::plant::{MechanicalSystem, System};
+use crate::sim::{simulate, BatchSimulation, SimConfig, Trajectory};
 use crate::train::loss::LossTerms;
 
 /// Where a trained model came from (SPEC §8 `training`).
@@ -15,6 +17,8 @@ use crate::train::loss::LossTerms;
 pub struct TrainingRecord {
     pub seed: u64,
     pub adam_steps: u64,
+    #[serde(default)]
+    pub gauss_newton_iterations: u64,
     pub lbfgs_iterations: u64,
     pub loss: LossTerms,
 }
@@ -35,14 +39,6 @@ pub struct DesiredEnergy {
     pub h_d: f64,
     pub h_d_grad: DVector<f64>,
     pub h_d_hess: DMatrix<f64>,
-}
-
-/// `H_d`, `∇H_d` and `u(x)` at many states.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct EnergyAndControls {
-    pub h_d: Vec<f64>,
-    pub h_d_grad: Vec<DVector<f64>>,
-    pub controls: Vec<DVector<f64>>,
 }
 
 /// Evaluates a trained model; holds reusable buffers.
@@ -291,4 +287,139 @@ pub fn baseline_energy(system: &System, design: &Design, x: &[f64]) -> f64 {
     let kinetic = plant.hamiltonian(x) - plant.potential(q);
     let q_err = DVector::from_fn(n, |i, _| q[i] - design.q_star[i]);
     kinetic + 0.5 * q_err.dot(&(&design.g_d * &q_err))
+}
+
+/// The neural law of a paper model.
+struct NeuralLaw(Evaluator);
+
+impl BatchLaw for NeuralLaw {
+    fn controls(&mut self, xs: &[f64]) -> Vec<DVector<f64>> {
+        self.0.controls(xs)
+    }
+    fn energies(&mut self, xs: &[f64]) -> Vec<f64> {
+        self.0.h_d_values(xs)
+    }
+    fn energy_and_controls(&mut self, xs: &[f64]) -> EnergyAndControls {
+        self.0.energy_and_controls(xs)
+    }
+}
+
+/// The paper's baseline, potential compensation (SPEC §6).
+struct BaselineLaw {
+    system: System,
+    design: Design,
+}
+
+impl BatchLaw for BaselineLaw {
+    fn controls(&mut self, xs: &[f64]) -> Vec<DVector<f64>> {
+        xs.chunks_exact(2 * self.system.dof())
+            .map(|x| baseline_control(&self.system, &self.design, x))
+            .collect()
+    }
+    fn energies(&mut self, xs: &[f64]) -> Vec<f64> {
+        xs.chunks_exact(2 * self.system.dof())
+            .map(|x| baseline_energy(&self.system, &self.design, x))
+            .collect()
+    }
+    fn energy_and_controls(&mut self, xs: &[f64]) -> EnergyAndControls {
+        let (system, design) = (&self.system, &self.design);
+        let states = xs.chunks_exact(2 * system.dof());
+        EnergyAndControls {
+            h_d: states
+                .clone()
+                .map(|x| baseline_energy(system, design, x))
+                .collect(),
+            h_d_grad: states
+                .clone()
+                .map(|x| baseline_energy_grad(system, design, x))
+                .collect(),
+            controls: states
+                .map(|x| baseline_control(system, design, x))
+                .collect(),
+        }
+    }
+}
+
+impl ClosedLoop for TrainedModel {
+    fn plant(&self) -> &dyn MechanicalSystem {
+        self.system.plant()
+    }
+    fn x_star(&self) -> Vec<f64> {
+        self.design.x_star()
+    }
+    fn state_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        (self.design.domain.lower(), self.design.domain.upper())
+    }
+    fn initial_states(&self) -> Vec<Vec<f64>> {
+        spec_initial_offsets(self.dof())
+            .iter()
+            .map(|offset| self.design.state_from_offset(offset))
+            .collect()
+    }
+    fn law(&self, controller: Controller) -> Box<dyn BatchLaw> {
+        match controller {
+            Controller::Neural => Box::new(NeuralLaw(self.evaluator())),
+            Controller::Baseline => Box::new(BaselineLaw {
+                system: self.system.clone(),
+                design: self.design.clone(),
+            }),
+        }
+    }
+}
+
+/// Desired energy `H + H_a` of the neural design at `x`.
+pub fn neural_energy(evaluator: &mut Evaluator, x: &[f64]) -> f64 {
+    let h_a = evaluator.h_a_values(x)[0];
+    evaluator.model.system.plant().hamiltonian(x) + h_a
+}
+
+/// The real plant under the Neural IDA-PBC law.
+pub fn simulate_neural(evaluator: &mut Evaluator, x0: &[f64], config: &SimConfig) -> Trajectory {
+    let system = evaluator.model.system.clone();
+    // A second evaluator for the recorded energies, since both closures
+    // need one mutably.
+    let mut energy_eval = evaluator.clone();
+    simulate(
+        &system,
+        x0,
+        config,
+        |x| evaluator.control(x),
+        |x| neural_energy(&mut energy_eval, x),
+    )
+}
+
+/// The real plant under the analytical baseline.
+pub fn simulate_baseline(
+    system: &System,
+    design: &Design,
+    x0: &[f64],
+    config: &SimConfig,
+) -> Trajectory {
+    simulate(
+        system,
+        x0,
+        config,
+        |x| baseline_control(system, design, x),
+        |x| baseline_energy(system, design, x),
+    )
+}
+
+/// Every run of `x0s` under the Neural IDA-PBC law, batched
+/// ([`BatchSimulation`]); the same trajectories as [`simulate_neural`] on
+/// each.
+pub fn simulate_neural_batch(
+    evaluator: &mut Evaluator,
+    x0s: &[Vec<f64>],
+    config: &SimConfig,
+) -> Vec<Trajectory> {
+    let mut energy_eval = evaluator.clone();
+    let mut batch = BatchSimulation::new(x0s, config);
+    let system = evaluator.model.system.clone();
+    batch.advance(
+        &system,
+        usize::MAX,
+        |xs| evaluator.controls(xs),
+        |xs| energy_eval.h_d_values(xs),
+    );
+    batch.into_trajectories()
 }

@@ -30,13 +30,12 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
-use crate::check::evaluation_grid;
-use crate::design::spec_initial_offsets;
-use crate::model::TrainedModel;
-use crate::model::{baseline_control, baseline_energy, baseline_energy_grad, Evaluator};
+use crate::check::verdict::FINAL_STATE_TOLERANCE;
+use crate::closed_loop::{self, box_grid, settling_time, BatchLaw, ClosedLoop, Controller};
+use crate::job::{run_to_end, Job};
+use crate::plant::MechanicalSystem;
 use crate::sim::{saturate, BatchSimulation, SimConfig};
 
 /// `Ḣ_d` counts as positive above this fraction of `|∇H_d| |ẋ|` (rounding).
@@ -48,25 +47,8 @@ const LEVEL_SLACK: f64 = 1e-3;
 pub const RISE_HORIZON_S: f64 = 0.5;
 /// Grid points evaluated per piece of a [`RegionJob`].
 const GRID_PIECE_POINTS: usize = 256;
-/// Integration steps per piece of a [`RegionJob`].
+/// Integration steps per piece of a [`RegionJob`] (its own `finish`).
 const SIM_PIECE_STEPS: usize = 10;
-
-/// Which controller's `H_d` and closed loop.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Controller {
-    Neural,
-    Baseline,
-}
-
-impl Controller {
-    pub fn name(self) -> &'static str {
-        match self {
-            Controller::Neural => "neural",
-            Controller::Baseline => "baseline",
-        }
-    }
-}
 
 /// Settings of an estimate.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -79,15 +61,15 @@ pub struct RegionConfig {
     pub edge_runs: usize,
     /// Horizon and step of those runs.
     pub sim: SimConfig,
-    /// The solved check's initial states, as offsets (reported: how many
-    /// lie inside).
-    pub initial_offsets: Vec<Vec<f64>>,
+    /// The solved check's initial states (reported: how many lie inside).
+    pub initial_states: Vec<Vec<f64>>,
 }
 
 impl RegionConfig {
-    /// 201² points for the pendulum (the check has 61²), 17⁴ for the
-    /// double pendulum (the check has 13⁴).
-    pub fn default_for(n: usize, torque_limit: Option<f64>) -> Self {
+    /// 201² points for the pendulum (the check has 61²), 17⁴ for a plant
+    /// with two coordinates (the double pendulum's check has 13⁴).
+    pub fn default_for<M: ClosedLoop>(model: &M, torque_limit: Option<f64>) -> Self {
+        let n = model.state_dim() / 2;
         Self {
             grid_per_axis: if n == 1 { 201 } else { 17 },
             torque_limit,
@@ -98,7 +80,7 @@ impl RegionConfig {
                 torque_limit,
                 ..SimConfig::default()
             },
-            initial_offsets: spec_initial_offsets(n),
+            initial_states: model.initial_states(),
         }
     }
 }
@@ -208,12 +190,8 @@ impl RegionReport {
 }
 
 /// Both estimates, run to the end.
-pub fn region_estimate(model: &TrainedModel, config: &RegionConfig) -> RegionReport {
-    let run = |controller| {
-        let mut job = RegionJob::new(model.clone(), config.clone(), controller);
-        while !job.advance() {}
-        job.finish()
-    };
+pub fn region_estimate<M: ClosedLoop>(model: &M, config: &RegionConfig) -> RegionReport {
+    let run = |controller| run_to_end(RegionJob::new(model.clone(), config.clone(), controller));
     RegionReport {
         neural: run(Controller::Neural),
         baseline: run(Controller::Baseline),
@@ -229,44 +207,19 @@ struct Rates {
 
 /// `H_d`, `Ḣ_d = ∇H_dᵀ ẋ` of the real plant under the saturated control.
 fn rates(
-    evaluator: &mut Evaluator,
-    controller: Controller,
+    law: &mut dyn BatchLaw,
+    plant: &dyn MechanicalSystem,
     x: &[f64],
     torque_limit: Option<f64>,
 ) -> Rates {
-    let model = &evaluator.model;
-    let (system, design) = (model.system.clone(), model.design.clone());
-    let d = 2 * system.dof();
-    let plant = system.plant();
-    let (h_d, h_d_grads, controls): (Vec<f64>, Vec<DVector<f64>>, Vec<DVector<f64>>) =
-        match controller {
-            Controller::Neural => {
-                let energy = evaluator.energy_and_controls(x);
-                (energy.h_d, energy.h_d_grad, energy.controls)
-            }
-            Controller::Baseline => {
-                let states = x.chunks_exact(d);
-                (
-                    states
-                        .clone()
-                        .map(|x| baseline_energy(&system, &design, x))
-                        .collect(),
-                    states
-                        .clone()
-                        .map(|x| baseline_energy_grad(&system, &design, x))
-                        .collect(),
-                    states
-                        .map(|x| baseline_control(&system, &design, x))
-                        .collect(),
-                )
-            }
-        };
+    let d = 2 * plant.dof();
+    let energy = law.energy_and_controls(x);
     let mut out = Rates {
-        h_d,
-        h_d_dot: Vec::with_capacity(controls.len()),
-        tolerance: Vec::with_capacity(controls.len()),
+        h_d: energy.h_d,
+        h_d_dot: Vec::with_capacity(energy.controls.len()),
+        tolerance: Vec::with_capacity(energy.controls.len()),
     };
-    for ((state, grad), u) in x.chunks_exact(d).zip(&h_d_grads).zip(controls) {
+    for ((state, grad), u) in x.chunks_exact(d).zip(&energy.h_d_grad).zip(energy.controls) {
         let u = saturate(u, torque_limit);
         let x_dot = plant.dynamics(state, u.as_slice());
         out.h_d_dot.push(grad.dot(&x_dot));
@@ -400,11 +353,11 @@ enum Phase {
 /// The estimate for one controller as a job that advances in small
 /// pieces (the explorer runs it within a frame budget);
 /// [`region_estimate`] runs the same job to the end.
-pub struct RegionJob {
+pub struct RegionJob<M: ClosedLoop> {
+    model: M,
     config: RegionConfig,
     controller: Controller,
-    evaluator: Evaluator,
-    energy_evaluator: Evaluator,
+    law: Box<dyn BatchLaw>,
     grid: Vec<f64>,
     cursor: usize,
     rates: Rates,
@@ -419,18 +372,18 @@ pub struct RegionJob {
     edge: Option<BatchSimulation>,
 }
 
-impl RegionJob {
-    pub fn new(model: TrainedModel, config: RegionConfig, controller: Controller) -> Self {
+impl<M: ClosedLoop> RegionJob<M> {
+    pub fn new(model: M, config: RegionConfig, controller: Controller) -> Self {
         let per_axis = config.grid_per_axis.max(3);
         let config = RegionConfig {
             grid_per_axis: per_axis,
             ..config
         };
-        let grid = evaluation_grid(&model, per_axis);
-        let evaluator = model.evaluator();
+        let (lower, upper) = model.state_bounds();
+        let grid = box_grid(&lower, &upper, per_axis);
         Self {
-            energy_evaluator: evaluator.clone(),
-            evaluator,
+            law: model.law(controller),
+            model,
             grid,
             cursor: 0,
             rates: Rates {
@@ -450,32 +403,11 @@ impl RegionJob {
     }
 
     fn dim(&self) -> usize {
-        2 * self.evaluator.model.dof()
+        self.model.state_dim()
     }
 
     fn grid_points(&self) -> usize {
         self.grid.len() / self.dim()
-    }
-
-    /// Work done, in [0, 1] (the grid counts for half, the runs for half).
-    pub fn progress(&self) -> f64 {
-        match self.phase {
-            Phase::Grid => 0.4 * self.cursor as f64 / self.grid_points().max(1) as f64,
-            Phase::Rises => 0.4 + 0.1 * self.rises.as_ref().map_or(1.0, |(_, r)| r.progress()),
-            Phase::Edge => 0.5 + 0.5 * self.edge.as_ref().map_or(1.0, |e| e.progress()),
-            Phase::Done => 1.0,
-        }
-    }
-
-    /// Does one piece of work; returns whether the job is finished.
-    pub fn advance(&mut self) -> bool {
-        match self.phase {
-            Phase::Grid => self.advance_grid(),
-            Phase::Rises => self.advance_rises(),
-            Phase::Edge => self.advance_edge(),
-            Phase::Done => {}
-        }
-        matches!(self.phase, Phase::Done)
     }
 
     fn advance_grid(&mut self) {
@@ -483,8 +415,8 @@ impl RegionJob {
         let end = (self.cursor + GRID_PIECE_POINTS).min(self.grid_points());
         let chunk = &self.grid[self.cursor * d..end * d];
         let piece = rates(
-            &mut self.evaluator,
-            self.controller,
+            self.law.as_mut(),
+            self.model.plant(),
             chunk,
             self.config.torque_limit,
         );
@@ -514,18 +446,12 @@ impl RegionJob {
         self.phase = Phase::Rises;
     }
 
-    fn advance_rises(&mut self) {
+    fn advance_rises(&mut self, max_steps: usize) {
         let Some((_, runs)) = self.rises.as_mut() else {
             self.phase = Phase::Edge;
             return;
         };
-        if !advance_runs(
-            runs,
-            self.controller,
-            &mut self.evaluator,
-            &mut self.energy_evaluator,
-            SIM_PIECE_STEPS,
-        ) {
+        if !closed_loop::advance(&self.model, self.controller, runs, max_steps) {
             return;
         }
         let Some((rising, runs)) = self.rises.take() else {
@@ -555,7 +481,7 @@ impl RegionJob {
             d,
             &self.rates,
             &self.rise_accepted,
-            self.nearest_index(&self.evaluator.model.design.x_star()),
+            self.nearest_index(&self.model.x_star()),
         );
         let starts: Vec<Vec<f64>> = self
             .edge_indices(&flood)
@@ -571,18 +497,12 @@ impl RegionJob {
         self.phase = Phase::Edge;
     }
 
-    fn advance_edge(&mut self) {
+    fn advance_edge(&mut self, max_steps: usize) {
         let Some(edge) = self.edge.as_mut() else {
             self.phase = Phase::Done;
             return;
         };
-        if advance_runs(
-            edge,
-            self.controller,
-            &mut self.evaluator,
-            &mut self.energy_evaluator,
-            SIM_PIECE_STEPS,
-        ) {
+        if closed_loop::advance(&self.model, self.controller, edge, max_steps) {
             self.phase = Phase::Done;
         }
     }
@@ -590,8 +510,7 @@ impl RegionJob {
     /// The grid index nearest `x` (clamped into the grid).
     fn nearest_index(&self, x: &[f64]) -> usize {
         let per_axis = self.config.grid_per_axis;
-        let domain = &self.evaluator.model.design.domain;
-        let (lo, hi) = (domain.lower(), domain.upper());
+        let (lo, hi) = self.model.state_bounds();
         let mut index = 0;
         for axis in (0..x.len()).rev() {
             let t = (x[axis] - lo[axis]) / (hi[axis] - lo[axis]);
@@ -632,13 +551,36 @@ impl RegionJob {
             .map(|k| edge[k * edge.len() / wanted.max(1)])
             .collect()
     }
+}
 
-    /// The estimate; call once `advance` has returned `true`.
-    pub fn finish(mut self) -> RegionEstimate {
-        while !self.advance() {}
+impl<M: ClosedLoop> Job for RegionJob<M> {
+    type Output = RegionEstimate;
+
+    /// Work done, in [0, 1] (the grid counts for 40 %, the runs for 60 %).
+    fn progress(&self) -> f64 {
+        match self.phase {
+            Phase::Grid => 0.4 * self.cursor as f64 / self.grid_points().max(1) as f64,
+            Phase::Rises => 0.4 + 0.1 * self.rises.as_ref().map_or(1.0, |(_, r)| r.progress()),
+            Phase::Edge => 0.5 + 0.5 * self.edge.as_ref().map_or(1.0, |e| e.progress()),
+            Phase::Done => 1.0,
+        }
+    }
+
+    /// One piece: grid points, or up to `max_steps` steps of the runs.
+    fn advance(&mut self, max_steps: usize) -> bool {
+        match self.phase {
+            Phase::Grid => self.advance_grid(),
+            Phase::Rises => self.advance_rises(max_steps),
+            Phase::Edge => self.advance_edge(max_steps),
+            Phase::Done => {}
+        }
+        matches!(self.phase, Phase::Done)
+    }
+
+    /// The estimate (the job runs to its end first if it has not).
+    fn finish(mut self) -> RegionEstimate {
+        while !self.advance(SIM_PIECE_STEPS) {}
         let d = self.dim();
-        let design = self.evaluator.model.design.clone();
-        let x_star = design.x_star();
         let flood = self.flood.take().unwrap_or(Flood {
             inside: vec![],
             level: f64::NAN,
@@ -650,13 +592,8 @@ impl RegionJob {
         flood.inside.iter().for_each(|&i| inside[i] = true);
         // An initial state is inside if H_d there is at most ℓ and its
         // nearest grid point is in the region.
-        let x0s: Vec<f64> = self
-            .config
-            .initial_offsets
-            .iter()
-            .flat_map(|offset| design.state_from_offset(offset))
-            .collect();
-        let x0_energies = rates(&mut self.evaluator, self.controller, &x0s, None).h_d;
+        let x0s: Vec<f64> = self.config.initial_states.concat();
+        let x0_energies = rates(self.law.as_mut(), self.model.plant(), &x0s, None).h_d;
         let initial_inside = x0s
             .chunks_exact(d)
             .zip(&x0_energies)
@@ -684,10 +621,7 @@ impl RegionJob {
             .count();
         let edge_runs_settled = trajectories
             .iter()
-            .filter(|t| {
-                t.settling_time(&x_star, crate::check::FINAL_STATE_TOLERANCE)
-                    .is_some()
-            })
+            .filter(|t| settling_time(&self.model, t, FINAL_STATE_TOLERANCE).is_some())
             .count();
         RegionEstimate {
             controller: self.controller,
@@ -707,23 +641,6 @@ impl RegionJob {
             edge_runs_stayed,
             edge_runs_settled,
             torque_limit: self.config.torque_limit,
-        }
-    }
-}
-
-/// Advances closed-loop runs of either controller; whether all finished.
-fn advance_runs(
-    runs: &mut BatchSimulation,
-    controller: Controller,
-    control: &mut Evaluator,
-    energy: &mut Evaluator,
-    max_steps: usize,
-) -> bool {
-    match controller {
-        Controller::Neural => runs.advance_neural(control, energy, max_steps),
-        Controller::Baseline => {
-            let model = &control.model;
-            runs.advance_baseline(&model.system, &model.design, max_steps)
         }
     }
 }

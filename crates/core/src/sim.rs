@@ -5,9 +5,7 @@
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
-use crate::design::Design;
-use crate::model::{baseline_control, baseline_energy, Evaluator};
-use crate::plant::{MechanicalSystem, System};
+use crate::plant::MechanicalSystem;
 
 /// Integration settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -236,43 +234,6 @@ pub fn simulate(
     run.into_trajectory()
 }
 
-/// Desired energy `H + H_a` of the neural design at `x`.
-pub fn neural_energy(evaluator: &mut Evaluator, x: &[f64]) -> f64 {
-    let h_a = evaluator.h_a_values(x)[0];
-    evaluator.model.system.plant().hamiltonian(x) + h_a
-}
-
-/// The real plant under the Neural IDA-PBC law.
-pub fn simulate_neural(evaluator: &mut Evaluator, x0: &[f64], config: &SimConfig) -> Trajectory {
-    let system = evaluator.model.system.clone();
-    // A second evaluator for the recorded energies, since both closures
-    // need one mutably.
-    let mut energy_eval = evaluator.clone();
-    simulate(
-        &system,
-        x0,
-        config,
-        |x| evaluator.control(x),
-        |x| neural_energy(&mut energy_eval, x),
-    )
-}
-
-/// The real plant under the analytical baseline.
-pub fn simulate_baseline(
-    system: &System,
-    design: &Design,
-    x0: &[f64],
-    config: &SimConfig,
-) -> Trajectory {
-    simulate(
-        system,
-        x0,
-        config,
-        |x| baseline_control(system, design, x),
-        |x| baseline_energy(system, design, x),
-    )
-}
-
 /// Many closed-loop runs under one controller, stepped in lockstep: every
 /// RK4 stage asks the controller for the torques of all running states at
 /// once (`controls`: states `k × 2n` in, one torque each out), so a neural
@@ -417,57 +378,4 @@ impl BatchSimulation {
         }
         self.is_finished()
     }
-}
-
-impl BatchSimulation {
-    /// [`BatchSimulation::advance`] under the Neural IDA-PBC law;
-    /// `energy` records `H_d` (a second evaluator, since both closures
-    /// need one mutably).
-    pub fn advance_neural(
-        &mut self,
-        control: &mut Evaluator,
-        energy: &mut Evaluator,
-        max_steps: usize,
-    ) -> bool {
-        let system = control.model.system.clone();
-        self.advance(
-            &system,
-            max_steps,
-            |xs| control.controls(xs),
-            |xs| energy.h_d_values(xs),
-        )
-    }
-
-    /// [`BatchSimulation::advance`] under the analytical baseline.
-    pub fn advance_baseline(&mut self, system: &System, design: &Design, max_steps: usize) -> bool {
-        let d = 2 * system.dof();
-        self.advance(
-            system,
-            max_steps,
-            |xs| {
-                xs.chunks_exact(d)
-                    .map(|x| baseline_control(system, design, x))
-                    .collect()
-            },
-            |xs| {
-                xs.chunks_exact(d)
-                    .map(|x| baseline_energy(system, design, x))
-                    .collect()
-            },
-        )
-    }
-}
-
-/// Every run of `x0s` under the Neural IDA-PBC law, batched
-/// ([`BatchSimulation`]); the same trajectories as [`simulate_neural`] on
-/// each.
-pub fn simulate_neural_batch(
-    evaluator: &mut Evaluator,
-    x0s: &[Vec<f64>],
-    config: &SimConfig,
-) -> Vec<Trajectory> {
-    let mut energy_eval = evaluator.clone();
-    let mut batch = BatchSimulation::new(x0s, config);
-    batch.advance_neural(evaluator, &mut energy_eval, usize::MAX);
-    batch.into_trajectories()
 }

@@ -12,7 +12,7 @@
 
 use web_time::Instant;
 
-use crate::check::{check, CheckConfig, CheckReport};
+use crate::check::full::{check, CheckConfig, CheckReport};
 use crate::train::trainer::Trainer;
 
 /// When [`train_until_solved`] runs the check.

@@ -6,11 +6,9 @@ mod common;
 use common::trained_steps;
 use nidapbc_core::design::{spec_initial_offsets, Design};
 use nidapbc_core::model::{baseline_control, baseline_energy};
+use nidapbc_core::model::{simulate_baseline, simulate_neural, simulate_neural_batch};
 use nidapbc_core::plant::System;
-use nidapbc_core::sim::{
-    simulate_baseline, simulate_neural, simulate_neural_batch, BatchSimulation, SimConfig,
-    Trajectory,
-};
+use nidapbc_core::sim::{BatchSimulation, SimConfig, Trajectory};
 
 fn same(batched: &[Trajectory], alone: &[Trajectory]) {
     assert_eq!(batched.len(), alone.len());

@@ -3,9 +3,11 @@
 
 mod common;
 
-use nidapbc_core::check::{check, CheckConfig, CheckJob};
+use nidapbc_core::check::full::{check, CheckConfig, CheckJob};
+use nidapbc_core::job::Job;
+use nidapbc_core::model::simulate_neural;
 use nidapbc_core::plant::System;
-use nidapbc_core::sim::{simulate, simulate_neural, SimConfig, Simulation};
+use nidapbc_core::sim::{simulate, SimConfig, Simulation};
 
 #[test]
 fn simulation_in_pieces_equals_one_call() {
@@ -30,7 +32,7 @@ fn simulation_in_pieces_equals_one_call() {
             &model.system,
             *size,
             |x| control.control(x),
-            |x| nidapbc_core::sim::neural_energy(&mut energy, x),
+            |x| nidapbc_core::model::neural_energy(&mut energy, x),
         );
         if finished {
             break;
@@ -70,7 +72,7 @@ fn check_job_reports_what_check_reports_and_unfinished_runs_fail() {
     let mut job = CheckJob::new(model.clone(), config.clone());
     let mut pieces = 0;
     let mut last_progress = 0.0;
-    while !job.advance() {
+    while !job.advance(10) {
         pieces += 1;
         let progress = job.progress();
         assert!(progress >= last_progress && progress <= 1.0);
@@ -89,7 +91,7 @@ fn check_job_reports_what_check_reports_and_unfinished_runs_fail() {
     // Stopped halfway, the closed loop cannot count as passed.
     let mut job = CheckJob::new(model, config);
     while job.progress() < 0.5 {
-        job.advance();
+        job.advance(10);
     }
     let partial = job.finish();
     assert!(!partial.closed_loop_ok);
@@ -102,8 +104,10 @@ fn check_job_reports_what_check_reports_and_unfinished_runs_fail() {
 #[test]
 fn the_check_reports_the_closed_loop_rate_at_x_star() {
     let model = common::trained_steps(nidapbc_core::plant::System::pendulum(), 64, 2);
-    let report =
-        nidapbc_core::check::check(&model, &nidapbc_core::check::CheckConfig::default_for(1));
+    let report = nidapbc_core::check::full::check(
+        &model,
+        &nidapbc_core::check::full::CheckConfig::default_for(1),
+    );
     assert!(
         (report.baseline_rate_at_star + 5f64.sqrt()).abs() < 1e-6,
         "{}",

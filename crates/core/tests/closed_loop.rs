@@ -3,9 +3,11 @@
 //! state, not on the loss).
 
 use nidapbc_core::design::{spec_initial_offsets, Design, ValidDesign};
+use nidapbc_core::model::simulate_neural;
 use nidapbc_core::plant::System;
-use nidapbc_core::sim::{distance, simulate_neural, SimConfig};
-use nidapbc_core::train::trainer::{Optimizer, TrainConfig, Trainer};
+use nidapbc_core::sim::{distance, SimConfig};
+use nidapbc_core::train::config::{Optimizer, TrainConfig};
+use nidapbc_core::train::trainer::Trainer;
 
 #[test]
 fn shortened_double_pendulum_training_converges_in_closed_loop() {

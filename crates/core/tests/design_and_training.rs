@@ -6,8 +6,10 @@ use nidapbc_core::design::{Design, DesignError, ValidDesign};
 use nidapbc_core::nn::networks::Networks;
 use nidapbc_core::plant::System;
 use nidapbc_core::sim::{simulate, SimConfig, SimFailure};
-use nidapbc_core::train::trainer::{Optimizer, TrainConfig, TrainEventKind, Trainer};
-use nidapbc_core::weights::to_json;
+use nidapbc_core::train::config::{Optimizer, TrainConfig};
+use nidapbc_core::train::events::TrainEventKind;
+use nidapbc_core::train::trainer::Trainer;
+use nidapbc_core::weights::full::to_json;
 
 fn error_of(system: &System, edit: impl Fn(&mut Design)) -> DesignError {
     let mut design = Design::default_for(system);

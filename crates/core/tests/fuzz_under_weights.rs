@@ -10,14 +10,14 @@ use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::Value;
 
+use nidapbc_core::check::under::{matching_on, q_grid, simulate};
+use nidapbc_core::closed_loop::Controller;
 use nidapbc_core::sim::SimConfig;
-use nidapbc_core::under::check::{matching_on, q_grid, simulate};
 use nidapbc_core::under::design::{InertiaDesign, UnderDesign};
-use nidapbc_core::under::file;
-use nidapbc_core::under::model::Controller;
 use nidapbc_core::under::plant::UnderPlant;
 use nidapbc_core::under::train::{UnderTrainConfig, UnderTrainer};
-use nidapbc_core::weights::{from_json_any, AnyModel};
+use nidapbc_core::weights::under as file;
+use nidapbc_core::{family::AnyModel, weights::from_json_any};
 
 const TIME_BUDGET: Duration = Duration::from_secs(4);
 
@@ -80,7 +80,7 @@ fn exercise(text: &str) -> bool {
         let mut ev = model.evaluator();
         let states = [0.1, -0.2, 0.3, 0.0, 3.0, 10.0, -5.0, 2.0];
         let _: Vec<(f64, f64)> = model.controls(&mut ev, Controller::Neural, &states);
-        let _: Vec<(f64, f64)> = model.controls(&mut ev, Controller::Analytic, &states);
+        let _: Vec<(f64, f64)> = model.controls(&mut ev, Controller::Baseline, &states);
         let config = SimConfig {
             t_end_s: 0.2,
             ..SimConfig::default()

@@ -12,14 +12,17 @@ use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::Value;
 
-use nidapbc_core::check::{check, CheckConfig};
+use nidapbc_core::check::full::{check, CheckConfig};
 use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::limits;
+use nidapbc_core::model::simulate_neural;
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
-use nidapbc_core::sim::{simulate_neural, SimConfig};
-use nidapbc_core::train::trainer::{TrainConfig, Trainer};
-use nidapbc_core::weights::{from_json, to_json, WeightsError};
+use nidapbc_core::sim::SimConfig;
+use nidapbc_core::train::config::TrainConfig;
+use nidapbc_core::train::trainer::Trainer;
+use nidapbc_core::weights::common::WeightsError;
+use nidapbc_core::weights::full::{from_json, to_json};
 
 /// Cases at most, and the wall-clock bound that keeps CI short.
 const MAX_CASES: usize = 10_000;

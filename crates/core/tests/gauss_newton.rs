@@ -225,9 +225,9 @@ fn the_rate_enters_gauss_newton_through_the_gradient_only() {
         let (loss_off, mut theta) = small_loss(system.clone(), points);
         // Off the centre of Ω's degenerate point of an odd network
         // (see tests/gradients.rs).
-        let mut rng = nidapbc_core::nn::kernel::seeded_rng(4);
+        let mut rng = nidapbc_core::nn::rng::seeded_rng(4);
         for v in theta.iter_mut() {
-            *v += 0.3 * (nidapbc_core::nn::kernel::uniform01(&mut rng) - 0.5);
+            *v += 0.3 * (nidapbc_core::nn::rng::uniform01(&mut rng) - 0.5);
         }
         let mut design = loss_off.design().clone();
         design.rate = Some(40.0);
@@ -283,12 +283,14 @@ fn the_rate_enters_gauss_newton_through_the_gradient_only() {
 }
 
 mod trained {
-    use nidapbc_core::check::{check, CheckConfig};
+    use nidapbc_core::check::full::{check, CheckConfig};
     use nidapbc_core::design::{Design, ValidDesign};
     use nidapbc_core::plant::System;
     use nidapbc_core::solve::{train_until_solved, CheckCadence};
-    use nidapbc_core::train::trainer::{Optimizer, PhaseKind, TrainConfig, Trainer};
-    use nidapbc_core::weights::to_json;
+    use nidapbc_core::train::config::{Optimizer, TrainConfig};
+    use nidapbc_core::train::events::PhaseKind;
+    use nidapbc_core::train::trainer::Trainer;
+    use nidapbc_core::weights::full::to_json;
 
     fn gn_trainer(seed: u64, points: usize) -> Trainer {
         let system = System::pendulum();

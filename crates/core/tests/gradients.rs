@@ -47,11 +47,11 @@ fn kernel_value_gradient_hessian_match_num_dual() {
         mlp.input_center = (0..d).map(|j| 0.3 * j as f64 - 0.2).collect();
         mlp.input_scale = (0..d).map(|j| 0.5 + 0.25 * j as f64).collect();
         mlp.output_scale = 3.0;
-        let mut rng = nidapbc_core::nn::kernel::seeded_rng(7);
+        let mut rng = nidapbc_core::nn::rng::seeded_rng(7);
         let mut params = mlp.glorot_init(&mut rng);
         // Non-zero biases so every term of the kernel is exercised.
         for p in params.iter_mut() {
-            *p += 0.1 * (nidapbc_core::nn::kernel::uniform01(&mut rng) - 0.5);
+            *p += 0.1 * (nidapbc_core::nn::rng::uniform01(&mut rng) - 0.5);
         }
         let layers = mlp.folded_layers(&params);
         let points = 5;
@@ -204,9 +204,9 @@ fn small_loss(
 /// `L = 0`, where `R2 = L Lᵀ + εI` has no first-order dependence on the
 /// weights, a degenerate point for the closed-loop rate.
 fn perturb(theta: &mut [f64], seed: u64) {
-    let mut rng = nidapbc_core::nn::kernel::seeded_rng(seed);
+    let mut rng = nidapbc_core::nn::rng::seeded_rng(seed);
     for v in theta.iter_mut() {
-        *v += 0.3 * (nidapbc_core::nn::kernel::uniform01(&mut rng) - 0.5);
+        *v += 0.3 * (nidapbc_core::nn::rng::uniform01(&mut rng) - 0.5);
     }
 }
 

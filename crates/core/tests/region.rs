@@ -6,14 +6,17 @@
 mod common;
 
 use common::trained_steps;
+use nidapbc_core::closed_loop::Controller;
+use nidapbc_core::job::run_to_end;
+use nidapbc_core::model::simulate_neural;
+use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
-use nidapbc_core::region::{
-    region_estimate, Controller, RegionConfig, RegionJob, RegionLimit, RISE_HORIZON_S,
-};
-use nidapbc_core::sim::{saturate, simulate_neural, SimConfig};
+use nidapbc_core::region::{region_estimate, RegionConfig, RegionJob, RegionLimit, RISE_HORIZON_S};
+use nidapbc_core::sim::{saturate, SimConfig};
 
-fn small_config(n: usize, torque_limit: Option<f64>) -> RegionConfig {
-    let mut config = RegionConfig::default_for(n, torque_limit);
+fn small_config(model: &TrainedModel, torque_limit: Option<f64>) -> RegionConfig {
+    let n = model.dof();
+    let mut config = RegionConfig::default_for(model, torque_limit);
     config.grid_per_axis = if n == 1 { 61 } else { 9 };
     config.edge_runs = 6;
     config.sim.t_end_s = 15.0;
@@ -24,9 +27,11 @@ fn small_config(n: usize, torque_limit: Option<f64>) -> RegionConfig {
 fn the_pendulum_baseline_region_reaches_the_boundary_and_shrinks_with_the_torque_limit() {
     let model = trained_steps(System::pendulum(), 64, 2);
     let estimate = |limit| {
-        let mut job = RegionJob::new(model.clone(), small_config(1, limit), Controller::Baseline);
-        while !job.advance() {}
-        job.finish()
+        run_to_end(RegionJob::new(
+            model.clone(),
+            small_config(&model, limit),
+            Controller::Baseline,
+        ))
     };
     let free = estimate(None);
     assert_eq!(free.limited_by, RegionLimit::Boundary, "{}", free.line());
@@ -60,9 +65,8 @@ fn the_pendulum_baseline_region_reaches_the_boundary_and_shrinks_with_the_torque
 #[test]
 fn where_the_neural_region_stops_h_d_rises_along_the_closed_loop() {
     for system in [System::pendulum(), System::double_pendulum()] {
-        let n = system.dof();
         let model = trained_steps(system, 64, 3);
-        let report = region_estimate(&model, &small_config(n, None));
+        let report = region_estimate(&model, &small_config(&model, None));
         let neural = &report.neural;
         assert!(neural.points_inside >= 1, "{}", neural.line());
         assert!(neural.level >= neural.star_level);

@@ -5,20 +5,22 @@
 
 mod common;
 
-use nidapbc_core::nn::kernel::{seeded_rng, uniform01};
-use nidapbc_core::under::check::{
-    check, settling_time, simulate, wheel_initial_states, UnderCheckConfig, UnderCheckJob,
-    FINAL_STATE_TOLERANCE,
-};
-use nidapbc_core::under::design::{InertiaDesign, UnderDesign};
-use nidapbc_core::under::file;
-use nidapbc_core::under::model::{Controller, UnderModel};
+use nidapbc_core::check::under::{check, simulate, UnderCheckConfig, UnderCheckJob};
+use nidapbc_core::check::verdict::FINAL_STATE_TOLERANCE;
+use nidapbc_core::closed_loop::{settling_time, Controller};
+use nidapbc_core::family::AnyModel;
+use nidapbc_core::job::Job;
+use nidapbc_core::nn::rng::{seeded_rng, uniform01};
+use nidapbc_core::under::design::{check_initial_states, InertiaDesign, UnderDesign};
+use nidapbc_core::under::model::UnderModel;
 use nidapbc_core::under::plant::UnderPlant;
 use nidapbc_core::under::shaping::{
     analytic_v_d, fixed_shaping, kinetic_residual, potential_residual, PlantAt,
 };
 use nidapbc_core::under::train::{UnderTrainConfig, UnderTrainer};
-use nidapbc_core::weights::{self, AnyModel, WeightsError};
+use nidapbc_core::weights::common::WeightsError;
+use nidapbc_core::weights::under as file;
+use nidapbc_core::weights::{self, full};
 
 fn plants() -> [UnderPlant; 2] {
     [UnderPlant::inertia_wheel(), UnderPlant::ball_beam()]
@@ -149,11 +151,14 @@ fn analytic_wheel_reaches_x_star_from_the_nine_states_within_60_s() {
     let plant = UnderPlant::inertia_wheel();
     let model = untrained(plant.clone(), UnderDesign::default_for(&plant));
     let config = UnderCheckConfig::default_for(&plant);
-    assert_eq!(config.initial_states, wheel_initial_states());
+    assert_eq!(
+        config.initial_states,
+        check_initial_states(&UnderPlant::inertia_wheel())
+    );
     assert_eq!(config.initial_states.len(), 9);
     let runs = simulate(
         &model,
-        Controller::Analytic,
+        Controller::Baseline,
         &config.initial_states,
         &config.sim,
     );
@@ -180,7 +185,7 @@ fn analytic_ball_beam_settles_with_the_documented_gains() {
     let config = UnderCheckConfig::default_for(&plant);
     let runs = simulate(
         &model,
-        Controller::Analytic,
+        Controller::Baseline,
         &config.initial_states,
         &config.sim,
     );
@@ -198,7 +203,7 @@ fn analytic_ball_beam_settles_with_the_documented_gains() {
     let slow_model = untrained(plant, slow);
     let runs = simulate(
         &slow_model,
-        Controller::Analytic,
+        Controller::Baseline,
         &config.initial_states[..1],
         &config.sim,
     );
@@ -397,8 +402,8 @@ fn weights_files_round_trip_and_old_files_still_load() {
             );
         }
         // The reader for the paper's plants names what the file is.
-        let error = weights::from_json(&text).expect_err("not a paper plant");
-        assert!(matches!(error, WeightsError::Underactuated(_)), "{error}");
+        let error = full::from_json(&text).expect_err("not a paper plant");
+        assert!(matches!(error, WeightsError::OtherFamily(..)), "{error}");
         // Damaged files are refused with a message.
         let mut value: serde_json::Value = serde_json::from_str(&text).expect("json");
         value["system"]["input_matrix"] = serde_json::json!([[1.0], [0.0]]);
@@ -416,9 +421,9 @@ fn weights_files_round_trip_and_old_files_still_load() {
     }
     // A file of the paper's plants reads as before, through either reader.
     let pendulum = common::trained_steps(nidapbc_core::plant::System::pendulum(), 32, 2);
-    let text = weights::to_json(&pendulum);
+    let text = full::to_json(&pendulum);
     match weights::from_json_any(&text) {
-        Ok(AnyModel::Full(back)) => assert_eq!(weights::to_json(&back), text),
+        Ok(AnyModel::Full(back)) => assert_eq!(full::to_json(&back), text),
         other => panic!("a pendulum file: {other:?}"),
     }
 }

@@ -5,7 +5,8 @@ mod common;
 
 use nidapbc_core::nn::kernel::Layer;
 use nidapbc_core::plant::System;
-use nidapbc_core::weights::{from_json, to_json, WeightsError};
+use nidapbc_core::weights::common::WeightsError;
+use nidapbc_core::weights::full::{from_json, to_json};
 use serde_json::Value;
 
 /// `H_a` from the file's layers, evaluated the plain way (as numpy would).

@@ -8,10 +8,12 @@ use serde::{Deserialize, Serialize};
 use web_time::{Duration, Instant};
 
 use nidapbc_core::basin::{BasinConfig, BasinJob, BasinMap};
-use nidapbc_core::check::{grid_values, CheckConfig, CheckJob, CheckReport};
+use nidapbc_core::check::full::{grid_values, CheckConfig, CheckJob, CheckReport};
+use nidapbc_core::closed_loop::Controller;
 use nidapbc_core::design::spec_initial_offsets;
+use nidapbc_core::job::Job;
 use nidapbc_core::model::{baseline_energy, TrainedModel};
-use nidapbc_core::region::{Controller, RegionConfig, RegionEstimate, RegionJob, RegionReport};
+use nidapbc_core::region::{RegionConfig, RegionEstimate, RegionJob, RegionReport};
 use nidapbc_core::sim::{SimConfig, Simulation};
 
 use crate::slice::Slice;
@@ -20,7 +22,8 @@ use crate::slice::Slice;
 pub const MAP_RESOLUTION: usize = 48;
 /// Points evaluated per piece of a grid job.
 const GRID_CHUNK: usize = 96;
-/// Integration steps per piece of a trajectory job.
+/// Integration steps per piece of a trajectory job, of the live check and
+/// of the region estimate.
 const SIM_PIECE_STEPS: usize = 10;
 /// Integration steps per piece of the basin map's runs (all cells at once).
 const BASIN_PIECE_STEPS: usize = 2;
@@ -76,7 +79,7 @@ struct MapJob {
     matching: Vec<f64>,
     lyap_min_eig: Vec<f64>,
     baseline_h_d: Vec<f64>,
-    basin: Option<BasinJob>,
+    basin: Option<BasinJob<TrainedModel>>,
     /// Neural closed-loop runs drawn over the map, under this job's own
     /// model (a job outlives a change of system or design).
     runs: Vec<Simulation>,
@@ -87,6 +90,10 @@ struct MapJob {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LiveCheck {
     pub at_step: u64,
+    /// The weights it checked (of the design and networks on screen: a
+    /// change of either drops the check), so that what the explorer
+    /// animates is the model the check judged.
+    pub theta: Vec<f64>,
     pub report: CheckReport,
     /// Wall time the whole computation took, s.
     pub took_s: f64,
@@ -110,7 +117,7 @@ pub struct LiveRegion {
 
 struct RunningRegion {
     /// The neural estimate's job, then the baseline's.
-    jobs: Vec<RegionJob>,
+    jobs: Vec<RegionJob<TrainedModel>>,
     done: Vec<RegionEstimate>,
     at_step: u64,
     torque_limit: Option<f64>,
@@ -119,7 +126,7 @@ struct RunningRegion {
 
 impl RunningRegion {
     fn new(model: &TrainedModel, at_step: u64, torque_limit: Option<f64>) -> Self {
-        let config = RegionConfig::default_for(model.dof(), torque_limit);
+        let config = RegionConfig::default_for(model, torque_limit);
         Self {
             jobs: [Controller::Neural, Controller::Baseline]
                 .into_iter()
@@ -135,7 +142,7 @@ impl RunningRegion {
     /// One piece of work; the result once both estimates are done.
     fn advance(&mut self) -> Option<LiveRegion> {
         if let Some(job) = self.jobs.first_mut() {
-            if job.advance() {
+            if job.advance(SIM_PIECE_STEPS) {
                 let job = self.jobs.remove(0);
                 self.done.push(job.finish());
             }
@@ -154,7 +161,7 @@ impl RunningRegion {
     }
 
     fn progress(&self) -> f64 {
-        let running = self.jobs.first().map_or(0.0, RegionJob::progress);
+        let running = self.jobs.first().map_or(0.0, Job::progress);
         (self.done.len() as f64 + running) / 2.0
     }
 }
@@ -300,10 +307,11 @@ impl Analysis {
             let Some(running) = self.metrics_job.as_mut() else {
                 break;
             };
-            if running.job.advance() {
+            if running.job.advance(SIM_PIECE_STEPS) {
                 self.metrics = self.metrics_job.take().map(|running| LiveCheck {
                     at_step: running.at_step,
                     took_s: running.started.elapsed().as_secs_f64(),
+                    theta: running.job.model().theta.clone(),
                     report: running.job.finish(),
                 });
             }
@@ -504,7 +512,7 @@ impl MapJob {
             matching: self.matching,
             lyap_min_eig: self.lyap_min_eig,
             baseline_h_d: self.baseline_h_d,
-            basin: self.basin.map(BasinJob::finish),
+            basin: self.basin.map(Job::finish),
             trajectories: self
                 .runs
                 .iter()

@@ -17,36 +17,23 @@ use crate::protocol::{
     Command, HelperCommand, HelperReply, Rebuild, Snapshot, TrainerStatus, WireLossSetup, WireModel,
 };
 use crate::slice::Slice;
+use crate::stepped::{Outcome, Stepped};
 
-/// How an engine off the UI thread (a worker, a thread) divides its time:
-/// training in slices of [`Pace::TRAIN`], and [`Pace::ANALYSIS`] of
-/// analysis every [`Pace::ANALYSIS_EVERY`] (more when nothing trains), and a
-/// snapshot at least every [`Pace::SNAPSHOT`] (also a heartbeat).
-pub struct Pace;
+/// How the engine divides a slice's time off the UI thread (a worker, a
+/// thread): training in slices of [`EnginePace::TRAIN`], and
+/// [`EnginePace::ANALYSIS`] of analysis every [`EnginePace::ANALYSIS_EVERY`]
+/// (more when nothing trains).
+pub struct EnginePace;
 
-impl Pace {
+impl EnginePace {
     pub const TRAIN: Duration = Duration::from_millis(40);
     /// A quarter of the time while training: the live check stays a few
     /// seconds behind.
     pub const ANALYSIS: Duration = Duration::from_millis(13);
     pub const ANALYSIS_IDLE: Duration = Duration::from_millis(40);
-    pub const SNAPSHOT: Duration = Duration::from_millis(150);
     /// While training, an analysis slice at most this often (a quarter of
-    /// the time with [`Pace::ANALYSIS`]).
+    /// the time with [`EnginePace::ANALYSIS`]).
     pub const ANALYSIS_EVERY: Duration = Duration::from_millis(52);
-    /// How long to wait for commands when there is nothing to do.
-    pub const IDLE_WAIT: Duration = Duration::from_millis(30);
-}
-
-/// What [`Engine::work_slice`] leaves to do.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Outcome {
-    /// More work: call again at once.
-    Busy,
-    /// Training waits for the helpers' parts: call again when they answer.
-    Waiting,
-    /// Nothing to do: wait for commands ([`Pace::IDLE_WAIT`]).
-    Idle,
 }
 
 /// A [`Command::TrainSteps`] under way.
@@ -79,7 +66,7 @@ pub struct Engine {
     handled: u64,
     /// Training holds (the UI shows a design it cannot train).
     held: bool,
-    /// When an analysis slice last ran (at [`Pace`]).
+    /// When an analysis slice last ran (at [`EnginePace`]).
     last_analysis: Option<web_time::Instant>,
     helpers: Option<Box<dyn HelperPool>>,
     /// The (generation, loss version) the helpers' copy of the loss is of.
@@ -142,7 +129,7 @@ impl Engine {
 
     /// Carries out one command. A command that cannot be carried out
     /// leaves the trainer as it was and says why in the next snapshot.
-    pub fn handle(&mut self, command: Command) {
+    fn handle_command(&mut self, command: Command) {
         self.handled += 1;
         match command {
             Command::Rebuild(rebuild) => self.rebuild(*rebuild),
@@ -477,7 +464,7 @@ impl Engine {
     }
 
     /// Trains with `helpers` from now on (`None`: alone).
-    pub fn set_helpers(&mut self, helpers: Option<Box<dyn HelperPool>>) {
+    fn use_helpers(&mut self, helpers: Option<Box<dyn HelperPool>>) {
         self.helpers = helpers;
         self.helper_setup = None;
         self.dispatch = None;
@@ -488,8 +475,9 @@ impl Engine {
         1 + self.helpers.as_ref().map_or(0, |h| h.count() as u32)
     }
 
-    /// One piece of work at [`Pace`], and what the caller should do next.
-    pub fn work_slice(&mut self) -> Outcome {
+    /// One piece of work at [`EnginePace`], and what the caller should do
+    /// next.
+    fn slice(&mut self) -> Outcome {
         if !self.has_work() {
             return Outcome::Idle;
         }
@@ -501,19 +489,19 @@ impl Engine {
         let analysis_due = !training
             || self
                 .last_analysis
-                .is_none_or(|t| t.elapsed() >= Pace::ANALYSIS_EVERY);
+                .is_none_or(|t| t.elapsed() >= EnginePace::ANALYSIS_EVERY);
         let analysis = if !analysis_due {
             Duration::ZERO
         } else if training {
-            Pace::ANALYSIS
+            EnginePace::ANALYSIS
         } else {
-            Pace::ANALYSIS_IDLE
+            EnginePace::ANALYSIS_IDLE
         };
         if analysis_due {
             self.last_analysis = Some(start);
         }
         let train = if training {
-            Pace::TRAIN
+            EnginePace::TRAIN
         } else {
             Duration::ZERO
         };
@@ -529,7 +517,7 @@ impl Engine {
     }
 
     /// What changed since the last snapshot, and the state as a whole.
-    pub fn snapshot(&mut self) -> Snapshot {
+    fn take_snapshot(&mut self) -> Snapshot {
         let trainer = self.trainer.as_ref();
         let (history_from, history, events_from, events) = match trainer {
             Some(t) => {
@@ -607,5 +595,38 @@ impl Engine {
             error: self.error.take(),
             workers: self.workers(),
         }
+    }
+}
+
+impl Stepped for Engine {
+    type Command = Command;
+    type Snapshot = Snapshot;
+    const NAME: &'static str = "trainer";
+
+    fn handle(&mut self, command: Command) {
+        self.handle_command(command);
+    }
+
+    fn work_slice(&mut self) -> Outcome {
+        self.slice()
+    }
+
+    fn work_in_frame(&mut self, train: Duration, analysis: Duration) -> u64 {
+        self.work(train, analysis)
+    }
+
+    fn snapshot(&mut self) -> Snapshot {
+        self.take_snapshot()
+    }
+
+    fn helpers_wanted(command: &Command) -> Option<(u32, String)> {
+        match command {
+            Command::SetWorkers { count, script } => Some((*count, script.clone())),
+            _ => None,
+        }
+    }
+
+    fn set_helpers(&mut self, helpers: Option<Box<dyn HelperPool>>) {
+        self.use_helpers(helpers);
     }
 }

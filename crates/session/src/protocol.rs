@@ -1,6 +1,6 @@
 //! What the UI and the engine say to each other, whichever runs the engine
 //! (the frame, a native thread or a Web Worker): [`Command`]s one way,
-//! [`Reply`]s (mostly [`Snapshot`]s) the other.
+//! [`Snapshot`]s the other (as `crate::stepped::Reply`).
 //!
 //! On the wire (a Web Worker) a message is postcard bytes in a
 //! transferable `ArrayBuffer`: compact, and every `f64` crosses bit for
@@ -14,9 +14,10 @@ use nidapbc_core::design::{Design, DesignWarning};
 use nidapbc_core::model::{TrainedModel, TrainingRecord};
 use nidapbc_core::nn::networks::Networks;
 use nidapbc_core::plant::System;
+use nidapbc_core::train::config::TrainConfig;
+use nidapbc_core::train::events::{HistoryPoint, PhaseKind, TrainEvent};
 use nidapbc_core::train::loss::{LossTerms, TermWeights};
 use nidapbc_core::train::parts::{LossSetup, PartResult, Work};
-use nidapbc_core::train::trainer::{HistoryPoint, PhaseKind, TrainConfig, TrainEvent};
 
 use crate::analysis::{LandscapeMap, LiveCheck, LiveRegion};
 use crate::slice::Slice;
@@ -138,14 +139,6 @@ pub struct Rebuild {
     pub warm: Option<WireModel>,
     /// Whether it trains by itself from the start.
     pub running: bool,
-}
-
-/// What the engine sends back.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub enum Reply {
-    /// The worker has started and reads commands from now on.
-    Ready,
-    Snapshot(Box<Snapshot>),
 }
 
 /// The engine's state, for drawing: everything but the history is whole;

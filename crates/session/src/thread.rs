@@ -1,106 +1,114 @@
-//! The engine on a native background thread (`nidapbc gui`): commands and
-//! snapshots cross by channel, as they cross to a Web Worker by message.
+//! An engine on a native background thread (`nidapbc gui`, the tests):
+//! commands and snapshots cross by channel as the postcard bytes that cross
+//! to a Web Worker, so the tests exercise the wire format. One wrapper for
+//! every [`Stepped`] engine.
 
+use std::marker::PhantomData;
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, TryRecvError};
 use std::thread::JoinHandle;
 
 use web_time::{Duration, Instant};
 
-use crate::engine::{Engine, Outcome, Pace};
 use crate::helper::{Helper, HelperPool};
-use crate::protocol::{decode, encode, Command, HelperCommand, HelperReply, Snapshot};
+use crate::protocol::{decode, encode, HelperCommand, HelperReply};
+use crate::stepped::{Outcome, Pace, Polled, Reply, Stepped};
 
 /// The thread and its two channels; dropping it stops the thread.
-pub struct EngineThread {
-    commands: Sender<Command>,
-    snapshots: Receiver<Snapshot>,
+pub struct EngineThread<E: Stepped> {
+    commands: Sender<Vec<u8>>,
+    replies: Receiver<Vec<u8>>,
     _thread: JoinHandle<()>,
+    _engine: PhantomData<fn() -> E>,
 }
 
-/// What [`EngineThread::poll`] found.
-pub struct Polled {
-    pub snapshots: Vec<Snapshot>,
-    /// The thread has stopped (it panicked): why, in words.
-    pub stopped: Option<String>,
-}
-
-impl EngineThread {
+impl<E: Stepped> EngineThread<E> {
     pub fn spawn() -> Result<Self, String> {
-        let (command_tx, command_rx) = mpsc::channel();
-        let (snapshot_tx, snapshot_rx) = mpsc::channel();
+        let (command_tx, command_rx) = mpsc::channel::<Vec<u8>>();
+        let (reply_tx, reply_rx) = mpsc::channel::<Vec<u8>>();
         let thread = std::thread::Builder::new()
-            .name("nidapbc-engine".into())
-            .spawn(move || run(&command_rx, &snapshot_tx))
+            .name(format!("nidapbc-{}", E::NAME))
+            .spawn(move || run::<E>(&command_rx, &reply_tx))
             .map_err(|e| format!("could not start the training thread: {e}"))?;
         Ok(Self {
             commands: command_tx,
-            snapshots: snapshot_rx,
+            replies: reply_rx,
             _thread: thread,
+            _engine: PhantomData,
         })
     }
 
     /// Sends a command; `false` if the thread has stopped.
-    pub fn send(&self, command: Command) -> bool {
-        self.commands.send(command).is_ok()
+    pub fn send(&self, command: &E::Command) -> bool {
+        encode(command)
+            .ok()
+            .is_some_and(|bytes| self.commands.send(bytes).is_ok())
     }
 
-    /// Every snapshot that arrived.
-    pub fn poll(&self) -> Polled {
-        let mut snapshots = Vec::new();
+    /// Every snapshot that arrived, and why the thread is gone if it is.
+    pub fn poll(&self) -> Polled<E::Snapshot> {
+        let mut polled = Polled::default();
         loop {
-            match self.snapshots.try_recv() {
-                Ok(snapshot) => snapshots.push(snapshot),
-                Err(TryRecvError::Empty) => {
-                    return Polled {
-                        snapshots,
-                        stopped: None,
-                    }
-                }
+            match self.replies.try_recv() {
+                Ok(bytes) => match decode::<Reply<E::Snapshot>>(&bytes) {
+                    Ok(Reply::Snapshot(snapshot)) => polled.snapshots.push(*snapshot),
+                    Ok(Reply::Ready) => {}
+                    Err(reason) => polled.stopped = Some(reason),
+                },
+                Err(TryRecvError::Empty) => return polled,
                 Err(TryRecvError::Disconnected) => {
-                    return Polled {
-                        snapshots,
-                        stopped: Some("the training thread stopped (it panicked)".into()),
-                    }
+                    polled.stopped = Some("the training thread stopped (it panicked)".into());
+                    return polled;
                 }
             }
         }
     }
 }
 
-/// The thread's loop: commands as they come, work at [`Pace`], a snapshot
+/// The thread's loop: commands as they come, work in slices, a snapshot
 /// after every command and at least every [`Pace::SNAPSHOT`]. Ends when
 /// the UI drops its end.
-fn run(commands: &Receiver<Command>, snapshots: &Sender<Snapshot>) {
-    let mut engine = Engine::new();
+fn run<E: Stepped>(commands: &Receiver<Vec<u8>>, replies: &Sender<Vec<u8>>) {
+    let mut engine = E::default();
+    let send = |engine: &mut E| {
+        encode(&Reply::Snapshot(Box::new(engine.snapshot())))
+            .ok()
+            .is_some_and(|bytes| replies.send(bytes).is_ok())
+    };
+    let handle = |engine: &mut E, bytes: Vec<u8>| match decode::<E::Command>(&bytes) {
+        Ok(command) => {
+            engine.handle(command);
+            true
+        }
+        Err(_) => false,
+    };
+    if encode(&Reply::<E::Snapshot>::Ready)
+        .ok()
+        .is_none_or(|bytes| replies.send(bytes).is_err())
+    {
+        return;
+    }
     let mut last_snapshot = Instant::now();
     loop {
         let mut changed = false;
         loop {
             match commands.try_recv() {
-                Ok(command) => {
-                    engine.handle(command);
-                    changed = true;
-                }
+                Ok(bytes) => changed |= handle(&mut engine, bytes),
                 Err(TryRecvError::Empty) => break,
                 Err(TryRecvError::Disconnected) => return,
             }
         }
-        let outcome = engine.work_slice();
-        if outcome == Outcome::Waiting {
-            std::thread::sleep(Duration::from_micros(200));
-        } else if outcome == Outcome::Idle {
-            match commands.recv_timeout(Pace::IDLE_WAIT) {
-                Ok(command) => {
-                    engine.handle(command);
-                    changed = true;
-                }
+        match engine.work_slice() {
+            Outcome::Busy => {}
+            Outcome::Waiting => std::thread::sleep(Duration::from_micros(200)),
+            Outcome::Idle => match commands.recv_timeout(Pace::IDLE_WAIT) {
+                Ok(bytes) => changed |= handle(&mut engine, bytes),
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => return,
-            }
+            },
         }
         if changed || last_snapshot.elapsed() >= Pace::SNAPSHOT {
             last_snapshot = Instant::now();
-            if snapshots.send(engine.snapshot()).is_err() {
+            if !send(&mut engine) {
                 return;
             }
         }

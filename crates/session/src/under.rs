@@ -1,9 +1,8 @@
 //! The underactuated plants' training session without its UI (SPEC §9):
 //! an [`UnderEngine`] that trains an `UnderTrainer` in slices and then runs
-//! the solved check in pieces, the messages it speaks, and a native thread
-//! that runs it ([`UnderThread`]); in the browser the `trainer_worker`
-//! binary runs it as a worker named `under` (`crate::worker`). The explorer
-//! drives all three the same way.
+//! the solved check in pieces, and the messages it speaks. It is a
+//! [`Stepped`] engine: the one thread wrapper, worker loop (a worker named
+//! `under`) and explorer driver run it as they run the paper's.
 //!
 //! On the wire the plant and the design cross as JSON (they are internally
 //! tagged, which postcard cannot read back) and the model as its weights
@@ -12,14 +11,15 @@
 use serde::{Deserialize, Serialize};
 use web_time::{Duration, Instant};
 
-use nidapbc_core::under::check::{q_grid, UnderCheckConfig, UnderCheckJob, UnderCheckReport};
+use nidapbc_core::check::under::{q_grid, UnderCheckConfig, UnderCheckJob, UnderCheckReport};
+use nidapbc_core::job::Job;
 use nidapbc_core::under::design::UnderDesign;
-use nidapbc_core::under::file;
-use nidapbc_core::under::model::UnderModel;
+use nidapbc_core::under::model::{UnderModel, UnderTerms};
 use nidapbc_core::under::plant::UnderPlant;
-use nidapbc_core::under::train::{
-    UnderFinish, UnderHistoryPoint, UnderTerms, UnderTrainConfig, UnderTrainer,
-};
+use nidapbc_core::under::train::{UnderFinish, UnderHistoryPoint, UnderTrainConfig, UnderTrainer};
+use nidapbc_core::weights::under as file;
+
+use crate::stepped::{Outcome, Stepped};
 
 /// What the UI asks of the engine.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -79,13 +79,6 @@ pub struct UnderSnapshot {
     pub error: Option<String>,
 }
 
-/// Replies on the wire.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub enum UnderReply {
-    Ready,
-    Snapshot(Box<UnderSnapshot>),
-}
-
 /// The trainer and the check of its final model.
 #[derive(Default)]
 pub struct UnderEngine {
@@ -107,7 +100,7 @@ impl UnderEngine {
     /// RK4 steps of the check per slice piece.
     const CHECK_STEPS: usize = 40;
 
-    pub fn handle(&mut self, command: UnderCommand) {
+    fn handle_command(&mut self, command: UnderCommand) {
         match command {
             UnderCommand::Start {
                 generation,
@@ -144,6 +137,8 @@ impl UnderEngine {
                 if let Some(trainer) = self.trainer.as_mut() {
                     trainer.step();
                     self.model_dirty = true;
+                    // A single step is shown at once.
+                    self.model_sent = None;
                 }
             }
         }
@@ -160,7 +155,7 @@ impl UnderEngine {
 
     /// One slice: training until `budget`, or, once training is done, the
     /// check. Returns whether more work is left.
-    pub fn work_slice(&mut self, budget: Duration) -> bool {
+    fn work_for(&mut self, budget: Duration) -> bool {
         let started = Instant::now();
         let Some(trainer) = self.trainer.as_mut() else {
             return false;
@@ -191,7 +186,7 @@ impl UnderEngine {
     }
 
     /// The snapshot to send now.
-    pub fn snapshot(&mut self) -> UnderSnapshot {
+    fn take_snapshot(&mut self) -> UnderSnapshot {
         let model_due = self.model_dirty
             && self
                 .model_sent
@@ -228,7 +223,7 @@ impl UnderEngine {
             maps,
             finish: trainer.finish(),
             check: self.check.clone(),
-            check_progress: self.check_job.as_ref().map(UnderCheckJob::progress),
+            check_progress: self.check_job.as_ref().map(Job::progress),
             error: self.error.clone(),
         }
     }
@@ -286,102 +281,35 @@ impl UnderMaps {
     }
 }
 
-/// The engine on a native thread (`nidapbc gui`), speaking the wire
-/// format so that the tests exercise what crosses to a worker.
-#[cfg(not(target_arch = "wasm32"))]
-pub struct UnderThread {
-    commands: std::sync::mpsc::Sender<Vec<u8>>,
-    replies: std::sync::mpsc::Receiver<Vec<u8>>,
-    _thread: std::thread::JoinHandle<()>,
-}
+impl Stepped for UnderEngine {
+    type Command = UnderCommand;
+    type Snapshot = UnderSnapshot;
+    const NAME: &'static str = "under";
 
-#[cfg(not(target_arch = "wasm32"))]
-impl UnderThread {
-    pub fn spawn() -> Result<Self, String> {
-        use std::sync::mpsc;
-        let (command_tx, command_rx) = mpsc::channel::<Vec<u8>>();
-        let (reply_tx, reply_rx) = mpsc::channel::<Vec<u8>>();
-        let thread = std::thread::Builder::new()
-            .name("nidapbc-under".into())
-            .spawn(move || run_thread(&command_rx, &reply_tx))
-            .map_err(|e| format!("could not start the training thread: {e}"))?;
-        Ok(Self {
-            commands: command_tx,
-            replies: reply_rx,
-            _thread: thread,
-        })
+    fn handle(&mut self, command: UnderCommand) {
+        self.handle_command(command);
     }
 
-    /// Sends a command; `false` if the thread has stopped.
-    pub fn send(&self, command: &UnderCommand) -> bool {
-        crate::protocol::encode(command)
-            .ok()
-            .is_some_and(|bytes| self.commands.send(bytes).is_ok())
-    }
-
-    /// The snapshots that arrived, or why the thread is gone.
-    pub fn poll(&self) -> Result<Vec<UnderSnapshot>, String> {
-        use std::sync::mpsc::TryRecvError;
-        let mut out = Vec::new();
-        loop {
-            match self.replies.try_recv() {
-                Ok(bytes) => match crate::protocol::decode::<UnderReply>(&bytes)? {
-                    UnderReply::Snapshot(snapshot) => out.push(*snapshot),
-                    UnderReply::Ready => {}
-                },
-                Err(TryRecvError::Empty) => return Ok(out),
-                Err(TryRecvError::Disconnected) => {
-                    return Err("the training thread stopped (it panicked)".into())
-                }
-            }
+    fn work_slice(&mut self) -> Outcome {
+        if self.work_for(Self::SLICE) {
+            Outcome::Busy
+        } else {
+            Outcome::Idle
         }
     }
-}
 
-#[cfg(not(target_arch = "wasm32"))]
-fn run_thread(
-    commands: &std::sync::mpsc::Receiver<Vec<u8>>,
-    replies: &std::sync::mpsc::Sender<Vec<u8>>,
-) {
-    use std::sync::mpsc::{RecvTimeoutError, TryRecvError};
-    let mut engine = UnderEngine::default();
-    let mut last_snapshot = Instant::now();
-    let send = |engine: &mut UnderEngine| {
-        crate::protocol::encode(&UnderReply::Snapshot(Box::new(engine.snapshot())))
-            .ok()
-            .is_some_and(|bytes| replies.send(bytes).is_ok())
-    };
-    loop {
-        let mut changed = false;
-        loop {
-            match commands.try_recv() {
-                Ok(bytes) => {
-                    if let Ok(command) = crate::protocol::decode::<UnderCommand>(&bytes) {
-                        engine.handle(command);
-                        changed = true;
-                    }
-                }
-                Err(TryRecvError::Empty) => break,
-                Err(TryRecvError::Disconnected) => return,
-            }
+    fn work_in_frame(&mut self, train: Duration, analysis: Duration) -> u64 {
+        let before = self.trainer.as_ref().map_or(0, UnderTrainer::iterations);
+        if self.is_busy() {
+            self.work_for(train + analysis);
         }
-        if !engine.work_slice(UnderEngine::SLICE) {
-            match commands.recv_timeout(Duration::from_millis(30)) {
-                Ok(bytes) => {
-                    if let Ok(command) = crate::protocol::decode::<UnderCommand>(&bytes) {
-                        engine.handle(command);
-                        changed = true;
-                    }
-                }
-                Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => return,
-            }
-        }
-        if changed || last_snapshot.elapsed() >= Duration::from_millis(150) {
-            last_snapshot = Instant::now();
-            if !send(&mut engine) {
-                return;
-            }
-        }
+        self.trainer
+            .as_ref()
+            .map_or(0, UnderTrainer::iterations)
+            .saturating_sub(before)
+    }
+
+    fn snapshot(&mut self) -> UnderSnapshot {
+        self.take_snapshot()
     }
 }

@@ -1,9 +1,11 @@
-//! The engine in a Web Worker (the `trainer_worker` binary): commands
-//! arrive as messages, work runs in slices at [`Pace`], each slice a task
-//! of its own so that commands get in between, and snapshots go back as
-//! transferable buffers. The same binary is also a helper (a worker named
-//! `helper`, started by the trainer worker): it computes the parts of the
-//! trainer's work it is sent ([`crate::helper`]).
+//! An engine in a Web Worker (the `trainer_worker` binary): one loop for
+//! every [`Stepped`] engine. Commands arrive as messages, work runs in
+//! slices, each slice a task of its own so that commands get in between,
+//! and snapshots go back as transferable buffers, at least every
+//! [`Pace::SNAPSHOT`] (the heartbeat). The worker's name says which engine
+//! it runs: `trainer` (the paper's plants), `under` (the underactuated
+//! ones); a worker named `helper` is a helper instead, started by the
+//! trainer worker to compute parts of its work ([`crate::helper`]).
 //!
 //! Between slices the next one is queued through a `MessageChannel`
 //! rather than `setTimeout(0)`, which browsers clamp to 4 ms after a few
@@ -17,17 +19,57 @@ use wasm_bindgen::{JsCast, JsValue};
 use web_sys::{DedicatedWorkerGlobalScope, MessageChannel, MessageEvent};
 use web_time::Instant;
 
-use crate::engine::{Engine, Outcome, Pace};
+use crate::engine::Engine;
 use crate::helper::{Helper, HelperPool};
-use crate::protocol::{decode, encode, Command, HelperCommand, HelperReply, Reply};
+use crate::protocol::{decode, encode, HelperCommand, HelperReply};
+use crate::stepped::{Outcome, Pace, Reply, Stepped};
+use crate::under::UnderEngine;
 
 /// The name the trainer gives its helper workers.
 const HELPER_NAME: &str = "helper";
-/// The name of the worker that trains the underactuated plants.
-pub const UNDER_NAME: &str = "under";
+
+/// An engine as the worker loop sees it, whatever its type.
+trait Hosted {
+    /// A command's bytes: carried out (or logged as unreadable).
+    fn command(&mut self, bytes: &[u8]);
+    fn work_slice(&mut self) -> Outcome;
+    /// The snapshot to post now.
+    fn snapshot(&mut self) -> Result<Vec<u8>, String>;
+}
+
+impl<E: Stepped> Hosted for E {
+    fn command(&mut self, bytes: &[u8]) {
+        match decode::<E::Command>(bytes) {
+            Ok(command) => {
+                if let Some((count, script)) = E::helpers_wanted(&command) {
+                    let helpers = count.saturating_sub(1) as usize;
+                    let pool = (helpers > 0)
+                        .then(|| WorkerHelpers::start(helpers, &script))
+                        .transpose();
+                    match pool {
+                        Ok(pool) => {
+                            self.set_helpers(pool.map(|p| Box::new(p) as Box<dyn HelperPool>))
+                        }
+                        Err(message) => log(&format!("{} worker: no helpers: {message}", E::NAME)),
+                    }
+                }
+                self.handle(command);
+            }
+            Err(message) => log(&format!("{} worker: {message}", E::NAME)),
+        }
+    }
+
+    fn work_slice(&mut self) -> Outcome {
+        Stepped::work_slice(self)
+    }
+
+    fn snapshot(&mut self) -> Result<Vec<u8>, String> {
+        encode(&Reply::Snapshot(Box::new(Stepped::snapshot(self))))
+    }
+}
 
 struct WorkerState {
-    engine: Engine,
+    engine: Box<dyn Hosted>,
     scope: DedicatedWorkerGlobalScope,
     channel: MessageChannel,
     last_snapshot: Instant,
@@ -42,35 +84,24 @@ thread_local! {
 }
 
 /// Installs the handlers and says `Ready`: a helper if the worker is
-/// named `helper`, else the trainer. Called once, by the worker's `main`.
+/// named `helper`, else the engine its name names. Called once, by the
+/// worker's `main`.
 pub fn start() -> Result<(), JsValue> {
     let scope: DedicatedWorkerGlobalScope = js_sys::global().dyn_into()?;
-    if scope.name() == HELPER_NAME {
+    let name = scope.name();
+    if name == HELPER_NAME {
         return start_helper(scope);
     }
-    if scope.name() == UNDER_NAME {
-        return start_under(scope);
-    }
+    let engine: Box<dyn Hosted> = if name == UnderEngine::NAME {
+        Box::new(UnderEngine::default())
+    } else {
+        Box::new(Engine::default())
+    };
     let channel = MessageChannel::new()?;
     let on_command = Closure::<dyn FnMut(MessageEvent)>::new(|event: MessageEvent| {
         let bytes = Uint8Array::new(&event.data()).to_vec();
         with_state(|state| {
-            match decode::<Command>(&bytes) {
-                Ok(Command::SetWorkers { count, script }) => {
-                    let helpers = count.saturating_sub(1) as usize;
-                    let pool = (helpers > 0)
-                        .then(|| WorkerHelpers::start(helpers, &script))
-                        .transpose();
-                    match pool {
-                        Ok(pool) => state
-                            .engine
-                            .set_helpers(pool.map(|p| Box::new(p) as Box<dyn HelperPool>)),
-                        Err(message) => log(&format!("trainer worker: no helpers: {message}")),
-                    }
-                }
-                Ok(command) => state.engine.handle(command),
-                Err(message) => log(&format!("trainer worker: {message}")),
-            }
+            state.engine.command(&bytes);
             // The UI sees the outcome of a command at once.
             send_snapshot(state);
         });
@@ -83,16 +114,20 @@ pub fn start() -> Result<(), JsValue> {
         .port1()
         .set_onmessage(Some(on_tick.as_ref().unchecked_ref()));
     on_tick.forget();
-    let state = WorkerState {
-        engine: Engine::new(),
-        scope,
-        channel,
-        last_snapshot: Instant::now(),
-        queued: false,
-        timer: false,
-    };
-    post(&state.scope, &Reply::Ready);
-    STATE.with(|cell| *cell.borrow_mut() = Some(state));
+    match encode(&Reply::<()>::Ready) {
+        Ok(bytes) => post_bytes(&scope, &bytes),
+        Err(message) => log(&message),
+    }
+    STATE.with(|cell| {
+        *cell.borrow_mut() = Some(WorkerState {
+            engine,
+            scope,
+            channel,
+            last_snapshot: Instant::now(),
+            queued: false,
+            timer: false,
+        })
+    });
     queue_slice();
     Ok(())
 }
@@ -119,13 +154,10 @@ fn tick() {
         Outcome::Busy => queue_slice(),
         // A helper's answer queues the next slice; the timer is the
         // heartbeat and the helpers' timeout.
-        Outcome::Waiting => queue_timer(HELPER_POLL),
+        Outcome::Waiting => queue_timer(Pace::HELPER_POLL),
         Outcome::Idle => queue_timer(Pace::IDLE_WAIT),
     }
 }
-
-/// How often a trainer waiting for helpers looks again by itself.
-const HELPER_POLL: web_time::Duration = web_time::Duration::from_millis(50);
 
 /// Queues the next slice at once (several requests make one slice).
 fn queue_slice() {
@@ -136,7 +168,7 @@ fn queue_slice() {
         state.queued = true;
         if state.channel.port2().post_message(&JsValue::NULL).is_err() {
             state.queued = false;
-            log("trainer worker: could not queue the next slice");
+            log("worker: could not queue the next slice");
         }
     });
 }
@@ -161,28 +193,32 @@ fn queue_timer(delay: web_time::Duration) {
             )
             .is_err()
         {
-            log("trainer worker: could not set a timer");
+            log("worker: could not set a timer");
         }
     });
 }
 
 fn send_snapshot(state: &mut WorkerState) {
     state.last_snapshot = Instant::now();
-    let snapshot = state.engine.snapshot();
-    post(&state.scope, &Reply::Snapshot(Box::new(snapshot)));
+    match state.engine.snapshot() {
+        Ok(bytes) => post_bytes(&state.scope, &bytes),
+        Err(message) => log(&format!("worker: {message}")),
+    }
 }
 
 /// Posts `message`, its buffer transferred (not copied).
 fn post<T: serde::Serialize>(scope: &DedicatedWorkerGlobalScope, message: &T) {
     match encode(message) {
-        Ok(bytes) => {
-            let array = Uint8Array::from(&bytes[..]);
-            let transfer = Array::of1(&array.buffer());
-            if scope.post_message_with_transfer(&array, &transfer).is_err() {
-                log("trainer worker: could not post a message");
-            }
-        }
-        Err(message) => log(&format!("trainer worker: {message}")),
+        Ok(bytes) => post_bytes(scope, &bytes),
+        Err(message) => log(&format!("worker: {message}")),
+    }
+}
+
+fn post_bytes(scope: &DedicatedWorkerGlobalScope, bytes: &[u8]) {
+    let array = Uint8Array::from(bytes);
+    let transfer = Array::of1(&array.buffer());
+    if scope.post_message_with_transfer(&array, &transfer).is_err() {
+        log("worker: could not post a message");
     }
 }
 
@@ -358,97 +394,6 @@ impl Drop for WorkerHelpers {
         }
         let _: Result<(), JsValue> = web_sys::Url::revoke_object_url(&self.script_url);
     }
-}
-
-struct UnderWorker {
-    engine: crate::under::UnderEngine,
-    scope: DedicatedWorkerGlobalScope,
-    channel: MessageChannel,
-    last_snapshot: Instant,
-    queued: bool,
-}
-
-thread_local! {
-    static UNDER: RefCell<Option<UnderWorker>> = const { RefCell::new(None) };
-}
-
-fn with_under(f: impl FnOnce(&mut UnderWorker)) {
-    UNDER.with(|cell| {
-        if let Some(state) = cell.borrow_mut().as_mut() {
-            f(state);
-        }
-    });
-}
-
-/// The underactuated engine ([`crate::under`]): commands as they come,
-/// slices queued through a channel while there is work, a snapshot after
-/// each command and at least every [`Pace::SNAPSHOT`] while working.
-fn start_under(scope: DedicatedWorkerGlobalScope) -> Result<(), JsValue> {
-    use crate::under::{UnderCommand, UnderReply};
-    let channel = MessageChannel::new()?;
-    let on_command = Closure::<dyn FnMut(MessageEvent)>::new(|event: MessageEvent| {
-        let bytes = Uint8Array::new(&event.data()).to_vec();
-        with_under(|state| {
-            match decode::<UnderCommand>(&bytes) {
-                Ok(command) => state.engine.handle(command),
-                Err(message) => log(&format!("under worker: {message}")),
-            }
-            send_under_snapshot(state);
-        });
-        queue_under_slice();
-    });
-    scope.set_onmessage(Some(on_command.as_ref().unchecked_ref()));
-    on_command.forget();
-    let on_tick = Closure::<dyn FnMut(MessageEvent)>::new(|_: MessageEvent| {
-        let mut busy = false;
-        with_under(|state| {
-            state.queued = false;
-            busy = state.engine.work_slice(crate::under::UnderEngine::SLICE);
-            if !busy || state.last_snapshot.elapsed() >= Pace::SNAPSHOT {
-                send_under_snapshot(state);
-            }
-        });
-        if busy {
-            queue_under_slice();
-        }
-    });
-    channel
-        .port1()
-        .set_onmessage(Some(on_tick.as_ref().unchecked_ref()));
-    on_tick.forget();
-    post(&scope, &UnderReply::Ready);
-    UNDER.with(|cell| {
-        *cell.borrow_mut() = Some(UnderWorker {
-            engine: crate::under::UnderEngine::default(),
-            scope,
-            channel,
-            last_snapshot: Instant::now(),
-            queued: false,
-        });
-    });
-    Ok(())
-}
-
-fn queue_under_slice() {
-    with_under(|state| {
-        if state.queued {
-            return;
-        }
-        state.queued = true;
-        if state.channel.port2().post_message(&JsValue::NULL).is_err() {
-            state.queued = false;
-            log("under worker: could not queue the next slice");
-        }
-    });
-}
-
-fn send_under_snapshot(state: &mut UnderWorker) {
-    state.last_snapshot = Instant::now();
-    let snapshot = state.engine.snapshot();
-    post(
-        &state.scope,
-        &crate::under::UnderReply::Snapshot(Box::new(snapshot)),
-    );
 }
 
 fn log(message: &str) {

@@ -6,9 +6,12 @@ use std::time::{Duration, Instant};
 use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::{PhaseKind, TrainConfig, Trainer};
+use nidapbc_core::train::config::TrainConfig;
+use nidapbc_core::train::events::PhaseKind;
+use nidapbc_core::train::trainer::Trainer;
 use nidapbc_session::engine::Engine;
-use nidapbc_session::protocol::{decode, encode, Command, Rebuild, Reply, Snapshot, WireSystem};
+use nidapbc_session::protocol::{decode, encode, Command, Rebuild, Snapshot, WireSystem};
+use nidapbc_session::stepped::{Reply, Stepped};
 use nidapbc_session::thread::EngineThread;
 
 /// The pendulum's default design on 256 points, Gauss-Newton after 20
@@ -80,9 +83,9 @@ fn train_steps_in_the_smallest_slices_equal_the_trainer() {
 
 #[test]
 fn the_thread_trains_what_the_trainer_trains() {
-    let thread = EngineThread::spawn().expect("a thread");
-    assert!(thread.send(rebuild()));
-    assert!(thread.send(Command::TrainSteps { id: 1, count: 30 }));
+    let thread = EngineThread::<Engine>::spawn().expect("a thread");
+    assert!(thread.send(&rebuild()));
+    assert!(thread.send(&Command::TrainSteps { id: 1, count: 30 }));
     let start = Instant::now();
     let mut history = Vec::new();
     let last = loop {
@@ -135,7 +138,7 @@ fn messages_cross_the_wire_unchanged_nan_included() {
     status.last_terms.lyap = f64::INFINITY;
     let reply = Reply::Snapshot(Box::new(snapshot.clone()));
     let bytes = encode(&reply).expect("encodes");
-    let Reply::Snapshot(back) = decode::<Reply>(&bytes).expect("decodes") else {
+    let Reply::Snapshot(back) = decode::<Reply<Snapshot>>(&bytes).expect("decodes") else {
         panic!("not a snapshot");
     };
     let back_terms = back.trainer.as_ref().expect("a trainer").last_terms;
@@ -276,7 +279,7 @@ fn basins_and_the_region_estimate_arrive_with_the_torque_limit() {
     );
     assert_eq!(basin, whole);
     assert_eq!(region.torque_limit, Some(12.0));
-    let config = nidapbc_core::region::RegionConfig::default_for(n, Some(12.0));
+    let config = nidapbc_core::region::RegionConfig::default_for(&model, Some(12.0));
     assert_eq!(
         region.report,
         nidapbc_core::region::region_estimate(&model, &config)

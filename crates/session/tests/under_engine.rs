@@ -6,23 +6,27 @@
 use std::time::{Duration, Instant};
 
 use nidapbc_core::under::design::{InertiaDesign, UnderDesign};
-use nidapbc_core::under::file;
 use nidapbc_core::under::plant::UnderPlant;
 use nidapbc_core::under::train::{UnderTrainConfig, UnderTrainer};
-use nidapbc_session::under::{UnderCommand, UnderEngine, UnderThread};
+use nidapbc_core::weights::under as file;
+use nidapbc_session::stepped::{Outcome, Stepped};
+use nidapbc_session::thread::EngineThread;
+use nidapbc_session::under::{UnderCommand, UnderEngine};
 
 #[test]
 fn the_thread_trains_the_wheel_and_checks_it() {
     let plant = UnderPlant::inertia_wheel();
     let design = UnderDesign::default_for(&plant);
     let config = UnderTrainConfig::default_for(&design);
-    let thread = UnderThread::spawn().expect("a thread");
+    let thread = EngineThread::<UnderEngine>::spawn().expect("a thread");
     assert!(thread.send(&UnderCommand::start(7, &plant, &design, config.clone())));
     let started = Instant::now();
     let mut last: Option<nidapbc_session::under::UnderSnapshot> = None;
     let mut model_json = None;
     while started.elapsed() < Duration::from_secs(120) {
-        for snapshot in thread.poll().expect("the thread runs") {
+        let polled = thread.poll();
+        assert!(polled.stopped.is_none(), "{:?}", polled.stopped);
+        for snapshot in polled.snapshots {
             model_json = snapshot.model_json.clone().or(model_json);
             last = Some(snapshot);
         }
@@ -60,7 +64,7 @@ fn an_infeasible_start_is_reported_not_trained() {
         &design,
         UnderTrainConfig::default_for(&design),
     ));
-    assert!(!engine.work_slice(UnderEngine::SLICE));
+    assert_eq!(engine.work_slice(), Outcome::Idle);
     let snapshot = engine.snapshot();
     assert!(snapshot.error.expect("an error").contains("a1 + a2"));
     // Garbage on the wire is an error too, not a panic.
@@ -79,10 +83,23 @@ fn an_infeasible_start_is_reported_not_trained() {
         &good,
         UnderTrainConfig::default_for(&good),
     ));
-    engine.work_slice(UnderEngine::SLICE);
+    let mut trainer = UnderTrainer::new(plant, good.clone(), UnderTrainConfig::default_for(&good))
+        .expect("valid");
     let json = engine
         .snapshot()
         .model_json
         .expect("the first model crosses");
-    assert!(file::from_json(&json).is_ok());
+    // It is the untrained model of the same seed, and reads back to the
+    // same file byte for byte.
+    assert_eq!(json, file::to_json(&trainer.model()));
+    let back = file::from_json(&json).expect("reads back");
+    assert_eq!(file::to_json(&back), json);
+    // After one iteration each, the engine's next model is the trainer's.
+    engine.handle(UnderCommand::Step);
+    trainer.step();
+    let json = engine
+        .snapshot()
+        .model_json
+        .expect("the stepped model crosses");
+    assert_eq!(json, file::to_json(&trainer.model()));
 }

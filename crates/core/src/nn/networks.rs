@@ -6,7 +6,8 @@ use nalgebra::{DMatrix, Matrix2};
 use serde::{Deserialize, Serialize};
 
 use crate::design::Design;
-use crate::nn::kernel::{seeded_rng, Mlp};
+use crate::nn::kernel::Mlp;
+use crate::nn::rng::seeded_rng;
 
 /// `ε` in `R2 = L Lᵀ + ε I`.
 pub const R2_EPSILON: f64 = 1e-3;

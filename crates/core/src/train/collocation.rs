@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::design::Design;
-use crate::nn::kernel::{seeded_rng, uniform01};
+use crate::nn::rng::{seeded_rng, uniform01};
 use crate::plant::System;
 
 /// Points with the plant's exact energy at each, fixed between resamplings.

@@ -3,7 +3,9 @@
 //! trainer that schedules them.
 
 pub mod collocation;
+pub mod config;
 pub(crate) mod eig;
+pub mod events;
 pub mod gauss_newton;
 pub mod loss;
 pub mod optim;

@@ -84,7 +84,16 @@ pub struct UnderDesign {
     /// Training and check domain over `q`.
     pub q_min: Vec<f64>,
     pub q_max: Vec<f64>,
+    /// Momentum half-range of `Ω` per coordinate (the region estimate's
+    /// box; training and the check work over `q`).
+    #[serde(default = "default_p_max")]
+    pub p_max: Vec<f64>,
     pub weights: UnderWeights,
+}
+
+/// `p_max` of a file written before it existed.
+fn default_p_max() -> Vec<f64> {
+    vec![1.0, 1.0]
 }
 
 /// `ε` of a learned `M_d = L Lᵀ + εI`.
@@ -108,6 +117,7 @@ impl UnderDesign {
                 baseline_gain: 0.1,
                 q_min: vec![-std::f64::consts::PI, -12.0],
                 q_max: vec![std::f64::consts::PI, 12.0],
+                p_max: vec![1.0, 1.0],
                 weights: UnderWeights::default(),
             },
             UnderPlant::BallBeam(_) => Self {
@@ -117,6 +127,7 @@ impl UnderDesign {
                 baseline_gain: 5.0,
                 q_min: vec![-3.0, -1.0],
                 q_max: vec![3.0, 1.0],
+                p_max: vec![2.0, 10.0],
                 weights: UnderWeights {
                     eq: 100.0,
                     ..UnderWeights::default()
@@ -265,4 +276,32 @@ pub enum UnderDesignError {
     WheelUncoupled,
     #[error("this inertia design does not apply to the {plant}")]
     Unsupported { plant: &'static str },
+}
+
+/// The solved check's initial states `(q1, q2, p1, p2)`: for the wheel
+/// SPEC §9's, with the swing-up from `q1 = 3` mirrored (nine); for the ball
+/// and beam the ball off centre either way, the beam tilted, both, and a
+/// push.
+pub fn check_initial_states(plant: &UnderPlant) -> Vec<Vec<f64>> {
+    match plant {
+        UnderPlant::InertiaWheel(_) => vec![
+            vec![0.5, 0.0, 0.0, 0.0],
+            vec![-0.5, 0.0, 0.0, 0.0],
+            vec![1.5, 0.0, 0.0, 0.0],
+            vec![-1.5, 0.0, 0.0, 0.0],
+            vec![3.0, 0.0, 0.0, 0.0],
+            vec![0.0, 0.0, 0.3, 0.0],
+            vec![0.5, 2.0, 0.0, 0.0],
+            vec![-1.0, -3.0, 0.0, 0.0],
+            vec![-3.0, 0.0, 0.0, 0.0],
+        ],
+        UnderPlant::BallBeam(_) => vec![
+            vec![1.0, 0.0, 0.0, 0.0],
+            vec![-1.0, 0.0, 0.0, 0.0],
+            vec![2.0, 0.0, 0.0, 0.0],
+            vec![0.0, 0.3, 0.0, 0.0],
+            vec![1.0, -0.2, 0.0, 0.0],
+            vec![0.0, 0.0, 0.5, 0.0],
+        ],
+    }
 }

@@ -4,9 +4,7 @@
 //! `M_d(q)` and the gyroscopic `J2`) from the matching PDEs; the analytic
 //! solutions of SPEC §9 are the baselines.
 
-pub mod check;
 pub mod design;
-pub mod file;
 pub mod model;
 pub mod plant;
 pub mod shaping;

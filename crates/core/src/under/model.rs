@@ -3,15 +3,17 @@
 //! are `L(q)` (three entries of the lower triangle, `M_d = L Lᵀ + εI`) and
 //! the two `J2` coefficients `j(q)` (`J2 = [[0, j·p], [−j·p, 0]]`).
 
-use nalgebra::{Matrix2, Vector2};
+use nalgebra::{DVector, Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
-use crate::nn::kernel::{hessian_channel, seeded_rng, Mlp, Order, Workspace, VALUE_CHANNEL};
-use crate::under::design::UnderDesign;
+use crate::closed_loop::{BatchLaw, ClosedLoop, Controller, EnergyAndControls};
+use crate::nn::kernel::{hessian_channel, Mlp, Order, Workspace, VALUE_CHANNEL};
+use crate::nn::rng::seeded_rng;
+use crate::under::design::{check_initial_states, UnderDesign};
 use crate::under::plant::UnderPlant;
 use crate::under::shaping::{
-    analytic_v_d, baseline_design, control_law, fixed_shaping, learned_shaping, linearisation,
-    potential_residual, PlantAt, Shaping,
+    analytic_v_d, baseline_design, control_law_and_grad, fixed_shaping, learned_shaping,
+    linearisation, potential_residual, PlantAt, Shaping,
 };
 
 /// Outputs of the shape network: `L` (3) then `j` (2).
@@ -76,12 +78,44 @@ impl UnderNetworks {
     }
 }
 
+/// The loss terms (SPEC §9), unweighted, and the weighted total.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct UnderTerms {
+    /// Mean squared potential residual.
+    pub potential: f64,
+    /// Mean squared kinetic residual (0 unless `M_d` is learned).
+    pub kinetic: f64,
+    /// `‖∇V_d(q*)‖² + V_d(q*)²`.
+    pub eq: f64,
+    /// `max{0, c − λ_min(∇²V_d(q*))}`.
+    pub lyap: f64,
+    /// `(M_d11(q*) − m_d11_star)²` (0 unless learned).
+    pub scale: f64,
+    pub total: f64,
+}
+
+impl UnderTerms {
+    pub fn is_finite(&self) -> bool {
+        [
+            self.potential,
+            self.kinetic,
+            self.eq,
+            self.lyap,
+            self.scale,
+            self.total,
+        ]
+        .iter()
+        .all(|v| v.is_finite())
+    }
+}
+
 /// What the training left on record.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct UnderRecord {
     pub seed: u64,
-    pub iterations: u64,
-    pub loss: f64,
+    pub gauss_newton_iterations: u64,
+    /// The loss when the model was taken (per term).
+    pub loss: UnderTerms,
 }
 
 /// A trained (or training) underactuated controller.
@@ -112,19 +146,12 @@ pub struct Landscape {
     pub residual: Vec<f64>,
 }
 
-/// Which controller.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Controller {
-    Neural,
-    Analytic,
-}
-
-impl Controller {
-    pub fn label(self) -> &'static str {
-        match self {
-            Controller::Neural => "neural",
-            Controller::Analytic => "analytic",
-        }
+/// How the underactuated views name a controller (the baseline is the
+/// analytic IDA-PBC solution).
+pub fn controller_label(controller: Controller) -> &'static str {
+    match controller {
+        Controller::Neural => "neural",
+        Controller::Baseline => "analytic",
     }
 }
 
@@ -229,6 +256,19 @@ impl UnderModel {
         controller: Controller,
         xs: &[f64],
     ) -> Vec<(f64, f64)> {
+        self.laws(ev, controller, xs)
+            .into_iter()
+            .map(|(u, h_d, _)| (u, h_d))
+            .collect()
+    }
+
+    /// `(u, H_d, ∇H_d)` of a controller at each state (`k × 4`).
+    pub fn laws(
+        &self,
+        ev: &mut UnderEvaluator,
+        controller: Controller,
+        xs: &[f64],
+    ) -> Vec<(f64, f64, [f64; 4])> {
         let states: Vec<&[f64]> = xs.chunks_exact(4).collect();
         match controller {
             Controller::Neural => {
@@ -238,7 +278,7 @@ impl UnderModel {
                     .iter()
                     .zip(values)
                     .map(|(x, v)| {
-                        control_law(
+                        control_law_and_grad(
                             &self.plant,
                             &v.shaping,
                             v.v_d,
@@ -249,7 +289,7 @@ impl UnderModel {
                     })
                     .collect()
             }
-            Controller::Analytic => {
+            Controller::Baseline => {
                 let baseline = baseline_design(&self.design);
                 states
                     .iter()
@@ -287,19 +327,104 @@ fn nan_shaping() -> Shaping<f64> {
     }
 }
 
-/// `(u, H_d)` of the analytic IDA-PBC baseline (SPEC §9) at `x`, for the
-/// baseline's own design ([`baseline_design`]; made once per batch, not
-/// per state).
-fn baseline_control(plant: &UnderPlant, baseline: &UnderDesign, x: &[f64]) -> (f64, f64) {
+/// `(u, H_d, ∇H_d)` of the analytic IDA-PBC baseline (SPEC §9) at `x`,
+/// for the baseline's own design ([`baseline_design`]; made once per
+/// batch, not per state).
+fn baseline_control(plant: &UnderPlant, baseline: &UnderDesign, x: &[f64]) -> (f64, f64, [f64; 4]) {
     let q = &x[..2];
     match (
         fixed_shaping(plant, baseline, q),
         analytic_v_d(plant, baseline, q),
     ) {
         (Some(shaping), Some((v_d, grad, _))) => {
-            control_law(plant, &shaping, v_d, grad, baseline.k_v, x)
+            control_law_and_grad(plant, &shaping, v_d, grad, baseline.k_v, x)
         }
-        _ => (f64::NAN, f64::NAN),
+        _ => (f64::NAN, f64::NAN, [f64::NAN; 4]),
+    }
+}
+
+/// The closed-loop equilibrium a state belongs to: for the wheel the
+/// family `(2πj, −2πjγ2, 0, 0)` (SPEC §9), nearest in `q1`; else `x*`.
+pub fn nearest_equilibrium(model: &UnderModel, x: &[f64]) -> Vec<f64> {
+    match model.design.wheel_gamma2(&model.plant) {
+        Some(gamma2) => {
+            let turns = (x[0] / std::f64::consts::TAU).round();
+            let q1 = turns * std::f64::consts::TAU;
+            vec![q1, -q1 * gamma2, 0.0, 0.0]
+        }
+        None => model.design.x_star(),
+    }
+}
+
+/// One controller of an underactuated model, for the analyses.
+struct UnderLaw {
+    model: UnderModel,
+    evaluator: UnderEvaluator,
+    controller: Controller,
+}
+
+impl BatchLaw for UnderLaw {
+    fn controls(&mut self, xs: &[f64]) -> Vec<DVector<f64>> {
+        self.model
+            .controls(&mut self.evaluator, self.controller, xs)
+            .into_iter()
+            .map(|(u, _)| DVector::from_element(1, u))
+            .collect()
+    }
+    fn energies(&mut self, xs: &[f64]) -> Vec<f64> {
+        self.model
+            .controls(&mut self.evaluator, self.controller, xs)
+            .into_iter()
+            .map(|(_, h_d)| h_d)
+            .collect()
+    }
+    fn energy_and_controls(&mut self, xs: &[f64]) -> EnergyAndControls {
+        let mut out = EnergyAndControls::default();
+        for (u, h_d, grad) in self.model.laws(&mut self.evaluator, self.controller, xs) {
+            out.h_d.push(h_d);
+            out.h_d_grad.push(DVector::from_column_slice(&grad));
+            out.controls.push(DVector::from_element(1, u));
+        }
+        out
+    }
+}
+
+impl ClosedLoop for UnderModel {
+    fn plant(&self) -> &dyn crate::plant::MechanicalSystem {
+        self.plant.plant()
+    }
+    fn x_star(&self) -> Vec<f64> {
+        self.design.x_star()
+    }
+    fn state_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        let p_max = |i: usize| self.design.p_max.get(i).copied().unwrap_or(1.0);
+        (
+            vec![
+                self.design.q_min[0],
+                self.design.q_min[1],
+                -p_max(0),
+                -p_max(1),
+            ],
+            vec![
+                self.design.q_max[0],
+                self.design.q_max[1],
+                p_max(0),
+                p_max(1),
+            ],
+        )
+    }
+    fn initial_states(&self) -> Vec<Vec<f64>> {
+        check_initial_states(&self.plant)
+    }
+    fn law(&self, controller: Controller) -> Box<dyn BatchLaw> {
+        Box::new(UnderLaw {
+            model: self.clone(),
+            evaluator: self.evaluator(),
+            controller,
+        })
+    }
+    fn equilibrium_near(&self, x: &[f64]) -> Vec<f64> {
+        nearest_equilibrium(self, x)
     }
 }
 

@@ -266,15 +266,16 @@ pub fn baseline_design(design: &UnderDesign) -> UnderDesign {
 
 /// The IDA-PBC control law of SPEC §9 (`m = 1`):
 /// `u = (GᵀG)⁻¹Gᵀ(∇_qH − M_d M⁻¹∇_qH_d + J2 M_d⁻¹p) − K_v Gᵀ M_d⁻¹ p`,
-/// and `H_d = ½ pᵀM_d⁻¹p + V_d`. Returns `(u, H_d)`.
-pub fn control_law(
+/// and `H_d = ½ pᵀM_d⁻¹p + V_d`. Returns `(u, H_d, ∇H_d)` with
+/// `∇_q H_d = ∇V_d − ½ (M_d⁻¹p)ᵀ ∂M_d/∂q (M_d⁻¹p)` and `∇_p H_d = M_d⁻¹p`.
+pub fn control_law_and_grad(
     plant: &UnderPlant,
     shaping: &Shaping<f64>,
     v_d: f64,
     v_d_grad: Vector2<f64>,
     k_v: f64,
     x: &[f64],
-) -> (f64, f64) {
+) -> (f64, f64, [f64; 4]) {
     let h_grad = plant.plant().energy_grad(x);
     let p = [x[2], x[3]];
     let m_d_inv = inverse(&shaping.m_d);
@@ -297,6 +298,19 @@ pub fn control_law(
     let g = plant.g();
     let u = (g[0] * t[0] + g[1] * t[1]) / g.norm_squared() - k_v * (g[0] * y[0] + g[1] * y[1]);
     let h_d = 0.5 * (p[0] * y[0] + p[1] * y[1]) + v_d;
+    (u, h_d, [h_d_q[0], h_d_q[1], y[0], y[1]])
+}
+
+/// [`control_law_and_grad`] without the gradient: `(u, H_d)`.
+pub fn control_law(
+    plant: &UnderPlant,
+    shaping: &Shaping<f64>,
+    v_d: f64,
+    v_d_grad: Vector2<f64>,
+    k_v: f64,
+    x: &[f64],
+) -> (f64, f64) {
+    let (u, h_d, _) = control_law_and_grad(plant, shaping, v_d, v_d_grad, k_v, x);
     (u, h_d)
 }
 

@@ -29,13 +29,15 @@ use num_dual::{Dual64, DualNum};
 use serde::{Deserialize, Serialize};
 use web_time::Instant;
 
-use crate::nn::kernel::{hessian_channel, seeded_rng, uniform01, Order, Workspace, VALUE_CHANNEL};
+use crate::nn::kernel::{hessian_channel, Order, Workspace, VALUE_CHANNEL};
+use crate::nn::rng::{seeded_rng, uniform01};
 use crate::train::gauss_newton::{
     damping_scale, gram, predicted_reduction, solve, Damping, Gram, Rows,
 };
 use crate::under::design::{InertiaDesign, UnderDesign, UnderDesignError, M_D_EPSILON};
 use crate::under::model::{
-    shaping_from_outputs, UnderModel, UnderNetworkConfig, UnderNetworks, UnderRecord, SHAPE_OUTPUTS,
+    shaping_from_outputs, UnderModel, UnderNetworkConfig, UnderNetworks, UnderRecord, UnderTerms,
+    SHAPE_OUTPUTS,
 };
 use crate::under::plant::UnderPlant;
 use crate::under::shaping::{
@@ -63,37 +65,6 @@ impl UnderTrainConfig {
             seed: 0,
             max_iterations: if learned { 400 } else { 200 },
         }
-    }
-}
-
-/// The loss terms (SPEC §9), unweighted, and the weighted total.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct UnderTerms {
-    /// Mean squared potential residual.
-    pub potential: f64,
-    /// Mean squared kinetic residual (0 unless `M_d` is learned).
-    pub kinetic: f64,
-    /// `‖∇V_d(q*)‖² + V_d(q*)²`.
-    pub eq: f64,
-    /// `max{0, c − λ_min(∇²V_d(q*))}`.
-    pub lyap: f64,
-    /// `(M_d11(q*) − m_d11_star)²` (0 unless learned).
-    pub scale: f64,
-    pub total: f64,
-}
-
-impl UnderTerms {
-    pub fn is_finite(&self) -> bool {
-        [
-            self.potential,
-            self.kinetic,
-            self.eq,
-            self.lyap,
-            self.scale,
-            self.total,
-        ]
-        .iter()
-        .all(|v| v.is_finite())
     }
 }
 
@@ -254,8 +225,8 @@ impl UnderTrainer {
 
     pub fn model(&self) -> UnderModel {
         let mut model = self.model.clone();
-        model.record.iterations = self.iterations;
-        model.record.loss = self.last_terms.total;
+        model.record.gauss_newton_iterations = self.iterations;
+        model.record.loss = self.last_terms;
         model
     }
     pub fn model_ref(&self) -> &UnderModel {

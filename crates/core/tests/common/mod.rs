@@ -7,7 +7,8 @@
 use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::trainer::{Optimizer, TrainConfig, Trainer};
+use nidapbc_core::train::config::{Optimizer, TrainConfig};
+use nidapbc_core::train::trainer::Trainer;
 
 /// A trainer for the system's default design on `points` collocation
 /// points, everything else as shipped.

@@ -11,11 +11,12 @@ use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
+use nidapbc_core::check::under::{simulate, UnderCheckConfig};
+use nidapbc_core::closed_loop::Controller;
 use nidapbc_core::sim::Trajectory;
-use nidapbc_core::under::check::{simulate, UnderCheckConfig};
-use nidapbc_core::under::model::{Controller, UnderModel};
+use nidapbc_core::under::model::UnderModel;
 
-use crate::figures::{
+use super::plot::{
     contour_segments, draw_colour_bar, draw_error, ensure_font, finite_range, tick_label, viridis,
     FigureError, FAMILY, RUN_COLOURS,
 };
@@ -51,7 +52,6 @@ fn maps(model: &UnderModel) -> Maps {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
 fn heat_map<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     model: &UnderModel,
@@ -232,7 +232,7 @@ fn draw_trajectories<DB: DrawingBackend>(
     );
     let analytic = simulate(
         model,
-        Controller::Analytic,
+        Controller::Baseline,
         &config.initial_states,
         &config.sim,
     );

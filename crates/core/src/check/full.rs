@@ -1,17 +1,19 @@
-//! What "solved" means (SPEC §7), measured on an evaluation grid over `Ω`
-//! that is not the training set, and in closed loop on the real plant.
+//! What "solved" means for the paper's fully actuated plants (SPEC §7,
+//! docs/METHOD.md §7), measured on an evaluation grid over `Ω` that is not
+//! the training set, and in closed loop on the real plant.
 
 use serde::{Deserialize, Serialize};
 
+use crate::check::verdict::{
+    mark, time_text, Criterion, Verdict, FINAL_STATE_TOLERANCE, GRADIENT_TOLERANCE,
+    MATCHING_TOLERANCE,
+};
+use crate::closed_loop::{self, box_grid, Controller};
 use crate::design::spec_initial_offsets;
+use crate::job::{run_to_end, Job};
 use crate::model::{Evaluator, TrainedModel};
 use crate::nn::kernel::{gradient_channel, hessian_channel, Order, Workspace, VALUE_CHANNEL};
 use crate::sim::{distance, BatchSimulation, SimConfig, Trajectory};
-
-/// Thresholds of SPEC §7.
-pub const MATCHING_TOLERANCE: f64 = 1e-2;
-pub const GRADIENT_TOLERANCE: f64 = 1e-3;
-pub const FINAL_STATE_TOLERANCE: f64 = 1e-2;
 
 /// Settings of a check.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -90,21 +92,11 @@ pub struct CheckReport {
 
 /// Evaluation grid: `per_axis` points per coordinate spanning `Ω`.
 pub(crate) fn evaluation_grid(model: &TrainedModel, per_axis: usize) -> Vec<f64> {
-    let lo = model.design.domain.lower();
-    let hi = model.design.domain.upper();
-    let d = lo.len();
-    let total = per_axis.pow(d as u32);
-    let mut x = Vec::with_capacity(total * d);
-    for index in 0..total {
-        let mut rest = index;
-        for i in 0..d {
-            let step = rest % per_axis;
-            rest /= per_axis;
-            let t = step as f64 / (per_axis - 1) as f64;
-            x.push(lo[i] + t * (hi[i] - lo[i]));
-        }
-    }
-    x
+    box_grid(
+        &model.design.domain.lower(),
+        &model.design.domain.upper(),
+        per_axis,
+    )
 }
 
 /// Chunked evaluation of `H_d` and its derivatives over many points.
@@ -180,15 +172,11 @@ pub fn grid_values(model: &TrainedModel, x: &[f64], with_hessian: bool) -> GridV
 
 /// Runs every SPEC §7 check.
 pub fn check(model: &TrainedModel, config: &CheckConfig) -> CheckReport {
-    let mut job = CheckJob::new(model.clone(), config.clone());
-    while !job.advance() {}
-    job.finish()
+    run_to_end(CheckJob::new(model.clone(), config.clone()))
 }
 
 /// Grid points evaluated per piece of a `CheckJob`.
 const GRID_PIECE_POINTS: usize = 96;
-/// Integration steps per piece of a `CheckJob`.
-const SIM_PIECE_STEPS: usize = 10;
 
 /// The SPEC §7 check as a job that advances one small piece at a time, so
 /// the explorer can run it within a frame budget. `check` runs the same
@@ -196,8 +184,6 @@ const SIM_PIECE_STEPS: usize = 10;
 pub struct CheckJob {
     model: TrainedModel,
     config: CheckConfig,
-    evaluator: Evaluator,
-    energy_evaluator: Evaluator,
     grid: Vec<f64>,
     /// Grid points done.
     cursor: usize,
@@ -262,8 +248,6 @@ impl CheckJob {
         Self {
             rate_at_star,
             baseline_rate_at_star,
-            energy_evaluator: evaluator.clone(),
-            evaluator,
             grid,
             cursor: 0,
             residual_sq: 0.0,
@@ -302,31 +286,6 @@ impl CheckJob {
             .iter()
             .map(|h| 2.0 * h / (per_axis - 1) as f64)
             .collect()
-    }
-
-    /// Work done, in [0, 1] (the grid counts for 30 %, the runs for 70 %).
-    pub fn progress(&self) -> f64 {
-        let grid_part = self.cursor as f64 / self.grid_points().max(1) as f64;
-        let runs_part = 0.5 * (self.neural_runs.progress() + self.baseline_runs.progress());
-        0.3 * grid_part + 0.7 * runs_part
-    }
-
-    /// Does one piece of work; returns whether the job is finished.
-    pub fn advance(&mut self) -> bool {
-        if self.cursor < self.grid_points() {
-            self.advance_grid();
-            return false;
-        }
-        if !self.neural_runs.is_finished() {
-            self.neural_runs.advance_neural(
-                &mut self.evaluator,
-                &mut self.energy_evaluator,
-                SIM_PIECE_STEPS,
-            );
-            return false;
-        }
-        self.baseline_runs
-            .advance_baseline(&self.model.system, &self.model.design, SIM_PIECE_STEPS)
     }
 
     fn advance_grid(&mut self) {
@@ -375,10 +334,44 @@ impl CheckJob {
         }
         self.cursor = end;
     }
+}
+
+impl Job for CheckJob {
+    type Output = CheckReport;
+
+    /// Work done, in [0, 1] (the grid counts for 30 %, the runs for 70 %).
+    fn progress(&self) -> f64 {
+        let grid_part = self.cursor as f64 / self.grid_points().max(1) as f64;
+        let runs_part = 0.5 * (self.neural_runs.progress() + self.baseline_runs.progress());
+        0.3 * grid_part + 0.7 * runs_part
+    }
+
+    /// One piece: grid points, or up to `max_steps` steps of the runs.
+    fn advance(&mut self, max_steps: usize) -> bool {
+        if self.cursor < self.grid_points() {
+            self.advance_grid();
+            return false;
+        }
+        if !self.neural_runs.is_finished() {
+            closed_loop::advance(
+                &self.model,
+                Controller::Neural,
+                &mut self.neural_runs,
+                max_steps,
+            );
+            return false;
+        }
+        closed_loop::advance(
+            &self.model,
+            Controller::Baseline,
+            &mut self.baseline_runs,
+            max_steps,
+        )
+    }
 
     /// The report; call once `advance` has returned `true` (earlier, the
     /// unfinished parts count as failed).
-    pub fn finish(self) -> CheckReport {
+    fn finish(self) -> CheckReport {
         let x_star = self.model.design.x_star();
         let points = self.grid_points();
         let matching_relative_rms = (self.residual_sq / self.reference_sq.max(1e-300)).sqrt();
@@ -461,10 +454,43 @@ fn closed_loop_case(
 }
 
 impl CheckReport {
+    /// The criteria: matching, equilibrium, Lyapunov, the closed loop.
+    pub fn verdict(&self) -> Verdict {
+        let lines = self.lines();
+        let detail = |i: usize| lines.get(i).map_or(String::new(), |l| l[5..].to_string());
+        let runs_passed = self.closed_loop.iter().filter(|c| c.passed).count();
+        let mut verdict = Verdict::from_criteria(vec![
+            Criterion {
+                name: "matching".into(),
+                passed: self.matching_ok,
+                detail: detail(0),
+            },
+            Criterion {
+                name: "equilibrium".into(),
+                passed: self.equilibrium_ok,
+                detail: detail(1),
+            },
+            Criterion {
+                name: "lyapunov".into(),
+                passed: self.lyapunov_ok,
+                detail: detail(2),
+            },
+            Criterion {
+                name: "closed loop".into(),
+                passed: self.closed_loop_ok,
+                detail: format!(
+                    "{runs_passed} of {} runs reach x* (|x(T) − x*| < {FINAL_STATE_TOLERANCE:.0e})",
+                    self.closed_loop.len()
+                ),
+            },
+        ]);
+        verdict.passed = self.passed;
+        verdict
+    }
+
     /// One line per criterion, for the CLI.
     pub fn lines(&self) -> Vec<String> {
-        let mark = |ok: bool| if ok { "PASS" } else { "FAIL" };
-        let fmt_t = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("{t:.2} s"));
+        let fmt_t = time_text;
         let mut lines = vec![
             format!(
                 "{} matching: relative RMS {:.3e} (< {MATCHING_TOLERANCE:.0e}) over {} grid points ({:.3e} inside Ω, off its faces)",

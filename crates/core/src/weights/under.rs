@@ -1,26 +1,23 @@
 //! Underactuated models in the `neural-ida-pbc` v1 weights file (SPEC §8
 //! extended): the same header, a `system` with the plant's `params`,
-//! `damping` and `input_matrix`, an underactuated `design`, the `v_d`
-//! network and, when `M_d` is learned, the `shape` network (outputs
-//! `L11, L21, L22, j1, j2`, `M_d = L Lᵀ + εI` with `epsilon` given), all as
-//! plain layers on unscaled `q`. Files of the paper's plants read as before.
+//! `damping` and `input_matrix`, an underactuated `design` with its `q*`,
+//! the `v_d` network and, when `M_d` is learned, the `shape` network
+//! (outputs `L11, L21, L22, j1, j2`, `M_d = L Lᵀ + εI` with `epsilon`
+//! given), all as plain layers on unscaled `q`, and the training record
+//! every family writes.
 
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
+use crate::family::Family;
 use crate::under::design::{UnderDesign, M_D_EPSILON};
-use crate::under::model::{UnderModel, UnderNetworks, UnderRecord, SHAPE_OUTPUTS};
+use crate::under::model::{UnderModel, UnderNetworks, UnderRecord, UnderTerms, SHAPE_OUTPUTS};
 use crate::under::plant::{BallBeam, InertiaWheel, UnderPlant};
-use crate::weights::{
-    check_network, invalid, matrix_from_rows, param, rows_from_matrix, FileNetwork, WeightsError,
-    FORMAT, VERSION,
+use crate::weights::common::{
+    check_network, family_of, invalid, matrix_from_rows, param, read_header, rows_from_matrix,
+    FileNetwork, FileTraining, WeightsError, FORMAT, VERSION,
 };
-
-/// Whether a file's system name is one of the underactuated plants.
-pub fn is_underactuated_name(name: &str) -> bool {
-    matches!(name, "inertia_wheel" | "ball_beam")
-}
 
 #[derive(Serialize, Deserialize)]
 struct FileSystem {
@@ -31,12 +28,51 @@ struct FileSystem {
     input_matrix: Vec<Vec<f64>>,
 }
 
+/// The loss terms as written: `null` where a term was not finite.
 #[derive(Serialize, Deserialize)]
-struct FileTraining {
-    seed: u64,
-    iterations: u64,
-    /// The final loss (`null` when it was not finite).
-    loss: Option<f64>,
+struct FileTerms {
+    potential: Option<f64>,
+    kinetic: Option<f64>,
+    eq: Option<f64>,
+    lyap: Option<f64>,
+    scale: Option<f64>,
+    total: Option<f64>,
+}
+
+impl FileTerms {
+    fn of(terms: &UnderTerms) -> Self {
+        let finite = |v: f64| v.is_finite().then_some(v);
+        Self {
+            potential: finite(terms.potential),
+            kinetic: finite(terms.kinetic),
+            eq: finite(terms.eq),
+            lyap: finite(terms.lyap),
+            scale: finite(terms.scale),
+            total: finite(terms.total),
+        }
+    }
+
+    fn terms(&self) -> UnderTerms {
+        let value = |v: Option<f64>| v.unwrap_or(f64::NAN);
+        UnderTerms {
+            potential: value(self.potential),
+            kinetic: value(self.kinetic),
+            eq: value(self.eq),
+            lyap: value(self.lyap),
+            scale: value(self.scale),
+            total: value(self.total),
+        }
+    }
+}
+
+/// The design as written: the design and its `q*` (always the origin for
+/// these plants; files before it existed have none).
+#[derive(Serialize, Deserialize)]
+struct FileDesign {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    q_star: Option<Vec<f64>>,
+    #[serde(flatten)]
+    design: UnderDesign,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -44,19 +80,11 @@ struct UnderFile {
     format: String,
     version: u64,
     system: FileSystem,
-    design: UnderDesign,
+    design: FileDesign,
     v_d: FileNetwork,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     shape: Option<FileNetwork>,
-    training: FileTraining,
-}
-
-fn network(mlp: &crate::nn::kernel::Mlp, params: &[f64], epsilon: Option<f64>) -> FileNetwork {
-    FileNetwork {
-        activation: "tanh".into(),
-        epsilon,
-        layers: mlp.folded_layers(params),
-    }
+    training: FileTraining<FileTerms>,
 }
 
 /// Writes an underactuated model as a `neural-ida-pbc` v1 document.
@@ -78,17 +106,23 @@ pub fn to_json(model: &UnderModel) -> String {
             damping: rows_from_matrix(model.plant.plant().damping()),
             input_matrix: vec![vec![g[0]], vec![g[1]]],
         },
-        design: model.design.clone(),
-        v_d: network(&model.nets.v_d, theta_v, None),
+        design: FileDesign {
+            q_star: Some(model.design.q_star().to_vec()),
+            design: model.design.clone(),
+        },
+        v_d: FileNetwork::of(&model.nets.v_d, theta_v, None),
         shape: model
             .nets
             .shape
             .as_ref()
-            .map(|shape| network(shape, theta_s, Some(M_D_EPSILON))),
+            .map(|shape| FileNetwork::of(shape, theta_s, Some(M_D_EPSILON))),
         training: FileTraining {
             seed: model.record.seed,
-            iterations: model.record.iterations,
-            loss: model.record.loss.is_finite().then_some(model.record.loss),
+            steps: model.record.gauss_newton_iterations,
+            adam_steps: 0,
+            gauss_newton_iterations: model.record.gauss_newton_iterations,
+            lbfgs_iterations: 0,
+            loss: FileTerms::of(&model.record.loss),
         },
     };
     // Serialising plain data cannot fail; a non-finite loss is written as null.
@@ -98,20 +132,44 @@ pub fn to_json(model: &UnderModel) -> String {
 /// Reads an underactuated `neural-ida-pbc` v1 document; every problem is
 /// named, nothing panics.
 pub fn from_json(text: &str) -> Result<UnderModel, WeightsError> {
-    let value: Value = serde_json::from_str(text).map_err(|e| WeightsError::Json(e.to_string()))?;
-    match value.get("format").and_then(Value::as_str) {
-        Some(FORMAT) => {}
-        Some(other) => return Err(WeightsError::Foreign(format!("format is '{other}'"))),
-        None => return Err(WeightsError::Foreign("it has no \"format\" field".into())),
+    let (value, name) = read_header(text)?;
+    if family_of(&name) == Some(Family::FullyActuated) {
+        return Err(WeightsError::OtherFamily(
+            name,
+            "a fully actuated",
+            "underactuated",
+        ));
     }
-    if value.get("version").and_then(Value::as_u64) != Some(VERSION) {
-        let v = value
-            .get("version")
-            .map_or("(missing)".into(), Value::to_string);
-        return Err(WeightsError::Version(v));
+    from_value(value)
+}
+
+/// A training record as files before the common record wrote it:
+/// `iterations` and the total `loss` alone.
+fn upgrade_old_training(value: &mut Value) {
+    let Some(training) = value.get_mut("training").and_then(Value::as_object_mut) else {
+        return;
+    };
+    if training.contains_key("steps") {
+        return;
     }
+    let iterations = training.remove("iterations").unwrap_or(Value::from(0));
+    let total = training.remove("loss").unwrap_or(Value::Null);
+    training.insert("steps".into(), iterations.clone());
+    training.insert("gauss_newton_iterations".into(), iterations);
+    training.insert("loss".into(), serde_json::json!({ "total": total }));
+}
+
+/// [`from_json`] of a document whose header has been read.
+pub(crate) fn from_value(mut value: Value) -> Result<UnderModel, WeightsError> {
+    upgrade_old_training(&mut value);
     let file: UnderFile =
         serde_json::from_value(value).map_err(|e| invalid("document", e.to_string()))?;
+    file.training.check_counts()?;
+    if file.training.adam_steps != 0 || file.training.lbfgs_iterations != 0 {
+        return Err(WeightsError::Inconsistent(
+            "an underactuated model is trained by Gauss–Newton alone".into(),
+        ));
+    }
     let p = &file.system.params;
     let mut plant = match file.system.name.as_str() {
         "inertia_wheel" => UnderPlant::InertiaWheel(InertiaWheel {
@@ -141,11 +199,20 @@ pub fn from_json(text: &str) -> Result<UnderModel, WeightsError> {
             g[1]
         )));
     }
-    file.design
+    let design = file.design.design;
+    if let Some(q_star) = &file.design.q_star {
+        if q_star.as_slice() != design.q_star() {
+            return Err(invalid(
+                "design.q_star",
+                format!("must be {:?} for this plant", design.q_star()),
+            ));
+        }
+    }
+    design
         .validate(&plant)
         .map_err(|e| WeightsError::Inconsistent(format!("design: {e}")))?;
     let (v_d, mut theta) = check_network("v_d", &file.v_d, 2, 1)?;
-    let shape = match (&file.shape, file.design.learns_inertia()) {
+    let shape = match (&file.shape, design.learns_inertia()) {
         (Some(net), true) => {
             if net.epsilon.unwrap_or(M_D_EPSILON) != M_D_EPSILON {
                 return Err(invalid(
@@ -171,13 +238,13 @@ pub fn from_json(text: &str) -> Result<UnderModel, WeightsError> {
     };
     Ok(UnderModel {
         plant,
-        design: file.design,
+        design,
         nets: UnderNetworks { v_d, shape },
         theta,
         record: UnderRecord {
             seed: file.training.seed,
-            iterations: file.training.iterations,
-            loss: file.training.loss.unwrap_or(f64::NAN),
+            gauss_newton_iterations: file.training.gauss_newton_iterations,
+            loss: file.training.loss.terms(),
         },
     })
 }

@@ -1,22 +1,26 @@
-//! What "solved" means for an underactuated design (SPEC §9): matching on
-//! a held-out grid over the q-domain, the minimum at `q*`, `M_d` positive
-//! definite, a Hurwitz linearisation, and closed-loop runs of the real
-//! plant from published initial states, beside the analytic baseline; the
-//! basin fraction over a grid of the q-plane beside the baseline's.
+//! What "solved" means for an underactuated design (SPEC §9,
+//! docs/METHOD.md §9): matching on a held-out grid over the q-domain, the
+//! minimum at `q*`, `M_d` positive definite, a Hurwitz linearisation, and
+//! closed-loop runs of the real plant from published initial states,
+//! beside the analytic baseline; the basins over the q-plane at `p = 0`
+//! beside the baseline's ([`crate::basin`]).
 
-use nalgebra::{DVector, Matrix2};
+use nalgebra::Matrix2;
 use serde::{Deserialize, Serialize};
 
+use crate::basin::{BasinConfig, BasinJob, BasinMap};
+use crate::check::verdict::{
+    mark, Criterion, Verdict, FINAL_STATE_TOLERANCE, GRADIENT_TOLERANCE, MATCHING_TOLERANCE,
+};
+use crate::closed_loop::{self, settling_time, Controller};
+use crate::job::{run_to_end, Job};
 use crate::sim::{distance, BatchSimulation, SimConfig, Trajectory};
-use crate::under::model::{analytic_linearisation, Controller, UnderModel};
+use crate::under::design::check_initial_states;
+use crate::under::model::{analytic_linearisation, nearest_equilibrium, UnderModel};
 use crate::under::plant::UnderPlant;
 use crate::under::shaping::{
     kinetic_residual, kinetic_scale, potential_residual, PlantAt, KINETIC_MOMENTA,
 };
-
-pub const MATCHING_TOLERANCE: f64 = 1e-2;
-pub const GRADIENT_TOLERANCE: f64 = 1e-3;
-pub const FINAL_STATE_TOLERANCE: f64 = 1e-2;
 
 /// Settings of a check.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -34,92 +38,32 @@ impl UnderCheckConfig {
     /// slow mode along `z`); for the ball and beam states along the beam
     /// and tilts, `T = 40 s` (docs/METHOD.md §9).
     pub fn default_for(plant: &UnderPlant) -> Self {
-        match plant {
-            UnderPlant::InertiaWheel(_) => Self {
-                grid_per_axis: 61,
-                sim: SimConfig {
-                    dt_s: 0.01,
-                    t_end_s: 60.0,
-                    torque_limit: None,
-                    record_every: 5,
-                },
-                initial_states: wheel_initial_states(),
-                basin_grid: 9,
+        let t_end_s = match plant {
+            UnderPlant::InertiaWheel(_) => 60.0,
+            UnderPlant::BallBeam(_) => 40.0,
+        };
+        Self {
+            grid_per_axis: 61,
+            sim: SimConfig {
+                dt_s: 0.01,
+                t_end_s,
+                torque_limit: None,
+                record_every: 5,
             },
-            UnderPlant::BallBeam(_) => Self {
-                grid_per_axis: 61,
-                sim: SimConfig {
-                    dt_s: 0.01,
-                    t_end_s: 40.0,
-                    torque_limit: None,
-                    record_every: 5,
-                },
-                initial_states: ball_beam_initial_states(),
-                basin_grid: 9,
-            },
+            initial_states: check_initial_states(plant),
+            basin_grid: 9,
         }
     }
-}
 
-/// SPEC §9's states for the wheel, `(q1, q2, p1, p2)`, with the swing-up
-/// from `q1 = 3` mirrored: nine.
-pub fn wheel_initial_states() -> Vec<Vec<f64>> {
-    vec![
-        vec![0.5, 0.0, 0.0, 0.0],
-        vec![-0.5, 0.0, 0.0, 0.0],
-        vec![1.5, 0.0, 0.0, 0.0],
-        vec![-1.5, 0.0, 0.0, 0.0],
-        vec![3.0, 0.0, 0.0, 0.0],
-        vec![0.0, 0.0, 0.3, 0.0],
-        vec![0.5, 2.0, 0.0, 0.0],
-        vec![-1.0, -3.0, 0.0, 0.0],
-        vec![-3.0, 0.0, 0.0, 0.0],
-    ]
-}
-
-/// The ball and beam's states: the ball off centre either way, the beam
-/// tilted, both, and a push.
-pub fn ball_beam_initial_states() -> Vec<Vec<f64>> {
-    vec![
-        vec![1.0, 0.0, 0.0, 0.0],
-        vec![-1.0, 0.0, 0.0, 0.0],
-        vec![2.0, 0.0, 0.0, 0.0],
-        vec![0.0, 0.3, 0.0, 0.0],
-        vec![1.0, -0.2, 0.0, 0.0],
-        vec![0.0, 0.0, 0.5, 0.0],
-    ]
-}
-
-/// The closed-loop equilibrium a state belongs to: for the wheel the
-/// family `(2πj, −2πjγ2, 0, 0)` (SPEC §9), nearest in `q1`; else `x*`.
-pub fn nearest_equilibrium(model: &UnderModel, x: &[f64]) -> Vec<f64> {
-    match model.design.wheel_gamma2(&model.plant) {
-        Some(gamma2) => {
-            let turns = (x[0] / std::f64::consts::TAU).round();
-            let q1 = turns * std::f64::consts::TAU;
-            vec![q1, -q1 * gamma2, 0.0, 0.0]
-        }
-        None => model.design.x_star(),
-    }
-}
-
-/// First time after which the state stays within `tolerance` of one
-/// equilibrium (of the family), or `None`.
-pub fn settling_time(model: &UnderModel, trajectory: &Trajectory, tolerance: f64) -> Option<f64> {
-    if trajectory.failure.is_some() {
-        return None;
-    }
-    let last = trajectory.x.last()?;
-    let target = nearest_equilibrium(model, last);
-    let mut since = None;
-    for (t, x) in trajectory.t_s.iter().zip(&trajectory.x) {
-        if distance(x, &target) < tolerance {
-            since.get_or_insert(*t);
-        } else {
-            since = None;
+    /// The basins over the q-plane at `p = 0`, with the check's runs.
+    fn basin_config(&self) -> BasinConfig {
+        BasinConfig {
+            axes: (0, 1),
+            per_axis: self.basin_grid,
+            sim: self.sim.clone(),
+            tolerance: FINAL_STATE_TOLERANCE,
         }
     }
-    since
 }
 
 /// Closed-loop runs of one controller from `x0s`, batched.
@@ -130,38 +74,8 @@ pub fn simulate(
     config: &SimConfig,
 ) -> Vec<Trajectory> {
     let mut batch = BatchSimulation::new(x0s, config);
-    advance_batch(model, controller, &mut batch, usize::MAX);
+    closed_loop::advance(model, controller, &mut batch, usize::MAX);
     batch.into_trajectories()
-}
-
-/// Up to `max_steps` RK4 steps of every run of `batch` under one
-/// controller (one batched evaluation of the networks per stage).
-fn advance_batch(
-    model: &UnderModel,
-    controller: Controller,
-    batch: &mut BatchSimulation,
-    max_steps: usize,
-) -> bool {
-    let mut ev = model.evaluator();
-    let mut ev_energy = model.evaluator();
-    batch.advance(
-        model.plant.plant(),
-        max_steps,
-        |xs| {
-            model
-                .controls(&mut ev, controller, xs)
-                .into_iter()
-                .map(|(u, _)| DVector::from_element(1, u))
-                .collect()
-        },
-        |xs| {
-            model
-                .controls(&mut ev_energy, controller, xs)
-                .into_iter()
-                .map(|(_, h_d)| h_d)
-                .collect()
-        },
-    )
 }
 
 /// One initial state, both controllers.
@@ -269,19 +183,9 @@ fn max_real(a: &nalgebra::Matrix4<f64>) -> f64 {
         .fold(f64::NEG_INFINITY, f64::max)
 }
 
-/// Basin-grid states: the q-plane at `p = 0`, inside the domain.
-pub fn basin_states(model: &UnderModel, per_axis: usize) -> Vec<Vec<f64>> {
-    q_grid(model, per_axis)
-        .chunks_exact(2)
-        .map(|q| vec![q[0], q[1], 0.0, 0.0])
-        .collect()
-}
-
 /// The whole check at once ([`UnderCheckJob`] run to its end).
 pub fn check(model: &UnderModel, config: &UnderCheckConfig) -> UnderCheckReport {
-    let mut job = UnderCheckJob::new(model.clone(), config.clone());
-    while !job.advance(usize::MAX) {}
-    job.finish()
+    run_to_end(UnderCheckJob::new(model.clone(), config.clone()))
 }
 
 /// The static part of the check: matching, the minimum, `M_d`, Hurwitz.
@@ -313,77 +217,49 @@ fn static_metrics(model: &UnderModel, config: &UnderCheckConfig) -> StaticMetric
     }
 }
 
-/// The closed-loop batches of the check, in order: the initial states
-/// (neural, analytic), then the basin grid (neural, analytic).
-const BATCHES: [(Controller, bool); 4] = [
-    (Controller::Neural, false),
-    (Controller::Analytic, false),
-    (Controller::Neural, true),
-    (Controller::Analytic, true),
-];
-
 /// The check in pieces, so the explorer can spread it over frames; run to
-/// its end it gives exactly [`check`]'s report.
+/// its end it gives exactly [`check`]'s report: the static metrics, the
+/// runs from the initial states (neural, then analytic), then the basins.
 pub struct UnderCheckJob {
     model: UnderModel,
     config: UnderCheckConfig,
     metrics: Option<StaticMetrics>,
-    batch: usize,
-    running: Option<BatchSimulation>,
-    done: Vec<Vec<Trajectory>>,
-    basin_states: Vec<Vec<f64>>,
+    neural_runs: BatchSimulation,
+    analytic_runs: BatchSimulation,
+    basin: Option<BasinJob<UnderModel>>,
 }
 
 impl UnderCheckJob {
     pub fn new(model: UnderModel, config: UnderCheckConfig) -> Self {
-        let basin_states = if config.basin_grid >= 2 {
-            basin_states(&model, config.basin_grid)
-        } else {
-            Vec::new()
-        };
+        let basin =
+            (config.basin_grid >= 2).then(|| BasinJob::new(model.clone(), config.basin_config()));
         Self {
+            neural_runs: BatchSimulation::new(&config.initial_states, &config.sim),
+            analytic_runs: BatchSimulation::new(&config.initial_states, &config.sim),
             model,
             config,
             metrics: None,
-            batch: 0,
-            running: None,
-            done: Vec::new(),
-            basin_states,
+            basin,
         }
     }
 
     pub fn model(&self) -> &UnderModel {
         &self.model
     }
+}
 
-    fn batch_count(&self) -> usize {
-        if self.basin_states.is_empty() {
-            2
-        } else {
-            4
-        }
-    }
+impl Job for UnderCheckJob {
+    type Output = UnderCheckReport;
 
-    /// Fraction done, in [0, 1] (the basin batches weigh by their runs).
-    pub fn progress(&self) -> f64 {
-        let runs = |basin: bool| {
-            if basin {
-                self.basin_states.len()
-            } else {
-                self.config.initial_states.len()
-            }
-        } as f64;
-        let total: f64 = BATCHES[..self.batch_count()]
-            .iter()
-            .map(|b| runs(b.1))
-            .sum();
-        let mut done: f64 = BATCHES[..self.batch.min(self.batch_count())]
-            .iter()
-            .map(|b| runs(b.1))
-            .sum();
-        if let (Some(run), Some(b)) = (&self.running, BATCHES.get(self.batch)) {
-            done += run.progress() * runs(b.1);
-        }
+    /// Fraction done, in [0, 1] (the basin weighs by its runs).
+    fn progress(&self) -> f64 {
+        let runs = self.config.initial_states.len() as f64;
+        let cells = self.basin.as_ref().map_or(0.0, |_| {
+            (self.config.basin_grid * self.config.basin_grid) as f64
+        });
+        let done = runs * (self.neural_runs.progress() + self.analytic_runs.progress())
+            + 2.0 * cells * self.basin.as_ref().map_or(0.0, Job::progress);
+        let total = 2.0 * (runs + cells);
         if total > 0.0 {
             (done / total).clamp(0.0, 1.0)
         } else {
@@ -391,57 +267,67 @@ impl UnderCheckJob {
         }
     }
 
-    /// Takes up to `max_steps` RK4 steps (of every run of the current
-    /// batch); the static metrics come first. Returns whether it is done.
-    pub fn advance(&mut self, max_steps: usize) -> bool {
+    /// The static metrics first, then up to `max_steps` RK4 steps of every
+    /// run of the current batch. Returns whether it is done.
+    fn advance(&mut self, max_steps: usize) -> bool {
         if self.metrics.is_none() {
             self.metrics = Some(static_metrics(&self.model, &self.config));
             return false;
         }
-        if self.batch >= self.batch_count() {
-            return true;
+        if !self.neural_runs.is_finished() {
+            closed_loop::advance(
+                &self.model,
+                Controller::Neural,
+                &mut self.neural_runs,
+                max_steps,
+            );
+            return false;
         }
-        let (controller, basin) = BATCHES[self.batch];
-        let states = if basin {
-            &self.basin_states
-        } else {
-            &self.config.initial_states
-        };
-        let run = self
-            .running
-            .get_or_insert_with(|| BatchSimulation::new(states, &self.config.sim));
-        let finished = advance_batch(&self.model, controller, run, max_steps);
-        if finished {
-            if let Some(run) = self.running.take() {
-                self.done.push(run.into_trajectories());
-            }
-            self.batch += 1;
+        if !self.analytic_runs.is_finished() {
+            closed_loop::advance(
+                &self.model,
+                Controller::Baseline,
+                &mut self.analytic_runs,
+                max_steps,
+            );
+            return false;
         }
-        self.batch >= self.batch_count()
+        self.basin
+            .as_mut()
+            .is_none_or(|basin| basin.advance(max_steps))
     }
 
     /// The report (what is not done yet counts as failed).
-    pub fn finish(self) -> UnderCheckReport {
+    fn finish(self) -> UnderCheckReport {
         let model = &self.model;
         let metrics = self
             .metrics
             .clone()
             .unwrap_or_else(|| static_metrics(model, &self.config));
-        let empty = Vec::new();
-        let batch = |i: usize| self.done.get(i).unwrap_or(&empty);
         let final_error = |t: &Trajectory| match t.x.last() {
             Some(x) if t.failure.is_none() => distance(x, &nearest_equilibrium(model, x)),
             _ => f64::INFINITY,
         };
-        let blank = Trajectory::default();
+        let finished = |batch: &BatchSimulation| -> Vec<Trajectory> {
+            batch
+                .runs()
+                .iter()
+                .map(|run| {
+                    if run.is_finished() {
+                        run.trajectory().clone()
+                    } else {
+                        Trajectory::default()
+                    }
+                })
+                .collect()
+        };
+        let (neural, analytic) = (finished(&self.neural_runs), finished(&self.analytic_runs));
         let cases: Vec<UnderCase> = self
             .config
             .initial_states
             .iter()
-            .enumerate()
-            .map(|(i, x0)| {
-                let n = batch(0).get(i).unwrap_or(&blank);
-                let a = batch(1).get(i).unwrap_or(&blank);
+            .zip(neural.iter().zip(&analytic))
+            .map(|(x0, (n, a))| {
                 let settling = settling_time(model, n, FINAL_STATE_TOLERANCE);
                 UnderCase {
                     x0: x0.clone(),
@@ -455,26 +341,19 @@ impl UnderCheckJob {
                 }
             })
             .collect();
-        let reached = |runs: &Vec<Trajectory>| -> Vec<bool> {
-            (0..self.basin_states.len())
-                .map(|i| {
-                    runs.get(i)
-                        .is_some_and(|t| settling_time(model, t, FINAL_STATE_TOLERANCE).is_some())
-                })
-                .collect()
+        let basin: Option<BasinMap> = self.basin.map(Job::finish);
+        // The report lists the cells `q1` outer (as [`q_grid`]); the map
+        // is row-major in `q2`.
+        let cells = |times: fn(&BasinMap) -> &Vec<Option<f64>>| -> Vec<bool> {
+            basin.as_ref().map_or(Vec::new(), |map| {
+                let per_axis = map.per_axis;
+                (0..per_axis * per_axis)
+                    .map(|k| times(map)[(k % per_axis) * per_axis + k / per_axis].is_some())
+                    .collect()
+            })
         };
-        let (basin_neural, basin_analytic) = (reached(batch(2)), reached(batch(3)));
-        let fraction = |cells: &[bool]| {
-            cells.iter().filter(|r| **r).count() as f64 / cells.len().max(1) as f64
-        };
-        let (basin, analytic_basin) = if self.basin_states.is_empty() {
-            (None, None)
-        } else {
-            (
-                Some(fraction(&basin_neural)),
-                Some(fraction(&basin_analytic)),
-            )
-        };
+        let (basin_neural, basin_analytic) = (cells(|m| &m.neural), cells(|m| &m.baseline));
+        let fractions = basin.as_ref().map(BasinMap::fractions);
         let matching_ok = metrics.potential < MATCHING_TOLERANCE
             && metrics.kinetic.is_none_or(|k| k < MATCHING_TOLERANCE);
         let minimum_ok = metrics.grad_norm < GRADIENT_TOLERANCE && metrics.hess_min > 0.0;
@@ -492,13 +371,9 @@ impl UnderCheckJob {
             analytic_max_real_eig: metrics.analytic_max_re,
             cases,
             t_end_s: self.config.sim.t_end_s,
-            basin_fraction: basin,
-            analytic_basin_fraction: analytic_basin,
-            basin_grid: if self.basin_states.is_empty() {
-                0
-            } else {
-                self.config.basin_grid
-            },
+            basin_fraction: fractions.map(|f| f.0),
+            analytic_basin_fraction: fractions.map(|f| f.1),
+            basin_grid: basin.as_ref().map_or(0, |map| map.per_axis),
             basin_neural,
             basin_analytic,
             matching_ok,
@@ -512,44 +387,82 @@ impl UnderCheckJob {
 }
 
 impl UnderCheckReport {
+    /// The criteria: matching, the minimum at `q*`, `M_d > 0`, Hurwitz,
+    /// the closed loop.
+    pub fn verdict(&self) -> Verdict {
+        let lines = self.criterion_lines();
+        let criteria = lines
+            .into_iter()
+            .map(|(name, passed, line)| Criterion {
+                name: name.into(),
+                passed,
+                detail: line,
+            })
+            .collect();
+        let mut verdict = Verdict::from_criteria(criteria);
+        verdict.passed = self.passed;
+        verdict
+    }
+
+    /// One line per criterion (without the mark), with its name.
+    fn criterion_lines(&self) -> Vec<(&'static str, bool, String)> {
+        let kinetic = self.kinetic_relative_rms.map_or(String::new(), |k| {
+            format!("; kinetic relative RMS {k:.2e} (< {MATCHING_TOLERANCE:.0e})")
+        });
+        let reached = self.cases.iter().filter(|c| c.passed).count();
+        vec![
+            (
+                "matching",
+                self.matching_ok,
+                format!(
+                    "matching: potential relative RMS {:.2e} (< {MATCHING_TOLERANCE:.0e}){kinetic}",
+                    self.potential_relative_rms
+                ),
+            ),
+            (
+                "equilibrium",
+                self.minimum_ok,
+                format!(
+                    "minimum at q*: |∇V_d(q*)| = {:.2e} (< {GRADIENT_TOLERANCE:.0e}), λ_min ∇²V_d(q*) = {:.4}",
+                    self.grad_norm_at_star, self.hessian_min_eig_at_star
+                ),
+            ),
+            (
+                "M_d",
+                self.m_d_ok,
+                format!(
+                    "M_d positive definite on the grid: smallest eigenvalue {:.4}",
+                    self.m_d_min_eig
+                ),
+            ),
+            (
+                "hurwitz",
+                self.hurwitz_ok,
+                format!(
+                    "linearised closed loop at x*: max Re λ = {:.4} (analytic {:.4})",
+                    self.max_real_eig, self.analytic_max_real_eig
+                ),
+            ),
+            (
+                "closed loop",
+                self.closed_loop_ok,
+                format!(
+                    "closed loop: {reached} of {} states reach x* within {:.0} s (tolerance {FINAL_STATE_TOLERANCE:.0e})",
+                    self.cases.len(),
+                    self.t_end_s
+                ),
+            ),
+        ]
+    }
+
     /// The report as the CLI prints it.
     pub fn lines(&self) -> Vec<String> {
-        let mark = |ok: bool| if ok { "ok  " } else { "FAIL" };
         let time = |t: Option<f64>| t.map_or("—".to_string(), |t| format!("{t:.1} s"));
-        let mut lines = vec![format!(
-            "{} potential matching: relative RMS {:.2e} (< {MATCHING_TOLERANCE:.0e})",
-            mark(self.potential_relative_rms < MATCHING_TOLERANCE),
-            self.potential_relative_rms
-        )];
-        if let Some(k) = self.kinetic_relative_rms {
-            lines.push(format!(
-                "{} kinetic matching: relative RMS {k:.2e} (< {MATCHING_TOLERANCE:.0e})",
-                mark(k < MATCHING_TOLERANCE)
-            ));
-        }
-        lines.push(format!(
-            "{} minimum at q*: |∇V_d(q*)| = {:.2e} (< {GRADIENT_TOLERANCE:.0e}), λ_min ∇²V_d(q*) = {:.4}",
-            mark(self.minimum_ok),
-            self.grad_norm_at_star,
-            self.hessian_min_eig_at_star
-        ));
-        lines.push(format!(
-            "{} M_d positive definite on the grid: smallest eigenvalue {:.4}",
-            mark(self.m_d_ok),
-            self.m_d_min_eig
-        ));
-        lines.push(format!(
-            "{} linearised closed loop at x*: max Re λ = {:.4} (analytic {:.4})",
-            mark(self.hurwitz_ok),
-            self.max_real_eig,
-            self.analytic_max_real_eig
-        ));
-        lines.push(format!(
-            "{} closed loop from {} states within {:.0} s (tolerance {FINAL_STATE_TOLERANCE:.0e}):",
-            mark(self.closed_loop_ok),
-            self.cases.len(),
-            self.t_end_s
-        ));
+        let mut lines: Vec<String> = self
+            .criterion_lines()
+            .into_iter()
+            .map(|(_, passed, line)| format!("{} {line}", mark(passed)))
+            .collect();
         for case in &self.cases {
             lines.push(format!(
                 "     x0 = {:?}: neural settles {} (|u| ≤ {:.1}), analytic {} (|u| ≤ {:.1})",
@@ -567,11 +480,7 @@ impl UnderCheckReport {
                 100.0 * a
             ));
         }
-        lines.push(if self.passed {
-            "SOLVED".to_string()
-        } else {
-            "NOT SOLVED".to_string()
-        });
+        lines.push(format!("{} overall", mark(self.passed)));
         lines
     }
 }

@@ -1,0 +1,192 @@
+//! What the explorer animates is what its check judged: once a check has
+//! passed, the animated neural closed loop is the checked model's, from
+//! the stated initial state at the check's step, so after a few seconds of
+//! animation its state is the one the core's simulation of that model
+//! reaches (it would not be if the animation ran another model, as it once
+//! did: a wheel spinning away beside "Check passed"). Before any check the
+//! neural plant waits where it starts.
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use common::{harness, paused, steps};
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+use nidapbc_core::closed_loop::Controller;
+use nidapbc_core::model::simulate_neural;
+use nidapbc_core::sim::SimConfig;
+use nidapbc_explorer::under::UnderExplorer;
+use nidapbc_explorer::ExplorerApp;
+
+/// Animated time compared, s.
+const COMPARE_AFTER_S: f64 = 4.0;
+
+fn under<'h>(harness: &'h Harness<'_, ExplorerApp>) -> &'h UnderExplorer {
+    harness
+        .state()
+        .state
+        .session
+        .mode
+        .under()
+        .expect("the underactuated mode is open")
+}
+
+fn close(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len()
+        && a.iter()
+            .zip(b)
+            .all(|(x, y)| (x - y).abs() <= 1e-9 * (1.0 + x.abs().max(y.abs())))
+}
+
+/// The state the core reaches from `x0` after the steps `t_s` holds.
+fn steps_of(t_s: f64, dt_s: f64) -> SimConfig {
+    let steps = (t_s / dt_s).round();
+    SimConfig {
+        dt_s,
+        t_end_s: steps * dt_s,
+        torque_limit: None,
+        record_every: 1,
+    }
+}
+
+#[test]
+fn the_wheel_animates_the_model_its_check_passed() {
+    let mut harness = harness(paused());
+    harness.run_steps(1);
+    harness.get_by_label("Inertia-wheel pendulum").click();
+    harness.run_steps(2);
+    // Training: no check yet, so the neural wheel waits at its start.
+    harness.run_steps(20);
+    let training = under(&harness);
+    assert!(training.report.is_none(), "no check this early");
+    assert!(!training.closed_loop.checked, "the neural loop waits");
+    assert_eq!(
+        training.closed_loop.neural.x, training.closed_loop.x0,
+        "the waiting neural plant stays at its start"
+    );
+    let mut frames = 0;
+    while under(&harness).check_passed().is_none() && frames < 3000 {
+        harness.run_steps(10);
+        frames += 10;
+    }
+    let wheel = under(&harness);
+    assert_eq!(wheel.check_passed(), Some(true), "the wheel's check passes");
+    assert!(
+        wheel.closed_loop.checked,
+        "the animation runs the checked model"
+    );
+    let model = wheel.model.clone().expect("a model");
+    let x0 = wheel.closed_loop.x0.clone();
+    let report = &wheel.report.as_ref().expect("a report").report;
+    let case = report
+        .cases
+        .iter()
+        .find(|case| case.x0 == x0)
+        .expect("the animation starts from one of the check's states");
+    assert!(case.passed, "the check brings that state to x*");
+    // The animation restarted with the checked model: run it a while.
+    let start = Instant::now();
+    while under(&harness).closed_loop.t_s < COMPARE_AFTER_S {
+        harness.run_steps(1);
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the animation advances"
+        );
+    }
+    let closed_loop = &under(&harness).closed_loop;
+    let sim = steps_of(closed_loop.t_s, nidapbc_explorer::under::closed_loop::DT_S);
+    let runs =
+        nidapbc_core::check::under::simulate(&model, Controller::Neural, &[x0.clone()], &sim);
+    let reached = runs[0].x.last().expect("a state");
+    assert!(
+        close(&closed_loop.neural.x, reached),
+        "after {:.2} s the animated wheel is at {:?}, the checked model's run at {reached:?}",
+        closed_loop.t_s,
+        closed_loop.neural.x
+    );
+    let status: serde_json::Value = serde_json::from_str(&nidapbc_explorer::status::status_json(
+        &harness.state().state,
+    ))
+    .expect("status JSON");
+    assert_eq!(status["under"]["check_passed"], true, "the status says so");
+    assert!(
+        harness
+            .query_all_by_label_contains("checked model")
+            .next()
+            .is_some(),
+        "the panel says which model moves"
+    );
+}
+
+#[test]
+fn the_pendulum_animates_the_model_of_the_live_check() {
+    let mut harness = harness(paused());
+    harness.run_steps(1);
+    // No check has judged the untrained model: the neural pendulum waits.
+    let animation = &harness.state().state.session.animation;
+    assert_eq!(animation.checked_at_step, None, "no check yet");
+    harness.state_mut().state.set_running(true);
+    let start = Instant::now();
+    loop {
+        harness.run_steps(5);
+        let state = &harness.state().state;
+        let passed = state
+            .session
+            .analysis
+            .metrics
+            .as_ref()
+            .is_some_and(|m| m.report.passed);
+        if passed {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(240),
+            "the live check passes"
+        );
+    }
+    harness.state_mut().state.set_running(false);
+    // The check of the final model arrives; the animation follows it.
+    let start = Instant::now();
+    loop {
+        harness.run_steps(2);
+        let state = &harness.state().state;
+        let at_step = state.session.analysis.metrics.as_ref().map(|m| m.at_step);
+        if at_step == Some(steps(&harness)) && state.session.animation.checked_at_step == at_step {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the final model is checked"
+        );
+    }
+    let state = &harness.state().state;
+    let check = state.session.analysis.metrics.clone().expect("a check");
+    assert_eq!(state.session.animation.checked_at_step, Some(check.at_step));
+    let mut model = state.session.trainer.as_ref().expect("a trainer").model();
+    model.theta.clone_from(&check.theta);
+    let x0 = state.session.animation.x0.clone();
+    let start = Instant::now();
+    while harness.state().state.session.animation.t_s < COMPARE_AFTER_S {
+        harness.run_steps(1);
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the animation advances"
+        );
+    }
+    let animation = &harness.state().state.session.animation;
+    assert_eq!(
+        animation.checked_at_step,
+        Some(check.at_step),
+        "no newer check restarted it"
+    );
+    let sim = steps_of(animation.t_s, nidapbc_explorer::animation::DT_S);
+    let run = simulate_neural(&mut model.evaluator(), &x0, &sim);
+    let reached = run.x.last().expect("a state");
+    assert!(
+        close(&animation.neural.x, reached),
+        "after {:.2} s the animated pendulum is at {:?}, the checked model's run at {reached:?}",
+        animation.t_s,
+        animation.neural.x
+    );
+}
