@@ -8,7 +8,9 @@ use web_time::Instant;
 use crate::state::{ExplorerState, Settings};
 #[cfg(target_arch = "wasm32")]
 use crate::web;
-use crate::{files, layout, lessons_panel, status};
+use crate::{files, layout, lessons_panel};
+#[cfg(not(target_arch = "wasm32"))]
+use crate::status;
 
 /// The eframe app: the state plus what drawing caches (textures).
 pub struct ExplorerApp {
@@ -44,7 +46,6 @@ impl ExplorerApp {
             .storage
             .and_then(|storage| eframe::get_value::<ExplorerState>(storage, eframe::APP_KEY))
             .map(ExplorerState::restore);
-        #[allow(unused_mut)]
         let mut state = restored.unwrap_or_default();
         #[cfg(target_arch = "wasm32")]
         web::apply_shared_link(&mut state);

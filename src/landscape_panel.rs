@@ -244,7 +244,7 @@ fn map_plot_ui(
                 plot_ui.image(PlotImage::new("map", id, center, size));
             }
             for (k, path) in map.trajectories.iter().enumerate() {
-                let points: PlotPoints = path.iter().copied().collect();
+                let points: PlotPoints<'_> = path.iter().copied().collect();
                 let name = if k == 0 { "closed loop (neural)" } else { "" };
                 plot_ui.line(
                     Line::new(name, points)

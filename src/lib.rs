@@ -39,6 +39,8 @@ pub mod widgets;
 #[cfg(target_arch = "wasm32")]
 pub mod worker_client;
 
-pub use app::{run_native, ExplorerApp};
+#[cfg(not(target_arch = "wasm32"))]
+pub use app::run_native;
+pub use app::ExplorerApp;
 pub use presets::{Preset, PRESETS};
 pub use state::{ExplorerState, Settings};

@@ -133,7 +133,7 @@ pub fn loss_ui(ui: &mut Ui, state: &ExplorerState) {
                 if term == Some(Residual::Rate) && !rate_on {
                     continue;
                 }
-                let points: PlotPoints = history
+                let points: PlotPoints<'_> = history
                     .iter()
                     .step_by(stride)
                     .chain(history.last())

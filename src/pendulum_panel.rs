@@ -386,7 +386,7 @@ pub fn time_plots_ui(ui: &mut Ui, state: &ExplorerState) {
                                 } else {
                                     String::new()
                                 };
-                                let series = |run: &Run| -> PlotPoints {
+                                let series = |run: &Run| -> PlotPoints<'_> {
                                     run.samples
                                         .iter()
                                         .map(|s| [s.t_s, pick(s, n, channel)])

@@ -96,8 +96,12 @@ fn the_wheel_animates_the_model_its_check_passed() {
     }
     let closed_loop = &under(&harness).closed_loop;
     let sim = steps_of(closed_loop.t_s, nidapbc_explorer::under::closed_loop::DT_S);
-    let runs =
-        nidapbc_core::check::under::simulate(&model, Controller::Neural, &[x0.clone()], &sim);
+    let runs = nidapbc_core::check::under::simulate(
+        &model,
+        Controller::Neural,
+        std::slice::from_ref(&x0),
+        &sim,
+    );
     let reached = runs[0].x.last().expect("a state");
     assert!(
         close(&closed_loop.neural.x, reached),

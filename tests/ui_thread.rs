@@ -16,7 +16,11 @@ use nidapbc_explorer::{ExplorerApp, ExplorerState};
 fn threaded_harness() -> Harness<'static, ExplorerApp> {
     let mut state = ExplorerState::new(paused());
     state.train_off_ui_thread();
-    assert_eq!(state.training_place(), Place::Thread);
+    assert_eq!(
+        state.training_place(),
+        Place::Thread,
+        "training left the UI thread"
+    );
     harness_from(state)
 }
 
@@ -59,7 +63,11 @@ fn presets_switch_while_the_thread_trains() {
         });
     }
     let state = &harness.state().state;
-    assert_eq!(state.training_place(), Place::Thread);
+    assert_eq!(
+        state.training_place(),
+        Place::Thread,
+        "training left the UI thread"
+    );
     assert_eq!(
         state
             .session
@@ -69,7 +77,7 @@ fn presets_switch_while_the_thread_trains() {
         Some(-0.5)
     );
     let status: serde_json::Value =
-        serde_json::from_str(&nidapbc_explorer::status::status_json(&state))
+        serde_json::from_str(&nidapbc_explorer::status::status_json(state))
             .expect("status is JSON");
     assert_eq!(status["training_on"], "thread");
 }

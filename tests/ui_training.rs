@@ -91,7 +91,7 @@ fn presets_switch_system_and_design() {
     assert_eq!(state.settings.design.c, 0.15);
     assert_eq!(state.settings.design.j1[(1, 1)], 1.0);
     let status: serde_json::Value =
-        serde_json::from_str(&nidapbc_explorer::status::status_json(&state))
+        serde_json::from_str(&nidapbc_explorer::status::status_json(state))
             .expect("status is JSON");
     assert_eq!(status["system"], "double_pendulum");
     assert!(status["loss"]["total"].as_f64().is_some());
@@ -360,7 +360,25 @@ fn the_closed_loop_rate_control_reaches_the_trainer() {
     // It is part of the loss now: the rate residual has a value.
     harness.get_by_label("Step").click();
     harness.run_steps(3);
-    assert!(trainer(&harness).last_terms().rate.is_finite());
+    let view = trainer(&harness);
+    let terms = view.last_terms();
+    let lambda = view.design().lambda;
+    let sum = terms.damping
+        + terms.harmonic
+        + terms.eq
+        + terms.lyap
+        + terms.matching
+        + lambda * terms.comp
+        + terms.rate;
+    assert!(
+        (terms.total - sum).abs() <= 1e-12 * terms.total.abs().max(1.0),
+        "the total includes the rate term: {terms:?}"
+    );
+    assert!(
+        terms.rate.is_finite() && terms.rate >= 0.0,
+        "a hinge value: {}",
+        terms.rate
+    );
     harness.get_by_label("closed-loop rate").click();
     harness.run_steps(3);
     assert_eq!(trainer(&harness).design().rate, None);

@@ -125,9 +125,18 @@ fn the_underactuated_plants_train_from_their_presets() {
     assert!(learned.design.learns_inertia(), "the learned design trains");
     assert!(learned.design_error.is_none());
     let learned_start = learned.iterations();
+    let learned_first_loss = learned.first_loss();
     harness.run_steps(5);
-    assert!(under(&harness).iterations() > learned_start);
-    assert!(under(&harness).loss().is_finite());
+    let learned = under(&harness);
+    assert!(
+        learned.iterations() > learned_start,
+        "the learned design goes on training"
+    );
+    assert!(
+        learned.loss() < learned_first_loss,
+        "its loss falls: {learned_first_loss:.3e} -> {:.3e}",
+        learned.loss()
+    );
 
     harness.get_by_label("Back to the paper's plants").click();
     harness.run_steps(2);

@@ -280,7 +280,7 @@ pub fn time_plots_ui(ui: &mut Ui, under: &UnderExplorer) {
                         .show(ui, |plot_ui| {
                             for controller in [Controller::Neural, Controller::Baseline] {
                                 let run = under.closed_loop.run(controller);
-                                let points: PlotPoints =
+                                let points: PlotPoints<'_> =
                                     run.samples.iter().map(|s| [s.t_s, pick(s)]).collect();
                                 let line = Line::new(controller_label(controller), points);
                                 plot_ui.line(match controller {

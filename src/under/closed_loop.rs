@@ -211,7 +211,7 @@ impl UnderClosedLoop {
     }
 
     /// Advances by a frame's wall time (real time, at most
-    /// [`MAX_STEPS_PER_FRAME`] steps); a run that blows up resets both
+    /// `MAX_STEPS_PER_FRAME` steps); a run that blows up resets both
     /// with a message.
     pub fn advance(&mut self, frame_dt_s: f64) {
         if self.held || self.model.is_none() || self.neural.x.len() != 4 {

@@ -10,7 +10,7 @@ const FAIL_COLOR: Color32 = Color32::from_rgb(255, 120, 100);
 
 pub fn diagnostics_ui(ui: &mut Ui, under: &UnderExplorer) {
     ui.heading("Solved check").on_hover_text(
-        "SPEC §9's \"solved\": matching on a held-out grid, a strict minimum at q*, M_d positive definite, a Hurwitz linearisation, and the real plant brought to x* from published initial states, beside the analytic baseline. It runs when training stops",
+        "What \"solved\" means here (docs/METHOD.md §9): matching on a held-out grid, a strict minimum at q*, M_d positive definite, a Hurwitz linearisation, and the real plant brought to x* from published initial states, beside the analytic baseline. It runs when training stops",
     );
     if let Some(error) = &under.design_error {
         ui.label(

@@ -52,7 +52,7 @@ pub fn loss_ui(ui: &mut Ui, under: &UnderExplorer) {
                 if !learned && matches!(name, "kinetic" | "scale") {
                     continue;
                 }
-                let points: PlotPoints = history
+                let points: PlotPoints<'_> = history
                     .iter()
                     .step_by(stride)
                     .chain(history.last())

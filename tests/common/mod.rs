@@ -1,8 +1,10 @@
 //! What the UI tests share: a harness that drives the whole app, and
 //! readings of its trainer.
 
-// Each test file uses its own part of this.
-#![allow(dead_code)]
+// Each test file uses its own part of this: what one leaves unused is
+// dead code there and not in another, so no `expect` fits (inner
+// attributes are exempt from `allow_attributes`).
+#![allow(dead_code, reason = "each test file uses its own part of this")]
 
 use egui_kittest::Harness;
 use nidapbc_explorer::trainer_view::TrainerView;

@@ -16,9 +16,9 @@ use nidapbc_core::under::plant::UnderPlant;
 pub enum SystemArg {
     Pendulum,
     DoublePendulum,
-    /// Underactuated (SPEC §9): the inertia-wheel pendulum.
+    /// Underactuated (docs/METHOD.md §9): the inertia-wheel pendulum.
     InertiaWheel,
-    /// Underactuated (SPEC §9): the ball and beam.
+    /// Underactuated (docs/METHOD.md §9): the ball and beam.
     BallBeam,
 }
 
@@ -60,7 +60,7 @@ impl OptimizerArg {
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
 pub enum ScheduleArg {
-    /// Tuned defaults that pass the solved check (see README).
+    /// Tuned defaults that pass the solved check (see docs/MEASUREMENTS.md).
     Fast,
     /// The paper's: Adam at lr 1e-3 until it stalls (≤ 20,000 steps), then L-BFGS.
     Paper,

@@ -31,7 +31,10 @@ struct Cli {
 }
 
 // Parsed once per process; the size difference does not matter.
-#[allow(clippy::large_enum_variant)]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "parsed once per run; boxing the train arguments buys nothing"
+)]
 #[derive(Subcommand)]
 enum Command {
     /// Train H_a and R_a for a design and write the weights file.
@@ -245,17 +248,10 @@ fn run(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Figures { weights, out } => {
-            let model = match read_any_weights(&weights)? {
-                AnyModel::Full(model) => *model,
-                AnyModel::Under(model) => {
-                    let written = nidapbc::figures::under::write_figures(&model, &out)?;
-                    let list: Vec<String> =
-                        written.iter().map(|p| p.display().to_string()).collect();
-                    print_stdout(&list.join("\n"));
-                    return Ok(ExitCode::SUCCESS);
-                }
+            let written = match read_any_weights(&weights)? {
+                AnyModel::Full(model) => figures::write_figures(&model, &out)?,
+                AnyModel::Under(model) => nidapbc::figures::under::write_figures(&model, &out)?,
             };
-            let written = figures::write_figures(&model, &out)?;
             let list: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
             print_stdout(&list.join("\n"));
             Ok(ExitCode::SUCCESS)

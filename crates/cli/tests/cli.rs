@@ -140,14 +140,22 @@ fn basin_covers_the_plane(weights: &std::path::Path, dir: &std::path::Path) {
         stdout.contains("100.0 % of the slice reaches x* under the neural controller, 100.0 % under the baseline (49 cells)"),
         "{stdout}"
     );
-    assert!(std::fs::metadata(&png).expect("png").len() > 10_000);
+    assert!(
+        std::fs::metadata(&png).expect("png").len() > 10_000,
+        "the basin PNG is written"
+    );
     let text = std::fs::read_to_string(&cells).expect("csv");
-    assert!(text.starts_with("x,y,neural_reaches,neural_settling_s,baseline_reaches"));
-    assert_eq!(text.lines().count(), 50);
-    assert!(text
-        .lines()
-        .skip(1)
-        .all(|l| l.split(',').nth(2) == Some("1")));
+    assert!(
+        text.starts_with("x,y,neural_reaches,neural_settling_s,baseline_reaches"),
+        "the CSV has its header: {text}"
+    );
+    assert_eq!(text.lines().count(), 50, "a header and one line per cell");
+    assert!(
+        text.lines()
+            .skip(1)
+            .all(|l| l.split(',').nth(2) == Some("1")),
+        "every cell near x* reaches it under the neural controller"
+    );
     let wrong_slice = nidapbc()
         .args(["basin", "--slice", "q1q2"])
         .arg("--weights")
@@ -156,8 +164,14 @@ fn basin_covers_the_plane(weights: &std::path::Path, dir: &std::path::Path) {
         .arg(&png)
         .output()
         .expect("run basin");
-    assert!(!wrong_slice.status.success());
-    assert!(String::from_utf8_lossy(&wrong_slice.stderr).contains("the slices are qp"));
+    assert!(
+        !wrong_slice.status.success(),
+        "a slice the pendulum has not is refused"
+    );
+    assert!(
+        String::from_utf8_lossy(&wrong_slice.stderr).contains("the slices are qp"),
+        "the refusal names the slices there are"
+    );
 }
 
 #[test]

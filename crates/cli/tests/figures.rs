@@ -10,7 +10,7 @@ use nidapbc_core::plant::System;
 
 #[test]
 fn figures_are_written_as_png_and_svg() {
-    let model = common::trained_steps(System::pendulum(), 64, 30);
+    let model = common::core_common::trained_steps(System::pendulum(), 64, 30);
     let dir = common::scratch_dir("figures");
     let written = write_figures(&model, &dir).expect("figures written");
     let names: Vec<String> = written
@@ -56,7 +56,7 @@ fn figures_are_written_as_png_and_svg() {
 
 #[test]
 fn unwritable_directory_is_an_error() {
-    let model = common::trained_steps(System::pendulum(), 64, 30);
+    let model = common::core_common::trained_steps(System::pendulum(), 64, 30);
     let dir = common::scratch_dir("blocked");
     // A directory cannot be made under a regular file (even as root).
     let blocker = dir.join("a-file");

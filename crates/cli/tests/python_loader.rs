@@ -79,7 +79,7 @@ struct Case {
 /// A paper plant's default design, trained a little: weights of every kind
 /// of magnitude, `R2` away from its start.
 fn full_case(system: System) -> Case {
-    let model = common::trained_steps(system.clone(), 64, 40);
+    let model = common::core_common::trained_steps(system.clone(), 64, 40);
     Case {
         name: system.name().to_string(),
         json: full::to_json(&model),

@@ -106,6 +106,14 @@ fn the_wheel_trains_until_solved_and_check_figures_read_the_file() {
         Some(true),
         "the cell at q* = 0 (the grid's centre) is in the neural basin"
     );
+    assert_the_figures_are_drawn(out_s, &dir);
+    assert_the_simulation_reaches_x_star(out_s, &dir);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `nidapbc figures` on the file: well-formed PNGs of their size, whole
+/// SVGs with labelled axes.
+fn assert_the_figures_are_drawn(out_s: &str, dir: &std::path::Path) {
     let figures = dir.join("figures");
     let drawn = nidapbc(&[
         "figures",
@@ -133,6 +141,11 @@ fn the_wheel_trains_until_solved_and_check_figures_read_the_file() {
             "{stem}.svg labels its axes"
         );
     }
+}
+
+/// `nidapbc simulate` reads the file: one input column, and the first
+/// neural run ends at x* = 0.
+fn assert_the_simulation_reaches_x_star(out_s: &str, dir: &std::path::Path) {
     // simulate and eval read every family: the wheel's runs reach x*.
     let csv = dir.join("s.csv");
     let simulated = nidapbc(&[
@@ -151,8 +164,7 @@ fn the_wheel_trains_until_solved_and_check_figures_read_the_file() {
     );
     let last_neural: Vec<f64> = table
         .lines()
-        .filter(|l| l.starts_with("neural,0,"))
-        .last()
+        .rfind(|l| l.starts_with("neural,0,"))
         .expect("rows of the first neural run")
         .split(',')
         .skip(3)
@@ -164,7 +176,6 @@ fn the_wheel_trains_until_solved_and_check_figures_read_the_file() {
         distance < 1e-2,
         "the first simulated run ends at x* = 0: {last_neural:?}"
     );
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

@@ -3,7 +3,7 @@
 //!
 //! The measuring functions are pure computation timed with `web_time`, no
 //! I/O, so the same code runs natively and on wasm32 (the
-//! explorer can call them from the browser). Only [`run`] prints.
+//! explorer can call them from the browser). Only `run` prints.
 //!
 //! # Floating-point operation count
 //!
@@ -46,7 +46,7 @@
 //!
 //! # Peak
 //!
-//! [`peak_from_cpuinfo`] derives the double-precision FMA peak of one core
+//! `peak_from_cpuinfo` derives the double-precision FMA peak of one core
 //! from `/proc/cpuinfo`: flops per cycle from the vector ISA and the
 //! vendor's FMA width (AMD Zen 2–4 and Intel AVX2 cores: two 256-bit FMA
 //! pipes, 2 × 4 × 2 = 16; Zen 4 runs AVX-512 as two 256-bit halves, so also

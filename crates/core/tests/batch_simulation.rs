@@ -11,11 +11,11 @@ use nidapbc_core::plant::System;
 use nidapbc_core::sim::{BatchSimulation, SimConfig, Trajectory};
 
 fn same(batched: &[Trajectory], alone: &[Trajectory]) {
-    assert_eq!(batched.len(), alone.len());
+    assert_eq!(batched.len(), alone.len(), "as many runs");
     for (b, a) in batched.iter().zip(alone) {
-        assert_eq!(b.t_s, a.t_s);
-        assert_eq!(b.failure, a.failure);
-        assert_eq!(b.x.len(), a.x.len());
+        assert_eq!(b.t_s, a.t_s, "the same sample times");
+        assert_eq!(b.failure, a.failure, "the same failure");
+        assert_eq!(b.x.len(), a.x.len(), "as many samples");
         for (xb, xa) in b.x.iter().zip(&a.x).chain(b.u.iter().zip(&a.u)) {
             for (vb, va) in xb.iter().zip(xa) {
                 assert!(
@@ -25,7 +25,10 @@ fn same(batched: &[Trajectory], alone: &[Trajectory]) {
             }
         }
         for (hb, ha) in b.h_d.iter().zip(&a.h_d) {
-            assert!((hb - ha).abs() <= 1e-12 * ha.abs().max(1.0));
+            assert!(
+                (hb - ha).abs() <= 1e-12 * ha.abs().max(1.0),
+                "the same H_d: {hb} against {ha}"
+            );
         }
     }
 }

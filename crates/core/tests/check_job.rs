@@ -113,7 +113,20 @@ fn the_check_reports_the_closed_loop_rate_at_x_star() {
         "{}",
         report.baseline_rate_at_star
     );
-    assert!(report.rate_at_star.is_finite());
+    // The neural rate is max Re σ(F_d ∇²H_d) at x*, computed here apart.
+    let mut evaluator = model.evaluator();
+    let x_star = model.design.x_star();
+    let product = evaluator.f_d(&x_star) * evaluator.desired_energy(&x_star).h_d_hess;
+    let slowest = product
+        .complex_eigenvalues()
+        .iter()
+        .map(|e| e.re)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(
+        (report.rate_at_star - slowest).abs() <= 1e-9 * (1.0 + slowest.abs()),
+        "the reported rate {} is the slowest mode {slowest}",
+        report.rate_at_star
+    );
     assert!(report
         .lines()
         .iter()

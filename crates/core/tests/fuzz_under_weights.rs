@@ -1,10 +1,10 @@
 //! Mutated underactuated weights files (extreme numbers, removed keys,
 //! wrong types, truncation) through `weights::from_json_any`: never a
 //! panic; whatever is accepted is used (controls, a short closed loop, the
-//! matching measure) without one either. Seeded and time-bounded.
+//! matching measure) without one either, and its export reads back to the
+//! same file byte for byte. Seeded: the same 5,000 cases every run.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::time::{Duration, Instant};
 
 use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -19,7 +19,8 @@ use nidapbc_core::under::train::{UnderTrainConfig, UnderTrainer};
 use nidapbc_core::weights::under as file;
 use nidapbc_core::{family::AnyModel, weights::from_json_any};
 
-const TIME_BUDGET: Duration = Duration::from_secs(4);
+/// Mutated files tried.
+const CASES: usize = 5_000;
 
 fn exported(plant: UnderPlant, learned: bool) -> String {
     let mut design = UnderDesign::default_for(&plant);
@@ -87,7 +88,9 @@ fn exercise(text: &str) -> bool {
         };
         let _: usize = simulate(&model, Controller::Neural, &[states[..4].to_vec()], &config).len();
         let _: f64 = matching_on(&model, &q_grid(&model, 5)).0;
-        let _: usize = file::to_json(&model).len();
+        let again = file::to_json(&model);
+        let back = file::from_json(&again).expect("an accepted file's export reads back");
+        assert_eq!(file::to_json(&back), again, "the export round-trips byte for byte");
     }
     true
 }
@@ -100,10 +103,9 @@ fn mutated_underactuated_files_never_panic() {
         exported(UnderPlant::ball_beam(), true),
     ];
     let mut rng = ChaCha8Rng::seed_from_u64(15);
-    let start = Instant::now();
     let mut cases = 0;
     let mut accepted = 0;
-    while start.elapsed() < TIME_BUDGET && cases < 5_000 {
+    while cases < CASES {
         let original = &originals[cases % originals.len()];
         let mut value: Value = serde_json::from_str(original).expect("JSON");
         let mut nodes = Vec::new();
@@ -132,7 +134,6 @@ fn mutated_underactuated_files_never_panic() {
         accepted += usize::from(outcome.unwrap_or(false));
         cases += 1;
     }
-    assert!(cases > 100, "only {cases} cases in the time budget");
     // Some mutations leave a usable file (a changed weight, gain or
     // parameter): those were used above.
     assert!(accepted > 10, "{accepted} of {cases} accepted");

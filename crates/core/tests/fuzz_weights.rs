@@ -3,7 +3,9 @@
 //! or truncated arrays, subtrees grafted from the other plant's file,
 //! flipped bytes, truncation), go through `weights::from_json`; whatever is
 //! accepted is then used (control, a short simulation, a small check).
-//! Seeded and bounded: it never panics, and no import takes over 0.5 s.
+//! Seeded, the same 10,000 cases every run: it never panics, no import
+//! takes over 0.5 s, and an accepted file's export reads back to the same
+//! file byte for byte.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::{Duration, Instant};
@@ -24,9 +26,8 @@ use nidapbc_core::train::trainer::Trainer;
 use nidapbc_core::weights::common::WeightsError;
 use nidapbc_core::weights::full::{from_json, to_json};
 
-/// Cases at most, and the wall-clock bound that keeps CI short.
-const MAX_CASES: usize = 10_000;
-const TIME_BUDGET: Duration = Duration::from_secs(4);
+/// Mutated files tried.
+const CASES: usize = 10_000;
 const SLOWEST_IMPORT: Duration = Duration::from_millis(500);
 
 fn exported(system: System) -> String {
@@ -204,7 +205,7 @@ fn mutated_weights_files_never_panic_and_import_fast() {
     let start = Instant::now();
     let (mut cases, mut accepted) = (0usize, 0usize);
     let mut slowest = Duration::ZERO;
-    while cases < MAX_CASES && start.elapsed() < TIME_BUDGET {
+    while cases < CASES {
         let which = below(&mut rng, 2);
         let mut doc = docs[which].clone();
         for _ in 0..1 + below(&mut rng, 3) {
@@ -220,6 +221,9 @@ fn mutated_weights_files_never_panic_and_import_fast() {
             let took = t0.elapsed();
             if let Ok(model) = &result {
                 exercise(model);
+                let again = to_json(model);
+                let back = from_json(&again).expect("an accepted file's export reads back");
+                assert_eq!(to_json(&back), again, "the export round-trips byte for byte");
             }
             (result.is_ok(), took)
         }));
@@ -239,7 +243,7 @@ fn mutated_weights_files_never_panic_and_import_fast() {
         "fuzz_weights: {cases} cases in {secs:.2} s ({:.0} cases/s), {accepted} accepted, slowest import {slowest:?}",
         cases as f64 / secs
     );
-    assert!(cases >= 200, "only {cases} cases ran");
+    assert!(accepted > 100, "{accepted} of {cases} mutated files were accepted and used");
 }
 
 fn expect_invalid(text: &str, field: &str) {

@@ -343,7 +343,11 @@ mod trained {
             trainer.run_steps(40);
             trainer.polish();
             trainer.run_steps(8);
-            assert_eq!(trainer.phase_kind(), PhaseKind::GaussNewton);
+            assert_eq!(
+                trainer.phase_kind(),
+                PhaseKind::GaussNewton,
+                "Gauss–Newton after the warm-up"
+            );
             to_json(&trainer.model())
         })
     }

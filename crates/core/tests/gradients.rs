@@ -440,7 +440,29 @@ fn rate_off_leaves_the_loss_unchanged() {
         let mut on = design.clone();
         on.rate = Some(0.5);
         let (terms_on, grad_on) = evaluate(&on, 0.0);
-        assert!(terms_on.rate >= 0.0);
+        // The hinge max{0, c_cl + ρ}, ρ = max Re σ(F_d ∇²H_d)(x*) computed
+        // apart from the loss: inactive for the untrained networks.
+        let model = nidapbc_core::model::TrainedModel {
+            system: system.clone(),
+            design: on.clone(),
+            nets: nets.clone(),
+            theta: theta.clone(),
+            record: Default::default(),
+        };
+        let mut evaluator = model.evaluator();
+        let x_star = on.x_star();
+        let product = evaluator.f_d(&x_star) * evaluator.desired_energy(&x_star).h_d_hess;
+        let rho = product
+            .complex_eigenvalues()
+            .iter()
+            .map(|e| e.re)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let hinge = (0.5 + rho).max(0.0);
+        assert!(
+            (terms_on.rate - hinge).abs() <= 1e-9 * (1.0 + hinge),
+            "the rate term {} is max(0, 0.5 + {rho})",
+            terms_on.rate
+        );
         assert!((terms_on.total - terms.total).abs() <= 1e-12 * terms.total);
         let scale = grad.iter().fold(0.0_f64, |m, g| m.max(g.abs()));
         let diff = grad

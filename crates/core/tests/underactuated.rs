@@ -258,7 +258,10 @@ fn trained(plant: UnderPlant, design: UnderDesign, seed: u64) -> UnderModel {
     config.seed = seed;
     let mut trainer = UnderTrainer::new(plant, design, config).expect("valid");
     trainer.run();
-    assert!(trainer.last_terms().total < trainer.history()[0].terms.total * 1e-3);
+    assert!(
+        trainer.last_terms().total < trainer.history()[0].terms.total * 1e-3,
+        "the loss falls a thousandfold"
+    );
     trainer.model()
 }
 

@@ -1,5 +1,5 @@
 //! Data-parallel training: helpers that hold a copy of the trainer's loss
-//! and compute the parts of its [`Work`] the engine hands them, so that a
+//! and compute the parts of its `Work` the engine hands them, so that a
 //! step's heavy work is shared among workers. Every part is computed by
 //! the same code on the same copy of the loss and added in part order by
 //! the trainer, so the weights are bit-identical for any number of

@@ -3,7 +3,7 @@
 //! [`engine::Engine`], the trainer and the background analyses of its
 //! model; the underactuated [`under::UnderEngine`]), the messages they
 //! speak ([`protocol`]), and what runs either off the UI thread: a native
-//! thread ([`thread`]) or a Web Worker ([`worker`], the `trainer_worker`
+//! thread ([`thread`]) or a Web Worker (`worker`, the `trainer_worker`
 //! binary). The explorer drives all of them the same way.
 
 pub mod analysis;

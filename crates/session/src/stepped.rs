@@ -2,7 +2,7 @@
 //! The paper's [`crate::engine::Engine`] and the underactuated
 //! [`crate::under::UnderEngine`] implement [`Stepped`]; one thread wrapper
 //! ([`crate::thread::EngineThread`]), one Web Worker loop
-//! ([`crate::worker`]) and one explorer driver run either, so a new plant
+//! (`crate::worker`) and one explorer driver run either, so a new plant
 //! family brings an engine and nothing around it.
 
 use serde::de::DeserializeOwned;

@@ -41,7 +41,11 @@ fn direct(steps: u64) -> TrainedModel {
     let (system, design, config) = setup();
     let mut trainer = Trainer::new(ValidDesign::new(system, design).expect("valid"), config);
     trainer.run_steps(steps);
-    assert_eq!(trainer.phase_kind(), PhaseKind::GaussNewton);
+    assert_eq!(
+        trainer.phase_kind(),
+        PhaseKind::GaussNewton,
+        "Gauss–Newton after the warm-up"
+    );
     trainer.model()
 }
 
@@ -168,7 +172,11 @@ fn with_helpers(helpers: usize, steps: u64) -> TrainedModel {
             ThreadHelpers::spawn(helpers).expect("threads"),
         )));
     }
-    assert_eq!(engine.workers(), 1 + helpers as u32);
+    assert_eq!(
+        engine.workers(),
+        1 + helpers as u32,
+        "the engine and its helpers"
+    );
     engine.handle(Command::TrainSteps {
         id: 1,
         count: steps,
@@ -178,12 +186,16 @@ fn with_helpers(helpers: usize, steps: u64) -> TrainedModel {
     while !done {
         engine.work(Duration::from_millis(1), Duration::ZERO);
         let snapshot = engine.snapshot();
-        assert_eq!(snapshot.error, None);
+        assert_eq!(snapshot.error, None, "no helper failed");
         done = snapshot.completed.contains(&1);
         assert!(start.elapsed() < Duration::from_secs(120), "no end");
     }
     let snapshot = engine.snapshot();
-    assert_eq!(snapshot.trainer.as_ref().expect("a trainer").steps, steps);
+    assert_eq!(
+        snapshot.trainer.as_ref().expect("a trainer").steps,
+        steps,
+        "exactly the steps asked for"
+    );
     model_of(&snapshot)
 }
 

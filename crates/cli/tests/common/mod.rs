@@ -1,15 +1,15 @@
 //! What the CLI's tests share: the core tests' trained models, and scratch
 //! directories.
 
-// Each test file uses its own part of this.
-#![allow(dead_code)]
+// Each test file uses its own part of this: what one leaves unused is
+// dead code there and not in another, so no `expect` fits (inner
+// attributes are exempt from `allow_attributes`).
+#![allow(dead_code, reason = "each test file uses its own part of this")]
 
 use std::path::{Path, PathBuf};
 
 #[path = "../../../core/tests/common/mod.rs"]
-mod core_common;
-#[allow(unused_imports)] // cli.rs needs only the scratch directories.
-pub use core_common::*;
+pub mod core_common;
 
 /// An empty scratch directory for this test process.
 pub fn scratch_dir(name: &str) -> PathBuf {
@@ -61,8 +61,16 @@ pub fn png_dimensions(path: &Path) -> (u32, u32) {
         at += 12 + len;
     }
     assert_eq!(at, bytes.len(), "trailing bytes");
-    assert_eq!(chunks.first().map(Vec::as_slice), Some(&b"IHDR"[..]));
-    assert_eq!(chunks.last().map(Vec::as_slice), Some(&b"IEND"[..]));
-    assert!(chunks.iter().any(|c| c == b"IDAT"));
+    assert_eq!(
+        chunks.first().map(Vec::as_slice),
+        Some(&b"IHDR"[..]),
+        "IHDR comes first"
+    );
+    assert_eq!(
+        chunks.last().map(Vec::as_slice),
+        Some(&b"IEND"[..]),
+        "IEND comes last"
+    );
+    assert!(chunks.iter().any(|c| c == b"IDAT"), "image data present");
     size
 }

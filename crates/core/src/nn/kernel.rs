@@ -678,7 +678,10 @@ fn panic_free_fill_nan(buffer: &mut [f64]) {
 /// `a_j = s1 z_j`, `a_jk = s1 z_jk + s2 z_j z_k` with `s1 = 1 - t²`,
 /// `s2 = -2 t s1`. `block` is `points × width`, the size of one channel.
 /// Each pass runs over contiguous channel blocks so the compiler vectorises.
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the layer's buffers and shapes, passed apart so they can be borrowed apart"
+)]
 fn tanh_channels(
     pre: &[f64],
     act: &mut [f64],
@@ -737,7 +740,10 @@ fn two_blocks(buffer: &mut [f64], block: usize, i: usize, j: usize) -> (&mut [f6
 
 /// Exact adjoint of [`tanh_channels`]: from the activations' adjoint to
 /// the pre-activations' adjoint.
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the layer's buffers and shapes, passed apart so they can be borrowed apart"
+)]
 fn tanh_channels_adjoint(
     pre: &[f64],
     act: &[f64],

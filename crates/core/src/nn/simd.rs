@@ -35,9 +35,9 @@ pub(crate) fn gemm(
             (rows - 1) * rs + (cols - 1) * cs + 1
         }
     };
-    assert!(extent(m, k, rsa, csa) <= a.len());
-    assert!(extent(k, n, rsb, csb) <= b.len());
-    assert!(extent(m, n, rsc, csc) <= c.len());
+    assert!(extent(m, k, rsa, csa) <= a.len(), "GEMM: A is too short");
+    assert!(extent(k, n, rsb, csb) <= b.len(), "GEMM: B is too short");
+    assert!(extent(m, n, rsc, csc) <= c.len(), "GEMM: C is too short");
     // SAFETY: every index the kernel touches lies inside the extents checked
     // above; `c` does not alias `a` or `b` (distinct borrows).
     #[cfg(not(target_arch = "wasm32"))]

@@ -61,7 +61,7 @@ pub enum LbfgsCause {
     AdamStalled { improvement: f64, window: u64 },
     /// Adam reached its step limit.
     AdamLimit,
-    /// The user asked for it ([`Trainer::polish`]).
+    /// The user asked for it ([`crate::train::trainer::Trainer::polish`]).
     Polish,
     /// Fresh collocation points (`lbfgs_resample_every`).
     Resample,

@@ -196,7 +196,7 @@ impl RowsBuild {
         let (sets, star) = loss.residual_sets();
         let comp_at_zero_p = design.comp_points == crate::design::ResidualPoints::ZeroMomentum;
         let end = self.points_done.saturating_add(count).min(self.points);
-        let points: Vec<PointRef> = sets
+        let points: Vec<PointRef<'_>> = sets
             .iter()
             .flat_map(|&(colloc, zero_p)| (0..colloc.len()).map(move |k| (colloc, zero_p, k)))
             .skip(self.first_point + self.points_done)
@@ -215,10 +215,11 @@ impl RowsBuild {
         let (first, last) = (self.points_done * rpp, end * rpp);
         let jac_points = &mut self.rows.jacobian[first * p..last * p];
         let res_points = &mut self.rows.residuals[first..last];
-        let work = |buffers: &mut PointBuffers,
-                    ((jac, res), point): ((&mut [f64], &mut [f64]), &PointRef)| {
-            point_rows(&ctx, theta_h, point, buffers, res, jac);
-        };
+        let work =
+            |buffers: &mut PointBuffers,
+             ((jac, res), point): ((&mut [f64], &mut [f64]), &PointRef<'_>)| {
+                point_rows(&ctx, theta_h, point, buffers, res, jac);
+            };
         #[cfg(not(target_arch = "wasm32"))]
         {
             use rayon::prelude::*;
@@ -276,9 +277,9 @@ fn clear(adj: &mut Vec<f64>, len: usize) {
 
 /// The matching and comp rows of one point.
 fn point_rows(
-    ctx: &RowContext,
+    ctx: &RowContext<'_>,
     theta_h: &[f64],
-    point: &PointRef,
+    point: &PointRef<'_>,
     buffers: &mut PointBuffers,
     res: &mut [f64],
     jac: &mut [f64],
@@ -321,7 +322,7 @@ fn point_rows(
 
 /// The `2n + 1` rows at `x*`.
 fn star_point_rows(
-    ctx: &RowContext,
+    ctx: &RowContext<'_>,
     theta_h: &[f64],
     star: &PointSet,
     res: &mut [f64],

@@ -5,7 +5,7 @@
 //! deterministic for a seed; a non-finite loss or gradient reverts to the
 //! last finite weights and halves the learning rate.
 //!
-//! The optimiser's state lives in its phase ([`Phase`]), so the phase and
+//! The optimiser's state lives in its phase (`Phase`), so the phase and
 //! the state cannot disagree; the faces read its [`PhaseKind`].
 
 use std::cell::RefCell;
@@ -501,7 +501,7 @@ impl Trainer {
         self.pending = Some(pending);
     }
 
-    /// [`Self::slice`] for a caller that computes the parts of [`Work`]
+    /// `Self::slice` for a caller that computes the parts of [`Work`]
     /// itself, here or elsewhere ([`Self::pending_work`],
     /// [`Self::supply`]): `None` while the work is incomplete.
     pub fn slice_shared(&mut self) -> Option<SliceDone> {

@@ -1,8 +1,10 @@
 //! What the core's tests share (the CLI's tests include this file too):
 //! short trained models from the shipped defaults.
 
-// Each test file uses its own part of this.
-#![allow(dead_code)]
+// Each test file uses its own part of this: what one leaves unused is
+// dead code there and not in another, so no `expect` fits (inner
+// attributes are exempt from `allow_attributes`).
+#![allow(dead_code, reason = "each test file uses its own part of this")]
 
 use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
