@@ -6,11 +6,11 @@ use egui::Ui;
 use web_time::Instant;
 
 use crate::state::{ExplorerState, Settings};
+#[cfg(not(target_arch = "wasm32"))]
+use crate::status;
 #[cfg(target_arch = "wasm32")]
 use crate::web;
 use crate::{files, layout, lessons_panel};
-#[cfg(not(target_arch = "wasm32"))]
-use crate::status;
 
 /// The eframe app: the state plus what drawing caches (textures).
 pub struct ExplorerApp {

@@ -104,7 +104,7 @@ pub fn settling_time<M: ClosedLoop>(
 
 /// A grid of `per_axis` points per coordinate spanning the box
 /// `[lower, upper]`, coordinate 0 varying fastest.
-pub fn box_grid(lower: &[f64], upper: &[f64], per_axis: usize) -> Vec<f64> {
+pub(crate) fn box_grid(lower: &[f64], upper: &[f64], per_axis: usize) -> Vec<f64> {
     let d = lower.len();
     let total = per_axis.pow(d as u32);
     let mut x = Vec::with_capacity(total * d);

@@ -380,7 +380,7 @@ impl Design {
     /// How far `(I + J1)⁻¹ M(q)⁻¹` is from symmetric over the q box: where
     /// it is not symmetric it cannot be the p-Hessian of any `H_d`, so the
     /// matching residual cannot reach zero (SPEC §4).
-    pub fn matching_asymmetry(&self, system: &System) -> Option<f64> {
+    pub(crate) fn matching_asymmetry(&self, system: &System) -> Option<f64> {
         let a_inv = self.interconnection().try_inverse()?;
         let n = self.dof();
         let mut worst: f64 = 0.0;
@@ -496,9 +496,6 @@ impl ValidDesign {
     /// [`Design::warnings`], without validating again.
     pub fn warnings(&self) -> Vec<DesignWarning> {
         self.design.warnings_of_valid(&self.system)
-    }
-    pub fn into_parts(self) -> (System, Design) {
-        (self.system, self.design)
     }
 }
 

@@ -58,23 +58,23 @@ pub const MAX_HIDDEN_DEPTH: usize = 8;
 
 /// L-BFGS memory (pairs kept) at most: each pair is two vectors of the
 /// `H_a` parameters; the defaults are 10 and 20.
-pub const MAX_LBFGS_MEMORY: usize = 64;
+pub(crate) const MAX_LBFGS_MEMORY: usize = 64;
 
 /// The memory a training run may need at most ([`training_bytes`]), 1 GiB.
 pub const MAX_TRAINING_BYTES: u64 = 1 << 30;
 
 /// Grid points per axis of the check and the landscape maps at most.
-pub const MAX_GRID_PER_AXIS: usize = 1_001;
+pub(crate) const MAX_GRID_PER_AXIS: usize = 1_001;
 
 /// Grid points in all at most (`per_axis^(2n)`): 2²⁰ states, about 100 MB
 /// of evaluated energies, gradients and residuals.
-pub const MAX_GRID_POINTS: usize = 1 << 20;
+pub(crate) const MAX_GRID_POINTS: usize = 1 << 20;
 
 /// Simulation steps (`t_end / dt`) at most. Every step is recorded
 /// (time, state, torque, energy: about 150 B with the allocations for the
 /// double pendulum), so 10⁶ steps are about 150 MB per trajectory, and the
 /// CSV of one run about 100 MB. The check uses 2,000 to 3,000.
-pub const MAX_SIM_STEPS: u64 = 1_000_000;
+pub(crate) const MAX_SIM_STEPS: u64 = 1_000_000;
 
 /// Step counts (Adam steps, L-BFGS iterations, their sum) at most: 2⁵³, so
 /// every count is exact as a JSON number in any tool (JavaScript's doubles)
@@ -183,7 +183,7 @@ pub fn check_hidden(hidden: &[usize]) -> Result<(), LimitError> {
 }
 
 /// Layer widths (hidden or not): each 1 to [`MAX_HIDDEN_WIDTH`].
-pub fn check_widths(
+pub(crate) fn check_widths(
     field: &str,
     widths: impl IntoIterator<Item = usize>,
 ) -> Result<(), LimitError> {
@@ -225,7 +225,12 @@ fn parameter_count(d: usize, hidden: &[usize], outputs: usize) -> u64 {
 /// Estimated bytes of a training run of a `dof`-joint plant (see the module
 /// notes for the terms and the measurements). Saturates instead of
 /// overflowing, so it can be called on unchecked sizes.
-pub fn training_bytes(dof: usize, hidden: &[usize], points: usize, lbfgs_memory: usize) -> u64 {
+pub(crate) fn training_bytes(
+    dof: usize,
+    hidden: &[usize],
+    points: usize,
+    lbfgs_memory: usize,
+) -> u64 {
     let d = 2 * dof;
     let channels = channel_count(Order::Hessian, d) as u64;
     let units = hidden.iter().fold(0u64, |s, &w| s.saturating_add(w as u64));
@@ -298,7 +303,7 @@ pub fn max_points_for(dof: usize, hidden: &[usize], lbfgs_memory: usize) -> usiz
 
 /// A step count (Adam steps, L-BFGS iterations, a total): at most
 /// [`MAX_STEP_COUNT`].
-pub fn check_step_count(field: &str, steps: u64) -> Result<(), LimitError> {
+pub(crate) fn check_step_count(field: &str, steps: u64) -> Result<(), LimitError> {
     if steps > MAX_STEP_COUNT {
         return Err(too_large(
             field,

@@ -175,7 +175,7 @@ impl Evaluator {
     /// `H_d`, `∇H_d` and `u(x)` at many states (`points × 2n`), from one
     /// batched forward pass of each network (the region estimate needs all
     /// three).
-    pub fn energy_and_controls(&mut self, x: &[f64]) -> EnergyAndControls {
+    pub(crate) fn energy_and_controls(&mut self, x: &[f64]) -> EnergyAndControls {
         let d = 2 * self.model.dof();
         let a = self.model.design.interconnection();
         self.batched_forward(x);
@@ -224,7 +224,7 @@ impl Evaluator {
 
     /// [`Evaluator::control`] with `∇H_d(x)` already at hand (from
     /// [`Evaluator::desired_energy`], say).
-    pub fn control_from_grad(&mut self, x: &[f64], h_d_grad: &DVector<f64>) -> DVector<f64> {
+    pub(crate) fn control_from_grad(&mut self, x: &[f64], h_d_grad: &DVector<f64>) -> DVector<f64> {
         let h_grad = self.model.system.plant().energy_grad(x);
         let r2 = self.r2(x);
         let a = self.model.design.interconnection();
@@ -266,7 +266,7 @@ pub fn baseline_control(system: &System, design: &Design, x: &[f64]) -> DVector<
 }
 
 /// `∇H_d⁰`: the plant's `∇H` with `∇U` replaced by `G_d (q - q*)`.
-pub fn baseline_energy_grad(system: &System, design: &Design, x: &[f64]) -> DVector<f64> {
+pub(crate) fn baseline_energy_grad(system: &System, design: &Design, x: &[f64]) -> DVector<f64> {
     let n = system.dof();
     let plant = system.plant();
     let mut grad = plant.energy_grad(x);

@@ -352,7 +352,7 @@ impl System {
 }
 
 /// `D` is `n × n`, finite, symmetric and positive semidefinite.
-pub fn validate_damping(d: &DMatrix<f64>, n: usize) -> Result<(), SystemError> {
+pub(crate) fn validate_damping(d: &DMatrix<f64>, n: usize) -> Result<(), SystemError> {
     if d.nrows() != n || d.ncols() != n {
         return Err(SystemError::DampingSize { n });
     }

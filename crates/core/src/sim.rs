@@ -89,7 +89,7 @@ pub fn distance(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// State magnitude beyond which a run counts as blown up.
-pub const BLOW_UP_NORM: f64 = 1e6;
+pub(crate) const BLOW_UP_NORM: f64 = 1e6;
 
 /// Whether a state (or the torque at it) is non-finite or beyond
 /// [`BLOW_UP_NORM`]: the one blow-up test of every closed loop.

@@ -35,7 +35,7 @@ impl Default for CheckCadence {
 
 impl CheckCadence {
     /// The training time of the check after one at `training_s`.
-    pub fn next_after(&self, training_s: f64) -> f64 {
+    pub(crate) fn next_after(&self, training_s: f64) -> f64 {
         (training_s * self.growth.max(1.0)).max(training_s + self.min_interval_s.max(0.0))
     }
 }

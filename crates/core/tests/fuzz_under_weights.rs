@@ -90,7 +90,11 @@ fn exercise(text: &str) -> bool {
         let _: f64 = matching_on(&model, &q_grid(&model, 5)).0;
         let again = file::to_json(&model);
         let back = file::from_json(&again).expect("an accepted file's export reads back");
-        assert_eq!(file::to_json(&back), again, "the export round-trips byte for byte");
+        assert_eq!(
+            file::to_json(&back),
+            again,
+            "the export round-trips byte for byte"
+        );
     }
     true
 }

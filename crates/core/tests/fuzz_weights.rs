@@ -223,7 +223,11 @@ fn mutated_weights_files_never_panic_and_import_fast() {
                 exercise(model);
                 let again = to_json(model);
                 let back = from_json(&again).expect("an accepted file's export reads back");
-                assert_eq!(to_json(&back), again, "the export round-trips byte for byte");
+                assert_eq!(
+                    to_json(&back),
+                    again,
+                    "the export round-trips byte for byte"
+                );
             }
             (result.is_ok(), took)
         }));
@@ -243,7 +247,10 @@ fn mutated_weights_files_never_panic_and_import_fast() {
         "fuzz_weights: {cases} cases in {secs:.2} s ({:.0} cases/s), {accepted} accepted, slowest import {slowest:?}",
         cases as f64 / secs
     );
-    assert!(accepted > 100, "{accepted} of {cases} mutated files were accepted and used");
+    assert!(
+        accepted > 100,
+        "{accepted} of {cases} mutated files were accepted and used"
+    );
 }
 
 fn expect_invalid(text: &str, field: &str) {

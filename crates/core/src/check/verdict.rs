@@ -31,7 +31,7 @@ pub struct Verdict {
 
 impl Verdict {
     /// A verdict from its criteria (passed if every one passed).
-    pub fn from_criteria(criteria: Vec<Criterion>) -> Self {
+    pub(crate) fn from_criteria(criteria: Vec<Criterion>) -> Self {
         let passed = !criteria.is_empty() && criteria.iter().all(|c| c.passed);
         Self { criteria, passed }
     }
@@ -56,6 +56,6 @@ pub fn mark(passed: bool) -> &'static str {
 }
 
 /// A settling time for a report line (`never` if the run did not settle).
-pub fn time_text(t: Option<f64>) -> String {
+pub(crate) fn time_text(t: Option<f64>) -> String {
     t.map_or("never".to_string(), |t| format!("{t:.2} s"))
 }

@@ -46,7 +46,7 @@ pub(crate) fn hessian_pairs(input_dim: usize) -> Vec<(usize, usize)> {
 }
 
 /// The value channel (channel 0).
-pub const VALUE_CHANNEL: usize = 0;
+pub(crate) const VALUE_CHANNEL: usize = 0;
 
 /// Channel index of the input-gradient component `j`.
 pub(crate) fn gradient_channel(j: usize) -> usize {
@@ -92,13 +92,13 @@ impl Mlp {
             output_scale: 1.0,
         }
     }
-    pub fn input_dim(&self) -> usize {
+    pub(crate) fn input_dim(&self) -> usize {
         self.sizes[0]
     }
-    pub fn output_dim(&self) -> usize {
+    pub(crate) fn output_dim(&self) -> usize {
         self.sizes[self.sizes.len() - 1]
     }
-    pub fn layer_count(&self) -> usize {
+    pub(crate) fn layer_count(&self) -> usize {
         self.sizes.len() - 1
     }
     /// Number of weights and biases.
@@ -178,7 +178,7 @@ impl Mlp {
     }
 
     /// The plain network and flat parameters that a list of layers defines.
-    pub fn from_layers(layers: &[Layer]) -> Result<(Self, Vec<f64>), LayersError> {
+    pub(crate) fn from_layers(layers: &[Layer]) -> Result<(Self, Vec<f64>), LayersError> {
         if layers.is_empty() {
             return Err(LayersError::Empty);
         }
@@ -229,7 +229,7 @@ impl Mlp {
 
 /// A list of layers that is not a network ([`Mlp::from_layers`]).
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
-pub enum LayersError {
+pub(crate) enum LayersError {
     #[error("a network needs at least one layer")]
     Empty,
     #[error("layer {layer}: weight has no rows")]

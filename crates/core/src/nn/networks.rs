@@ -10,7 +10,7 @@ use crate::nn::kernel::Mlp;
 use crate::nn::rng::seeded_rng;
 
 /// `ε` in `R2 = L Lᵀ + ε I`.
-pub const R2_EPSILON: f64 = 1e-3;
+pub(crate) const R2_EPSILON: f64 = 1e-3;
 /// Shape and scaling of the two networks.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct NetworkConfig {
@@ -84,7 +84,7 @@ impl Networks {
 }
 
 /// `R2 = L Lᵀ + ε I` from the network output `o` (L filled row by row).
-pub fn r2_from_output(o: &[f64], n: usize) -> DMatrix<f64> {
+pub(crate) fn r2_from_output(o: &[f64], n: usize) -> DMatrix<f64> {
     let r2 = r2_from_lower(&lower_fixed(o, n), n);
     DMatrix::from_fn(n, n, |i, j| r2[(i, j)])
 }

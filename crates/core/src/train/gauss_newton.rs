@@ -118,7 +118,7 @@ pub fn rows_per_point(n: usize) -> usize {
 }
 
 /// The rows at `x*` (`∇H_d(x*)`, then `H_d(x*)`).
-pub fn star_rows(n: usize) -> usize {
+pub(crate) fn star_rows(n: usize) -> usize {
     2 * n + 1
 }
 
@@ -380,7 +380,7 @@ impl Gram {
 
 /// Columns of `JᵀJ` per block: one block is one task natively, and one
 /// slice of a [`GramBuild`] in the browser.
-pub const GRAM_BLOCK: usize = 32;
+pub(crate) const GRAM_BLOCK: usize = 32;
 
 /// `JᵀJ` by column blocks of its lower triangle (half the flops of the
 /// full product). Each block is one sequential product of `faer`, so a
@@ -447,7 +447,7 @@ impl GramBuild {
 
     /// The lower triangle from the blocks, packed column by column (all
     /// of them: see [`Self::is_done`]).
-    pub fn packed_lower(&self) -> GramPart {
+    pub(crate) fn packed_lower(&self) -> GramPart {
         let p = self.params;
         let mut lower = vec![0.0; p * (p + 1) / 2];
         for (&c0, b) in self.starts.iter().zip(&self.blocks) {
@@ -490,14 +490,14 @@ pub struct GramPart {
 
 /// Parts of `JᵀJ` for `loss`: one per block of points
 /// ([`Loss::block_count`]), then one of the rows at `x*`.
-pub fn gram_part_count(loss: &Loss) -> usize {
+pub(crate) fn gram_part_count(loss: &Loss) -> usize {
     loss.block_count() + 1
 }
 
 /// Part `part` of `JᵀJ` at `theta_h` (see [`gram_part_count`]): the rows
 /// of that block's points, or for the last part those at `x*`, and their
 /// product. Natively in parallel over points and column blocks.
-pub fn gram_part(loss: &Loss, theta_h: &[f64], part: usize) -> GramPart {
+pub(crate) fn gram_part(loss: &Loss, theta_h: &[f64], part: usize) -> GramPart {
     let blocks = loss.block_count();
     let mut build = if part < blocks {
         let start = (part * CHUNK_POINTS).min(loss.point_count());
@@ -520,7 +520,7 @@ fn packed_offset(p: usize, j: usize) -> usize {
 
 /// Adds [`GramPart`]s, in the order given, into `JᵀJ`.
 #[derive(Clone, Debug)]
-pub struct GramSum {
+pub(crate) struct GramSum {
     params: usize,
     lower: Vec<f64>,
 }
@@ -563,7 +563,7 @@ pub struct Damping {
 }
 
 /// `μ` never falls below this after a rejection (so `μ = 0` recovers).
-pub const MU_FLOOR: f64 = 1e-12;
+pub(crate) const MU_FLOOR: f64 = 1e-12;
 
 impl Default for Damping {
     fn default() -> Self {

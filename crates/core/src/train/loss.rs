@@ -178,7 +178,7 @@ impl TermWeights {
         }
     }
 
-    pub fn weight_mut(&mut self, residual: Residual) -> &mut f64 {
+    pub(crate) fn weight_mut(&mut self, residual: Residual) -> &mut f64 {
         match residual {
             Residual::Damping => &mut self.damping,
             Residual::Harmonic => &mut self.harmonic,
@@ -783,7 +783,7 @@ impl Loss {
 
     /// Blocks of collocation points (of [`CHUNK_POINTS`] each, the last
     /// one shorter): the units the loss is split into.
-    pub fn block_count(&self) -> usize {
+    pub(crate) fn block_count(&self) -> usize {
         self.chunks.len()
     }
 
@@ -791,7 +791,7 @@ impl Loss {
     /// `theta`, and in its gradient if `gradient`. Natively the blocks run
     /// in parallel (rayon), one after another on wasm32; a block's share
     /// does not depend on which thread or worker computes it.
-    pub fn evaluate_parts(
+    pub(crate) fn evaluate_parts(
         &mut self,
         theta: &[f64],
         gradient: bool,
@@ -828,7 +828,7 @@ impl Loss {
 
     /// The loss from every block's share (`parts[b]` of block `b`), added
     /// in block order; the gradient into `grad` (overwriting) if given.
-    pub fn combine(&self, parts: &[LossPart], grad: Option<&mut [f64]>) -> LossTerms {
+    pub(crate) fn combine(&self, parts: &[LossPart], grad: Option<&mut [f64]>) -> LossTerms {
         let mut terms = LossTerms::default();
         for part in parts {
             let part = &part.terms;

@@ -31,7 +31,7 @@ pub enum PartResult {
 
 impl Work {
     /// How many parts this work has on `loss`.
-    pub fn part_count(&self, loss: &Loss) -> usize {
+    pub(crate) fn part_count(&self, loss: &Loss) -> usize {
         match self {
             Work::Loss { .. } => loss.block_count(),
             Work::Gram { .. } => gn::gram_part_count(loss),
@@ -110,7 +110,7 @@ impl Pending {
             .collect()
     }
 
-    pub fn is_complete(&self) -> bool {
+    pub(crate) fn is_complete(&self) -> bool {
         self.parts.iter().all(Option::is_some)
     }
 

@@ -282,9 +282,6 @@ impl Trainer {
     pub fn design(&self) -> &Design {
         self.design.design()
     }
-    pub fn valid_design(&self) -> &ValidDesign {
-        &self.design
-    }
     pub fn config(&self) -> &TrainConfig {
         &self.config
     }
@@ -385,7 +382,7 @@ impl Trainer {
     }
 
     /// Back to Adam from the current weights (fresh moments).
-    pub fn restart_optimiser(&mut self) {
+    pub(crate) fn restart_optimiser(&mut self) {
         self.pending = None;
         self.learning_rate = self.config.adam.learning_rate;
         self.phase = Phase::Adam(AdamPhase::new(

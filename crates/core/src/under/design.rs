@@ -97,7 +97,7 @@ fn default_p_max() -> Vec<f64> {
 }
 
 /// `ε` of a learned `M_d = L Lᵀ + εI`.
-pub const M_D_EPSILON: f64 = 1e-2;
+pub(crate) const M_D_EPSILON: f64 = 1e-2;
 
 impl UnderDesign {
     /// The defaults of each plant: the paper values for the wheel
@@ -145,14 +145,14 @@ impl UnderDesign {
     pub fn learns_inertia(&self) -> bool {
         matches!(self.inertia, InertiaDesign::Learned { .. })
     }
-    pub fn domain_center(&self) -> Vec<f64> {
+    pub(crate) fn domain_center(&self) -> Vec<f64> {
         self.q_min
             .iter()
             .zip(&self.q_max)
             .map(|(a, b)| 0.5 * (a + b))
             .collect()
     }
-    pub fn domain_half_width(&self) -> Vec<f64> {
+    pub(crate) fn domain_half_width(&self) -> Vec<f64> {
         self.q_min
             .iter()
             .zip(&self.q_max)

@@ -17,7 +17,7 @@ use crate::under::shaping::{
 };
 
 /// Outputs of the shape network: `L` (3) then `j` (2).
-pub const SHAPE_OUTPUTS: usize = 5;
+pub(crate) const SHAPE_OUTPUTS: usize = 5;
 
 /// Network shapes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -217,19 +217,8 @@ impl UnderModel {
         landscape
     }
 
-    /// `V_d` only, at each `q`.
-    pub fn v_d_values(&self, ev: &mut UnderEvaluator, qs: &[f64]) -> Vec<f64> {
-        let (theta_v, _) = self.nets.split(&self.theta);
-        self.nets
-            .v_d
-            .forward(theta_v, qs, Order::Value, &mut ev.ws_v);
-        (0..qs.len() / 2)
-            .map(|k| ev.ws_v.output(VALUE_CHANNEL, k, 0))
-            .collect()
-    }
-
     /// `V_d(q*)`, `∇V_d(q*)`, `∇²V_d(q*)`.
-    pub fn v_d_at_star(&self, ev: &mut UnderEvaluator) -> (f64, Vector2<f64>, Matrix2<f64>) {
+    pub(crate) fn v_d_at_star(&self, ev: &mut UnderEvaluator) -> (f64, Vector2<f64>, Matrix2<f64>) {
         let (theta_v, _) = self.nets.split(&self.theta);
         let q = self.design.q_star();
         self.nets
@@ -263,7 +252,7 @@ impl UnderModel {
     }
 
     /// `(u, H_d, ∇H_d)` of a controller at each state (`k × 4`).
-    pub fn laws(
+    pub(crate) fn laws(
         &self,
         ev: &mut UnderEvaluator,
         controller: Controller,
@@ -345,7 +334,7 @@ fn baseline_control(plant: &UnderPlant, baseline: &UnderDesign, x: &[f64]) -> (f
 
 /// The closed-loop equilibrium a state belongs to: for the wheel the
 /// family `(2πj, −2πjγ2, 0, 0)` (SPEC §9), nearest in `q1`; else `x*`.
-pub fn nearest_equilibrium(model: &UnderModel, x: &[f64]) -> Vec<f64> {
+pub(crate) fn nearest_equilibrium(model: &UnderModel, x: &[f64]) -> Vec<f64> {
     match model.design.wheel_gamma2(&model.plant) {
         Some(gamma2) => {
             let turns = (x[0] / std::f64::consts::TAU).round();
@@ -429,7 +418,10 @@ impl ClosedLoop for UnderModel {
 }
 
 /// The analytic closed loop linearised at `x*`.
-pub fn analytic_linearisation(plant: &UnderPlant, design: &UnderDesign) -> nalgebra::Matrix4<f64> {
+pub(crate) fn analytic_linearisation(
+    plant: &UnderPlant,
+    design: &UnderDesign,
+) -> nalgebra::Matrix4<f64> {
     let baseline = baseline_design(design);
     let q = baseline.q_star();
     match (

@@ -201,18 +201,18 @@ impl UnderPlant {
         Matrix2::new(m[(0, 0)], m[(0, 1)], m[(1, 0)], m[(1, 1)])
     }
     /// `∂M/∂q_i`.
-    pub fn mass_grad(&self, q: &[f64]) -> [Matrix2<f64>; 2] {
+    pub(crate) fn mass_grad(&self, q: &[f64]) -> [Matrix2<f64>; 2] {
         let dm = self.plant().mass_matrix_grad(q);
         let fixed = |m: &DMatrix<f64>| Matrix2::new(m[(0, 0)], m[(0, 1)], m[(1, 0)], m[(1, 1)]);
         [fixed(&dm[0]), fixed(&dm[1])]
     }
     /// `∇V(q)`.
-    pub fn potential_grad(&self, q: &[f64]) -> Vector2<f64> {
+    pub(crate) fn potential_grad(&self, q: &[f64]) -> Vector2<f64> {
         let g = self.plant().potential_grad(q);
         Vector2::new(g[0], g[1])
     }
     /// `∇²V(q)`.
-    pub fn potential_hess(&self, q: &[f64]) -> Matrix2<f64> {
+    pub(crate) fn potential_hess(&self, q: &[f64]) -> Matrix2<f64> {
         let h = self.plant().potential_hess(q);
         Matrix2::new(h[(0, 0)], h[(0, 1)], h[(1, 0)], h[(1, 1)])
     }

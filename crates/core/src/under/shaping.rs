@@ -12,7 +12,7 @@ use crate::under::design::{InertiaDesign, UnderDesign, M_D_EPSILON};
 use crate::under::plant::UnderPlant;
 
 /// 2 × 2 matrices over any dual number.
-pub type Mat<D> = [[D; 2]; 2];
+pub(crate) type Mat<D> = [[D; 2]; 2];
 
 /// `M_d(q)`, `∂M_d/∂q_i` and the `J2` coefficients `j(q)` at one `q`
 /// (`J2 = [[0, j·p], [−j·p, 0]]`).
@@ -46,7 +46,7 @@ impl PlantAt {
     }
 }
 
-pub fn inverse<D: DualNum<f64> + Copy>(m: &Mat<D>) -> Mat<D> {
+pub(crate) fn inverse<D: DualNum<f64> + Copy>(m: &Mat<D>) -> Mat<D> {
     let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
     let inv = det.recip();
     [
@@ -125,7 +125,7 @@ pub fn kinetic_residual<D: DualNum<f64> + Copy>(
 /// The size of the kinetic residual's terms at `p`: the sum of the
 /// magnitudes of its three terms (after `G⊥`), the scale its residual is
 /// measured against.
-pub fn kinetic_scale(at: &PlantAt, shaping: &Shaping<f64>, p: [f64; 2]) -> f64 {
+pub(crate) fn kinetic_scale(at: &PlantAt, shaping: &Shaping<f64>, p: [f64; 2]) -> f64 {
     kinetic_terms(at, shaping, p)
         .iter()
         .map(|term| (at.g_perp[0] * term[0] + at.g_perp[1] * term[1]).abs())
@@ -134,11 +134,11 @@ pub fn kinetic_scale(at: &PlantAt, shaping: &Shaping<f64>, p: [f64; 2]) -> f64 {
 
 /// The momenta at which the kinetic residual, quadratic in `p`, is sampled:
 /// its three coefficients.
-pub const KINETIC_MOMENTA: [[f64; 2]; 3] = [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]];
+pub(crate) const KINETIC_MOMENTA: [[f64; 2]; 3] = [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]];
 
 /// A learned `M_d = L Lᵀ + εI`, `L = [[l0, 0], [l1, l2]]`, with its
 /// q-derivatives from those of `l` (`l_grad[i]` = `∂l/∂q_i`).
-pub fn learned_shaping<D: DualNum<f64> + Copy>(
+pub(crate) fn learned_shaping<D: DualNum<f64> + Copy>(
     l: [D; 3],
     l_grad: [[D; 3]; 2],
     j2_coef: [D; 2],
@@ -192,7 +192,7 @@ pub fn fixed_shaping(plant: &UnderPlant, design: &UnderDesign, q: &[f64]) -> Opt
 
 /// Ortega et al.'s ball-and-beam `M_d`, `J2`: `s = L² + q1²`,
 /// `M_d = s [[√(2/s), 1], [1, √(2s)]]`, `j = q1 (p1 − √(2/s) p2)`.
-pub fn ball_beam_shaping(l: f64, q1: f64) -> Shaping<f64> {
+pub(crate) fn ball_beam_shaping(l: f64, q1: f64) -> Shaping<f64> {
     let s = l * l + q1 * q1;
     let root = s.sqrt();
     let sqrt2 = std::f64::consts::SQRT_2;
@@ -256,7 +256,7 @@ pub fn analytic_v_d(
 
 /// The design the analytic baseline uses: the design itself, or for a
 /// learned `M_d` the analytic ball-and-beam design with the same gains.
-pub fn baseline_design(design: &UnderDesign) -> UnderDesign {
+pub(crate) fn baseline_design(design: &UnderDesign) -> UnderDesign {
     let mut baseline = design.clone();
     if design.learns_inertia() {
         baseline.inertia = InertiaDesign::BallBeamAnalytic;
@@ -268,7 +268,7 @@ pub fn baseline_design(design: &UnderDesign) -> UnderDesign {
 /// `u = (GᵀG)⁻¹Gᵀ(∇_qH − M_d M⁻¹∇_qH_d + J2 M_d⁻¹p) − K_v Gᵀ M_d⁻¹ p`,
 /// and `H_d = ½ pᵀM_d⁻¹p + V_d`. Returns `(u, H_d, ∇H_d)` with
 /// `∇_q H_d = ∇V_d − ½ (M_d⁻¹p)ᵀ ∂M_d/∂q (M_d⁻¹p)` and `∇_p H_d = M_d⁻¹p`.
-pub fn control_law_and_grad(
+pub(crate) fn control_law_and_grad(
     plant: &UnderPlant,
     shaping: &Shaping<f64>,
     v_d: f64,
@@ -299,19 +299,6 @@ pub fn control_law_and_grad(
     let u = (g[0] * t[0] + g[1] * t[1]) / g.norm_squared() - k_v * (g[0] * y[0] + g[1] * y[1]);
     let h_d = 0.5 * (p[0] * y[0] + p[1] * y[1]) + v_d;
     (u, h_d, [h_d_q[0], h_d_q[1], y[0], y[1]])
-}
-
-/// [`control_law_and_grad`] without the gradient: `(u, H_d)`.
-pub fn control_law(
-    plant: &UnderPlant,
-    shaping: &Shaping<f64>,
-    v_d: f64,
-    v_d_grad: Vector2<f64>,
-    k_v: f64,
-    x: &[f64],
-) -> (f64, f64) {
-    let (u, h_d, _) = control_law_and_grad(plant, shaping, v_d, v_d_grad, k_v, x);
-    (u, h_d)
 }
 
 /// The real closed loop linearised at `x* = 0`, exactly:

@@ -141,7 +141,7 @@ fn learned_start(plant: &UnderPlant, design: &UnderDesign) -> Option<[f64; SHAPE
 }
 
 /// Collocation points: uniform over the q-domain from the seed's stream.
-pub fn sample_q(design: &UnderDesign, points: usize, seed: u64) -> Vec<f64> {
+pub(crate) fn sample_q(design: &UnderDesign, points: usize, seed: u64) -> Vec<f64> {
     let mut rng = seeded_rng(seed ^ 0x5eed_0009);
     let mut q = Vec::with_capacity(2 * points);
     for _ in 0..points {
@@ -185,7 +185,7 @@ impl UnderTrainer {
     }
 
     /// Continues from a model's weights.
-    pub fn from_model(model: UnderModel, config: UnderTrainConfig) -> Self {
+    pub(crate) fn from_model(model: UnderModel, config: UnderTrainConfig) -> Self {
         let points = sample_q(&model.design, config.points, config.seed);
         let at = points
             .chunks_exact(2)
@@ -605,7 +605,7 @@ fn nan_terms() -> UnderTerms {
 /// The residual rows of one point from its local inputs `z`
 /// (`[∇V_d (2)]`, then with a learned `M_d`: `l (3)`, `∂l/∂q1 (3)`,
 /// `∂l/∂q2 (3)`, `j (2)`): the potential row, then the three kinetic rows.
-pub fn point_rows<D: DualNum<f64> + Copy>(
+pub(crate) fn point_rows<D: DualNum<f64> + Copy>(
     at: &PlantAt,
     fixed: Option<Shaping<f64>>,
     z: &[D],
