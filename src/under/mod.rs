@@ -342,6 +342,12 @@ impl UnderExplorer {
             "checked_at_iteration": self.report.as_ref().map(|r| r.at_iteration),
             "seconds_to_pass": self.seconds_to_pass,
             "animation_message": self.closed_loop.message,
+            "animation": {
+                "checked": self.closed_loop.checked,
+                "t_s": self.closed_loop.t_s,
+                "x0": self.closed_loop.x0,
+                "neural_x": self.closed_loop.neural.x,
+            },
         })
     }
 }

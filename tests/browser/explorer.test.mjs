@@ -114,7 +114,7 @@ try {
     console.log(`screenshot: ${screenshotPath}`);
   }
 
-  // export_weights() gives a SPEC §8 document; load_preset() switches.
+  // export_weights() gives a weights file; load_preset() switches.
   const exported = JSON.parse(await page.evaluate(() => window.wasmBindings.export_weights()));
   check('export_weights() returns a neural-ida-pbc file', exported.format === 'neural-ida-pbc');
   const presetError = await page.evaluate(() => window.wasmBindings.load_preset('pendulum_j1_1.0'));
@@ -263,7 +263,7 @@ try {
       reach.region.neural.volume_fraction > 0,
     `${reachS.toFixed(1)} s: ${JSON.stringify({ basin: reach.basin, region: reach.region })}`,
   );
-  // The inertia-wheel pendulum (SPEC §9) from a link: trained in its own
+  // The inertia-wheel pendulum (docs/METHOD.md §9) from a link: trained in its own
   // worker, it reaches a passed solved check; the time from the page load
   // to the pass is reported (the issue's target: 60 s).
   const tWheel = Date.now();
@@ -296,6 +296,32 @@ try {
       wheel.under.check_passed === true,
     `${wheelS.toFixed(1)} s from the link: ${JSON.stringify(wheel.under)}`,
   );
+  // What the page animates is what its check judged: after the pass the
+  // neural wheel is the checked model, swinging back towards q* = 0 (the
+  // defect it replaced spun q1 to 400 rad beside "Check passed").
+  let wheelAnimation = null;
+  try {
+    await page.waitForFunction(
+      () => {
+        const a = JSON.parse(window.wasmBindings.status()).under?.animation;
+        return a && a.checked && a.t_s >= 20;
+      },
+      null,
+      { timeout: 90_000, polling: 250 },
+    );
+  } catch {
+    // Reported below.
+  }
+  wheelAnimation = JSON.parse(await page.evaluate(() => window.wasmBindings.status())).under?.animation ?? null;
+  const [q1, q2] = wheelAnimation?.neural_x ?? [NaN, NaN];
+  check(
+    'the animated wheel is the checked model and stays in the domain',
+    wheelAnimation !== null &&
+      wheelAnimation.checked === true &&
+      Math.abs(q1) <= Math.PI &&
+      Math.abs(q2) <= 30,
+    JSON.stringify(wheelAnimation),
+  );
   const sortedCpu = [...wheelSamples].sort((a, b) => a - b);
   const wheelCpu = sortedCpu.length
     ? {
@@ -307,6 +333,33 @@ try {
       }
     : null;
 
+  // One layout for every width: side by side on a laptop or a projector,
+  // stacked on a phone; each drawn (not blank) and saved when asked.
+  const layouts = {};
+  for (const [width, height, expected] of [
+    [1440, 900, 'side_by_side'],
+    [1280, 720, 'side_by_side'],
+    [390, 844, 'stacked'],
+  ]) {
+    await page.setViewportSize({ width, height });
+    // A few frames at the new size (the app repaints every frame).
+    await page.waitForTimeout(1500);
+    const shot = await page.screenshot();
+    const layout = JSON.parse(await page.evaluate(() => window.wasmBindings.status())).layout;
+    const shotBusy = pngBusyFraction(shot);
+    layouts[`${width}x${height}`] = { layout, busy: Number(shotBusy.toFixed(3)) };
+    check(
+      `at ${width}×${height} the layout is ${expected} and draws`,
+      layout === expected && shotBusy > 0.02,
+      `${layout}, ${(100 * shotBusy).toFixed(1)}% busy bytes`,
+    );
+    if (process.env.SCREENSHOT_DIR) {
+      const file = join(process.env.SCREENSHOT_DIR, `explorer-${width}x${height}.png`);
+      writeFileSync(file, shot);
+      console.log(`screenshot: ${file}`);
+    }
+  }
+
   check('no page errors', errors.length === 0, errors.slice(0, 3).join(' | '));
 
   const measurements = {
@@ -315,7 +368,7 @@ try {
     steps_per_s: Number(stepsPerS.toFixed(1)),
     steps_after_s: { seconds: wallS, steps: last.steps },
     frame_ms: last.frame_ms,
-    // Steps of the models the live SPEC §7 check finished on while training.
+    // Steps of the models the live solved check finished on while training.
     live_checks_at_steps: [...new Set(samples.map((s) => s.check?.at_step).filter((v) => v !== undefined))],
     loss_total: { first: first.loss.total, last: last.loss.total },
     train_steps_ms: { steps: DETERMINISM_STEPS, one_worker: inWorker.ms, two_workers: inTwo.ms, main_thread: onMain.ms },
@@ -325,6 +378,8 @@ try {
     inertia_wheel_pass_s_from_link: Number(wheelS.toFixed(1)),
     inertia_wheel_seconds_to_pass: wheel?.under?.seconds_to_pass ?? null,
     inertia_wheel_main_thread_cpu_ms: wheelCpu,
+    inertia_wheel_animation: wheelAnimation,
+    layouts,
     wasm_step_ms: Object.fromEntries(benchRows.map((r) => [`${r.system}_${r.points}`, r.ms_per_step])),
   };
   console.log(`measurements: ${JSON.stringify(measurements)}`);

@@ -7,20 +7,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT="$(pwd)"
-export PATH="$HOME/.cargo/bin:$PATH"
+export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$HOME/.cargo/bin:$PATH"
 
-if [ ! -x /usr/bin/chromium ]; then
-    echo "installing Debian chromium"
-    apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
-fi
-if [ ! -d tests/browser/node_modules/playwright-core ]; then
-    echo "installing playwright-core (no browser download)"
-    (cd tests/browser && PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm install --no-audit --no-fund --silent)
-fi
 # shellcheck source=scripts/web-tools.sh
 source scripts/web-tools.sh
 install_web_tools
+install_browser
 
 build_start=$(date +%s)
 trunk build --release
@@ -47,10 +39,11 @@ screenshot="${SCREENSHOT:-}"
 if [ -n "$screenshot" ]; then
     screenshot="$ROOT/$screenshot"
 fi
-node tests/browser/explorer.test.mjs "http://127.0.0.1:$port/" $screenshot
+SCREENSHOT_DIR="${SCREENSHOT_DIR:-}" node tests/browser/explorer.test.mjs "http://127.0.0.1:$port/" $screenshot
 
 # The pendulum preset J1 = 1.0 trained in the browser until the native
-# checker passes SPEC §7 on its exported weights (a real outcome, timed).
+# checker passes the solved check on its exported weights (a real outcome,
+# timed).
 cargo build --quiet -p nidapbc --bin nidapbc
 NIDAPBC="${CARGO_TARGET_DIR:-$ROOT/target}/debug/nidapbc" CAP_S="${TIME_TO_CHECK_CAP_S:-300}" \
     node tests/browser/time_to_check.mjs "http://127.0.0.1:$port/"
