@@ -20,7 +20,7 @@
 //! (480 B for the double pendulum). Each block also holds its own gradient
 //! (`8 · params` bytes), and the trainer keeps about `6 + 2·m` parameter
 //! vectors (θ, the gradient, Adam's moments, L-BFGS's `m` pairs).
-//! [`training_bytes`] adds these up. Measured (`/usr/bin/time`, `nidapbc
+//! `training_bytes` adds these up. Measured (`/usr/bin/time`, `nidapbc
 //! train --max-steps 1`, double pendulum): 1,024 points × 3·32 units:
 //! estimate 47 MB, peak RSS 54 MB; 8,192 × 3·32: 378 MB estimate, 379 MB
 //! peak; 8,192 × 8·256: 8.1 GB estimate, 6.9 GB peak. The estimate is a
@@ -60,7 +60,7 @@ pub const MAX_HIDDEN_DEPTH: usize = 8;
 /// `H_a` parameters; the defaults are 10 and 20.
 pub(crate) const MAX_LBFGS_MEMORY: usize = 64;
 
-/// The memory a training run may need at most ([`training_bytes`]), 1 GiB.
+/// The memory a training run may need at most (`training_bytes`), 1 GiB.
 pub const MAX_TRAINING_BYTES: u64 = 1 << 30;
 
 /// Grid points per axis of the check and the landscape maps at most.
@@ -199,7 +199,7 @@ pub(crate) fn check_widths(
     Ok(())
 }
 
-/// L-BFGS memory: 1 to [`MAX_LBFGS_MEMORY`] pairs.
+/// L-BFGS memory: 1 to `MAX_LBFGS_MEMORY` pairs.
 pub fn check_lbfgs_memory(memory: usize) -> Result<(), LimitError> {
     positive_at_most(
         "lbfgs memory",
@@ -316,7 +316,7 @@ pub(crate) fn check_step_count(field: &str, steps: u64) -> Result<(), LimitError
 }
 
 /// A simulation: `dt > 0` and `t_end ≥ 0`, both finite, and at most
-/// [`MAX_SIM_STEPS`] steps. Returns the step count.
+/// `MAX_SIM_STEPS` steps. Returns the step count.
 pub fn check_sim(dt_s: f64, t_end_s: f64) -> Result<u64, LimitError> {
     if !(dt_s.is_finite() && dt_s > 0.0) {
         return Err(invalid("dt", dt_s, "must be a positive finite number"));
@@ -341,8 +341,8 @@ pub fn check_sim(dt_s: f64, t_end_s: f64) -> Result<u64, LimitError> {
 }
 
 /// A grid of `per_axis` points on each of `dims` axes: `per_axis` from 1
-/// to [`MAX_GRID_PER_AXIS`], and at most
-/// [`MAX_GRID_POINTS`] in all. Returns the total.
+/// to `MAX_GRID_PER_AXIS`, and at most
+/// `MAX_GRID_POINTS` in all. Returns the total.
 pub fn check_grid(per_axis: usize, dims: usize) -> Result<usize, LimitError> {
     positive_at_most(
         "grid per axis",

@@ -92,7 +92,7 @@ pub fn distance(a: &[f64], b: &[f64]) -> f64 {
 pub(crate) const BLOW_UP_NORM: f64 = 1e6;
 
 /// Whether a state (or the torque at it) is non-finite or beyond
-/// [`BLOW_UP_NORM`]: the one blow-up test of every closed loop.
+/// `BLOW_UP_NORM`: the one blow-up test of every closed loop.
 pub fn is_blown_up(x: &[f64]) -> bool {
     x.iter().any(|v| !v.is_finite() || v.abs() > BLOW_UP_NORM)
 }

@@ -481,7 +481,7 @@ impl GramBuild {
 
 /// One share of `JᵀJ`: the lower triangle, packed column by column, of the
 /// product of one block's rows (or of the rows at `x*`). `JᵀJ` is the sum
-/// of every part in part order ([`GramSum`]), whoever computed them.
+/// of every part in part order (`GramSum`), whoever computed them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct GramPart {
     pub params: usize,

@@ -705,7 +705,7 @@ fn residual_points<'a>(
 pub const CHUNK_POINTS: usize = 128;
 
 /// One block's share of the loss, and of its gradient: what
-/// [`Loss::evaluate_parts`] computes and [`Loss::combine`] adds up.
+/// `Loss::evaluate_parts` computes and `Loss::combine` adds up.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct LossPart {
     pub terms: LossTerms,
@@ -773,8 +773,8 @@ impl Loss {
     }
 
     /// Evaluates every residual and, if `grad` is given, writes `∂L/∂θ`
-    /// into it (overwriting): [`Self::evaluate_parts`] over every block,
-    /// then [`Self::combine`]. The result is bit-for-bit the same whatever
+    /// into it (overwriting): `Self::evaluate_parts` over every block,
+    /// then `Self::combine`. The result is bit-for-bit the same whatever
     /// the number of threads (or workers) that computed the parts.
     pub fn evaluate(&mut self, theta: &[f64], grad: Option<&mut [f64]>) -> LossTerms {
         let parts = self.evaluate_parts(theta, grad.is_some(), 0..self.chunks.len());

@@ -212,7 +212,7 @@ pub(crate) fn ball_beam_shaping(l: f64, q1: f64) -> Shaping<f64> {
 /// `V_d`, `∇V_d`, `∇²V_d` of a plant's analytic baseline at `q`
 /// (`V_d(q*) = 0`), or `None` where the design has none (learned `M_d`: the
 /// ball and beam's baseline is then Ortega et al.'s design with the
-/// analytic `M_d`, see [`baseline_design`]).
+/// analytic `M_d`, see `baseline_design`).
 pub fn analytic_v_d(
     plant: &UnderPlant,
     design: &UnderDesign,
