@@ -40,6 +40,7 @@ pub fn diagnostics_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.heading("Diagnostics").on_hover_text(
         "What can be said about the design and the model: messages, whether the design can work, what the trainer did, and the solved check",
     );
+    design_change_ui(ui, state);
     notices_ui(ui, state);
     ui.separator();
     feasibility_ui(ui, state);
@@ -47,6 +48,36 @@ pub fn diagnostics_ui(ui: &mut Ui, state: &mut ExplorerState) {
     live_check_ui(ui, state);
     ui.separator();
     region_ui(ui, state);
+}
+
+/// After a design change: re-solving (for how long), or solved and how soon.
+fn design_change_ui(ui: &mut Ui, state: &ExplorerState) {
+    let Some(change) = state.session.design_change else {
+        return;
+    };
+    let hover = "From the design change to the first live solved check of the new design that passes; training then goes on quietly (a quarter of the pace)";
+    match change.solved_after_s {
+        Some(seconds) => {
+            ui.label(
+                RichText::new(format!("Solved {seconds:.1} s after the design change"))
+                    .color(PASS)
+                    .strong()
+                    .size(16.0),
+            )
+            .on_hover_text(hover);
+        }
+        None if state.session.design_error.is_none() => {
+            ui.label(
+                RichText::new(format!(
+                    "Solving the new design… {:.1} s",
+                    change.at.elapsed().as_secs_f64()
+                ))
+                .strong(),
+            )
+            .on_hover_text(hover);
+        }
+        None => {}
+    }
 }
 
 /// What the Lyapunov region estimate says, neural against baseline.

@@ -16,6 +16,8 @@ pub mod diagnostics_panel;
 pub mod driver;
 pub mod files;
 pub mod inbox;
+#[cfg(target_arch = "wasm32")]
+pub mod js_api;
 pub mod landscape_panel;
 pub mod layout;
 pub mod lessons;

@@ -16,7 +16,7 @@ fn main() -> std::process::ExitCode {
 
 #[cfg(target_arch = "wasm32")]
 fn main() {
-    nidapbc_explorer::web::start();
+    nidapbc_explorer::js_api::start();
 }
 
 #[cfg(target_arch = "wasm32")]
@@ -26,13 +26,13 @@ mod js {
     /// Training status as JSON: steps, elapsed_s, fps, system, design, loss, …
     #[wasm_bindgen]
     pub fn status() -> String {
-        nidapbc_explorer::web::status()
+        nidapbc_explorer::js_api::status()
     }
 
     /// The current weights as a SPEC §8 JSON document (the same as the download).
     #[wasm_bindgen]
     pub fn export_weights() -> String {
-        nidapbc_explorer::web::export_weights()
+        nidapbc_explorer::js_api::export_weights()
     }
 
     /// Applies one of the paper's presets and restarts training from the
@@ -40,28 +40,45 @@ mod js {
     /// an empty string on success, else the error message.
     #[wasm_bindgen]
     pub fn load_preset(name: &str, train: Option<bool>) -> String {
-        nidapbc_explorer::web::load_preset(name, train.unwrap_or(true))
+        nidapbc_explorer::js_api::load_preset(name, train.unwrap_or(true))
     }
 
     /// The optimiser after Adam: `gauss-newton` or `adam-lbfgs`. Returns an
     /// empty string on success, else the error message.
     #[wasm_bindgen]
     pub fn set_optimizer(name: &str) -> String {
-        nidapbc_explorer::web::set_optimizer(name)
+        nidapbc_explorer::js_api::set_optimizer(name)
+    }
+
+    /// Imports a weights file's text as "Import weights" would; returns
+    /// `""` or why it is refused.
+    #[wasm_bindgen]
+    pub fn import_weights(text: &str) -> String {
+        nidapbc_explorer::js_api::import_weights(text)
+    }
+
+    /// Applies a partial design as the sliders would (`{"j1": 0.8}`,
+    /// `{"c": 0.3, "lambda": 0.5}`: the shared link's keys and forms);
+    /// returns `""` or why it is refused. `status()` then reports
+    /// `design_changed_at_s` and, once the live check passes,
+    /// `solved_after_change_s`.
+    #[wasm_bindgen]
+    pub fn set_design(json: &str) -> String {
+        nidapbc_explorer::js_api::set_design(json)
     }
 
     /// Starts (`true`) or pauses (`false`) training; `false` if the app is
     /// not running yet.
     #[wasm_bindgen]
     pub fn set_training(running: bool) -> bool {
-        nidapbc_explorer::web::set_training(running)
+        nidapbc_explorer::js_api::set_training(running)
     }
 
     /// Pauses training, then runs exactly `count` steps; the promise
     /// resolves with the status JSON when they are done.
     #[wasm_bindgen]
     pub fn train_steps(count: u32) -> js_sys::Promise {
-        nidapbc_explorer::web::train_steps(u64::from(count))
+        nidapbc_explorer::js_api::train_steps(u64::from(count))
     }
 
     /// Where training runs: 0 (the page's main thread) or `count` Web
@@ -70,13 +87,13 @@ mod js {
     /// message.
     #[wasm_bindgen]
     pub fn set_workers(count: u32) -> String {
-        nidapbc_explorer::web::set_workers(count)
+        nidapbc_explorer::js_api::set_workers(count)
     }
 
     /// The names `load_preset` accepts, as a JSON list.
     #[wasm_bindgen]
     pub fn preset_names() -> String {
-        nidapbc_explorer::web::preset_names()
+        nidapbc_explorer::js_api::preset_names()
     }
 
     /// The training-step benchmark of `nidapbc bench`, run in this browser:

@@ -163,6 +163,91 @@ impl SharedDesign {
     }
 }
 
+/// `design` with the keys of `json` (a JSON object) applied: the keys of
+/// the shared link's design (`j1`, `j2`, `c`, `lambda`, `g_d`, `k_v`,
+/// `q_star`, `rate`, …), each in the link's form or, for the matrices, a
+/// number (`diag`), a list (the diagonal) or rows; `q_star` a number (every
+/// joint) or a list; `rate` a number or `null` (off). What the page's
+/// `set_design(json)` takes; an unknown key or a wrong form is an error.
+pub fn design_with(design: &Design, json: &str) -> Result<Design, String> {
+    use serde_json::Value;
+    let value: Value = serde_json::from_str(json).map_err(|e| format!("not JSON: {e}"))?;
+    let Value::Object(fields) = value else {
+        return Err("a design change is a JSON object, e.g. {\"j1\": 0.8}".into());
+    };
+    let n = design.dof();
+    let mut out = serde_json::to_value(design).map_err(|e| e.to_string())?;
+    for (key, given) in fields {
+        if !out
+            .get(&key)
+            .is_some_and(|_| key != "comp_points" && key != "lyap_points")
+        {
+            return Err(format!(
+                "'{key}' is not a design key (j1, j2, c, lambda, g_d, k_v, q_star, rate, domain)"
+            ));
+        }
+        let matrix = |v: &Value| -> Result<Option<Value>, String> {
+            let diag = |d: Vec<f64>| {
+                let m = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_vec(d));
+                serde_json::to_value(m).map_err(|e| e.to_string())
+            };
+            match v {
+                Value::Number(x) => x.as_f64().map(|x| diag(vec![x; n])).transpose(),
+                Value::Array(items) if items.iter().all(Value::is_number) && items.len() == n => {
+                    let d: Vec<f64> = items.iter().filter_map(Value::as_f64).collect();
+                    diag(d).map(Some)
+                }
+                Value::Array(rows) if rows.len() == n && rows.iter().all(Value::is_array) => {
+                    let rows: Vec<Vec<f64>> = rows
+                        .iter()
+                        .map(|r| {
+                            r.as_array()
+                                .map_or(vec![], |r| r.iter().filter_map(Value::as_f64).collect())
+                        })
+                        .collect();
+                    if rows.iter().any(|r| r.len() != n) {
+                        return Err(format!("rows of {n} numbers each"));
+                    }
+                    let m = nalgebra::DMatrix::from_fn(n, n, |i, j| rows[i][j]);
+                    serde_json::to_value(m).map(Some).map_err(|e| e.to_string())
+                }
+                _ => Ok(None),
+            }
+        };
+        let converted = match key.as_str() {
+            "j1" | "j2" | "g_d" | "k_v" => match matrix(&given)? {
+                Some(m) => m,
+                // The link's own form.
+                None => given,
+            },
+            "q_star" => match &given {
+                Value::Number(x) => serde_json::json!(vec![x.as_f64().unwrap_or(f64::NAN); n]),
+                _ => given,
+            },
+            _ => given,
+        };
+        out[&key] = converted;
+    }
+    if !matrix_sizes_fit(&out) {
+        return Err("a matrix's size does not match its entries".into());
+    }
+    let changed: Design = serde_json::from_value(out).map_err(|e| format!("the design: {e}"))?;
+    for (name, m) in [
+        ("j1", &changed.j1),
+        ("j2", &changed.j2),
+        ("g_d", &changed.g_d),
+        ("k_v", &changed.k_v),
+    ] {
+        if m.nrows() != n || m.ncols() != n || m.iter().any(|v| !v.is_finite()) {
+            return Err(format!("{name} must be a finite {n}×{n} matrix"));
+        }
+    }
+    if changed.q_star.len() != n || changed.q_star.iter().any(|v| !v.is_finite()) {
+        return Err(format!("q_star must be {n} finite numbers"));
+    }
+    Ok(changed)
+}
+
 const LESSON_PREFIX: &str = "lesson=";
 
 /// The link to lesson `index` (from 0), without the leading `#`: `lesson=N`
@@ -220,6 +305,37 @@ fn percent_decode(text: &str) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_partial_design_takes_the_links_keys_and_short_forms() {
+        let design = Settings::for_system(System::double_pendulum()).design;
+        let changed = design_with(&design, r#"{"j1": 0.8}"#).expect("a number is diag");
+        assert_eq!(
+            changed.j1,
+            nalgebra::DMatrix::identity(2, 2) * 0.8,
+            "j1 = diag(0.8)"
+        );
+        assert_eq!(changed.c, design.c, "what is not given stays");
+        let changed = design_with(
+            &design,
+            r#"{"c": 0.3, "lambda": 0.5, "j1": [[1, 0.1], [0, 1]]}"#,
+        )
+        .expect("rows");
+        assert_eq!((changed.c, changed.lambda), (0.3, 0.5), "c and λ");
+        assert_eq!(changed.j1[(0, 1)], 0.1, "rows are rows");
+        let link_form = serde_json::to_value(&changed.j1).expect("a matrix");
+        let again =
+            design_with(&design, &format!(r#"{{"j1": {link_form}}}"#)).expect("the link's form");
+        assert_eq!(again.j1, changed.j1, "the link's own form reads too");
+        let error = design_with(&design, r#"{"jay": 1}"#).expect_err("unknown key");
+        assert!(error.contains("'jay'"), "the key is named: {error}");
+        let error = design_with(&design, r#"{"j1": [1, 2, 3]}"#).expect_err("wrong size");
+        assert!(error.contains("j1") || error.contains("design"), "{error}");
+        assert!(
+            design_with(&design, "[1]").is_err(),
+            "an object is asked for"
+        );
+    }
 
     #[test]
     fn fragment_round_trips() {

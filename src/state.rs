@@ -151,11 +151,30 @@ pub struct Session {
     pub engine_workers: u32,
     /// The guided lesson open, if one was started.
     pub lesson: Option<crate::lessons::LessonProgress>,
+    /// When the session started (the clock of `design_changed_at_s`).
+    pub started: Option<Instant>,
+    /// The engine was told to train quietly (the live check passed); a
+    /// new design or run resets it there and here.
+    pub quiet_sent: bool,
+    /// The last design change and how soon the live check passed after it.
+    pub design_change: Option<DesignChange>,
     /// Which plants are on screen: the paper's, or an underactuated one
     /// (the paper's session then waits, paused, as it was).
     pub mode: ActiveMode,
     /// How the layout arranged the panels in the last frame.
     pub arrangement: Arrangement,
+}
+
+/// A design change, timed: from the change to the first passing live check
+/// of the new design (a warm re-solve, measured where it happens).
+#[derive(Clone, Copy, Debug)]
+pub struct DesignChange {
+    pub at: Instant,
+    /// Seconds from the session's start to the change.
+    pub at_s: f64,
+    /// Seconds from the change to the first passing live check, once one
+    /// has.
+    pub solved_after_s: Option<f64>,
 }
 
 /// The explorer's state: settings plus session. Drawing is in the panels.
@@ -343,13 +362,27 @@ impl ExplorerState {
                 // waits for this one's.
                 ViewChange::NewRun | ViewChange::NewRevision => {
                     self.session.analysis.clear();
+                    // The engine is at full pace again for a new solve.
+                    self.session.quiet_sent = false;
                     let x0 = self.settings.initial_state.clone();
                     self.session.animation.wait_for_check(view.model_ref(), &x0);
                 }
                 ViewChange::Progress => {}
             }
         }
+        let revision_matches = self
+            .session
+            .trainer
+            .as_ref()
+            .is_some_and(|view| view.revision == snapshot.revision);
+        let passed = snapshot
+            .metrics
+            .as_ref()
+            .is_some_and(|check| check.report.passed);
         self.session.analysis.take(&snapshot);
+        if passed && revision_matches {
+            self.live_check_passed();
+        }
         self.session.engine_workers = snapshot.workers;
         for id in &snapshot.completed {
             self.session
@@ -452,6 +485,13 @@ impl ExplorerState {
         match ValidDesign::new(self.settings.system.clone(), design.clone()) {
             Ok(_) => {
                 self.set_design_error(None);
+                let now = Instant::now();
+                let started = *self.session.started.get_or_insert(now);
+                self.session.design_change = Some(DesignChange {
+                    at: now,
+                    at_s: now.duration_since(started).as_secs_f64(),
+                    solved_after_s: None,
+                });
                 self.send(Command::SetDesign(design));
             }
             Err(e) => self.set_design_error(Some(e.to_string())),
@@ -851,6 +891,20 @@ impl ExplorerState {
             if under.paper_was_running {
                 self.set_running(true);
             }
+        }
+    }
+
+    /// A live check of the current design passed: the time from the last
+    /// design change is recorded (once), and training goes on quietly.
+    fn live_check_passed(&mut self) {
+        if let Some(change) = self.session.design_change.as_mut() {
+            if change.solved_after_s.is_none() {
+                change.solved_after_s = Some(change.at.elapsed().as_secs_f64());
+            }
+        }
+        if !self.session.quiet_sent {
+            self.session.quiet_sent = true;
+            self.send(Command::SetQuiet(true));
         }
     }
 

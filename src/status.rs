@@ -92,6 +92,8 @@ pub fn status_json(state: &ExplorerState) -> String {
         "notices": state.session.notices.iter().map(|n| n.text.clone()).collect::<Vec<_>>(),
         "under": state.session.mode.under().map(crate::under::UnderExplorer::status),
         "mode": state.session.mode.name(),
+        "design_changed_at_s": state.session.design_change.map(|c| c.at_s),
+        "solved_after_change_s": state.session.design_change.and_then(|c| c.solved_after_s),
         "layout": state.session.arrangement.name(),
         "animation": {
             "checked_at_step": state.session.animation.checked_at_step,

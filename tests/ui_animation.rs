@@ -193,4 +193,56 @@ fn the_pendulum_animates_the_model_of_the_live_check() {
         animation.t_s,
         animation.neural.x
     );
+    assert_the_design_change_is_re_solved_and_timed(&mut harness);
+}
+
+/// A design change (`J1` 1.0 → 0.8, as a script would through
+/// `set_design`): the neural pendulum waits for the new design's check,
+/// which passes (warm), and the status says when and how soon.
+fn assert_the_design_change_is_re_solved_and_timed(harness: &mut Harness<'_, ExplorerApp>) {
+    let design = harness.state().state.settings.design.clone();
+    let changed = nidapbc_explorer::share::design_with(&design, r#"{"j1": 0.8}"#).expect("valid");
+    harness.state_mut().state.set_design(changed);
+    harness.state_mut().state.set_running(true);
+    harness.run_steps(2);
+    assert_eq!(
+        harness.state().state.session.animation.checked_at_step,
+        None,
+        "the old check judged another design: the neural pendulum waits"
+    );
+    let start = Instant::now();
+    while harness
+        .state()
+        .state
+        .session
+        .design_change
+        .and_then(|c| c.solved_after_s)
+        .is_none()
+    {
+        harness.run_steps(5);
+        assert!(
+            start.elapsed() < Duration::from_secs(240),
+            "the new design's live check passes"
+        );
+    }
+    let status: serde_json::Value = serde_json::from_str(&nidapbc_explorer::status::status_json(
+        &harness.state().state,
+    ))
+    .expect("status JSON");
+    let solved = status["solved_after_change_s"].as_f64().expect("timed");
+    assert!(
+        solved > 0.0 && status["design_changed_at_s"].as_f64().is_some(),
+        "the status reports the change and the solve: {status}"
+    );
+    assert!(
+        harness.state().state.session.quiet_sent,
+        "training goes on quietly once solved"
+    );
+    assert!(
+        harness
+            .query_all_by_label_contains("after the design change")
+            .next()
+            .is_some(),
+        "the diagnostics say it prominently"
+    );
 }

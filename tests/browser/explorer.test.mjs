@@ -8,7 +8,7 @@
 // while training, steps/s) and a closing "N passed, N failed" line.
 
 import { launchChromium, waitForApp } from './chromium.mjs';
-import { mkdtempSync, rmSync, writeFileSync } from 'node:fs';
+import { mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { inflateSync } from 'node:zlib';
@@ -179,6 +179,61 @@ try {
     'the weights are byte-identical for 1 worker, 2 workers and the main thread',
     inWorker.text.length > 1000 && inWorker.text === inTwo.text && inWorker.text === onMain.text,
     `${inWorker.text.length}, ${inTwo.text.length} and ${onMain.text.length} bytes`,
+  );
+
+  // Live design, measured where it happens: a solved model, then a slider
+  // moved by script (set_design), until the live check of the new design
+  // passes (status().solved_after_change_s).
+  async function resolveAfterChange(change, timeoutMs) {
+    const refused = await page.evaluate((c) => window.wasmBindings.set_design(c), change);
+    if (refused) return { refused, seconds: null };
+    const t = Date.now();
+    try {
+      await page.waitForFunction(
+        () => JSON.parse(window.wasmBindings.status()).solved_after_change_s !== null,
+        null,
+        { timeout: timeoutMs, polling: 100 },
+      );
+    } catch {
+      return { refused: '', seconds: null, waited_s: (Date.now() - t) / 1000 };
+    }
+    const s = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+    return { refused: '', seconds: s.solved_after_change_s, changed_at_s: s.design_changed_at_s };
+  }
+  async function waitForPassingCheck(timeoutMs) {
+    const t = Date.now();
+    await page.waitForFunction(
+      () => JSON.parse(window.wasmBindings.status()).check?.passed === true,
+      null,
+      { timeout: timeoutMs, polling: 200 },
+    );
+    return (Date.now() - t) / 1000;
+  }
+  // One worker (the page's own choice on this 2-core machine).
+  await page.evaluate(() => window.wasmBindings.set_workers(1));
+  await page.evaluate(() => window.wasmBindings.load_preset('pendulum_j1_1.0', true));
+  const pendulumColdS = await waitForPassingCheck(120_000).catch(() => null);
+  const pendulumChange = await resolveAfterChange('{"j1": 0.8}', 60_000);
+  check(
+    'set_design re-solves the pendulum (J1 1.0 → 0.8) to a passing live check',
+    pendulumChange.refused === '' && pendulumChange.seconds !== null,
+    `cold ${pendulumColdS} s to the first pass, then ${JSON.stringify(pendulumChange)}`,
+  );
+  const refusedDesign = await page.evaluate(() => window.wasmBindings.set_design('{"jay": 1}'));
+  check('set_design refuses an unknown key with a message', refusedDesign.includes('jay'), refusedDesign);
+  let doubleChange = { refused: 'no file', seconds: null };
+  let doubleImportS = null;
+  if (process.env.DOUBLE_FILE) {
+    const text = readFileSync(process.env.DOUBLE_FILE, 'utf8');
+    const imported = await page.evaluate((t) => window.wasmBindings.import_weights(t), text);
+    await page.evaluate(() => window.wasmBindings.set_training(true));
+    doubleImportS = await waitForPassingCheck(120_000).catch(() => null);
+    doubleChange = imported === '' ? await resolveAfterChange('{"j1": 0.8}', 120_000) : { refused: imported, seconds: null };
+  }
+  check(
+    'set_design re-solves the imported double pendulum (J1 diag(1.0) → diag(0.8)) to a passing live check',
+    doubleChange.refused === '' && doubleChange.seconds !== null,
+    `imported model checked after ${doubleImportS} s, then ${JSON.stringify(doubleChange)}`,
   );
 
   // A worker that dies: the page says so, starts a new one from the last
@@ -380,6 +435,12 @@ try {
     inertia_wheel_main_thread_cpu_ms: wheelCpu,
     inertia_wheel_animation: wheelAnimation,
     layouts,
+    live_design: {
+      pendulum_cold_to_pass_s: pendulumColdS,
+      pendulum_change_s: pendulumChange.seconds,
+      double_imported_to_pass_s: doubleImportS,
+      double_change_s: doubleChange.seconds,
+    },
     wasm_step_ms: Object.fromEntries(benchRows.map((r) => [`${r.system}_${r.points}`, r.ms_per_step])),
   };
   console.log(`measurements: ${JSON.stringify(measurements)}`);

@@ -35,15 +35,22 @@ for _ in $(seq 1 50); do
     sleep 0.2
 done
 
+# A solved double pendulum (J1 = diag(1.0), c = 0.15), trained natively:
+# the browser test imports it and changes its design (a warm re-solve).
+cargo build --quiet -p nidapbc --bin nidapbc
+NIDAPBC="${CARGO_TARGET_DIR:-$ROOT/target}/debug/nidapbc"
+double_file="$(mktemp -t nidapbc-d1.XXXXXX.json)"
+"$NIDAPBC" train --system double-pendulum --j1 1.0 --c 0.15 --out "$double_file" 2>/dev/null
+
 screenshot="${SCREENSHOT:-}"
 if [ -n "$screenshot" ]; then
     screenshot="$ROOT/$screenshot"
 fi
-SCREENSHOT_DIR="${SCREENSHOT_DIR:-}" node tests/browser/explorer.test.mjs "http://127.0.0.1:$port/" $screenshot
+SCREENSHOT_DIR="${SCREENSHOT_DIR:-}" DOUBLE_FILE="$double_file" \
+    node tests/browser/explorer.test.mjs "http://127.0.0.1:$port/" $screenshot
 
 # The pendulum preset J1 = 1.0 trained in the browser until the native
 # checker passes the solved check on its exported weights (a real outcome,
 # timed).
-cargo build --quiet -p nidapbc --bin nidapbc
-NIDAPBC="${CARGO_TARGET_DIR:-$ROOT/target}/debug/nidapbc" CAP_S="${TIME_TO_CHECK_CAP_S:-300}" \
+NIDAPBC="$NIDAPBC" CAP_S="${TIME_TO_CHECK_CAP_S:-300}" \
     node tests/browser/time_to_check.mjs "http://127.0.0.1:$port/"

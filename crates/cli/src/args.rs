@@ -196,13 +196,36 @@ pub struct TrainArgs {
     /// 32,32,32 for the double pendulum with adam-lbfgs).
     #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
     pub hidden: Option<Vec<usize>>,
-    /// Stop as soon as `nidapbc check` passes (the solved check, checked whenever
-    /// the training time has grown 15 %); the exit code is 0 only then.
+    /// Stop as soon as `nidapbc check` passes (the solved check, checked
+    /// whenever the training time has grown 15 %) and exit 0 only then.
+    /// Without it a run also stops once solved, unless a budget
+    /// (--max-steps, --max-gn-iterations, --max-adam-steps,
+    /// --max-lbfgs-iterations) or --schedule paper asks for the whole
+    /// schedule.
     #[arg(long)]
     pub until_solved: bool,
+    /// Start from this weights file's networks (a warm start: a design
+    /// change of the same plant, its network sizes kept) instead of the
+    /// seed; refused if the file is of another plant or other sizes.
+    #[arg(long)]
+    pub init: Option<PathBuf>,
     /// The weights file to write (neural-ida-pbc JSON).
     #[arg(long)]
     pub out: PathBuf,
+}
+
+impl TrainArgs {
+    /// Whether the run stops once solved: always with --until-solved, and
+    /// unless the flags ask for the whole schedule (a budget, the paper's
+    /// schedule).
+    pub fn stops_when_solved(&self) -> bool {
+        let whole_schedule = self.max_steps.is_some()
+            || self.max_gn_iterations.is_some()
+            || self.max_adam_steps.is_some()
+            || self.max_lbfgs_iterations.is_some()
+            || self.schedule == ScheduleArg::Paper;
+        self.until_solved || !whole_schedule
+    }
 }
 
 /// `--optimizer`, `--max-gn-iterations`, `--gn-adam-steps`.

@@ -408,6 +408,57 @@ fn check_command(
     })
 }
 
+/// A trainer that continues from the networks of the weights file at
+/// `path` on `design` (the same plant; the file's network sizes), warm: the
+/// optimiser after Adam at once.
+fn warm_trainer(
+    path: &PathBuf,
+    design: ValidDesign,
+    mut config: nidapbc_core::train::config::TrainConfig,
+    hidden_given: bool,
+) -> Result<Trainer> {
+    let AnyModel::Full(file) = read_any_weights(path)? else {
+        bail!(
+            "--init: {} holds an underactuated model; this run trains the {}",
+            path.display(),
+            design.system().name()
+        );
+    };
+    if &file.system != design.system() {
+        bail!(
+            "--init: {} is a model of another plant ({} with other parameters or damping, or another system) than this run's {}",
+            path.display(),
+            file.system.name(),
+            design.system().name()
+        );
+    }
+    let sizes = &file.nets.h_a.sizes;
+    let hidden = sizes[1..sizes.len() - 1].to_vec();
+    if hidden_given && hidden != config.net.hidden {
+        bail!(
+            "--init: {} has hidden layers {hidden:?}; --hidden asks for {:?}",
+            path.display(),
+            config.net.hidden
+        );
+    }
+    config.net.hidden = hidden;
+    let nets = nidapbc_core::nn::networks::Networks::new(
+        design.system().dof(),
+        &config.net,
+        design.design(),
+    );
+    let theta = nets.params_from(&file.nets, &file.theta).ok_or_else(|| {
+        anyhow::anyhow!(
+            "--init: {}: the networks' sizes do not fit this plant",
+            path.display()
+        )
+    })?;
+    let mut trainer = Trainer::with_weights(design, config, nets, theta);
+    trainer.warm_start();
+    eprintln!("warm start from {}", path.display());
+    Ok(trainer)
+}
+
 /// Refuses an output path whose folder does not exist before any work is
 /// done (a long run should not end in "cannot write").
 fn check_out_dir(out: &std::path::Path) -> Result<()> {
@@ -433,7 +484,10 @@ fn train(args: TrainArgs) -> Result<ExitCode> {
     let (system, design, config) = setup_from_args(&args)?;
     check_out_dir(&args.out)?;
     let design = ValidDesign::new(system, design).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut trainer = Trainer::new(design, config);
+    let mut trainer = match &args.init {
+        None => Trainer::new(design, config),
+        Some(path) => warm_trainer(path, design, config, args.hidden.is_some())?,
+    };
     for warning in trainer.warnings() {
         eprintln!("warning: {}", warning.message);
     }
@@ -453,7 +507,7 @@ fn train(args: TrainArgs) -> Result<ExitCode> {
         trainer.steps() < max_steps
     };
     let mut solved = None;
-    if args.until_solved {
+    if args.stops_when_solved() {
         let n = trainer.system().dof();
         let outcome = train_until_solved(
             &mut trainer,
@@ -474,7 +528,8 @@ fn train(args: TrainArgs) -> Result<ExitCode> {
             outcome.checks,
             outcome.wall_s
         );
-        solved = Some(outcome.passed);
+        // Only --until-solved makes an unsolved run a failure.
+        solved = args.until_solved.then_some(outcome.passed);
     } else {
         while trainer.steps() < max_steps {
             let more = trainer.step();

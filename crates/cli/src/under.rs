@@ -5,7 +5,7 @@ use anyhow::{bail, Context, Result};
 use std::process::ExitCode;
 use web_time::Instant;
 
-use nidapbc_core::check::under::{check, UnderCheckConfig, UnderCheckReport};
+use nidapbc_core::check::under::{check, passes, UnderCheckConfig, UnderCheckReport};
 use nidapbc_core::limits;
 use nidapbc_core::under::design::{InertiaDesign, UnderDesign};
 use nidapbc_core::under::model::UnderModel;
@@ -47,7 +47,7 @@ fn refuse_fully_actuated_flags(args: &TrainArgs) -> Result<()> {
         bail!(
             "{flag} applies to the fully actuated plants only; the underactuated ones take \
              --param, --m-d, --k-v, --c, --baseline-gain, --learn-inertia, --m-d11, --seed, \
-             --points, --hidden, --max-steps, --until-solved"
+             --points, --hidden, --max-steps, --until-solved, --init"
         );
     }
     Ok(())
@@ -137,17 +137,42 @@ pub fn train(args: &TrainArgs, mut plant: UnderPlant) -> Result<ExitCode> {
         basin_grid: 0,
         ..UnderCheckConfig::default_for(&plant)
     };
-    let mut trainer =
-        UnderTrainer::new(plant, design, config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut trainer = match &args.init {
+        None => UnderTrainer::new(plant, design, config).map_err(|e| anyhow::anyhow!("{e}"))?,
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            let trained = file::from_json(&text).with_context(|| {
+                format!(
+                    "--init: {} is not an underactuated weights file",
+                    path.display()
+                )
+            })?;
+            let mut config = config;
+            let hidden = trained.nets.v_d.sizes[1..trained.nets.v_d.sizes.len() - 1].to_vec();
+            if args.hidden.is_some() && hidden != config.network.hidden {
+                bail!(
+                    "--init: {} has hidden layers {hidden:?}; --hidden asks for {:?}",
+                    path.display(),
+                    config.network.hidden
+                );
+            }
+            config.network.hidden = hidden;
+            eprintln!("warm start from {}", path.display());
+            UnderTrainer::warm_from(&trained, plant, design, config)
+                .map_err(|e| anyhow::anyhow!("--init: {}: {e}", path.display()))?
+        }
+    };
     let start = Instant::now();
     let mut solved = None;
     let mut checks = 0;
+    let stops_when_solved = args.stops_when_solved();
     loop {
         let more = (0..CHECK_EVERY).all(|_| trainer.step());
         report_progress(&trainer);
-        if args.until_solved {
+        if stops_when_solved {
             checks += 1;
-            if check(&trainer.model(), &check_config).passed {
+            if passes(&trainer.model(), &check_config).is_some() {
                 solved = Some(true);
                 break;
             }
@@ -156,7 +181,7 @@ pub fn train(args: &TrainArgs, mut plant: UnderPlant) -> Result<ExitCode> {
             break;
         }
     }
-    if args.until_solved {
+    if stops_when_solved {
         let passed = solved == Some(true);
         eprintln!(
             "{} after {:.2} s of training ({} Gauss-Newton iterations, {checks} checks, {:.1} s wall)",
@@ -169,7 +194,8 @@ pub fn train(args: &TrainArgs, mut plant: UnderPlant) -> Result<ExitCode> {
             trainer.iterations(),
             start.elapsed().as_secs_f64()
         );
-        solved = Some(passed);
+        // Only --until-solved makes an unsolved run a failure.
+        solved = args.until_solved.then_some(passed);
     }
     let model = trainer.model();
     std::fs::write(&args.out, file::to_json(&model))

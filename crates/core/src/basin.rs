@@ -2,12 +2,13 @@
 //! every state of a grid over a 2-D slice of `Ω`, the real plant under the neural controller and under the baseline
 //! (with the torque limit, if any); each cell records whether its run
 //! reaches `x*` within the horizon, and how fast. The runs of a grid are
-//! stepped together ([`BatchSimulation`]: one batched forward pass per RK4
-//! stage for all of them).
+//! stepped together in chunks ([`BatchSimulation`]: one batched forward
+//! pass per RK4 stage for a chunk), the chunks in parallel natively, and a
+//! run ends once it has arrived ([`crate::closed_loop::arrived`]).
 
 use serde::{Deserialize, Serialize};
 
-use crate::closed_loop::{advance, settling_time, ClosedLoop, Controller};
+use crate::closed_loop::{advance, advance_until_arrived, settling_time, ClosedLoop, Controller};
 use crate::job::{run_to_end, Job};
 use crate::sim::{BatchSimulation, SimConfig};
 
@@ -24,6 +25,10 @@ pub struct BasinConfig {
     /// A run reaches `x*` if it stays within this distance of it to the
     /// end of the horizon (the solved check's 0.01).
     pub tolerance: f64,
+    /// Runs end once they have arrived ([`crate::closed_loop::arrived`])
+    /// rather than at the horizon: the same map, a fraction of the work.
+    #[serde(default)]
+    pub stop_on_arrival: bool,
 }
 
 impl BasinConfig {
@@ -40,6 +45,7 @@ impl BasinConfig {
                 ..SimConfig::default()
             },
             tolerance: 0.01,
+            stop_on_arrival: true,
         }
     }
 }
@@ -104,6 +110,10 @@ pub fn basin_map<M: ClosedLoop>(model: &M, config: &BasinConfig) -> BasinMap {
     run_to_end(BasinJob::new(model.clone(), config.clone()))
 }
 
+/// Cells per chunk: the runs of a chunk are stepped together (one batched
+/// forward pass per RK4 stage); natively the chunks run in parallel.
+const CHUNK_CELLS: usize = 64;
+
 /// [`basin_map`] as a job that advances a few integration steps at a time
 /// (the explorer computes it in the background, within a time budget): the
 /// neural runs first, then the baseline's.
@@ -111,19 +121,63 @@ pub struct BasinJob<M: ClosedLoop> {
     model: M,
     config: BasinConfig,
     grid: Grid,
-    neural: BatchSimulation,
-    baseline: BatchSimulation,
+    neural: Vec<BatchSimulation>,
+    baseline: Vec<BatchSimulation>,
 }
 
 impl<M: ClosedLoop> BasinJob<M> {
     pub fn new(model: M, config: BasinConfig) -> Self {
         let grid = grid_states(&model, &config);
+        let chunks = || {
+            grid.states
+                .chunks(CHUNK_CELLS)
+                .map(|states| BatchSimulation::new(states, &config.sim))
+                .collect::<Vec<_>>()
+        };
         Self {
-            neural: BatchSimulation::new(&grid.states, &config.sim),
-            baseline: BatchSimulation::new(&grid.states, &config.sim),
+            neural: chunks(),
+            baseline: chunks(),
             grid,
             model,
             config,
+        }
+    }
+
+    /// Advances every chunk of `controller`'s runs by up to `max_steps`
+    /// (natively in parallel); whether all have finished.
+    fn advance_chunks(&mut self, controller: Controller, max_steps: usize) -> bool {
+        let (model, tolerance, early) = (
+            &self.model,
+            self.config.tolerance,
+            self.config.stop_on_arrival,
+        );
+        let chunks = match controller {
+            Controller::Neural => &mut self.neural,
+            Controller::Baseline => &mut self.baseline,
+        };
+        let step = |batch: &mut BatchSimulation| {
+            if early {
+                advance_until_arrived(model, controller, batch, max_steps, tolerance)
+            } else {
+                advance(model, controller, batch, max_steps)
+            }
+        };
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            use rayon::prelude::*;
+            chunks
+                .par_iter_mut()
+                .map(step)
+                .collect::<Vec<bool>>()
+                .into_iter()
+                .all(|done| done)
+        }
+        #[cfg(target_arch = "wasm32")]
+        {
+            chunks
+                .iter_mut()
+                .map(step)
+                .fold(true, |all, done| all && done)
         }
     }
 }
@@ -132,32 +186,30 @@ impl<M: ClosedLoop> Job for BasinJob<M> {
     type Output = BasinMap;
 
     fn progress(&self) -> f64 {
-        0.5 * (self.neural.progress() + self.baseline.progress())
+        let mean = |chunks: &[BatchSimulation]| {
+            chunks.iter().map(BatchSimulation::progress).sum::<f64>() / chunks.len().max(1) as f64
+        };
+        0.5 * (mean(&self.neural) + mean(&self.baseline))
     }
 
     /// Takes up to `max_steps` integration steps; returns whether both
     /// controllers' runs have finished.
     fn advance(&mut self, max_steps: usize) -> bool {
-        if !self.neural.is_finished() {
-            advance(&self.model, Controller::Neural, &mut self.neural, max_steps);
+        if !self.neural.iter().all(BatchSimulation::is_finished) {
+            self.advance_chunks(Controller::Neural, max_steps);
             return false;
         }
-        advance(
-            &self.model,
-            Controller::Baseline,
-            &mut self.baseline,
-            max_steps,
-        )
+        self.advance_chunks(Controller::Baseline, max_steps)
     }
 
     /// The map (the unfinished runs count as not reaching `x*`).
     fn finish(self) -> BasinMap {
         let tolerance = self.config.tolerance;
         let model = &self.model;
-        let times = |batch: BatchSimulation| -> Vec<Option<f64>> {
-            batch
-                .runs()
+        let times = |chunks: Vec<BatchSimulation>| -> Vec<Option<f64>> {
+            chunks
                 .iter()
+                .flat_map(BatchSimulation::runs)
                 .map(|run| {
                     run.is_finished()
                         .then(|| settling_time(model, run.trajectory(), tolerance))

@@ -51,7 +51,7 @@ pub trait BatchLaw {
 }
 
 /// A trained controller in closed loop with its real plant.
-pub trait ClosedLoop: Clone {
+pub trait ClosedLoop: Clone + Sync {
     fn plant(&self) -> &dyn MechanicalSystem;
     /// The state dimension `2n`.
     fn state_dim(&self) -> usize {
@@ -88,6 +88,46 @@ pub fn advance<M: ClosedLoop>(
         |xs| control.controls(xs),
         |xs| energy.energies(xs),
     )
+}
+
+/// [`advance`], and a run ends early once it has arrived: at a record
+/// within half the tolerance of its equilibrium and less than a hundredth
+/// of it from the record before (see [`arrived`]).
+pub fn advance_until_arrived<M: ClosedLoop>(
+    model: &M,
+    controller: Controller,
+    batch: &mut BatchSimulation,
+    max_steps: usize,
+    tolerance: f64,
+) -> bool {
+    let mut control = model.law(controller);
+    let mut energy = model.law(controller);
+    let settled = |previous: &[f64], current: &[f64]| arrived(model, previous, current, tolerance);
+    batch.advance_until(
+        model.plant(),
+        max_steps,
+        |xs| control.controls(xs),
+        |xs| energy.energies(xs),
+        &settled,
+    )
+}
+
+/// Whether a run has arrived at its equilibrium: its state within half
+/// the settling tolerance of it, and moving less than a hundredth of the
+/// tolerance between two records. Near a stable equilibrium (a Hurwitz
+/// linearisation) such a state stays within the tolerance, so a basin
+/// computed with runs that stop here is the one of runs to the horizon:
+/// the criterion the basins use (an engineering criterion, not a proof;
+/// `crates/core/tests/basin.rs` compares the two maps).
+pub fn arrived<M: ClosedLoop>(
+    model: &M,
+    previous: &[f64],
+    current: &[f64],
+    tolerance: f64,
+) -> bool {
+    let target = model.equilibrium_near(current);
+    crate::sim::distance(current, &target) < 0.5 * tolerance
+        && crate::sim::distance(current, previous) < 0.01 * tolerance
 }
 
 /// The first time after which a run stays within `tolerance` of the

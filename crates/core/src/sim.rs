@@ -280,8 +280,22 @@ impl BatchSimulation {
         &mut self,
         plant: &dyn MechanicalSystem,
         max_steps: usize,
+        controls: impl FnMut(&[f64]) -> Vec<DVector<f64>>,
+        energies: impl FnMut(&[f64]) -> Vec<f64>,
+    ) -> bool {
+        self.advance_until(plant, max_steps, controls, energies, &|_, _| false)
+    }
+
+    /// [`Self::advance`], and a run also ends at a record where
+    /// `settled(previous record, this record)` holds: its trajectory ends
+    /// there (what the basins use to stop runs that have arrived).
+    pub fn advance_until(
+        &mut self,
+        plant: &dyn MechanicalSystem,
+        max_steps: usize,
         mut controls: impl FnMut(&[f64]) -> Vec<DVector<f64>>,
         mut energies: impl FnMut(&[f64]) -> Vec<f64>,
+        settled: &dyn Fn(&[f64], &[f64]) -> bool,
     ) -> bool {
         let mut taken = 0;
         while taken < max_steps {
@@ -319,6 +333,16 @@ impl BatchSimulation {
                     run.trajectory.x.push(run.x.as_slice().to_vec());
                     run.trajectory.u.push(u.as_slice().to_vec());
                     recorded.push(i);
+                    let records = run.trajectory.x.len();
+                    if records >= 2
+                        && settled(
+                            &run.trajectory.x[records - 2],
+                            &run.trajectory.x[records - 1],
+                        )
+                    {
+                        run.finished = true;
+                        continue;
+                    }
                 }
                 if run.step == run.steps {
                     run.finished = true;

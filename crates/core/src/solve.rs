@@ -1,7 +1,8 @@
-//! Train until SPEC §7 holds: the trainer runs, and [`check`] runs between
-//! steps on a cadence of training time, so "time to a working controller"
-//! is measured the same way by `nidapbc train --until-solved`, the solve
-//! rows of `nidapbc bench` and the tests.
+//! Train until the solved check holds: the trainer runs, and the check
+//! runs between steps on a cadence of training time, so "time to a working
+//! controller" is measured the same way by `nidapbc train` (which stops
+//! there by default), the solve rows of `nidapbc bench` and the tests. A
+//! check that fails on its grid skips its closed-loop runs ([`passes`]).
 //!
 //! Checks are not training: their cost is in the wall time, not in
 //! [`SolveOutcome::training_s`]. A check runs once the training time has
@@ -12,7 +13,7 @@
 
 use web_time::Instant;
 
-use crate::check::full::{check, CheckConfig, CheckReport};
+use crate::check::full::{check, passes, CheckConfig, CheckReport};
 use crate::train::trainer::Trainer;
 
 /// When [`train_until_solved`] runs the check.
@@ -78,10 +79,13 @@ pub fn train_until_solved(
         if training_s < next_check && more && !capped {
             continue;
         }
-        let report = check(&trainer.model(), check_config);
+        let model = trainer.model();
+        let passed = passes(&model, check_config);
         checks += 1;
         next_check = cadence.next_after(training_s);
-        if report.passed || !more || capped {
+        if passed.is_some() || !more || capped {
+            // A failed run ends with its whole report.
+            let report = passed.unwrap_or_else(|| check(&model, check_config));
             return SolveOutcome {
                 passed: report.passed,
                 training_s,

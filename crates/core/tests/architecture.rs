@@ -164,7 +164,10 @@ fn referenced_paths(code: &str, module: &[String], children: &[String]) -> Vec<V
                 .collect();
         }
         let absolute = match segments.first().map(String::as_str) {
-            Some("crate") => Some(segments[1..].to_vec()),
+            // (`pub(crate)` names no module.)
+            Some("crate") if segments.len() > 1 || group != vec![Vec::<String>::new()] => {
+                Some(segments[1..].to_vec())
+            }
             Some("super") => {
                 let mut base = module.to_vec();
                 let mut rest = &segments[..];
@@ -321,7 +324,7 @@ fn no_file_imports_a_file_that_imports_it_back() {
 fn the_circle_finder_sees_circles() {
     let module = vec!["a".to_string(), "b".to_string()];
     let paths = referenced_paths(
-        "use super::c::{D, e::F};\nlet x = crate::g::h();\nuse k::L;\nuse m::N;\n",
+        "use super::c::{D, e::F};\nlet x = crate::g::h();\nuse k::L;\nuse m::N;\npub(crate) fn f() {}\n",
         &module,
         &["k".to_string()],
     );

@@ -66,6 +66,8 @@ pub struct Engine {
     handled: u64,
     /// Training holds (the UI shows a design it cannot train).
     held: bool,
+    /// Polishing a solved model: training takes a quarter of the time.
+    quiet: bool,
     /// When an analysis slice last ran (at [`EnginePace`]).
     last_analysis: Option<web_time::Instant>,
     helpers: Option<Box<dyn HelperPool>>,
@@ -114,6 +116,7 @@ impl Engine {
             error: None,
             handled: 0,
             held: false,
+            quiet: false,
             last_analysis: None,
             helpers: None,
             helper_setup: None,
@@ -206,6 +209,7 @@ impl Engine {
                     self.analysis.refresh_map();
                 }
             }
+            Command::SetQuiet(quiet) => self.quiet = quiet,
             // The trainer worker starts its helpers itself (worker.rs).
             Command::SetWorkers { .. } => {}
         }
@@ -225,7 +229,17 @@ impl Engine {
             Ok(design) => {
                 let trainer = match warm {
                     Some(WireModel(model)) => {
-                        Trainer::with_weights(design, config, model.nets, model.theta)
+                        // Weights trained past the Adam warm-up (an
+                        // imported file, a restarted worker's model) go on
+                        // with the optimiser after it.
+                        let trained = model.record.gauss_newton_iterations > 0
+                            || model.record.lbfgs_iterations > 0;
+                        let mut trainer =
+                            Trainer::with_weights(design, config, model.nets, model.theta);
+                        if trained {
+                            trainer.warm_start();
+                        }
+                        trainer
                     }
                     None => Trainer::new(design, config),
                 };
@@ -242,9 +256,11 @@ impl Engine {
         }
     }
 
-    /// The model's design or configuration changed: old analyses go.
+    /// The model's design or configuration changed: old analyses go, and
+    /// training is at full pace again (a new solve).
     fn model_changed(&mut self) {
         self.revision += 1;
+        self.quiet = false;
         self.dispatch = None;
         self.analysis.invalidate();
         self.sent_map = None;
@@ -500,14 +516,17 @@ impl Engine {
         if analysis_due {
             self.last_analysis = Some(start);
         }
-        let train = if training {
-            EnginePace::TRAIN
-        } else {
-            Duration::ZERO
+        let train = match (training, self.quiet) {
+            (false, _) => Duration::ZERO,
+            (true, false) => EnginePace::TRAIN,
+            (true, true) => EnginePace::TRAIN / 4,
         };
         let (steps, waiting) = self.work_outcome(train, analysis);
         if waiting {
             Outcome::Waiting
+        } else if self.quiet && !analysis_due {
+            // Quiet: a pause between training slices.
+            Outcome::Idle
         } else if steps > 0 || start.elapsed() >= Duration::from_millis(1) {
             Outcome::Busy
         } else {
@@ -612,6 +631,7 @@ impl Stepped for Engine {
     }
 
     fn work_in_frame(&mut self, train: Duration, analysis: Duration) -> u64 {
+        let train = if self.quiet { train / 4 } else { train };
         self.work(train, analysis)
     }
 

@@ -55,6 +55,10 @@ pub enum Command {
     /// Whether the maps include the basins of attraction (the basin view
     /// is shown).
     SetBasin(bool),
+    /// Trains at a quarter of the pace (`true`: the live check has passed,
+    /// the rest is polish) or at full pace; a new design or run goes back
+    /// to full pace by itself.
+    SetQuiet(bool),
     /// Trains on `count` workers (this one and `count - 1` helpers
     /// started from `script`, the module that loads the worker). Only the
     /// trainer worker acts on it; elsewhere it is ignored.

@@ -334,6 +334,69 @@ impl CheckJob {
         }
         self.cursor = end;
     }
+
+    /// What the grid has shown so far: matching, the equilibrium, the
+    /// Lyapunov condition.
+    fn grid_criteria(&self) -> GridCriteria {
+        let x_star = self.model.design.x_star();
+        let matching_relative_rms = (self.residual_sq / self.reference_sq.max(1e-300)).sqrt();
+        let matching_interior_relative_rms =
+            (self.interior_residual_sq / self.interior_reference_sq.max(1e-300)).sqrt();
+        let minimiser_offset_cells = self
+            .minimiser
+            .iter()
+            .zip(&x_star)
+            .zip(&self.cell())
+            .map(|((m, s), c)| (m - s).abs() / c)
+            .fold(0.0, f64::max);
+        GridCriteria {
+            matching_relative_rms,
+            matching_interior_relative_rms,
+            minimiser_offset_cells,
+            matching_ok: matching_relative_rms < MATCHING_TOLERANCE,
+            equilibrium_ok: self.grad_norm_at_star < GRADIENT_TOLERANCE
+                && minimiser_offset_cells <= 1.0 + 1e-9,
+            lyapunov_ok: self.points_not_above_star == 0 && self.hessian_min_eig_at_star > 0.0,
+        }
+    }
+
+    /// Whether the grid is done and one of its criteria fails already: the
+    /// closed-loop runs cannot make the check pass (a caller that only
+    /// needs to know whether it passes stops here).
+    pub fn failed_on_grid(&self) -> bool {
+        if self.cursor < self.grid_points() {
+            return false;
+        }
+        let grid = self.grid_criteria();
+        !(grid.matching_ok && grid.equilibrium_ok && grid.lyapunov_ok)
+    }
+}
+
+/// The grid's part of the check.
+struct GridCriteria {
+    matching_relative_rms: f64,
+    matching_interior_relative_rms: f64,
+    minimiser_offset_cells: f64,
+    matching_ok: bool,
+    equilibrium_ok: bool,
+    lyapunov_ok: bool,
+}
+
+/// Whether `model` passes the check: its report if it does; `None` as soon
+/// as a criterion fails (the closed-loop runs are skipped when the grid
+/// fails already, so a failing check costs a fraction of a whole one).
+pub fn passes(model: &TrainedModel, config: &CheckConfig) -> Option<CheckReport> {
+    let mut job = CheckJob::new(model.clone(), config.clone());
+    loop {
+        if job.failed_on_grid() {
+            return None;
+        }
+        if job.advance(usize::MAX) {
+            break;
+        }
+    }
+    let report = job.finish();
+    report.passed.then_some(report)
 }
 
 impl Job for CheckJob {
@@ -374,16 +437,7 @@ impl Job for CheckJob {
     fn finish(self) -> CheckReport {
         let x_star = self.model.design.x_star();
         let points = self.grid_points();
-        let matching_relative_rms = (self.residual_sq / self.reference_sq.max(1e-300)).sqrt();
-        let matching_interior_relative_rms =
-            (self.interior_residual_sq / self.interior_reference_sq.max(1e-300)).sqrt();
-        let minimiser_offset_cells = self
-            .minimiser
-            .iter()
-            .zip(&x_star)
-            .zip(&self.cell())
-            .map(|((m, s), c)| (m - s).abs() / c)
-            .fold(0.0, f64::max);
+        let grid = self.grid_criteria();
         let closed_loop: Vec<ClosedLoopCase> = self
             .neural_runs
             .runs()
@@ -398,10 +452,14 @@ impl Job for CheckJob {
                 case
             })
             .collect();
-        let matching_ok = matching_relative_rms < MATCHING_TOLERANCE;
-        let equilibrium_ok =
-            self.grad_norm_at_star < GRADIENT_TOLERANCE && minimiser_offset_cells <= 1.0 + 1e-9;
-        let lyapunov_ok = self.points_not_above_star == 0 && self.hessian_min_eig_at_star > 0.0;
+        let GridCriteria {
+            matching_relative_rms,
+            matching_interior_relative_rms,
+            minimiser_offset_cells,
+            matching_ok,
+            equilibrium_ok,
+            lyapunov_ok,
+        } = grid;
         let closed_loop_ok = closed_loop.iter().all(|c| c.passed);
         CheckReport {
             grid_points: points,

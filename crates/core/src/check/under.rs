@@ -62,6 +62,7 @@ impl UnderCheckConfig {
             per_axis: self.basin_grid,
             sim: self.sim.clone(),
             tolerance: FINAL_STATE_TOLERANCE,
+            stop_on_arrival: false,
         }
     }
 }
@@ -246,6 +247,36 @@ impl UnderCheckJob {
     pub fn model(&self) -> &UnderModel {
         &self.model
     }
+}
+
+impl UnderCheckJob {
+    /// Whether the static metrics are in and one of them fails already:
+    /// the closed-loop runs cannot make the check pass.
+    pub fn failed_statically(&self) -> bool {
+        self.metrics.as_ref().is_some_and(|m| {
+            let matching = m.potential < MATCHING_TOLERANCE
+                && m.kinetic.is_none_or(|k| k < MATCHING_TOLERANCE);
+            let minimum = m.grad_norm < GRADIENT_TOLERANCE && m.hess_min > 0.0;
+            !(matching && minimum && m.m_d_min > 0.0 && m.max_re < 0.0)
+        })
+    }
+}
+
+/// Whether `model` passes the check: its report if it does; `None` as soon
+/// as a criterion fails (the closed-loop runs are skipped when a static
+/// metric fails already).
+pub fn passes(model: &UnderModel, config: &UnderCheckConfig) -> Option<UnderCheckReport> {
+    let mut job = UnderCheckJob::new(model.clone(), config.clone());
+    loop {
+        if job.failed_statically() {
+            return None;
+        }
+        if job.advance(usize::MAX) {
+            break;
+        }
+    }
+    let report = job.finish();
+    report.passed.then_some(report)
 }
 
 impl Job for UnderCheckJob {

@@ -177,6 +177,46 @@ impl Mlp {
             .collect()
     }
 
+    /// The parameters, in this network's scaling, that compute the same
+    /// function as the plain `layers` (the inverse of
+    /// [`Mlp::folded_layers`]: a file's weights continued in training);
+    /// `None` if the shapes differ.
+    pub fn params_for_layers(&self, layers: &[Layer]) -> Option<Vec<f64>> {
+        let shapes_agree = layers.len() == self.layer_count()
+            && layers.iter().enumerate().all(|(l, layer)| {
+                layer.bias.len() == self.sizes[l + 1]
+                    && layer.weight.len() == self.sizes[l + 1]
+                    && layer.weight.iter().all(|row| row.len() == self.sizes[l])
+            });
+        if !shapes_agree {
+            return None;
+        }
+        let last = self.layer_count() - 1;
+        let mut params = Vec::with_capacity(self.param_count());
+        for (l, layer) in layers.iter().enumerate() {
+            let mut weight = layer.weight.clone();
+            let mut bias = layer.bias.clone();
+            if l == 0 {
+                // W x + b = W' ((x − c) ⊙ s) + b' with W' = W / s, b' = b + W c.
+                for (row, b) in weight.iter_mut().zip(bias.iter_mut()) {
+                    for (j, w) in row.iter_mut().enumerate() {
+                        *b += *w * self.input_center[j];
+                        *w /= self.input_scale[j];
+                    }
+                }
+            }
+            if l == last {
+                for (row, b) in weight.iter_mut().zip(bias.iter_mut()) {
+                    row.iter_mut().for_each(|w| *w /= self.output_scale);
+                    *b /= self.output_scale;
+                }
+            }
+            params.extend(weight.into_iter().flatten());
+            params.extend(bias);
+        }
+        Some(params)
+    }
+
     /// The plain network and flat parameters that a list of layers defines.
     pub(crate) fn from_layers(layers: &[Layer]) -> Result<(Self, Vec<f64>), LayersError> {
         if layers.is_empty() {

@@ -67,6 +67,20 @@ impl Networks {
     pub fn param_count(&self) -> usize {
         self.h_a.param_count() + self.r2.param_count()
     }
+    /// The weights, in these networks' scaling, of the same functions as
+    /// `other`'s with `theta` (a file's networks continued on a design of
+    /// its own `Ω`); `None` if the shapes differ.
+    pub fn params_from(&self, other: &Networks, theta: &[f64]) -> Option<Vec<f64>> {
+        let (theta_h, theta_r) = other.split(theta);
+        let mut params = self
+            .h_a
+            .params_for_layers(&other.h_a.folded_layers(theta_h))?;
+        params.extend(
+            self.r2
+                .params_for_layers(&other.r2.folded_layers(theta_r))?,
+        );
+        Some(params)
+    }
     /// `(θ_Ha, θ_R2)`.
     pub fn split<'a>(&self, theta: &'a [f64]) -> (&'a [f64], &'a [f64]) {
         theta.split_at(self.h_a.param_count())

@@ -71,6 +71,9 @@ pub enum LbfgsCause {
     /// weights. Measured on the pendulum with `J1 = -0.5`: LM stalls where
     /// the Lyapunov hinge sits at its kink (it switches on at every trial).
     GaussNewtonStalled { reason: String },
+    /// Warm from weights that were trained already (a design change, a
+    /// file given with `--init`): no Adam warm-up.
+    WarmStart,
 }
 
 impl LbfgsCause {
@@ -79,7 +82,10 @@ impl LbfgsCause {
     pub fn leaves_adam(&self) -> bool {
         matches!(
             self,
-            LbfgsCause::AdamStalled { .. } | LbfgsCause::AdamLimit | LbfgsCause::Polish
+            LbfgsCause::AdamStalled { .. }
+                | LbfgsCause::AdamLimit
+                | LbfgsCause::Polish
+                | LbfgsCause::WarmStart
         )
     }
 }
@@ -96,6 +102,7 @@ impl std::fmt::Display for LbfgsCause {
             LbfgsCause::Resample => f.write_str("fresh collocation points"),
             LbfgsCause::LineSearchRestart { reason } => write!(f, "restart after: {reason}"),
             LbfgsCause::GaussNewtonStalled { reason } => write!(f, "after {reason}"),
+            LbfgsCause::WarmStart => f.write_str("warm start from trained weights"),
         }
     }
 }

@@ -556,7 +556,7 @@ impl GramSum {
 }
 
 /// Levenberg–Marquardt damping state (Nielsen's schedule).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Damping {
     pub mu: f64,
     pub nu: f64,

@@ -149,11 +149,21 @@ struct Progress {
     adam_steps: u64,
     lbfgs_iterations: u64,
     gn_iterations: u64,
+    /// The counts when the current design began (the schedule's limits
+    /// apply to each design: a design change is a new solve, warm).
+    design_base: DesignBase,
     /// L-BFGS restarts in a row that made no progress.
     failed_restarts: u32,
     /// Collocation sets drawn after the first.
     resample_count: u64,
     elapsed: Duration,
+}
+
+/// [`Progress`]'s counts when the current design began.
+#[derive(Clone, Copy, Debug, Default)]
+struct DesignBase {
+    lbfgs_iterations: u64,
+    gn_iterations: u64,
 }
 
 /// What the faces read back: the history, the events, the latest terms.
@@ -180,6 +190,9 @@ pub struct Trainer {
     pending: Option<Pending>,
     /// Counts changes of the loss (new points, design, configuration).
     loss_version: u64,
+    /// The damping of the last Gauss–Newton iteration (a warm restart
+    /// goes on from it).
+    last_damping: Option<Damping>,
 }
 
 impl Trainer {
@@ -233,6 +246,7 @@ impl Trainer {
             record: Record::default(),
             pending: None,
             loss_version: 0,
+            last_damping: None,
             nets,
             design,
             config,
@@ -350,13 +364,51 @@ impl Trainer {
         }
     }
 
-    /// Changes the design and keeps training from the current weights.
+    /// Changes the design and keeps training from the current weights, a
+    /// new solve started warm: once past the Adam warm-up, the optimiser
+    /// after Adam goes on at once (Gauss–Newton keeps its damping `μ`), and
+    /// the schedule's iteration limits count from here.
     pub fn set_design(&mut self, design: Design) -> Result<(), DesignError> {
         let design = ValidDesign::new(self.system().clone(), design)?;
         self.warnings = design.warnings();
         self.design = design;
+        // Weights still in their Adam warm-up are not trained yet: Adam
+        // goes on with them.
+        let trained = !matches!(self.phase, Phase::Adam(_));
+        let damping = self.current_damping();
         self.rebuild_loss();
+        if trained {
+            self.warm_start_with(damping);
+        }
         Ok(())
+    }
+
+    /// Starts the optimiser after Adam now, from the current weights (they
+    /// were trained already: a file given with `nidapbc train --init`).
+    pub fn warm_start(&mut self) {
+        let damping = self.current_damping();
+        self.warm_start_with(damping);
+    }
+
+    /// The Gauss–Newton damping to carry over a warm restart: the running
+    /// phase's, or the last one's.
+    fn current_damping(&self) -> Option<Damping> {
+        match &self.phase {
+            Phase::GaussNewton(state) => Some(state.damping),
+            _ => self.last_damping,
+        }
+    }
+
+    fn warm_start_with(&mut self, damping: Option<Damping>) {
+        self.pending = None;
+        self.progress.design_base = DesignBase {
+            lbfgs_iterations: self.progress.lbfgs_iterations,
+            gn_iterations: self.progress.gn_iterations,
+        };
+        self.start_after_adam(LbfgsCause::WarmStart);
+        if let (Phase::GaussNewton(state), Some(damping)) = (&mut self.phase, damping) {
+            state.damping = damping;
+        }
     }
 
     /// Changes the training configuration (points, sampling, seed,
@@ -799,7 +851,8 @@ impl Trainer {
             self.learning_rate *= schedule.lr_decay;
         }
 
-        if lbfgs_iterations >= self.config.schedule.max_lbfgs_iterations {
+        let this_design = lbfgs_iterations - self.progress.design_base.lbfgs_iterations;
+        if this_design >= self.config.schedule.max_lbfgs_iterations {
             self.event(TrainEventKind::Finished(FinishReason::IterationLimit));
             self.phase = Phase::Done;
             return false;
@@ -1072,12 +1125,14 @@ impl Trainer {
     fn gn_iteration_done(&mut self, state: Box<GnPhase>, terms: LossTerms) -> Slice {
         self.progress.gn_iterations += 1;
         self.record(terms);
+        self.last_damping = Some(state.damping);
         let schedule = &self.config.schedule;
         let iterations = self.progress.gn_iterations;
         if schedule.decay_every > 0 && iterations.is_multiple_of(schedule.decay_every) {
             self.learning_rate *= schedule.lr_decay;
         }
-        if iterations >= schedule.max_gn_iterations {
+        let this_design = iterations - self.progress.design_base.gn_iterations;
+        if this_design >= schedule.max_gn_iterations {
             return Slice::step(self.gn_finish(FinishReason::GaussNewtonLimit));
         }
         let stalled = if state.small_steps >= 5 {

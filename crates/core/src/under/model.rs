@@ -67,6 +67,23 @@ impl UnderNetworks {
     pub fn split<'a>(&self, theta: &'a [f64]) -> (&'a [f64], &'a [f64]) {
         theta.split_at(self.v_d.param_count())
     }
+    /// The weights, in these networks' scaling, of the same functions as
+    /// `other`'s with `theta`; `None` if the shapes (or whether `M_d` is
+    /// learned) differ.
+    pub fn params_from(&self, other: &UnderNetworks, theta: &[f64]) -> Option<Vec<f64>> {
+        let (theta_v, theta_s) = other.split(theta);
+        let mut params = self
+            .v_d
+            .params_for_layers(&other.v_d.folded_layers(theta_v))?;
+        match (&self.shape, &other.shape) {
+            (Some(mine), Some(theirs)) => {
+                params.extend(mine.params_for_layers(&theirs.folded_layers(theta_s))?);
+            }
+            (None, None) => {}
+            _ => return None,
+        }
+        Some(params)
+    }
     /// Glorot initialisation from one seed.
     pub fn init(&self, seed: u64) -> Vec<f64> {
         let mut rng = seeded_rng(seed);

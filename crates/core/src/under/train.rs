@@ -184,6 +184,44 @@ impl UnderTrainer {
         Ok(Self::from_model(model, config))
     }
 
+    /// Continues from a trained model's networks on a new design of the
+    /// same plant (`nidapbc train --init`): the same functions, in the new
+    /// design's scaling. Refused (with the reason) for another plant, other
+    /// network sizes, or a design that learns `M_d` where the file does not.
+    pub fn warm_from(
+        trained: &UnderModel,
+        plant: UnderPlant,
+        design: UnderDesign,
+        config: UnderTrainConfig,
+    ) -> Result<Self, String> {
+        design.validate(&plant).map_err(|e| e.to_string())?;
+        if trained.plant.name() != plant.name() {
+            return Err(format!(
+                "the file holds a {} model; this run trains the {}",
+                trained.plant.title(),
+                plant.title()
+            ));
+        }
+        let nets = UnderNetworks::new(&config.network, &design);
+        let theta = nets
+            .params_from(&trained.nets, &trained.theta)
+            .ok_or_else(|| {
+                "the file's networks have other sizes (or another inertia design) than this run's"
+                    .to_string()
+            })?;
+        let model = UnderModel {
+            plant,
+            design,
+            nets,
+            theta,
+            record: UnderRecord {
+                seed: config.seed,
+                ..UnderRecord::default()
+            },
+        };
+        Ok(Self::from_model(model, config))
+    }
+
     /// Continues from a model's weights.
     pub(crate) fn from_model(model: UnderModel, config: UnderTrainConfig) -> Self {
         let points = sample_q(&model.design, config.points, config.seed);
