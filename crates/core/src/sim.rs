@@ -286,6 +286,50 @@ impl BatchSimulation {
         self.advance_until(plant, max_steps, controls, energies, &|_, _| false)
     }
 
+    /// What `Simulation::advance` does before its RK4 step, for every
+    /// active run: a run that blew up, has settled or reached its horizon
+    /// finishes. Returns the runs that recorded and those that step on.
+    fn record_or_finish(
+        &mut self,
+        active: &[usize],
+        torques: Vec<DVector<f64>>,
+        settled: &dyn Fn(&[f64], &[f64]) -> bool,
+    ) -> (Vec<usize>, Vec<(usize, DVector<f64>)>) {
+        let mut recorded = Vec::new();
+        let mut stepping = Vec::new();
+        for (&i, u) in active.iter().zip(torques) {
+            let run = &mut self.runs[i];
+            let t = run.step as f64 * run.config.dt_s;
+            if is_blown_up(run.x.as_slice()) || u.iter().any(|v| !v.is_finite()) {
+                run.trajectory.failure = Some(SimFailure::BlewUp { t_s: t });
+                run.finished = true;
+                continue;
+            }
+            if run.step.is_multiple_of(run.config.record_every.max(1)) || run.step == run.steps {
+                run.trajectory.t_s.push(t);
+                run.trajectory.x.push(run.x.as_slice().to_vec());
+                run.trajectory.u.push(u.as_slice().to_vec());
+                recorded.push(i);
+                let records = run.trajectory.x.len();
+                if records >= 2
+                    && settled(
+                        &run.trajectory.x[records - 2],
+                        &run.trajectory.x[records - 1],
+                    )
+                {
+                    run.finished = true;
+                    continue;
+                }
+            }
+            if run.step == run.steps {
+                run.finished = true;
+                continue;
+            }
+            stepping.push((i, u));
+        }
+        (recorded, stepping)
+    }
+
     /// [`Self::advance`], and a run also ends at a record where
     /// `settled(previous record, this record)` holds: its trajectory ends
     /// there (what the basins use to stop runs that have arrived).
@@ -316,40 +360,7 @@ impl BatchSimulation {
             };
             let states: Vec<&DVector<f64>> = active.iter().map(|&i| &self.runs[i].x).collect();
             let torques = inputs(&states);
-            // What `Simulation::advance` does before its RK4 step, per run.
-            let mut recorded = Vec::new();
-            let mut stepping = Vec::new();
-            for (&i, u) in active.iter().zip(torques) {
-                let run = &mut self.runs[i];
-                let t = run.step as f64 * run.config.dt_s;
-                if is_blown_up(run.x.as_slice()) || u.iter().any(|v| !v.is_finite()) {
-                    run.trajectory.failure = Some(SimFailure::BlewUp { t_s: t });
-                    run.finished = true;
-                    continue;
-                }
-                if run.step.is_multiple_of(run.config.record_every.max(1)) || run.step == run.steps
-                {
-                    run.trajectory.t_s.push(t);
-                    run.trajectory.x.push(run.x.as_slice().to_vec());
-                    run.trajectory.u.push(u.as_slice().to_vec());
-                    recorded.push(i);
-                    let records = run.trajectory.x.len();
-                    if records >= 2
-                        && settled(
-                            &run.trajectory.x[records - 2],
-                            &run.trajectory.x[records - 1],
-                        )
-                    {
-                        run.finished = true;
-                        continue;
-                    }
-                }
-                if run.step == run.steps {
-                    run.finished = true;
-                    continue;
-                }
-                stepping.push((i, u));
-            }
+            let (recorded, stepping) = self.record_or_finish(&active, torques, settled);
             if !recorded.is_empty() {
                 let stacked: Vec<f64> = recorded
                     .iter()
