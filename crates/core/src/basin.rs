@@ -174,10 +174,13 @@ impl<M: ClosedLoop> BasinJob<M> {
         }
         #[cfg(target_arch = "wasm32")]
         {
+            // Every chunk steps: no short-circuit.
             chunks
                 .iter_mut()
                 .map(step)
-                .fold(true, |all, done| all && done)
+                .collect::<Vec<bool>>()
+                .into_iter()
+                .all(|done| done)
         }
     }
 }
