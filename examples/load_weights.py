@@ -3,9 +3,11 @@
 
 The file is the `neural-ida-pbc` JSON (version 1) that `nidapbc train` and
 the explorer write, of either family: the paper's fully actuated plants
-(`pendulum`, `double_pendulum`) or the underactuated ones (`inertia_wheel`,
-`ball_beam`). Nothing of the project is imported: numpy and the file are
-enough, which is the point (any tool can use a trained controller).
+(`pendulum`, `double_pendulum`), a plant file (`file`: the file carries the
+plant's formulas, which this script evaluates itself) or the underactuated
+ones (`inertia_wheel`, `ball_beam`). Nothing of the project is imported:
+numpy and the file are enough, which is the point (any tool can use a
+trained controller).
 
     python3 examples/load_weights.py WEIGHTS.json STATES.csv OUT.csv
 
@@ -29,6 +31,7 @@ Underactuated (§9), one input G (2 x 1):
     u = (G'G)^-1 G' (dH/dq - M_d M^-1 dH_d/dq + J2 M_d^-1 p) - K_v G' M_d^-1 p
 """
 
+import ast
 import json
 import math
 import sys
@@ -54,9 +57,144 @@ def mlp(layers, x):
     return value, jacobian
 
 
+# ---------------------------------------------------------------------------
+# Plant files (docs/METHOD.md, "Describing a plant"): the formulas of M(q) and
+# V(q), evaluated with first derivatives by forward-mode dual numbers.
+
+
+class Dual:
+    """A value and its gradient with respect to the coordinates."""
+
+    __slots__ = ("value", "grad")
+
+    def __init__(self, value, grad):
+        self.value, self.grad = float(value), grad
+
+    @staticmethod
+    def lift(x, n):
+        return x if isinstance(x, Dual) else Dual(x, np.zeros(n))
+
+    def __add__(self, o):
+        o = Dual.lift(o, len(self.grad))
+        return Dual(self.value + o.value, self.grad + o.grad)
+
+    def __sub__(self, o):
+        o = Dual.lift(o, len(self.grad))
+        return Dual(self.value - o.value, self.grad - o.grad)
+
+    def __mul__(self, o):
+        o = Dual.lift(o, len(self.grad))
+        return Dual(self.value * o.value, self.grad * o.value + o.grad * self.value)
+
+    def __truediv__(self, o):
+        o = Dual.lift(o, len(self.grad))
+        return Dual(self.value / o.value, (self.grad * o.value - o.grad * self.value) / o.value**2)
+
+    def __neg__(self):
+        return Dual(-self.value, -self.grad)
+
+    def __pow__(self, o):
+        o = Dual.lift(o, len(self.grad))
+        if not o.grad.any():
+            k = o.value
+            if k == int(k):
+                # x^k for an integer k: also right for x <= 0
+                return Dual(self.value**k, self.grad * (k * self.value ** (k - 1) if k != 0 else 0.0))
+            return Dual(self.value**k, self.grad * (k * self.value ** (k - 1)))
+        # x^y = exp(y ln x)
+        return apply("exp", o * apply("log", self))
+
+
+def apply(name, x):
+    """name(x) and its derivative: the formulas' functions."""
+    v = x.value
+    table = {
+        "sin": (math.sin, math.cos),
+        "cos": (math.cos, lambda t: -math.sin(t)),
+        "tan": (math.tan, lambda t: 1.0 / math.cos(t) ** 2),
+        "exp": (math.exp, math.exp),
+        "log": (lambda t: math.log(t) if t > 0 else (-math.inf if t == 0 else math.nan), lambda t: 1.0 / t),
+        "sqrt": (math.sqrt, lambda t: 0.5 / math.sqrt(t)),
+        "sinh": (math.sinh, math.cosh),
+        "cosh": (math.cosh, math.sinh),
+        "tanh": (math.tanh, lambda t: 1.0 - math.tanh(t) ** 2),
+        "asinh": (math.asinh, lambda t: 1.0 / math.sqrt(1.0 + t * t)),
+        "abs": (abs, lambda t: math.copysign(1.0, t) if t != 0 else 0.0),
+    }
+    if name not in table:
+        raise ValueError(f"unknown function {name!r}")
+    f, df = table[name]
+    return Dual(f(v), x.grad * df(v))
+
+
+def formula_value(text, env, n):
+    """A plant file's formula (or number) at env (name -> Dual or float)."""
+    if isinstance(text, (int, float)):
+        return Dual(text, np.zeros(n))
+    # The formulas' ^ is Python's ** (same precedence and associativity).
+    tree = ast.parse(str(text).replace("^", "**"), mode="eval")
+
+    def walk(node):
+        if isinstance(node, ast.Expression):
+            return walk(node.body)
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
+            return Dual(node.value, np.zeros(n))
+        if isinstance(node, ast.Name):
+            if node.id == "pi":
+                return Dual(math.pi, np.zeros(n))
+            if node.id not in env:
+                raise ValueError(f"unknown name {node.id!r} in {text!r}")
+            return Dual.lift(env[node.id], n)
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+            inner = walk(node.operand)
+            return -inner if isinstance(node.op, ast.USub) else inner
+        if isinstance(node, ast.BinOp):
+            a, b = walk(node.left), walk(node.right)
+            ops = {ast.Add: Dual.__add__, ast.Sub: Dual.__sub__, ast.Mult: Dual.__mul__,
+                   ast.Div: Dual.__truediv__, ast.Pow: Dual.__pow__}
+            for kind, op in ops.items():
+                if isinstance(node.op, kind):
+                    return op(a, b)
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and len(node.args) == 1:
+            return apply(node.func.id, walk(node.args[0]))
+        raise ValueError(f"{text!r} is not a formula of this tool")
+
+    return walk(tree)
+
+
+def file_plant_at(system, q):
+    """M(q), dM/dq_i (one matrix per i) and V, dV/dq of a plant file."""
+    plant = system["plant"]
+    n = len(plant["coordinates"])
+    env = dict(plant.get("parameters", {}))
+    env.update(system.get("params", {}))
+    for i, name in enumerate(plant["coordinates"]):
+        env[name] = Dual(q[i], np.eye(n)[i])
+    entries = [[formula_value(e, env, n) for e in row] for row in plant["energy"]["mass_matrix"]]
+    # The tool uses the upper triangle (the file's lower one must agree).
+    mass = np.array([[entries[min(i, j)][max(i, j)].value for j in range(n)] for i in range(n)])
+    mass_grad = [
+        np.array([[entries[min(i, j)][max(i, j)].grad[k] for j in range(n)] for i in range(n)])
+        for k in range(n)
+    ]
+    potential = formula_value(plant["energy"]["potential"], env, n)
+    return mass, mass_grad, potential.value, potential.grad
+
+
+def file_plant_energy(system, q, p):
+    """H, dH/dq and dH/dp of a plant file."""
+    mass, mass_grad, v, v_grad = file_plant_at(system, q)
+    velocity = np.linalg.solve(mass, p)
+    dh_dq = np.array([-0.5 * velocity @ dm @ velocity for dm in mass_grad]) + v_grad
+    return 0.5 * p @ velocity + v, dh_dq, velocity
+
+
 def plant_energy_gradient(system, q, p):
     """dH/dq and dH/dp of the pendulum or the double pendulum (docs/METHOD.md §1)."""
     params = system["params"]
+    if system["name"] == "file":
+        _, dh_dq, dh_dp = file_plant_energy(system, q, p)
+        return dh_dq, dh_dp
     if system["name"] == "pendulum":
         m, l, g = params["m"], params["l"], params["g"]
         return (np.array([m * g * l * np.sin(q[0])]), np.array([p[0] / (m * l * l)]))
@@ -74,6 +212,8 @@ def plant_energy_gradient(system, q, p):
 
 def plant_energy(system, q, p):
     params = system["params"]
+    if system["name"] == "file":
+        return file_plant_energy(system, q, p)[0]
     if system["name"] == "pendulum":
         m, l, g = params["m"], params["l"], params["g"]
         return 0.5 * p[0] ** 2 / (m * l * l) + m * g * l * (1.0 - np.cos(q[0]))
@@ -269,7 +409,7 @@ def main(argv):
         print(f"{argv[1]}: not a neural-ida-pbc version 1 file", file=sys.stderr)
         return 1
     name = doc.get("system", {}).get("name")
-    if name not in ("pendulum", "double_pendulum") + UNDERACTUATED:
+    if name not in ("pendulum", "double_pendulum", "file") + UNDERACTUATED:
         print(f"{argv[1]}: unknown system {name!r}", file=sys.stderr)
         return 1
     n, m = dimensions(doc)

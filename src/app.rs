@@ -10,7 +10,7 @@ use crate::state::{ExplorerState, Settings};
 use crate::status;
 #[cfg(target_arch = "wasm32")]
 use crate::web;
-use crate::{files, layout, lessons_panel};
+use crate::{files, layout, lessons_panel, plant_editor_panel};
 
 /// The eframe app: the state plus what drawing caches (textures).
 pub struct ExplorerApp {
@@ -66,6 +66,7 @@ impl ExplorerApp {
         let ctx = ui.ctx().clone();
         files::dialogs_ui(&ctx, &mut self.state);
         lessons_panel::teaching_windows_ui(&ctx, &mut self.state);
+        plant_editor_panel::plant_editor_ui(&ctx, &mut self.state);
         layout::root_ui(ui, &mut self.state, &mut self.views);
         self.state.session.meters.ui_ms = now.elapsed().as_secs_f64() * 1000.0;
         #[cfg(not(target_arch = "wasm32"))]

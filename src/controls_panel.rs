@@ -187,8 +187,20 @@ fn optimizer_ui(ui: &mut Ui, state: &mut ExplorerState) {
 
 fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.heading("System");
-    let current = state.settings.system.dof();
-    ui.horizontal(|ui| {
+    let is_file = state.settings.system.file_plant().is_some();
+    let current = if is_file {
+        0
+    } else {
+        state.settings.system.dof()
+    };
+    if let Some(plant) = state.settings.system.file_plant() {
+        ui.label(format!(
+            "Plant file: {} ({} coordinates)",
+            plant.name(),
+            plant.coordinates().len()
+        ));
+    }
+    ui.horizontal_wrapped(|ui| {
         if ui
             .selectable_label(current == 1, "Pendulum")
             .on_hover_text(
@@ -208,6 +220,32 @@ fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
             && current != 2
         {
             state.set_system(System::double_pendulum());
+        }
+        let triple = state
+            .settings
+            .system
+            .file_plant()
+            .is_some_and(|p| p.name() == "Triple pendulum");
+        if ui
+            .selectable_label(triple, "Triple pendulum")
+            .on_hover_text(
+                "Three links from plants/triple_pendulum.toml: state (q1, q2, q3, p1, p2, p3), six dimensions; the solved check samples Ω. Switching loads its default design and trains from the seed",
+            )
+            .clicked()
+            && !triple
+        {
+            if let Some(plant) = nidapbc_core::plant_file::shipped("triple_pendulum") {
+                state.use_plant(plant);
+            }
+        }
+        if ui
+            .button("Plant editor…")
+            .on_hover_text(
+                "Type a plant's inertia M(q), potential V(q), damping and domain (or load a plant file), check it as you type, and train on it",
+            )
+            .clicked()
+        {
+            state.open_plant_editor();
         }
     });
     ui.label("The paper's cases:").on_hover_text(
@@ -232,6 +270,11 @@ fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
         "Two degrees of freedom and one motor: the matching equations become PDEs (Method, section 9). Opens their own view; a button there brings you back here as you left it",
         " (this session pauses meanwhile)",
     );
+    size_ui(ui, state);
+}
+
+/// The networks' and point set's size: the shipped defaults or quick.
+fn size_ui(ui: &mut Ui, state: &mut ExplorerState) {
     let system = state.settings.system.clone();
     let current = TrainingSize::of(&system, &state.settings.config);
     let full = TrainConfig::for_optimizer(&system, state.settings.config.schedule.optimizer);
@@ -570,9 +613,28 @@ fn physical_ui(ui: &mut Ui, state: &mut ExplorerState) {
                 row(ui, "l2 (m)", LENGTH, &mut p.l2);
                 row(ui, "g (m/s²)", GRAVITY, &mut p.g);
             }
+            System::File { plant } => {
+                const PARAMETER: &str = "A parameter of the plant file: changes the formulas of M(q), V(q) or D where it appears. Training goes on from the current weights";
+                for (name, value) in plant.parameters().to_vec() {
+                    let mut edited = value;
+                    ui.label(&name).on_hover_text(PARAMETER);
+                    ui.add(DragValue::new(&mut edited).speed(0.01 * value.abs().max(0.1)))
+                        .on_hover_text(PARAMETER);
+                    ui.end_row();
+                    if edited != value {
+                        match plant.with_parameter(&name, edited) {
+                            Ok(changed) => **plant = changed,
+                            Err(e) => {
+                                ui.label(RichText::new(e.to_string()).color(ui.visuals().error_fg_color).small());
+                                ui.end_row();
+                            }
+                        }
+                    }
+                }
+            }
         }
         const FRICTION: &str = "D: the plant's natural friction at this joint, torque per unit of ∂H/∂p (the joint velocity), N·m·s. The controller u(x) accounts for it; the closed loop's damping is D + R2";
-        let damping = system.damping_mut();
+        let mut damping = system.damping().clone();
         for i in 0..n {
             ui.label(format!("D[{},{}]", i + 1, i + 1))
                 .on_hover_text(FRICTION);
@@ -583,6 +645,10 @@ fn physical_ui(ui: &mut Ui, state: &mut ExplorerState) {
             )
             .on_hover_text(FRICTION);
             ui.end_row();
+        }
+        if &damping != system.damping() {
+            // A diagonal D in [0, 10] is always symmetric PSD.
+            let _: Result<(), _> = system.set_damping(damping);
         }
     });
     if system != state.settings.system {

@@ -63,7 +63,9 @@ fn export(state: &mut ExplorerState) {
     }
 }
 
-fn open_picker(state: &mut ExplorerState) {
+/// Asks for a file (the browser's picker, a path natively): weights or a
+/// plant file, which arrive through the inbox.
+pub(crate) fn open_picker(state: &mut ExplorerState) {
     #[cfg(target_arch = "wasm32")]
     if let Err(e) = super::web::pick_file(state.session.inbox.clone()) {
         state.notice(Level::Error, format!("Could not open the file picker: {e}"));

@@ -72,7 +72,33 @@ fn choices_ui(ui: &mut Ui, state: &mut ExplorerState) {
         if chosen != state.settings.map_kind {
             state.set_map_kind(chosen);
         }
-        if n > 1 {
+        if n > 2 || (n == 2 && state.settings.system.file_plant().is_some()) {
+            // Any two of the 2n state coordinates, the others at x*.
+            let names = state.settings.system.coordinate_names();
+            let label = |i: usize| {
+                if i < n {
+                    names[i].clone()
+                } else {
+                    format!("p_{}", names[i - n])
+                }
+            };
+            let (mut x, mut y) = state.settings.slice.axes(n);
+            for (id, axis) in [("slice_x", &mut x), ("slice_y", &mut y)] {
+                egui::ComboBox::from_id_salt(id)
+                    .selected_text(label(*axis))
+                    .width(70.0)
+                    .show_ui(ui, |ui| {
+                        for i in 0..2 * n {
+                            ui.selectable_value(axis, i, label(i));
+                        }
+                    })
+                    .response
+                    .on_hover_text("The map's axes: any two state coordinates; the others are held at x*");
+            }
+            if x != y {
+                state.set_slice(Slice::Axes(x, y));
+            }
+        } else if n > 1 {
             let mut chosen = state.settings.slice;
             egui::ComboBox::from_id_salt("slice")
                 .selected_text(chosen.label())

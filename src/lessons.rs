@@ -4,6 +4,8 @@
 //! state's actions, `lessons_panel` draws it, `share` makes it a link.
 
 use nidapbc_core::design::Design;
+use nidapbc_core::plant::System;
+use nidapbc_core::plant_file::FilePlant;
 
 use super::presets::{Preset, PRESETS};
 use nidapbc_session::slice::{MapKind, Slice};
@@ -71,17 +73,32 @@ pub struct Lesson {
     pub change: DesignChange,
     pub slice: Slice,
     pub map_kind: MapKind,
+    /// A plant file the lesson trains instead of the preset's plant (and
+    /// opens in the plant editor).
+    pub plant: Option<&'static str>,
 }
 
 impl Lesson {
+    /// The lesson's own plant, if it has one.
+    pub fn plant_system(&self) -> Option<System> {
+        let plant = FilePlant::from_toml(self.plant?).ok()?;
+        System::from_file(plant).ok()
+    }
+
     /// The design the lesson asks for.
     pub fn design(&self) -> Design {
-        let (_, design, _) = self.preset.settings();
+        let design = match self.plant_system() {
+            Some(system) => Design::default_for(&system),
+            None => self.preset.settings().1,
+        };
         self.change.applied_to(&design)
     }
 
     /// What the lesson loads, in words.
     pub fn loads(&self) -> String {
+        if let Some(system) = self.plant_system() {
+            return format!("the plant file \"{}\" in the plant editor", system.title());
+        }
         let change = self.change.describe();
         if change.is_empty() {
             self.preset.label.to_string()
@@ -97,7 +114,7 @@ const DOUBLE_PENDULUM_J1_ONE: Preset = PRESETS[3];
 
 /// The lessons in order. Text in the proportional font's glyphs (a test
 /// checks): `^T` and `^-1` rather than superscripts it lacks.
-pub const LESSONS: [Lesson; 7] = [
+pub const LESSONS: [Lesson; 8] = [
     Lesson {
         title: "The neural controller against the baseline",
         caption: "The paper's first case: a pendulum to be held sideways at q* = π/2 (90°), with J1 = −0.5. \
@@ -114,6 +131,7 @@ pub const LESSONS: [Lesson; 7] = [
         change: DesignChange::NONE,
         slice: Slice::Q1Q2,
         map_kind: MapKind::Energy,
+        plant: None,
     },
     Lesson {
         title: "What J1 does to the kinetic energy",
@@ -131,6 +149,7 @@ pub const LESSONS: [Lesson; 7] = [
         change: DesignChange::NONE,
         slice: Slice::Q1Q2,
         map_kind: MapKind::Energy,
+        plant: None,
     },
     Lesson {
         title: "A c the design cannot reach",
@@ -151,6 +170,7 @@ pub const LESSONS: [Lesson; 7] = [
         },
         slice: Slice::Q1Q2,
         map_kind: MapKind::Lyapunov,
+        plant: None,
     },
     Lesson {
         title: "A singular I + J1 is refused",
@@ -169,6 +189,7 @@ pub const LESSONS: [Lesson; 7] = [
         },
         slice: Slice::Q1Q2,
         map_kind: MapKind::Energy,
+        plant: None,
     },
     Lesson {
         title: "The double pendulum's energy slices",
@@ -185,6 +206,7 @@ pub const LESSONS: [Lesson; 7] = [
         change: DesignChange::NONE,
         slice: Slice::Q1P1,
         map_kind: MapKind::Energy,
+        plant: None,
     },
     Lesson {
         title: "A J1 the matching equation cannot solve",
@@ -203,6 +225,7 @@ pub const LESSONS: [Lesson; 7] = [
         },
         slice: Slice::Q1P1,
         map_kind: MapKind::Matching,
+        plant: None,
     },
     Lesson {
         title: "How far does it reach? Basins and the region H_d proves",
@@ -212,6 +235,26 @@ pub const LESSONS: [Lesson; 7] = [
         change: DesignChange::NONE,
         slice: Slice::Q1Q2,
         map_kind: MapKind::Basin,
+        plant: None,
+    },
+    Lesson {
+        title: "A plant of your own: a pendulum on a torsion spring",
+        caption: "Any mechanical plant is three things: its inertia M(q), its potential energy V(q) and \
+            where the motors act. The plant editor takes them as formulas. This lesson's plant is the \
+            pendulum of lesson 1 with a torsion spring at the pivot: the same M = m l^2, and a potential \
+            with a second term, k/2 (q - q0)^2, the spring's energy. Held at q* = π/2 the motor now fights \
+            gravity and the spring. Nothing else changes: the method reads M and V, and the network \
+            learns H_a for this plant.",
+        look_at: "The plant editor (the window with the formulas): the potential has the spring term; k and \
+            q0 are parameters like m, l and g. Break a formula (delete a parenthesis, type a name that is \
+            not a parameter) and the error appears under it, with its column; Use this plant stays off \
+            until it is fixed. Drag k: training goes on from the current weights. The closed loop and the \
+            solved check work as for the paper's pendulum.",
+        preset: PENDULUM_J1_NEG_HALF,
+        change: DesignChange::NONE,
+        slice: Slice::Q1Q2,
+        map_kind: MapKind::Energy,
+        plant: Some(include_str!("../plants/torsion_pendulum.toml")),
     },
 ];
 

@@ -28,6 +28,8 @@ pub mod method_window;
 pub mod mode;
 pub mod notices;
 pub mod pendulum_panel;
+pub mod plant_draft;
+pub mod plant_editor_panel;
 pub mod presets;
 pub mod region_contour;
 pub mod share;

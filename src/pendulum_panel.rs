@@ -9,6 +9,7 @@ use super::animation::{Run, Sample};
 use super::state::ExplorerState;
 use super::widgets::outline_plot;
 use nidapbc_core::plant::System;
+use nidapbc_core::plant_file::DrawingKind;
 
 const NEURAL_COLOR: Color32 = Color32::from_rgb(255, 110, 80);
 const BASELINE_COLOR: Color32 = Color32::from_rgb(140, 180, 255);
@@ -221,22 +222,68 @@ pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
     }
 }
 
+/// How a plant is drawn: a chain of links (lengths; absolute or relative
+/// angles), or one bar per coordinate.
+enum Shape {
+    Chain { links: Vec<f64>, relative: bool },
+    Bars,
+}
+
+impl Shape {
+    fn of(system: &System) -> Self {
+        match system {
+            System::Pendulum(p) => Shape::Chain {
+                links: vec![p.l],
+                relative: false,
+            },
+            System::DoublePendulum(p) => Shape::Chain {
+                links: vec![p.l1, p.l2],
+                relative: false,
+            },
+            System::File { plant } => match plant.drawing() {
+                (DrawingKind::AbsoluteChain, links) => Shape::Chain {
+                    links: links.to_vec(),
+                    relative: false,
+                },
+                (DrawingKind::RelativeChain, links) => Shape::Chain {
+                    links: links.to_vec(),
+                    relative: true,
+                },
+                (DrawingKind::Bars, _) => Shape::Bars,
+            },
+        }
+    }
+
+    /// Absolute angle of each link (0 hanging down).
+    fn absolute_angles(relative: bool, q: &[f64]) -> Vec<f64> {
+        let mut total = 0.0;
+        q.iter()
+            .map(|angle| {
+                total = if relative { total + angle } else { *angle };
+                total
+            })
+            .collect()
+    }
+}
+
 /// Where the pivot is and how many pixels a metre is.
 struct Geometry {
     pivot: Pos2,
     scale: f32,
+    rect: Rect,
 }
 
 impl Geometry {
     fn new(rect: Rect, system: &System) -> Self {
-        let reach: f64 = match system {
-            System::Pendulum(p) => p.l,
-            System::DoublePendulum(p) => p.l1 + p.l2,
+        let reach: f64 = match Shape::of(system) {
+            Shape::Chain { links, .. } => links.iter().map(|l| l.abs()).sum(),
+            Shape::Bars => 1.0,
         };
         let radius = 0.42 * rect.width().min(rect.height());
         Self {
             pivot: rect.center(),
             scale: radius / reach.max(1e-6) as f32,
+            rect,
         }
     }
 
@@ -247,24 +294,77 @@ impl Geometry {
         from + Vec2::new(s * q.sin() as f32, s * q.cos() as f32)
     }
 
+    /// The joints of a chain, pivot first.
+    fn joints(&self, links: &[f64], relative: bool, q: &[f64]) -> Vec<Pos2> {
+        let mut joints = vec![self.pivot];
+        for (l, angle) in links.iter().zip(Shape::absolute_angles(relative, q)) {
+            let from = *joints.last().unwrap_or(&self.pivot);
+            joints.push(self.link_end(from, *l, angle));
+        }
+        joints
+    }
+
+    /// Bar `i` of `n`: its track (left to right) across the rect.
+    fn bar_track(&self, i: usize, n: usize) -> (Pos2, Pos2) {
+        let inner = self.rect.shrink(24.0);
+        let y = inner.top() + inner.height() * (i as f32 + 0.5) / n.max(1) as f32;
+        (Pos2::new(inner.left(), y), Pos2::new(inner.right(), y))
+    }
+
     fn set_from_pointer(&self, x: &mut [f64], pointer: Pos2, system: &System) {
         let angle = |from: Pos2| {
             let d = pointer - from;
             (d.x as f64).atan2(d.y as f64)
         };
-        match system {
-            System::Pendulum(_) => x[0] = angle(self.pivot),
-            System::DoublePendulum(p) => {
-                let elbow = self.link_end(self.pivot, p.l1, x[0]);
-                let from_pivot = (pointer - self.pivot).length() / self.scale;
-                if (from_pivot as f64) < 0.8 * p.l1 {
-                    x[0] = angle(self.pivot);
+        let n = system.dof();
+        match Shape::of(system) {
+            Shape::Chain { links, relative } => {
+                // The link nearest the pointer turns to point at it.
+                let joints = self.joints(&links, relative, &x[..n]);
+                let nearest = (0..links.len())
+                    .min_by(|&a, &b| {
+                        let distance =
+                            |k: usize| segment_distance(pointer, joints[k], joints[k + 1]);
+                        distance(a).total_cmp(&distance(b))
+                    })
+                    .unwrap_or(0);
+                let absolute = angle(joints[nearest]);
+                x[nearest] = if relative && nearest > 0 {
+                    absolute
+                        - Shape::absolute_angles(true, &x[..nearest])
+                            .last()
+                            .copied()
+                            .unwrap_or(0.0)
                 } else {
-                    x[1] = angle(elbow);
+                    absolute
+                };
+            }
+            Shape::Bars => {
+                let (lower, upper) = system
+                    .file_plant()
+                    .map(|plant| plant.q_range())
+                    .unwrap_or((&[], &[]));
+                let nearest = (0..n)
+                    .min_by(|&a, &b| {
+                        let distance = |k: usize| (self.bar_track(k, n).0.y - pointer.y).abs();
+                        distance(a).total_cmp(&distance(b))
+                    })
+                    .unwrap_or(0);
+                let (left, right) = self.bar_track(nearest, n);
+                let t = ((pointer.x - left.x) / (right.x - left.x).max(1.0)).clamp(0.0, 1.0);
+                if let (Some(lo), Some(hi)) = (lower.get(nearest), upper.get(nearest)) {
+                    x[nearest] = lo + f64::from(t) * (hi - lo);
                 }
             }
         }
     }
+}
+
+/// Distance from `p` to the segment `a b`.
+fn segment_distance(p: Pos2, a: Pos2, b: Pos2) -> f32 {
+    let ab = b - a;
+    let t = ((p - a).dot(ab) / ab.length_sq().max(1e-6)).clamp(0.0, 1.0);
+    (p - (a + ab * t)).length()
 }
 
 fn draw_pendulum(
@@ -278,15 +378,14 @@ fn draw_pendulum(
     let width = if ghost { 1.5 } else { 4.0 };
     let stroke = Stroke::new(width, color);
     let bob = if ghost { 5.0 } else { 10.0 };
-    let mut joints = vec![g.pivot];
-    match system {
-        System::Pendulum(p) => joints.push(g.link_end(g.pivot, p.l, q[0])),
-        System::DoublePendulum(p) => {
-            let elbow = g.link_end(g.pivot, p.l1, q[0]);
-            joints.push(elbow);
-            joints.push(g.link_end(elbow, p.l2, q[1]));
+    let (links, relative) = match Shape::of(system) {
+        Shape::Chain { links, relative } => (links, relative),
+        Shape::Bars => {
+            draw_bars(painter, g, system, q, color, ghost);
+            return;
         }
-    }
+    };
+    let joints = g.joints(&links, relative, q);
     for pair in joints.windows(2) {
         painter.line_segment([pair[0], pair[1]], stroke);
     }
@@ -298,6 +397,45 @@ fn draw_pendulum(
         }
     }
     painter.circle_filled(g.pivot, 3.0, Color32::from_gray(200));
+}
+
+/// A plant with no chain to draw: one track per coordinate over Ω's range,
+/// a marker at `q_i`.
+fn draw_bars(
+    painter: &Painter,
+    g: &Geometry,
+    system: &System,
+    q: &[f64],
+    color: Color32,
+    ghost: bool,
+) {
+    let n = system.dof();
+    let names = system.coordinate_names();
+    let (lower, upper) = system
+        .file_plant()
+        .map(|plant| plant.q_range())
+        .unwrap_or((&[], &[]));
+    for i in 0..n {
+        let (left, right) = g.bar_track(i, n);
+        let (Some(lo), Some(hi)) = (lower.get(i), upper.get(i)) else {
+            continue;
+        };
+        let t = ((q[i] - lo) / (hi - lo)).clamp(-0.05, 1.05) as f32;
+        let at = left + (right - left) * t;
+        if ghost {
+            painter.line_segment([left, right], Stroke::new(1.0, Color32::from_gray(70)));
+            painter.text(
+                left - Vec2::new(0.0, 12.0),
+                egui::Align2::LEFT_BOTTOM,
+                &names[i],
+                egui::FontId::proportional(12.0),
+                Color32::from_gray(150),
+            );
+            painter.circle_stroke(at, 5.0, Stroke::new(1.5, color));
+        } else {
+            painter.circle_filled(at, 8.0, color);
+        }
+    }
 }
 
 fn format_vector(v: &[f64]) -> String {

@@ -1,4 +1,5 @@
-//! The design as a shareable URL fragment (`#design=…`): system, design and
+//! The design as a shareable URL fragment (`#design=…`): system (a plant
+//! file's whole description: its formulas and parameters), design and
 //! the training choices that make a run reproducible (points, seed, rate);
 //! and a guided lesson as one (`#lesson=N`, see `lessons`).
 
@@ -9,7 +10,7 @@ use nidapbc_core::limits;
 use nidapbc_core::plant::System;
 
 use super::lessons::LESSONS;
-use super::state::{default_initial_state, Settings};
+use super::state::{default_initial_state, same_plant_kind, Settings};
 
 /// Whether every matrix in `value` (nalgebra writes `[entries, rows,
 /// columns]`) has as many entries as rows × columns. Checked before
@@ -61,7 +62,7 @@ impl SharedDesign {
 
     /// Writes these choices into `settings` (other settings unchanged).
     pub fn apply_to(&self, settings: &mut Settings) {
-        if self.system.dof() != settings.system.dof() {
+        if !same_plant_kind(&self.system, &settings.system) {
             *settings = Settings {
                 running: settings.running,
                 ..Settings::for_system(self.system.clone())
@@ -346,6 +347,30 @@ mod tests {
         let fragment = shared.to_fragment();
         let back = SharedDesign::from_fragment(&format!("#{fragment}"));
         assert_eq!(back, Ok(Some(shared)));
+    }
+
+    /// A plant typed in the editor travels in the link: its formulas and
+    /// parameters, and the link's plant applies with its own q* and Ω.
+    #[test]
+    fn a_plant_file_travels_in_the_link() {
+        let text = include_str!("../plants/triple_pendulum.toml").replace("m3 = 1.0", "m3 = 0.5");
+        let plant = nidapbc_core::plant_file::FilePlant::from_toml(&text).expect("valid");
+        let system = System::from_file(plant).expect("fully actuated");
+        let settings = Settings::for_system(system.clone());
+        let shared = SharedDesign::from_settings(&settings);
+        let back = SharedDesign::from_fragment(&shared.to_fragment())
+            .expect("reads")
+            .expect("a design");
+        assert_eq!(back.system, system, "the same plant, m3 = 0.5 included");
+        let mut target = Settings::for_system(System::pendulum());
+        back.apply_to(&mut target);
+        assert_eq!(target.system, system, "applied");
+        assert_eq!(target.design.dof(), 3, "with its three coordinates");
+        assert_eq!(target.initial_state.len(), 6, "and a state of six");
+        // A broken formula in a link is refused with the key named.
+        let fragment = shared.to_fragment().replace("m3%2Al3%5E2", "m3%2Al3%5E");
+        let error = SharedDesign::from_fragment(&fragment).expect_err("refused");
+        assert!(error.contains("mass_matrix"), "{error}");
     }
 
     /// Sizes whose product overflows are refused before nalgebra reads

@@ -15,6 +15,7 @@ use web_time::{Duration, Instant};
 use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
+use nidapbc_core::plant_file::{shipped, FilePlant};
 use nidapbc_core::train::config::{Optimizer, TrainConfig};
 use nidapbc_core::weights;
 use nidapbc_session::engine::Engine;
@@ -163,6 +164,8 @@ pub struct Session {
     pub mode: ActiveMode,
     /// How the layout arranged the panels in the last frame.
     pub arrangement: Arrangement,
+    /// The plant editor's fields, while it is open.
+    pub plant_editor: Option<crate::plant_draft::PlantDraft>,
 }
 
 /// A design change, timed: from the change to the first passing live check
@@ -527,7 +530,7 @@ impl ExplorerState {
 
     /// Applies edited physical parameters: warm from the current weights.
     pub fn set_system(&mut self, system: System) {
-        let same_kind = system.dof() == self.settings.system.dof();
+        let same_kind = same_plant_kind(&system, &self.settings.system);
         if !same_kind {
             self.settings = Settings {
                 running: self.settings.running,
@@ -757,11 +760,65 @@ impl ExplorerState {
         }
     }
 
-    /// Takes files that arrived asynchronously and imports them.
+    /// Opens the plant editor on the current plant (a plant file's own
+    /// fields; the paper's plants as their shipped files).
+    pub fn open_plant_editor(&mut self) {
+        let file = match &self.settings.system {
+            System::File { plant } => Some(plant.file().clone()),
+            System::Pendulum(_) => shipped("pendulum").map(|p| p.file().clone()),
+            System::DoublePendulum(_) => shipped("double_pendulum").map(|p| p.file().clone()),
+        };
+        if let Some(file) = file {
+            self.session.plant_editor = Some(crate::plant_draft::PlantDraft::of(&file));
+        }
+    }
+
+    /// Trains on a plant file's plant (fully actuated), from the seed with
+    /// its own `q*`, `Ω` and the default design.
+    pub fn use_plant(&mut self, plant: FilePlant) {
+        let name = plant.name().to_owned();
+        match System::from_file(plant) {
+            Ok(system) => {
+                self.set_system(system);
+                self.notice(Level::Info, format!("Plant: {name}"));
+            }
+            Err(e) => self.notice(Level::Error, e.to_string()),
+        }
+    }
+
+    /// A plant file's text (a `.toml` dropped or picked): into the editor,
+    /// which opens; a bad file is refused with its message, nothing else
+    /// changes.
+    pub fn receive_plant_file(&mut self, name: &str, text: &str) -> Result<(), String> {
+        match FilePlant::from_toml(text) {
+            Ok(plant) => {
+                self.session.plant_editor = Some(crate::plant_draft::PlantDraft::of(plant.file()));
+                self.notice(
+                    Level::Info,
+                    format!(
+                        "Read the plant {} from {name}: check it in the plant editor, then use it",
+                        plant.name()
+                    ),
+                );
+                Ok(())
+            }
+            Err(e) => {
+                let text = format!("Could not read the plant file {name}: {e}. Nothing changed.");
+                self.notice(Level::Error, text.clone());
+                Err(text)
+            }
+        }
+    }
+
+    /// Takes files that arrived asynchronously and imports them (a plant
+    /// file goes to the plant editor, anything else is a weights file).
     pub fn drain_inbox(&mut self) {
         let files: Vec<IncomingFile> = self.session.inbox.borrow_mut().drain(..).collect();
         for file in files {
             match file.contents {
+                Ok(text) if is_plant_file(&file.name, &text) => {
+                    let _: Result<(), String> = self.receive_plant_file(&file.name, &text);
+                }
                 Ok(text) => {
                     // It reports its own outcome as a notice.
                     let _: Result<(), String> = self.import_weights(&file.name, &text);
@@ -942,7 +999,18 @@ impl ExplorerState {
         let Some(lesson) = crate::lessons::LESSONS.get(index) else {
             return;
         };
-        self.load_preset(&lesson.preset);
+        match lesson.plant_system() {
+            Some(system) => {
+                // Its own plant, from the seed, shown in the plant editor.
+                self.load_preset(&lesson.preset);
+                if let Some(plant) = system.file_plant() {
+                    self.session.plant_editor =
+                        Some(crate::plant_draft::PlantDraft::of(plant.file()));
+                }
+                self.set_system(system);
+            }
+            None => self.load_preset(&lesson.preset),
+        }
         let design = lesson.design();
         if design != self.settings.design {
             self.set_design(design);
@@ -965,5 +1033,30 @@ fn hardware_concurrency() -> u32 {
     #[cfg(not(target_arch = "wasm32"))]
     {
         1
+    }
+}
+
+/// Whether `name`/`text` is a plant file (TOML) rather than a weights file
+/// (JSON).
+fn is_plant_file(name: &str, text: &str) -> bool {
+    name.to_ascii_lowercase().ends_with(".toml")
+        || (!text.trim_start().starts_with('{') && text.contains("[energy]"))
+}
+
+/// Whether a change from `old` to `new` keeps the design and the weights
+/// (a parameter or the damping changed): the same plant with other
+/// numbers. Another plant, or a file with other coordinates or another
+/// domain, starts from its own defaults.
+pub(crate) fn same_plant_kind(new: &System, old: &System) -> bool {
+    match (new, old) {
+        (System::File { plant: a }, System::File { plant: b }) => {
+            a.name() == b.name()
+                && a.coordinates() == b.coordinates()
+                && a.q_star() == b.q_star()
+                && a.q_range() == b.q_range()
+                && a.p_max() == b.p_max()
+        }
+        (System::File { .. }, _) | (_, System::File { .. }) => false,
+        _ => new.dof() == old.dof(),
     }
 }

@@ -128,7 +128,7 @@ pub fn pick_file(inbox: Inbox) -> Result<(), String> {
         .dyn_into()
         .map_err(|_| "not an input".to_string())?;
     input.set_type("file");
-    input.set_accept(".json,application/json");
+    input.set_accept(".json,.toml,application/json");
     let picked = input.clone();
     let on_change = Closure::once(move || {
         let Some(file) = picked.files().and_then(|files| files.get(0)) else {

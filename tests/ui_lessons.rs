@@ -151,14 +151,36 @@ fn the_lessons_walk_through_with_next_and_back() {
     assert_j1_diagonal(&harness, &[1.0]);
     assert_eq!(settings(&harness).map_kind, MapKind::Basin);
 
-    // The last lesson has no next; Back goes to lesson 6 again.
+    // 8: a plant of one's own: the torsion-spring pendulum, a plant file,
+    // in the plant editor; it trains.
+    click(&mut harness, "Next");
+    assert_lesson_shown(&harness, 8);
+    let plant = settings(&harness)
+        .system
+        .file_plant()
+        .cloned()
+        .expect("the lesson's plant is a plant file");
+    assert_eq!(plant.name(), "Pendulum on a torsion spring");
+    assert!(
+        trainer(&harness).system().file_plant().is_some(),
+        "the trainer trains the plant file"
+    );
+    assert!(
+        harness.state().state.session.plant_editor.is_some(),
+        "the plant editor is open"
+    );
+    assert!(harness.query_by_label("Plant editor").is_some());
+    assert!(harness.query_by_label_contains("Valid: n = 1").is_some());
+    assert_training_reduces_the_loss(&mut harness, "lesson 8");
+
+    // The last lesson has no next; Back goes to lesson 7 again.
     let last = settings(&harness);
     click(&mut harness, "Next");
-    assert_lesson_shown(&harness, 7);
+    assert_lesson_shown(&harness, 8);
     assert_eq!(settings(&harness).design, last.design);
     click(&mut harness, "Back");
-    assert_lesson_shown(&harness, 6);
-    assert_j1_diagonal(&harness, &[-0.5, 1.0]);
+    assert_lesson_shown(&harness, 7);
+    assert_j1_diagonal(&harness, &[1.0]);
 }
 
 /// `#lesson=N` → lesson index → the settings the walk with Next reaches.

@@ -277,12 +277,22 @@ try {
   );
   const restartedFrom = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
   await page.evaluate(() => window.wasmBindings.set_training(true));
-  await page.waitForTimeout(4000);
+  // The model here is the solved double pendulum, which goes on with
+  // Gauss-Newton iterations (about a second each in wasm) at a quarter of
+  // the pace: wait for three of them rather than a fixed time.
+  const tRestart = Date.now();
+  await page
+    .waitForFunction(
+      (from) => JSON.parse(window.wasmBindings.status()).steps >= from + 3,
+      restartedFrom.steps,
+      { timeout: 60_000, polling: 250 },
+    )
+    .catch(() => {});
   const restarted = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
   check(
     'the new worker trains on',
-    restarted.training_on === 'worker' && restarted.steps > restartedFrom.steps + 10,
-    `${restartedFrom.steps} -> ${restarted.steps} steps`,
+    restarted.training_on === 'worker' && restarted.steps >= restartedFrom.steps + 3,
+    `${restartedFrom.steps} -> ${restarted.steps} steps in ${((Date.now() - tRestart) / 1000).toFixed(1)} s`,
   );
 
   // Lesson 7 (a link): the basins map and the region estimate, computed in

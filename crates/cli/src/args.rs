@@ -8,7 +8,8 @@ use std::path::PathBuf;
 
 use nidapbc_core::design::{Design, ResidualPoints};
 use nidapbc_core::limits;
-use nidapbc_core::plant::System;
+use nidapbc_core::plant::{MechanicalSystem, System};
+use nidapbc_core::plant_file::{shipped, FilePlant};
 use nidapbc_core::train::config::{Optimizer, Schedule, TrainConfig};
 use nidapbc_core::under::plant::UnderPlant;
 
@@ -16,6 +17,8 @@ use nidapbc_core::under::plant::UnderPlant;
 pub enum SystemArg {
     Pendulum,
     DoublePendulum,
+    /// plants/triple_pendulum.toml: three links, fully actuated (n = 3).
+    TriplePendulum,
     /// Underactuated (docs/METHOD.md §9): the inertia-wheel pendulum.
     InertiaWheel,
     /// Underactuated (docs/METHOD.md §9): the ball and beam.
@@ -28,6 +31,9 @@ impl SystemArg {
         match self {
             SystemArg::Pendulum => Some(System::pendulum()),
             SystemArg::DoublePendulum => Some(System::double_pendulum()),
+            SystemArg::TriplePendulum => {
+                shipped("triple_pendulum").and_then(|plant| System::from_file(plant).ok())
+            }
             SystemArg::InertiaWheel | SystemArg::BallBeam => None,
         }
     }
@@ -36,16 +42,81 @@ impl SystemArg {
         match self {
             SystemArg::InertiaWheel => Some(UnderPlant::inertia_wheel()),
             SystemArg::BallBeam => Some(UnderPlant::ball_beam()),
-            SystemArg::Pendulum | SystemArg::DoublePendulum => None,
+            SystemArg::Pendulum | SystemArg::DoublePendulum | SystemArg::TriplePendulum => None,
         }
     }
     /// The paper's plant; an underactuated one is refused with its reason.
     pub fn system(self) -> Result<System> {
         self.fully_actuated().ok_or_else(|| {
             anyhow::anyhow!(
-                "this command covers the paper's fully actuated plants (pendulum, double-pendulum)"
+                "this command covers the fully actuated plants (pendulum, double-pendulum, triple-pendulum)"
             )
         })
+    }
+}
+
+/// The plant a training run is for.
+pub enum PlantChoice {
+    Full(System),
+    Under(UnderPlant),
+}
+
+/// Reads a plant file (TOML), every problem named with the path.
+pub fn read_plant_file(path: &std::path::Path) -> Result<FilePlant> {
+    let size = std::fs::metadata(path)
+        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?
+        .len();
+    if size > limits::MAX_PLANT_FILE_BYTES as u64 {
+        bail!(
+            "{}: {size} bytes; a plant file may have at most {} bytes",
+            path.display(),
+            limits::MAX_PLANT_FILE_BYTES
+        );
+    }
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+    FilePlant::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+/// `name=value` of `--param`.
+pub fn parse_param(text: &str) -> Result<(&str, f64)> {
+    let (name, value) = text
+        .split_once('=')
+        .ok_or_else(|| anyhow::anyhow!("--param {text}: expected NAME=VALUE"))?;
+    let value: f64 = value
+        .trim()
+        .parse()
+        .map_err(|_| anyhow::anyhow!("--param {text}: {value} is not a number"))?;
+    Ok((name.trim(), value))
+}
+
+impl TrainArgs {
+    /// The plant of the run: `--plant FILE` (with `--param`s applied), or
+    /// the `--system` shorthand.
+    pub fn plant(&self) -> Result<PlantChoice> {
+        let Some(path) = &self.plant else {
+            return Ok(match self.system.underactuated() {
+                Some(plant) => PlantChoice::Under(plant),
+                None => PlantChoice::Full(self.system.system()?),
+            });
+        };
+        let mut plant = read_plant_file(path)?;
+        for text in &self.params {
+            let (name, value) = parse_param(text)?;
+            plant = plant
+                .with_parameter(name, value)
+                .map_err(|e| anyhow::anyhow!("--param {text}: {e}"))?;
+        }
+        if plant.is_underactuated() {
+            bail!(
+                "{}: {} is underactuated (G has {} column for {} coordinates); underactuated plant files are not trained yet: the inertia wheel and the ball and beam are (--system inertia-wheel, ball-beam)",
+                path.display(),
+                plant.name(),
+                plant.input_count(),
+                plant.dof()
+            );
+        }
+        Ok(PlantChoice::Full(System::from_file(plant)?))
     }
 }
 
@@ -76,9 +147,14 @@ pub enum OptimizerArg {
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
-    /// The plant.
+    /// The plant, by the name of a shipped file (plants/).
     #[arg(long, value_enum, default_value = "pendulum")]
     pub system: SystemArg,
+    /// A plant file (TOML: coordinates, parameters, M(q), V(q), D, G, q*,
+    /// Ω; see plants/ and docs/METHOD.md): trains that plant instead of
+    /// --system.
+    #[arg(long, value_name = "FILE")]
+    pub plant: Option<PathBuf>,
     /// M_d of the inertia-wheel pendulum, a1,a2,a3 for [[a1, a2], [a2, a3]]
     /// (default: the paper's 1,-1.5,6; needs a1 > 0, a1·a3 > a2², a1 + a2 < 0).
     #[arg(long, allow_hyphen_values = true, value_delimiter = ',')]
@@ -243,13 +319,19 @@ fn apply_optimizer_args(args: &TrainArgs, schedule: &mut Schedule) {
 
 /// The design and training configuration the arguments describe.
 pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)> {
-    let system = args.system.system()?;
+    let system = match args.plant()? {
+        PlantChoice::Full(system) => system,
+        PlantChoice::Under(_) => args.system.system()?,
+    };
     for (given, flag) in [
         (args.m_d.is_some(), "--m-d"),
         (args.baseline_gain.is_some(), "--baseline-gain"),
         (args.learn_inertia, "--learn-inertia"),
         (args.m_d11.is_some(), "--m-d11"),
-        (!args.params.is_empty(), "--param"),
+        (
+            !args.params.is_empty() && system.file_plant().is_none(),
+            "--param",
+        ),
     ] {
         if given {
             bail!("{flag} applies to the underactuated plants (inertia-wheel, ball-beam) only");

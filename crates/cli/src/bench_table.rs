@@ -4,7 +4,7 @@
 
 use nidapbc_core::bench::{
     closed_loop_benchmark, control_benchmark, forward_benchmark, gauss_newton_benchmark,
-    solve_benchmark, step_benchmark, BenchKind, BenchRow, SOLVE_CAP_S,
+    plant_benchmark, solve_benchmark, step_benchmark, BenchKind, BenchRow, SOLVE_CAP_S,
 };
 use nidapbc_core::plant::System;
 use nidapbc_core::solve::CheckCadence;
@@ -197,6 +197,13 @@ pub fn run(options: &BenchOptions) {
 fn micro_benchmarks(quick: bool, emit: &mut dyn FnMut(BenchRow)) {
     let budget_s = if quick { 0.6 } else { 2.0 };
     let systems = [System::pendulum(), System::double_pendulum()];
+    // The same two plants from their files (plants/), for the rows that
+    // compare the file path with the hand-written code.
+    let files: Vec<System> = ["pendulum", "double_pendulum"]
+        .into_iter()
+        .filter_map(nidapbc_core::plant_file::shipped)
+        .filter_map(|plant| System::from_file(plant).ok())
+        .collect();
     let sizes = [256, 1024, 4096];
     for system in &systems {
         for &points in &sizes {
@@ -217,13 +224,18 @@ fn micro_benchmarks(quick: bool, emit: &mut dyn FnMut(BenchRow)) {
             emit(forward_benchmark(system, points, repeats));
         }
     }
-    for system in &systems {
+    for system in systems.iter().chain(&files) {
         let probe = control_benchmark(system, 10);
         let repeats = repeats_for(probe.ms_per_step.unwrap_or(1.0) * 1e-3, budget_s / 2.0);
         emit(control_benchmark(system, repeats));
     }
-    for system in &systems {
+    for system in systems.iter().chain(&files) {
         for row in closed_loop_benchmark(system, 64, if quick { 20 } else { 60 }) {
+            emit(row);
+        }
+    }
+    for system in systems.iter().chain(&files) {
+        for row in plant_benchmark(system, if quick { 2_000 } else { 20_000 }) {
             emit(row);
         }
     }
@@ -305,7 +317,7 @@ fn step_ratio(rows: &[BenchRow], system: &str) -> Option<f64> {
 
 fn print_header() {
     println!(
-        "{:<8} {:<16} {:<15} {:>6} {:>7} {:>10} {:>9} {:>9} {:>8} {:>7} {:>8}",
+        "{:<8} {:<22} {:<18} {:>6} {:>7} {:>10} {:>9} {:>9} {:>8} {:>7} {:>8}",
         "bench",
         "system",
         "case",
@@ -368,6 +380,7 @@ fn print_row(row: &BenchRow, peak: Option<&PeakEstimate>) {
         BenchKind::Solve => "solve",
         BenchKind::GaussNewton => "gn",
         BenchKind::ClosedLoop => "sim",
+        BenchKind::Plant => "plant",
     };
     let percent = match (row.gflops, peak) {
         (Some(g), Some(p)) => {
@@ -377,11 +390,11 @@ fn print_row(row: &BenchRow, peak: Option<&PeakEstimate>) {
     };
     let case = match (row.bench, row.case.as_deref()) {
         (BenchKind::Control, _) => "u(x)+RK4 step",
-        (BenchKind::ClosedLoop, Some(case)) => case,
+        (BenchKind::ClosedLoop | BenchKind::Plant, Some(case)) => case,
         _ => "-",
     };
     println!(
-        "{:<8} {:<16} {:<15} {:>6} {:>7} {} {} {} {} {} {:>8}",
+        "{:<8} {:<22} {:<18} {:>6} {:>7} {} {} {} {} {} {:>8}",
         kind,
         row.system,
         case,

@@ -385,13 +385,21 @@ fn check_command(
     };
     text.push_str(&report.lines().join("\n"));
     let region = (!no_region).then(|| model.region_estimate(torque_limit));
-    if let Some(region) = &region {
-        text.push_str("\nLyapunov region estimate (not part of the solved check; an estimate on a grid, see docs/METHOD.md):");
-        for line in region.lines() {
-            text.push_str("\n  ");
-            text.push_str(&line);
+    match &region {
+        Some(Ok(region)) => {
+            text.push_str("\nLyapunov region estimate (not part of the solved check; an estimate on a grid, see docs/METHOD.md):");
+            for line in region.lines() {
+                text.push_str("\n  ");
+                text.push_str(&line);
+            }
         }
+        Some(Err(why)) => {
+            text.push_str("\nLyapunov region estimate: ");
+            text.push_str(why);
+        }
+        None => {}
     }
+    let region = region.and_then(Result::ok);
     if json {
         let mut value = serde_json::to_value(&report)?;
         if let (Some(region), Some(object)) = (&region, value.as_object_mut()) {
@@ -477,7 +485,7 @@ fn check_out_dir(out: &std::path::Path) -> Result<()> {
 }
 
 fn train(args: TrainArgs) -> Result<ExitCode> {
-    if let Some(plant) = args.system.underactuated() {
+    if let nidapbc::args::PlantChoice::Under(plant) = args.plant()? {
         check_out_dir(&args.out)?;
         return nidapbc::under::train(&args, plant);
     }

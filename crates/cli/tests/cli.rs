@@ -290,3 +290,132 @@ fn the_rate_flag_reaches_the_weights_file() {
     assert_eq!(run("off.json", &[]), None);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A plant that exists only as a file: the torsion-spring pendulum of
+/// plants/ trains with `--plant` until it passes, and every command reads
+/// the weights file alone (it carries the plant's formulas): `check`
+/// passes, `simulate` reaches x*, `figures` draws.
+#[test]
+fn a_plant_file_trains_checks_and_simulates() {
+    let dir = common::scratch_dir("plant-file");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let plant = root.join("plants/torsion_pendulum.toml");
+    let weights = dir.join("torsion.json");
+    let train = nidapbc()
+        .args(["train", "--until-solved", "--param", "k=3"])
+        .arg("--plant")
+        .arg(&plant)
+        .arg("--out")
+        .arg(&weights)
+        .output()
+        .expect("run train");
+    let stderr = String::from_utf8_lossy(&train.stderr);
+    assert!(train.status.success(), "train failed: {stderr}");
+    assert!(stderr.contains("the solved check passed after"), "{stderr}");
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&weights).expect("weights")).expect("JSON");
+    assert_eq!(doc["system"]["name"], "file");
+    assert_eq!(
+        doc["system"]["plant"]["name"],
+        "Pendulum on a torsion spring"
+    );
+    assert_eq!(
+        doc["system"]["params"]["k"], 3.0,
+        "--param reached the file"
+    );
+
+    let check = nidapbc()
+        .arg("check")
+        .arg("--weights")
+        .arg(&weights)
+        .output()
+        .expect("run check");
+    let stdout = String::from_utf8_lossy(&check.stdout);
+    assert!(check.status.success(), "check failed:\n{stdout}");
+    assert!(stdout.contains("PASS overall"), "{stdout}");
+
+    let csv = dir.join("traj.csv");
+    let sim = nidapbc()
+        .args(["simulate", "--x0", "[0.3, 1.0]", "--t-end", "15"])
+        .arg("--weights")
+        .arg(&weights)
+        .arg("--out")
+        .arg(&csv)
+        .output()
+        .expect("run simulate");
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).expect("csv");
+    let last = text
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("neural"))
+        .expect("neural rows");
+    let fields: Vec<f64> = last
+        .split(',')
+        .skip(3)
+        .take(2)
+        .map(|v| v.parse().expect("number"))
+        .collect();
+    assert!(
+        (fields[0] - std::f64::consts::FRAC_PI_2).abs() < 1e-2 && fields[1].abs() < 1e-2,
+        "the neural loop ends at {fields:?}"
+    );
+
+    let figures = dir.join("figures");
+    let drawn = nidapbc()
+        .arg("figures")
+        .arg("--weights")
+        .arg(&weights)
+        .arg("--out")
+        .arg(&figures)
+        .output()
+        .expect("run figures");
+    assert!(
+        drawn.status.success(),
+        "{}",
+        String::from_utf8_lossy(&drawn.stderr)
+    );
+    assert!(
+        std::fs::read_dir(&figures)
+            .expect("figures written")
+            .count()
+            >= 3,
+        "figures drawn"
+    );
+
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A broken plant file is refused naming its key and column, and nothing
+/// is written.
+#[test]
+fn a_broken_plant_file_is_refused_naming_key_and_column() {
+    let dir = common::scratch_dir("plant-file-broken");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let plant = root.join("plants/torsion_pendulum.toml");
+    let broken = dir.join("broken.toml");
+    let text = std::fs::read_to_string(&plant)
+        .expect("plant")
+        .replace("k/2*(q - q0)^2", "k/2*(q - q_zero)^2");
+    std::fs::write(&broken, text).expect("write");
+    let refused = nidapbc()
+        .args(["train", "--max-steps", "1"])
+        .arg("--plant")
+        .arg(&broken)
+        .arg("--out")
+        .arg(dir.join("never.json"))
+        .output()
+        .expect("run train");
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success(), "a broken plant is refused");
+    assert!(
+        stderr.contains("energy.potential, column 31: unknown name `q_zero`"),
+        "{stderr}"
+    );
+    assert!(!dir.join("never.json").exists(), "nothing written");
+    std::fs::remove_dir_all(&dir).ok();
+}

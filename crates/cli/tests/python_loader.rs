@@ -1,8 +1,10 @@
 //! A weights file any tool can read: `examples/load_weights.py` (numpy and
 //! the file, no project code) rebuilds `H_d`, `∇H_d` and `u(x)` and agrees
 //! with `nidapbc eval` to 1e-12 at a few hundred states, for every family:
-//! the paper's pendulum and double pendulum, the inertia-wheel pendulum,
-//! the ball and beam, and the ball and beam with a learned `M_d`.
+//! the paper's pendulum and double pendulum, plant files (a pendulum on a
+//! torsion spring with every kind of formula, the triple pendulum), the
+//! inertia-wheel pendulum, the ball and beam, and the ball and beam with a
+//! learned `M_d`.
 
 mod common;
 
@@ -78,10 +80,10 @@ struct Case {
 
 /// A paper plant's default design, trained a little: weights of every kind
 /// of magnitude, `R2` away from its start.
-fn full_case(system: System) -> Case {
+fn full_case(name: &str, system: System) -> Case {
     let model = common::core_common::trained_steps(system.clone(), 64, 40);
     Case {
-        name: system.name().to_string(),
+        name: name.to_string(),
         json: full::to_json(&model),
         lower: model.design.domain.lower(),
         upper: model.design.domain.upper(),
@@ -135,6 +137,34 @@ fn under_case(plant: UnderPlant, learned: bool) -> Case {
         upper,
         inputs: 1,
     }
+}
+
+/// A pendulum on a torsion spring whose formulas use every operator and
+/// most functions (the numpy loader evaluates them itself).
+const SPRING_PENDULUM: &str = r#"
+name = "Pendulum on a torsion spring"
+coordinates = ["theta"]
+[parameters]
+m = 0.8
+l = 0.6
+g = 9.81
+k = 2.5
+theta0 = 0.2
+J = 0.05
+[energy]
+mass_matrix = [["m*l^2 + J*(1 + 0.1*tanh(theta)^2)"]]
+potential = "m*g*l*(1 - cos(theta)) + k/2*(theta - theta0)^2 + 0.01*sqrt(1 + theta^2)*exp(-theta^2/2) - 0.02*sin(theta)/(2 + cosh(theta/3)) + 0.001*abs(theta + 5)^1.5 + 0.01*log(3 + asinh(theta)) * tan(theta/4)"
+damping = [["0.1"]]
+[domain]
+q_star = ["pi/2"]
+q_range = [["-pi/2", "3*pi/2"]]
+p_max = [4]
+"#;
+
+fn file_system(text: &str) -> System {
+    let plant = nidapbc_core::plant_file::FilePlant::from_toml(text)
+        .unwrap_or_else(|e| panic!("the test's plant file is valid: {e}"));
+    System::from_file(plant).expect("fully actuated")
 }
 
 /// Writes the case's weights and states, runs `nidapbc eval` and the numpy
@@ -241,8 +271,13 @@ fn numpy_loader_agrees_with_nidapbc_eval() {
     let dir = common::scratch_dir("python-loader");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
     let cases = [
-        full_case(System::pendulum()),
-        full_case(System::double_pendulum()),
+        full_case("pendulum", System::pendulum()),
+        full_case("double_pendulum", System::double_pendulum()),
+        full_case("spring_pendulum_file", file_system(SPRING_PENDULUM)),
+        full_case(
+            "triple_pendulum_file",
+            file_system(include_str!("../../../plants/triple_pendulum.toml")),
+        ),
         under_case(UnderPlant::inertia_wheel(), false),
         under_case(UnderPlant::ball_beam(), false),
         under_case(UnderPlant::ball_beam(), true),

@@ -93,6 +93,10 @@ pub enum BenchKind {
     /// One RK4 step of many closed-loop runs under the neural controller,
     /// one run at a time or batched ([`crate::sim::BatchSimulation`]).
     ClosedLoop,
+    /// The plant alone: one RK4 step under the analytical baseline (four
+    /// vector fields and four baseline laws, no network), and `H`, `∇H`,
+    /// `∇²H` at one state (what the loss reads at its points).
+    Plant,
 }
 
 /// One benchmark result; fields that do not apply to a kind are omitted
@@ -152,11 +156,28 @@ pub struct BenchRow {
     pub megabytes: Option<f64>,
 }
 
+/// The row's system: its name, or for a plant file its own name and
+/// `_file` (`double_pendulum_file`), so a file beside the hand-written
+/// plant it describes reads apart.
+pub fn system_label(system: &System) -> String {
+    match system.file_plant() {
+        Some(plant) => format!(
+            "{}_file",
+            plant
+                .name()
+                .to_lowercase()
+                .replace("simple ", "")
+                .replace(' ', "_")
+        ),
+        None => system.name().to_string(),
+    }
+}
+
 impl BenchRow {
     fn new(bench: BenchKind, system: &System) -> Self {
         Self {
             bench,
-            system: system.name().to_string(),
+            system: system_label(system),
             case: None,
             points: None,
             threads: None,
@@ -426,6 +447,35 @@ pub fn closed_loop_benchmark(system: &System, runs: usize, repeats: usize) -> Ve
         .map(|(case, seconds)| {
             let mut row = BenchRow::new(BenchKind::ClosedLoop, system)
                 .with_timing(seconds, runs, 0.0, repeats);
+            row.case = Some(case.to_string());
+            row
+        })
+        .collect()
+}
+
+/// The plant's own cost (no network): an RK4 step of the closed loop
+/// under the analytical baseline from a state inside `Ω`, and one
+/// `energy` (`H`, `∇H`, `∇²H`); medians of `repeats`, two rows.
+pub fn plant_benchmark(system: &System, repeats: usize) -> Vec<BenchRow> {
+    let design = Design::default_for(system);
+    let x0 = design.state_from_offset(&vec![0.3; 2 * system.dof()]);
+    let dt = 0.01;
+    let law = |x: &[f64]| crate::model::baseline_control(system, &design, x);
+    let mut x = nalgebra::DVector::from_column_slice(&x0);
+    let step = time_median(repeats, || {
+        let u = law(x.as_slice());
+        x = rk4_step(system, &x, &u, dt, law);
+    });
+    let mut sink = 0.0;
+    let energy = time_median(repeats, || {
+        sink += system.plant().energy(&x0).h;
+    });
+    std::hint::black_box(sink);
+    [("rk4 step, baseline", step), ("H, ∇H, ∇²H", energy)]
+        .into_iter()
+        .map(|(case, seconds)| {
+            let mut row =
+                BenchRow::new(BenchKind::Plant, system).with_timing(seconds, 1, 0.0, repeats);
             row.case = Some(case.to_string());
             row
         })

@@ -128,12 +128,13 @@ pub struct DesignWarning {
 }
 
 impl Design {
-    /// The paper's design for a system, with the SPEC §2 defaults.
+    /// The paper's design for a system, with the SPEC §2 defaults; a plant
+    /// file's own `q*` and Ω.
     pub fn default_for(system: &System) -> Self {
         let n = system.dof();
         let half_pi = PI / 2.0;
-        let q_star = vec![half_pi; n];
-        let (domain, c, points) = match n {
+        let mut q_star = vec![half_pi; n];
+        let (mut domain, c, points) = match n {
             1 => (
                 Domain {
                     q_min: vec![half_pi - PI],
@@ -155,7 +156,18 @@ impl Design {
                 ResidualPoints::ZeroMomentum,
             ),
         };
+        if let Some(plant) = system.file_plant() {
+            let (q_min, q_max) = plant.q_range();
+            q_star = plant.q_star().to_vec();
+            domain = Domain {
+                q_min: q_min.to_vec(),
+                q_max: q_max.to_vec(),
+                p_min: plant.p_max().iter().map(|p| -p).collect(),
+                p_max: plant.p_max().to_vec(),
+            };
+        }
         let g_d = DMatrix::identity(n, n) * 5.0;
+        let file_plant = system.file_plant().is_some();
         let mut design = Design {
             q_star,
             j1: DMatrix::identity(n, n) * -0.5,
@@ -170,6 +182,18 @@ impl Design {
             rate: None,
         };
         design.k_v = design.default_k_v(system);
+        if file_plant {
+            // A plant file's c stays well below the p-curvature the
+            // matching equation fixes: over the triple pendulum's bound of
+            // 0.396, c = 0.4 stalls at 14 % held-out matching, c = 0.3
+            // (0.75 of it) at 11 %, c = 0.2 (half) reaches 2.9 %
+            // (docs/MEASUREMENTS.md).
+            if let Some(bound) = design.lyapunov_bound(system) {
+                if bound.is_finite() && bound > 0.0 {
+                    design.c = design.c.min(0.5 * bound);
+                }
+            }
+        }
         design
     }
 
@@ -330,7 +354,13 @@ impl Design {
     pub fn lyapunov_bound(&self, system: &System) -> Option<f64> {
         let a_inv = self.interconnection().try_inverse()?;
         let n = self.dof();
-        let samples: usize = if n == 1 { 2 } else { 41 };
+        // A grid over Ω in q (a few thousand points at most).
+        let samples: usize = match n {
+            1 => 201,
+            2 => 41,
+            3 => 17,
+            _ => 9,
+        };
         let mut min_eig = f64::INFINITY;
         let mut q = vec![0.0; n];
         let total = samples.pow(n as u32);
@@ -513,7 +543,7 @@ pub fn spec_initial_offsets(n: usize) -> Vec<Vec<f64>> {
             vec![0.5, -0.5],
             vec![-0.5, 0.5],
         ]
-    } else {
+    } else if n == 2 {
         vec![
             vec![0.5, 0.5, 0.0, 0.0],
             vec![-0.5, -0.5, 0.0, 0.0],
@@ -523,6 +553,22 @@ pub fn spec_initial_offsets(n: usize) -> Vec<Vec<f64>> {
             vec![0.3, -0.3, -0.3, 0.3],
             vec![-0.4, 0.2, 0.3, 0.3],
             vec![0.2, 0.4, -0.4, 0.2],
+        ]
+    } else {
+        // The same eight patterns, continued along every coordinate.
+        let cycle =
+            |pattern: &[f64]| -> Vec<f64> { (0..n).map(|i| pattern[i % pattern.len()]).collect() };
+        let state = |q: Vec<f64>, p: Vec<f64>| -> Vec<f64> { q.into_iter().chain(p).collect() };
+        let zero = vec![0.0; n];
+        vec![
+            state(cycle(&[0.5]), zero.clone()),
+            state(cycle(&[-0.5]), zero.clone()),
+            state(cycle(&[0.5, -0.5]), zero.clone()),
+            state(cycle(&[-0.5, 0.5]), zero.clone()),
+            state(zero.clone(), cycle(&[0.5, -0.5])),
+            state(cycle(&[0.3, -0.3]), cycle(&[-0.3, 0.3])),
+            state(cycle(&[-0.4, 0.2]), cycle(&[0.3])),
+            state(cycle(&[0.2, 0.4]), cycle(&[-0.4, 0.2])),
         ]
     }
 }

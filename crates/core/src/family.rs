@@ -185,17 +185,21 @@ impl AnyModel {
         }
     }
 
-    /// The Lyapunov region estimates, neural and baseline.
-    pub fn region_estimate(&self, torque_limit: Option<f64>) -> RegionReport {
-        match self {
-            AnyModel::Full(model) => region_estimate(
-                model.as_ref(),
-                &RegionConfig::default_for(model.as_ref(), torque_limit),
-            ),
+    /// The Lyapunov region estimates, neural and baseline; why not, where
+    /// the grid is unaffordable ([`crate::region::affordable`]).
+    pub fn region_estimate(&self, torque_limit: Option<f64>) -> Result<RegionReport, String> {
+        Ok(match self {
+            AnyModel::Full(model) => {
+                crate::region::affordable(2 * model.dof())?;
+                region_estimate(
+                    model.as_ref(),
+                    &RegionConfig::default_for(model.as_ref(), torque_limit),
+                )
+            }
             AnyModel::Under(model) => region_estimate(
                 model.as_ref(),
                 &RegionConfig::default_for(model.as_ref(), torque_limit),
             ),
-        }
+        })
     }
 }

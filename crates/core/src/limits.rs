@@ -39,7 +39,11 @@
 use thiserror::Error;
 
 use crate::nn::kernel::{channel_count, Order};
-use crate::train::loss::CHUNK_POINTS;
+
+/// Collocation points per block of the loss (and of Gauss-Newton's
+/// rows): defined here, where the memory budget counts blocks, so that the
+/// limits import nothing of the training.
+pub const CHUNK_POINTS: usize = 128;
 
 /// Collocation points at most. 65,536 points of the double pendulum are
 /// 2 MB of coordinates and, with the smallest networks, a few hundred MB of
@@ -85,6 +89,25 @@ pub const MAX_STEP_COUNT: u64 = 1 << 53;
 /// it is read: a million states of the double pendulum is about 64 MB of
 /// text.
 pub const MAX_STATES_FILE_BYTES: u64 = 64 << 20;
+
+/// Coordinates of a plant file at most: the Hessian channels of `H_a`
+/// grow as `(2n)²` and the check samples `Ω` beyond n = 2; a 4-link chain
+/// is the largest plant a browser tab trains in reasonable time.
+pub const MAX_COORDINATES: usize = 4;
+
+/// A plant file's formula at most this many characters (a double
+/// pendulum's longest is about 40).
+pub const MAX_FORMULA_CHARS: usize = 2_000;
+
+/// A formula nests at most this deep (parentheses, operators and calls):
+/// the parser recurses per level.
+pub const MAX_FORMULA_DEPTH: usize = 64;
+
+/// A plant file at most this many bytes (checked before it is parsed).
+pub const MAX_PLANT_FILE_BYTES: usize = 256 << 10;
+
+/// Parameters of a plant file at most (each is a slider in the explorer).
+pub const MAX_PLANT_PARAMETERS: usize = 64;
 
 /// A size or number outside what the tool accepts, naming the field.
 #[derive(Debug, Error, Clone, PartialEq)]

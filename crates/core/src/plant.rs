@@ -10,147 +10,9 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-/// `H`, `∇H` and `∇²H` of a plant at one state `x = (q, p)`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct EnergyDerivatives {
-    pub h: f64,
-    /// `∂H/∂x`, length 2n, ordered `(q, p)`.
-    pub h_grad: DVector<f64>,
-    /// `∂²H/∂x²`, 2n × 2n.
-    pub h_hess: DMatrix<f64>,
-}
+use crate::plant_file::FilePlant;
 
-/// A fully actuated mechanical system with `n` degrees of freedom.
-///
-/// Implementors give `M(q)`, `U(q)` and their first and second q-derivatives
-/// in closed form; everything else is derived from them exactly.
-pub trait MechanicalSystem {
-    /// Number of degrees of freedom `n`.
-    fn dof(&self) -> usize;
-    /// Inertia matrix `M(q)` (n × n, SPD).
-    fn mass_matrix(&self, q: &[f64]) -> DMatrix<f64>;
-    /// `∂M/∂q_i`, one matrix per coordinate.
-    fn mass_matrix_grad(&self, q: &[f64]) -> Vec<DMatrix<f64>>;
-    /// `∂²M/∂q_i∂q_j`, row-major `i * n + j`.
-    fn mass_matrix_hess(&self, q: &[f64]) -> Vec<DMatrix<f64>>;
-    /// Potential energy `U(q)` in joules.
-    fn potential(&self, q: &[f64]) -> f64;
-    fn potential_grad(&self, q: &[f64]) -> DVector<f64>;
-    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64>;
-    /// Natural damping `D` (n × n, symmetric PSD).
-    fn damping(&self) -> &DMatrix<f64>;
-    /// Number of inputs `m` (`n` when fully actuated).
-    fn input_count(&self) -> usize {
-        self.dof()
-    }
-    /// Input matrix `G` (n × m); the identity when fully actuated.
-    fn input_matrix(&self) -> DMatrix<f64> {
-        DMatrix::identity(self.dof(), self.dof())
-    }
-    /// Generalised force `(G u)_i` of the inputs on coordinate `i`.
-    fn input_force(&self, u: &[f64], i: usize) -> f64 {
-        u[i]
-    }
-
-    /// Exact `H`, `∇H`, `∇²H` at `x = (q, p)`.
-    fn energy(&self, x: &[f64]) -> EnergyDerivatives {
-        let n = self.dof();
-        let (q, p) = x.split_at(n);
-        let p = DVector::from_column_slice(p);
-        let m = self.mass_matrix(q);
-        // M is SPD for every physical parameter set; fall back to the
-        // identity would hide a bug, so a singular M yields NaN and the
-        // callers' finiteness checks report it.
-        let m_inv = m
-            .clone()
-            .try_inverse()
-            .unwrap_or_else(|| DMatrix::from_element(n, n, f64::NAN));
-        let v = &m_inv * &p; // q̇ = M⁻¹ p
-        let dm = self.mass_matrix_grad(q);
-        let ddm = self.mass_matrix_hess(q);
-
-        let h = 0.5 * p.dot(&v) + self.potential(q);
-        let mut h_grad = DVector::zeros(2 * n);
-        let mut h_hess = DMatrix::zeros(2 * n, 2 * n);
-        let u_grad = self.potential_grad(q);
-        let u_hess = self.potential_hess(q);
-        // ∂(M⁻¹)/∂q_i = -M⁻¹ M_i M⁻¹, so ∂H/∂q_i = -½ vᵀ M_i v.
-        let dm_v: Vec<DVector<f64>> = dm.iter().map(|mi| mi * &v).collect();
-        for i in 0..n {
-            h_grad[i] = -0.5 * v.dot(&dm_v[i]) + u_grad[i];
-            h_grad[n + i] = v[i];
-        }
-        // ∂v/∂q_j = -M⁻¹ M_j v; ∂v/∂p = M⁻¹.
-        let dv_dq: Vec<DVector<f64>> = dm_v.iter().map(|mjv| -(&m_inv * mjv)).collect();
-        for i in 0..n {
-            for j in 0..n {
-                // ∂/∂q_j of -½ vᵀ M_i v = -vᵀ M_i ∂v/∂q_j - ½ vᵀ M_ij v
-                let m_ij_v = &ddm[i * n + j] * &v;
-                h_hess[(i, j)] = -dm_v[i].dot(&dv_dq[j]) - 0.5 * v.dot(&m_ij_v) + u_hess[(i, j)];
-            }
-            // ∂/∂p of -½ vᵀ M_i v = -(M⁻¹ M_i v)ᵀ
-            for k in 0..n {
-                let mixed = dv_dq[i][k];
-                h_hess[(i, n + k)] = mixed;
-                h_hess[(n + k, i)] = mixed;
-            }
-        }
-        for i in 0..n {
-            for k in 0..n {
-                h_hess[(n + i, n + k)] = m_inv[(i, k)];
-            }
-        }
-        EnergyDerivatives { h, h_grad, h_hess }
-    }
-
-    /// Open-loop vector field `ẋ = (J - R) ∇H + (0, G u)` of the real plant.
-    fn dynamics(&self, x: &[f64], u: &[f64]) -> DVector<f64> {
-        let n = self.dof();
-        let e = self.energy_grad(x);
-        let d = self.damping();
-        let mut xdot = DVector::zeros(2 * n);
-        for i in 0..n {
-            xdot[i] = e[n + i];
-            let mut damp = 0.0;
-            for k in 0..n {
-                damp += d[(i, k)] * e[n + k];
-            }
-            xdot[n + i] = -e[i] - damp + self.input_force(u, i);
-        }
-        xdot
-    }
-
-    /// `H` only (cheaper than [`MechanicalSystem::energy`]).
-    fn hamiltonian(&self, x: &[f64]) -> f64 {
-        let n = self.dof();
-        let (q, p) = x.split_at(n);
-        let p = DVector::from_column_slice(p);
-        let m_inv = self
-            .mass_matrix(q)
-            .try_inverse()
-            .unwrap_or_else(|| DMatrix::from_element(n, n, f64::NAN));
-        0.5 * p.dot(&(m_inv * &p)) + self.potential(q)
-    }
-
-    /// `∇H` only (cheaper than [`MechanicalSystem::energy`]).
-    fn energy_grad(&self, x: &[f64]) -> DVector<f64> {
-        let n = self.dof();
-        let (q, p) = x.split_at(n);
-        let p = DVector::from_column_slice(p);
-        let m_inv = self
-            .mass_matrix(q)
-            .try_inverse()
-            .unwrap_or_else(|| DMatrix::from_element(n, n, f64::NAN));
-        let v = &m_inv * &p;
-        let u_grad = self.potential_grad(q);
-        let mut grad = DVector::zeros(2 * n);
-        for (i, mi) in self.mass_matrix_grad(q).iter().enumerate() {
-            grad[i] = -0.5 * v.dot(&(mi * &v)) + u_grad[i];
-            grad[n + i] = v[i];
-        }
-        grad
-    }
-}
+pub use crate::mechanical::{ConfigurationTerms, EnergyDerivatives, MechanicalSystem};
 
 /// Simple pendulum: `M = m l²`, `U = m g₀ l (1 - cos q)`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -286,12 +148,18 @@ impl MechanicalSystem for DoublePendulum {
     }
 }
 
-/// The fully actuated plants of the paper, as one serialisable value.
+/// A fully actuated plant, as one serialisable value: the paper's two
+/// (hand-written, the fast path; `plants/` holds their files, tested
+/// equal) or any plant file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "name", rename_all = "snake_case")]
 pub enum System {
     Pendulum(Pendulum),
     DoublePendulum(DoublePendulum),
+    /// A fully actuated plant file (`G = I`, n ≤ 4).
+    File {
+        plant: Box<FilePlant>,
+    },
 }
 
 impl System {
@@ -301,47 +169,104 @@ impl System {
     pub fn double_pendulum() -> Self {
         System::DoublePendulum(DoublePendulum::default())
     }
-    /// The name used in files and on the command line.
+    /// A fully actuated plant file as a system (an underactuated one is
+    /// refused: it goes to the underactuated method).
+    pub fn from_file(plant: FilePlant) -> Result<Self, SystemError> {
+        if plant.is_underactuated() {
+            return Err(SystemError::Underactuated {
+                name: plant.name().to_owned(),
+            });
+        }
+        Ok(System::File {
+            plant: Box::new(plant),
+        })
+    }
+    /// The kind used in files and on the command line (`file` for a plant
+    /// file; [`System::title`] is its own name).
     pub fn name(&self) -> &'static str {
         match self {
             System::Pendulum(_) => "pendulum",
             System::DoublePendulum(_) => "double_pendulum",
+            System::File { .. } => "file",
+        }
+    }
+    /// The plant's name for people.
+    pub fn title(&self) -> String {
+        match self {
+            System::Pendulum(_) => "Simple pendulum".into(),
+            System::DoublePendulum(_) => "Double pendulum".into(),
+            System::File { plant } => plant.name().to_owned(),
+        }
+    }
+    /// The plant file behind a file system.
+    pub fn file_plant(&self) -> Option<&FilePlant> {
+        match self {
+            System::File { plant } => Some(plant),
+            _ => None,
+        }
+    }
+    /// The coordinates' names.
+    pub fn coordinate_names(&self) -> Vec<String> {
+        match self {
+            System::Pendulum(_) => vec!["q".into()],
+            System::DoublePendulum(_) => vec!["q1".into(), "q2".into()],
+            System::File { plant } => plant.coordinates().to_vec(),
         }
     }
     pub fn plant(&self) -> &dyn MechanicalSystem {
         match self {
             System::Pendulum(p) => p,
             System::DoublePendulum(p) => p,
+            System::File { plant } => plant.as_ref(),
         }
     }
     pub fn dof(&self) -> usize {
         self.plant().dof()
     }
     /// Physical parameters by name, as written to the weights file.
-    pub fn params(&self) -> Vec<(&'static str, f64)> {
+    pub fn params(&self) -> Vec<(String, f64)> {
+        let named = |pairs: &[(&str, f64)]| {
+            pairs
+                .iter()
+                .map(|(name, value)| ((*name).to_owned(), *value))
+                .collect()
+        };
         match self {
-            System::Pendulum(p) => vec![("m", p.m), ("l", p.l), ("g", p.g)],
-            System::DoublePendulum(p) => vec![
+            System::Pendulum(p) => named(&[("m", p.m), ("l", p.l), ("g", p.g)]),
+            System::DoublePendulum(p) => named(&[
                 ("m1", p.m1),
                 ("m2", p.m2),
                 ("l1", p.l1),
                 ("l2", p.l2),
                 ("g", p.g),
-            ],
+            ]),
+            System::File { plant } => plant.parameters().to_vec(),
         }
     }
     pub fn damping(&self) -> &DMatrix<f64> {
         self.plant().damping()
     }
-    pub fn damping_mut(&mut self) -> &mut DMatrix<f64> {
+    /// Sets the natural damping `D` (checked by [`System::validate`]; a
+    /// plant file checks it at once and keeps its `D` if it is refused).
+    pub fn set_damping(&mut self, damping: DMatrix<f64>) -> Result<(), SystemError> {
         match self {
-            System::Pendulum(p) => &mut p.damping,
-            System::DoublePendulum(p) => &mut p.damping,
+            System::Pendulum(p) => p.damping = damping,
+            System::DoublePendulum(p) => p.damping = damping,
+            System::File { plant } => {
+                validate_damping(&damping, plant.dof())?;
+                **plant = plant
+                    .with_damping(&damping)
+                    .map_err(|e| SystemError::File(e.to_string()))?;
+            }
         }
+        Ok(())
     }
     /// Checks that every physical parameter is finite and positive and `D`
-    /// is symmetric PSD.
+    /// is symmetric PSD (a plant file was checked when it was read).
     pub fn validate(&self) -> Result<(), SystemError> {
+        if self.file_plant().is_some() {
+            return Ok(());
+        }
         for (name, value) in self.params() {
             if !value.is_finite() || value <= 0.0 {
                 return Err(SystemError::Parameter { name, value });
@@ -396,13 +321,32 @@ impl MechanicalSystem for System {
     fn damping(&self) -> &DMatrix<f64> {
         self.plant().damping()
     }
+    fn configuration_terms(&self, q: &[f64]) -> ConfigurationTerms {
+        self.plant().configuration_terms(q)
+    }
+    fn first_order_terms(&self, q: &[f64]) -> (DMatrix<f64>, Vec<DMatrix<f64>>, DVector<f64>) {
+        self.plant().first_order_terms(q)
+    }
+    fn energy(&self, x: &[f64]) -> EnergyDerivatives {
+        self.plant().energy(x)
+    }
+    fn energy_grad(&self, x: &[f64]) -> DVector<f64> {
+        self.plant().energy_grad(x)
+    }
+    fn hamiltonian(&self, x: &[f64]) -> f64 {
+        self.plant().hamiltonian(x)
+    }
 }
 
 /// Physical data the plant models cannot run with.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum SystemError {
     #[error("physical parameter {name} = {value} must be a positive finite number")]
-    Parameter { name: &'static str, value: f64 },
+    Parameter { name: String, value: f64 },
+    #[error("{name} is underactuated (fewer inputs than coordinates): it takes the underactuated method")]
+    Underactuated { name: String },
+    #[error("{0}")]
+    File(String),
     #[error("damping D must be {n}×{n}")]
     DampingSize { n: usize },
     #[error("damping D has a non-finite entry")]

@@ -85,6 +85,22 @@ impl RegionConfig {
     }
 }
 
+/// Whether the estimate's grid is affordable for a state of `state_dim`
+/// coordinates (the default 17 points per axis): up to two coordinates
+/// (17⁴ = 83,521 states). Beyond, the reason (n = 3 would be 17⁶ = 24
+/// million states, each with a closed-loop step, far beyond a tab's
+/// budget; the solved check samples Ω there).
+pub fn affordable(state_dim: usize) -> Result<(), String> {
+    if state_dim <= 4 {
+        return Ok(());
+    }
+    let states = 17_f64.powi(state_dim as i32);
+    Err(format!(
+        "not estimated for n = {}: its grid over Ω would have 17^{state_dim} = {states:.3e} states (the solved check samples Ω instead)",
+        state_dim / 2
+    ))
+}
+
 /// What stopped the level from growing further.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -112,6 +112,7 @@ fn energy_generic<T: DualNum<f64> + Clone>(system: &System, x: &[T]) -> T {
                 + (-x[0].clone().cos() + 1.0) * ((p.m1 + p.m2) * p.g * p.l1)
                 + (-x[1].clone().cos() + 1.0) * (p.m2 * p.g * p.l2)
         }
+        System::File { .. } => unreachable!("the reference covers the two paper plants"),
     }
 }
 
@@ -156,6 +157,12 @@ fn plant_energy_derivatives_match_num_dual() {
     }
 }
 
+/// The triple pendulum of `plants/` (n = 3, a plant file).
+fn triple_pendulum() -> System {
+    let plant = nidapbc_core::plant_file::shipped("triple_pendulum").expect("shipped");
+    System::from_file(plant).expect("fully actuated")
+}
+
 /// A small loss whose hinges are all active or all inactive, so central
 /// differences see a smooth function.
 fn small_loss(
@@ -169,6 +176,19 @@ fn small_loss(
         // Not a multiple of I, and J2 ≠ 0: the general eigenvalue path.
         design.j1 = nalgebra::DMatrix::from_row_slice(2, 2, &[-0.4, 0.2, 0.1, 0.3]);
         design.j2 = nalgebra::DMatrix::from_row_slice(2, 2, &[0.0, 0.3, -0.3, 0.0]);
+    }
+    if general_interconnection && system.dof() == 3 {
+        // The general path for n = 3 (cofactor adjugates).
+        design.j1 = nalgebra::DMatrix::from_row_slice(
+            3,
+            3,
+            &[-0.4, 0.2, 0.0, 0.1, 0.3, -0.1, 0.05, 0.0, -0.2],
+        );
+        design.j2 = nalgebra::DMatrix::from_row_slice(
+            3,
+            3,
+            &[0.0, 0.3, -0.1, -0.3, 0.0, 0.2, 0.1, -0.2, 0.0],
+        );
     }
     design.comp_points = points;
     design.lyap_points = points;
@@ -212,7 +232,11 @@ fn perturb(theta: &mut [f64], seed: u64) {
 
 #[test]
 fn loss_gradient_matches_central_differences_for_every_residual() {
-    for system in [System::pendulum(), System::double_pendulum()] {
+    for system in [
+        System::pendulum(),
+        System::double_pendulum(),
+        triple_pendulum(),
+    ] {
         for (points, general) in [
             (ResidualPoints::Collocation, false),
             (ResidualPoints::ZeroMomentum, false),
@@ -361,7 +385,11 @@ fn gradient_error(loss: &mut Loss, theta: &[f64], indices: &[usize]) -> (f64, f6
 /// with central differences.
 #[test]
 fn rate_gradient_matches_central_differences() {
-    for system in [System::pendulum(), System::double_pendulum()] {
+    for system in [
+        System::pendulum(),
+        System::double_pendulum(),
+        triple_pendulum(),
+    ] {
         for j1 in [1.0, -0.5] {
             let mut design = Design::paper_case(&system, j1);
             design.rate = Some(40.0);
@@ -471,4 +499,50 @@ fn rate_off_leaves_the_loss_unchanged() {
             .fold(0.0_f64, |m, (a, b)| m.max((a - b).abs()));
         assert!(diff <= 1e-10 * scale, "{diff:.2e} of {scale:.2e}");
     }
+}
+
+/// The matching term counts every coordinate: for the triple pendulum it
+/// is the mean over the points of `‖(I + J1) ∂H_d/∂p − ∂H/∂p‖²`,
+/// computed here from the model's own `∇H_d`.
+#[test]
+fn matching_term_counts_every_coordinate() {
+    let system = triple_pendulum();
+    let n = system.dof();
+    let design = Design::default_for(&system);
+    let config = NetworkConfig {
+        hidden: vec![9, 8],
+        scale_inputs: true,
+        h_a_output_scale: 2.0,
+    };
+    let nets = Networks::new(n, &config, &design);
+    let mut theta = nets.init(5);
+    perturb(&mut theta, 5);
+    let x = sample_domain(&design, 12, 9);
+    let points = x.len() / (2 * n);
+    let mut loss = Loss::new(system.clone(), design.clone(), nets.clone(), x.clone());
+    loss.term_weights = TermWeights::only(Residual::Matching);
+    let terms = loss.evaluate(&theta, None);
+    let model = nidapbc_core::model::TrainedModel {
+        system: system.clone(),
+        design: design.clone(),
+        nets,
+        theta,
+        record: Default::default(),
+    };
+    let mut evaluator = model.evaluator();
+    let a = design.interconnection();
+    let mut expected = 0.0;
+    for state in x.chunks_exact(2 * n) {
+        let h_d_grad = evaluator.desired_energy(state).h_d_grad;
+        let h_grad = system.plant().energy_grad(state);
+        for i in 0..n {
+            let r: f64 = (0..n).map(|j| a[(i, j)] * h_d_grad[n + j]).sum::<f64>() - h_grad[n + i];
+            expected += r * r / points as f64;
+        }
+    }
+    assert!(
+        (terms.matching - expected).abs() <= 1e-12 * expected.max(1e-300),
+        "matching term {} against {expected} from the model",
+        terms.matching
+    );
 }

@@ -290,6 +290,7 @@ impl Analysis {
             && self.region_job.is_none()
             && !self.region_current(step)
             && region_due
+            && nidapbc_core::region::affordable(2 * model().dof()).is_ok()
         {
             self.region_started = Some(Instant::now());
             self.region_job = Some(RunningRegion::new(&model(), step, self.torque_limit));

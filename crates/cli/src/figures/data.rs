@@ -63,9 +63,9 @@ impl FigureData {
         let n = model.dof();
         let design = &model.design;
         let domain = &design.domain;
-        let system_label = match n {
-            1 => "Pendulum",
-            _ => "Double pendulum",
+        let system_label = match &model.system {
+            nidapbc_core::plant::System::Pendulum(_) => "Pendulum".to_string(),
+            system => system.title(),
         };
         let mut case_label = format!(
             "{system_label}, J₁ = {}, c = {}, λ = {}",

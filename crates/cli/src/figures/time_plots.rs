@@ -170,9 +170,15 @@ fn draw_legend<DB: DrawingBackend>(
     .map_err(draw_error)?;
     y += 44;
     let coords = if data.n == 1 {
-        "x₀ = (q, p)"
+        "x₀ = (q, p)".to_string()
     } else {
-        "x₀ = (q₁, q₂, p₁, p₂)"
+        let q: Vec<String> = (0..data.n)
+            .map(|i| format!("q{}", joint_subscript(data.n, i)))
+            .collect();
+        let p: Vec<String> = (0..data.n)
+            .map(|i| format!("p{}", joint_subscript(data.n, i)))
+            .collect();
+        format!("x₀ = ({}, {})", q.join(", "), p.join(", "))
     };
     area.draw(&Text::new("Initial state", (x, y), heading.clone()))
         .map_err(draw_error)?;
@@ -200,10 +206,11 @@ fn draw_legend<DB: DrawingBackend>(
 }
 
 fn legend_width(n: usize) -> u32 {
-    if n == 1 {
-        230
-    } else {
-        300
+    match n {
+        1 => 230,
+        2 => 300,
+        // Six or eight numbers per initial state.
+        _ => 300 + 90 * (n as u32 - 2),
     }
 }
 

@@ -20,6 +20,11 @@ use crate::sim::{distance, BatchSimulation, SimConfig, Trajectory};
 pub struct CheckConfig {
     /// Grid points per state coordinate (odd, so a centred `x*` is on it).
     pub grid_per_axis: usize,
+    /// Instead of the grid, this many states drawn uniformly from `Ω`
+    /// with a fixed seed of their own (not the training points): where a
+    /// grid is unaffordable (n ≥ 3: 13⁶ = 4.8 million states).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sample_points: Option<usize>,
     pub sim: SimConfig,
     /// Initial conditions as offsets in fractions of `Ω`'s half-widths.
     pub initial_offsets: Vec<Vec<f64>>,
@@ -29,6 +34,7 @@ impl CheckConfig {
     pub fn default_for(n: usize) -> Self {
         Self {
             grid_per_axis: if n == 1 { 61 } else { 13 },
+            sample_points: (n > 2).then_some(CHECK_SAMPLE_POINTS),
             sim: SimConfig {
                 t_end_s: if n == 1 { 20.0 } else { 30.0 },
                 ..SimConfig::default()
@@ -51,6 +57,13 @@ pub struct ClosedLoopCase {
     pub blew_up: bool,
     pub passed: bool,
 }
+
+/// States of the sampled check (n ≥ 3).
+pub const CHECK_SAMPLE_POINTS: usize = 20_000;
+
+/// The sampled check's own seed: its states are not the training points
+/// (those come from the training seed's stream).
+const CHECK_SAMPLE_SEED: u64 = 0x00c0_ffee_5eed_0007;
 
 /// Every SPEC §7 metric.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -97,6 +110,24 @@ pub(crate) fn evaluation_grid(model: &TrainedModel, per_axis: usize) -> Vec<f64>
         &model.design.domain.upper(),
         per_axis,
     )
+}
+
+/// The check's states: the grid, or the held-out sample of `Ω`.
+fn evaluation_states(model: &TrainedModel, config: &CheckConfig) -> Vec<f64> {
+    match config.sample_points {
+        Some(count) => {
+            let (lower, upper) = (model.design.domain.lower(), model.design.domain.upper());
+            let mut rng = crate::nn::rng::seeded_rng(CHECK_SAMPLE_SEED);
+            let mut x = Vec::with_capacity(count * lower.len());
+            for _ in 0..count {
+                for (lo, hi) in lower.iter().zip(&upper) {
+                    x.push(lo + crate::nn::rng::uniform01(&mut rng) * (hi - lo));
+                }
+            }
+            x
+        }
+        None => evaluation_grid(model, config.grid_per_axis),
+    }
 }
 
 /// Chunked evaluation of `H_d` and its derivatives over many points.
@@ -235,7 +266,7 @@ fn rates_at_star(model: &TrainedModel, evaluator: &mut Evaluator) -> (f64, f64) 
 
 impl CheckJob {
     pub fn new(model: TrainedModel, config: CheckConfig) -> Self {
-        let grid = evaluation_grid(&model, config.grid_per_axis);
+        let grid = evaluation_states(&model, &config);
         let x_star = model.design.x_star();
         let mut evaluator = model.evaluator();
         let star = evaluator.desired_energy(&x_star);
@@ -276,9 +307,16 @@ impl CheckJob {
         self.grid.len() / (2 * self.model.dof())
     }
 
-    /// Grid cell widths per coordinate.
+    /// Grid cell widths per coordinate (for a sample, those of a grid with
+    /// as many states).
     fn cell(&self) -> Vec<f64> {
-        let per_axis = self.config.grid_per_axis;
+        let per_axis = match self.config.sample_points {
+            Some(count) => ((count as f64)
+                .powf(1.0 / (2 * self.model.dof()) as f64)
+                .floor() as usize)
+                .max(2),
+            None => self.config.grid_per_axis,
+        };
         self.model
             .design
             .domain

@@ -2,7 +2,9 @@
 //! (damping, through `R2 = L Lᵀ + ε I`), their shapes and the layout of the
 //! flat parameter vector `θ = [θ_Ha | θ_R2]`.
 
-use nalgebra::{DMatrix, Matrix2};
+use nalgebra::DMatrix;
+
+use crate::train::eig::Block;
 use serde::{Deserialize, Serialize};
 
 use crate::design::Design;
@@ -104,7 +106,7 @@ pub(crate) fn r2_from_output(o: &[f64], n: usize) -> DMatrix<f64> {
 }
 
 /// `L Lᵀ + ε I` on the top-left `n × n` block.
-pub(crate) fn r2_from_lower(lower: &Matrix2<f64>, n: usize) -> Matrix2<f64> {
+pub(crate) fn r2_from_lower(lower: &Block, n: usize) -> Block {
     let mut r2 = lower * lower.transpose();
     for i in 0..n {
         r2[(i, i)] += R2_EPSILON;
@@ -112,8 +114,8 @@ pub(crate) fn r2_from_lower(lower: &Matrix2<f64>, n: usize) -> Matrix2<f64> {
     r2
 }
 
-pub(crate) fn lower_fixed(o: &[f64], n: usize) -> Matrix2<f64> {
-    let mut l = Matrix2::zeros();
+pub(crate) fn lower_fixed(o: &[f64], n: usize) -> Block {
+    let mut l = Block::zeros();
     let mut idx = 0;
     for i in 0..n {
         for j in 0..=i {
@@ -126,7 +128,7 @@ pub(crate) fn lower_fixed(o: &[f64], n: usize) -> Matrix2<f64> {
 
 /// Adjoint of [`lower_fixed`]: adds `L̄` (row by row, `j ≤ i`) into the
 /// network output's adjoint `o_adj`.
-pub(crate) fn add_lower_adjoint(o_adj: &mut [f64], l_adj: &Matrix2<f64>, n: usize) {
+pub(crate) fn add_lower_adjoint(o_adj: &mut [f64], l_adj: &Block, n: usize) {
     let mut idx = 0;
     for i in 0..n {
         for j in 0..=i {

@@ -4,7 +4,8 @@
 //! `F_d = [[0, A], [-Aᵀ, -B]]` with `A = I + J1` and `B = D + R2 - J2`.
 //! Its characteristic polynomial is `p(λ) = det(Q(λ))`, `Q = λ²I + λB + AᵀA`,
 //! so by implicit differentiation `∂λ/∂B_ab = -λ adj(Q)_ba / p'(λ)` with
-//! `p'(λ) = tr(adj(Q) (2λI + B))`. For n ≤ 2 the adjugate is closed-form.
+//! `p'(λ) = tr(adj(Q) (2λI + B))`. For n ≤ 2 the adjugate is closed-form,
+//! for n = 3, 4 it is taken by cofactors.
 //! At a repeated eigenvalue `p'(λ) = 0` and the derivative does not exist;
 //! there the documented subgradient is zero for that eigenvalue.
 //!
@@ -12,47 +13,77 @@
 //! eigenvalues of the closed-loop Jacobian `F_d(x*) ∇²H_d(x*)`, a general
 //! real matrix: see [`max_real_eigenvalue`].
 
-use nalgebra::{Complex, DMatrix, Matrix2, Matrix4, SymmetricEigen};
+use nalgebra::{Complex, DMatrix, Matrix2, Matrix4, SMatrix, SymmetricEigen};
+
+/// An `n × n` block (`n ≤ 4`: the plant files' limit) in fixed-size form,
+/// so the per-point work does not allocate; entries beyond `n` are zero.
+pub(crate) type Block = Matrix4<f64>;
+
+/// A `2n × 2n` state matrix (`∇²H_d`), fixed-size, zero beyond `2n`.
+pub(crate) type StateMatrix = SMatrix<f64, 8, 8>;
 
 /// Relative size of `|p'(λ)|` under which an eigenvalue counts as repeated.
 const REPEATED_ROOT_TOLERANCE: f64 = 1e-7;
 
-/// Eigenvalues of `F_d` and `∂λ_i/∂B` for each, for `n ∈ {1, 2}`
+/// Eigenvalues of `F_d` and `∂λ_i/∂B` for each, for `n ≤ 4`
 /// (fixed-size so the per-point work does not allocate).
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug)]
 pub(crate) struct FdSpectrum {
     /// Number of eigenvalues, `2n`.
     pub count: usize,
-    pub eigenvalues: [Complex<f64>; 4],
+    pub eigenvalues: [Complex<f64>; 8],
     /// `d_eig_d_b[i][a * n + b] = ∂λ_i/∂B_ab`.
-    pub d_eig_d_b: [[Complex<f64>; 4]; 4],
+    pub d_eig_d_b: [[Complex<f64>; 16]; 8],
+}
+
+impl Default for FdSpectrum {
+    fn default() -> Self {
+        let zero = Complex::new(0.0, 0.0);
+        Self {
+            count: 0,
+            eigenvalues: [zero; 8],
+            d_eig_d_b: [[zero; 16]; 8],
+        }
+    }
 }
 
 /// Spectrum of `F_d` given `A = I + J1`, `B` and `K = AᵀA` (the top-left
 /// `n × n` blocks are used); `None` when the inputs are not finite or the
 /// QR iteration does not converge.
-pub(crate) fn fd_spectrum(
-    n: usize,
-    a: &Matrix2<f64>,
-    b: &Matrix2<f64>,
-    k: &Matrix2<f64>,
-) -> Option<FdSpectrum> {
+pub(crate) fn fd_spectrum(n: usize, a: &Block, b: &Block, k: &Block) -> Option<FdSpectrum> {
     if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
         return None;
     }
     match n {
         1 => Some(spectrum_1(b[(0, 0)], k[(0, 0)])),
-        2 if is_scalar(k) && (b[(0, 1)] - b[(1, 0)]).abs() <= 1e-14 * (1.0 + b.amax()) => {
-            Some(spectrum_2_decoupled(b, k[(0, 0)]))
-        }
-        2 => spectrum_2(a, b, k),
+        2..=4 if is_scalar(k, n) && is_symmetric(b, n) => spectrum_decoupled(n, b, k[(0, 0)]),
+        2 => spectrum_2(
+            &a.fixed_view::<2, 2>(0, 0).into_owned(),
+            &b.fixed_view::<2, 2>(0, 0).into_owned(),
+            &k.fixed_view::<2, 2>(0, 0).into_owned(),
+        ),
+        3 | 4 => spectrum_general(n, a, b, k),
         _ => None,
     }
 }
 
-fn is_scalar(k: &Matrix2<f64>) -> bool {
+/// `K = kI` on the top-left `n × n` block.
+fn is_scalar(k: &Block, n: usize) -> bool {
     let tol = 1e-14 * (1.0 + k.amax());
-    k[(0, 1)].abs() <= tol && k[(1, 0)].abs() <= tol && (k[(0, 0)] - k[(1, 1)]).abs() <= tol
+    (0..n).all(|i| {
+        (0..n).all(|j| {
+            if i == j {
+                (k[(i, i)] - k[(0, 0)]).abs() <= tol
+            } else {
+                k[(i, j)].abs() <= tol
+            }
+        })
+    })
+}
+
+fn is_symmetric(b: &Block, n: usize) -> bool {
+    let tol = 1e-14 * (1.0 + b.amax());
+    (0..n).all(|i| (0..i).all(|j| (b[(i, j)] - b[(j, i)]).abs() <= tol))
 }
 
 /// `AᵀA = kI` and `B` symmetric (every scalar `J1` with `J2 = 0`, the
@@ -60,37 +91,75 @@ fn is_scalar(k: &Matrix2<f64>) -> bool {
 /// `λ² + β_i λ + k = 0`, so `∂λ/∂B = (∂λ/∂β_i) u_i u_iᵀ`. This stays exact
 /// when `B ∝ I` makes every eigenvalue of `F_d` double, where the general
 /// formula has no derivative at all.
-fn spectrum_2_decoupled(b: &Matrix2<f64>, k: f64) -> FdSpectrum {
-    let mut padded = Matrix4::zeros();
-    padded.fixed_view_mut::<2, 2>(0, 0).copy_from(b);
+fn spectrum_decoupled(n: usize, b: &Block, k: f64) -> Option<FdSpectrum> {
+    let mut padded = StateMatrix::zeros();
+    padded.fixed_view_mut::<4, 4>(0, 0).copy_from(b);
     let mut out = FdSpectrum {
-        count: 4,
+        count: 2 * n,
         ..FdSpectrum::default()
     };
-    let Some((betas, vectors)) = symmetric_spectrum(2, &padded) else {
-        return out;
+    let Some((betas, vectors)) = symmetric_spectrum(n, &padded) else {
+        return Some(out);
     };
-    for axis in 0..2 {
+    for axis in 0..n {
         let scalar = spectrum_1(betas[axis], k);
-        let u = [vectors[(0, axis)], vectors[(1, axis)]];
         for root in 0..2 {
             let slot = 2 * axis + root;
             out.eigenvalues[slot] = scalar.eigenvalues[root];
             let d_beta = scalar.d_eig_d_b[root][0];
-            for row in 0..2 {
-                for col in 0..2 {
-                    out.d_eig_d_b[slot][row * 2 + col] = d_beta * (u[row] * u[col]);
+            for row in 0..n {
+                for col in 0..n {
+                    out.d_eig_d_b[slot][row * n + col] =
+                        d_beta * (vectors[(row, axis)] * vectors[(col, axis)]);
                 }
             }
         }
     }
-    out
+    Some(out)
+}
+
+/// Any `A`, `B`, `K` for n = 3, 4: the eigenvalues of `F_d` by Schur,
+/// their derivatives by the adjugate of `Q(λ)` (cofactors).
+fn spectrum_general(n: usize, a: &Block, b: &Block, k: &Block) -> Option<FdSpectrum> {
+    let d = 2 * n;
+    let fd = DMatrix::from_fn(d, d, |i, j| match (i < n, j < n) {
+        (true, true) => 0.0,
+        (true, false) => a[(i, j - n)],
+        (false, true) => -a[(j, i - n)],
+        (false, false) => -b[(i - n, j - n)],
+    });
+    let eigenvalues = nalgebra::Schur::try_new(fd, 1e-14, 500)?.complex_eigenvalues();
+    let b_c = DMatrix::from_fn(n, n, |i, j| Complex::new(b[(i, j)], 0.0));
+    let k_c = DMatrix::from_fn(n, n, |i, j| Complex::new(k[(i, j)], 0.0));
+    let identity = DMatrix::<Complex<f64>>::identity(n, n);
+    let scale = 1.0 + b.amax() + k.amax().sqrt();
+    let mut out = FdSpectrum {
+        count: d,
+        ..FdSpectrum::default()
+    };
+    for (i, &l) in eigenvalues.iter().enumerate() {
+        out.eigenvalues[i] = l;
+        let q = &identity * (l * l) + &b_c * l + &k_c;
+        let adj = adjugate(&q);
+        let dq = &identity * (l * 2.0) + &b_c;
+        let dp = (&adj * dq).trace();
+        // |p'| ~ scale^(2n−1) for well-separated roots; below the
+        // tolerance the root is repeated: zero subgradient.
+        if dp.norm() > REPEATED_ROOT_TOLERANCE * scale.powi(2 * n as i32 - 1) {
+            let factor = -l / dp;
+            for row in 0..n {
+                for col in 0..n {
+                    out.d_eig_d_b[i][row * n + col] = factor * adj[(col, row)];
+                }
+            }
+        }
+    }
+    Some(out)
 }
 
 fn spectrum_1(b: f64, k: f64) -> FdSpectrum {
     // λ² + bλ + k = 0
     let disc = b * b - 4.0 * k;
-    let zero = Complex::new(0.0, 0.0);
     let mut out = FdSpectrum {
         count: 2,
         ..FdSpectrum::default()
@@ -108,7 +177,8 @@ fn spectrum_1(b: f64, k: f64) -> FdSpectrum {
                 -l / denom
             }
         };
-        out.eigenvalues = [l1, l2, zero, zero];
+        out.eigenvalues[0] = l1;
+        out.eigenvalues[1] = l2;
         out.d_eig_d_b[0][0] = d(l1);
         out.d_eig_d_b[1][0] = d(l2);
     } else {
@@ -122,7 +192,8 @@ fn spectrum_1(b: f64, k: f64) -> FdSpectrum {
         } else {
             (-0.5 + 0.5 * b / root, -0.5 - 0.5 * b / root)
         };
-        out.eigenvalues = [Complex::new(l1, 0.0), Complex::new(l2, 0.0), zero, zero];
+        out.eigenvalues[0] = Complex::new(l1, 0.0);
+        out.eigenvalues[1] = Complex::new(l2, 0.0);
         out.d_eig_d_b[0][0] = Complex::new(d1, 0.0);
         out.d_eig_d_b[1][0] = Complex::new(d2, 0.0);
     }
@@ -157,32 +228,46 @@ fn spectrum_2(a: &Matrix2<f64>, b: &Matrix2<f64>, k: &Matrix2<f64>) -> Option<Fd
         // root is repeated and its zero subgradient is used.
         if dp.norm() > REPEATED_ROOT_TOLERANCE * scale.powi(3) {
             let factor = -l / dp;
-            out.d_eig_d_b[i] = [
-                factor * adj[(0, 0)],
-                factor * adj[(1, 0)],
-                factor * adj[(0, 1)],
-                factor * adj[(1, 1)],
-            ];
+            out.d_eig_d_b[i][0] = factor * adj[(0, 0)];
+            out.d_eig_d_b[i][1] = factor * adj[(1, 0)];
+            out.d_eig_d_b[i][2] = factor * adj[(0, 1)];
+            out.d_eig_d_b[i][3] = factor * adj[(1, 1)];
         }
     }
     Some(out)
 }
 
 /// Eigenvalues `μ_i` and unit eigenvectors (columns) of the symmetric
-/// top-left `d × d` block of `h`, `d ∈ {2, 4}`; `∂μ_i/∂H = v_i v_iᵀ`.
-/// `None` if not finite or not converged.
-pub(crate) fn symmetric_spectrum(d: usize, h: &Matrix4<f64>) -> Option<([f64; 4], Matrix4<f64>)> {
+/// top-left `d × d` block of `h`, `d ≤ 8`; `∂μ_i/∂H = v_i v_iᵀ`. `None` if
+/// not finite or not converged.
+pub(crate) fn symmetric_spectrum(d: usize, h: &StateMatrix) -> Option<([f64; 8], StateMatrix)> {
     if h.iter().any(|v| !v.is_finite()) {
         return None;
     }
+    let mut values = [0.0; 8];
+    let mut vectors = StateMatrix::zeros();
+    /// The fixed-size eigen-decomposition of the `D × D` block.
+    macro_rules! block {
+        ($d:literal) => {{
+            let eig =
+                SymmetricEigen::try_new(h.fixed_view::<$d, $d>(0, 0).into_owned(), 1e-15, 500)?;
+            values[..$d].copy_from_slice(eig.eigenvalues.as_slice());
+            vectors
+                .fixed_view_mut::<$d, $d>(0, 0)
+                .copy_from(&eig.eigenvectors);
+        }};
+    }
     match d {
+        1 => {
+            values[0] = h[(0, 0)];
+            vectors[(0, 0)] = 1.0;
+        }
         2 => {
             // Closed form for [[a, b], [b, c]].
             let (a, b, c) = (h[(0, 0)], h[(0, 1)], h[(1, 1)]);
             let mean = 0.5 * (a + c);
             let half_diff = 0.5 * (a - c);
             let radius = half_diff.hypot(b);
-            let mut vectors = Matrix4::zeros();
             // Eigenvector of the larger eigenvalue: angle θ with
             // tan 2θ = 2b/(a - c).
             let theta = 0.5 * b.atan2(half_diff);
@@ -191,16 +276,16 @@ pub(crate) fn symmetric_spectrum(d: usize, h: &Matrix4<f64>) -> Option<([f64; 4]
             vectors[(1, 0)] = sin;
             vectors[(0, 1)] = -sin;
             vectors[(1, 1)] = cos;
-            Some(([mean + radius, mean - radius, 0.0, 0.0], vectors))
+            values[0] = mean + radius;
+            values[1] = mean - radius;
         }
-        4 => {
-            let eig = SymmetricEigen::try_new(*h, 1e-15, 500)?;
-            let mut values = [0.0; 4];
-            values.copy_from_slice(eig.eigenvalues.as_slice());
-            Some((values, eig.eigenvectors))
-        }
-        _ => None,
+        3 => block!(3),
+        4 => block!(4),
+        6 => block!(6),
+        8 => block!(8),
+        _ => return None,
     }
+    Some((values, vectors))
 }
 
 /// Eigenvalues of the closed-loop Jacobian this close to the slowest one,
@@ -306,17 +391,16 @@ mod tests {
     /// right (the decoupled path), not the zero subgradient.
     #[test]
     fn fd_spectrum_derivative_at_double_eigenvalues() {
-        use nalgebra::Matrix2;
-        let a = Matrix2::identity() * 0.5;
+        let a = Block::from_fn(|i, j| if i == j && i < 2 { 0.5 } else { 0.0 });
         let k = a.transpose() * a;
-        let sum_of_slow = |b: &Matrix2<f64>| {
+        let sum_of_slow = |b: &Block| {
             let s = fd_spectrum(2, &a, b, &k).expect("spectrum");
             // the two slowest real eigenvalues (one per mode)
             let mut re: Vec<f64> = s.eigenvalues[..4].iter().map(|l| l.re).collect();
             re.sort_by(|x, y| y.total_cmp(x));
             re[0] + re[1]
         };
-        let b = Matrix2::identity() * 1.2;
+        let b = Block::from_fn(|i, j| if i == j && i < 2 { 1.2 } else { 0.0 });
         let s = fd_spectrum(2, &a, &b, &k).expect("spectrum");
         let slow = -0.6 + (0.36f64 - 0.25).sqrt();
         let mut re: Vec<f64> = s.eigenvalues[..4].iter().map(|l| l.re).collect();
@@ -326,7 +410,7 @@ mod tests {
             "{re:?}"
         );
         // Analytic derivative of the two slow eigenvalues with respect to B.
-        let mut analytic = Matrix2::<f64>::zeros();
+        let mut analytic = nalgebra::Matrix2::<f64>::zeros();
         for i in 0..4 {
             if (s.eigenvalues[i].re - slow).abs() < 1e-9 {
                 for idx in 0..4 {
@@ -350,6 +434,71 @@ mod tests {
                 "({r},{c}): {fd} vs {}",
                 analytic[(r, c)]
             );
+        }
+    }
+
+    /// n = 3 and 4: the general path (non-scalar `K`, non-symmetric `B`)
+    /// and the decoupled one (scalar `K`, symmetric `B`), every simple
+    /// eigenvalue's `∂λ/∂B` against central differences of the spectrum.
+    #[test]
+    fn fd_spectrum_derivatives_for_three_and_four_coordinates() {
+        let block = |n: usize, f: &dyn Fn(usize, usize) -> f64| {
+            Block::from_fn(|i, j| if i < n && j < n { f(i, j) } else { 0.0 })
+        };
+        for n in [3, 4] {
+            let general_a = block(n, &|i, j| {
+                if i == j {
+                    0.6 + 0.1 * i as f64
+                } else {
+                    0.05 * (i + 2 * j) as f64
+                }
+            });
+            let general_b = block(n, &|i, j| {
+                if i == j {
+                    1.1 + 0.3 * i as f64
+                } else {
+                    0.07 * (3 * i + j) as f64 - 0.1
+                }
+            });
+            let scalar_a = block(n, &|i, j| if i == j { 0.5 } else { 0.0 });
+            let symmetric_b = block(n, &|i, j| {
+                if i == j {
+                    0.9 + 0.4 * i as f64
+                } else {
+                    0.08 * (i + j) as f64
+                }
+            });
+            for (a, b) in [(general_a, general_b), (scalar_a, symmetric_b)] {
+                let k = a.transpose() * a;
+                let s = fd_spectrum(n, &a, &b, &k).expect("spectrum");
+                assert_eq!(s.count, 2 * n, "2n eigenvalues");
+                let h = 1e-6;
+                for i in 0..2 * n {
+                    let l = s.eigenvalues[i];
+                    // The same eigenvalue in a perturbed spectrum: the nearest.
+                    let nearest = |b: &Block| {
+                        let t = fd_spectrum(n, &a, b, &k).expect("spectrum");
+                        t.eigenvalues[..2 * n]
+                            .iter()
+                            .copied()
+                            .min_by(|x, y| (x - l).norm().total_cmp(&(y - l).norm()))
+                            .expect("eigenvalues")
+                    };
+                    for row in 0..n {
+                        for col in 0..n {
+                            let (mut plus, mut minus) = (b, b);
+                            plus[(row, col)] += h;
+                            minus[(row, col)] -= h;
+                            let fd = (nearest(&plus) - nearest(&minus)) / (2.0 * h);
+                            let exact = s.d_eig_d_b[i][row * n + col];
+                            assert!(
+                                (fd - exact).norm() < 1e-5,
+                                "n = {n}, λ = {l}, ∂/∂B[{row}][{col}]: {exact} against {fd}"
+                            );
+                        }
+                    }
+                }
+            }
         }
     }
 

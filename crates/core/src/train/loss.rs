@@ -12,10 +12,11 @@
 //! instead of `σ(F_d)`: at `x*` it needs the Hessian channels of `H_a` and
 //! an extra `R2` pass.
 
-use nalgebra::{DMatrix, Matrix2, Matrix4};
+use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
 use crate::design::{Design, ResidualPoints};
+use crate::limits::MAX_COORDINATES as MAX_DOF;
 use crate::nn::kernel::{
     channel_count, gradient_channel, hessian_channel, hessian_pairs, Order, Workspace,
     VALUE_CHANNEL,
@@ -23,7 +24,7 @@ use crate::nn::kernel::{
 use crate::nn::networks::{add_lower_adjoint, lower_fixed, r2_from_lower, Networks};
 use crate::plant::System;
 use crate::train::collocation::PointSet;
-use crate::train::eig::{fd_spectrum, max_real_eigenvalue, symmetric_spectrum};
+use crate::train::eig::{fd_spectrum, max_real_eigenvalue, symmetric_spectrum, Block, StateMatrix};
 /// Every residual of SPEC §4, reported separately, and the optional
 /// closed-loop rate.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -209,10 +210,10 @@ struct ChunkLoss {
     /// `A = I + J1`.
     a: DMatrix<f64>,
     /// `A`, `AᵀA`, `J2` and `D` in fixed-size form for the per-point work.
-    a_fixed: Matrix2<f64>,
-    k_fixed: Matrix2<f64>,
-    j2_fixed: Matrix2<f64>,
-    damping_fixed: Matrix2<f64>,
+    a_fixed: Block,
+    k_fixed: Block,
+    j2_fixed: Block,
+    damping_fixed: Block,
     pairs: Vec<(usize, usize)>,
     colloc: PointSet,
     zero_p: Option<PointSet>,
@@ -229,9 +230,8 @@ impl ChunkLoss {
     fn new(system: System, design: Design, nets: Networks, colloc_x: Vec<f64>) -> Self {
         let a = design.interconnection();
         let n = system.dof();
-        let fixed = |m: &DMatrix<f64>| {
-            Matrix2::from_fn(|i, j| if i < n && j < n { m[(i, j)] } else { 0.0 })
-        };
+        let fixed =
+            |m: &DMatrix<f64>| Block::from_fn(|i, j| if i < n && j < n { m[(i, j)] } else { 0.0 });
         let a_fixed = fixed(&a);
         let k_fixed = a_fixed.transpose() * a_fixed;
         let j2_fixed = fixed(&design.j2);
@@ -399,7 +399,7 @@ impl ChunkLoss {
                 damping = f64::NAN;
                 continue;
             };
-            let mut b_adj = Matrix2::<f64>::zeros();
+            let mut b_adj = Block::zeros();
             let eigenvalues = &spectrum.eigenvalues[..spectrum.count];
             let im_norm = eigenvalues.iter().map(|l| l.im * l.im).sum::<f64>().sqrt();
             harmonic += inv_n * im_norm;
@@ -478,7 +478,7 @@ impl ChunkLoss {
         let (set, ws) = (&self.colloc, &self.colloc_buf.ws);
         let mut matching = 0.0;
         for k in 0..set.len() {
-            let mut residual = [0.0; 2];
+            let mut residual = [0.0; MAX_DOF];
             for (i, r) in residual.iter_mut().enumerate().take(n) {
                 *r = -set.h_grad[k * d + n + i];
                 for j in 0..n {
@@ -544,7 +544,7 @@ impl ChunkLoss {
             &mut self.zero_p_buf,
         );
         let mut lyap = 0.0;
-        let mut hess = Matrix4::<f64>::zeros();
+        let mut hess = StateMatrix::zeros();
         for k in 0..self.colloc.len() {
             for i in 0..d {
                 for j in 0..d {
@@ -627,7 +627,7 @@ impl ChunkLoss {
         }
         // B = D + R2 - J2 enters F_d as -B: R̄2 = B̄ = -F̄_d[n.., n..];
         // then L̄ = (R̄2 + R̄2ᵀ) L.
-        let r2_adj = Matrix2::from_fn(|i, j| {
+        let r2_adj = Block::from_fn(|i, j| {
             if i < n && j < n {
                 -fd_adj[(n + i, n + j)]
             } else {
@@ -701,8 +701,7 @@ fn residual_points<'a>(
     }
 }
 
-/// Collocation points per block.
-pub const CHUNK_POINTS: usize = 128;
+pub use crate::limits::CHUNK_POINTS;
 
 /// One block's share of the loss, and of its gradient: what
 /// `Loss::evaluate_parts` computes and `Loss::combine` adds up.

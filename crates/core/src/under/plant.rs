@@ -246,7 +246,10 @@ impl UnderPlant {
     pub fn validate(&self) -> Result<(), SystemError> {
         for (name, value) in self.params() {
             if !value.is_finite() || value <= 0.0 {
-                return Err(SystemError::Parameter { name, value });
+                return Err(SystemError::Parameter {
+                    name: name.to_owned(),
+                    value,
+                });
             }
         }
         validate_damping(self.plant().damping(), 2)

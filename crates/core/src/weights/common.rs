@@ -24,7 +24,7 @@ pub enum WeightsError {
     #[error("unsupported neural-ida-pbc version {0} (this tool reads version 1)")]
     Version(String),
     #[error(
-        "unknown system '{0}' (expected 'pendulum', 'double_pendulum', 'inertia_wheel' or 'ball_beam')"
+        "unknown system '{0}' (expected 'pendulum', 'double_pendulum', 'file' (a plant file), 'inertia_wheel' or 'ball_beam')"
     )]
     UnknownSystem(String),
     #[error("'{0}' is a {1} model, not a {2} one")]
@@ -45,7 +45,7 @@ pub(crate) fn invalid(field: &str, message: impl Into<String>) -> WeightsError {
 /// The family of a file's `system.name`, if it names a plant.
 pub(crate) fn family_of(name: &str) -> Option<Family> {
     match name {
-        "pendulum" | "double_pendulum" => Some(Family::FullyActuated),
+        "pendulum" | "double_pendulum" | "file" => Some(Family::FullyActuated),
         "inertia_wheel" | "ball_beam" => Some(Family::Underactuated),
         _ => None,
     }

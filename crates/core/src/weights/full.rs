@@ -11,6 +11,7 @@ use crate::family::Family;
 use crate::model::{TrainedModel, TrainingRecord};
 use crate::nn::networks::{Networks, R2_EPSILON};
 use crate::plant::{DoublePendulum, Pendulum, System};
+use crate::plant_file::{FilePlant, PlantFile};
 use crate::train::loss::LossTerms;
 use crate::weights::common::{
     check_network, family_of, invalid, matrix_from_rows, param, read_header, rows_from_matrix,
@@ -26,6 +27,10 @@ struct FileSystem {
     /// reading (files before it existed have none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     input_matrix: Option<Vec<Vec<f64>>>,
+    /// A plant file's description (`name` = `file`): its formulas and
+    /// parameters, all a reader needs to evaluate the plant.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    plant: Option<PlantFile>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -79,7 +84,7 @@ pub fn to_json(model: &TrainedModel) -> String {
         .system
         .params()
         .into_iter()
-        .map(|(k, v)| (k.to_string(), Value::from(v)))
+        .map(|(k, v)| (k, Value::from(v)))
         .collect();
     let design = &model.design;
     let file = WeightsFile {
@@ -93,6 +98,7 @@ pub fn to_json(model: &TrainedModel) -> String {
                 model.dof(),
                 model.dof(),
             ))),
+            plant: model.system.file_plant().map(|plant| plant.file().clone()),
         },
         design: FileDesign {
             q_star: design.q_star.clone(),
@@ -148,6 +154,28 @@ pub fn from_json(text: &str) -> Result<TrainedModel, WeightsError> {
     from_value(value)
 }
 
+/// The plant of a `file` system: its description, with `params` (when
+/// given) in force.
+fn file_system(system: &FileSystem) -> Result<System, WeightsError> {
+    let description = system
+        .plant
+        .clone()
+        .ok_or_else(|| invalid("system.plant", "a file system must carry its plant"))?;
+    let mut plant =
+        FilePlant::new(description).map_err(|e| invalid("system.plant", e.to_string()))?;
+    for (name, value) in &system.params {
+        let value = value
+            .as_f64()
+            .ok_or_else(|| invalid(&format!("system.params.{name}"), "must be a number"))?;
+        if plant.file().parameters.get(name) != Some(value) {
+            plant = plant
+                .with_parameter(name, value)
+                .map_err(|e| invalid("system.params", e.to_string()))?;
+        }
+    }
+    System::from_file(plant).map_err(|e| invalid("system.plant", e.to_string()))
+}
+
 /// [`from_json`] of a document whose header has been read.
 pub(crate) fn from_value(value: Value) -> Result<TrainedModel, WeightsError> {
     let file: WeightsFile =
@@ -170,10 +198,13 @@ pub(crate) fn from_value(value: Value) -> Result<TrainedModel, WeightsError> {
             g: param(&file.system.params, "g")?,
             damping: DMatrix::zeros(2, 2),
         }),
+        "file" => file_system(&file.system)?,
         other => return Err(WeightsError::UnknownSystem(other.into())),
     };
     let n = system.dof();
-    *system.damping_mut() = matrix_from_rows("system.damping", damping_rows, n)?;
+    system
+        .set_damping(matrix_from_rows("system.damping", damping_rows, n)?)
+        .map_err(|e| invalid("system.damping", e.to_string()))?;
     if let Some(rows) = &file.system.input_matrix {
         if matrix_from_rows("system.input_matrix", rows, n)? != DMatrix::identity(n, n) {
             return Err(WeightsError::Inconsistent(

@@ -1,0 +1,801 @@
+//! Plants as data: a plant file gives `M(q)`, `V(q)`, `D` and `G` as
+//! formulas (`crate::expr`) with named parameters, the equilibrium and the
+//! domain; [`FilePlant`] compiles and validates it and is a
+//! [`MechanicalSystem`] with exact derivatives (num-dual numbers through
+//! the compiled formulas).
+//!
+//! Validation refuses, naming the key: unknown names and syntax errors
+//! (with the column), wrong sizes, `M(q)` not symmetric positive definite
+//! at `q*` or at sampled points of Ω, `D` not symmetric PSD, `G` of the
+//! wrong rank, `q*` outside Ω, non-finite values.
+
+mod description;
+mod eval;
+
+pub use description::{
+    BaselineSection, DomainSection, DrawingKind, DrawingSection, EnergySection, Entry, Parameters,
+    PlantFile,
+};
+
+use nalgebra::{DMatrix, DVector};
+use std::fmt;
+
+use crate::expr::{is_reserved, Binding, Formula, Program};
+use crate::limits::{MAX_COORDINATES, MAX_PLANT_FILE_BYTES};
+use crate::mechanical::{ConfigurationTerms, MechanicalSystem};
+
+/// A plant file refused: the key (`energy.mass_matrix[0][1]`), the column
+/// within that key's formula when the formula is at fault, and why.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PlantFileError {
+    pub key: String,
+    pub column: Option<usize>,
+    pub message: String,
+}
+
+impl PlantFileError {
+    fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            key: key.into(),
+            column: None,
+            message: message.into(),
+        }
+    }
+}
+
+impl fmt::Display for PlantFileError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match (self.key.is_empty(), self.column) {
+            (true, _) => write!(f, "{}", self.message),
+            (false, Some(column)) => write!(f, "{}, column {column}: {}", self.key, self.message),
+            (false, None) => write!(f, "{}: {}", self.key, self.message),
+        }
+    }
+}
+
+impl std::error::Error for PlantFileError {}
+
+/// A compiled, validated plant file.
+#[derive(Clone, Debug)]
+pub struct FilePlant {
+    file: PlantFile,
+    n: usize,
+    m: usize,
+    /// `M`'s upper triangle, row-major (`i ≤ j`); the lower mirrors it
+    /// (validation checks the file's lower triangle agrees).
+    mass: Vec<Program>,
+    potential: Program,
+    damping: DMatrix<f64>,
+    input: DMatrix<f64>,
+    q_star: Vec<f64>,
+    q_min: Vec<f64>,
+    q_max: Vec<f64>,
+    p_max: Vec<f64>,
+    /// Link lengths for drawing chains.
+    links: Vec<f64>,
+}
+
+impl PartialEq for FilePlant {
+    fn eq(&self, other: &Self) -> bool {
+        self.file == other.file
+    }
+}
+
+impl serde::Serialize for FilePlant {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        self.file.serialize(serializer)
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for FilePlant {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let file = PlantFile::deserialize(deserializer)?;
+        FilePlant::new(file).map_err(serde::de::Error::custom)
+    }
+}
+
+fn is_identifier(name: &str) -> bool {
+    let mut chars = name.chars();
+    chars
+        .next()
+        .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+        && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
+}
+
+/// The names a formula may use and what they stand for.
+struct Scope<'a> {
+    coordinates: &'a [String],
+    parameters: &'a Parameters,
+}
+
+impl Scope<'_> {
+    fn known(&self) -> Vec<&str> {
+        self.coordinates
+            .iter()
+            .map(String::as_str)
+            .chain(self.parameters.names())
+            .collect()
+    }
+
+    fn compile(&self, key: &str, entry: &Entry) -> Result<Program, PlantFileError> {
+        let text = entry.text();
+        let with_key = |e: crate::expr::ExprError| PlantFileError {
+            key: key.to_owned(),
+            column: Some(e.column),
+            message: e.message,
+        };
+        let formula = Formula::parse(&text).map_err(with_key)?;
+        let bind = |name: &str| {
+            if let Some(i) = self.coordinates.iter().position(|c| c == name) {
+                Some(Binding::Coordinate(i))
+            } else {
+                self.parameters.get(name).map(Binding::Value)
+            }
+        };
+        formula.compile(&bind, &self.known()).map_err(with_key)
+    }
+
+    /// A formula of the parameters only (a constant), finite.
+    fn constant(&self, key: &str, entry: &Entry, what: &str) -> Result<f64, PlantFileError> {
+        let program = self.compile(key, entry)?;
+        if program.reads_any() {
+            let used: Vec<&str> = self
+                .coordinates
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| program.reads(*i))
+                .map(|(_, c)| c.as_str())
+                .collect();
+            return Err(PlantFileError::new(
+                key,
+                format!("{what} must be constant in q (it uses {})", used.join(", ")),
+            ));
+        }
+        let value = program.value(&[]);
+        if !value.is_finite() {
+            return Err(PlantFileError::new(
+                key,
+                format!("is {value}, not a finite number"),
+            ));
+        }
+        Ok(value)
+    }
+
+    fn constant_matrix(
+        &self,
+        key: &str,
+        rows: &[Vec<Entry>],
+        shape: (usize, Option<usize>),
+        what: &str,
+    ) -> Result<DMatrix<f64>, PlantFileError> {
+        let (nrows, ncols) = shape;
+        check_rows(key, rows, nrows, ncols)?;
+        let ncols = rows.first().map_or(0, Vec::len);
+        let mut out = DMatrix::zeros(nrows, ncols);
+        for (i, row) in rows.iter().enumerate() {
+            for (j, entry) in row.iter().enumerate() {
+                out[(i, j)] = self.constant(&format!("{key}[{i}][{j}]"), entry, what)?;
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// `rows` is `nrows × ncols` (`ncols` free when `None`, but the same for
+/// every row and at least 1).
+fn check_rows(
+    key: &str,
+    rows: &[Vec<Entry>],
+    nrows: usize,
+    ncols: Option<usize>,
+) -> Result<(), PlantFileError> {
+    let width = rows.first().map_or(0, Vec::len);
+    let wanted = ncols.unwrap_or(width.max(1));
+    let shape_text = match ncols {
+        Some(c) => format!("{nrows}×{c}"),
+        None => format!("{nrows} rows of the same length"),
+    };
+    if rows.len() != nrows || rows.iter().any(|row| row.len() != wanted) || wanted == 0 {
+        let got: Vec<String> = rows.iter().map(|r| r.len().to_string()).collect();
+        return Err(PlantFileError::new(
+            key,
+            format!(
+                "must be {shape_text} (one row per coordinate), got {} rows of lengths [{}]",
+                rows.len(),
+                got.join(", ")
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Points of Ω where `M(q)` must be symmetric positive definite and the
+/// formulas finite: `q*`, the centre, the corners (n ≤ 4: at most 16) and
+/// a fixed low-discrepancy sample (deterministic: no seed involved).
+fn validation_points(q_star: &[f64], q_min: &[f64], q_max: &[f64]) -> Vec<Vec<f64>> {
+    let n = q_star.len();
+    let mut points = vec![q_star.to_vec()];
+    points.push(
+        q_min
+            .iter()
+            .zip(q_max)
+            .map(|(a, b)| 0.5 * (a + b))
+            .collect(),
+    );
+    for corner in 0..(1_usize << n) {
+        points.push(
+            (0..n)
+                .map(|i| {
+                    if corner & (1 << i) == 0 {
+                        q_min[i]
+                    } else {
+                        q_max[i]
+                    }
+                })
+                .collect(),
+        );
+    }
+    // Halton sequence in bases 2, 3, 5, 7.
+    let bases = [2_u32, 3, 5, 7];
+    for k in 1..=200_u32 {
+        points.push(
+            (0..n)
+                .map(|i| {
+                    let (mut f, mut r, mut index) = (1.0, 0.0, k);
+                    while index > 0 {
+                        f /= f64::from(bases[i]);
+                        r += f * f64::from(index % bases[i]);
+                        index /= bases[i];
+                    }
+                    q_min[i] + r * (q_max[i] - q_min[i])
+                })
+                .collect(),
+        );
+    }
+    points
+}
+
+fn format_point(names: &[String], q: &[f64]) -> String {
+    names
+        .iter()
+        .zip(q)
+        .map(|(name, v)| format!("{name} = {v:.4}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+impl FilePlant {
+    /// Reads a plant file's TOML text.
+    pub fn from_toml(text: &str) -> Result<Self, PlantFileError> {
+        if text.len() > MAX_PLANT_FILE_BYTES {
+            return Err(PlantFileError::new(
+                "",
+                format!(
+                    "the plant file is {} bytes; at most {MAX_PLANT_FILE_BYTES} are allowed",
+                    text.len()
+                ),
+            ));
+        }
+        let file: PlantFile = toml::from_str(text).map_err(|e| {
+            // toml's message names the key or shows the line; keep it whole.
+            PlantFileError::new(
+                "",
+                format!("not a valid plant file: {}", e.to_string().trim_end()),
+            )
+        })?;
+        Self::new(file)
+    }
+
+    /// Compiles and validates a plant description.
+    pub fn new(file: PlantFile) -> Result<Self, PlantFileError> {
+        if file.name.trim().is_empty() {
+            return Err(PlantFileError::new("name", "must not be empty"));
+        }
+        let n = check_names(&file)?;
+        let scope = Scope {
+            coordinates: &file.coordinates,
+            parameters: &file.parameters,
+        };
+        let (mass, mass_lower) = compile_mass(&scope, &file, n)?;
+        let potential = scope.compile("energy.potential", &file.energy.potential)?;
+        let damping = damping_of(&scope, &file, n)?;
+        let input = input_of(&scope, &file, n)?;
+        let m = input.ncols();
+        let (q_star, q_min, q_max, p_max) = domain_of(&scope, &file, n)?;
+        let links = links_of(&scope, &file, n)?;
+        if file.baseline.is_some() && m == n {
+            return Err(PlantFileError::new(
+                "baseline",
+                "a known solution is for underactuated plants; a fully actuated plant's baseline is the potential compensation",
+            ));
+        }
+
+        let plant = Self {
+            n,
+            m,
+            mass,
+            potential,
+            damping,
+            input,
+            q_star,
+            q_min,
+            q_max,
+            p_max,
+            links,
+            file,
+        };
+        plant.validate_over_domain(&mass_lower)?;
+        Ok(plant)
+    }
+
+    /// `M(q)` symmetric positive definite and every formula finite at
+    /// `q*` and sampled points of Ω.
+    fn validate_over_domain(
+        &self,
+        mass_lower: &[(usize, usize, Program)],
+    ) -> Result<(), PlantFileError> {
+        let names = &self.file.coordinates;
+        for q in validation_points(&self.q_star, &self.q_min, &self.q_max) {
+            let at = || {
+                if q == self.q_star {
+                    "at q*".to_owned()
+                } else {
+                    format!("at {}", format_point(names, &q))
+                }
+            };
+            let terms = self.configuration_terms(&q);
+            let m = &terms.m;
+            for i in 0..self.n {
+                for j in 0..self.n {
+                    let finite = m[(i, j)].is_finite()
+                        && terms.m_grad.iter().all(|d| d[(i, j)].is_finite())
+                        && terms.m_hess.iter().all(|d| d[(i, j)].is_finite());
+                    if !finite {
+                        return Err(PlantFileError::new(
+                            format!("energy.mass_matrix[{i}][{j}]"),
+                            format!(
+                                "is not finite {} (value {}, or a derivative)",
+                                at(),
+                                m[(i, j)]
+                            ),
+                        ));
+                    }
+                }
+            }
+            for (i, j, program) in mass_lower {
+                let lower = program.value(&q);
+                let upper = m[(*j, *i)];
+                if (lower - upper).abs() > 1e-9 * m.amax().max(1e-300) || !lower.is_finite() {
+                    return Err(PlantFileError::new(
+                        format!("energy.mass_matrix[{i}][{j}]"),
+                        format!(
+                            "M(q) must be symmetric: [{i}][{j}] = {lower:.6} but [{j}][{i}] = {upper:.6} {}",
+                            at()
+                        ),
+                    ));
+                }
+            }
+            if m.clone().cholesky().is_none() {
+                let min_eig = m.clone().symmetric_eigenvalues().min();
+                return Err(PlantFileError::new(
+                    "energy.mass_matrix",
+                    format!("M(q) must be positive definite; {} its smallest eigenvalue is {min_eig:.4e}", at()),
+                ));
+            }
+            let potential_finite = terms.u.is_finite()
+                && terms.u_grad.iter().all(|v| v.is_finite())
+                && terms.u_hess.iter().all(|v| v.is_finite());
+            if !potential_finite {
+                return Err(PlantFileError::new(
+                    "energy.potential",
+                    format!(
+                        "V(q) or a derivative is not finite {} (V = {})",
+                        at(),
+                        terms.u
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The description as given (with the parameter values in force).
+    pub fn file(&self) -> &PlantFile {
+        &self.file
+    }
+
+    pub fn name(&self) -> &str {
+        &self.file.name
+    }
+
+    pub fn coordinates(&self) -> &[String] {
+        &self.file.coordinates
+    }
+
+    pub fn parameters(&self) -> &[(String, f64)] {
+        &self.file.parameters.0
+    }
+
+    /// The same plant with one parameter changed (recompiled, validated).
+    pub fn with_parameter(&self, name: &str, value: f64) -> Result<Self, PlantFileError> {
+        let mut file = self.file.clone();
+        match file.parameters.0.iter_mut().find(|(n, _)| n == name) {
+            Some(slot) => slot.1 = value,
+            None => {
+                return Err(PlantFileError::new(
+                    format!("parameters.{name}"),
+                    "the plant has no such parameter",
+                ))
+            }
+        }
+        Self::new(file)
+    }
+
+    /// The same plant with natural damping `D` (written into the file as
+    /// numbers).
+    pub fn with_damping(&self, damping: &DMatrix<f64>) -> Result<Self, PlantFileError> {
+        let mut file = self.file.clone();
+        file.energy.damping = Some(
+            damping
+                .row_iter()
+                .map(|row| row.iter().map(|v| Entry::Number(*v)).collect())
+                .collect(),
+        );
+        Self::new(file)
+    }
+
+    /// The file's TOML text.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(&self.file)
+            .unwrap_or_else(|e| format!("# could not write the plant: {e}\n"))
+    }
+
+    pub fn q_star(&self) -> &[f64] {
+        &self.q_star
+    }
+
+    /// Ω in `q`: lower and upper corners.
+    pub fn q_range(&self) -> (&[f64], &[f64]) {
+        (&self.q_min, &self.q_max)
+    }
+
+    pub fn p_max(&self) -> &[f64] {
+        &self.p_max
+    }
+
+    pub fn is_underactuated(&self) -> bool {
+        self.m < self.n
+    }
+
+    pub fn drawing(&self) -> (DrawingKind, &[f64]) {
+        match &self.file.drawing {
+            Some(drawing) => (drawing.kind, &self.links),
+            None => (DrawingKind::Bars, &[]),
+        }
+    }
+}
+
+impl MechanicalSystem for FilePlant {
+    fn dof(&self) -> usize {
+        self.n
+    }
+    fn mass_matrix(&self, q: &[f64]) -> DMatrix<f64> {
+        eval::mass_value(self.n, &self.mass, q)
+    }
+    fn mass_matrix_grad(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
+        self.first_order_terms(q).1
+    }
+    fn mass_matrix_hess(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
+        self.configuration_terms(q).m_hess
+    }
+    fn potential(&self, q: &[f64]) -> f64 {
+        self.potential.value(q)
+    }
+    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
+        self.first_order_terms(q).2
+    }
+    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
+        self.configuration_terms(q).u_hess
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        &self.damping
+    }
+    fn input_count(&self) -> usize {
+        self.m
+    }
+    fn input_matrix(&self) -> DMatrix<f64> {
+        self.input.clone()
+    }
+    fn input_force(&self, u: &[f64], i: usize) -> f64 {
+        (0..self.m).map(|k| self.input[(i, k)] * u[k]).sum()
+    }
+    fn configuration_terms(&self, q: &[f64]) -> ConfigurationTerms {
+        eval::second_order(self.n, &self.mass, &self.potential, q)
+    }
+    fn first_order_terms(&self, q: &[f64]) -> (DMatrix<f64>, Vec<DMatrix<f64>>, DVector<f64>) {
+        eval::first_order(self.n, &self.mass, &self.potential, q)
+    }
+}
+
+/// The plants shipped in `plants/`, by their short names (what
+/// `--system` and the explorer's plant menu accept).
+pub const SHIPPED: [(&str, &str); 6] = [
+    ("pendulum", include_str!("../../../../plants/pendulum.toml")),
+    (
+        "double_pendulum",
+        include_str!("../../../../plants/double_pendulum.toml"),
+    ),
+    (
+        "triple_pendulum",
+        include_str!("../../../../plants/triple_pendulum.toml"),
+    ),
+    (
+        "inertia_wheel",
+        include_str!("../../../../plants/inertia_wheel.toml"),
+    ),
+    (
+        "ball_beam",
+        include_str!("../../../../plants/ball_beam.toml"),
+    ),
+    (
+        "torsion_pendulum",
+        include_str!("../../../../plants/torsion_pendulum.toml"),
+    ),
+];
+
+/// A shipped plant by short name.
+pub fn shipped(name: &str) -> Option<FilePlant> {
+    SHIPPED
+        .iter()
+        .find(|(short, _)| *short == name)
+        .and_then(|(_, text)| FilePlant::from_toml(text).ok())
+}
+
+/// The coordinates' and parameters' names; returns n.
+fn check_names(file: &PlantFile) -> Result<usize, PlantFileError> {
+    let n = file.coordinates.len();
+    if n == 0 || n > MAX_COORDINATES {
+        return Err(PlantFileError::new(
+            "coordinates",
+            format!("a plant has 1 to {MAX_COORDINATES} coordinates, got {n}"),
+        ));
+    }
+    for (i, name) in file.coordinates.iter().enumerate() {
+        let key = format!("coordinates[{i}]");
+        if !is_identifier(name) {
+            return Err(PlantFileError::new(
+                key,
+                format!(
+                    "`{name}` is not a name (letters, digits and _, not starting with a digit)"
+                ),
+            ));
+        }
+        if is_reserved(name) {
+            return Err(PlantFileError::new(
+                key,
+                format!("`{name}` is a reserved word"),
+            ));
+        }
+        if file.coordinates[..i].contains(name) {
+            return Err(PlantFileError::new(key, format!("`{name}` is named twice")));
+        }
+    }
+    for (i, (name, value)) in file.parameters.0.iter().enumerate() {
+        let key = format!("parameters.{name}");
+        if !is_identifier(name) {
+            return Err(PlantFileError::new(key, format!("`{name}` is not a name")));
+        }
+        if is_reserved(name) {
+            return Err(PlantFileError::new(
+                key,
+                format!("`{name}` is a reserved word"),
+            ));
+        }
+        if file.coordinates.contains(name) {
+            return Err(PlantFileError::new(key, "is also a coordinate's name"));
+        }
+        if file.parameters.0[..i]
+            .iter()
+            .any(|(other, _)| other == name)
+        {
+            return Err(PlantFileError::new(key, "is given twice"));
+        }
+        if !value.is_finite() {
+            return Err(PlantFileError::new(
+                key,
+                format!("is {value}, not a finite number"),
+            ));
+        }
+    }
+    Ok(n)
+}
+
+/// `M(q)`'s upper triangle (evaluated) and its lower one (checked for
+/// symmetry only).
+#[expect(clippy::type_complexity, reason = "two lists of one use")]
+fn compile_mass(
+    scope: &Scope<'_>,
+    file: &PlantFile,
+    n: usize,
+) -> Result<(Vec<Program>, Vec<(usize, usize, Program)>), PlantFileError> {
+    check_rows("energy.mass_matrix", &file.energy.mass_matrix, n, Some(n))?;
+    let mut mass = Vec::with_capacity(n * (n + 1) / 2);
+    let mut mass_lower = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            let key = format!("energy.mass_matrix[{i}][{j}]");
+            let program = scope.compile(&key, &file.energy.mass_matrix[i][j])?;
+            if j >= i {
+                mass.push(program);
+            } else {
+                mass_lower.push((i, j, program));
+            }
+        }
+    }
+    Ok((mass, mass_lower))
+}
+
+/// `D`: constant, symmetric, positive semidefinite.
+fn damping_of(
+    scope: &Scope<'_>,
+    file: &PlantFile,
+    n: usize,
+) -> Result<DMatrix<f64>, PlantFileError> {
+    let damping = match &file.energy.damping {
+        Some(rows) => scope.constant_matrix("energy.damping", rows, (n, Some(n)), "damping D")?,
+        None => DMatrix::zeros(n, n),
+    };
+    if (&damping - damping.transpose()).amax() > 1e-12 * damping.amax().max(1.0) {
+        return Err(PlantFileError::new("energy.damping", "D must be symmetric"));
+    }
+    let min_eig = damping.clone().symmetric_eigenvalues().min();
+    if min_eig < -1e-12 * damping.amax().max(1.0) {
+        return Err(PlantFileError::new(
+            "energy.damping",
+            format!("D must be positive semidefinite (smallest eigenvalue {min_eig:.3e})"),
+        ));
+    }
+
+    Ok(damping)
+}
+
+/// `G`: constant, full column rank; the identity when fully actuated.
+fn input_of(scope: &Scope<'_>, file: &PlantFile, n: usize) -> Result<DMatrix<f64>, PlantFileError> {
+    let input = match &file.energy.input_matrix {
+        Some(rows) => {
+            scope.constant_matrix("energy.input_matrix", rows, (n, None), "the input matrix G")?
+        }
+        None => DMatrix::identity(n, n),
+    };
+    let m = input.ncols();
+    if m > n {
+        return Err(PlantFileError::new(
+            "energy.input_matrix",
+            format!("G is n × m with m ≤ n inputs; got {m} columns for {n} coordinates"),
+        ));
+    }
+    let singular = input.clone().svd(false, false).singular_values;
+    let (largest, smallest) = (singular.max(), singular.min());
+    if smallest.partial_cmp(&(1e-9 * largest)) != Some(std::cmp::Ordering::Greater) {
+        return Err(PlantFileError::new(
+            "energy.input_matrix",
+            format!(
+                "G must have rank {m} (its columns are dependent: singular values {:?})",
+                singular.as_slice()
+            ),
+        ));
+    }
+    if m == n && (&input - DMatrix::identity(n, n)).amax() > 0.0 {
+        return Err(PlantFileError::new(
+                "energy.input_matrix",
+                "a fully actuated plant's G must be the identity (one torque per coordinate; leave the key out)",
+            ));
+    }
+    if m < n && !(n == 2 && m == 1) {
+        return Err(PlantFileError::new(
+                "energy.input_matrix",
+                format!("the underactuated method handles two coordinates and one input; this plant has {n} and {m}"),
+            ));
+    }
+
+    Ok(input)
+}
+
+/// `q*`, Ω's ranges and `p_max`.
+#[expect(clippy::type_complexity, reason = "four lists of one use")]
+fn domain_of(
+    scope: &Scope<'_>,
+    file: &PlantFile,
+    n: usize,
+) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>), PlantFileError> {
+    let domain = &file.domain;
+    if domain.q_star.len() != n {
+        return Err(PlantFileError::new(
+            "domain.q_star",
+            format!(
+                "must give {n} values (one per coordinate), got {}",
+                domain.q_star.len()
+            ),
+        ));
+    }
+    let q_star = domain
+        .q_star
+        .iter()
+        .enumerate()
+        .map(|(i, e)| scope.constant(&format!("domain.q_star[{i}]"), e, "q*"))
+        .collect::<Result<Vec<f64>, _>>()?;
+    check_rows("domain.q_range", &domain.q_range, n, Some(2))?;
+    let mut q_min = Vec::with_capacity(n);
+    let mut q_max = Vec::with_capacity(n);
+    for (i, range) in domain.q_range.iter().enumerate() {
+        let low = scope.constant(&format!("domain.q_range[{i}][0]"), &range[0], "Ω")?;
+        let high = scope.constant(&format!("domain.q_range[{i}][1]"), &range[1], "Ω")?;
+        if low.partial_cmp(&high) != Some(std::cmp::Ordering::Less) {
+            return Err(PlantFileError::new(
+                format!("domain.q_range[{i}]"),
+                format!("must be [low, high] with low < high, got [{low}, {high}]"),
+            ));
+        }
+        if !(low..=high).contains(&q_star[i]) {
+            return Err(PlantFileError::new(
+                format!("domain.q_star[{i}]"),
+                format!(
+                    "q* = {:.4} lies outside Ω's range [{low:.4}, {high:.4}] for {}",
+                    q_star[i], file.coordinates[i]
+                ),
+            ));
+        }
+        q_min.push(low);
+        q_max.push(high);
+    }
+    if domain.p_max.len() != n {
+        return Err(PlantFileError::new(
+            "domain.p_max",
+            format!(
+                "must give {n} values (one per coordinate), got {}",
+                domain.p_max.len()
+            ),
+        ));
+    }
+    let p_max = domain
+        .p_max
+        .iter()
+        .enumerate()
+        .map(|(i, e)| {
+            let key = format!("domain.p_max[{i}]");
+            let value = scope.constant(&key, e, "p_max")?;
+            if value > 0.0 {
+                Ok(value)
+            } else {
+                Err(PlantFileError::new(
+                    key,
+                    format!("must be positive, got {value}"),
+                ))
+            }
+        })
+        .collect::<Result<Vec<f64>, _>>()?;
+
+    Ok((q_star, q_min, q_max, p_max))
+}
+
+/// The drawing's link lengths (a chain needs one per coordinate).
+fn links_of(scope: &Scope<'_>, file: &PlantFile, n: usize) -> Result<Vec<f64>, PlantFileError> {
+    let links = match &file.drawing {
+        Some(drawing) => drawing
+            .links
+            .iter()
+            .enumerate()
+            .map(|(i, e)| scope.constant(&format!("drawing.links[{i}]"), e, "a link length"))
+            .collect::<Result<Vec<f64>, _>>()?,
+        None => Vec::new(),
+    };
+    if let Some(drawing) = &file.drawing {
+        if drawing.kind != DrawingKind::Bars && links.len() != n {
+            return Err(PlantFileError::new(
+                "drawing.links",
+                format!("a chain needs {n} link lengths, got {}", links.len()),
+            ));
+        }
+    }
+    Ok(links)
+}

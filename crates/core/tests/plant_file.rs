@@ -1,0 +1,399 @@
+//! Plant files: the shipped files equal the hand-written plants (kept here
+//! as the reference), the formulas' derivatives are exact, and every kind
+//! of bad file is refused with a message naming its key.
+
+use nalgebra::{DMatrix, DVector};
+use nidapbc_core::expr::{Binding, Formula};
+use nidapbc_core::nn::rng::{seeded_rng, uniform01};
+use nidapbc_core::plant::{DoublePendulum, MechanicalSystem, Pendulum};
+use nidapbc_core::plant_file::{shipped, FilePlant, PlantFileError, SHIPPED};
+use nidapbc_core::under::plant::{BallBeam, InertiaWheel};
+
+/// The triple pendulum written out by hand (absolute angles, point masses
+/// at the link ends): the reference for `plants/triple_pendulum.toml`.
+struct TriplePendulum {
+    m: [f64; 3],
+    l: [f64; 3],
+    g: f64,
+    damping: DMatrix<f64>,
+}
+
+impl TriplePendulum {
+    /// Mass beyond joint `k` (of links k, k+1, …).
+    fn beyond(&self, k: usize) -> f64 {
+        self.m[k..].iter().sum()
+    }
+}
+
+impl MechanicalSystem for TriplePendulum {
+    fn dof(&self) -> usize {
+        3
+    }
+    fn mass_matrix(&self, q: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_fn(3, 3, |i, j| {
+            self.beyond(i.max(j)) * self.l[i] * self.l[j] * (q[i] - q[j]).cos()
+        })
+    }
+    fn mass_matrix_grad(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
+        (0..3)
+            .map(|k| {
+                DMatrix::from_fn(3, 3, |i, j| {
+                    let a = self.beyond(i.max(j)) * self.l[i] * self.l[j];
+                    let s = -(q[i] - q[j]).sin();
+                    let d = f64::from(u8::from(k == i)) - f64::from(u8::from(k == j));
+                    a * s * d
+                })
+            })
+            .collect()
+    }
+    fn mass_matrix_hess(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
+        let mut out = Vec::new();
+        for k in 0..3 {
+            for l in 0..3 {
+                out.push(DMatrix::from_fn(3, 3, |i, j| {
+                    let a = self.beyond(i.max(j)) * self.l[i] * self.l[j];
+                    let c = -(q[i] - q[j]).cos();
+                    let dk = f64::from(u8::from(k == i)) - f64::from(u8::from(k == j));
+                    let dl = f64::from(u8::from(l == i)) - f64::from(u8::from(l == j));
+                    a * c * dk * dl
+                }));
+            }
+        }
+        out
+    }
+    fn potential(&self, q: &[f64]) -> f64 {
+        (0..3)
+            .map(|k| self.beyond(k) * self.g * self.l[k] * (1.0 - q[k].cos()))
+            .sum()
+    }
+    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
+        DVector::from_fn(3, |k, _| self.beyond(k) * self.g * self.l[k] * q[k].sin())
+    }
+    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_fn(3, 3, |i, j| {
+            if i == j {
+                self.beyond(i) * self.g * self.l[i] * q[i].cos()
+            } else {
+                0.0
+            }
+        })
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        &self.damping
+    }
+}
+
+/// `|a − b| ≤ 1e-13 · max(1, |a|, |b|)` entrywise (the largest entry sets
+/// the scale of a matrix's near-zero entries).
+fn assert_close(what: &str, a: &[f64], b: &[f64]) {
+    assert_eq!(a.len(), b.len(), "{what}: lengths differ");
+    let scale = a.iter().chain(b).fold(1.0_f64, |acc, v| acc.max(v.abs()));
+    for (k, (x, y)) in a.iter().zip(b).enumerate() {
+        assert!(
+            (x - y).abs() <= 1e-13 * scale,
+            "{what}[{k}]: file {x} against hand-written {y}"
+        );
+    }
+}
+
+/// `H`, `∇H`, `∇²H` (and `G`) of a shipped file equal the hand-written
+/// plant's at 1,000 random states of a box around Ω.
+fn assert_equal_plants(name: &str, reference: &dyn MechanicalSystem, p_scale: f64) {
+    let file = shipped(name).unwrap_or_else(|| panic!("{name} is shipped and valid"));
+    let n = reference.dof();
+    assert_eq!(file.dof(), n, "{name}: dof");
+    assert_eq!(file.input_matrix(), reference.input_matrix(), "{name}: G");
+    assert_eq!(file.damping(), reference.damping(), "{name}: D");
+    let mut rng = seeded_rng(7);
+    for _ in 0..1000 {
+        let x: Vec<f64> = (0..2 * n)
+            .map(|i| {
+                let r = 2.0 * uniform01(&mut rng) - 1.0;
+                if i < n {
+                    4.0 * r
+                } else {
+                    p_scale * r
+                }
+            })
+            .collect();
+        let a = file.energy(&x);
+        let b = reference.energy(&x);
+        assert_close(&format!("{name} H"), &[a.h], &[b.h]);
+        assert_close(
+            &format!("{name} ∇H"),
+            a.h_grad.as_slice(),
+            b.h_grad.as_slice(),
+        );
+        assert_close(
+            &format!("{name} ∇²H"),
+            a.h_hess.as_slice(),
+            b.h_hess.as_slice(),
+        );
+        assert_close(
+            &format!("{name} ∇H (first-order pass)"),
+            file.energy_grad(&x).as_slice(),
+            b.h_grad.as_slice(),
+        );
+        let u: Vec<f64> = (0..reference.input_count())
+            .map(|k| 0.3 + k as f64)
+            .collect();
+        assert_close(
+            &format!("{name} ẋ"),
+            file.dynamics(&x, &u).as_slice(),
+            reference.dynamics(&x, &u).as_slice(),
+        );
+    }
+}
+
+#[test]
+fn shipped_files_equal_the_hand_written_plants() {
+    assert_equal_plants("pendulum", &Pendulum::default(), 5.0);
+    assert_equal_plants("double_pendulum", &DoublePendulum::default(), 2.0);
+    assert_equal_plants(
+        "triple_pendulum",
+        &TriplePendulum {
+            m: [1.0; 3],
+            l: [1.0; 3],
+            g: 9.81,
+            damping: DMatrix::zeros(3, 3),
+        },
+        2.0,
+    );
+    assert_equal_plants("inertia_wheel", &InertiaWheel::default(), 1.0);
+    assert_equal_plants("ball_beam", &BallBeam::default(), 10.0);
+}
+
+#[test]
+fn every_shipped_file_reads_and_writes_back_unchanged() {
+    for (name, text) in SHIPPED {
+        let plant = FilePlant::from_toml(text).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let again =
+            FilePlant::from_toml(&plant.to_toml()).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(plant, again, "{name}: TOML round trip");
+        let json = serde_json::to_string(&plant).expect("serialises");
+        let back: FilePlant = serde_json::from_str(&json).expect("JSON round trip");
+        assert_eq!(plant, back, "{name}: JSON round trip");
+    }
+}
+
+#[test]
+fn parameters_keep_the_files_order() {
+    let plant = shipped("double_pendulum").expect("shipped");
+    let names: Vec<&str> = plant.parameters().iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["m1", "m2", "l1", "l2", "g"], "file order");
+    let heavier = plant.with_parameter("m2", 2.0).expect("valid");
+    let q = [0.3, -0.4];
+    assert!(
+        (heavier.mass_matrix(&q)[(1, 1)] - 2.0).abs() < 1e-15,
+        "m2 = 2 gives M22 = m2 l2² = 2"
+    );
+}
+
+/// Every function and operator, differentiated by the dual numbers,
+/// against central differences of the `f64` evaluation.
+#[test]
+fn formula_derivatives_match_finite_differences() {
+    let text = "sin(a*x)*cos(y) + tan(x/3) + exp(-x*y) + log(2 + y^2) + sqrt(1 + x^2) \
+                + sinh(x/2) * cosh(y/3) + tanh(x - y) + asinh(x*y) + abs(x - 5) + x^y^0.5 / (1 + y^2) - -x^3";
+    let formula = Formula::parse(text).expect("parses");
+    let bind = |name: &str| match name {
+        "x" => Some(Binding::Coordinate(0)),
+        "y" => Some(Binding::Coordinate(1)),
+        "a" => Some(Binding::Value(1.7)),
+        _ => None,
+    };
+    let program = formula.compile(&bind, &["x", "y", "a"]).expect("compiles");
+    for q in [[0.7, 1.3], [1.9, 0.2], [0.35, 2.4]] {
+        let (value, grad, hess) = num_dual::hessian(
+            |v| {
+                let coords: Vec<_> = v.iter().copied().collect();
+                program.eval(&coords, &mut Vec::new())
+            },
+            nalgebra::SVector::<f64, 2>::from(q),
+        );
+        assert!((value - program.value(&q)).abs() < 1e-14, "value at {q:?}");
+        let h = 1e-5;
+        for i in 0..2 {
+            let shifted = |d: f64| {
+                let mut p = q;
+                p[i] += d;
+                p
+            };
+            let fd = (program.value(&shifted(h)) - program.value(&shifted(-h))) / (2.0 * h);
+            assert!(
+                (grad[i] - fd).abs() < 1e-7 * (1.0 + fd.abs()),
+                "∂/∂q{i} at {q:?}: {} vs {fd}",
+                grad[i]
+            );
+            for j in 0..2 {
+                let grad_at = |d: f64| {
+                    let (_, g, _) = num_dual::hessian(
+                        |v| {
+                            let coords: Vec<_> = v.iter().copied().collect();
+                            program.eval(&coords, &mut Vec::new())
+                        },
+                        nalgebra::SVector::<f64, 2>::from(shifted(d)),
+                    );
+                    g[j]
+                };
+                let fd2 = (grad_at(h) - grad_at(-h)) / (2.0 * h);
+                assert!(
+                    (hess[(i, j)] - fd2).abs() < 1e-6 * (1.0 + fd2.abs()),
+                    "∂²/∂q{i}∂q{j} at {q:?}: {} vs {fd2}",
+                    hess[(i, j)]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn operators_bind_as_in_mathematics() {
+    let value = |text: &str| {
+        let formula = Formula::parse(text).expect("parses");
+        formula
+            .compile(&|_| None, &[])
+            .expect("constant")
+            .value(&[])
+    };
+    assert_eq!(value("2^3^2"), 512.0, "^ is right-associative");
+    assert_eq!(value("-2^2"), -4.0, "unary minus below ^");
+    assert_eq!(value("2^-1"), 0.5, "a signed exponent");
+    assert_eq!(value("1 - 2 - 3"), -4.0, "- is left-associative");
+    assert_eq!(value("8 / 4 / 2"), 1.0, "/ is left-associative");
+    assert_eq!(value("2 + 3 * 4"), 14.0, "* before +");
+    assert_eq!(value("(2 + 3) * 4"), 20.0, "parentheses");
+    assert_eq!(value("1.5e2 + .5"), 150.5, "number forms");
+    assert!((value("cos(pi)") + 1.0).abs() < 1e-15, "pi");
+}
+
+/// A pendulum file with one line replaced.
+fn pendulum_with(find: &str, replace: &str) -> Result<FilePlant, PlantFileError> {
+    let text = SHIPPED[0].1;
+    assert!(text.contains(find), "the pendulum file contains {find:?}");
+    FilePlant::from_toml(&text.replacen(find, replace, 1))
+}
+
+fn double_with(find: &str, replace: &str) -> Result<FilePlant, PlantFileError> {
+    let text = SHIPPED[1].1;
+    assert!(
+        text.contains(find),
+        "the double pendulum file contains {find:?}"
+    );
+    FilePlant::from_toml(&text.replacen(find, replace, 1))
+}
+
+fn refused(result: Result<FilePlant, PlantFileError>) -> PlantFileError {
+    match result {
+        Ok(plant) => panic!("{} should have been refused", plant.name()),
+        Err(e) => e,
+    }
+}
+
+#[test]
+fn bad_files_are_refused_naming_the_key() {
+    let e = refused(pendulum_with("m*g*l*(1 - cos(q))", "m*g*L*(1 - cos(q))"));
+    assert_eq!(e.key, "energy.potential", "{e}");
+    assert_eq!(e.column, Some(5), "{e}");
+    assert!(e.message.contains("unknown name `L`"), "{e}");
+
+    let e = refused(pendulum_with("m*g*l*(1 - cos(q))", "m*g*l*(1 - cos(q)"));
+    assert_eq!(e.key, "energy.potential", "{e}");
+    assert!(e.message.contains("expected `)`"), "{e}");
+    assert_eq!(e.column, Some(18), "{e}");
+
+    let e = refused(pendulum_with("m*g*l*(1 - cos(q))", "m*g*l*(1 - cos q)"));
+    assert!(e.message.contains("cos"), "{e}");
+
+    let e = refused(pendulum_with("m*g*l*(1 - cos(q))", "m*g*l*(1 - cosine(q))"));
+    assert!(e.message.contains("unknown function `cosine`"), "{e}");
+
+    let e = refused(pendulum_with("m*g*l*(1 - cos(q))", "m*g*l*(1 - cos(q)) $"));
+    assert!(e.message.contains("unexpected character"), "{e}");
+
+    let e = refused(pendulum_with(r#"[["m*l^2"]]"#, r#"[["m*l^2", "0"]]"#));
+    assert_eq!(e.key, "energy.mass_matrix", "{e}");
+    assert!(e.message.contains("must be 1×1"), "{e}");
+
+    let e = refused(pendulum_with(r#"[["m*l^2"]]"#, r#"[["-m*l^2"]]"#));
+    assert!(e.message.contains("positive definite"), "{e}");
+
+    let e = refused(pendulum_with(r#"[["m*l^2"]]"#, r#"[["m*l^2*cos(q)"]]"#));
+    assert!(
+        e.message.contains("positive definite"),
+        "{e}: M < 0 for part of Ω"
+    );
+
+    let e = refused(double_with(
+        r#"["m2*l1*l2*cos(q1 - q2)",    "m2*l2^2"]"#,
+        r#"["m2*l1*l2*sin(q1 - q2)",    "m2*l2^2"]"#,
+    ));
+    assert_eq!(e.key, "energy.mass_matrix[1][0]", "{e}");
+    assert!(e.message.contains("symmetric"), "{e}");
+
+    let e = refused(pendulum_with(
+        r#"damping = [["0"]]"#,
+        r#"damping = [["-1"]]"#,
+    ));
+    assert_eq!(e.key, "energy.damping", "{e}");
+    assert!(e.message.contains("semidefinite"), "{e}");
+
+    let e = refused(pendulum_with(
+        r#"damping = [["0"]]"#,
+        r#"damping = [["q"]]"#,
+    ));
+    assert!(e.message.contains("constant in q"), "{e}");
+
+    let e = refused(double_with(
+        "damping = [[\"0\", \"0\"], [\"0\", \"0\"]]",
+        "damping = [[\"0\", \"0\"], [\"0\", \"0\"]]\ninput_matrix = [[\"0\"], [\"0\"]]",
+    ));
+    assert_eq!(e.key, "energy.input_matrix", "{e}");
+    assert!(e.message.contains("rank"), "{e}");
+
+    let e = refused(pendulum_with(
+        r#"q_star = ["pi/2"]"#,
+        r#"q_star = ["2*pi"]"#,
+    ));
+    assert_eq!(e.key, "domain.q_star[0]", "{e}");
+    assert!(e.message.contains("outside"), "{e}");
+
+    let e = refused(pendulum_with(
+        r#"q_star = ["pi/2"]"#,
+        r#"q_star = ["log(0)"]"#,
+    ));
+    assert!(e.message.contains("finite"), "{e}");
+
+    let e = refused(pendulum_with("p_max = [5.0]", "p_max = [-5.0]"));
+    assert_eq!(e.key, "domain.p_max[0]", "{e}");
+
+    let e = refused(pendulum_with(
+        r#"potential = "m*g*l*(1 - cos(q))""#,
+        r#"potential = "log(q)""#,
+    ));
+    assert_eq!(e.key, "energy.potential", "{e}: log of a negative q in Ω");
+
+    let e = refused(pendulum_with("m = 1.0", "m = 1.0\npi = 3.0"));
+    assert!(e.message.contains("reserved"), "{e}");
+
+    let e = refused(pendulum_with("[energy]", "[energy]\nmas_matrix = 1"));
+    assert!(
+        e.message.contains("mas_matrix"),
+        "{e}: a misspelt key is named"
+    );
+
+    let long = format!("m*g*l*(1 - cos(q)) + {}", "0 + ".repeat(600));
+    let e = refused(pendulum_with("m*g*l*(1 - cos(q))", &format!("{long}0")));
+    assert!(e.message.contains("characters"), "{e}");
+
+    let deep = format!("{}q{}", "(".repeat(80), ")".repeat(80));
+    let e = refused(pendulum_with("m*g*l*(1 - cos(q))", &deep));
+    assert!(e.message.contains("levels deep"), "{e}");
+
+    let five = r#"coordinates = ["a", "b", "c", "d", "e"]"#;
+    let e = refused(pendulum_with(r#"coordinates = ["q"]"#, five));
+    assert_eq!(e.key, "coordinates", "{e}");
+
+    let e = refused(FilePlant::from_toml("this is not toml"));
+    assert!(e.message.contains("not a valid plant file"), "{e}");
+}

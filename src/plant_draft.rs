@@ -1,0 +1,269 @@
+//! The plant editor's state: a plant file as the text fields a person
+//! types, checked by the core on every change, so the panel
+//! (`plant_editor_panel`) shows each error under its field as you type.
+
+use nidapbc_core::plant_file::{
+    DomainSection, DrawingKind, DrawingSection, EnergySection, Entry, FilePlant, Parameters,
+    PlantFile, PlantFileError,
+};
+
+/// The editor's fields (all text) and the last check of them.
+#[derive(Clone, Debug)]
+pub struct PlantDraft {
+    pub name: String,
+    pub about: String,
+    /// The coordinates' names, separated by commas.
+    pub coordinates: String,
+    /// Parameter names and their values as typed.
+    pub parameters: Vec<(String, String)>,
+    pub mass_matrix: Vec<Vec<String>>,
+    pub potential: String,
+    pub damping: Vec<Vec<String>>,
+    pub q_star: Vec<String>,
+    pub q_range: Vec<[String; 2]>,
+    pub p_max: Vec<String>,
+    pub drawing: DrawingKind,
+    pub links: Vec<String>,
+    /// The plant the fields describe, or the first thing wrong with them.
+    pub checked: Result<FilePlant, PlantFileError>,
+}
+
+fn text_rows(rows: &[Vec<Entry>]) -> Vec<Vec<String>> {
+    rows.iter()
+        .map(|row| row.iter().map(Entry::text).collect())
+        .collect()
+}
+
+fn entry_rows(rows: &[Vec<String>]) -> Vec<Vec<Entry>> {
+    rows.iter()
+        .map(|row| row.iter().map(|t| Entry::Formula(t.clone())).collect())
+        .collect()
+}
+
+impl PlantDraft {
+    /// The fields of a plant file.
+    pub fn of(file: &PlantFile) -> Self {
+        let n = file.coordinates.len();
+        let mut draft = Self {
+            name: file.name.clone(),
+            about: file.about.clone(),
+            coordinates: file.coordinates.join(", "),
+            parameters: file
+                .parameters
+                .0
+                .iter()
+                .map(|(name, value)| (name.clone(), format_value(*value)))
+                .collect(),
+            mass_matrix: text_rows(&file.energy.mass_matrix),
+            potential: file.energy.potential.text(),
+            damping: file
+                .energy
+                .damping
+                .as_deref()
+                .map_or_else(|| vec![vec!["0".to_owned(); n]; n], text_rows),
+            q_star: file.domain.q_star.iter().map(Entry::text).collect(),
+            q_range: file
+                .domain
+                .q_range
+                .iter()
+                .map(|pair| {
+                    [
+                        pair.first().map(Entry::text).unwrap_or_default(),
+                        pair.get(1).map(Entry::text).unwrap_or_default(),
+                    ]
+                })
+                .collect(),
+            p_max: file.domain.p_max.iter().map(Entry::text).collect(),
+            drawing: file.drawing.as_ref().map_or(DrawingKind::Bars, |d| d.kind),
+            links: file
+                .drawing
+                .as_ref()
+                .map(|d| d.links.iter().map(Entry::text).collect())
+                .unwrap_or_default(),
+            checked: FilePlant::new(file.clone()),
+        };
+        draft.fit_to_coordinates();
+        draft.check();
+        draft
+    }
+
+    /// The coordinates' names as typed (empty names dropped).
+    pub fn coordinate_names(&self) -> Vec<String> {
+        self.coordinates
+            .split(',')
+            .map(str::trim)
+            .filter(|name| !name.is_empty())
+            .map(str::to_owned)
+            .collect()
+    }
+
+    /// Grows or shrinks every per-coordinate field to the coordinates
+    /// typed (up to the core's limit), keeping what was there.
+    pub fn fit_to_coordinates(&mut self) {
+        let n = self
+            .coordinate_names()
+            .len()
+            .clamp(1, nidapbc_core::limits::MAX_COORDINATES);
+        let square = |rows: &mut Vec<Vec<String>>, fill: &dyn Fn(usize, usize) -> String| {
+            rows.resize_with(n, Vec::new);
+            for (i, row) in rows.iter_mut().enumerate() {
+                let len = row.len();
+                if len < n {
+                    row.extend((len..n).map(|j| fill(i, j)));
+                }
+                row.truncate(n);
+            }
+        };
+        square(&mut self.mass_matrix, &|i, j| {
+            if i == j { "1" } else { "0" }.to_owned()
+        });
+        square(&mut self.damping, &|_, _| "0".to_owned());
+        self.q_star.resize(n, "0".to_owned());
+        self.q_range
+            .resize_with(n, || ["-pi".to_owned(), "pi".to_owned()]);
+        self.p_max.resize(n, "2".to_owned());
+        if self.drawing != DrawingKind::Bars {
+            self.links.resize(n, "1".to_owned());
+        }
+    }
+
+    /// The plant file the fields describe (a value that is not a number is
+    /// refused, naming its parameter).
+    pub fn to_file(&self) -> Result<PlantFile, PlantFileError> {
+        let mut parameters = Vec::with_capacity(self.parameters.len());
+        for (name, value) in &self.parameters {
+            let name = name.trim();
+            if name.is_empty() {
+                continue;
+            }
+            let parsed: f64 = value.trim().parse().map_err(|_| PlantFileError {
+                key: format!("parameters.{name}"),
+                column: None,
+                message: format!("`{}` is not a number", value.trim()),
+            })?;
+            parameters.push((name.to_owned(), parsed));
+        }
+        Ok(PlantFile {
+            name: self.name.trim().to_owned(),
+            about: self.about.trim().to_owned(),
+            coordinates: self.coordinate_names(),
+            parameters: Parameters(parameters),
+            energy: EnergySection {
+                mass_matrix: entry_rows(&self.mass_matrix),
+                potential: Entry::Formula(self.potential.clone()),
+                damping: Some(entry_rows(&self.damping)),
+                input_matrix: None,
+            },
+            domain: DomainSection {
+                q_star: self
+                    .q_star
+                    .iter()
+                    .map(|t| Entry::Formula(t.clone()))
+                    .collect(),
+                q_range: self
+                    .q_range
+                    .iter()
+                    .map(|[low, high]| {
+                        vec![Entry::Formula(low.clone()), Entry::Formula(high.clone())]
+                    })
+                    .collect(),
+                p_max: self
+                    .p_max
+                    .iter()
+                    .map(|t| Entry::Formula(t.clone()))
+                    .collect(),
+            },
+            baseline: None,
+            drawing: (self.drawing != DrawingKind::Bars).then(|| DrawingSection {
+                kind: self.drawing,
+                links: self
+                    .links
+                    .iter()
+                    .map(|t| Entry::Formula(t.clone()))
+                    .collect(),
+            }),
+        })
+    }
+
+    /// Checks the fields again (after any edit).
+    pub fn check(&mut self) {
+        self.checked = self.to_file().and_then(FilePlant::new);
+    }
+
+    /// The error to show under the field `key`, if it is that field's.
+    pub fn error_at(&self, key: &str) -> Option<&PlantFileError> {
+        self.checked.as_ref().err().filter(|e| e.key == key)
+    }
+
+    /// An error no single field shows (the file as a whole, a key the
+    /// editor has no field for).
+    pub fn unplaced_error(&self, placed: &[String]) -> Option<&PlantFileError> {
+        self.checked
+            .as_ref()
+            .err()
+            .filter(|e| !placed.contains(&e.key))
+    }
+}
+
+/// A parameter's value as the editor shows it (shortest round trip).
+fn format_value(value: f64) -> String {
+    format!("{value}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nidapbc_core::plant_file::{shipped, SHIPPED};
+
+    #[test]
+    fn every_shipped_plant_survives_the_editor() {
+        for (name, _) in SHIPPED {
+            let plant = shipped(name).expect("shipped");
+            let draft = PlantDraft::of(plant.file());
+            let again = draft.checked.as_ref().expect("the editor's plant is valid");
+            assert_eq!(again.dof(), plant.dof(), "{name}");
+            let q: Vec<f64> = (0..plant.dof()).map(|i| 0.3 + 0.2 * i as f64).collect();
+            use nidapbc_core::plant::MechanicalSystem;
+            assert_eq!(again.mass_matrix(&q), plant.mass_matrix(&q), "{name}: M(q)");
+            assert_eq!(again.potential(&q), plant.potential(&q), "{name}: V(q)");
+        }
+    }
+
+    #[test]
+    fn a_typo_is_shown_under_its_field() {
+        let mut draft = PlantDraft::of(shipped("pendulum").expect("shipped").file());
+        draft.potential = "m*g*l*(1 - cos(qq))".into();
+        draft.check();
+        let error = draft
+            .error_at("energy.potential")
+            .expect("an error under the potential");
+        assert!(error.message.contains("unknown name `qq`"), "{error:?}");
+        assert_eq!(error.column, Some(16), "{error:?}");
+        draft.potential = "m*g*l*(1 - cos(q))".into();
+        draft.check();
+        assert!(draft.checked.is_ok(), "fixed");
+        draft.parameters[0].1 = "heavy".into();
+        draft.check();
+        assert!(
+            draft.error_at("parameters.m").is_some(),
+            "a value that is no number"
+        );
+    }
+
+    #[test]
+    fn adding_a_coordinate_grows_every_field() {
+        let mut draft = PlantDraft::of(shipped("pendulum").expect("shipped").file());
+        draft.coordinates = "q, r".into();
+        draft.fit_to_coordinates();
+        assert_eq!(draft.mass_matrix.len(), 2, "rows");
+        assert!(
+            draft.mass_matrix.iter().all(|row| row.len() == 2),
+            "columns"
+        );
+        assert_eq!(
+            (draft.q_star.len(), draft.q_range.len(), draft.p_max.len()),
+            (2, 2, 2)
+        );
+        assert_eq!(draft.mass_matrix[0][0], "m*l^2", "kept");
+    }
+}

@@ -1,0 +1,122 @@
+//! UI tests of the plant editor: it opens on the current plant, an error
+//! typed into a formula appears under it with its column and keeps "Use
+//! this plant" off, and a valid plant typed in trains; a plant file
+//! dropped on the window fills the editor, a broken one is refused and
+//! changes nothing.
+
+mod common;
+
+use common::{harness_from, paused, steps, trainer};
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+use nidapbc_explorer::inbox::IncomingFile;
+use nidapbc_explorer::{ExplorerApp, ExplorerState};
+
+fn click(harness: &mut Harness<'_, ExplorerApp>, label: &str) {
+    harness.get_by_label(label).click();
+    harness.run_steps(3);
+}
+
+fn draft<'h>(
+    harness: &'h mut Harness<'_, ExplorerApp>,
+) -> &'h mut nidapbc_explorer::plant_draft::PlantDraft {
+    harness
+        .state_mut()
+        .state
+        .session
+        .plant_editor
+        .as_mut()
+        .expect("the plant editor is open")
+}
+
+#[test]
+fn a_plant_typed_in_the_editor_trains_and_its_errors_show_under_the_field() {
+    let mut harness = harness_from(ExplorerState::new(paused()));
+    harness.run_steps(1);
+    click(&mut harness, "Plant editor…");
+    assert!(
+        harness.query_by_label_contains("Valid: n = 1").is_some(),
+        "opens on the pendulum, valid"
+    );
+
+    // A pendulum on a torsion spring, from the pendulum: a parameter and a
+    // term, with a typo first.
+    {
+        let draft = draft(&mut harness);
+        draft.name = "Spring pendulum".into();
+        draft.parameters.push(("k".into(), "3".into()));
+        draft.potential = "m*g*l*(1 - cos(q)) + k/2*(q - q_rest)^2".into();
+        draft.check();
+    }
+    harness.run_steps(2);
+    assert!(
+        harness
+            .query_by_label_contains("energy.potential, column 31: unknown name `q_rest`")
+            .is_some(),
+        "the error under the potential, with its column"
+    );
+    assert!(
+        harness.query_by_label_contains("Valid:").is_none(),
+        "not valid while the error stands"
+    );
+    {
+        let draft = draft(&mut harness);
+        draft.potential = "m*g*l*(1 - cos(q)) + k/2*(q - pi/4)^2".into();
+        draft.check();
+    }
+    harness.run_steps(2);
+    assert!(harness.query_by_label_contains("Valid: n = 1").is_some());
+    harness.state_mut().state.set_running(true);
+    click(&mut harness, "Use this plant");
+    let system = harness.state().state.settings.system.clone();
+    let plant = system.file_plant().expect("a plant file");
+    assert_eq!(plant.name(), "Spring pendulum");
+    assert_eq!(
+        plant.parameters().last(),
+        Some(&("k".to_string(), 3.0)),
+        "with the parameter typed"
+    );
+    assert_eq!(
+        trainer(&harness).system(),
+        &system,
+        "the trainer trains the typed plant"
+    );
+    let start = steps(&harness);
+    harness.run_steps(20);
+    assert!(steps(&harness) > start, "and it trains");
+}
+
+#[test]
+fn a_dropped_plant_file_fills_the_editor_and_a_broken_one_changes_nothing() {
+    let mut harness = harness_from(ExplorerState::new(paused()));
+    harness.run_steps(1);
+    let before = harness.state().state.settings.clone();
+    harness.state_mut().state.receive_file(IncomingFile {
+        name: "broken.toml".into(),
+        contents: Ok("name = \"x\"\ncoordinates = [\"q\"]\n[energy]\n".into()),
+    });
+    harness.run_steps(3);
+    assert!(
+        harness
+            .query_by_label_contains("Could not read the plant file broken.toml")
+            .is_some(),
+        "refused with a message"
+    );
+    assert_eq!(harness.state().state.settings, before, "nothing changed");
+    assert!(harness.state().state.session.plant_editor.is_none());
+
+    harness.state_mut().state.receive_file(IncomingFile {
+        name: "triple.toml".into(),
+        contents: Ok(include_str!("../plants/triple_pendulum.toml").into()),
+    });
+    harness.run_steps(3);
+    assert!(
+        harness.query_by_label_contains("Valid: n = 3").is_some(),
+        "the triple pendulum in the editor"
+    );
+    assert_eq!(
+        harness.state().state.settings,
+        before,
+        "read into the editor, not yet used"
+    );
+}
