@@ -213,6 +213,53 @@ pub fn set_design(json: &str) -> String {
     .unwrap_or_else(|| "the app is not running yet".to_string())
 }
 
+/// Types `text` into the plant editor's field `key` (a plant-file key:
+/// `energy.potential`, `parameters.k`, `domain.q_star[0]`, …), opening the
+/// editor on the current plant first if it is closed; returns `""` when the
+/// fields now describe a valid plant, or the error the editor shows
+/// ("energy.potential, column 31: unknown name `q_rest`").
+pub fn edit_plant(key: &str, text: &str) -> String {
+    with_state(|state| {
+        if state.session.plant_editor.is_none() {
+            state.open_plant_editor();
+        }
+        let Some(draft) = state.session.plant_editor.as_mut() else {
+            return "the plant editor did not open".to_string();
+        };
+        if let Err(message) = draft.set_field(key, text) {
+            return message;
+        }
+        draft
+            .checked
+            .as_ref()
+            .err()
+            .map(ToString::to_string)
+            .unwrap_or_default()
+    })
+    .unwrap_or_else(|| "the app is not running yet".to_string())
+}
+
+/// "Use this plant" of the plant editor: `""`, or why not (no editor, an
+/// error standing, an underactuated plant).
+pub fn use_edited_plant() -> String {
+    with_state(|state| {
+        let Some(draft) = state.session.plant_editor.as_ref() else {
+            return "the plant editor is not open".to_string();
+        };
+        match &draft.checked {
+            Ok(plant) if plant.is_underactuated() => {
+                "the explorer trains fully actuated plant files only".to_string()
+            }
+            Ok(plant) => {
+                state.use_plant(plant.clone());
+                String::new()
+            }
+            Err(e) => e.to_string(),
+        }
+    })
+    .unwrap_or_else(|| "the app is not running yet".to_string())
+}
+
 pub fn set_training(running: bool) -> bool {
     with_state(|state| state.set_running(running)).is_some()
 }

@@ -67,6 +67,20 @@ mod js {
         nidapbc_explorer::js_api::set_design(json)
     }
 
+    /// Types `text` into the plant editor's field `key` (a plant-file key);
+    /// returns `""` if the fields now describe a valid plant, or the error
+    /// shown under the field.
+    #[wasm_bindgen]
+    pub fn edit_plant(key: &str, text: &str) -> String {
+        nidapbc_explorer::js_api::edit_plant(key, text)
+    }
+
+    /// The plant editor's "Use this plant": `""` or why not.
+    #[wasm_bindgen]
+    pub fn use_edited_plant() -> String {
+        nidapbc_explorer::js_api::use_edited_plant()
+    }
+
     /// Starts (`true`) or pauses (`false`) training; `false` if the app is
     /// not running yet.
     #[wasm_bindgen]

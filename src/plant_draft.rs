@@ -185,6 +185,53 @@ impl PlantDraft {
         })
     }
 
+    /// Types `text` into the field of plant-file key `key` (`name`,
+    /// `coordinates`, `parameters.k` (added if new), `energy.potential`,
+    /// `energy.mass_matrix[i][j]`, `energy.damping[i][j]`,
+    /// `domain.q_star[i]`, `domain.q_range[i][0]` or `[1]`,
+    /// `domain.p_max[i]`) and checks the fields again, as the editor does
+    /// on a keystroke; `Err` names a key the editor has no field for.
+    pub fn set_field(&mut self, key: &str, text: &str) -> Result<(), String> {
+        let indices = |rest: &str| -> Option<Vec<usize>> {
+            rest.strip_prefix('[')?
+                .strip_suffix(']')?
+                .split("][")
+                .map(|i| i.parse().ok())
+                .collect()
+        };
+        let no_field = || format!("the plant editor has no field `{key}`");
+        let text = text.to_owned();
+        if key == "name" {
+            self.name = text;
+        } else if key == "coordinates" {
+            self.coordinates = text;
+            self.fit_to_coordinates();
+        } else if let Some(name) = key.strip_prefix("parameters.") {
+            match self.parameters.iter_mut().find(|(n, _)| n == name) {
+                Some((_, value)) => *value = text,
+                None => self.parameters.push((name.to_owned(), text)),
+            }
+        } else if key == "energy.potential" {
+            self.potential = text;
+        } else {
+            let (field, rest) = key.split_at(key.find('[').ok_or_else(no_field)?);
+            let at = indices(rest).ok_or_else(no_field)?;
+            let slot = match (field, at.as_slice()) {
+                ("energy.mass_matrix", [i, j]) => {
+                    self.mass_matrix.get_mut(*i).and_then(|r| r.get_mut(*j))
+                }
+                ("energy.damping", [i, j]) => self.damping.get_mut(*i).and_then(|r| r.get_mut(*j)),
+                ("domain.q_star", [i]) => self.q_star.get_mut(*i),
+                ("domain.q_range", [i, k]) => self.q_range.get_mut(*i).and_then(|r| r.get_mut(*k)),
+                ("domain.p_max", [i]) => self.p_max.get_mut(*i),
+                _ => None,
+            };
+            *slot.ok_or_else(no_field)? = text;
+        }
+        self.check();
+        Ok(())
+    }
+
     /// Checks the fields again (after any edit).
     pub fn check(&mut self) {
         self.checked = self.to_file().and_then(FilePlant::new);
@@ -212,6 +259,40 @@ fn format_value(value: f64) -> String {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_field_typed_by_its_key_is_checked_like_a_keystroke() {
+        let plant = nidapbc_core::plant_file::shipped("pendulum").expect("shipped");
+        let mut draft = PlantDraft::of(plant.file());
+        draft
+            .set_field("parameters.k", "3")
+            .expect("a new parameter");
+        draft
+            .set_field(
+                "energy.potential",
+                "m*g*l*(1 - cos(q)) + k/2*(q - q_rest)^2",
+            )
+            .expect("a field");
+        let error = draft
+            .error_at("energy.potential")
+            .expect("shown under the potential");
+        assert_eq!(error.column, Some(31), "{error}");
+        draft
+            .set_field("energy.potential", "m*g*l*(1 - cos(q)) + k/2*q^2")
+            .expect("a field");
+        let plant = draft.checked.as_ref().expect("valid");
+        assert_eq!(plant.file().parameters.get("k"), Some(3.0));
+        draft
+            .set_field("domain.q_range[0][1]", "1")
+            .expect("a field");
+        assert_eq!(
+            draft.checked.as_ref().err().map(|e| e.key.as_str()),
+            Some("domain.q_star[0]"),
+            "q* = π/2 outside [0, 1]"
+        );
+        assert!(draft.set_field("energy.mass_matrix[1][0]", "1").is_err());
+        assert!(draft.set_field("domain.colour", "red").is_err());
+    }
+
     use super::*;
     use nidapbc_core::plant_file::{shipped, SHIPPED};
 

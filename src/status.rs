@@ -80,6 +80,7 @@ pub fn status_json(state: &ExplorerState) -> String {
             "cpu_total": state.session.meters.frame_cpu_ms,
         },
         "system": state.settings.system.name(),
+        "plant": state.settings.system.title(),
         "design": state.settings.design,
         "j1": rows(&state.settings.design.j1),
         "design_error": state.session.design_error,

@@ -328,6 +328,53 @@ try {
       reach.region.neural.volume_fraction > 0,
     `${reachS.toFixed(1)} s: ${JSON.stringify({ basin: reach.basin, region: reach.region })}`,
   );
+  // A plant typed into the plant editor (lesson 8's pendulum on a torsion
+  // spring, from the pendulum's fields): a typo is shown with its column,
+  // the fixed plant is used and trains in the worker to a passing check.
+  const tPlant = Date.now();
+  const plantEdits = [];
+  for (const [key, text] of [
+    ['name', 'Spring pendulum'],
+    ['parameters.k', '3'],
+    ['energy.potential', 'm*g*l*(1 - cos(q)) + k/2*(q - q_rest)^2'],
+  ]) {
+    plantEdits.push(await page.evaluate(([k, t]) => window.wasmBindings.edit_plant(k, t), [key, text]));
+  }
+  check(
+    'the plant editor shows a typo with its key and column',
+    plantEdits[2].includes('energy.potential, column 31') && plantEdits[2].includes('q_rest'),
+    plantEdits[2],
+  );
+  const fixedPlant = await page.evaluate(() =>
+    window.wasmBindings.edit_plant('energy.potential', 'm*g*l*(1 - cos(q)) + k/2*(q - pi/4)^2'),
+  );
+  const usedPlant = await page.evaluate(() => window.wasmBindings.use_edited_plant());
+  await page.evaluate(() => window.wasmBindings.set_training(true));
+  let typedPlant = null;
+  try {
+    await page.waitForFunction(
+      () => {
+        const s = JSON.parse(window.wasmBindings.status());
+        return s.system === 'file' && s.plant === 'Spring pendulum' && s.check?.passed === true;
+      },
+      null,
+      { timeout: 150_000, polling: 250 },
+    );
+  } catch {
+    // Reported below.
+  }
+  typedPlant = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+  const typedPlantS = (Date.now() - tPlant) / 1000;
+  check(
+    'a plant typed in the plant editor trains in the worker to a passing check',
+    fixedPlant === '' &&
+      usedPlant === '' &&
+      typedPlant.system === 'file' &&
+      typedPlant.training_on === 'worker' &&
+      typedPlant.check?.passed === true,
+    `${typedPlantS.toFixed(1)} s from the first keystroke: fixed '${fixedPlant}', used '${usedPlant}', ${JSON.stringify({ plant: typedPlant.plant, steps: typedPlant.steps, check: typedPlant.check })}`,
+  );
+
   // The inertia-wheel pendulum (docs/METHOD.md §9) from a link: trained in its own
   // worker, it reaches a passed solved check; the time from the page load
   // to the pass is reported (the issue's target: 60 s).
@@ -439,6 +486,7 @@ try {
     train_steps_ms: { steps: DETERMINISM_STEPS, one_worker: inWorker.ms, two_workers: inTwo.ms, main_thread: onMain.ms },
     main_thread_cpu_ms: { training: last.main_thread_cpu_ms, paused: idle.main_thread_cpu_ms },
     fps_paused: Number(idle.fps.toFixed(1)),
+    typed_plant_to_pass_s: typedPlantS,
     lesson_7_basin_and_region_s: Number(reachS.toFixed(1)),
     inertia_wheel_pass_s_from_link: Number(wheelS.toFixed(1)),
     inertia_wheel_seconds_to_pass: wheel?.under?.seconds_to_pass ?? null,
