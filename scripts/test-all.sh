@@ -52,7 +52,13 @@ rustup component list --installed 2>/dev/null | grep -q '^rustfmt' || rustup com
 rustup component list --installed 2>/dev/null | grep -q '^clippy' || rustup component add clippy
 rustup target list --installed | grep -q '^wasm32-unknown-unknown$' || rustup target add wasm32-unknown-unknown
 # numpy for the test that reads a weights file with examples/load_weights.py.
-python3 -c 'import numpy' 2>/dev/null || python3 -m pip install --quiet numpy
+# pip first; a Debian python3 refuses pip installs (PEP 668) or has no pip:
+# then Debian's python3-numpy.
+if ! python3 -c 'import numpy' 2>/dev/null; then
+    python3 -m pip install --quiet numpy 2>/dev/null || {
+        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq python3-numpy >/dev/null
+    }
+fi
 
 # The web tools, in the background (their own log; waited for before the
 # browser test).
