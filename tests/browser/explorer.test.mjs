@@ -8,7 +8,7 @@
 // while training, steps/s) and a closing "N passed, N failed" line.
 
 import { launchChromium, waitForApp } from './chromium.mjs';
-import { mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
+import { mkdirSync, mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { inflateSync } from 'node:zlib';
@@ -275,24 +275,20 @@ try {
     duringOutage === beforeKill &&
       withoutRecord(await page.evaluate(() => window.wasmBindings.export_weights())) === withoutRecord(beforeKill),
   );
-  const restartedFrom = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
-  await page.evaluate(() => window.wasmBindings.set_training(true));
-  // The model here is the solved double pendulum, which goes on with
-  // Gauss-Newton iterations (about a second each in wasm) at a quarter of
-  // the pace: wait for three of them rather than a fixed time.
+  // train_steps(n) resolves once the new worker has run exactly n more
+  // steps (Gauss-Newton iterations of the solved double pendulum, about a
+  // second each in wasm): proof that it trains, whatever step count the
+  // restart began from (the last model the page holds, which may be older
+  // than the dead worker's last progress report).
   const tRestart = Date.now();
-  await page
-    .waitForFunction(
-      (from) => JSON.parse(window.wasmBindings.status()).steps >= from + 3,
-      restartedFrom.steps,
-      { timeout: 60_000, polling: 250 },
-    )
-    .catch(() => {});
-  const restarted = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+  const restarted = await Promise.race([
+    page.evaluate(() => window.wasmBindings.train_steps(3)).then((s) => JSON.parse(s)),
+    new Promise((resolve) => setTimeout(() => resolve(null), 90_000)),
+  ]).catch((e) => ({ error: String(e) }));
   check(
     'the new worker trains on',
-    restarted.training_on === 'worker' && restarted.steps >= restartedFrom.steps + 3,
-    `${restartedFrom.steps} -> ${restarted.steps} steps in ${((Date.now() - tRestart) / 1000).toFixed(1)} s`,
+    restarted !== null && restarted.training_on === 'worker' && typeof restarted.steps === 'number',
+    `3 steps in ${((Date.now() - tRestart) / 1000).toFixed(1)} s: ${JSON.stringify(restarted && { steps: restarted.steps, training_on: restarted.training_on, error: restarted.error })}`,
   );
 
   // Lesson 7 (a link): the basins map and the region estimate, computed in
@@ -466,6 +462,7 @@ try {
       `${layout}, ${(100 * shotBusy).toFixed(1)}% busy bytes`,
     );
     if (process.env.SCREENSHOT_DIR) {
+      mkdirSync(process.env.SCREENSHOT_DIR, { recursive: true });
       const file = join(process.env.SCREENSHOT_DIR, `explorer-${width}x${height}.png`);
       writeFileSync(file, shot);
       console.log(`screenshot: ${file}`);

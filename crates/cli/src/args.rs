@@ -182,7 +182,7 @@ pub struct TrainArgs {
     #[arg(long, allow_hyphen_values = true)]
     pub j2: Option<String>,
     /// The margin c > 0 on the spectra of F_d and of the Hessian of H_d
-    /// (default: 0.4; 0.15 for the double pendulum with J1 = diag(1.0)).
+    /// (default: 0.4; 0.15 for the double pendulum with J1 = diag(1.0); for a plant file, half the p-curvature bound over Ω where that bound is below 0.4).
     #[arg(long, allow_negative_numbers = true)]
     pub c: Option<f64>,
     /// λ ≥ 0, the weight of the complementary residual (default: 1).
@@ -348,9 +348,7 @@ pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)
     if let Some(text) = &args.j2 {
         design.j2 = matrix(text, "j2")?;
     }
-    design.c = args
-        .c
-        .unwrap_or_else(|| Design::paper_c(&system, &design.j1));
+    design.c = args.c.unwrap_or_else(|| design.default_c(&system));
     if let Some(lambda) = args.lambda {
         design.lambda = lambda;
     }

@@ -217,6 +217,17 @@ fn micro_benchmarks(quick: bool, emit: &mut dyn FnMut(BenchRow)) {
             }
         }
     }
+    // The training step from the files, at the default 1,024 points.
+    for system in &files {
+        for threads in thread_counts() {
+            let row = on_threads(threads, || {
+                let probe = step_benchmark(system, 1024, 1);
+                let repeats = repeats_for(probe.ms_per_step.unwrap_or(1.0) * 1e-3, budget_s);
+                step_benchmark(system, 1024, repeats)
+            });
+            emit(row);
+        }
+    }
     for system in &systems {
         for &points in &sizes {
             let probe = forward_benchmark(system, points, 1);

@@ -183,16 +183,7 @@ impl Design {
         };
         design.k_v = design.default_k_v(system);
         if file_plant {
-            // A plant file's c stays well below the p-curvature the
-            // matching equation fixes: over the triple pendulum's bound of
-            // 0.396, c = 0.4 stalls at 14 % held-out matching, c = 0.3
-            // (0.75 of it) at 11 %, c = 0.2 (half) reaches 2.9 %
-            // (docs/MEASUREMENTS.md).
-            if let Some(bound) = design.lyapunov_bound(system) {
-                if bound.is_finite() && bound > 0.0 {
-                    design.c = design.c.min(0.5 * bound);
-                }
-            }
+            design.c = design.default_c(system);
         }
         design
     }
@@ -207,6 +198,25 @@ impl Design {
             0.15
         } else {
             0.4
+        }
+    }
+
+    /// The default `c` for this design's `J1`: the paper's
+    /// ([`Design::paper_c`]), unless the plant is a file and that `c`
+    /// exceeds the p-curvature bound the matching equation fixes over Ω
+    /// ([`Design::lyapunov_bound`]): then half the bound. Over the triple
+    /// pendulum's bound of 0.396, c = 0.4 stalls at 14 % held-out matching,
+    /// c = 0.3 at 11 %, c = 0.2 reaches 2.9 % (docs/MEASUREMENTS.md); where
+    /// the paper's c is below the bound (the pendulum and double pendulum
+    /// files) it stays, as for their hand-written twins.
+    pub fn default_c(&self, system: &System) -> f64 {
+        let paper = Self::paper_c(system, &self.j1);
+        if system.file_plant().is_none() {
+            return paper;
+        }
+        match self.lyapunov_bound(system) {
+            Some(bound) if bound.is_finite() && bound > 0.0 && bound < paper => 0.5 * bound,
+            _ => paper,
         }
     }
 
