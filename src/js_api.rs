@@ -251,7 +251,10 @@ pub fn use_edited_plant() -> String {
                 "the explorer trains fully actuated plant files only".to_string()
             }
             Ok(plant) => {
-                state.use_plant(plant.clone());
+                let plant = plant.clone();
+                // As the button does: the editor closes on the plant used.
+                state.session.plant_editor = None;
+                state.use_plant(plant);
                 String::new()
             }
             Err(e) => e.to_string(),

@@ -37,6 +37,9 @@ pub fn plant_editor_ui(ctx: &Context, state: &mut ExplorerState) {
     if apply {
         if let Ok(plant) = &draft.checked {
             state.use_plant(plant.clone());
+            // Out of the way of the training it started (on a phone the
+            // window covers the page); the button reopens it on the plant.
+            open = false;
         }
     }
     if open {
@@ -224,13 +227,14 @@ fn domain_ui(ui: &mut Ui, draft: &mut PlantDraft, placed: &mut Vec<String>) -> b
             ui.end_row();
             for i in 0..n {
                 ui.label(names.get(i).map_or("?", String::as_str));
+                // Wide enough for "pi/2 - pi" (the pendulum's Ω).
                 for field in [&mut draft.q_star[i], &mut draft.q_range[i][0]] {
                     changed |= ui
-                        .add(egui::TextEdit::singleline(field).desired_width(70.0))
+                        .add(egui::TextEdit::singleline(field).desired_width(88.0))
                         .changed();
                 }
                 changed |= ui
-                    .add(egui::TextEdit::singleline(&mut draft.q_range[i][1]).desired_width(70.0))
+                    .add(egui::TextEdit::singleline(&mut draft.q_range[i][1]).desired_width(88.0))
                     .changed();
                 changed |= ui
                     .add(egui::TextEdit::singleline(&mut draft.p_max[i]).desired_width(50.0))

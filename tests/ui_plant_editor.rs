@@ -68,6 +68,10 @@ fn a_plant_typed_in_the_editor_trains_and_its_errors_show_under_the_field() {
     assert!(harness.query_by_label_contains("Valid: n = 1").is_some());
     harness.state_mut().state.set_running(true);
     click(&mut harness, "Use this plant");
+    assert!(
+        harness.state().state.session.plant_editor.is_none(),
+        "the editor closes on the plant it started"
+    );
     let system = harness.state().state.settings.system.clone();
     let plant = system.file_plant().expect("a plant file");
     assert_eq!(plant.name(), "Spring pendulum");
