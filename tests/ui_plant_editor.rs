@@ -124,3 +124,31 @@ fn a_dropped_plant_file_fills_the_editor_and_a_broken_one_changes_nothing() {
         "read into the editor, not yet used"
     );
 }
+
+/// The triple pendulum (a plant file, n = 3) from its button: the whole
+/// window draws it (three links, slices on two chosen axes), it trains and
+/// its loss falls.
+#[test]
+fn the_triple_pendulum_button_trains_a_three_link_plant() {
+    let mut harness = harness_from(ExplorerState::new(paused()));
+    harness.run_steps(1);
+    click(&mut harness, "Triple pendulum");
+    let system = harness.state().state.settings.system.clone();
+    assert_eq!(system.dof(), 3, "three coordinates");
+    assert_eq!(
+        system.file_plant().map(|p| p.name().to_owned()).as_deref(),
+        Some("Triple pendulum")
+    );
+    assert_eq!(harness.state().state.settings.initial_state.len(), 6);
+    harness.state_mut().state.set_running(true);
+    harness.run_steps(3);
+    let start = steps(&harness);
+    let first = common::total_loss(&harness);
+    harness.run_steps(40);
+    assert!(steps(&harness) > start, "it trains");
+    let last = common::total_loss(&harness);
+    assert!(
+        last.is_finite() && last < first,
+        "the loss falls: {first} -> {last}"
+    );
+}
