@@ -167,8 +167,10 @@ pub struct TrainArgs {
     /// default: Ortega et al.'s analytic M_d, J2).
     #[arg(long)]
     pub learn_inertia: bool,
-    /// A physical parameter of an underactuated plant, name=value, repeatable:
-    /// i1, i2, m3 (wheel; default 0.1, 0.2, 10) or l, g (ball and beam; 5, 9.81).
+    /// A physical parameter, name=value, repeatable: of a plant file (any
+    /// name in its [parameters], e.g. k=3 for plants/torsion_pendulum.toml)
+    /// or of an underactuated plant: i1, i2, m3 (wheel; default 0.1, 0.2,
+    /// 10) or l, g (ball and beam; 5, 9.81).
     #[arg(long = "param", value_name = "NAME=VALUE")]
     pub params: Vec<String>,
     /// With --learn-inertia: M_d11(q*), which fixes the scale (default √(2L²)).
