@@ -77,20 +77,7 @@ fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
 
     // simulate: neural and baseline from the same state, the real plant.
     let csv = dir.join("traj.csv");
-    let sim = nidapbc()
-        .args(["simulate", "--x0", "[0.3, 1.0]", "--t-end", "15"])
-        .arg("--weights")
-        .arg(&weights)
-        .arg("--out")
-        .arg(&csv)
-        .output()
-        .expect("run simulate");
-    assert!(
-        sim.status.success(),
-        "{}",
-        String::from_utf8_lossy(&sim.stderr)
-    );
-    let text = std::fs::read_to_string(&csv).expect("csv");
+    let text = simulate_from_x0_0_3_1_0(&weights, &csv);
     let mut lines = text.lines();
     assert_eq!(lines.next(), Some("controller,ic,t_s,q1,p1,u1,h_d"));
     let rows: Vec<Vec<String>> = lines
@@ -335,20 +322,7 @@ fn a_plant_file_trains_checks_and_simulates() {
     assert!(stdout.contains("PASS overall"), "{stdout}");
 
     let csv = dir.join("traj.csv");
-    let sim = nidapbc()
-        .args(["simulate", "--x0", "[0.3, 1.0]", "--t-end", "15"])
-        .arg("--weights")
-        .arg(&weights)
-        .arg("--out")
-        .arg(&csv)
-        .output()
-        .expect("run simulate");
-    assert!(
-        sim.status.success(),
-        "{}",
-        String::from_utf8_lossy(&sim.stderr)
-    );
-    let text = std::fs::read_to_string(&csv).expect("csv");
+    let text = simulate_from_x0_0_3_1_0(&weights, &csv);
     let last = text
         .lines()
         .rev()
@@ -418,4 +392,23 @@ fn a_broken_plant_file_is_refused_naming_key_and_column() {
     );
     assert!(!dir.join("never.json").exists(), "nothing written");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `nidapbc simulate --x0 [0.3, 1.0] --t-end 15` of a one-coordinate
+/// weights file into `csv`; the CSV's text.
+fn simulate_from_x0_0_3_1_0(weights: &std::path::Path, csv: &std::path::Path) -> String {
+    let sim = nidapbc()
+        .args(["simulate", "--x0", "[0.3, 1.0]", "--t-end", "15"])
+        .arg("--weights")
+        .arg(weights)
+        .arg("--out")
+        .arg(csv)
+        .output()
+        .expect("run simulate");
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    std::fs::read_to_string(csv).expect("csv")
 }
