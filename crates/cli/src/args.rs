@@ -168,7 +168,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub learn_inertia: bool,
     /// A physical parameter, name=value, repeatable: of a plant file (any
-    /// name in its [parameters], e.g. k=3 for plants/torsion_pendulum.toml)
+    /// name in its `[parameters]` table, e.g. k=3 for plants/torsion_pendulum.toml)
     /// or of an underactuated plant: i1, i2, m3 (wheel; default 0.1, 0.2,
     /// 10) or l, g (ball and beam; 5, 9.81).
     #[arg(long = "param", value_name = "NAME=VALUE")]
