@@ -159,6 +159,9 @@ pub struct Session {
     pub quiet_sent: bool,
     /// The last design change and how soon the live check passed after it.
     pub design_change: Option<DesignChange>,
+    /// The plant of the last `Rebuild` sent: the engine's once it has read
+    /// its commands (the trainer view lags behind until its next snapshot).
+    engine_system: Option<System>,
     /// Which plants are on screen: the paper's, or an underactuated one
     /// (the paper's session then waits, paused, as it was).
     pub mode: ActiveMode,
@@ -278,6 +281,7 @@ impl ExplorerState {
         self.session.commands_sent = 0;
         match self.session.trainer.as_ref() {
             Some(view) => {
+                self.session.engine_system = Some(view.system().clone());
                 let command = Command::Rebuild(Box::new(Rebuild {
                     system: WireSystem(view.system().clone()),
                     design: view.design().clone(),
@@ -458,6 +462,9 @@ impl ExplorerState {
         match checked {
             Ok(_) => {
                 self.set_design_error(None);
+                // A new run: a change timed before it does not apply to it.
+                self.session.design_change = None;
+                self.session.engine_system = Some(self.settings.system.clone());
                 let settings = &self.settings;
                 let command = Command::Rebuild(Box::new(Rebuild {
                     system: WireSystem(settings.system.clone()),
@@ -476,11 +483,9 @@ impl ExplorerState {
     /// (and the old trainer untouched) if not.
     pub fn set_design(&mut self, design: Design) {
         self.settings.design = design.clone();
-        let same_system = self
-            .session
-            .trainer
-            .as_ref()
-            .is_some_and(|view| *view.system() == self.settings.system);
+        // Compared with what the engine was last given, not the view's: a
+        // design set right after an import retrains the imported model.
+        let same_system = self.session.engine_system.as_ref() == Some(&self.settings.system);
         if !same_system {
             self.rebuild_trainer(None);
             return;

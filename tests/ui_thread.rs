@@ -138,3 +138,59 @@ fn the_underactuated_engine_runs_on_its_thread_too() {
     assert!(wheel.model.is_some(), "the model crossed from the thread");
     assert!(harness.query_by_label("Check passed: solved").is_some());
 }
+
+/// A script imports a weights file of another plant and sets a design in
+/// the same frame (as `import_weights` then `set_design` do) while the
+/// thread trains: the design
+/// applies to the imported model, warm, and the change is timed; before,
+/// the trainer view (still the old plant's) made it restart from the seed.
+#[test]
+fn a_design_set_right_after_an_import_retrains_the_imported_model() {
+    use nidapbc_core::design::{Design, ValidDesign};
+    use nidapbc_core::plant::System;
+    use nidapbc_core::train::config::TrainConfig;
+    use nidapbc_core::train::trainer::Trainer;
+
+    let system = System::double_pendulum();
+    let design = Design::default_for(&system);
+    let mut config = TrainConfig::default_for(&system);
+    config.points = 48;
+    config.seed = 7;
+    let mut trainer = Trainer::new(
+        ValidDesign::new(system.clone(), design.clone()).expect("valid"),
+        config,
+    );
+    trainer.run_steps(3);
+    let imported = trainer.model();
+    let text = nidapbc_core::weights::full::to_json(&imported);
+
+    let mut harness = threaded_harness();
+    frames_until(&mut harness, |state| state.session.trainer.is_some());
+    assert_eq!(common::trainer(&harness).system().name(), "pendulum");
+    let changed = nidapbc_explorer::share::design_with(&design, r#"{"j1": 0.8}"#).expect("valid");
+    let state = &mut harness.state_mut().state;
+    state
+        .import_weights("double.json", &text)
+        .expect("imported");
+    state.set_design(changed.clone());
+    assert!(
+        state.session.design_change.is_some(),
+        "the change is timed as a warm change"
+    );
+    frames_until(&mut harness, |state| {
+        state
+            .session
+            .trainer
+            .as_ref()
+            .is_some_and(|view| (view.design().j1[(0, 0)] - 0.8).abs() < 1e-12)
+    });
+    let view = common::trainer(&harness);
+    assert_eq!(view.system(), &system);
+    // Paused: the networks are the imported ones, not a fresh seed's.
+    let states = [0.3, -1.0, 1.5, 0.0, 2.0, 2.5, -0.7, 4.0];
+    let h_d_on_screen = view.model().evaluator().h_d_values(&states);
+    let h_d_imported = imported.evaluator().h_d_values(&states);
+    for (a, b) in h_d_on_screen.iter().zip(&h_d_imported) {
+        assert!((a - b).abs() <= 1e-9 * (1.0 + a.abs()), "{a} vs {b}");
+    }
+}

@@ -185,13 +185,19 @@ try {
   // moved by script (set_design), until the live check of the new design
   // passes (status().solved_after_change_s).
   async function resolveAfterChange(change, timeoutMs) {
+    const before = JSON.parse(await page.evaluate(() => window.wasmBindings.status())).design_changed_at_s;
     const refused = await page.evaluate((c) => window.wasmBindings.set_design(c), change);
     if (refused) return { refused, seconds: null };
     const t = Date.now();
     try {
+      // This change's solve: an earlier change's time does not count.
       await page.waitForFunction(
-        () => JSON.parse(window.wasmBindings.status()).solved_after_change_s !== null,
-        null,
+        (earlier) => {
+          const s = JSON.parse(window.wasmBindings.status());
+          return s.design_changed_at_s !== null && s.design_changed_at_s !== earlier &&
+            s.solved_after_change_s !== null;
+        },
+        before,
         { timeout: timeoutMs, polling: 100 },
       );
     } catch {
