@@ -462,8 +462,10 @@ impl ExplorerState {
         match checked {
             Ok(_) => {
                 self.set_design_error(None);
-                // A new run: a change timed before it does not apply to it.
+                // A new run: a change timed before it, and a check of the
+                // old model, do not apply to it.
                 self.session.design_change = None;
+                self.session.analysis.clear();
                 self.session.engine_system = Some(self.settings.system.clone());
                 let settings = &self.settings;
                 let command = Command::Rebuild(Box::new(Rebuild {

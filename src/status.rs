@@ -80,6 +80,9 @@ pub fn status_json(state: &ExplorerState) -> String {
             "cpu_total": state.session.meters.frame_cpu_ms,
         },
         "system": state.settings.system.name(),
+        // The plant the trainer on screen trains (it follows `system` once
+        // the engine has answered).
+        "trained_system": trainer.map(|t| t.system().name()),
         "plant": state.settings.system.title(),
         "design": state.settings.design,
         "j1": rows(&state.settings.design.j1),

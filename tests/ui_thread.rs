@@ -172,6 +172,10 @@ fn a_design_set_right_after_an_import_retrains_the_imported_model() {
     state
         .import_weights("double.json", &text)
         .expect("imported");
+    assert!(
+        state.session.analysis.metrics.is_none(),
+        "the old plant's check is not shown as the imported model's"
+    );
     state.set_design(changed.clone());
     assert!(
         state.session.design_change.is_some(),

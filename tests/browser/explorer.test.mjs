@@ -206,11 +206,16 @@ try {
     const s = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
     return { refused: '', seconds: s.solved_after_change_s, changed_at_s: s.design_changed_at_s };
   }
-  async function waitForPassingCheck(timeoutMs) {
+  // A passing check of `system` (a check still on screen from the plant
+  // before an import does not count).
+  async function waitForPassingCheck(timeoutMs, system = null) {
     const t = Date.now();
     await page.waitForFunction(
-      () => JSON.parse(window.wasmBindings.status()).check?.passed === true,
-      null,
+      (wanted) => {
+        const s = JSON.parse(window.wasmBindings.status());
+        return (wanted === null || s.trained_system === wanted) && s.check?.passed === true;
+      },
+      system,
       { timeout: timeoutMs, polling: 200 },
     );
     return (Date.now() - t) / 1000;
@@ -233,7 +238,7 @@ try {
     const text = readFileSync(process.env.DOUBLE_FILE, 'utf8');
     const imported = await page.evaluate((t) => window.wasmBindings.import_weights(t), text);
     await page.evaluate(() => window.wasmBindings.set_training(true));
-    doubleImportS = await waitForPassingCheck(120_000).catch(() => null);
+    doubleImportS = await waitForPassingCheck(120_000, 'double_pendulum').catch(() => null);
     doubleChange = imported === '' ? await resolveAfterChange('{"j1": 0.8}', 120_000) : { refused: imported, seconds: null };
   }
   check(
