@@ -249,7 +249,8 @@ impl Shape {
                     links: links.to_vec(),
                     relative: true,
                 },
-                (DrawingKind::Bars, _) => Shape::Bars,
+                // A fully actuated cart-pole is drawn as its coordinates.
+                (DrawingKind::Bars | DrawingKind::CartPole, _) => Shape::Bars,
             },
         }
     }

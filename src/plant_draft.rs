@@ -182,6 +182,7 @@ impl PlantDraft {
                     .map(|t| Entry::Formula(t.clone()))
                     .collect(),
             }),
+            check: None,
         })
     }
 

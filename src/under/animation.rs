@@ -55,6 +55,15 @@ impl Geometry {
                 pivot: rect.center(),
                 scale: 0.46 * rect.width() / BEAM_HALF_LENGTH as f32,
             },
+            // A cart on a rail: the rail spans the domain's q1.
+            UnderPlant::File { plant: file } => {
+                let (q_min, q_max) = file.q_range();
+                let reach = q_min[0].abs().max(q_max[0].abs()).max(1e-3);
+                Self {
+                    pivot: rect.center() + Vec2::new(0.0, 0.2 * rect.height()),
+                    scale: 0.42 * rect.width() / reach as f32,
+                }
+            }
         }
     }
 
@@ -112,6 +121,37 @@ fn draw_ball_beam(painter: &Painter, g: &Geometry, q: [f64; 2], color: Color32, 
     painter.circle_filled(g.pivot, 3.0, Color32::from_gray(200));
 }
 
+/// A cart at `q1` on a rail with a pole at `q2` from upright (a plant
+/// file's first link length, else 1 m).
+fn draw_cart_pole(
+    painter: &Painter,
+    g: &Geometry,
+    pole_m: f64,
+    q: [f64; 2],
+    color: Color32,
+    ghost: bool,
+) {
+    let stroke = Stroke::new(if ghost { 1.5 } else { 4.0 }, color);
+    let rail = Stroke::new(2.0, Color32::from_gray(120));
+    let half_rail = Vec2::new(0.48 * g.scale * 4.0, 0.0);
+    painter.line_segment([g.pivot - half_rail, g.pivot + half_rail], rail);
+    let cart = g.pivot + Vec2::new(q[0] as f32 * g.scale, 0.0);
+    let cart_size = Vec2::new(36.0, 18.0);
+    let body = Rect::from_center_size(cart - Vec2::new(0.0, 9.0), cart_size);
+    if ghost {
+        painter.rect_stroke(body, 2.0, stroke, egui::StrokeKind::Middle);
+    } else {
+        painter.rect_filled(body, 2.0, color);
+    }
+    let top = cart - Vec2::new(0.0, 18.0);
+    let length = (pole_m as f32 * g.scale).clamp(30.0, 0.45 * g.scale * 4.0);
+    let tip = top + length * Vec2::new(q[1].sin() as f32, -(q[1].cos() as f32));
+    painter.line_segment([top, tip], stroke);
+    if !ghost {
+        painter.circle_filled(tip, 5.0, color);
+    }
+}
+
 fn draw(
     painter: &Painter,
     g: &Geometry,
@@ -123,6 +163,10 @@ fn draw(
     match plant {
         UnderPlant::InertiaWheel(_) => draw_wheel_pendulum(painter, g, q, color, ghost),
         UnderPlant::BallBeam(_) => draw_ball_beam(painter, g, q, color, ghost),
+        UnderPlant::File { plant: file } => {
+            let pole_m = file.drawing().1.first().copied().unwrap_or(1.0);
+            draw_cart_pole(painter, g, pole_m, q, color, ghost);
+        }
     }
 }
 
@@ -142,6 +186,7 @@ fn state_from_pointer(
             let along = d.dot(Geometry::beam_direction(q2)) / g.scale;
             q1 = f64::from(along).clamp(-BEAM_HALF_LENGTH, BEAM_HALF_LENGTH);
         }
+        (UnderPlant::File { .. }, _) => q1 = f64::from(d.x / g.scale),
         (UnderPlant::BallBeam(_), Grab::Beam) => {
             // Either end of the beam can be grabbed.
             let (dx, dy) = (f64::from(d.x), f64::from(d.y));

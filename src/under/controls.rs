@@ -170,9 +170,14 @@ fn design_ui(ui: &mut Ui, under: &mut UnderExplorer) {
         }
         _ => {}
     }
+    if plant.file_plant().is_some() {
+        ui.label("M_d(q) = L L^T + εI and J2 learned, from the linearised start M_d0")
+            .on_hover_text("The baseline is the LQR at x* (Q = I, R = 1)");
+    }
     let gain_name = match plant {
         UnderPlant::InertiaWheel(_) => "k",
         UnderPlant::BallBeam(_) => "k_p",
+        UnderPlant::File { .. } => "gain",
     };
     ui.horizontal_wrapped(|ui| {
         number_ui(
@@ -233,6 +238,24 @@ fn plant_ui(ui: &mut Ui, under: &mut UnderExplorer) {
         UnderPlant::BallBeam(b) => {
             number_ui(ui, "L", &mut b.l, 0.05, "L of the beam inertia L² + q1², m");
             number_ui(ui, "g", &mut b.g, 0.05, "Gravity, m/s²");
+        }
+        UnderPlant::File { plant: file } => {
+            for (name, value) in file.parameters().to_vec() {
+                let mut edited = value;
+                number_ui(
+                    ui,
+                    &name,
+                    &mut edited,
+                    0.01,
+                    "A parameter of the plant file",
+                );
+                if edited != value {
+                    // A value the file refuses is not taken.
+                    if let Ok(changed) = file.with_parameter(&name, edited) {
+                        **file = changed;
+                    }
+                }
+            }
         }
     });
     if plant != under.draft_plant {

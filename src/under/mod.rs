@@ -94,6 +94,12 @@ pub fn default_start(plant: &UnderPlant) -> Vec<f64> {
     match plant {
         UnderPlant::InertiaWheel(_) => vec![1.5, 0.0, 0.0, 0.0],
         UnderPlant::BallBeam(_) => vec![2.0, 0.0, 0.0, 0.0],
+        // A plant file: its check's first initial state.
+        UnderPlant::File { plant } => plant
+            .check_states()
+            .into_iter()
+            .next()
+            .unwrap_or_else(|| vec![0.0; 4]),
     }
 }
 

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use nidapbc_core::design::{Design, ResidualPoints};
 use nidapbc_core::limits;
-use nidapbc_core::plant::{MechanicalSystem, System};
+use nidapbc_core::plant::System;
 use nidapbc_core::plant_file::{shipped, FilePlant};
 use nidapbc_core::train::config::{Optimizer, Schedule, TrainConfig};
 use nidapbc_core::under::plant::UnderPlant;
@@ -108,13 +108,9 @@ impl TrainArgs {
                 .map_err(|e| anyhow::anyhow!("--param {text}: {e}"))?;
         }
         if plant.is_underactuated() {
-            bail!(
-                "{}: {} is underactuated (G has {} column for {} coordinates); underactuated plant files are not trained yet: the inertia wheel and the ball and beam are (--system inertia-wheel, ball-beam)",
-                path.display(),
-                plant.name(),
-                plant.input_count(),
-                plant.dof()
-            );
+            let plant = UnderPlant::from_file(plant)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            return Ok(PlantChoice::Under(plant));
         }
         Ok(PlantChoice::Full(System::from_file(plant)?))
     }

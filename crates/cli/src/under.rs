@@ -65,7 +65,7 @@ pub fn setup(args: &TrainArgs, plant: &mut UnderPlant) -> Result<(UnderDesign, U
             .parse()
             .with_context(|| format!("--param {name}: '{value}' is not a number"))?;
         if !plant.set_param(name.trim(), value) {
-            let known: Vec<&str> = plant.params().iter().map(|(n, _)| *n).collect();
+            let known: Vec<String> = plant.params().into_iter().map(|(n, _)| n).collect();
             bail!(
                 "--param: the {} has no parameter '{}' (it has {})",
                 plant.title(),

@@ -71,7 +71,7 @@ impl AnyModel {
                 1 => "Simple pendulum".into(),
                 _ => "Double pendulum".into(),
             },
-            AnyModel::Under(model) => model.plant.title().into(),
+            AnyModel::Under(model) => model.plant.title(),
         }
     }
 

@@ -15,6 +15,7 @@ pub mod expr;
 pub mod family;
 pub mod job;
 pub mod limits;
+pub mod lqr;
 pub mod mechanical;
 pub mod model;
 pub mod nn;

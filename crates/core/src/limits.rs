@@ -109,6 +109,11 @@ pub const MAX_PLANT_FILE_BYTES: usize = 256 << 10;
 /// Parameters of a plant file at most (each is a slider in the explorer).
 pub const MAX_PLANT_PARAMETERS: usize = 64;
 
+/// A plant file's `[check]`: at most this many initial states and this
+/// horizon (s): the check simulates every state, both controllers.
+pub const MAX_CHECK_STATES: usize = 64;
+pub const MAX_CHECK_HORIZON_S: f64 = 600.0;
+
 /// A size or number outside what the tool accepts, naming the field.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum LimitError {

@@ -345,6 +345,8 @@ pub enum SystemError {
     Parameter { name: String, value: f64 },
     #[error("{name} is underactuated (fewer inputs than coordinates): it takes the underactuated method")]
     Underactuated { name: String },
+    #[error("{name} cannot take the underactuated method: {why}")]
+    UnderactuatedShape { name: String, why: String },
     #[error("{0}")]
     File(String),
     #[error("damping D must be {n}×{n}")]

@@ -41,6 +41,7 @@ impl UnderCheckConfig {
         let t_end_s = match plant {
             UnderPlant::InertiaWheel(_) => 60.0,
             UnderPlant::BallBeam(_) => 40.0,
+            UnderPlant::File { plant } => plant.check_horizon_s().unwrap_or(40.0),
         };
         Self {
             grid_per_axis: 61,
@@ -96,6 +97,10 @@ pub struct UnderCase {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct UnderCheckReport {
     pub plant: String,
+    /// What the neural controller is compared with: the analytic IDA-PBC
+    /// design, or a plant file's LQR.
+    #[serde(default = "analytic_label")]
+    pub baseline: String,
     /// RMS of the potential residual over RMS of `G⊥∇V` on the grid.
     pub potential_relative_rms: f64,
     /// The same for the kinetic residual (learned `M_d`), over the RMS of
@@ -393,6 +398,11 @@ impl Job for UnderCheckJob {
         let closed_loop_ok = !cases.is_empty() && cases.iter().all(|c| c.passed);
         UnderCheckReport {
             plant: model.plant.name().to_string(),
+            baseline: if model.plant.file_plant().is_some() {
+                "LQR (Q = I, R = 1)".into()
+            } else {
+                analytic_label()
+            },
             potential_relative_rms: metrics.potential,
             kinetic_relative_rms: metrics.kinetic,
             grad_norm_at_star: metrics.grad_norm,
@@ -415,6 +425,10 @@ impl Job for UnderCheckJob {
             passed: matching_ok && minimum_ok && m_d_ok && hurwitz_ok && closed_loop_ok,
         }
     }
+}
+
+fn analytic_label() -> String {
+    "analytic".into()
 }
 
 impl UnderCheckReport {
@@ -470,8 +484,8 @@ impl UnderCheckReport {
                 "hurwitz",
                 self.hurwitz_ok,
                 format!(
-                    "linearised closed loop at x*: max Re λ = {:.4} (analytic {:.4})",
-                    self.max_real_eig, self.analytic_max_real_eig
+                    "linearised closed loop at x*: max Re λ = {:.4} ({} {:.4})",
+                    self.max_real_eig, self.baseline, self.analytic_max_real_eig
                 ),
             ),
             (
@@ -496,18 +510,20 @@ impl UnderCheckReport {
             .collect();
         for case in &self.cases {
             lines.push(format!(
-                "     x0 = {:?}: neural settles {} (|u| ≤ {:.1}), analytic {} (|u| ≤ {:.1})",
+                "     x0 = {:?}: neural settles {} (|u| ≤ {:.1}), {} {} (|u| ≤ {:.1})",
                 case.x0,
                 time(case.settling_time_s),
                 case.peak_input,
+                self.baseline,
                 time(case.analytic_settling_time_s),
                 case.analytic_peak_input
             ));
         }
         if let (Some(n), Some(a)) = (self.basin_fraction, self.analytic_basin_fraction) {
             lines.push(format!(
-                "     basin over the q-plane at p = 0: neural {:.0} %, analytic {:.0} %",
+                "     basin over the q-plane at p = 0: neural {:.0} %, {} {:.0} %",
                 100.0 * n,
+                self.baseline,
                 100.0 * a
             ));
         }

@@ -144,6 +144,9 @@ pub enum DrawingKind {
     RelativeChain,
     /// Bars, one per coordinate (any plant).
     Bars,
+    /// A cart at `q1` on a rail with a pole at angle `q2` from upright
+    /// (the first link is the pole's length).
+    CartPole,
 }
 
 /// `[drawing]`: optional; left out, the plant is drawn as bars.
@@ -154,6 +157,20 @@ pub struct DrawingSection {
     /// Link lengths (formulas of the parameters), for chains.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub links: Vec<Entry>,
+}
+
+/// `[check]`: optional; the solved check's closed-loop runs of an
+/// underactuated plant (left out: each coordinate at ± half its range, at
+/// rest, for 40 s).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckSection {
+    /// Initial states `(q, p)`, `2n` numbers each, `q` inside Ω.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub initial_states: Vec<Vec<f64>>,
+    /// The horizon of each run, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon_s: Option<f64>,
 }
 
 /// A plant file: its name, coordinates, parameters, energy, domain and
@@ -176,4 +193,6 @@ pub struct PlantFile {
     pub baseline: Option<BaselineSection>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drawing: Option<DrawingSection>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub check: Option<CheckSection>,
 }

@@ -21,7 +21,7 @@ use nalgebra::{DMatrix, DVector};
 use std::fmt;
 
 use crate::expr::{is_reserved, Binding, Formula, Program};
-use crate::limits::{MAX_COORDINATES, MAX_PLANT_FILE_BYTES};
+use crate::limits::{MAX_CHECK_HORIZON_S, MAX_CHECK_STATES, MAX_COORDINATES, MAX_PLANT_FILE_BYTES};
 use crate::mechanical::{ConfigurationTerms, MechanicalSystem};
 
 /// A plant file refused: the key (`energy.mass_matrix[0][1]`), the column
@@ -325,7 +325,80 @@ impl FilePlant {
             file,
         };
         plant.validate_over_domain(&mass_lower)?;
+        plant.validate_check()?;
         Ok(plant)
+    }
+
+    /// `[check]`: states of `2n` finite numbers with `q` in Ω, a positive
+    /// horizon of at most [`MAX_CHECK_HORIZON_S`].
+    fn validate_check(&self) -> Result<(), PlantFileError> {
+        let Some(check) = &self.file.check else {
+            return Ok(());
+        };
+        if check.initial_states.len() > MAX_CHECK_STATES {
+            return Err(PlantFileError::new(
+                "check.initial_states",
+                format!("at most {MAX_CHECK_STATES} states"),
+            ));
+        }
+        for (k, x) in check.initial_states.iter().enumerate() {
+            let key = format!("check.initial_states[{k}]");
+            if x.len() != 2 * self.n {
+                return Err(PlantFileError::new(
+                    key,
+                    format!("a state is (q, p): {} numbers, got {}", 2 * self.n, x.len()),
+                ));
+            }
+            if x.iter().any(|v| !v.is_finite()) {
+                return Err(PlantFileError::new(key, "must be finite numbers"));
+            }
+            let inside = (0..self.n).all(|i| self.q_min[i] <= x[i] && x[i] <= self.q_max[i]);
+            if !inside {
+                return Err(PlantFileError::new(key, "q must lie inside domain.q_range"));
+            }
+        }
+        if let Some(t) = check.horizon_s {
+            if !(t.is_finite() && t > 0.0 && t <= MAX_CHECK_HORIZON_S) {
+                return Err(PlantFileError::new(
+                    "check.horizon_s",
+                    format!("must be in (0, {MAX_CHECK_HORIZON_S}] s, got {t}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The check's initial states: the file's, or each coordinate at ±
+    /// half its range about `q*`, at rest.
+    pub fn check_states(&self) -> Vec<Vec<f64>> {
+        if let Some(check) = self
+            .file
+            .check
+            .as_ref()
+            .filter(|c| !c.initial_states.is_empty())
+        {
+            return check.initial_states.clone();
+        }
+        let mut states = Vec::new();
+        for i in 0..self.n {
+            for side in [1.0, -1.0] {
+                let mut x = self.q_star.clone();
+                let reach = if side > 0.0 {
+                    self.q_max[i] - self.q_star[i]
+                } else {
+                    self.q_min[i] - self.q_star[i]
+                };
+                x[i] += 0.5 * reach;
+                x.extend(std::iter::repeat_n(0.0, self.n));
+                states.push(x);
+            }
+        }
+        states
+    }
+
+    /// The check's horizon, if the file gives one.
+    pub fn check_horizon_s(&self) -> Option<f64> {
+        self.file.check.as_ref().and_then(|c| c.horizon_s)
     }
 
     /// `M(q)` symmetric positive definite and every formula finite at
@@ -519,7 +592,7 @@ impl MechanicalSystem for FilePlant {
 
 /// The plants shipped in `plants/`, by their short names (what
 /// `--system` and the explorer's plant menu accept).
-pub const SHIPPED: [(&str, &str); 6] = [
+pub const SHIPPED: [(&str, &str); 7] = [
     ("pendulum", include_str!("../../../../plants/pendulum.toml")),
     (
         "double_pendulum",
@@ -540,6 +613,10 @@ pub const SHIPPED: [(&str, &str); 6] = [
     (
         "torsion_pendulum",
         include_str!("../../../../plants/torsion_pendulum.toml"),
+    ),
+    (
+        "cart_pole",
+        include_str!("../../../../plants/cart_pole.toml"),
     ),
 ];
 
@@ -790,10 +867,20 @@ fn links_of(scope: &Scope<'_>, file: &PlantFile, n: usize) -> Result<Vec<f64>, P
         None => Vec::new(),
     };
     if let Some(drawing) = &file.drawing {
-        if drawing.kind != DrawingKind::Bars && links.len() != n {
+        let chain = matches!(
+            drawing.kind,
+            DrawingKind::AbsoluteChain | DrawingKind::RelativeChain
+        );
+        if chain && links.len() != n {
             return Err(PlantFileError::new(
                 "drawing.links",
                 format!("a chain needs {n} link lengths, got {}", links.len()),
+            ));
+        }
+        if drawing.kind == DrawingKind::CartPole && (n != 2 || links.len() != 1) {
+            return Err(PlantFileError::new(
+                "drawing.links",
+                "a cart-pole has two coordinates (cart, pole) and one link length (the pole's)",
             ));
         }
     }

@@ -35,12 +35,21 @@ impl InertiaDesign {
     /// The learned `M_d` at the analytic design's scale: Ortega et al.'s
     /// `M_d11(q*) = √(2L²)` (the ball and beam only; `None` for the wheel,
     /// whose `M_d` is the user's constant).
+    /// For a plant file, the scale of the linearised start `M_d0`
+    /// ([`crate::under::start`]; `None` if there is none).
     pub fn learned_for(plant: &UnderPlant) -> Option<Self> {
         match plant {
             UnderPlant::BallBeam(beam) => Some(InertiaDesign::Learned {
                 m_d11_star: (2.0 * beam.l * beam.l).sqrt(),
             }),
             UnderPlant::InertiaWheel(_) => None,
+            UnderPlant::File { .. } => {
+                crate::under::start::linearised_start(plant)
+                    .ok()
+                    .map(|m_d0| InertiaDesign::Learned {
+                        m_d11_star: m_d0[(0, 0)],
+                    })
+            }
         }
     }
 }
@@ -120,6 +129,26 @@ impl UnderDesign {
                 p_max: vec![1.0, 1.0],
                 weights: UnderWeights::default(),
             },
+            UnderPlant::File { plant: file } => {
+                let (q_min, q_max) = file.q_range();
+                Self {
+                    // Without a start there is nothing to train; validate
+                    // then says why.
+                    inertia: InertiaDesign::learned_for(plant)
+                        .unwrap_or(InertiaDesign::Learned { m_d11_star: 0.0 }),
+                    k_v: 1.0,
+                    c: 0.05,
+                    baseline_gain: 1.0,
+                    q_min: q_min.to_vec(),
+                    q_max: q_max.to_vec(),
+                    p_max: file.p_max().to_vec(),
+                    weights: UnderWeights {
+                        eq: 100.0,
+                        lyap: 100.0,
+                        ..UnderWeights::default()
+                    },
+                }
+            }
             UnderPlant::BallBeam(_) => Self {
                 inertia: InertiaDesign::BallBeamAnalytic,
                 k_v: 150.0,
@@ -230,18 +259,31 @@ impl UnderDesign {
                 Ok(())
             }
             (UnderPlant::BallBeam(_), InertiaDesign::BallBeamAnalytic) => Ok(()),
-            (UnderPlant::BallBeam(_), InertiaDesign::Learned { m_d11_star }) => {
-                if !m_d11_star.is_finite() || *m_d11_star <= M_D_EPSILON {
+            (UnderPlant::File { .. }, InertiaDesign::Learned { .. }) => {
+                crate::under::start::linearised_start(plant)
+                    .map_err(|why| UnderDesignError::NoStart { why })?;
+                self.validate_scale()
+            }
+            (UnderPlant::BallBeam(_), InertiaDesign::Learned { .. }) => self.validate_scale(),
+            (plant, _) => Err(UnderDesignError::Unsupported {
+                plant: plant.title(),
+            }),
+        }
+    }
+
+    /// `M_d11(q*)` of a learned `M_d`: finite and above `ε`.
+    fn validate_scale(&self) -> Result<(), UnderDesignError> {
+        match self.inertia {
+            InertiaDesign::Learned { m_d11_star } => {
+                if !m_d11_star.is_finite() || m_d11_star <= M_D_EPSILON {
                     return Err(UnderDesignError::Positive {
                         name: "M_d11(q*)",
-                        value: *m_d11_star,
+                        value: m_d11_star,
                     });
                 }
                 Ok(())
             }
-            (plant, _) => Err(UnderDesignError::Unsupported {
-                plant: plant.title(),
-            }),
+            _ => Ok(()),
         }
     }
 }
@@ -275,7 +317,9 @@ pub enum UnderDesignError {
     )]
     WheelUncoupled,
     #[error("this inertia design does not apply to the {plant}")]
-    Unsupported { plant: &'static str },
+    Unsupported { plant: String },
+    #[error("{why}")]
+    NoStart { why: String },
 }
 
 /// The solved check's initial states `(q1, q2, p1, p2)`: for the wheel
@@ -295,6 +339,7 @@ pub fn check_initial_states(plant: &UnderPlant) -> Vec<Vec<f64>> {
             vec![-1.0, -3.0, 0.0, 0.0],
             vec![-3.0, 0.0, 0.0, 0.0],
         ],
+        UnderPlant::File { plant } => plant.check_states(),
         UnderPlant::BallBeam(_) => vec![
             vec![1.0, 0.0, 0.0, 0.0],
             vec![-1.0, 0.0, 0.0, 0.0],

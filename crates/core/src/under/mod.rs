@@ -8,4 +8,5 @@ pub mod design;
 pub mod model;
 pub mod plant;
 pub mod shaping;
+pub mod start;
 pub mod train;

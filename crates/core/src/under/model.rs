@@ -7,6 +7,7 @@ use nalgebra::{DVector, Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::closed_loop::{BatchLaw, ClosedLoop, Controller, EnergyAndControls};
+use crate::lqr::{default_weights, Lqr};
 use crate::nn::kernel::{hessian_channel, Mlp, Order, Workspace, VALUE_CHANNEL};
 use crate::nn::rng::seeded_rng;
 use crate::under::design::{check_initial_states, UnderDesign};
@@ -177,11 +178,31 @@ pub fn controller_label(controller: Controller) -> &'static str {
 pub struct UnderEvaluator {
     ws_v: Workspace,
     ws_shape: Workspace,
+    /// A plant file's baseline, designed once per evaluator.
+    lqr: Option<Lqr>,
 }
 
 impl UnderModel {
     pub fn evaluator(&self) -> UnderEvaluator {
-        UnderEvaluator::default()
+        UnderEvaluator {
+            lqr: self.lqr(),
+            ..UnderEvaluator::default()
+        }
+    }
+
+    /// A plant file's baseline: the LQR at `x*` with `Q = I`, `R = 1`
+    /// (`None` for the plants with an analytic baseline, or if the
+    /// Riccati equation has no stabilising solution).
+    pub fn lqr(&self) -> Option<Lqr> {
+        self.plant.file_plant()?;
+        let (q_weight, r_weight) = default_weights(4, 1);
+        Lqr::design(
+            self.plant.plant(),
+            &self.design.q_star(),
+            q_weight,
+            r_weight,
+        )
+        .ok()
     }
 
     /// `V_d`, `∇V_d` and the shaping at each `q` (`points × 2`).
@@ -295,6 +316,20 @@ impl UnderModel {
                     })
                     .collect()
             }
+            Controller::Baseline if self.plant.file_plant().is_some() => states
+                .iter()
+                .map(|x| match &ev.lqr {
+                    Some(lqr) => {
+                        let (value, grad) = lqr.value_and_grad(x);
+                        (
+                            lqr.control(x)[0],
+                            value,
+                            [grad[0], grad[1], grad[2], grad[3]],
+                        )
+                    }
+                    None => (f64::NAN, f64::NAN, [f64::NAN; 4]),
+                })
+                .collect(),
             Controller::Baseline => {
                 let baseline = baseline_design(&self.design);
                 states
@@ -434,11 +469,19 @@ impl ClosedLoop for UnderModel {
     }
 }
 
-/// The analytic closed loop linearised at `x*`.
+/// The baseline's closed loop linearised at `x*`: the analytic IDA-PBC
+/// design's, or a plant file's LQR `A − BK`.
 pub(crate) fn analytic_linearisation(
     plant: &UnderPlant,
     design: &UnderDesign,
 ) -> nalgebra::Matrix4<f64> {
+    if let Some(file) = plant.file_plant() {
+        let (q_weight, r_weight) = default_weights(4, 1);
+        return match Lqr::design(file, &design.q_star(), q_weight, r_weight) {
+            Ok(lqr) => nalgebra::Matrix4::from_iterator(lqr.closed_loop().iter().copied()),
+            Err(_) => nalgebra::Matrix4::from_element(f64::NAN),
+        };
+    }
     let baseline = baseline_design(design);
     let q = baseline.q_star();
     match (

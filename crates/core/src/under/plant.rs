@@ -9,6 +9,7 @@ use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::plant::{validate_damping, MechanicalSystem, SystemError};
+use crate::plant_file::FilePlant;
 
 /// Inertia-wheel pendulum: `q1` pendulum angle from upright, `q2` wheel
 /// angle; the motor between them gives `G = (−1, 1)ᵀ`.
@@ -152,6 +153,11 @@ impl MechanicalSystem for BallBeam {
 pub enum UnderPlant {
     InertiaWheel(InertiaWheel),
     BallBeam(BallBeam),
+    /// A plant file with two coordinates, one input (constant `G`) and
+    /// `q* = 0` ([`UnderPlant::from_file`] checks).
+    File {
+        plant: Box<FilePlant>,
+    },
 }
 
 impl UnderPlant {
@@ -161,24 +167,69 @@ impl UnderPlant {
     pub fn ball_beam() -> Self {
         UnderPlant::BallBeam(BallBeam::default())
     }
-    /// The name used in files.
+    /// An underactuated plant file as a plant of this method: two
+    /// coordinates, one input and `q* = 0` (the method's designs and the
+    /// check are written for the origin); anything else is refused, named.
+    pub fn from_file(plant: FilePlant) -> Result<Self, SystemError> {
+        let refuse = |why: String| {
+            Err(SystemError::UnderactuatedShape {
+                name: plant.name().to_owned(),
+                why,
+            })
+        };
+        if plant.dof() != 2 || plant.input_count() != 1 {
+            return refuse(format!(
+                "it has {} coordinates and {} inputs; the underactuated method takes 2 and 1",
+                plant.dof(),
+                plant.input_count()
+            ));
+        }
+        if plant.q_star().iter().any(|q| *q != 0.0) {
+            return refuse(format!(
+                "its q* is {:?}; write the coordinates so that the equilibrium is q* = 0",
+                plant.q_star()
+            ));
+        }
+        let (q_min, q_max) = plant.q_range();
+        if q_min.iter().chain(q_max).any(|q| !q.is_finite())
+            || q_min.iter().any(|lo| *lo >= 0.0)
+            || q_max.iter().any(|hi| *hi <= 0.0)
+        {
+            return refuse("its q_range must contain q* = 0 inside every interval".into());
+        }
+        Ok(UnderPlant::File {
+            plant: Box::new(plant),
+        })
+    }
+    /// The name used in files (`file` for a plant file; [`Self::title`] is
+    /// its own name).
     pub fn name(&self) -> &'static str {
         match self {
             UnderPlant::InertiaWheel(_) => "inertia_wheel",
             UnderPlant::BallBeam(_) => "ball_beam",
+            UnderPlant::File { .. } => "file",
         }
     }
     /// The name used on the command line and in the explorer.
-    pub fn title(&self) -> &'static str {
+    pub fn title(&self) -> String {
         match self {
-            UnderPlant::InertiaWheel(_) => "inertia-wheel pendulum",
-            UnderPlant::BallBeam(_) => "ball and beam",
+            UnderPlant::InertiaWheel(_) => "inertia-wheel pendulum".into(),
+            UnderPlant::BallBeam(_) => "ball and beam".into(),
+            UnderPlant::File { plant } => plant.name().to_owned(),
         }
     }
     pub fn plant(&self) -> &dyn MechanicalSystem {
         match self {
             UnderPlant::InertiaWheel(p) => p,
             UnderPlant::BallBeam(p) => p,
+            UnderPlant::File { plant } => plant.as_ref(),
+        }
+    }
+    /// The plant file, for a file's plant.
+    pub fn file_plant(&self) -> Option<&FilePlant> {
+        match self {
+            UnderPlant::File { plant } => Some(plant),
+            _ => None,
         }
     }
     /// `G` as a 2-vector (`m = 1`).
@@ -186,14 +237,16 @@ impl UnderPlant {
         match self {
             UnderPlant::InertiaWheel(_) => Vector2::new(-1.0, 1.0),
             UnderPlant::BallBeam(_) => Vector2::new(0.0, 1.0),
+            UnderPlant::File { plant } => {
+                let g = plant.input_matrix();
+                Vector2::new(g[(0, 0)], g[(1, 0)])
+            }
         }
     }
-    /// `G⊥` (1 × 2, `G⊥ G = 0`) as a 2-vector.
+    /// `G⊥` (1 × 2, `G⊥ G = 0`) as a 2-vector: `(G₂, −G₁)`.
     pub fn g_perp(&self) -> Vector2<f64> {
-        match self {
-            UnderPlant::InertiaWheel(_) => Vector2::new(1.0, 1.0),
-            UnderPlant::BallBeam(_) => Vector2::new(1.0, 0.0),
-        }
+        let g = self.g();
+        Vector2::new(g[1], -g[0])
     }
     /// `M(q)`.
     pub fn mass(&self, q: &[f64]) -> Matrix2<f64> {
@@ -217,14 +270,31 @@ impl UnderPlant {
         Matrix2::new(h[(0, 0)], h[(0, 1)], h[(1, 0)], h[(1, 1)])
     }
     /// Physical parameters by name, as written to the weights file.
-    pub fn params(&self) -> Vec<(&'static str, f64)> {
+    pub fn params(&self) -> Vec<(String, f64)> {
+        let named = |pairs: &[(&str, f64)]| {
+            pairs
+                .iter()
+                .map(|(name, value)| ((*name).to_owned(), *value))
+                .collect()
+        };
         match self {
-            UnderPlant::InertiaWheel(p) => vec![("i1", p.i1), ("i2", p.i2), ("m3", p.m3)],
-            UnderPlant::BallBeam(p) => vec![("l", p.l), ("g", p.g)],
+            UnderPlant::InertiaWheel(p) => named(&[("i1", p.i1), ("i2", p.i2), ("m3", p.m3)]),
+            UnderPlant::BallBeam(p) => named(&[("l", p.l), ("g", p.g)]),
+            UnderPlant::File { plant } => plant.parameters().to_vec(),
         }
     }
-    /// Sets a physical parameter by its file name; false if unknown.
+    /// Sets a physical parameter by its file name; false if unknown (or,
+    /// for a plant file, if the file refuses the value).
     pub fn set_param(&mut self, name: &str, value: f64) -> bool {
+        if let UnderPlant::File { plant } = self {
+            return match plant.with_parameter(name, value) {
+                Ok(changed) => {
+                    **plant = changed;
+                    true
+                }
+                Err(_) => false,
+            };
+        }
         let slot = match (self, name) {
             (UnderPlant::InertiaWheel(p), "i1") => &mut p.i1,
             (UnderPlant::InertiaWheel(p), "i2") => &mut p.i2,
@@ -236,14 +306,27 @@ impl UnderPlant {
         *slot = value;
         true
     }
-    pub fn damping_mut(&mut self) -> &mut DMatrix<f64> {
+    /// Sets the natural damping `D` (2 × 2); a plant file refuses one that
+    /// is not symmetric positive semidefinite.
+    pub fn set_damping(&mut self, damping: DMatrix<f64>) -> Result<(), SystemError> {
         match self {
-            UnderPlant::InertiaWheel(p) => &mut p.damping,
-            UnderPlant::BallBeam(p) => &mut p.damping,
+            UnderPlant::InertiaWheel(p) => p.damping = damping,
+            UnderPlant::BallBeam(p) => p.damping = damping,
+            UnderPlant::File { plant } => {
+                **plant = plant
+                    .with_damping(&damping)
+                    .map_err(|e| SystemError::File(e.to_string()))?;
+            }
         }
+        Ok(())
     }
-    /// Every parameter finite and positive, `D` 2×2 symmetric PSD.
+    /// Every parameter finite and positive, `D` 2×2 symmetric PSD (a plant
+    /// file was validated when it was read: its parameters may be of any
+    /// sign).
     pub fn validate(&self) -> Result<(), SystemError> {
+        if self.file_plant().is_some() {
+            return validate_damping(self.plant().damping(), 2);
+        }
         for (name, value) in self.params() {
             if !value.is_finite() || value <= 0.0 {
                 return Err(SystemError::Parameter {

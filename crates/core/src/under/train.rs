@@ -120,19 +120,31 @@ pub struct UnderTrainer {
 /// states. So the shape network's output bias starts at the Cholesky
 /// factor of Ortega et al.'s `M_d(q*)` scaled to `M_d11(q*) = m_d11_star`
 /// (a constant, `J2 = 0`): the network learns the q-dependence and `J2`.
-/// Returns `L` (3) and `j` (2).
+/// A plant file starts from the linearised start `M_d0`
+/// ([`crate::under::start`]), scaled the same way. Returns `L` (3) and
+/// `j` (2).
 fn learned_start(plant: &UnderPlant, design: &UnderDesign) -> Option<[f64; SHAPE_OUTPUTS]> {
-    let (InertiaDesign::Learned { m_d11_star }, UnderPlant::BallBeam(beam)) =
-        (&design.inertia, plant)
-    else {
+    let InertiaDesign::Learned { m_d11_star } = design.inertia else {
         return None;
     };
-    let analytic = crate::under::shaping::ball_beam_shaping(beam.l, 0.0).m_d;
-    let k = m_d11_star / analytic[0][0];
+    let m_d0 = match plant {
+        UnderPlant::BallBeam(beam) => {
+            let analytic = crate::under::shaping::ball_beam_shaping(beam.l, 0.0).m_d;
+            Matrix2::new(
+                analytic[0][0],
+                analytic[0][1],
+                analytic[1][0],
+                analytic[1][1],
+            )
+        }
+        UnderPlant::File { .. } => crate::under::start::linearised_start(plant).ok()?,
+        UnderPlant::InertiaWheel(_) => return None,
+    };
+    let k = m_d11_star / m_d0[(0, 0)];
     let (a, b, c) = (
-        k * analytic[0][0] - M_D_EPSILON,
-        k * analytic[0][1],
-        k * analytic[1][1] - M_D_EPSILON,
+        k * m_d0[(0, 0)] - M_D_EPSILON,
+        k * m_d0[(0, 1)],
+        k * m_d0[(1, 1)] - M_D_EPSILON,
     );
     let l0 = a.max(M_D_EPSILON).sqrt();
     let l1 = b / l0;

@@ -42,10 +42,13 @@ pub(crate) fn invalid(field: &str, message: impl Into<String>) -> WeightsError {
     }
 }
 
-/// The family of a file's `system.name`, if it names a plant.
-pub(crate) fn family_of(name: &str) -> Option<Family> {
+/// The family of a document by its `system.name`, if that names a plant;
+/// a plant file (`file`) by its networks (an underactuated model has `v_d`).
+pub(crate) fn family_of(document: &Value, name: &str) -> Option<Family> {
     match name {
-        "pendulum" | "double_pendulum" | "file" => Some(Family::FullyActuated),
+        "pendulum" | "double_pendulum" => Some(Family::FullyActuated),
+        "file" if document.get("v_d").is_some() => Some(Family::Underactuated),
+        "file" => Some(Family::FullyActuated),
         "inertia_wheel" | "ball_beam" => Some(Family::Underactuated),
         _ => None,
     }
@@ -166,6 +169,30 @@ pub(crate) fn matrix_from_rows(
         return Err(invalid(field, format!("must be a {n}×{n} matrix")));
     }
     Ok(DMatrix::from_fn(n, n, |i, j| rows[i][j]))
+}
+
+/// A `file` system's plant: its embedded description, with `params`
+/// (when given) in force.
+pub(crate) fn file_plant_of(
+    description: Option<&crate::plant_file::PlantFile>,
+    params: &Map<String, Value>,
+) -> Result<crate::plant_file::FilePlant, WeightsError> {
+    let description = description
+        .cloned()
+        .ok_or_else(|| invalid("system.plant", "a file system must carry its plant"))?;
+    let mut plant = crate::plant_file::FilePlant::new(description)
+        .map_err(|e| invalid("system.plant", e.to_string()))?;
+    for (name, value) in params {
+        let value = value
+            .as_f64()
+            .ok_or_else(|| invalid(&format!("system.params.{name}"), "must be a number"))?;
+        if plant.file().parameters.get(name) != Some(value) {
+            plant = plant
+                .with_parameter(name, value)
+                .map_err(|e| invalid("system.params", e.to_string()))?;
+        }
+    }
+    Ok(plant)
 }
 
 pub(crate) fn param(params: &Map<String, Value>, name: &str) -> Result<f64, WeightsError> {

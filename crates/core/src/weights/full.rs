@@ -11,11 +11,11 @@ use crate::family::Family;
 use crate::model::{TrainedModel, TrainingRecord};
 use crate::nn::networks::{Networks, R2_EPSILON};
 use crate::plant::{DoublePendulum, Pendulum, System};
-use crate::plant_file::{FilePlant, PlantFile};
+use crate::plant_file::PlantFile;
 use crate::train::loss::LossTerms;
 use crate::weights::common::{
-    check_network, family_of, invalid, matrix_from_rows, param, read_header, rows_from_matrix,
-    FileNetwork, FileTraining, WeightsError, FORMAT, VERSION,
+    check_network, family_of, file_plant_of, invalid, matrix_from_rows, param, read_header,
+    rows_from_matrix, FileNetwork, FileTraining, WeightsError, FORMAT, VERSION,
 };
 
 #[derive(Serialize, Deserialize)]
@@ -144,7 +144,7 @@ pub fn to_json(model: &TrainedModel) -> String {
 /// problem is named, nothing panics.
 pub fn from_json(text: &str) -> Result<TrainedModel, WeightsError> {
     let (value, name) = read_header(text)?;
-    if family_of(&name) == Some(Family::Underactuated) {
+    if family_of(&value, &name) == Some(Family::Underactuated) {
         return Err(WeightsError::OtherFamily(
             name,
             "an underactuated",
@@ -157,22 +157,7 @@ pub fn from_json(text: &str) -> Result<TrainedModel, WeightsError> {
 /// The plant of a `file` system: its description, with `params` (when
 /// given) in force.
 fn file_system(system: &FileSystem) -> Result<System, WeightsError> {
-    let description = system
-        .plant
-        .clone()
-        .ok_or_else(|| invalid("system.plant", "a file system must carry its plant"))?;
-    let mut plant =
-        FilePlant::new(description).map_err(|e| invalid("system.plant", e.to_string()))?;
-    for (name, value) in &system.params {
-        let value = value
-            .as_f64()
-            .ok_or_else(|| invalid(&format!("system.params.{name}"), "must be a number"))?;
-        if plant.file().parameters.get(name) != Some(value) {
-            plant = plant
-                .with_parameter(name, value)
-                .map_err(|e| invalid("system.params", e.to_string()))?;
-        }
-    }
+    let plant = file_plant_of(system.plant.as_ref(), &system.params)?;
     System::from_file(plant).map_err(|e| invalid("system.plant", e.to_string()))
 }
 

@@ -26,7 +26,7 @@ pub fn to_json_any(model: &AnyModel) -> String {
 /// `system.name` decides).
 pub fn from_json_any(text: &str) -> Result<AnyModel, WeightsError> {
     let (value, name) = read_header(text)?;
-    match family_of(&name) {
+    match family_of(&value, &name) {
         Some(Family::Underactuated) => {
             under::from_value(value).map(|m| AnyModel::Under(Box::new(m)))
         }

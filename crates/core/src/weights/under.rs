@@ -11,12 +11,13 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 use crate::family::Family;
+use crate::plant_file::PlantFile;
 use crate::under::design::{UnderDesign, M_D_EPSILON};
 use crate::under::model::{UnderModel, UnderNetworks, UnderRecord, UnderTerms, SHAPE_OUTPUTS};
 use crate::under::plant::{BallBeam, InertiaWheel, UnderPlant};
 use crate::weights::common::{
-    check_network, family_of, invalid, matrix_from_rows, param, read_header, rows_from_matrix,
-    FileNetwork, FileTraining, WeightsError, FORMAT, VERSION,
+    check_network, family_of, file_plant_of, invalid, matrix_from_rows, param, read_header,
+    rows_from_matrix, FileNetwork, FileTraining, WeightsError, FORMAT, VERSION,
 };
 
 #[derive(Serialize, Deserialize)]
@@ -26,6 +27,9 @@ struct FileSystem {
     damping: Vec<Vec<f64>>,
     /// `G` (2 × 1), written for other tools; checked on reading.
     input_matrix: Vec<Vec<f64>>,
+    /// A plant file's description (`name` = `file`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    plant: Option<PlantFile>,
 }
 
 /// The loss terms as written: `null` where a term was not finite.
@@ -94,7 +98,7 @@ pub fn to_json(model: &UnderModel) -> String {
         .plant
         .params()
         .into_iter()
-        .map(|(k, v)| (k.to_string(), Value::from(v)))
+        .map(|(k, v)| (k, Value::from(v)))
         .collect();
     let g = model.plant.g();
     let file = UnderFile {
@@ -105,6 +109,7 @@ pub fn to_json(model: &UnderModel) -> String {
             params,
             damping: rows_from_matrix(model.plant.plant().damping()),
             input_matrix: vec![vec![g[0]], vec![g[1]]],
+            plant: model.plant.file_plant().map(|plant| plant.file().clone()),
         },
         design: FileDesign {
             q_star: Some(model.design.q_star().to_vec()),
@@ -133,7 +138,7 @@ pub fn to_json(model: &UnderModel) -> String {
 /// named, nothing panics.
 pub fn from_json(text: &str) -> Result<UnderModel, WeightsError> {
     let (value, name) = read_header(text)?;
-    if family_of(&name) == Some(Family::FullyActuated) {
+    if family_of(&value, &name) == Some(Family::FullyActuated) {
         return Err(WeightsError::OtherFamily(
             name,
             "a fully actuated",
@@ -183,9 +188,17 @@ pub(crate) fn from_value(mut value: Value) -> Result<UnderModel, WeightsError> {
             g: param(p, "g")?,
             damping: DMatrix::zeros(2, 2),
         }),
+        "file" => UnderPlant::from_file(file_plant_of(file.system.plant.as_ref(), p)?)
+            .map_err(|e| invalid("system.plant", e.to_string()))?,
         other => return Err(WeightsError::UnknownSystem(other.into())),
     };
-    *plant.damping_mut() = matrix_from_rows("system.damping", &file.system.damping, 2)?;
+    let damping = matrix_from_rows("system.damping", &file.system.damping, 2)?;
+    // A plant file keeps its own formulas unless the file's D differs.
+    if *plant.plant().damping() != damping {
+        plant
+            .set_damping(damping)
+            .map_err(|e| invalid("system.damping", e.to_string()))?;
+    }
     let g = plant.g();
     let written = &file.system.input_matrix;
     if written.len() != 2 || written.iter().any(|r| r.len() != 1) {

@@ -1,0 +1,216 @@
+//! Underactuated plant files through the underactuated method: the
+//! cart-pole file trains (exact gradients), its LQR baseline solves the
+//! Riccati equation of the plant's exact linearisation and brings the real
+//! plant to `x*`, its model round-trips through the weights file, and
+//! files the method cannot take are refused with the reason.
+
+use nalgebra::{DMatrix, DVector};
+use nidapbc_core::check::under::{simulate, UnderCheckConfig};
+use nidapbc_core::check::verdict::FINAL_STATE_TOLERANCE;
+use nidapbc_core::closed_loop::Controller;
+use nidapbc_core::family::AnyModel;
+use nidapbc_core::lqr;
+use nidapbc_core::plant::MechanicalSystem;
+use nidapbc_core::plant_file::{shipped, FilePlant, SHIPPED};
+use nidapbc_core::under::design::UnderDesign;
+use nidapbc_core::under::model::UnderModel;
+use nidapbc_core::under::plant::UnderPlant;
+use nidapbc_core::under::train::{UnderTrainConfig, UnderTrainer};
+use nidapbc_core::weights;
+
+fn cart_pole() -> UnderPlant {
+    UnderPlant::from_file(shipped("cart_pole").expect("shipped")).expect("the method takes it")
+}
+
+fn small_trainer(plant: UnderPlant) -> UnderTrainer {
+    let design = UnderDesign::default_for(&plant);
+    let mut config = UnderTrainConfig::default_for(&design);
+    config.points = 24;
+    config.network.hidden = vec![6, 5];
+    UnderTrainer::new(plant, design, config).expect("a valid design")
+}
+
+#[test]
+fn the_cart_pole_file_trains_with_exact_gradients() {
+    let mut trainer = small_trainer(cart_pole());
+    assert!(trainer.model().design.learns_inertia(), "M_d is learned");
+    for _ in 0..3 {
+        trainer.step();
+    }
+    let theta = trainer.model().theta;
+    let grad = trainer.gradient(&theta);
+    let h = 1e-6;
+    let mut worst: f64 = 0.0;
+    for j in 0..theta.len() {
+        let (mut plus, mut minus) = (theta.clone(), theta.clone());
+        plus[j] += h;
+        minus[j] -= h;
+        let fd = (trainer.terms(&plus).total - trainer.terms(&minus).total) / (2.0 * h);
+        worst = worst.max((fd - grad[j]).abs() / (1e-4 + fd.abs().max(grad[j].abs())));
+    }
+    assert!(worst < 1e-4, "worst relative gradient error {worst:e}");
+    let first = trainer.history()[0].terms.total;
+    for _ in 0..20 {
+        trainer.step();
+    }
+    assert!(
+        trainer.last_terms().total < 0.1 * first,
+        "the loss falls: {first:e} → {:e}",
+        trainer.last_terms().total
+    );
+}
+
+/// `ẋ = f(x, u)` of the plant: `q̇ = ∂H/∂p`, `ṗ = −∂H/∂q − D ∂H/∂p + G u`.
+fn dynamics(plant: &dyn MechanicalSystem, x: &[f64], u: &[f64]) -> DVector<f64> {
+    let n = plant.dof();
+    let grad = plant.energy_grad(x);
+    let dh_dp = grad.rows(n, n).into_owned();
+    let force = plant.input_matrix() * DVector::from_column_slice(u);
+    let mut f = DVector::zeros(2 * n);
+    f.rows_mut(0, n).copy_from(&dh_dp);
+    let p_dot = -grad.rows(0, n) - plant.damping() * &dh_dp + force;
+    f.rows_mut(n, n).copy_from(&p_dot);
+    f
+}
+
+#[test]
+fn the_lqr_is_the_exact_linearisation_s_riccati_solution_and_stabilises_the_real_plant() {
+    let plant = cart_pole();
+    let file = plant.file_plant().expect("a file").clone();
+    let (q_weight, r_weight) = lqr::default_weights(4, 1);
+    let design = lqr::Lqr::design(&file, &[0.0, 0.0], q_weight.clone(), r_weight.clone())
+        .expect("the cart-pole is stabilisable");
+    // A and B against central differences of the nonlinear dynamics.
+    let x_star = [0.0; 4];
+    let h = 1e-6;
+    let mut a_fd = DMatrix::zeros(4, 4);
+    for j in 0..4 {
+        let (mut plus, mut minus) = (x_star, x_star);
+        plus[j] += h;
+        minus[j] -= h;
+        let column = (dynamics(&file, &plus, &[0.0]) - dynamics(&file, &minus, &[0.0])) / (2.0 * h);
+        a_fd.set_column(j, &column);
+    }
+    let b_fd = (dynamics(&file, &x_star, &[h]) - dynamics(&file, &x_star, &[-h])) / (2.0 * h);
+    assert!(
+        (&design.a - &a_fd).norm() < 1e-6,
+        "A {} vs {a_fd}",
+        design.a
+    );
+    assert!((design.b.column(0) - b_fd).norm() < 1e-6, "B");
+    // The Riccati residual vanishes and A − BK is Hurwitz.
+    let p = &design.p;
+    let residual = design.a.transpose() * p + p * &design.a
+        - p * &design.b * r_weight.clone().try_inverse().expect("R") * design.b.transpose() * p
+        + &q_weight;
+    assert!(
+        residual.norm() < 1e-8 * p.norm(),
+        "CARE residual {}",
+        residual.norm()
+    );
+    assert!(design
+        .closed_loop()
+        .complex_eigenvalues()
+        .iter()
+        .all(|e| e.re < 0.0));
+    // On the real plant, through the model's baseline: to x* from the pole
+    // at 0.3 rad, with the cart at 0 and at 0.5 m.
+    let trainer = small_trainer(plant.clone());
+    let model: UnderModel = trainer.model();
+    let config = UnderCheckConfig::default_for(&plant);
+    let x0s = vec![vec![0.0, 0.3, 0.0, 0.0], vec![0.5, 0.3, 0.0, 0.0]];
+    for run in simulate(&model, Controller::Baseline, &x0s, &config.sim) {
+        let end = run.x.last().expect("a state");
+        let distance = end.iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!(
+            distance < FINAL_STATE_TOLERANCE,
+            "LQR ends at {end:?} after {} s",
+            config.sim.t_end_s
+        );
+    }
+}
+
+#[test]
+fn a_plant_file_model_round_trips_through_the_weights_file() {
+    let mut trainer = small_trainer(cart_pole());
+    for _ in 0..3 {
+        trainer.step();
+    }
+    let model = trainer.model();
+    let text = weights::under::to_json(&model);
+    let back = match weights::from_json_any(&text).expect("reads") {
+        AnyModel::Under(back) => *back,
+        AnyModel::Full(_) => panic!("read as a fully actuated model"),
+    };
+    assert_eq!(
+        back.plant, model.plant,
+        "the plant file travels in the weights"
+    );
+    assert_eq!(
+        weights::under::to_json(&back),
+        text,
+        "re-export is identical"
+    );
+    let states: Vec<f64> = [[0.3, -1.0, 0.2, 0.1], [-1.5, 0.5, -0.4, 0.0]].concat();
+    let (mut ev, mut ev_back) = (model.evaluator(), back.evaluator());
+    for controller in [Controller::Neural, Controller::Baseline] {
+        let before = model.controls(&mut ev, controller, &states);
+        let after = back.controls(&mut ev_back, controller, &states);
+        for (a, b) in before.iter().zip(&after) {
+            // The file stores the layers on unscaled q: equal to rounding.
+            assert!(
+                (a.0 - b.0).abs() < 1e-9 * (1.0 + a.0.abs())
+                    && (a.1 - b.1).abs() < 1e-9 * (1.0 + a.1.abs()),
+                "{a:?} vs {b:?}"
+            );
+        }
+    }
+    // A changed parameter travels too, and the file's formulas with it.
+    let mut value: serde_json::Value = serde_json::from_str(&text).expect("json");
+    value["system"]["params"]["mp"] = serde_json::json!(0.3);
+    let heavier = weights::under::from_json(&value.to_string()).expect("reads");
+    assert_eq!(
+        heavier
+            .plant
+            .params()
+            .iter()
+            .find(|(n, _)| n == "mp")
+            .map(|p| p.1),
+        Some(0.3)
+    );
+}
+
+fn cart_pole_with(find: &str, replace: &str) -> Result<FilePlant, String> {
+    let text = SHIPPED
+        .iter()
+        .find(|(name, _)| *name == "cart_pole")
+        .expect("shipped")
+        .1;
+    assert!(text.contains(find), "{find}");
+    FilePlant::from_toml(&text.replace(find, replace)).map_err(|e| e.to_string())
+}
+
+#[test]
+fn files_the_method_cannot_take_are_refused_with_the_reason() {
+    let moved =
+        cart_pole_with(r#"q_star = ["0", "0"]"#, r#"q_star = ["0.5", "0"]"#).expect("a valid file");
+    let error = UnderPlant::from_file(moved).expect_err("q* must be 0");
+    assert!(error.to_string().contains("q* = 0"), "{error}");
+
+    let error = cart_pole_with(
+        "[0.0, 0.3, 0, 0], [0.0, -0.3, 0, 0]",
+        "[0.0, 0.3, 0], [0.0, -0.3, 0, 0]",
+    )
+    .expect_err("a state of three numbers");
+    assert!(error.contains("check.initial_states[0]"), "{error}");
+    let error = cart_pole_with(
+        "[0.0, 0.3, 0, 0], [0.0, -0.3, 0, 0]",
+        "[0.0, 1.5, 0, 0], [0.0, -0.3, 0, 0]",
+    )
+    .expect_err("outside Ω");
+    assert!(error.contains("inside domain.q_range"), "{error}");
+    let error = cart_pole_with("horizon_s = 30.0", "horizon_s = -1.0").expect_err("negative");
+    assert!(error.contains("check.horizon_s"), "{error}");
+    let error = cart_pole_with(r#"links = ["l"]"#, r#"links = ["l", "l"]"#).expect_err("two links");
+    assert!(error.contains("drawing.links"), "{error}");
+}
