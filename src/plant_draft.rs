@@ -122,8 +122,12 @@ impl PlantDraft {
         self.q_range
             .resize_with(n, || ["-pi".to_owned(), "pi".to_owned()]);
         self.p_max.resize(n, "2".to_owned());
-        if self.drawing != DrawingKind::Bars {
-            self.links.resize(n, "1".to_owned());
+        match self.drawing {
+            DrawingKind::AbsoluteChain | DrawingKind::RelativeChain => {
+                self.links.resize(n, "1".to_owned());
+            }
+            DrawingKind::CartPole => self.links.resize(1, "1".to_owned()),
+            DrawingKind::Bars => {}
         }
     }
 
