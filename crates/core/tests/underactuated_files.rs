@@ -214,3 +214,53 @@ fn files_the_method_cannot_take_are_refused_with_the_reason() {
     let error = cart_pole_with(r#"links = ["l"]"#, r#"links = ["l", "l"]"#).expect_err("two links");
     assert!(error.contains("drawing.links"), "{error}");
 }
+
+/// The general path reproduces a known result: the inertia wheel from its
+/// plant file, with the paper's constant `M_d` (SPEC §9), trains to a pass
+/// of the solved check against the LQR, as the hand-written wheel does.
+#[test]
+fn the_wheel_from_its_file_trains_to_a_pass_through_the_general_method() {
+    use nidapbc_core::check::under::check;
+    use nidapbc_core::under::design::InertiaDesign;
+
+    let plant =
+        UnderPlant::from_file(shipped("inertia_wheel").expect("shipped")).expect("the method");
+    let mut design = UnderDesign::default_for(&plant);
+    design.inertia = InertiaDesign::Constant {
+        a1: 1.0,
+        a2: -1.5,
+        a3: 6.0,
+    };
+    design.k_v = 10.0;
+    design.validate(&plant).expect("the paper's M_d is valid");
+    let mut config = UnderTrainConfig::default_for(&design);
+    config.max_iterations = 80;
+    let mut trainer = UnderTrainer::new(plant.clone(), design, config).expect("valid");
+    trainer.run();
+    let report = check(&trainer.model(), &UnderCheckConfig::default_for(&plant));
+    assert!(report.passed, "{}", report.lines().join("\n"));
+    assert_eq!(report.baseline, "LQR (Q = I, R = 1)");
+    assert_eq!(report.cases.len(), 9, "the file's [check] states");
+
+    // A constant M_d cannot match the cart-pole's kinetic equation.
+    let mut constant = UnderDesign::default_for(&cart_pole());
+    constant.inertia = InertiaDesign::Constant {
+        a1: 1.0,
+        a2: -0.5,
+        a3: 1.0,
+    };
+    let error = constant.validate(&cart_pole()).expect_err("M(q) varies");
+    assert!(error.to_string().contains("learn M_d"), "{error}");
+    // Nor can an M_d that gives V_d no minimum on the wheel.
+    let mut wrong = UnderDesign::default_for(&plant);
+    wrong.inertia = InertiaDesign::Constant {
+        a1: 1.0,
+        a2: 0.5,
+        a3: 6.0,
+    };
+    let error = wrong.validate(&plant).expect_err("a1 + a2 > 0");
+    assert!(
+        error.to_string().contains("no V_d has a minimum"),
+        "{error}"
+    );
+}

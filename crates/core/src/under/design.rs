@@ -9,7 +9,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::plant::SystemError;
+use crate::plant::{MechanicalSystem, SystemError};
 use crate::under::plant::UnderPlant;
 
 /// How `M_d` (and `J2`) are obtained.
@@ -259,6 +259,44 @@ impl UnderDesign {
                 Ok(())
             }
             (UnderPlant::BallBeam(_), InertiaDesign::BallBeamAnalytic) => Ok(()),
+            (UnderPlant::File { plant: file }, InertiaDesign::Constant { a1, a2, a3 }) => {
+                let (a1, a2, a3) = (*a1, *a2, *a3);
+                if ![a1, a2, a3].iter().all(|v| v.is_finite()) {
+                    return Err(UnderDesignError::NotFinite);
+                }
+                if a1 <= 0.0 || a1 * a3 <= a2 * a2 {
+                    return Err(UnderDesignError::NotPositiveDefinite {
+                        a1,
+                        det: a1 * a3 - a2 * a2,
+                    });
+                }
+                // J2 = 0 and M_d constant leave the kinetic equation
+                // G⊥∇_q(pᵀM⁻¹p) = 0, which holds only for a constant M.
+                let (q_min, q_max) = file.q_range();
+                let corners = [
+                    [q_min[0], q_min[1]],
+                    [q_min[0], q_max[1]],
+                    [q_max[0], q_min[1]],
+                    [q_max[0], q_max[1]],
+                    [0.5 * q_max[0], 0.5 * q_min[1]],
+                ];
+                let varies = corners.iter().any(|q| {
+                    file.mass_matrix_grad(q)
+                        .iter()
+                        .any(|d| d.amax() > 1e-12 * file.mass_matrix(q).amax())
+                });
+                if varies {
+                    return Err(UnderDesignError::ConstantNeedsConstantM {
+                        plant: plant.title(),
+                    });
+                }
+                let m_d = nalgebra::Matrix2::new(a1, a2, a2, a3);
+                let margin = crate::under::start::linearised_margin(plant, &m_d);
+                if margin.is_nan() || margin <= 0.0 {
+                    return Err(UnderDesignError::NoLinearisedMinimum { margin });
+                }
+                Ok(())
+            }
             (UnderPlant::File { .. }, InertiaDesign::Learned { .. }) => {
                 crate::under::start::linearised_start(plant)
                     .map_err(|why| UnderDesignError::NoStart { why })?;
@@ -320,6 +358,16 @@ pub enum UnderDesignError {
     Unsupported { plant: String },
     #[error("{why}")]
     NoStart { why: String },
+    #[error(
+        "a constant M_d (J2 = 0) matches the {plant}'s kinetic equation only if its M(q) is \
+         constant; learn M_d instead"
+    )]
+    ConstantNeedsConstantM { plant: String },
+    #[error(
+        "no V_d has a minimum at q* with this M_d: the linearised potential matching needs \
+         G⊥ M_d M⁻¹ ∇²V G⊥ᵀ > 0 at q*, here {margin:.4}"
+    )]
+    NoLinearisedMinimum { margin: f64 },
 }
 
 /// The solved check's initial states `(q1, q2, p1, p2)`: for the wheel

@@ -18,17 +18,24 @@ use nalgebra::{Matrix2, SymmetricEigen};
 
 use crate::under::plant::UnderPlant;
 
+/// `C = sym(M⁻¹ ∇²V G⊥ᵀ G⊥)` at `q* = 0`.
+fn margin_matrix(plant: &UnderPlant) -> Option<Matrix2<f64>> {
+    let q = [0.0, 0.0];
+    let m_inv = plant.mass(&q).try_inverse()?;
+    let g_perp = plant.g_perp();
+    let c = m_inv * plant.potential_hess(&q) * g_perp * g_perp.transpose();
+    Some((c + c.transpose()) * 0.5)
+}
+
+/// `⟨M_d, C⟩ = G⊥ M_d M⁻¹ ∇²V G⊥ᵀ`: positive exactly when a constant
+/// `M_d` lets the linearised potential matching have `∇²V_d(q*) > 0`.
+pub fn linearised_margin(plant: &UnderPlant, m_d: &Matrix2<f64>) -> f64 {
+    margin_matrix(plant).map_or(f64::NAN, |c| m_d.component_mul(&c).sum())
+}
+
 /// `M_d0`, or why no constant `M_d` can give `V_d` a minimum at `q*`.
 pub fn linearised_start(plant: &UnderPlant) -> Result<Matrix2<f64>, String> {
-    let q = [0.0, 0.0];
-    let mass = plant.mass(&q);
-    let v_hess = plant.potential_hess(&q);
-    let g_perp = plant.g_perp();
-    let m_inv = mass
-        .try_inverse()
-        .ok_or_else(|| "M(q*) is singular".to_owned())?;
-    let c = m_inv * v_hess * g_perp * g_perp.transpose();
-    let c = (c + c.transpose()) * 0.5;
+    let c = margin_matrix(plant).ok_or_else(|| "M(q*) is singular".to_owned())?;
     let eigen = SymmetricEigen::new(c);
     let (top, bottom) = if eigen.eigenvalues[0] >= eigen.eigenvalues[1] {
         (0, 1)
