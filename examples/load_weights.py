@@ -280,8 +280,13 @@ def mat_vec2(m, v):
 
 
 def under_plant(system, q):
-    """M(q), dM/dq_i, dV/dq and G of the wheel pendulum or the ball and beam."""
+    """M(q), dM/dq_i, dV/dq and G of the wheel pendulum, the ball and beam or
+    an underactuated plant file (G as the weights file writes it)."""
     params = system["params"]
+    if system["name"] == "file":
+        mass, mass_grad, _, v_grad = file_plant_at(system, q)
+        g_in = [float(row[0]) for row in system["input_matrix"]]
+        return mass.tolist(), [d.tolist() for d in mass_grad], list(v_grad), g_in
     if system["name"] == "inertia_wheel":
         i1, i2, m3 = params["i1"], params["i2"], params["m3"]
         mass = [[i1, 0.0], [0.0, i2]]
@@ -390,9 +395,16 @@ def evaluate_under(doc, x):
     return h_d, [h_d_q[0], h_d_q[1], y[0], y[1]], [u]
 
 
+def is_underactuated(doc):
+    """An underactuated model: by its plant's name, or a plant file's model
+    with a v_d network."""
+    name = doc.get("system", {}).get("name")
+    return name in UNDERACTUATED or (name == "file" and "v_d" in doc)
+
+
 def dimensions(doc):
     """(n, m): degrees of freedom and inputs."""
-    if doc["system"]["name"] in UNDERACTUATED:
+    if is_underactuated(doc):
         return len(doc["design"].get("q_star", [0.0, 0.0])), 1
     n = len(doc["design"]["q_star"])
     return n, n
@@ -413,7 +425,7 @@ def main(argv):
         print(f"{argv[1]}: unknown system {name!r}", file=sys.stderr)
         return 1
     n, m = dimensions(doc)
-    law = evaluate_under if name in UNDERACTUATED else evaluate
+    law = evaluate_under if is_underactuated(doc) else evaluate
     states = np.loadtxt(argv[2], delimiter=",", ndmin=2)
     if states.size and states.shape[1] != 2 * n:
         print(f"{argv[2]}: {states.shape[1]} numbers per state, expected {2 * n}", file=sys.stderr)

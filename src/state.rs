@@ -208,7 +208,11 @@ impl ExplorerState {
         let mut state = Self {
             settings,
             saved_weights: None,
-            session: Session::default(),
+            session: Session {
+                // `design_changed_at_s` counts from here.
+                started: Some(Instant::now()),
+                ..Session::default()
+            },
         };
         state.rebuild_trainer(None);
         state.set_torque_limit(state.settings.torque_limit);
@@ -226,6 +230,7 @@ impl ExplorerState {
             .take()
             .and_then(|text| weights::full::from_json(&text).ok())
             .filter(|model| model.system == self.settings.system);
+        self.session.started.get_or_insert_with(Instant::now);
         self.rebuild_trainer(warm);
         self.set_torque_limit(self.settings.torque_limit);
         self

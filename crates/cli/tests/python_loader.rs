@@ -281,6 +281,13 @@ fn numpy_loader_agrees_with_nidapbc_eval() {
         under_case(UnderPlant::inertia_wheel(), false),
         under_case(UnderPlant::ball_beam(), false),
         under_case(UnderPlant::ball_beam(), true),
+        // An underactuated plant file (M_d and J2 learned, the plant's
+        // formulas evaluated by the script).
+        under_case(
+            UnderPlant::from_file(nidapbc_core::plant_file::shipped("cart_pole").expect("shipped"))
+                .expect("the underactuated method takes it"),
+            true,
+        ),
     ];
     let mut report = Vec::new();
     for case in &cases {

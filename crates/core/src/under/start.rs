@@ -11,11 +11,13 @@
 //! eigenproblem: `M_d0` along `C`'s top eigenvector `v`
 //! (`⟨M_d, C⟩ = λ_max > 0` needed), plus a share `δ` of the other
 //! eigenvector `w` that keeps `M_d0` positive definite and the margin at
-//! `λ_max / 2`: `M_d0 = v vᵀ + δ w wᵀ`. For the inertia wheel the
-//! condition is the known `a1 + a2 < 0`.
+//! `λ_max / 2`: `M_d0 = v vᵀ + δ w wᵀ`, scaled so that its smallest
+//! eigenvalue stays well above the floor `ε` of a learned `M_d`. For the
+//! inertia wheel the condition is the known `a1 + a2 < 0`.
 
 use nalgebra::{Matrix2, SymmetricEigen};
 
+use crate::under::design::M_D_EPSILON;
 use crate::under::plant::UnderPlant;
 
 /// `C = sym(M⁻¹ ∇²V G⊥ᵀ G⊥)` at `q* = 0`.
@@ -58,7 +60,13 @@ pub fn linearised_start(plant: &UnderPlant) -> Result<Matrix2<f64>, String> {
     };
     let v = eigen.eigenvectors.column(top);
     let w = eigen.eigenvectors.column(bottom);
-    Ok(v * v.transpose() + w * w.transpose() * delta)
+    let m_d0 = v * v.transpose() + w * w.transpose() * delta;
+    // The learned M_d = L Lᵀ + εI cannot go below ε: the start's smallest
+    // eigenvalue is kept at 10ε (the cart-pole's δ is about 1e-3, so at
+    // unit scale the floor would swallow it), its largest at 1 or more.
+    let (smallest, largest) = (delta.min(1.0), delta.max(1.0));
+    let scale = (1.0 / largest).max(10.0 * M_D_EPSILON / smallest);
+    Ok(m_d0 * scale)
 }
 
 #[cfg(test)]
@@ -77,6 +85,12 @@ mod tests {
         ] {
             let m_d0 = linearised_start(&plant).expect("a start");
             assert!(m_d0.cholesky().is_some(), "M_d0 > 0");
+            let smallest = m_d0.symmetric_eigenvalues().min();
+            assert!(
+                smallest >= 10.0 * M_D_EPSILON * (1.0 - 1e-12),
+                "{}: M_d0's smallest eigenvalue {smallest} clears the floor ε of L Lᵀ + εI",
+                plant.title()
+            );
             let q = [0.0, 0.0];
             let g_perp = plant.g_perp();
             let w = plant.mass(&q).try_inverse().expect("invertible") * m_d0 * g_perp;
