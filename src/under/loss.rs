@@ -14,7 +14,7 @@ const MAX_POINTS: usize = 1000;
 
 type Pick = fn(&UnderTerms) -> f64;
 
-const TERMS: [(&str, Pick, Color32); 6] = [
+const TERMS: [(&str, Pick, Color32); 7] = [
     ("total", |t| t.total, Color32::WHITE),
     (
         "potential",
@@ -25,6 +25,7 @@ const TERMS: [(&str, Pick, Color32); 6] = [
     ("eq", |t| t.eq, Color32::from_rgb(255, 200, 60)),
     ("lyap", |t| t.lyap, Color32::from_rgb(190, 120, 255)),
     ("scale", |t| t.scale, Color32::from_rgb(120, 220, 120)),
+    ("linear", |t| t.linear, Color32::from_rgb(230, 230, 230)),
 ];
 
 pub fn loss_ui(ui: &mut Ui, under: &UnderExplorer) {

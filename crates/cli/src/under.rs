@@ -216,7 +216,7 @@ pub fn train(args: &TrainArgs, mut plant: UnderPlant) -> Result<ExitCode> {
 fn report_progress(trainer: &UnderTrainer) {
     let t = trainer.last_terms();
     eprintln!(
-        "iteration {:>5} {:>7.2} s  total {:.3e}  potential {:.2e} kinetic {:.2e} eq {:.2e} lyap {:.2e} scale {:.2e}  damping {:.1e}",
+        "iteration {:>5} {:>7.2} s  total {:.3e}  potential {:.2e} kinetic {:.2e} eq {:.2e} lyap {:.2e} scale {:.2e} linear {:.2e}  damping {:.1e}",
         trainer.iterations(),
         trainer.elapsed_s(),
         t.total,
@@ -225,6 +225,7 @@ fn report_progress(trainer: &UnderTrainer) {
         t.eq,
         t.lyap,
         t.scale,
+        t.linear,
         trainer.damping()
     );
 }

@@ -43,13 +43,11 @@ impl InertiaDesign {
                 m_d11_star: (2.0 * beam.l * beam.l).sqrt(),
             }),
             UnderPlant::InertiaWheel(_) => None,
-            UnderPlant::File { .. } => {
-                crate::under::start::linearised_start(plant)
-                    .ok()
-                    .map(|m_d0| InertiaDesign::Learned {
-                        m_d11_star: m_d0[(0, 0)],
-                    })
-            }
+            UnderPlant::File { .. } => crate::under::start::linearised_start(plant, M_D_EPSILON)
+                .ok()
+                .map(|m_d0| InertiaDesign::Learned {
+                    m_d11_star: m_d0[(0, 0)],
+                }),
         }
     }
 }
@@ -65,6 +63,10 @@ pub struct UnderWeights {
     pub lyap: f64,
     /// `(M_d11(q*) − m_d11_star)²` when `M_d` is learned.
     pub scale: f64,
+    /// The potential matching to first order at `q*` when `M_d` is learned
+    /// (0 for the shipped designs of the wheel and the ball and beam).
+    #[serde(default)]
+    pub linear: f64,
 }
 
 impl Default for UnderWeights {
@@ -75,6 +77,7 @@ impl Default for UnderWeights {
             eq: 1.0,
             lyap: 1.0,
             scale: 1.0,
+            linear: 0.0,
         }
     }
 }
@@ -145,6 +148,7 @@ impl UnderDesign {
                     weights: UnderWeights {
                         eq: 100.0,
                         lyap: 100.0,
+                        linear: 100.0,
                         ..UnderWeights::default()
                     },
                 }
@@ -233,6 +237,7 @@ impl UnderDesign {
             ("eq", w.eq),
             ("lyap", w.lyap),
             ("scale", w.scale),
+            ("linear", w.linear),
         ] {
             if !value.is_finite() || value < 0.0 {
                 return Err(UnderDesignError::Weight { name, value });
@@ -260,45 +265,10 @@ impl UnderDesign {
             }
             (UnderPlant::BallBeam(_), InertiaDesign::BallBeamAnalytic) => Ok(()),
             (UnderPlant::File { plant: file }, InertiaDesign::Constant { a1, a2, a3 }) => {
-                let (a1, a2, a3) = (*a1, *a2, *a3);
-                if ![a1, a2, a3].iter().all(|v| v.is_finite()) {
-                    return Err(UnderDesignError::NotFinite);
-                }
-                if a1 <= 0.0 || a1 * a3 <= a2 * a2 {
-                    return Err(UnderDesignError::NotPositiveDefinite {
-                        a1,
-                        det: a1 * a3 - a2 * a2,
-                    });
-                }
-                // J2 = 0 and M_d constant leave the kinetic equation
-                // G⊥∇_q(pᵀM⁻¹p) = 0, which holds only for a constant M.
-                let (q_min, q_max) = file.q_range();
-                let corners = [
-                    [q_min[0], q_min[1]],
-                    [q_min[0], q_max[1]],
-                    [q_max[0], q_min[1]],
-                    [q_max[0], q_max[1]],
-                    [0.5 * q_max[0], 0.5 * q_min[1]],
-                ];
-                let varies = corners.iter().any(|q| {
-                    file.mass_matrix_grad(q)
-                        .iter()
-                        .any(|d| d.amax() > 1e-12 * file.mass_matrix(q).amax())
-                });
-                if varies {
-                    return Err(UnderDesignError::ConstantNeedsConstantM {
-                        plant: plant.title(),
-                    });
-                }
-                let m_d = nalgebra::Matrix2::new(a1, a2, a2, a3);
-                let margin = crate::under::start::linearised_margin(plant, &m_d);
-                if margin.is_nan() || margin <= 0.0 {
-                    return Err(UnderDesignError::NoLinearisedMinimum { margin });
-                }
-                Ok(())
+                validate_file_constant(plant, file, [*a1, *a2, *a3])
             }
             (UnderPlant::File { .. }, InertiaDesign::Learned { .. }) => {
-                crate::under::start::linearised_start(plant)
+                crate::under::start::linearised_start(plant, M_D_EPSILON)
                     .map_err(|why| UnderDesignError::NoStart { why })?;
                 self.validate_scale()
             }
@@ -324,6 +294,52 @@ impl UnderDesign {
             _ => Ok(()),
         }
     }
+}
+
+/// A user's constant `M_d = [[a1, a2], [a2, a3]]` for a plant file:
+/// positive definite, a constant `M(q)` (else the kinetic equation cannot
+/// match with `J2 = 0`), and a positive linearised margin.
+fn validate_file_constant(
+    plant: &UnderPlant,
+    file: &crate::plant_file::FilePlant,
+    m_d: [f64; 3],
+) -> Result<(), UnderDesignError> {
+    let [a1, a2, a3] = m_d;
+    if ![a1, a2, a3].iter().all(|v| v.is_finite()) {
+        return Err(UnderDesignError::NotFinite);
+    }
+    if a1 <= 0.0 || a1 * a3 <= a2 * a2 {
+        return Err(UnderDesignError::NotPositiveDefinite {
+            a1,
+            det: a1 * a3 - a2 * a2,
+        });
+    }
+    // J2 = 0 and M_d constant leave the kinetic equation
+    // G⊥∇_q(pᵀM⁻¹p) = 0, which holds only for a constant M.
+    let (q_min, q_max) = file.q_range();
+    let corners = [
+        [q_min[0], q_min[1]],
+        [q_min[0], q_max[1]],
+        [q_max[0], q_min[1]],
+        [q_max[0], q_max[1]],
+        [0.5 * q_max[0], 0.5 * q_min[1]],
+    ];
+    let varies = corners.iter().any(|q| {
+        file.mass_matrix_grad(q)
+            .iter()
+            .any(|d| d.amax() > 1e-12 * file.mass_matrix(q).amax())
+    });
+    if varies {
+        return Err(UnderDesignError::ConstantNeedsConstantM {
+            plant: plant.title(),
+        });
+    }
+    let m_d = nalgebra::Matrix2::new(a1, a2, a2, a3);
+    let margin = crate::under::start::linearised_margin(plant, &m_d);
+    if margin.is_nan() || margin <= 0.0 {
+        return Err(UnderDesignError::NoLinearisedMinimum { margin });
+    }
+    Ok(())
 }
 
 /// An underactuated design the tool cannot train.

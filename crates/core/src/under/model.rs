@@ -109,6 +109,10 @@ pub struct UnderTerms {
     pub lyap: f64,
     /// `(M_d11(q*) − m_d11_star)²` (0 unless learned).
     pub scale: f64,
+    /// `‖G⊥(∇²V − M_d M⁻¹ ∇²V_d)(q*)‖²`, the matching to first order at
+    /// `q*` (0 unless `M_d` is learned and the term weighted).
+    #[serde(default)]
+    pub linear: f64,
     pub total: f64,
 }
 
@@ -120,6 +124,7 @@ impl UnderTerms {
             self.eq,
             self.lyap,
             self.scale,
+            self.linear,
             self.total,
         ]
         .iter()

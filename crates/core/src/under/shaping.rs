@@ -254,6 +254,38 @@ pub fn analytic_v_d(
     }
 }
 
+/// The potential matching to first order at `q* = 0`, for a learned
+/// `M_d = L Lᵀ + εI` and `K = ∇²V_d(q*)` (`[K11, K12, K22]`):
+/// `G⊥(∇²V − M_d M⁻¹ K)`, two entries (the term `∂(M_d M⁻¹)∇V_d` is left
+/// out: the equilibrium rows hold `∇V_d(q*)` at zero). It vanishes for an
+/// exact solution; as rows it keeps `M_d(q*)` where a `K > 0` can match
+/// (docs/METHOD.md §11).
+pub(crate) fn linearised_residual<D: DualNum<f64> + Copy>(
+    at: &PlantAt,
+    v_hess: &Matrix2<f64>,
+    l: [D; 3],
+    k: [D; 3],
+) -> [D; 2] {
+    let zero = l[0] * 0.0;
+    let m_d = learned_shaping(l, [[zero; 3]; 2], [zero; 2]).m_d;
+    let k = [[k[0], k[1]], [k[1], k[2]]];
+    // u = G⊥ M_d M⁻¹ (a row), then r_j = (G⊥∇²V)_j − Σ_c u_c K_cj.
+    let g = at.g_perp;
+    let row: [D; 2] = [
+        m_d[0][0] * g[0] + m_d[1][0] * g[1],
+        m_d[0][1] * g[0] + m_d[1][1] * g[1],
+    ];
+    let u = [
+        row[0] * at.m_inv[(0, 0)] + row[1] * at.m_inv[(1, 0)],
+        row[0] * at.m_inv[(0, 1)] + row[1] * at.m_inv[(1, 1)],
+    ];
+    let target = v_hess.transpose() * g;
+    [
+        -(u[0] * k[0][0] + u[1] * k[1][0]) + target[0],
+        -(u[0] * k[0][1] + u[1] * k[1][1]) + target[1],
+    ]
+}
+
 /// The design the analytic baseline uses: the design itself, or for a
 /// learned `M_d` the analytic ball-and-beam design with the same gains.
 pub(crate) fn baseline_design(design: &UnderDesign) -> UnderDesign {

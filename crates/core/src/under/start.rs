@@ -17,7 +17,6 @@
 
 use nalgebra::{Matrix2, SymmetricEigen};
 
-use crate::under::design::M_D_EPSILON;
 use crate::under::plant::UnderPlant;
 
 /// `C = sym(M⁻¹ ∇²V G⊥ᵀ G⊥)` at `q* = 0`.
@@ -35,8 +34,9 @@ pub fn linearised_margin(plant: &UnderPlant, m_d: &Matrix2<f64>) -> f64 {
     margin_matrix(plant).map_or(f64::NAN, |c| m_d.component_mul(&c).sum())
 }
 
-/// `M_d0`, or why no constant `M_d` can give `V_d` a minimum at `q*`.
-pub fn linearised_start(plant: &UnderPlant) -> Result<Matrix2<f64>, String> {
+/// `M_d0`, or why no constant `M_d` can give `V_d` a minimum at `q*`;
+/// `floor` is the `ε` of the learned `M_d = L Lᵀ + εI`.
+pub fn linearised_start(plant: &UnderPlant, floor: f64) -> Result<Matrix2<f64>, String> {
     let c = margin_matrix(plant).ok_or_else(|| "M(q*) is singular".to_owned())?;
     let eigen = SymmetricEigen::new(c);
     let (top, bottom) = if eigen.eigenvalues[0] >= eigen.eigenvalues[1] {
@@ -65,13 +65,14 @@ pub fn linearised_start(plant: &UnderPlant) -> Result<Matrix2<f64>, String> {
     // eigenvalue is kept at 10ε (the cart-pole's δ is about 1e-3, so at
     // unit scale the floor would swallow it), its largest at 1 or more.
     let (smallest, largest) = (delta.min(1.0), delta.max(1.0));
-    let scale = (1.0 / largest).max(10.0 * M_D_EPSILON / smallest);
+    let scale = (1.0 / largest).max(10.0 * floor / smallest);
     Ok(m_d0 * scale)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::under::design::M_D_EPSILON;
 
     #[test]
     fn the_start_gives_the_linearised_matching_a_positive_v_d_hessian() {
@@ -83,7 +84,7 @@ mod tests {
             UnderPlant::ball_beam(),
             cart_pole,
         ] {
-            let m_d0 = linearised_start(&plant).expect("a start");
+            let m_d0 = linearised_start(&plant, M_D_EPSILON).expect("a start");
             assert!(m_d0.cholesky().is_some(), "M_d0 > 0");
             let smallest = m_d0.symmetric_eigenvalues().min();
             assert!(
@@ -97,10 +98,14 @@ mod tests {
             let b = plant.potential_hess(&q) * g_perp;
             assert!(w.dot(&b) > 0.0, "{}: wᵀb = {}", plant.title(), w.dot(&b));
         }
-        let wheel = linearised_start(&UnderPlant::inertia_wheel()).expect("a start");
+        let wheel = linearised_start(&UnderPlant::inertia_wheel(), M_D_EPSILON).expect("a start");
         assert!(
             wheel[(0, 0)] + wheel[(0, 1)] < 0.0,
             "the wheel's a1 + a2 < 0: {wheel}"
         );
+        // The margin is the wheel's −(m3/I1)(a1 + a2).
+        let paper = Matrix2::new(1.0, -1.5, -1.5, 6.0);
+        let margin = linearised_margin(&UnderPlant::inertia_wheel(), &paper);
+        assert!((margin - 50.0).abs() < 1e-12, "margin {margin}");
     }
 }

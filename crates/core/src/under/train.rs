@@ -41,8 +41,8 @@ use crate::under::model::{
 };
 use crate::under::plant::UnderPlant;
 use crate::under::shaping::{
-    fixed_shaping, kinetic_residual, learned_shaping, potential_residual, PlantAt, Shaping,
-    KINETIC_MOMENTA,
+    fixed_shaping, kinetic_residual, learned_shaping, linearised_residual, potential_residual,
+    PlantAt, Shaping, KINETIC_MOMENTA,
 };
 
 /// Settings of a training run.
@@ -102,6 +102,9 @@ pub struct UnderTrainer {
     points: Vec<f64>,
     at: Vec<PlantAt>,
     fixed: Vec<Option<Shaping<f64>>>,
+    /// The plant at `q*` and `∇²V(q*)`, for the first-order matching rows.
+    at_star: PlantAt,
+    v_hess_star: Matrix2<f64>,
     damping: Damping,
     linearised: Option<Linearised>,
     iterations: u64,
@@ -137,7 +140,9 @@ fn learned_start(plant: &UnderPlant, design: &UnderDesign) -> Option<[f64; SHAPE
                 analytic[1][1],
             )
         }
-        UnderPlant::File { .. } => crate::under::start::linearised_start(plant).ok()?,
+        UnderPlant::File { .. } => {
+            crate::under::start::linearised_start(plant, M_D_EPSILON).ok()?
+        }
         UnderPlant::InertiaWheel(_) => return None,
     };
     let k = m_d11_star / m_d0[(0, 0)];
@@ -245,12 +250,17 @@ impl UnderTrainer {
             .chunks_exact(2)
             .map(|q| fixed_shaping(&model.plant, &model.design, q))
             .collect();
+        let q_star = model.design.q_star();
+        let at_star = PlantAt::new(&model.plant, &q_star);
+        let v_hess_star = model.plant.potential_hess(&q_star);
         let mut trainer = Self {
             model,
             config,
             points,
             at,
             fixed,
+            at_star,
+            v_hess_star,
             damping: Damping::default(),
             linearised: None,
             iterations: 0,
@@ -358,17 +368,26 @@ impl UnderTrainer {
         };
         let eq = star.grad[0].powi(2) + star.grad[1].powi(2) + star.value.powi(2);
         let lyap = (self.model.design.c - star.lambda_min).max(0.0);
+        let linear = match (star.l, w.linear > 0.0) {
+            (Some(l), true) => {
+                let r = linearised_residual(&self.at_star, &self.v_hess_star, l, star.hess);
+                r[0] * r[0] + r[1] * r[1]
+            }
+            _ => 0.0,
+        };
         UnderTerms {
             potential,
             kinetic,
             eq,
             lyap,
             scale,
+            linear,
             total: w.potential * potential
                 + w.kinetic * kinetic
                 + w.eq * eq
                 + w.lyap * lyap * lyap
-                + w.scale * scale,
+                + w.scale * scale
+                + w.linear * linear,
         }
     }
 
@@ -392,16 +411,19 @@ impl UnderTrainer {
             (1, eig.eigenvalues[1])
         };
         let v = eig.eigenvectors.column(i_min);
-        let m_d11 = nets.shape.as_ref().map(|shape| {
+        let l = nets.shape.as_ref().map(|shape| {
             shape.forward(theta_s, &q, Order::Value, ws_s);
-            ws_s.output(VALUE_CHANNEL, 0, 0).powi(2) + M_D_EPSILON
+            let o = |i: usize| ws_s.output(VALUE_CHANNEL, 0, i);
+            [o(0), o(1), o(2)]
         });
         StarValues {
             value: out(VALUE_CHANNEL),
             grad: [out(1), out(2)],
             lambda_min,
             eigenvector: [v[0], v[1]],
-            m_d11,
+            m_d11: l.map(|l| l[0] * l[0] + M_D_EPSILON),
+            hess: [hess[(0, 0)], hess[(0, 1)], hess[(1, 1)]],
+            l,
         }
     }
 
@@ -473,10 +495,83 @@ impl UnderTrainer {
                 &mut jacobian[start + p_v..start + params],
             );
         }
+        if let Some(l) = star.l {
+            self.push_linear_rows(&nets, theta, l, star.hess, &mut residuals, &mut jacobian);
+        }
         Rows {
             residuals,
             jacobian,
             params,
+        }
+    }
+
+    /// The two rows of the matching to first order at `q*`
+    /// ([`linearised_residual`]) in `L(q*)` and `K = ∇²V_d(q*)`, appended.
+    fn push_linear_rows(
+        &mut self,
+        nets: &UnderNetworks,
+        theta: &[f64],
+        l: [f64; 3],
+        hess: [f64; 3],
+        residuals: &mut Vec<f64>,
+        jacobian: &mut Vec<f64>,
+    ) {
+        let w = self.weights().clone();
+        let Some(shape) = nets.shape.as_ref().filter(|_| w.linear > 0.0) else {
+            return;
+        };
+        let (theta_v, theta_s) = nets.split(theta);
+        let p_v = nets.v_d.param_count();
+        let params = nets.param_count();
+        let channels = 6;
+        let s_lin = w.linear.sqrt();
+        let at = &self.at_star;
+        let v_hess = &self.v_hess_star;
+        let values = linearised_residual(at, v_hess, l, hess);
+        // d r / d (l, K) by one dual pass per input.
+        let mut d_l = [[0.0; 3]; 2];
+        let mut d_k = [[0.0; 3]; 2];
+        for i in 0..6 {
+            let seed = |j: usize, v: f64| {
+                if i == j {
+                    Dual64::new(v, 1.0)
+                } else {
+                    Dual64::from(v)
+                }
+            };
+            let l_dual = [seed(0, l[0]), seed(1, l[1]), seed(2, l[2])];
+            let k_dual = [seed(3, hess[0]), seed(4, hess[1]), seed(5, hess[2])];
+            let r = linearised_residual(at, v_hess, l_dual, k_dual);
+            for (row, r_row) in r.iter().enumerate() {
+                if i < 3 {
+                    d_l[row][i] = r_row.eps;
+                } else {
+                    d_k[row][i - 3] = r_row.eps;
+                }
+            }
+        }
+        let q_star = self.model.design.q_star();
+        let [ws_v, ws_s] = &mut self.ws;
+        nets.v_d.forward(theta_v, &q_star, Order::Hessian, ws_v);
+        shape.forward(theta_s, &q_star, Order::Value, ws_s);
+        for row in 0..2 {
+            residuals.push(s_lin * values[row]);
+            let start = jacobian.len();
+            jacobian.resize(start + params, 0.0);
+            let mut adj_v = vec![0.0; channels];
+            adj_v[hessian_channel(2, 0, 0)] = s_lin * d_k[row][0];
+            adj_v[hessian_channel(2, 0, 1)] = s_lin * d_k[row][1];
+            adj_v[hessian_channel(2, 1, 1)] = s_lin * d_k[row][2];
+            nets.v_d
+                .backward(theta_v, ws_v, &adj_v, &mut jacobian[start..start + p_v]);
+            let mut adj_s = vec![0.0; SHAPE_OUTPUTS];
+            adj_s[..3].copy_from_slice(&d_l[row].map(|d| s_lin * d));
+            shape.backward(
+                theta_s,
+                ws_s,
+                &adj_s,
+                &mut jacobian[start + p_v..start + params],
+            );
         }
     }
 
@@ -639,6 +734,10 @@ struct StarValues {
     lambda_min: f64,
     eigenvector: [f64; 2],
     m_d11: Option<f64>,
+    /// `∇²V_d(q*)` as `[K11, K12, K22]`.
+    hess: [f64; 3],
+    /// The shape network's `L` outputs at `q*`, when `M_d` is learned.
+    l: Option<[f64; 3]>,
 }
 
 fn nan_terms() -> UnderTerms {
@@ -648,6 +747,7 @@ fn nan_terms() -> UnderTerms {
         eq: f64::NAN,
         lyap: f64::NAN,
         scale: f64::NAN,
+        linear: f64::NAN,
         total: f64::NAN,
     }
 }

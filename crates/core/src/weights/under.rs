@@ -40,6 +40,8 @@ struct FileTerms {
     eq: Option<f64>,
     lyap: Option<f64>,
     scale: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    linear: Option<f64>,
     total: Option<f64>,
 }
 
@@ -52,6 +54,9 @@ impl FileTerms {
             eq: finite(terms.eq),
             lyap: finite(terms.lyap),
             scale: finite(terms.scale),
+            linear: (terms.linear != 0.0)
+                .then_some(terms.linear)
+                .filter(|v| v.is_finite()),
             total: finite(terms.total),
         }
     }
@@ -64,6 +69,7 @@ impl FileTerms {
             eq: value(self.eq),
             lyap: value(self.lyap),
             scale: value(self.scale),
+            linear: self.linear.unwrap_or(0.0),
             total: value(self.total),
         }
     }
