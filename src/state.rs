@@ -32,6 +32,7 @@ use super::notices::{Level, Notice};
 use super::presets::{Preset, TrainingSize, UnderPreset};
 use super::trainer_view::{RunId, TrainerView, ViewChange};
 use super::under::UnderExplorer;
+use nidapbc_core::under::plant::UnderPlant;
 use nidapbc_session::slice::{MapKind, Slice};
 
 /// Everything the user chose; persisted by eframe and shared in the URL.
@@ -803,6 +804,26 @@ impl ExplorerState {
     /// changes.
     pub fn receive_plant_file(&mut self, name: &str, text: &str) -> Result<(), String> {
         match FilePlant::from_toml(text) {
+            // The editor is for fully actuated plants: an underactuated
+            // file goes to the underactuated method, or is refused there.
+            Ok(plant) if plant.is_underactuated() => {
+                let title = plant.name().to_owned();
+                match UnderPlant::from_file(plant) {
+                    Ok(under) => {
+                        self.open_underactuated_plant(
+                            under,
+                            &format!("Plant: {title} (underactuated)"),
+                        );
+                        Ok(())
+                    }
+                    Err(e) => {
+                        let text =
+                            format!("Could not use the plant file {name}: {e}. Nothing changed.");
+                        self.notice(Level::Error, text.clone());
+                        Err(text)
+                    }
+                }
+            }
             Ok(plant) => {
                 self.session.plant_editor = Some(crate::plant_draft::PlantDraft::of(plant.file()));
                 self.notice(
@@ -921,6 +942,12 @@ impl ExplorerState {
     /// Opens the underactuated mode on `preset`'s plant. The paper's
     /// session pauses and stays as it is for [`Self::close_underactuated`].
     pub fn open_underactuated(&mut self, preset: &UnderPreset) {
+        self.open_underactuated_plant(preset.plant(), &format!("Preset: {}", preset.label));
+    }
+
+    /// Opens the underactuated mode on `plant` (a preset's or a plant
+    /// file's), saying `message`.
+    pub fn open_underactuated_plant(&mut self, plant: UnderPlant, message: &str) {
         let paper_was_running = match self.session.mode.under() {
             Some(under) => under.paper_was_running,
             None => self.settings.running,
@@ -942,7 +969,7 @@ impl ExplorerState {
             }
             ActiveMode::Paper => (Driver::default(), None),
         };
-        let mut under = UnderExplorer::with_driver(preset.plant(), driver);
+        let mut under = UnderExplorer::with_driver(plant, driver);
         under.paper_was_running = paper_was_running;
         if let Some(reason) = notice {
             self.notice(
@@ -951,7 +978,7 @@ impl ExplorerState {
             );
         }
         self.session.mode = ActiveMode::Under(Box::new(under));
-        self.notice(Level::Info, format!("Preset: {}", preset.label));
+        self.notice(Level::Info, message.to_owned());
     }
 
     /// Back to the paper's plants, training again if they were.

@@ -180,3 +180,33 @@ fn a_link_names_an_underactuated_plant() {
     assert_eq!(UnderPreset::from_fragment("#lesson=2"), Ok(None));
     assert!(UnderPreset::from_fragment("#system=cart-pole").is_err());
 }
+
+/// An underactuated plant file dropped on the window (the cart-pole) opens
+/// the underactuated mode on it, not the (fully actuated) plant editor: it
+/// trains, its loss falls, and the check compares with the LQR.
+#[test]
+fn a_dropped_underactuated_plant_file_trains_in_the_underactuated_mode() {
+    use nidapbc_explorer::inbox::IncomingFile;
+
+    let mut harness = harness(paused());
+    harness.run_steps(1);
+    harness.state_mut().state.receive_file(IncomingFile {
+        name: "cart_pole.toml".into(),
+        contents: Ok(include_str!("../plants/cart_pole.toml").into()),
+    });
+    harness.run_steps(2);
+    assert!(
+        harness.state().state.session.plant_editor.is_none(),
+        "not the editor"
+    );
+    assert_eq!(under(&harness).plant.title(), "Cart-pole");
+    let mut frames = 0;
+    while under(&harness).iterations() < 5 && frames < 2000 {
+        harness.run_steps(10);
+        frames += 10;
+    }
+    let cart_pole = under(&harness);
+    assert!(cart_pole.iterations() >= 5, "it trains");
+    let (first, last) = (cart_pole.first_loss(), cart_pole.loss());
+    assert!(last < first, "the loss falls: {first:e} → {last:e}");
+}
