@@ -149,6 +149,8 @@ impl UnderDesign {
                         eq: 100.0,
                         lyap: 100.0,
                         linear: 100.0,
+                        // M_d(q*) held at the start (see under::train).
+                        scale: 100.0,
                         ..UnderWeights::default()
                     },
                 }

@@ -107,7 +107,8 @@ pub struct UnderTerms {
     pub eq: f64,
     /// `max{0, c − λ_min(∇²V_d(q*))}`.
     pub lyap: f64,
-    /// `(M_d11(q*) − m_d11_star)²` (0 unless learned).
+    /// `(M_d11(q*) − m_d11_star)²` (0 unless learned); for a plant file
+    /// `‖M_d(q*) − M_d*‖²` over its three entries (see `under::train`).
     pub scale: f64,
     /// `‖G⊥(∇²V − M_d M⁻¹ ∇²V_d)(q*)‖²`, the matching to first order at
     /// `q*` (0 unless `M_d` is learned and the term weighted).

@@ -105,6 +105,11 @@ pub struct UnderTrainer {
     /// The plant at `q*` and `∇²V(q*)`, for the first-order matching rows.
     at_star: PlantAt,
     v_hess_star: Matrix2<f64>,
+    /// For a plant file, where `M_d(q*)` is held (`[M_d11, M_d12, M_d22]`):
+    /// the start `M_d0` at the design's scale. Holding `M_d11` alone let
+    /// `M_d(q*)` leave the cone where a `V_d` with a minimum can match
+    /// (the cart-pole, docs/MEASUREMENTS.md).
+    m_d_star: Option<[f64; 3]>,
     damping: Damping,
     linearised: Option<Linearised>,
     iterations: u64,
@@ -253,6 +258,17 @@ impl UnderTrainer {
         let q_star = model.design.q_star();
         let at_star = PlantAt::new(&model.plant, &q_star);
         let v_hess_star = model.plant.potential_hess(&q_star);
+        let m_d_star = match (&model.plant, &model.design.inertia) {
+            (UnderPlant::File { .. }, InertiaDesign::Learned { m_d11_star }) => {
+                crate::under::start::linearised_start(&model.plant, M_D_EPSILON)
+                    .ok()
+                    .map(|m_d0| {
+                        let k = m_d11_star / m_d0[(0, 0)];
+                        [*m_d11_star, k * m_d0[(0, 1)], k * m_d0[(1, 1)]]
+                    })
+            }
+            _ => None,
+        };
         let mut trainer = Self {
             model,
             config,
@@ -261,6 +277,7 @@ impl UnderTrainer {
             fixed,
             at_star,
             v_hess_star,
+            m_d_star,
             damping: Damping::default(),
             linearised: None,
             iterations: 0,
@@ -362,8 +379,11 @@ impl UnderTrainer {
         kinetic /= (3 * n).max(1) as f64;
         let star = self.star_values(theta);
         let w = self.weights().clone();
-        let scale = match (self.m_d11_target(), star.m_d11) {
-            (Some(target), Some(m11)) => (m11 - target).powi(2),
+        let scale = match (self.m_d_star, star.l, self.m_d11_target(), star.m_d11) {
+            (Some(target), Some(l), _, _) => {
+                m_d_star_rows(l, target).iter().map(|(r, _)| r * r).sum()
+            }
+            (None, _, Some(target), Some(m11)) => (m11 - target).powi(2),
             _ => 0.0,
         };
         let eq = star.grad[0].powi(2) + star.grad[1].powi(2) + star.value.powi(2);
@@ -483,17 +503,24 @@ impl UnderTrainer {
             let s_s = w.scale.sqrt();
             shape.forward(theta_s, &self.model.design.q_star(), Order::Value, ws_s);
             let l0 = ws_s.output(VALUE_CHANNEL, 0, 0);
-            residuals.push(s_s * (m11 - target));
-            let mut adj = vec![0.0; SHAPE_OUTPUTS];
-            adj[0] = s_s * 2.0 * l0;
-            let start = jacobian.len();
-            jacobian.resize(start + params, 0.0);
-            shape.backward(
-                theta_s,
-                ws_s,
-                &adj,
-                &mut jacobian[start + p_v..start + params],
-            );
+            // (residual, d residual / d l) per held entry of M_d(q*).
+            let rows = match (self.m_d_star, star.l) {
+                (Some(m_d_star), Some(l)) => m_d_star_rows(l, m_d_star).to_vec(),
+                _ => vec![(m11 - target, [2.0 * l0, 0.0, 0.0])],
+            };
+            for (value, d_l) in rows {
+                residuals.push(s_s * value);
+                let mut adj = vec![0.0; SHAPE_OUTPUTS];
+                adj[..3].copy_from_slice(&d_l.map(|d| s_s * d));
+                let start = jacobian.len();
+                jacobian.resize(start + params, 0.0);
+                shape.backward(
+                    theta_s,
+                    ws_s,
+                    &adj,
+                    &mut jacobian[start + p_v..start + params],
+                );
+            }
         }
         if let Some(l) = star.l {
             self.push_linear_rows(&nets, theta, l, star.hess, &mut residuals, &mut jacobian);
@@ -726,6 +753,20 @@ impl UnderTrainer {
         while self.step() && started.elapsed() < budget {}
         self.iterations - before
     }
+}
+
+/// `M_d(q*) − M_d*` entry by entry (`11, 12, 22`) and each entry's
+/// derivative in `L = (l0, l1, l2)`, `M_d = L Lᵀ + εI`.
+fn m_d_star_rows(l: [f64; 3], target: [f64; 3]) -> [(f64, [f64; 3]); 3] {
+    let [l0, l1, l2] = l;
+    [
+        (l0 * l0 + M_D_EPSILON - target[0], [2.0 * l0, 0.0, 0.0]),
+        (l0 * l1 - target[1], [l1, l0, 0.0]),
+        (
+            l1 * l1 + l2 * l2 + M_D_EPSILON - target[2],
+            [0.0, 2.0 * l1, 2.0 * l2],
+        ),
+    ]
 }
 
 struct StarValues {
