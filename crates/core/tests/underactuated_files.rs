@@ -211,6 +211,13 @@ fn files_the_method_cannot_take_are_refused_with_the_reason() {
     assert!(error.contains("inside domain.q_range"), "{error}");
     let error = cart_pole_with("horizon_s = 30.0", "horizon_s = -1.0").expect_err("negative");
     assert!(error.contains("check.horizon_s"), "{error}");
+    let error = cart_pole_with("input_limit = 20.0", "input_limit = 0.0").expect_err("zero");
+    assert!(error.contains("check.input_limit"), "{error}");
+    assert_eq!(
+        UnderCheckConfig::default_for(&cart_pole()).sim.torque_limit,
+        Some(20.0),
+        "the file's force limit is the check's"
+    );
     let error = cart_pole_with(r#"links = ["l"]"#, r#"links = ["l", "l"]"#).expect_err("two links");
     assert!(error.contains("drawing.links"), "{error}");
 }

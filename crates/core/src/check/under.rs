@@ -14,6 +14,7 @@ use crate::check::verdict::{
 };
 use crate::closed_loop::{self, settling_time, Controller};
 use crate::job::{run_to_end, Job};
+use crate::plant_file::FilePlant;
 use crate::sim::{distance, BatchSimulation, SimConfig, Trajectory};
 use crate::under::design::check_initial_states;
 use crate::under::model::{analytic_linearisation, nearest_equilibrium, UnderModel};
@@ -48,7 +49,7 @@ impl UnderCheckConfig {
             sim: SimConfig {
                 dt_s: 0.01,
                 t_end_s,
-                torque_limit: None,
+                torque_limit: plant.file_plant().and_then(FilePlant::check_input_limit),
                 record_every: 5,
             },
             initial_states: check_initial_states(plant),

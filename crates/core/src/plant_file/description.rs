@@ -171,6 +171,10 @@ pub struct CheckSection {
     /// The horizon of each run, s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub horizon_s: Option<f64>,
+    /// The actuators' limit `|u_i| ≤ input_limit` in the check's runs,
+    /// both controllers (left out: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input_limit: Option<f64>,
 }
 
 /// A plant file: its name, coordinates, parameters, energy, domain and

@@ -357,6 +357,14 @@ impl FilePlant {
                 return Err(PlantFileError::new(key, "q must lie inside domain.q_range"));
             }
         }
+        if let Some(limit) = check.input_limit {
+            if !(limit.is_finite() && limit > 0.0) {
+                return Err(PlantFileError::new(
+                    "check.input_limit",
+                    format!("must be a positive number, got {limit}"),
+                ));
+            }
+        }
         if let Some(t) = check.horizon_s {
             if !(t.is_finite() && t > 0.0 && t <= MAX_CHECK_HORIZON_S) {
                 return Err(PlantFileError::new(
@@ -399,6 +407,11 @@ impl FilePlant {
     /// The check's horizon, if the file gives one.
     pub fn check_horizon_s(&self) -> Option<f64> {
         self.file.check.as_ref().and_then(|c| c.horizon_s)
+    }
+
+    /// The check's input limit, if the file gives one.
+    pub fn check_input_limit(&self) -> Option<f64> {
+        self.file.check.as_ref().and_then(|c| c.input_limit)
     }
 
     /// `M(q)` symmetric positive definite and every formula finite at
