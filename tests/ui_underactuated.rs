@@ -200,6 +200,12 @@ fn a_dropped_underactuated_plant_file_trains_in_the_underactuated_mode() {
         "not the editor"
     );
     assert_eq!(under(&harness).plant.title(), "Cart-pole");
+    assert!(
+        harness
+            .query_by_label("Closed loop: neural against LQR")
+            .is_some(),
+        "a plant file's baseline is its LQR"
+    );
     let mut frames = 0;
     while under(&harness).iterations() < 5 && frames < 2000 {
         harness.run_steps(10);

@@ -201,10 +201,20 @@ fn state_from_pointer(
     vec![q1, q2, 0.0, 0.0]
 }
 
+/// The baseline's name over its drawing.
+fn baseline_title(plant: &UnderPlant) -> &'static str {
+    if plant.file_plant().is_some() {
+        "LQR"
+    } else {
+        "Analytic IDA-PBC"
+    }
+}
+
 pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnimationView) {
     let cell = ui.max_rect();
     ui.horizontal_wrapped(|ui| {
-        ui.strong("Closed loop: neural against analytic").on_hover_text(
+        let baseline = controller_label(&under.plant, Controller::Baseline);
+        ui.strong(format!("Closed loop: neural against {baseline}")).on_hover_text(
             "The real plant under each controller, simulated live (the core's RK4, dt = 0.01 s) from the same state. Left: the IDA-PBC controller of the learnt V_d; right: the analytic solution's. Grey: q* = 0",
         );
         if ui.button("Restart").on_hover_text("Both from the start again").clicked() {
@@ -241,7 +251,7 @@ pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnim
     let plant = under.plant.clone();
     let runs: [(&UnderRun, &str, Color32); 2] = [
         (&loop_state.neural, "Neural IDA-PBC", NEURAL_COLOR),
-        (&loop_state.analytic, "Analytic IDA-PBC", ANALYTIC_COLOR),
+        (&loop_state.analytic, baseline_title(&plant), ANALYTIC_COLOR),
     ];
     for ((run, title, color), half) in runs.iter().zip(halves) {
         let g = Geometry::new(half, &plant);
@@ -314,7 +324,8 @@ pub fn time_plots_ui(ui: &mut Ui, under: &UnderExplorer) {
         .show(ui, |ui| {
             for (k, (title, pick)) in plots.iter().enumerate() {
                 ui.vertical(|ui| {
-                    ui.small(format!("{title}: neural solid, analytic dashed"));
+                    let baseline = controller_label(&under.plant, Controller::Baseline);
+                    ui.small(format!("{title}: neural solid, {baseline} dashed"));
                     let plot = Plot::new(("under_time_plot", k))
                         .show_background(false)
                         .width(width)
@@ -327,7 +338,8 @@ pub fn time_plots_ui(ui: &mut Ui, under: &UnderExplorer) {
                                 let run = under.closed_loop.run(controller);
                                 let points: PlotPoints<'_> =
                                     run.samples.iter().map(|s| [s.t_s, pick(s)]).collect();
-                                let line = Line::new(controller_label(controller), points);
+                                let line =
+                                    Line::new(controller_label(&under.plant, controller), points);
                                 plot_ui.line(match controller {
                                     Controller::Neural => line.color(NEURAL_COLOR),
                                     Controller::Baseline => {

@@ -223,9 +223,12 @@ impl UnderClosedLoop {
         for _ in 0..steps {
             for controller in [Controller::Neural, Controller::Baseline] {
                 if !self.step(controller) {
+                    let label = self
+                        .model
+                        .as_ref()
+                        .map_or("", |m| controller_label(&m.plant, controller));
                     self.message = Some(format!(
-                        "the {} closed loop blew up at t = {:.1} s: both restarted from the start",
-                        controller_label(controller),
+                        "the {label} closed loop blew up at t = {:.1} s: both restarted from the start",
                         self.t_s
                     ));
                     self.restart();

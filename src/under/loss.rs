@@ -25,12 +25,12 @@ const TERMS: [(&str, Pick, Color32); 7] = [
     ("eq", |t| t.eq, Color32::from_rgb(255, 200, 60)),
     ("lyap", |t| t.lyap, Color32::from_rgb(190, 120, 255)),
     ("scale", |t| t.scale, Color32::from_rgb(120, 220, 120)),
-    ("linear", |t| t.linear, Color32::from_rgb(230, 230, 230)),
+    ("linear", |t| t.linear, Color32::from_rgb(255, 140, 200)),
 ];
 
 pub fn loss_ui(ui: &mut Ui, under: &UnderExplorer) {
     ui.strong("Loss (log10) per term").on_hover_text(
-        "potential: the potential matching PDE squared over the collocation points; kinetic: the kinetic PDE (learned M_d only); eq: V_d(q*) and grad V_d(q*); lyap: Hess V_d(q*) short of c; scale: M_d11(q*) off its fixed value (learned M_d only)",
+        "potential: the potential matching PDE squared over the collocation points; kinetic: the kinetic PDE (learned M_d only); eq: V_d(q*) and grad V_d(q*); lyap: Hess V_d(q*) short of c; scale: M_d11(q*) (a plant file: all of M_d(q*)) off its fixed value (learned M_d only); linear: the potential PDE to first order at q* (a plant file's learned M_d)",
     );
     let history = under.history();
     if history.is_empty() {
@@ -39,6 +39,7 @@ pub fn loss_ui(ui: &mut Ui, under: &UnderExplorer) {
     }
     let stride = history.len().div_ceil(MAX_POINTS).max(1);
     let learned = under.design.learns_inertia();
+    let linear = learned && under.design.weights.linear > 0.0;
     let cell = ui.max_rect();
     let plot = Plot::new("under_loss_plot")
         .show_background(false)
@@ -50,7 +51,9 @@ pub fn loss_ui(ui: &mut Ui, under: &UnderExplorer) {
         .allow_scroll(false)
         .show(ui, |plot_ui| {
             for (name, pick, color) in TERMS {
-                if !learned && matches!(name, "kinetic" | "scale") {
+                if (!learned && matches!(name, "kinetic" | "scale"))
+                    || (!linear && name == "linear")
+                {
                     continue;
                 }
                 let points: PlotPoints<'_> = history

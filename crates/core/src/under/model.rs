@@ -170,12 +170,13 @@ pub struct Landscape {
     pub residual: Vec<f64>,
 }
 
-/// How the underactuated views name a controller (the baseline is the
-/// analytic IDA-PBC solution).
-pub fn controller_label(controller: Controller) -> &'static str {
-    match controller {
-        Controller::Neural => "neural",
-        Controller::Baseline => "analytic",
+/// How the underactuated views name a controller: the baseline is the
+/// analytic IDA-PBC solution, or a plant file's LQR.
+pub fn controller_label(plant: &UnderPlant, controller: Controller) -> &'static str {
+    match (controller, plant.file_plant()) {
+        (Controller::Neural, _) => "neural",
+        (Controller::Baseline, None) => "analytic",
+        (Controller::Baseline, Some(_)) => "LQR",
     }
 }
 
