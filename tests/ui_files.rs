@@ -63,6 +63,23 @@ fn export_then_import_gives_identical_outputs() {
     harness.run_steps(15);
     harness.get_by_label("Pause").click();
     harness.run_steps(1);
+    // The live check of the paused model arrives (and the layout with it)
+    // before the click: on a loaded machine it came between finding the
+    // button and clicking it, and the click missed.
+    let start = std::time::Instant::now();
+    loop {
+        harness.run_steps(2);
+        let state = &harness.state().state;
+        let at_step = state.session.analysis.metrics.as_ref().map(|m| m.at_step);
+        if at_step == Some(steps(&harness)) {
+            break;
+        }
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(120),
+            "the paused model is checked"
+        );
+    }
+    harness.run_steps(2);
     let before = outputs(harness.state());
 
     harness.get_by_label("Export weights").click();
