@@ -225,15 +225,9 @@ impl System {
     }
     /// Physical parameters by name, as written to the weights file.
     pub fn params(&self) -> Vec<(String, f64)> {
-        let named = |pairs: &[(&str, f64)]| {
-            pairs
-                .iter()
-                .map(|(name, value)| ((*name).to_owned(), *value))
-                .collect()
-        };
         match self {
-            System::Pendulum(p) => named(&[("m", p.m), ("l", p.l), ("g", p.g)]),
-            System::DoublePendulum(p) => named(&[
+            System::Pendulum(p) => named_params(&[("m", p.m), ("l", p.l), ("g", p.g)]),
+            System::DoublePendulum(p) => named_params(&[
                 ("m1", p.m1),
                 ("m2", p.m2),
                 ("l1", p.l1),
@@ -277,6 +271,14 @@ impl System {
 }
 
 /// `D` is `n × n`, finite, symmetric and positive semidefinite.
+/// Parameters named as the weights file writes them.
+pub(crate) fn named_params(pairs: &[(&str, f64)]) -> Vec<(String, f64)> {
+    pairs
+        .iter()
+        .map(|(name, value)| ((*name).to_owned(), *value))
+        .collect()
+}
+
 pub(crate) fn validate_damping(d: &DMatrix<f64>, n: usize) -> Result<(), SystemError> {
     if d.nrows() != n || d.ncols() != n {
         return Err(SystemError::DampingSize { n });

@@ -221,18 +221,7 @@ fn assert_gradient_matches(plant: UnderPlant, design: UnderDesign) {
     for _ in 0..3 {
         trainer.step();
     }
-    let theta = trainer.model().theta;
-    let grad = trainer.gradient(&theta);
-    let h = 1e-6;
-    let mut worst: f64 = 0.0;
-    for j in 0..theta.len() {
-        let mut plus = theta.clone();
-        let mut minus = theta.clone();
-        plus[j] += h;
-        minus[j] -= h;
-        let fd = (trainer.terms(&plus).total - trainer.terms(&minus).total) / (2.0 * h);
-        worst = worst.max((fd - grad[j]).abs() / (1e-4 + fd.abs().max(grad[j].abs())));
-    }
+    let worst = common::worst_under_gradient_error(&mut trainer);
     assert!(
         worst < 1e-4,
         "{}: worst relative gradient error {worst:e}",

@@ -4,6 +4,8 @@
 //! plant to `x*`, its model round-trips through the weights file, and
 //! files the method cannot take are refused with the reason.
 
+mod common;
+
 use nalgebra::{DMatrix, DVector};
 use nidapbc_core::check::under::{simulate, UnderCheckConfig};
 use nidapbc_core::check::verdict::FINAL_STATE_TOLERANCE;
@@ -37,17 +39,7 @@ fn the_cart_pole_file_trains_with_exact_gradients() {
     for _ in 0..3 {
         trainer.step();
     }
-    let theta = trainer.model().theta;
-    let grad = trainer.gradient(&theta);
-    let h = 1e-6;
-    let mut worst: f64 = 0.0;
-    for j in 0..theta.len() {
-        let (mut plus, mut minus) = (theta.clone(), theta.clone());
-        plus[j] += h;
-        minus[j] -= h;
-        let fd = (trainer.terms(&plus).total - trainer.terms(&minus).total) / (2.0 * h);
-        worst = worst.max((fd - grad[j]).abs() / (1e-4 + fd.abs().max(grad[j].abs())));
-    }
+    let worst = common::worst_under_gradient_error(&mut trainer);
     assert!(worst < 1e-4, "worst relative gradient error {worst:e}");
     let first = trainer.history()[0].terms.total;
     for _ in 0..20 {

@@ -248,15 +248,7 @@ impl UnderDesign {
         match (plant, &self.inertia) {
             (UnderPlant::InertiaWheel(_), InertiaDesign::Constant { a1, a2, a3 }) => {
                 let (a1, a2, a3) = (*a1, *a2, *a3);
-                if ![a1, a2, a3].iter().all(|v| v.is_finite()) {
-                    return Err(UnderDesignError::NotFinite);
-                }
-                if a1 <= 0.0 || a1 * a3 <= a2 * a2 {
-                    return Err(UnderDesignError::NotPositiveDefinite {
-                        a1,
-                        det: a1 * a3 - a2 * a2,
-                    });
-                }
+                validate_positive_definite([a1, a2, a3])?;
                 // With M_d positive definite and a1 + a2 < 0, a2 + a3 > 0
                 // follows (a1·a3 > a2² > a1·(−a2)): the wheel always enters
                 // V_d through z = q2 + γ2 q1.
@@ -298,15 +290,8 @@ impl UnderDesign {
     }
 }
 
-/// A user's constant `M_d = [[a1, a2], [a2, a3]]` for a plant file:
-/// positive definite, a constant `M(q)` (else the kinetic equation cannot
-/// match with `J2 = 0`), and a positive linearised margin.
-fn validate_file_constant(
-    plant: &UnderPlant,
-    file: &crate::plant_file::FilePlant,
-    m_d: [f64; 3],
-) -> Result<(), UnderDesignError> {
-    let [a1, a2, a3] = m_d;
+/// A constant `M_d = [[a1, a2], [a2, a3]]`: finite and positive definite.
+fn validate_positive_definite([a1, a2, a3]: [f64; 3]) -> Result<(), UnderDesignError> {
     if ![a1, a2, a3].iter().all(|v| v.is_finite()) {
         return Err(UnderDesignError::NotFinite);
     }
@@ -316,6 +301,19 @@ fn validate_file_constant(
             det: a1 * a3 - a2 * a2,
         });
     }
+    Ok(())
+}
+
+/// A user's constant `M_d = [[a1, a2], [a2, a3]]` for a plant file:
+/// positive definite, a constant `M(q)` (else the kinetic equation cannot
+/// match with `J2 = 0`), and a positive linearised margin.
+fn validate_file_constant(
+    plant: &UnderPlant,
+    file: &crate::plant_file::FilePlant,
+    m_d: [f64; 3],
+) -> Result<(), UnderDesignError> {
+    validate_positive_definite(m_d)?;
+    let [a1, a2, a3] = m_d;
     // J2 = 0 and M_d constant leave the kinetic equation
     // G⊥∇_q(pᵀM⁻¹p) = 0, which holds only for a constant M.
     let (q_min, q_max) = file.q_range();

@@ -8,7 +8,7 @@
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
-use crate::plant::{validate_damping, MechanicalSystem, SystemError};
+use crate::plant::{named_params, validate_damping, MechanicalSystem, SystemError};
 use crate::plant_file::FilePlant;
 
 /// Inertia-wheel pendulum: `q1` pendulum angle from upright, `q2` wheel
@@ -271,15 +271,11 @@ impl UnderPlant {
     }
     /// Physical parameters by name, as written to the weights file.
     pub fn params(&self) -> Vec<(String, f64)> {
-        let named = |pairs: &[(&str, f64)]| {
-            pairs
-                .iter()
-                .map(|(name, value)| ((*name).to_owned(), *value))
-                .collect()
-        };
         match self {
-            UnderPlant::InertiaWheel(p) => named(&[("i1", p.i1), ("i2", p.i2), ("m3", p.m3)]),
-            UnderPlant::BallBeam(p) => named(&[("l", p.l), ("g", p.g)]),
+            UnderPlant::InertiaWheel(p) => {
+                named_params(&[("i1", p.i1), ("i2", p.i2), ("m3", p.m3)])
+            }
+            UnderPlant::BallBeam(p) => named_params(&[("l", p.l), ("g", p.g)]),
             UnderPlant::File { plant } => plant.parameters().to_vec(),
         }
     }

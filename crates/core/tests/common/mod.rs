@@ -54,3 +54,20 @@ pub fn trained_schedule(
     while trainer.step() {}
     trainer.model()
 }
+
+/// The worst relative error of an underactuated trainer's exact loss
+/// gradient against central differences of its loss, at its weights.
+pub fn worst_under_gradient_error(trainer: &mut nidapbc_core::under::train::UnderTrainer) -> f64 {
+    let theta = trainer.model().theta;
+    let grad = trainer.gradient(&theta);
+    let h = 1e-6;
+    let mut worst: f64 = 0.0;
+    for j in 0..theta.len() {
+        let (mut plus, mut minus) = (theta.clone(), theta.clone());
+        plus[j] += h;
+        minus[j] -= h;
+        let fd = (trainer.terms(&plus).total - trainer.terms(&minus).total) / (2.0 * h);
+        worst = worst.max((fd - grad[j]).abs() / (1e-4 + fd.abs().max(grad[j].abs())));
+    }
+    worst
+}
