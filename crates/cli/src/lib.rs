@@ -6,6 +6,7 @@
 pub mod args;
 pub mod basin;
 pub mod bench_table;
+pub mod export_c;
 pub mod figures;
 pub mod simulate;
 pub mod under;

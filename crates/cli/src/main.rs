@@ -17,7 +17,8 @@ use nidapbc_core::train::trainer::Trainer;
 use nidapbc_core::weights;
 
 use nidapbc::args::{setup_from_args, TrainArgs};
-use nidapbc::{bench_table, figures, simulate};
+use nidapbc::{bench_table, export_c, figures, simulate};
+use nidapbc_core::export::Precision;
 
 #[derive(Parser)]
 #[command(
@@ -134,6 +135,29 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// The controller as self-contained C99 for a microcontroller:
+    /// controller.c and controller.h (nidapbc_control, nidapbc_desired_energy,
+    /// nidapbc_momenta; <math.h> only, no allocation).
+    Export {
+        /// The weights file (neural-ida-pbc JSON).
+        #[arg(long)]
+        weights: PathBuf,
+        /// The language (C99).
+        #[arg(long, value_enum, default_value = "c")]
+        lang: ExportLang,
+        /// The arithmetic inside: f64, or f32 for microcontrollers without a
+        /// double FPU (its worst error against f64 is measured with the C
+        /// compiler, $CC or cc, and stated in the header comment).
+        #[arg(long, value_enum, default_value = "f64")]
+        precision: PrecisionArg,
+        /// The input limit to record for the rig (default: the plant file's
+        /// [check] input_limit, if any); u is returned unsaturated.
+        #[arg(long, allow_negative_numbers = true)]
+        input_limit: Option<f64>,
+        /// The .c file to write; the header goes beside it with .h.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Benchmarks: training step, forward pass, control, time to a working controller.
     Bench {
         /// One JSON object per row on stdout as well.
@@ -174,6 +198,17 @@ enum Command {
     },
 }
 
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ExportLang {
+    C,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum PrecisionArg {
+    F64,
+    F32,
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
@@ -200,6 +235,16 @@ fn run(cli: Cli) -> Result<ExitCode> {
             simulate::simulate_to_csv(&model, x0.as_deref(), t_end, dt, torque_limit, &out)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Export {
+            weights,
+            lang: ExportLang::C,
+            precision,
+            input_limit,
+            out,
+        } => {
+            export(&weights, precision, input_limit, &out)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Eval {
             weights,
             states,
@@ -222,31 +267,15 @@ fn run(cli: Cli) -> Result<ExitCode> {
             torque_limit,
             out,
             csv,
-        } => {
-            let model = read_any_weights(&weights)?;
-            let t_end = t_end.unwrap_or(match model {
-                AnyModel::Full(_) => 20.0,
-                AnyModel::Under(_) => model.check_sim().t_end_s,
-            });
-            let map = nidapbc::basin::basin_to_files(
-                &model,
-                slice.as_deref(),
-                grid,
-                t_end,
-                torque_limit,
-                &out,
-                csv.as_deref(),
-            )?;
-            let (neural, baseline) = map.fractions();
-            print_stdout(&format!(
-                "basin: {:.1} % of the slice reaches x* under the neural controller, {:.1} % under the baseline ({} cells)\n{}",
-                neural * 100.0,
-                baseline * 100.0,
-                map.starts.len(),
-                out.display()
-            ));
-            Ok(ExitCode::SUCCESS)
-        }
+        } => basin(
+            &weights,
+            slice.as_deref(),
+            grid,
+            t_end,
+            torque_limit,
+            &out,
+            csv.as_deref(),
+        ),
         Command::Figures { weights, out } => {
             let written = match read_any_weights(&weights)? {
                 AnyModel::Full(model) => figures::write_figures(&model, &out)?,
@@ -357,6 +386,50 @@ fn eval(weights: &PathBuf, states: &PathBuf, out: &PathBuf) -> Result<()> {
         csv.push('\n');
     }
     std::fs::write(out, csv).with_context(|| format!("cannot write {}", out.display()))
+}
+
+/// `nidapbc basin`.
+fn basin(
+    weights: &PathBuf,
+    slice: Option<&str>,
+    grid: usize,
+    t_end: Option<f64>,
+    torque_limit: Option<f64>,
+    out: &std::path::Path,
+    csv: Option<&std::path::Path>,
+) -> Result<ExitCode> {
+    let model = read_any_weights(weights)?;
+    let t_end = t_end.unwrap_or(match model {
+        AnyModel::Full(_) => 20.0,
+        AnyModel::Under(_) => model.check_sim().t_end_s,
+    });
+    let map = nidapbc::basin::basin_to_files(&model, slice, grid, t_end, torque_limit, out, csv)?;
+    let (neural, baseline) = map.fractions();
+    print_stdout(&format!(
+        "basin: {:.1} % of the slice reaches x* under the neural controller, {:.1} % under the baseline ({} cells)\n{}",
+        neural * 100.0,
+        baseline * 100.0,
+        map.starts.len(),
+        out.display()
+    ));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `nidapbc export --lang c`.
+fn export(
+    weights: &PathBuf,
+    precision: PrecisionArg,
+    input_limit: Option<f64>,
+    out: &std::path::Path,
+) -> Result<()> {
+    let model = read_any_weights(weights)?;
+    let bytes =
+        std::fs::read(weights).with_context(|| format!("cannot read {}", weights.display()))?;
+    let precision = match precision {
+        PrecisionArg::F64 => Precision::F64,
+        PrecisionArg::F32 => Precision::F32,
+    };
+    export_c::export_command(&model, bytes, precision, input_limit, out)
 }
 
 fn read_any_weights(path: &PathBuf) -> Result<AnyModel> {

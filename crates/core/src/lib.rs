@@ -11,6 +11,7 @@ pub mod bench;
 pub mod check;
 pub mod closed_loop;
 pub mod design;
+pub mod export;
 pub mod expr;
 pub mod family;
 pub mod job;

@@ -87,8 +87,10 @@ impl Formula {
     }
 }
 
+/// One instruction of a [`Program`] (read by the C export, which turns
+/// the stack program into straight-line code).
 #[derive(Clone, Copy, Debug, PartialEq)]
-enum Op {
+pub(crate) enum Op {
     Const(f64),
     Coord(usize),
     Add,
@@ -246,6 +248,16 @@ impl Program {
             reads,
             stack_depth,
         }
+    }
+
+    /// The instructions, in order (the C export translates them).
+    pub(crate) fn ops(&self) -> &[Op] {
+        &self.ops
+    }
+
+    /// Stack slots the program needs.
+    pub(crate) fn stack_depth(&self) -> usize {
+        self.stack_depth
     }
 
     /// The value of a formula that does not depend on `q`.

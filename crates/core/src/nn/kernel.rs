@@ -146,6 +146,24 @@ impl Mlp {
         params
     }
 
+    /// The layers as trained (without the scaling folded in): the C export
+    /// repeats this network's arithmetic, scaling and all, so that it
+    /// rounds as the Rust evaluation does.
+    pub(crate) fn raw_layers(&self, params: &[f64]) -> Vec<Layer> {
+        (0..self.layer_count())
+            .map(|l| {
+                let (weight, bias) = self.layer_params(params, l);
+                Layer {
+                    weight: weight
+                        .chunks_exact(self.sizes[l])
+                        .map(<[f64]>::to_vec)
+                        .collect(),
+                    bias: bias.to_vec(),
+                }
+            })
+            .collect()
+    }
+
     /// Layers with the input and output scaling folded in, so that they
     /// compute the same function of the unscaled input.
     pub fn folded_layers(&self, params: &[f64]) -> Vec<Layer> {

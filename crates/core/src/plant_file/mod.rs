@@ -540,6 +540,12 @@ impl FilePlant {
         &self.q_star
     }
 
+    /// `M`'s upper triangle (row-major, `i ≤ j`) and `U` as compiled
+    /// programs (the C export writes them out).
+    pub(crate) fn programs(&self) -> (&[Program], &Program) {
+        (&self.mass, &self.potential)
+    }
+
     /// Ω in `q`: lower and upper corners.
     pub fn q_range(&self) -> (&[f64], &[f64]) {
         (&self.q_min, &self.q_max)
