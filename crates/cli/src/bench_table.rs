@@ -3,9 +3,14 @@
 //! rows with the share of the CPU's FMA peak, read from `/proc/cpuinfo`.
 
 use nidapbc_core::bench::{
-    closed_loop_benchmark, control_benchmark, forward_benchmark, gauss_newton_benchmark,
-    plant_benchmark, solve_benchmark, step_benchmark, BenchKind, BenchRow, SOLVE_CAP_S,
+    closed_loop_benchmark, control_benchmark, default_model, forward_benchmark,
+    gauss_newton_benchmark, law_benchmark, plant_benchmark, solve_benchmark, step_benchmark,
+    BenchKind, BenchRow, SOLVE_CAP_S,
 };
+use nidapbc_core::export::{c_export, sample_states, CExportOptions, Precision};
+use nidapbc_core::family::AnyModel;
+
+use crate::export_c::{build_harness, compiler, MEASURE_SEED, SMALL_FLAGS, STRICT_FLAGS};
 use nidapbc_core::plant::System;
 use nidapbc_core::solve::CheckCadence;
 use nidapbc_core::train::config::Optimizer;
@@ -255,6 +260,120 @@ fn micro_benchmarks(quick: bool, emit: &mut dyn FnMut(BenchRow)) {
             emit(row);
         }
     }
+    for system in &systems {
+        law_rows(system, quick, emit);
+    }
+}
+
+/// `u(x)` per call: the Rust evaluator, then the exported C controller
+/// (f64 and f32, built at -O2 with the system's C compiler, timed by the
+/// export harness over the same states) with its -Os code size. Without
+/// a C compiler the C rows are skipped with a note.
+fn law_rows(system: &System, quick: bool, emit: &mut dyn FnMut(BenchRow)) {
+    let model = AnyModel::Full(Box::new(default_model(system)));
+    let states = sample_states(&model, 1_000, MEASURE_SEED);
+    emit(law_benchmark(system, &states, if quick { 5 } else { 21 }));
+    for precision in [Precision::F64, Precision::F32] {
+        match c_law_row(system, &model, &states, precision, quick) {
+            Ok(row) => emit(row),
+            Err(e) => eprintln!("C controller rows skipped: {e:#}"),
+        }
+    }
+}
+
+fn c_law_row(
+    system: &System,
+    model: &AnyModel,
+    states: &[Vec<f64>],
+    precision: Precision,
+    quick: bool,
+) -> anyhow::Result<BenchRow> {
+    let export = c_export(
+        model,
+        &CExportOptions {
+            precision,
+            generator: "nidapbc bench".into(),
+            weights_file: Vec::new(),
+            input_limit: None,
+            f32_error: None,
+        },
+    )?;
+    let dir = std::env::temp_dir().join(format!(
+        "nidapbc-bench-c-{}-{}-{}",
+        std::process::id(),
+        system.name(),
+        precision.name()
+    ));
+    let result = time_c(&dir, &export, states, if quick { 20 } else { 100 });
+    std::fs::remove_dir_all(&dir).ok();
+    let (ns_per_call, code_bytes, passes) = result?;
+    let mut row =
+        BenchRow::new(BenchKind::Law, system).with_timing(ns_per_call * 1e-9, 1, 0.0, passes);
+    row.case = Some(format!("C {} u(x) -O2", precision.name()));
+    row.code_bytes = Some(code_bytes);
+    Ok(row)
+}
+
+/// ns per call over `passes` passes, and the -Os object's text + data.
+fn time_c(
+    dir: &std::path::Path,
+    export: &nidapbc_core::export::CExport,
+    states: &[Vec<f64>],
+    passes: usize,
+) -> anyhow::Result<(f64, usize, usize)> {
+    use std::io::Write;
+    let binary = build_harness(dir, export, &STRICT_FLAGS)?;
+    let mut child = std::process::Command::new(&binary)
+        .args(["bench", &passes.to_string()])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()?;
+    let text: String = states
+        .iter()
+        .map(|x| {
+            let items: Vec<String> = x.iter().map(|v| format!("{v:?}")).collect();
+            items.join(",") + "\n"
+        })
+        .collect();
+    child
+        .stdin
+        .take()
+        .ok_or_else(|| anyhow::anyhow!("harness stdin"))?
+        .write_all(text.as_bytes())?;
+    let output = child.wait_with_output()?;
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let ns: f64 = stdout
+        .split_whitespace()
+        .next()
+        .and_then(|v| v.parse().ok())
+        .ok_or_else(|| anyhow::anyhow!("harness bench printed '{stdout}'"))?;
+    Ok((ns, object_size(dir)?, passes))
+}
+
+/// `size` of controller.c compiled alone at -Os: text + data bytes.
+fn object_size(dir: &std::path::Path) -> anyhow::Result<usize> {
+    let object = dir.join("controller.o");
+    let compiled = std::process::Command::new(compiler())
+        .args(SMALL_FLAGS)
+        .arg("-c")
+        .arg(dir.join("controller.c"))
+        .arg("-o")
+        .arg(&object)
+        .status()?;
+    anyhow::ensure!(compiled.success(), "-Os build failed");
+    let output = std::process::Command::new("size").arg(&object).output()?;
+    let text = String::from_utf8_lossy(&output.stdout);
+    // Berkeley format: "text data bss dec hex filename", then the numbers.
+    let numbers: Vec<usize> = text
+        .lines()
+        .nth(1)
+        .unwrap_or("")
+        .split_whitespace()
+        .take(2)
+        .filter_map(|v| v.parse().ok())
+        .collect();
+    anyhow::ensure!(numbers.len() == 2, "size printed '{text}'");
+    Ok(numbers[0] + numbers[1])
 }
 
 /// The Gauss–Newton time against the others' of one case and seed.
@@ -392,6 +511,7 @@ fn print_row(row: &BenchRow, peak: Option<&PeakEstimate>) {
         BenchKind::GaussNewton => "gn",
         BenchKind::ClosedLoop => "sim",
         BenchKind::Plant => "plant",
+        BenchKind::Law => "law",
     };
     let percent = match (row.gflops, peak) {
         (Some(g), Some(p)) => {
@@ -401,11 +521,14 @@ fn print_row(row: &BenchRow, peak: Option<&PeakEstimate>) {
     };
     let case = match (row.bench, row.case.as_deref()) {
         (BenchKind::Control, _) => "u(x)+RK4 step",
-        (BenchKind::ClosedLoop | BenchKind::Plant, Some(case)) => case,
+        (BenchKind::ClosedLoop | BenchKind::Plant | BenchKind::Law, Some(case)) => case,
         _ => "-",
     };
+    let size = row.code_bytes.map_or(String::new(), |b| {
+        format!("  ({b} bytes of code and data at -Os)")
+    });
     println!(
-        "{:<8} {:<22} {:<18} {:>6} {:>7} {} {} {} {} {} {:>8}",
+        "{:<8} {:<22} {:<18} {:>6} {:>7} {} {} {} {} {} {:>8}{size}",
         kind,
         row.system,
         case,

@@ -97,6 +97,10 @@ pub enum BenchKind {
     /// vector fields and four baseline laws, no network), and `H`, `∇H`,
     /// `∇²H` at one state (what the loss reads at its points).
     Plant,
+    /// The control law alone, `u(x)` at one state: the Rust evaluator's,
+    /// or the exported C controller's (`case` says which; the CLI times
+    /// the C through the export harness).
+    Law,
 }
 
 /// One benchmark result; fields that do not apply to a kind are omitted
@@ -154,6 +158,10 @@ pub struct BenchRow {
     /// `solve`: the largest resident set seen natively, MB.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub megabytes: Option<f64>,
+    /// `law` of the C controller: its code size at `-Os`, text + data
+    /// bytes (`size` of the object).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub code_bytes: Option<usize>,
 }
 
 /// The row's system: its name, or for a plant file its own name and
@@ -174,7 +182,7 @@ pub fn system_label(system: &System) -> String {
 }
 
 impl BenchRow {
-    fn new(bench: BenchKind, system: &System) -> Self {
+    pub fn new(bench: BenchKind, system: &System) -> Self {
         Self {
             bench,
             system: system_label(system),
@@ -195,11 +203,12 @@ impl BenchRow {
             rows: None,
             params: None,
             megabytes: None,
+            code_bytes: None,
         }
     }
 
     /// Fills the timing fields from a median time per step.
-    fn with_timing(
+    pub fn with_timing(
         mut self,
         seconds: f64,
         points: usize,
@@ -338,8 +347,8 @@ fn default_setup(system: &System) -> (Design, Networks, Vec<f64>) {
 }
 
 /// [`default_setup`]'s untrained networks as a model, for the closed-loop
-/// rows.
-fn default_model(system: &System) -> TrainedModel {
+/// and law rows (the CLI exports it for the C rows).
+pub fn default_model(system: &System) -> TrainedModel {
     let (design, nets, theta) = default_setup(system);
     TrainedModel {
         system: system.clone(),
@@ -403,6 +412,27 @@ pub fn control_benchmark(system: &System, repeats: usize) -> BenchRow {
         };
     });
     BenchRow::new(BenchKind::Control, system).with_timing(seconds, 1, 0.0, repeats)
+}
+
+/// `u(x)` of the Rust evaluator at one state, per call: the median over
+/// `repeats` passes over `states` (time per pass / states).
+pub fn law_benchmark(system: &System, states: &[Vec<f64>], repeats: usize) -> BenchRow {
+    let mut evaluator = default_model(system).evaluator();
+    let mut sink = 0.0;
+    let seconds = time_median(repeats, || {
+        for x in states {
+            sink += evaluator.control(x)[0];
+        }
+    });
+    std::hint::black_box(sink);
+    let mut row = BenchRow::new(BenchKind::Law, system).with_timing(
+        seconds / states.len().max(1) as f64,
+        1,
+        0.0,
+        repeats,
+    );
+    row.case = Some("Rust u(x)".into());
+    row
 }
 
 /// One RK4 step of `runs` closed-loop runs under the neural controller
