@@ -3,6 +3,7 @@
 //! benchmark table. The core they drive (`nidapbc_core`) does no I/O; this
 //! crate does the terminal and the files.
 
+pub mod animate;
 pub mod args;
 pub mod basin;
 pub mod bench_table;

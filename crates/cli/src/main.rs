@@ -63,6 +63,9 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// An animated GIF of the closed loop: the neural controller (left)
+    /// beside the baseline (right) from one initial state, drawn headless.
+    Animate(nidapbc::animate::AnimateArgs),
     /// The solved check (docs/METHOD.md §7) on an evaluation grid; exit status 0 only if all hold.
     Check {
         /// The weights file (neural-ida-pbc JSON) to check.
@@ -200,6 +203,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             simulate::simulate_to_csv(&model, x0.as_deref(), t_end, dt, torque_limit, &out)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Animate(args) => animate(&args),
         Command::Eval {
             weights,
             states,
@@ -304,6 +308,33 @@ fn gui(status_log: Option<PathBuf>) -> Result<ExitCode> {
 #[cfg(not(feature = "gui"))]
 fn gui(_status_log: Option<PathBuf>) -> Result<ExitCode> {
     bail!("this nidapbc was built without the `gui` feature")
+}
+
+/// `nidapbc animate`: the GIF, and what it holds on stdout.
+fn animate(args: &nidapbc::animate::AnimateArgs) -> Result<ExitCode> {
+    let model = read_any_weights(&args.weights)?;
+    check_out_dir(&args.out)?;
+    let start = Instant::now();
+    let summary = nidapbc::animate::animate_to_gif(&model, args)?;
+    for (controller, t_s) in &summary.blow_ups {
+        eprintln!(
+            "warning: the {} run blew up at t = {t_s:.2} s; its last finite frame stays",
+            controller.name()
+        );
+    }
+    print_stdout(&format!(
+        "{}: {} frames, {} × {}, {:.2} s at {} fps from x0 = {:?}, {} bytes, {:.1} s to make",
+        args.out.display(),
+        summary.frames,
+        args.width,
+        args.height,
+        summary.t_end_s,
+        args.fps,
+        summary.x0,
+        summary.bytes,
+        start.elapsed().as_secs_f64()
+    ));
+    Ok(ExitCode::SUCCESS)
 }
 
 /// `nidapbc eval`: `H_d`, `∇H_d` and `u(x)` at each state of a CSV file.

@@ -19,6 +19,7 @@ mod data;
 mod energy_maps;
 mod time_plots;
 
+pub mod animation;
 pub mod basin;
 pub mod plot;
 pub mod under;
