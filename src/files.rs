@@ -11,19 +11,14 @@ use super::state::ExplorerState;
 
 /// Default file name of an export.
 pub const EXPORT_FILE_NAME: &str = "nidapbc-weights.json";
+/// Default file names of the C controller.
+pub const EXPORT_C_FILE_NAME: &str = "nidapbc_controller.c";
+pub const EXPORT_H_FILE_NAME: &str = "nidapbc_controller.h";
 
 pub fn files_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.heading("Files");
     ui.horizontal_wrapped(|ui| {
-        if ui
-            .button("Export weights")
-            .on_hover_text(
-                "Saves the trained H_a and R2 weights with the system and the design as a JSON file (the weights file of the README), which nidapbc and Python can load",
-            )
-            .clicked()
-        {
-            export(state);
-        }
+        export_buttons_ui(ui, state);
         if ui
             .button("Import weights…")
             .on_hover_text(
@@ -60,6 +55,89 @@ fn export(state: &mut ExplorerState) {
     {
         let _: &str = &text;
         state.set_save_dialog(Some(EXPORT_FILE_NAME.to_string()));
+    }
+}
+
+/// "Export weights" and "Export C" for the model on screen (either mode).
+pub fn export_buttons_ui(ui: &mut Ui, state: &mut ExplorerState) {
+    if ui
+        .button("Export weights")
+        .on_hover_text(
+            "Saves the trained networks (H_a and R2, or V_d and the shape network) with the plant and the design as a JSON file (the weights file of the README), which nidapbc and Python can load",
+        )
+        .clicked()
+    {
+        export(state);
+    }
+    export_c_button_ui(ui, state);
+}
+
+/// "Export C": the model on screen as a C99 controller for a
+/// microcontroller (both plant families).
+fn export_c_button_ui(ui: &mut Ui, state: &mut ExplorerState) {
+    if ui
+        .button("Export C")
+        .on_hover_text(
+            "The controller as self-contained C99 for a microcontroller: nidapbc_control(x, u), nidapbc_desired_energy(x) and nidapbc_momenta(q, q_dot, p); <math.h> only, no allocation. Downloads the .c (which carries its interface) and the .h",
+        )
+        .clicked()
+    {
+        export_c(state);
+    }
+}
+
+fn export_c(state: &mut ExplorerState) {
+    let export = match state.export_c() {
+        Ok(export) => export,
+        Err(e) => {
+            state.notice(Level::Error, e);
+            return;
+        }
+    };
+    #[cfg(target_arch = "wasm32")]
+    {
+        let downloads = super::web::download_as(EXPORT_C_FILE_NAME, &export.source, "text/x-csrc")
+            .and_then(|()| {
+                super::web::download_as(EXPORT_H_FILE_NAME, &export.header, "text/x-chdr")
+            });
+        match downloads {
+            Ok(()) => state.notice(
+                Level::Info,
+                format!("Downloaded {EXPORT_C_FILE_NAME} and {EXPORT_H_FILE_NAME}"),
+            ),
+            Err(e) => state.notice(Level::Error, format!("Download failed: {e}")),
+        }
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        let _: &nidapbc_core::export::CExport = &export;
+        state.session.dialogs.save_c_path = Some(EXPORT_C_FILE_NAME.to_string());
+    }
+}
+
+/// Writes the last C export to `path` and its header beside it.
+#[cfg(not(target_arch = "wasm32"))]
+fn save_c(state: &mut ExplorerState, path: &str) {
+    let Some(export) = state.session.last_c_export.clone() else {
+        return;
+    };
+    let source = std::path::Path::new(path);
+    let header = source.with_extension("h");
+    if header == source {
+        state.notice(
+            Level::Error,
+            format!("{path}: name the .c file (the header goes beside it as .h)"),
+        );
+        return;
+    }
+    match std::fs::write(source, &export.source)
+        .and_then(|()| std::fs::write(&header, &export.header))
+    {
+        Ok(()) => state.notice(
+            Level::Info,
+            format!("Saved {path} and {}", header.display()),
+        ),
+        Err(e) => state.notice(Level::Error, format!("Could not write {path}: {e}")),
     }
 }
 
@@ -139,6 +217,20 @@ pub fn dialogs_ui(ctx: &Context, state: &mut ExplorerState) {
                 Ok(()) => state.notice(Level::Info, format!("Saved {path}")),
                 Err(e) => state.notice(Level::Error, format!("Could not write {path}: {e}")),
             }
+        }
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    if let Some(mut path) = state.session.dialogs.save_c_path.clone() {
+        let (open, done) = path_dialog_ui(
+            ctx,
+            "Save C controller",
+            "The .c file to write (the .h goes beside it):",
+            "Save",
+            &mut path,
+        );
+        state.session.dialogs.save_c_path = (open && !done).then(|| path.clone());
+        if done {
+            save_c(state, &path);
         }
     }
     if let Some(mut path) = state.session.dialogs.open_path.clone() {

@@ -6,6 +6,8 @@
 #[derive(Debug, Default)]
 pub struct Dialogs {
     pub save_path: Option<String>,
+    /// Where to write the C controller (`.c`; the `.h` goes beside it).
+    pub save_c_path: Option<String>,
     pub open_path: Option<String>,
 }
 

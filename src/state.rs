@@ -13,6 +13,8 @@ use serde::{Deserialize, Serialize};
 use web_time::{Duration, Instant};
 
 use nidapbc_core::design::{Design, ValidDesign};
+use nidapbc_core::export::{c_export, CExport, CExportOptions, Precision};
+use nidapbc_core::family::AnyModel;
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
 use nidapbc_core::plant_file::{shipped, FilePlant};
@@ -140,6 +142,8 @@ pub struct Session {
     pub meters: Meters,
     /// The last exported document (what the download or save wrote).
     pub last_export: Option<String>,
+    /// The last exported C controller (what "Export C" offered).
+    pub last_c_export: Option<CExport>,
     pub inbox: Inbox,
     pub dialogs: Dialogs,
     /// `train_steps` requests sent and not finished.
@@ -731,11 +735,45 @@ impl ExplorerState {
         self.session.trainer.as_ref().map(TrainerView::model)
     }
 
-    /// The weights file of the current model.
+    /// The model on screen, of either family: the underactuated mode's
+    /// when it is open, else the paper's.
+    pub fn any_model(&self) -> Option<AnyModel> {
+        match self.session.mode.under() {
+            Some(under) => under
+                .model
+                .clone()
+                .map(|model| AnyModel::Under(Box::new(model))),
+            None => self.model().map(|model| AnyModel::Full(Box::new(model))),
+        }
+    }
+
+    /// The weights file of the model on screen.
     pub fn export_weights(&mut self) -> Option<String> {
-        let text = self.model().map(|model| weights::full::to_json(&model))?;
+        let text = self.any_model().map(|model| weights::to_json_any(&model))?;
         self.session.last_export = Some(text.clone());
         Some(text)
+    }
+
+    /// The model on screen as a C controller (`controller.c` with the
+    /// interface in it, and `controller.h`); its header records the hash
+    /// of the weights file "Export weights" gives for the same model, and
+    /// the torque limit set for the closed loop (or the plant file's).
+    pub fn export_c(&mut self) -> Result<CExport, String> {
+        let model = self.any_model().ok_or("Nothing to export: no model yet")?;
+        let input_limit = match model {
+            AnyModel::Full(_) => self.settings.torque_limit,
+            AnyModel::Under(_) => None,
+        };
+        let options = CExportOptions {
+            precision: Precision::F64,
+            generator: format!("Neural IDA-PBC Explorer {}", env!("CARGO_PKG_VERSION")),
+            weights_file: weights::to_json_any(&model).into_bytes(),
+            input_limit,
+            f32_error: None,
+        };
+        let export = c_export(&model, &options).map_err(|e| e.to_string())?;
+        self.session.last_c_export = Some(export.clone());
+        Ok(export)
     }
 
     /// Imports a weights document; on any error the current model stays.

@@ -66,6 +66,9 @@ pub fn controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
     design_ui(ui, under);
     ui.separator();
     plant_ui(ui, under);
+    ui.separator();
+    ui.heading("Files");
+    ui.horizontal_wrapped(|ui| crate::files::export_buttons_ui(ui, state));
 }
 
 fn training_ui(ui: &mut Ui, under: &mut UnderExplorer) {
