@@ -115,6 +115,32 @@ fn export_c(state: &mut ExplorerState) {
     }
 }
 
+/// Default file name of a map picture.
+pub const MAP_PNG_FILE_NAME: &str = "nidapbc-map.png";
+
+/// "PNG" on a map: the picture as a download (browser) or into a file
+/// named in a dialog (natively).
+pub fn save_png(state: &mut ExplorerState, image: &egui::ColorImage) {
+    let bytes = match super::image_export::png_bytes(image, 512) {
+        Ok(bytes) => bytes,
+        Err(e) => {
+            state.notice(Level::Error, format!("Could not make the PNG: {e}"));
+            return;
+        }
+    };
+    state.session.last_png = Some(bytes.clone());
+    #[cfg(target_arch = "wasm32")]
+    match super::web::download_bytes(MAP_PNG_FILE_NAME, &bytes, "image/png") {
+        Ok(()) => state.notice(Level::Info, format!("Downloaded {MAP_PNG_FILE_NAME}")),
+        Err(e) => state.notice(Level::Error, format!("Download failed: {e}")),
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        let _: &[u8] = &bytes;
+        state.session.dialogs.save_png_path = Some(MAP_PNG_FILE_NAME.to_string());
+    }
+}
+
 /// Writes the last C export to `path` and its header beside it.
 #[cfg(not(target_arch = "wasm32"))]
 fn save_c(state: &mut ExplorerState, path: &str) {
@@ -231,6 +257,19 @@ pub fn dialogs_ui(ctx: &Context, state: &mut ExplorerState) {
         state.session.dialogs.save_c_path = (open && !done).then(|| path.clone());
         if done {
             save_c(state, &path);
+        }
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    if let Some(mut path) = state.session.dialogs.save_png_path.clone() {
+        let (open, done) =
+            path_dialog_ui(ctx, "Save map", "The PNG file to write:", "Save", &mut path);
+        state.session.dialogs.save_png_path = (open && !done).then(|| path.clone());
+        if done {
+            let bytes = state.session.last_png.clone().unwrap_or_default();
+            match std::fs::write(&path, bytes) {
+                Ok(()) => state.notice(Level::Info, format!("Saved {path}")),
+                Err(e) => state.notice(Level::Error, format!("Could not write {path}: {e}")),
+            }
         }
     }
     if let Some(mut path) = state.session.dialogs.open_path.clone() {

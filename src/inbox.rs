@@ -8,6 +8,8 @@ pub struct Dialogs {
     pub save_path: Option<String>,
     /// Where to write the C controller (`.c`; the `.h` goes beside it).
     pub save_c_path: Option<String>,
+    /// Where to write the map's PNG.
+    pub save_png_path: Option<String>,
     pub open_path: Option<String>,
 }
 

@@ -20,6 +20,8 @@ pub struct LandscapeView {
     drawn: Option<(u64, MapKind, (usize, usize), u64)>,
     /// Colour scale of the last image: (min, max) of what was mapped.
     scale: (f64, f64),
+    /// The last image drawn (for "PNG").
+    image: Option<ColorImage>,
 }
 
 pub fn landscape_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut LandscapeView) {
@@ -32,7 +34,16 @@ pub fn landscape_ui(ui: &mut Ui, state: &mut ExplorerState, view: &mut Landscape
     let kind = state.settings.map_kind;
     view.update(ui.ctx(), map, kind);
     caption_ui(ui, state, map, kind, view.scale);
+    let png_clicked = ui
+        .small_button("PNG")
+        .on_hover_text("Downloads the map shown (512 × 512 pixels or more, without the axes; nidapbc figures draws them with axes)")
+        .clicked();
     map_plot_ui(ui, state, map, view, cell);
+    if png_clicked {
+        if let Some(image) = &view.image {
+            crate::files::save_png(state, image);
+        }
+    }
 }
 
 /// The map kind and, for the double pendulum, the slice.
@@ -129,6 +140,7 @@ impl LandscapeView {
             (MapKind::Basin, None) => image_from_map(map, MapKind::Energy),
             _ => image_from_map(map, kind),
         };
+        self.image = Some(image.clone());
         match self.texture.as_mut() {
             Some(texture) => texture.set(image, TextureOptions::LINEAR),
             None => {

@@ -15,6 +15,7 @@ pub mod controls_panel;
 pub mod diagnostics_panel;
 pub mod driver;
 pub mod files;
+pub mod image_export;
 pub mod inbox;
 #[cfg(target_arch = "wasm32")]
 pub mod js_api;

@@ -144,6 +144,8 @@ pub struct Session {
     pub last_export: Option<String>,
     /// The last exported C controller (what "Export C" offered).
     pub last_c_export: Option<CExport>,
+    /// The last map picture (what "PNG" offered).
+    pub last_png: Option<Vec<u8>>,
     pub inbox: Inbox,
     pub dialogs: Dialogs,
     /// `train_steps` requests sent and not finished.

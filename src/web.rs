@@ -98,17 +98,28 @@ pub fn download(file_name: &str, text: &str) -> Result<(), String> {
     download_as(file_name, text, "application/json")
 }
 
+/// Offers `bytes` as a file download of the MIME type `mime`.
+pub fn download_bytes(file_name: &str, bytes: &[u8], mime: &str) -> Result<(), String> {
+    let array = js_sys::Uint8Array::from(bytes);
+    download_parts(file_name, &JsValue::from(array), mime)
+}
+
 /// Offers `text` as a file download of the MIME type `mime`.
 pub fn download_as(file_name: &str, text: &str, mime: &str) -> Result<(), String> {
+    download_parts(file_name, &JsValue::from_str(text), mime)
+}
+
+/// A download of one blob part (a string or a byte array).
+fn download_parts(file_name: &str, part: &JsValue, mime: &str) -> Result<(), String> {
     let document = web_sys::window()
         .and_then(|w| w.document())
         .ok_or("no document")?;
     let parts = js_sys::Array::new();
-    parts.push(&JsValue::from_str(text));
+    parts.push(part);
     let options = web_sys::BlobPropertyBag::new();
     options.set_type(mime);
-    let blob =
-        web_sys::Blob::new_with_str_sequence_and_options(&parts, &options).map_err(js_error)?;
+    let blob = web_sys::Blob::new_with_buffer_source_sequence_and_options(&parts, &options)
+        .map_err(js_error)?;
     let url = web_sys::Url::create_object_url_with_blob(&blob).map_err(js_error)?;
     let anchor: web_sys::HtmlAnchorElement = document
         .create_element("a")

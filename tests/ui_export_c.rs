@@ -134,3 +134,37 @@ fn export_c_gives_the_model_on_screen_in_both_modes() {
     );
     assert_same_law(&harness, "wheel", &[0.5, -1.0, 0.2, 0.1]);
 }
+
+#[test]
+fn png_gives_the_map_shown() {
+    let mut harness = harness(paused());
+    let start = std::time::Instant::now();
+    while harness.state().state.session.analysis.map.is_none() {
+        harness.run_steps(2);
+        assert!(start.elapsed().as_secs() < 60, "a map is computed");
+    }
+    harness.run_steps(2);
+    harness.get_by_label("PNG").click();
+    harness.run_steps(3);
+    let bytes = harness
+        .state()
+        .state
+        .session
+        .last_png
+        .clone()
+        .expect("PNG produced a picture");
+    let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+    let mut reader = decoder.read_info().expect("a valid PNG");
+    let mut pixels = vec![0; reader.output_buffer_size().expect("size")];
+    let info = reader.next_frame(&mut pixels).expect("decodes");
+    assert!(
+        info.width >= 512 && info.height >= 512,
+        "{}×{}",
+        info.width,
+        info.height
+    );
+    // Not one flat colour: the map has a range.
+    let first = &pixels[..4];
+    assert!(pixels.chunks(4).any(|p| p != first), "the map varies");
+    assert!(harness.query_by_label("The PNG file to write:").is_some());
+}
