@@ -109,6 +109,9 @@ impl Run {
 /// Both runs, the model driving the neural one, and the clock.
 #[derive(Default)]
 pub struct Animation {
+    /// Where the animation was drawn last frame (points; "Record" crops
+    /// to it).
+    pub stage: Option<egui::Rect>,
     pub neural: Run,
     pub baseline: Run,
     pub t_s: f64,

@@ -55,6 +55,9 @@ fn pendulum_controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
         if rate != state.settings.playback_rate {
             state.set_playback_rate(rate);
         }
+        if let Some(error) = crate::widgets::record_button_ui(ui, state.session.animation.stage) {
+            state.notice(crate::notices::Level::Error, error);
+        }
     });
     torque_limit_ui(ui, state);
     let animation = &state.session.animation;
@@ -159,6 +162,7 @@ pub fn pendulums_ui(ui: &mut Ui, state: &mut ExplorerState) {
     let cell = ui.max_rect();
     pendulum_controls_ui(ui, state);
     let (response, painter, halves) = crate::widgets::two_stage(ui, cell);
+    state.session.animation.stage = Some(response.rect);
     let response = response.on_hover_text(
         "Drag a pendulum to a new starting angle (at rest): both hold there, and start from it together when you let go",
     );

@@ -102,3 +102,51 @@ pub(crate) fn missing_glyphs(texts: &[&str], font: &egui::FontId) -> Vec<char> {
         .map(|(c, _)| c)
         .collect()
 }
+
+/// Frames per second of a recording.
+#[cfg(target_arch = "wasm32")]
+const RECORD_FPS: f64 = 30.0;
+
+/// "Record" beside an animation (in the browser): a WebM of `stage`, the
+/// animation's rectangle, until "Stop recording", at most 60 s (then it
+/// stops by itself; about 19 MB at most). Returns an error to show.
+/// Natively there is no button (`nidapbc animate` writes a GIF).
+pub fn record_button_ui(ui: &mut Ui, stage: Option<egui::Rect>) -> Option<String> {
+    #[cfg(target_arch = "wasm32")]
+    {
+        if let Some(seconds) = crate::web::recording_seconds() {
+            let stop = ui
+                .button(format!("Stop recording ({seconds:.0} s)"))
+                .on_hover_text("Stops and downloads the WebM (nidapbc-closed-loop.webm)")
+                .clicked();
+            return stop.then(crate::web::record_stop).and_then(Result::err);
+        }
+        let clicked = ui
+            .button("Record")
+            .on_hover_text(
+                "Records the animation as a WebM video until you stop it (at most 60 s, 2.5 Mbit/s: about 19 MB at most), then downloads it",
+            )
+            .clicked();
+        if !clicked {
+            return None;
+        }
+        let Some(rect) = stage else {
+            return Some("Nothing to record yet".into());
+        };
+        let ppp = f64::from(ui.ctx().pixels_per_point());
+        let pixels = [
+            f64::from(rect.min.x) * ppp,
+            f64::from(rect.min.y) * ppp,
+            f64::from(rect.width()) * ppp,
+            f64::from(rect.height()) * ppp,
+        ];
+        crate::web::record_start(pixels, RECORD_FPS)
+            .err()
+            .map(|e| format!("Could not record: {e}"))
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        let _: (&mut Ui, Option<egui::Rect>) = (ui, stage);
+        None
+    }
+}

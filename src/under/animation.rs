@@ -34,6 +34,10 @@ pub enum Grab {
 #[derive(Default)]
 pub struct UnderAnimationView {
     grab: Grab,
+    /// Where the animation was drawn last frame ("Record" crops to it).
+    stage: Option<egui::Rect>,
+    /// Why the last recording could not start.
+    record_error: Option<String>,
 }
 
 /// Where the plant sits in one half of the panel and its scale.
@@ -210,8 +214,8 @@ fn baseline_title(plant: &UnderPlant) -> &'static str {
     }
 }
 
-pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnimationView) {
-    let cell = ui.max_rect();
+/// The title, Restart and Record.
+fn header_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnimationView) {
     ui.horizontal_wrapped(|ui| {
         let baseline = controller_label(&under.plant, Controller::Baseline);
         ui.strong(format!("Closed loop: neural against {baseline}")).on_hover_text(
@@ -220,7 +224,18 @@ pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnim
         if ui.button("Restart").on_hover_text("Both from the start again").clicked() {
             under.closed_loop.restart();
         }
+        if let Some(error) = crate::widgets::record_button_ui(ui, view.stage) {
+            view.record_error = Some(error);
+        }
     });
+    if let Some(error) = &view.record_error {
+        ui.colored_label(Color32::from_rgb(255, 160, 90), error);
+    }
+}
+
+pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnimationView) {
+    let cell = ui.max_rect();
+    header_ui(ui, under, view);
     let loop_state = &under.closed_loop;
     ui.small(format!(
         "t = {:.1} s · drag to set a start at rest (the beam: tilt it, or move the ball)",
@@ -248,6 +263,7 @@ pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnim
         ui.colored_label(Color32::from_rgb(255, 160, 90), message);
     }
     let (response, painter, halves) = crate::widgets::two_stage(ui, cell);
+    view.stage = Some(response.rect);
     let plant = under.plant.clone();
     let runs: [(&UnderRun, &str, Color32); 2] = [
         (&loop_state.neural, "Neural IDA-PBC", NEURAL_COLOR),

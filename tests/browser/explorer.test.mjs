@@ -114,6 +114,17 @@ try {
     console.log(`screenshot: ${screenshotPath}`);
   }
 
+  // "Record" (web/record.js): a second of the canvas's top-left corner
+  // as WebM, not downloaded; it holds video frames, not an empty file.
+  const recordError = await page.evaluate(() => window.nidapbcRecorder.start(0, 0, 320, 200, 30));
+  await page.waitForTimeout(1500);
+  const recorded = await page.evaluate(() => window.nidapbcRecorder.stop(false));
+  check(
+    'Record makes a WebM of the animation',
+    recordError === '' && recorded.size > 1000 && recorded.type === 'video/webm',
+    `${recordError} ${JSON.stringify(recorded)}`,
+  );
+
   // export_weights() gives a weights file; load_preset() switches.
   const exported = JSON.parse(await page.evaluate(() => window.wasmBindings.export_weights()));
   check('export_weights() returns a neural-ida-pbc file', exported.format === 'neural-ida-pbc');
