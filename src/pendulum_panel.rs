@@ -253,8 +253,11 @@ impl Shape {
                     links: links.to_vec(),
                     relative: true,
                 },
-                // A fully actuated cart-pole is drawn as its coordinates.
-                (DrawingKind::Bars | DrawingKind::CartPole, _) => Shape::Bars,
+                // A fully actuated cart-pole or upright chain is drawn as
+                // its coordinates.
+                (DrawingKind::Bars | DrawingKind::CartPole | DrawingKind::UprightChain, _) => {
+                    Shape::Bars
+                }
             },
         }
     }

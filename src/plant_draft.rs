@@ -123,7 +123,7 @@ impl PlantDraft {
             .resize_with(n, || ["-pi".to_owned(), "pi".to_owned()]);
         self.p_max.resize(n, "2".to_owned());
         match self.drawing {
-            DrawingKind::AbsoluteChain | DrawingKind::RelativeChain => {
+            DrawingKind::AbsoluteChain | DrawingKind::RelativeChain | DrawingKind::UprightChain => {
                 self.links.resize(n, "1".to_owned());
             }
             DrawingKind::CartPole => self.links.resize(1, "1".to_owned()),

@@ -113,19 +113,38 @@ pub struct UnderPreset {
     pub id: &'static str,
     /// Button text.
     pub label: &'static str,
-    ball_beam: bool,
+    plant: UnderKind,
 }
 
-pub const UNDER_PRESETS: [UnderPreset; 2] = [
+/// Which plant an underactuated preset opens.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum UnderKind {
+    InertiaWheel,
+    BallBeam,
+    /// A shipped plant file (plants/), by its short name.
+    File(&'static str),
+}
+
+pub const UNDER_PRESETS: [UnderPreset; 4] = [
     UnderPreset {
         id: "inertia-wheel",
         label: "Inertia-wheel pendulum",
-        ball_beam: false,
+        plant: UnderKind::InertiaWheel,
     },
     UnderPreset {
         id: "ball-beam",
         label: "Ball and beam",
-        ball_beam: true,
+        plant: UnderKind::BallBeam,
+    },
+    UnderPreset {
+        id: "cart-pole",
+        label: "Cart-pole",
+        plant: UnderKind::File("cart_pole"),
+    },
+    UnderPreset {
+        id: "acrobot",
+        label: "Acrobot",
+        plant: UnderKind::File("acrobot"),
     },
 ];
 
@@ -138,13 +157,16 @@ impl UnderPreset {
             .copied()
     }
 
-    /// The plant at its default parameters.
+    /// The plant at its default parameters (a shipped file that would
+    /// not load falls back to the wheel; the core's tests load each one).
     pub fn plant(&self) -> nidapbc_core::under::plant::UnderPlant {
         use nidapbc_core::under::plant::UnderPlant;
-        if self.ball_beam {
-            UnderPlant::ball_beam()
-        } else {
-            UnderPlant::inertia_wheel()
+        match self.plant {
+            UnderKind::InertiaWheel => UnderPlant::inertia_wheel(),
+            UnderKind::BallBeam => UnderPlant::ball_beam(),
+            UnderKind::File(name) => nidapbc_core::plant_file::shipped(name)
+                .and_then(|file| UnderPlant::from_file(file).ok())
+                .unwrap_or_else(UnderPlant::inertia_wheel),
         }
     }
 

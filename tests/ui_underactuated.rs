@@ -216,3 +216,30 @@ fn a_dropped_underactuated_plant_file_trains_in_the_underactuated_mode() {
     let (first, last) = (cart_pole.first_loss(), cart_pole.loss());
     assert!(last < first, "the loss falls: {first:e} → {last:e}");
 }
+
+/// The cart-pole and the acrobot open from their preset buttons (shipped
+/// plant files), train, and are drawn (a cart on a rail, an arm) with LQR
+/// as the baseline.
+#[test]
+fn the_cart_pole_and_the_acrobot_open_from_their_presets() {
+    let mut harness = harness(paused());
+    harness.run_steps(1);
+    for (label, title) in [("Cart-pole", "Cart-pole"), ("Acrobot", "Acrobot")] {
+        harness.get_by_label(label).click();
+        harness.run_steps(2);
+        assert_eq!(under(&harness).plant.title(), title);
+        assert!(
+            harness
+                .query_by_label("Closed loop: neural against LQR")
+                .is_some(),
+            "{label}: the animation with LQR as its baseline"
+        );
+        let first = under(&harness).iterations();
+        let start = std::time::Instant::now();
+        while under(&harness).iterations() < first + 3 {
+            harness.run_steps(5);
+            assert!(start.elapsed().as_secs() < 120, "{label} trains");
+        }
+        assert!(under(&harness).model.is_some(), "{label}: a model to draw");
+    }
+}

@@ -59,15 +59,29 @@ impl Geometry {
                 pivot: rect.center(),
                 scale: 0.46 * rect.width() / BEAM_HALF_LENGTH as f32,
             },
-            // A cart on a rail: the rail spans the domain's q1.
-            UnderPlant::File { plant: file } => {
-                let (q_min, q_max) = file.q_range();
-                let reach = q_min[0].abs().max(q_max[0].abs()).max(1e-3);
-                Self {
-                    pivot: rect.center() + Vec2::new(0.0, 0.2 * rect.height()),
-                    scale: 0.42 * rect.width() / reach as f32,
+            UnderPlant::File { plant: file } => match FileDrawing::of(file) {
+                // A cart on a rail: the rail spans the domain's q1.
+                FileDrawing::CartPole { .. } => {
+                    let (q_min, q_max) = file.q_range();
+                    let reach = q_min[0].abs().max(q_max[0].abs()).max(1e-3);
+                    Self {
+                        pivot: rect.center() + Vec2::new(0.0, 0.2 * rect.height()),
+                        scale: 0.42 * rect.width() / reach as f32,
+                    }
                 }
-            }
+                // An arm standing on a pivot below the centre; `scale`
+                // is pixels per metre of link.
+                FileDrawing::Arm { links } => Self {
+                    pivot: rect.center() + Vec2::new(0.0, 0.3 * rect.height()),
+                    scale: 0.36 * size
+                        / links.iter().map(|l| l.abs()).sum::<f64>().max(1e-6) as f32,
+                },
+                // Bars across the middle; `scale` is the half bar.
+                FileDrawing::Bars => Self {
+                    pivot: rect.center(),
+                    scale: 0.4 * rect.width(),
+                },
+            },
         }
     }
 
@@ -167,9 +181,101 @@ fn draw(
     match plant {
         UnderPlant::InertiaWheel(_) => draw_wheel_pendulum(painter, g, q, color, ghost),
         UnderPlant::BallBeam(_) => draw_ball_beam(painter, g, q, color, ghost),
-        UnderPlant::File { plant: file } => {
-            let pole_m = file.drawing().1.first().copied().unwrap_or(1.0);
-            draw_cart_pole(painter, g, pole_m, q, color, ghost);
+        UnderPlant::File { plant: file } => match FileDrawing::of(file) {
+            FileDrawing::CartPole { pole_m } => draw_cart_pole(painter, g, pole_m, q, color, ghost),
+            FileDrawing::Arm { links } => draw_arm(painter, g, &links, q, color, ghost),
+            FileDrawing::Bars => draw_bars(painter, g, file, q, color, ghost),
+        },
+    }
+}
+
+/// How a plant file's underactuated plant is drawn.
+enum FileDrawing {
+    CartPole { pole_m: f64 },
+    Arm { links: Vec<f64> },
+    Bars,
+}
+
+impl FileDrawing {
+    fn of(file: &nidapbc_core::plant_file::FilePlant) -> Self {
+        use nidapbc_core::plant_file::DrawingKind;
+        match file.drawing() {
+            (DrawingKind::CartPole, links) => FileDrawing::CartPole {
+                pole_m: links.first().copied().unwrap_or(1.0),
+            },
+            (DrawingKind::UprightChain, links) => FileDrawing::Arm {
+                links: links.to_vec(),
+            },
+            // Hanging chains and the rest: one bar per coordinate.
+            _ => FileDrawing::Bars,
+        }
+    }
+}
+
+/// The joints of an arm standing on the pivot (link 1 at `q1` from
+/// upright, link 2 at `q2` relative to it).
+fn arm_joints(g: &Geometry, links: &[f64], q: [f64; 2]) -> Vec<Pos2> {
+    let mut joints = vec![g.pivot];
+    let mut angle = 0.0;
+    for (l, q_i) in links.iter().zip(q) {
+        angle += q_i;
+        let last = joints[joints.len() - 1];
+        let step = (*l * f64::from(g.scale)) as f32;
+        joints.push(last + step * Vec2::new(angle.sin() as f32, -(angle.cos() as f32)));
+    }
+    joints
+}
+
+fn draw_arm(
+    painter: &Painter,
+    g: &Geometry,
+    links: &[f64],
+    q: [f64; 2],
+    color: Color32,
+    ghost: bool,
+) {
+    let stroke = Stroke::new(if ghost { 1.5 } else { 5.0 }, color);
+    let joints = arm_joints(g, links, q);
+    for pair in joints.windows(2) {
+        painter.line_segment([pair[0], pair[1]], stroke);
+    }
+    if !ghost {
+        for joint in &joints[1..] {
+            painter.circle_filled(*joint, 4.0, color);
+        }
+    }
+    let base = g.pivot + Vec2::new(0.0, 14.0);
+    painter.line_segment([g.pivot, base], Stroke::new(2.0, Color32::from_gray(120)));
+    painter.circle_filled(g.pivot, 3.0, Color32::from_gray(200));
+}
+
+/// One bar per coordinate, over Ω's range of it.
+fn draw_bars(
+    painter: &Painter,
+    g: &Geometry,
+    file: &nidapbc_core::plant_file::FilePlant,
+    q: [f64; 2],
+    color: Color32,
+    ghost: bool,
+) {
+    let (q_min, q_max) = file.q_range();
+    for (i, (value, name)) in q.iter().zip(file.coordinates()).enumerate() {
+        let reach = q_min[i].abs().max(q_max[i].abs()).max(1e-9);
+        let y = g.pivot.y + (i as f32 - 0.5) * 40.0;
+        let center = Pos2::new(g.pivot.x, y);
+        let half = Vec2::new(g.scale, 0.0);
+        if ghost {
+            painter.line_segment([center - half, center + half], Stroke::new(1.0, color));
+            painter.text(
+                center - half - Vec2::new(6.0, 0.0),
+                egui::Align2::RIGHT_CENTER,
+                name,
+                egui::FontId::monospace(11.0),
+                color,
+            );
+        } else {
+            let end = center + half * (*value / reach).clamp(-1.0, 1.0) as f32;
+            painter.line_segment([center, end], Stroke::new(8.0, color));
         }
     }
 }
@@ -190,7 +296,10 @@ fn state_from_pointer(
             let along = d.dot(Geometry::beam_direction(q2)) / g.scale;
             q1 = f64::from(along).clamp(-BEAM_HALF_LENGTH, BEAM_HALF_LENGTH);
         }
-        (UnderPlant::File { .. }, _) => q1 = f64::from(d.x / g.scale),
+        (UnderPlant::File { plant: file }, _) => match FileDrawing::of(file) {
+            FileDrawing::Arm { .. } => q1 = f64::from(d.x).atan2(f64::from(-d.y)),
+            FileDrawing::CartPole { .. } | FileDrawing::Bars => q1 = f64::from(d.x / g.scale),
+        },
         (UnderPlant::BallBeam(_), Grab::Beam) => {
             // Either end of the beam can be grabbed.
             let (dx, dy) = (f64::from(d.x), f64::from(d.y));

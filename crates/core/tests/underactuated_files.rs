@@ -9,7 +9,7 @@ mod common;
 use nalgebra::{DMatrix, DVector};
 use nidapbc_core::check::under::{simulate, UnderCheckConfig};
 use nidapbc_core::check::verdict::FINAL_STATE_TOLERANCE;
-use nidapbc_core::closed_loop::Controller;
+use nidapbc_core::closed_loop::{ClosedLoop, Controller};
 use nidapbc_core::family::AnyModel;
 use nidapbc_core::lqr;
 use nidapbc_core::plant::MechanicalSystem;
@@ -262,4 +262,31 @@ fn the_wheel_from_its_file_trains_to_a_pass_through_the_general_method() {
         error.to_string().contains("no V_d has a minimum"),
         "{error}"
     );
+}
+
+/// The acrobot file (torque at the elbow): the method takes it, its
+/// linearised start exists, and its LQR brings the real plant to `x*`
+/// from every initial state of its check (small offsets: the balancing
+/// region is small, see plants/acrobot.toml).
+#[test]
+fn the_acrobot_file_has_a_start_and_its_lqr_balances_it_from_the_check_s_states() {
+    let plant = UnderPlant::from_file(shipped("acrobot").expect("shipped")).expect("m = 1");
+    let design = UnderDesign::default_for(&plant);
+    assert!(design.learns_inertia(), "M(q) varies: M_d is learned");
+    let model = small_trainer(plant.clone()).model();
+    let config = UnderCheckConfig::default_for(&plant);
+    assert_eq!(config.sim.t_end_s, 30.0, "the file's horizon");
+    let x0s = model.initial_states();
+    assert_eq!(x0s.len(), 8);
+    for (x0, run) in x0s
+        .iter()
+        .zip(simulate(&model, Controller::Baseline, &x0s, &config.sim))
+    {
+        let end = run.x.last().expect("a state");
+        let distance = end.iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!(
+            distance < FINAL_STATE_TOLERANCE,
+            "LQR from {x0:?} ends at {end:?}"
+        );
+    }
 }

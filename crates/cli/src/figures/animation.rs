@@ -61,7 +61,12 @@ const BEAM_HALF_LENGTH: f64 = 3.5;
 enum Shape {
     /// Links hanging from a pivot, 0 hanging down; `relative`: each angle
     /// from the previous link.
-    Chain { links: Vec<f64>, relative: bool },
+    Chain {
+        links: Vec<f64>,
+        relative: bool,
+        /// 0 points up (the acrobot's links) instead of hanging down.
+        upright: bool,
+    },
     /// One track per coordinate over Ω's range, a marker at `q_i`.
     Bars {
         names: Vec<String>,
@@ -84,10 +89,17 @@ impl Shape {
             (DrawingKind::AbsoluteChain, links) => Shape::Chain {
                 links: links.to_vec(),
                 relative: false,
+                upright: false,
             },
             (DrawingKind::RelativeChain, links) => Shape::Chain {
                 links: links.to_vec(),
                 relative: true,
+                upright: false,
+            },
+            (DrawingKind::UprightChain, links) => Shape::Chain {
+                links: links.to_vec(),
+                relative: true,
+                upright: true,
             },
             (DrawingKind::CartPole, links) => Shape::CartPole {
                 pole_m: links.first().copied().unwrap_or(1.0),
@@ -122,10 +134,12 @@ impl Scene {
                     System::Pendulum(p) => Shape::Chain {
                         links: vec![p.l],
                         relative: false,
+                        upright: false,
                     },
                     System::DoublePendulum(p) => Shape::Chain {
                         links: vec![p.l1, p.l2],
                         relative: false,
+                        upright: false,
                     },
                     System::File { plant } => Shape::of_file(plant),
                 },
@@ -383,7 +397,11 @@ fn draw_plant<DB: DrawingBackend>(
 ) -> Result<(), FigureError> {
     let at = |i: usize| q.get(i).copied().unwrap_or(0.0);
     match shape {
-        Shape::Chain { links, relative } => draw_chain(pen, links, *relative, q),
+        Shape::Chain {
+            links,
+            relative,
+            upright,
+        } => draw_chain(pen, links, *relative, *upright, q),
         Shape::Bars {
             names,
             lower,
@@ -401,9 +419,13 @@ fn draw_chain<DB: DrawingBackend>(
     pen: &Pen<'_, DB>,
     links: &[f64],
     relative: bool,
+    upright: bool,
     q: &[f64],
 ) -> Result<(), FigureError> {
     let pivot = pen.panel.center();
+    // Screen y grows downwards: a hanging chain adds cos, a standing one
+    // subtracts it.
+    let down = if upright { -1.0 } else { 1.0 };
     let reach: f64 = links.iter().map(|l| l.abs()).sum();
     let scale = 0.42 * pen.panel.size() / reach.max(1e-6);
     let mut joint = pivot;
@@ -412,7 +434,7 @@ fn draw_chain<DB: DrawingBackend>(
         angle = if relative { angle + q_i } else { *q_i };
         let next = (
             joint.0 + scale * l * angle.sin(),
-            joint.1 + scale * l * angle.cos(),
+            joint.1 + down * scale * l * angle.cos(),
         );
         pen.line(joint, next)?;
         pen.dot(next, pen.bob())?;

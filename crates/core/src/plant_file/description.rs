@@ -147,6 +147,9 @@ pub enum DrawingKind {
     /// A cart at `q1` on a rail with a pole at angle `q2` from upright
     /// (the first link is the pole's length).
     CartPole,
+    /// A chain standing up from a pivot: link 1 at `q1` from the upward
+    /// vertical, link `i` at `q_i` relative to link `i − 1` (the acrobot).
+    UprightChain,
 }
 
 /// `[drawing]`: optional; left out, the plant is drawn as bars.

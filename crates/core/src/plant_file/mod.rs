@@ -611,7 +611,7 @@ impl MechanicalSystem for FilePlant {
 
 /// The plants shipped in `plants/`, by their short names (what
 /// `--system` and the explorer's plant menu accept).
-pub const SHIPPED: [(&str, &str); 7] = [
+pub const SHIPPED: [(&str, &str); 8] = [
     ("pendulum", include_str!("../../../../plants/pendulum.toml")),
     (
         "double_pendulum",
@@ -637,6 +637,7 @@ pub const SHIPPED: [(&str, &str); 7] = [
         "cart_pole",
         include_str!("../../../../plants/cart_pole.toml"),
     ),
+    ("acrobot", include_str!("../../../../plants/acrobot.toml")),
 ];
 
 /// A shipped plant by short name.
@@ -888,7 +889,7 @@ fn links_of(scope: &Scope<'_>, file: &PlantFile, n: usize) -> Result<Vec<f64>, P
     if let Some(drawing) = &file.drawing {
         let chain = matches!(
             drawing.kind,
-            DrawingKind::AbsoluteChain | DrawingKind::RelativeChain
+            DrawingKind::AbsoluteChain | DrawingKind::RelativeChain | DrawingKind::UprightChain
         );
         if chain && links.len() != n {
             return Err(PlantFileError::new(
