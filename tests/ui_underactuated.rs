@@ -241,5 +241,30 @@ fn the_cart_pole_and_the_acrobot_open_from_their_presets() {
             assert!(start.elapsed().as_secs() < 120, "{label} trains");
         }
         assert!(under(&harness).model.is_some(), "{label}: a model to draw");
+        // The learned M_d is shown by its smallest eigenvalue over the
+        // q-domain, which L Lᵀ + εI keeps at or above ε = 0.01.
+        while under(&harness).maps.is_none() {
+            harness.run_steps(2);
+            assert!(start.elapsed().as_secs() < 120, "{label}: maps");
+        }
+        let maps = under(&harness).maps.as_ref().expect("maps");
+        assert!(maps.learned_m_d, "{label}");
+        assert!(
+            maps.m_d_min_eig
+                .iter()
+                .all(|v| v.is_finite() && *v >= 0.01 - 1e-12),
+            "{label}: λ_min M_d {:?}",
+            maps.m_d_min_eig
+                .iter()
+                .cloned()
+                .fold(f64::INFINITY, f64::min)
+        );
+        assert!(
+            harness
+                .query_all_by_label_contains("λ_min M_d (learned)")
+                .next()
+                .is_some(),
+            "{label}: the map is titled"
+        );
     }
 }

@@ -20,6 +20,8 @@ pub struct UnderLandscapeView {
     /// Colour scales: `V_d` (both) and log10 of the residual.
     v_d_scale: (f64, f64),
     residual_scale: (f64, f64),
+    /// Colour scale of `λ_min M_d` (when `M_d` is learned).
+    m_d_scale: (f64, f64),
     /// Whether the third map shows the basins of the last check instead of
     /// the matching residual.
     pub show_basins: bool,
@@ -91,16 +93,30 @@ impl UnderLandscapeView {
         if self.drawn == Some(maps.version) && self.textures.iter().all(Option::is_some) {
             return;
         }
-        let (lo, hi) = finite_range(maps.neural_v_d.iter().chain(&maps.analytic_v_d));
+        let second = second_values(maps);
+        let (lo, hi) = if maps.learned_m_d {
+            finite_range(maps.neural_v_d.iter())
+        } else {
+            finite_range(maps.neural_v_d.iter().chain(&maps.analytic_v_d))
+        };
         let span = (hi - lo).max(1e-12);
         // A square-root scale, so that the well around q* shows.
         let v_d_colour = |v: f64| viridis(((v - lo) / span).clamp(0.0, 1.0).sqrt());
         let log_residual: Vec<f64> = maps.residual.iter().map(|r| r.max(1e-12).log10()).collect();
         let (r_lo, r_hi) = finite_range(log_residual.iter());
         let r_span = (r_hi - r_lo).max(1e-12);
+        let (m_lo, m_hi) = finite_range(maps.m_d_min_eig.iter());
+        let m_span = (m_hi - m_lo).max(1e-12);
+        let second_image = if maps.learned_m_d {
+            image(maps, second, |v| {
+                viridis(((v - m_lo) / m_span).clamp(0.0, 1.0))
+            })
+        } else {
+            image(maps, second, v_d_colour)
+        };
         let images = [
             image(maps, &maps.neural_v_d, v_d_colour),
-            image(maps, &maps.analytic_v_d, v_d_colour),
+            second_image,
             image(maps, &log_residual, |v| magma((v - r_lo) / r_span)),
         ];
         for (k, (slot, image)) in self.textures.iter_mut().zip(images).enumerate() {
@@ -117,6 +133,7 @@ impl UnderLandscapeView {
         }
         self.v_d_scale = (lo, hi);
         self.residual_scale = (r_lo, r_hi);
+        self.m_d_scale = (m_lo, m_hi);
         self.drawn = Some(maps.version);
     }
 
@@ -152,6 +169,16 @@ fn header_ui(ui: &mut Ui, view: &mut UnderLandscapeView) {
     });
 }
 
+/// The second map: the analytic `V_d`, or `λ_min M_d` when `M_d` is
+/// learned.
+fn second_values(maps: &UnderMaps) -> &[f64] {
+    if maps.learned_m_d {
+        &maps.m_d_min_eig
+    } else {
+        &maps.analytic_v_d
+    }
+}
+
 /// The three maps' captions (the third: the residual or the basins).
 fn titles(under: &UnderExplorer, view: &UnderLandscapeView) -> [String; 3] {
     let basin_caption = under
@@ -165,9 +192,16 @@ fn titles(under: &UnderExplorer, view: &UnderLandscapeView) -> [String; 3] {
                 100.0 * a
             )
         });
+    let second = match under.maps.as_ref() {
+        Some(maps) if maps.learned_m_d => format!(
+            "λ_min M_d (learned): {:.3} to {:.3}",
+            view.m_d_scale.0, view.m_d_scale.1
+        ),
+        _ => "analytic V_d".to_string(),
+    };
     [
         "neural V_d".to_string(),
-        "analytic V_d".to_string(),
+        second,
         if view.show_basins {
             basin_caption
         } else {
@@ -202,7 +236,11 @@ pub fn landscape_ui(ui: &mut Ui, under: &UnderExplorer, view: &mut UnderLandscap
         .filter(|_| view.show_basins)
         .map(TextureHandle::id);
     let titles = titles(under, view);
-    let values = [&maps.neural_v_d, &maps.analytic_v_d, &maps.residual];
+    let values = [
+        &maps.neural_v_d[..],
+        second_values(maps),
+        &maps.residual[..],
+    ];
     let live = [
         (&under.closed_loop.neural.x, Color32::from_rgb(255, 80, 60)),
         (&under.closed_loop.analytic.x, Color32::from_gray(230)),

@@ -247,6 +247,12 @@ pub struct UnderMaps {
     pub analytic_v_d: Vec<f64>,
     /// `|potential residual|` of the neural `V_d`.
     pub residual: Vec<f64>,
+    /// `λ_min M_d(q)`: the learned `M_d`'s smallest eigenvalue (the
+    /// design's constant or analytic one where it is not learned).
+    pub m_d_min_eig: Vec<f64>,
+    /// Whether `M_d` is learned (the view then shows `λ_min M_d` in place
+    /// of the analytic `V_d`, which belongs to another `M_d`).
+    pub learned_m_d: bool,
     /// Which model version these maps show (the UI numbers them).
     pub version: u64,
 }
@@ -264,6 +270,8 @@ impl UnderMaps {
             neural_v_d: landscape.v_d,
             analytic_v_d: landscape.analytic_v_d,
             residual: landscape.residual,
+            m_d_min_eig: landscape.m_d_min_eig,
+            learned_m_d: design.learns_inertia(),
             version,
         }
     }

@@ -168,6 +168,9 @@ pub struct Landscape {
     pub v_d: Vec<f64>,
     pub analytic_v_d: Vec<f64>,
     pub residual: Vec<f64>,
+    /// The smallest eigenvalue of `M_d(q)` (the learned one's, or the
+    /// design's).
+    pub m_d_min_eig: Vec<f64>,
 }
 
 /// How the underactuated views name a controller: the baseline is the
@@ -247,6 +250,7 @@ impl UnderModel {
             v_d: Vec::with_capacity(values.len()),
             analytic_v_d: Vec::with_capacity(values.len()),
             residual: Vec::with_capacity(values.len()),
+            m_d_min_eig: Vec::with_capacity(values.len()),
         };
         for (q, v) in qs.chunks_exact(2).zip(&values) {
             landscape.v_d.push(v.v_d);
@@ -258,6 +262,9 @@ impl UnderModel {
             landscape
                 .residual
                 .push(potential_residual(&at, &v.shaping, grad).abs());
+            let [[a, b], [_, d]] = v.shaping.m_d;
+            let half_gap = (0.25 * (a - d) * (a - d) + b * b).sqrt();
+            landscape.m_d_min_eig.push(0.5 * (a + d) - half_gap);
         }
         landscape
     }
