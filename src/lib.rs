@@ -40,6 +40,8 @@ pub mod trainer_view;
 pub mod under;
 #[cfg(target_arch = "wasm32")]
 pub mod web;
+#[cfg(target_arch = "wasm32")]
+pub mod web_record;
 pub mod widgets;
 #[cfg(target_arch = "wasm32")]
 pub mod worker_client;

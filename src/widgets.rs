@@ -114,12 +114,14 @@ const RECORD_FPS: f64 = 30.0;
 pub fn record_button_ui(ui: &mut Ui, stage: Option<egui::Rect>) -> Option<String> {
     #[cfg(target_arch = "wasm32")]
     {
-        if let Some(seconds) = crate::web::recording_seconds() {
+        if let Some(seconds) = crate::web_record::recording_seconds() {
             let stop = ui
                 .button(format!("Stop recording ({seconds:.0} s)"))
                 .on_hover_text("Stops and downloads the WebM (nidapbc-closed-loop.webm)")
                 .clicked();
-            return stop.then(crate::web::record_stop).and_then(Result::err);
+            return stop
+                .then(crate::web_record::record_stop)
+                .and_then(Result::err);
         }
         let clicked = ui
             .button("Record")
@@ -140,7 +142,7 @@ pub fn record_button_ui(ui: &mut Ui, stage: Option<egui::Rect>) -> Option<String
             f64::from(rect.width()) * ppp,
             f64::from(rect.height()) * ppp,
         ];
-        crate::web::record_start(pixels, RECORD_FPS)
+        crate::web_record::record_start(pixels, RECORD_FPS)
             .err()
             .map(|e| format!("Could not record: {e}"))
     }
