@@ -178,7 +178,10 @@ fn a_link_names_an_underactuated_plant() {
     let beam = UnderPreset::from_fragment("system=ball-beam").expect("known");
     assert_eq!(beam.map(|p| p.id), Some("ball-beam"));
     assert_eq!(UnderPreset::from_fragment("#lesson=2"), Ok(None));
-    assert!(UnderPreset::from_fragment("#system=cart-pole").is_err());
+    let cart = UnderPreset::from_fragment("#system=cart-pole").expect("known");
+    assert_eq!(cart.map(|p| p.label), Some("Cart-pole"));
+    let refused = UnderPreset::from_fragment("#system=segway").expect_err("unknown");
+    assert!(refused.contains("acrobot"), "names the known ones: {refused}");
 }
 
 /// An underactuated plant file dropped on the window (the cart-pole) opens
