@@ -181,7 +181,10 @@ fn a_link_names_an_underactuated_plant() {
     let cart = UnderPreset::from_fragment("#system=cart-pole").expect("known");
     assert_eq!(cart.map(|p| p.label), Some("Cart-pole"));
     let refused = UnderPreset::from_fragment("#system=segway").expect_err("unknown");
-    assert!(refused.contains("acrobot"), "names the known ones: {refused}");
+    assert!(
+        refused.contains("acrobot"),
+        "names the known ones: {refused}"
+    );
 }
 
 /// An underactuated plant file dropped on the window (the cart-pole) opens
