@@ -7,7 +7,7 @@ use nidapbc_core::design::Design;
 use nidapbc_core::plant::System;
 use nidapbc_core::plant_file::FilePlant;
 
-use super::presets::{Preset, PRESETS};
+use super::presets::{Preset, UnderPreset, PRESETS, UNDER_PRESETS};
 use nidapbc_session::slice::{MapKind, Slice};
 
 /// What a lesson changes in its preset's design (`None`: the preset's).
@@ -76,6 +76,9 @@ pub struct Lesson {
     /// A plant file the lesson trains instead of the preset's plant (and
     /// opens in the plant editor).
     pub plant: Option<&'static str>,
+    /// An underactuated plant the lesson opens (the underactuated mode,
+    /// training from the seed); the paper's session keeps `preset`.
+    pub under: Option<UnderPreset>,
 }
 
 impl Lesson {
@@ -96,6 +99,9 @@ impl Lesson {
 
     /// What the lesson loads, in words.
     pub fn loads(&self) -> String {
+        if let Some(under) = self.under {
+            return format!("the {} in the underactuated mode", under.label.to_lowercase());
+        }
         if let Some(system) = self.plant_system() {
             return format!("the plant file \"{}\" in the plant editor", system.title());
         }
@@ -111,10 +117,11 @@ impl Lesson {
 const PENDULUM_J1_NEG_HALF: Preset = PRESETS[0];
 const PENDULUM_J1_ONE: Preset = PRESETS[1];
 const DOUBLE_PENDULUM_J1_ONE: Preset = PRESETS[3];
+const ACROBOT: UnderPreset = UNDER_PRESETS[3];
 
 /// The lessons in order. Text in the proportional font's glyphs (a test
 /// checks): `^T` and `^-1` rather than superscripts it lacks.
-pub const LESSONS: [Lesson; 8] = [
+pub const LESSONS: [Lesson; 9] = [
     Lesson {
         title: "The neural controller against the baseline",
         caption: "The paper's first case: a pendulum to be held sideways at q* = π/2 (90°), with J1 = −0.5. \
@@ -132,6 +139,7 @@ pub const LESSONS: [Lesson; 8] = [
         slice: Slice::Q1Q2,
         map_kind: MapKind::Energy,
         plant: None,
+        under: None,
     },
     Lesson {
         title: "What J1 does to the kinetic energy",
@@ -150,6 +158,7 @@ pub const LESSONS: [Lesson; 8] = [
         slice: Slice::Q1Q2,
         map_kind: MapKind::Energy,
         plant: None,
+        under: None,
     },
     Lesson {
         title: "A c the design cannot reach",
@@ -171,6 +180,7 @@ pub const LESSONS: [Lesson; 8] = [
         slice: Slice::Q1Q2,
         map_kind: MapKind::Lyapunov,
         plant: None,
+        under: None,
     },
     Lesson {
         title: "A singular I + J1 is refused",
@@ -190,6 +200,7 @@ pub const LESSONS: [Lesson; 8] = [
         slice: Slice::Q1Q2,
         map_kind: MapKind::Energy,
         plant: None,
+        under: None,
     },
     Lesson {
         title: "The double pendulum's energy slices",
@@ -207,6 +218,7 @@ pub const LESSONS: [Lesson; 8] = [
         slice: Slice::Q1P1,
         map_kind: MapKind::Energy,
         plant: None,
+        under: None,
     },
     Lesson {
         title: "A J1 the matching equation cannot solve",
@@ -226,6 +238,7 @@ pub const LESSONS: [Lesson; 8] = [
         slice: Slice::Q1P1,
         map_kind: MapKind::Matching,
         plant: None,
+        under: None,
     },
     Lesson {
         title: "How far does it reach? Basins and the region H_d proves",
@@ -236,6 +249,7 @@ pub const LESSONS: [Lesson; 8] = [
         slice: Slice::Q1Q2,
         map_kind: MapKind::Basin,
         plant: None,
+        under: None,
     },
     Lesson {
         title: "A plant of your own: a pendulum on a torsion spring",
@@ -255,6 +269,33 @@ pub const LESSONS: [Lesson; 8] = [
         slice: Slice::Q1Q2,
         map_kind: MapKind::Energy,
         plant: Some(include_str!("../plants/torsion_pendulum.toml")),
+        under: None,
+    },
+    Lesson {
+        title: "What does the network buy over LQR?",
+        caption: "The acrobot: two links, a motor at the elbow only, both links to be held upright. With one \
+            input for two joints the controller cannot add just any energy: the closed-loop energy \
+            H_d = ½ p^T M_d(q)^-1 p + V_d(q) must solve the matching PDEs along the direction the motor \
+            cannot push, and nobody writes their solution down for the acrobot. The network learns M_d(q) \
+            and V_d(q). The baseline is LQR on the plant linearised at x*. Measured (docs/MEASUREMENTS.md): \
+            both hold the upright from small offsets, but LQR settles in about 2 s and the neural law in 17 \
+            to 30 s, and LQR's basin is larger (6 % of the q-plane at rest against 2 %). What the network \
+            buys is not speed: H_d is a Lyapunov function of the nonlinear plant (it falls along every run, \
+            and its sublevel sets bound where a run can go), the law is passive with a damping K_v an \
+            engineer can read, and the design does not rest on a linearisation. Whether that is worth a \
+            slower loop is the engineer's question.",
+        look_at: "Training (Gauss-Newton) takes about half a minute natively, longer in the browser; the \
+            check runs when it stops. Solved check (right): the linearised closed loop's slowest mode, max \
+            Re λ, neural against LQR, and each run's settling time for both. The maps: V_d over q (left), \
+            the smallest eigenvalue of the learned M_d (middle: it must stay positive), and with \"basins\" \
+            ticked, the basins of the last check, neural against LQR. Closed loop: both arms from the same \
+            offset.",
+        preset: PENDULUM_J1_NEG_HALF,
+        change: DesignChange::NONE,
+        slice: Slice::Q1Q2,
+        map_kind: MapKind::Energy,
+        plant: None,
+        under: Some(ACROBOT),
     },
 ];
 
@@ -359,6 +400,8 @@ mod tests {
         assert_eq!(LESSONS[0].loads(), "Pendulum, J1 = -0.5");
         assert_eq!(LESSONS[3].loads(), "Pendulum, J1 = -0.5, then J1 = -1");
         assert_eq!(LESSONS[5].change.describe(), "J1 = diag(-0.5, 1), c = 0.15");
+        assert_eq!(LESSONS[8].loads(), "the acrobot in the underactuated mode");
+        assert_eq!(LESSONS[8].under.map(|p| p.plant().title()), Some("Acrobot".into()));
     }
 
     /// The default fonts draw every character of the lessons' text.

@@ -1078,6 +1078,9 @@ impl ExplorerState {
         let Some(lesson) = crate::lessons::LESSONS.get(index) else {
             return;
         };
+        // Every lesson starts from the paper's mode (an underactuated one
+        // opens it again below, from the seed).
+        self.close_underactuated();
         match lesson.plant_system() {
             Some(system) => {
                 // Its own plant, from the seed, shown in the plant editor.
@@ -1098,6 +1101,9 @@ impl ExplorerState {
         self.set_map_kind(lesson.map_kind);
         self.set_live_check(true);
         self.set_running(true);
+        if let Some(preset) = &lesson.under {
+            self.open_underactuated(preset);
+        }
         self.session.lesson = Some(crate::lessons::LessonProgress { index });
     }
 }

@@ -173,14 +173,43 @@ fn the_lessons_walk_through_with_next_and_back() {
     assert!(harness.query_by_label_contains("Valid: n = 1").is_some());
     assert_training_reduces_the_loss(&mut harness, "lesson 8");
 
-    // The last lesson has no next; Back goes to lesson 7 again.
-    let last = settings(&harness);
+    // 9: the acrobot against LQR, in the underactuated mode, training.
     click(&mut harness, "Next");
-    assert_lesson_shown(&harness, 8);
-    assert_eq!(settings(&harness).design, last.design);
+    assert_lesson_shown(&harness, 9);
+    assert_acrobot_trains(&mut harness);
+
+    // The last lesson has no next; Back goes to lesson 8 again, in the
+    // paper's mode.
+    click(&mut harness, "Next");
+    assert_lesson_shown(&harness, 9);
+    assert_eq!(under_title(&harness).as_deref(), Some("Acrobot"));
     click(&mut harness, "Back");
-    assert_lesson_shown(&harness, 7);
-    assert_j1_diagonal(&harness, &[1.0]);
+    assert_lesson_shown(&harness, 8);
+    assert_eq!(under_title(&harness), None, "the underactuated mode closed");
+    assert!(settings(&harness).running, "the paper's plant trains again");
+}
+
+/// The underactuated plant open, by its title (`None`: the paper's mode).
+fn under_title(harness: &Harness<'_, ExplorerApp>) -> Option<String> {
+    let mode = &harness.state().state.session.mode;
+    mode.under().map(|under| under.plant.title())
+}
+
+/// The acrobot is open with LQR as its baseline, and Gauss-Newton iterates.
+fn assert_acrobot_trains(harness: &mut Harness<'_, ExplorerApp>) {
+    assert_eq!(under_title(harness).as_deref(), Some("Acrobot"));
+    assert!(harness
+        .query_by_label("Closed loop: neural against LQR")
+        .is_some());
+    let iterations = |h: &Harness<'_, ExplorerApp>| {
+        h.state().state.session.mode.under().map_or(0, |u| u.iterations())
+    };
+    let first = iterations(harness);
+    let start = std::time::Instant::now();
+    while iterations(harness) < first + 3 {
+        harness.run_steps(5);
+        assert!(start.elapsed().as_secs() < 120, "the acrobot trains");
+    }
 }
 
 /// `#lesson=N` → lesson index → the settings the walk with Next reaches.
@@ -205,6 +234,11 @@ fn every_lesson_link_loads_the_lessons_settings() {
             linked.session.design_error,
             harness.state().state.session.design_error,
             "{fragment}"
+        );
+        assert_eq!(
+            linked.session.mode.under().map(|u| u.plant.title()),
+            under_title(&harness),
+            "{fragment}: the same mode and plant"
         );
     }
 }

@@ -184,10 +184,13 @@ fn titles(under: &UnderExplorer, view: &UnderLandscapeView) -> [String; 3] {
     let basin_caption = under
         .report
         .as_ref()
-        .and_then(|c| Some((c.report.basin_fraction?, c.report.analytic_basin_fraction?)))
-        .map_or("basins (after the first check)".to_string(), |(n, a)| {
+        .and_then(|c| {
+            let fractions = (c.report.basin_fraction?, c.report.analytic_basin_fraction?);
+            Some((fractions, &c.report.baseline))
+        })
+        .map_or("basins (after the first check)".to_string(), |((n, a), baseline)| {
             format!(
-                "basins: neural {:.0} %, analytic {:.0} %",
+                "basins: neural {:.0} %, {baseline} {:.0} %",
                 100.0 * n,
                 100.0 * a
             )
