@@ -9,5 +9,6 @@ pub mod basin;
 pub mod bench_table;
 pub mod export_c;
 pub mod figures;
+pub mod robust;
 pub mod simulate;
 pub mod under;

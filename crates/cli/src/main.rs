@@ -67,6 +67,10 @@ enum Command {
     /// An animated GIF of the closed loop: the neural controller (left)
     /// beside the baseline (right) from one initial state, drawn headless.
     Animate(nidapbc::animate::AnimateArgs),
+    /// Would it work on the real rig? Parameter mismatch, sensor noise and
+    /// a digital controller: a seeded Monte-Carlo study, neural and
+    /// baseline, and the robustness margin (docs/METHOD.md §12).
+    Robust(nidapbc::robust::RobustArgs),
     /// The solved check (docs/METHOD.md §7) on an evaluation grid; exit status 0 only if all hold.
     Check {
         /// The weights file (neural-ida-pbc JSON) to check.
@@ -84,6 +88,10 @@ enum Command {
         /// double pendulum).
         #[arg(long)]
         no_region: bool,
+        /// Skip the robustness margin line (50 draws of the real plant
+        /// through the digital loop; not part of the verdict).
+        #[arg(long)]
+        no_margin: bool,
     },
     /// Evaluate H_d, its gradient and u(x) of a trained file at given states
     /// (CSV, full precision: every number reads back to the same f64).
@@ -249,6 +257,11 @@ fn run(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Animate(args) => animate(&args),
+        Command::Robust(args) => {
+            let model = read_any_weights(&args.weights)?;
+            print_stdout(&nidapbc::robust::run(&model, &args)?);
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Eval {
             weights,
             states,
@@ -262,7 +275,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
             json,
             torque_limit,
             no_region,
-        } => check_command(&weights, json, torque_limit, no_region),
+            no_margin,
+        } => check_command(&weights, json, torque_limit, no_region, no_margin),
         Command::Basin {
             weights,
             slice,
@@ -477,6 +491,7 @@ fn check_command(
     json: bool,
     torque_limit: Option<f64>,
     no_region: bool,
+    no_margin: bool,
 ) -> Result<ExitCode> {
     let model = read_any_weights(weights)?;
     let report = model.check();
@@ -488,6 +503,10 @@ fn check_command(
         ),
     };
     text.push_str(&report.lines().join("\n"));
+    if !no_margin {
+        text.push('\n');
+        text.push_str(&nidapbc::robust::check_margin_line(&model));
+    }
     let region = (!no_region).then(|| model.region_estimate(torque_limit));
     match &region {
         Some(Ok(region)) => {

@@ -346,7 +346,7 @@ fn default_setup(system: &System) -> (Design, Networks, Vec<f64>) {
     (design, nets, theta)
 }
 
-/// [`default_setup`]'s untrained networks as a model, for the closed-loop
+/// `default_setup`'s untrained networks as a model, for the closed-loop
 /// and law rows (the CLI exports it for the C rows).
 pub fn default_model(system: &System) -> TrainedModel {
     let (design, nets, theta) = default_setup(system);

@@ -17,6 +17,9 @@ use crate::check::AnyReport;
 use crate::closed_loop::{ClosedLoop, Controller};
 use crate::model::TrainedModel;
 use crate::region::{region_estimate, RegionConfig, RegionReport};
+use crate::robust::config::{RobustConfig, RobustError};
+use crate::robust::monte_carlo::{Margin, RobustReport, Study};
+use crate::robust::real_plant::NominalPlant;
 use crate::sim::{BatchSimulation, SimConfig, Trajectory};
 use crate::under::model::UnderModel;
 
@@ -201,5 +204,52 @@ impl AnyModel {
                 &RegionConfig::default_for(model.as_ref(), torque_limit),
             ),
         })
+    }
+
+    /// The plant the controller was designed for (what a robustness study
+    /// perturbs).
+    pub fn nominal_plant(&self) -> NominalPlant<'_> {
+        match self {
+            AnyModel::Full(model) => NominalPlant::Full(&model.system),
+            AnyModel::Under(model) => NominalPlant::Under(&model.plant),
+        }
+    }
+
+    /// A robustness study's defaults for this model: the check's horizon
+    /// and step, and its input limit (a plant file's) as the actuator's.
+    pub fn robust_config(&self) -> RobustConfig {
+        let sim = self.check_sim();
+        let mut config = RobustConfig::new(sim.t_end_s, sim.dt_s);
+        config.mismatch.torque_limit = sim.torque_limit;
+        config
+    }
+
+    /// The robustness study (docs/METHOD.md §12): the configured mismatch,
+    /// the sweep, the margins.
+    pub fn robust(&self, config: RobustConfig) -> Result<RobustReport, RobustError> {
+        match self {
+            AnyModel::Full(model) => {
+                Study::new(model.as_ref(), self.nominal_plant(), config)?.run()
+            }
+            AnyModel::Under(model) => {
+                Study::new(model.as_ref(), self.nominal_plant(), config)?.run()
+            }
+        }
+    }
+
+    /// The robustness margins alone (no table, no sweep), neural and
+    /// baseline, and the runs they took.
+    pub fn robust_margins(
+        &self,
+        config: RobustConfig,
+    ) -> Result<(Margin, Margin, usize), RobustError> {
+        match self {
+            AnyModel::Full(model) => {
+                Study::new(model.as_ref(), self.nominal_plant(), config)?.margins()
+            }
+            AnyModel::Under(model) => {
+                Study::new(model.as_ref(), self.nominal_plant(), config)?.margins()
+            }
+        }
     }
 }

@@ -23,6 +23,7 @@ pub mod nn;
 pub mod plant;
 pub mod plant_file;
 pub mod region;
+pub mod robust;
 pub mod sim;
 pub mod solve;
 pub mod train;

@@ -63,6 +63,27 @@ impl MechanicalSystem for Pendulum {
     fn damping(&self) -> &DMatrix<f64> {
         &self.damping
     }
+    /// The generic `∇H` without its matrices (the closed loops' hot path:
+    /// every RK4 stage): the same operations in the same order, so the
+    /// same bits (`tests/plant_file.rs` compares).
+    fn energy_grad(&self, x: &[f64]) -> DVector<f64> {
+        let inertia = self.m * self.l * self.l;
+        // `M⁻¹ p`, as the generic path's 1 × 1 inverse and product.
+        let velocity = if inertia == 0.0 {
+            f64::NAN
+        } else {
+            x[1] * (1.0 / inertia)
+        };
+        // `−½ vᵀ (∂M/∂q) v + ∂U/∂q` with `∂M/∂q = 0`: `∂U/∂q` (NaN
+        // with `v`, as `0 · ∞` is in the generic path).
+        let force = self.m * self.g * self.l * x[0].sin();
+        let q_part = if velocity.is_finite() {
+            force
+        } else {
+            f64::NAN
+        };
+        DVector::from_column_slice(&[q_part, velocity])
+    }
 }
 
 /// Double pendulum in absolute link angles (SPEC §1).

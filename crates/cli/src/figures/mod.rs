@@ -22,6 +22,7 @@ mod time_plots;
 pub mod animation;
 pub mod basin;
 pub mod plot;
+pub mod robust;
 pub mod under;
 
 use std::path::{Path, PathBuf};
