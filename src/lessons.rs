@@ -100,7 +100,10 @@ impl Lesson {
     /// What the lesson loads, in words.
     pub fn loads(&self) -> String {
         if let Some(under) = self.under {
-            return format!("the {} in the underactuated mode", under.label.to_lowercase());
+            return format!(
+                "the {} in the underactuated mode",
+                under.label.to_lowercase()
+            );
         }
         if let Some(system) = self.plant_system() {
             return format!("the plant file \"{}\" in the plant editor", system.title());
@@ -401,7 +404,10 @@ mod tests {
         assert_eq!(LESSONS[3].loads(), "Pendulum, J1 = -0.5, then J1 = -1");
         assert_eq!(LESSONS[5].change.describe(), "J1 = diag(-0.5, 1), c = 0.15");
         assert_eq!(LESSONS[8].loads(), "the acrobot in the underactuated mode");
-        assert_eq!(LESSONS[8].under.map(|p| p.plant().title()), Some("Acrobot".into()));
+        assert_eq!(
+            LESSONS[8].under.map(|p| p.plant().title()),
+            Some("Acrobot".into())
+        );
     }
 
     /// The default fonts draw every character of the lessons' text.

@@ -202,7 +202,12 @@ fn assert_acrobot_trains(harness: &mut Harness<'_, ExplorerApp>) {
         .query_by_label("Closed loop: neural against LQR")
         .is_some());
     let iterations = |h: &Harness<'_, ExplorerApp>| {
-        h.state().state.session.mode.under().map_or(0, |u| u.iterations())
+        h.state()
+            .state
+            .session
+            .mode
+            .under()
+            .map_or(0, |u| u.iterations())
     };
     let first = iterations(harness);
     let start = std::time::Instant::now();

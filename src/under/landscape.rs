@@ -188,13 +188,16 @@ fn titles(under: &UnderExplorer, view: &UnderLandscapeView) -> [String; 3] {
             let fractions = (c.report.basin_fraction?, c.report.analytic_basin_fraction?);
             Some((fractions, &c.report.baseline))
         })
-        .map_or("basins (after the first check)".to_string(), |((n, a), baseline)| {
-            format!(
-                "basins: neural {:.0} %, {baseline} {:.0} %",
-                100.0 * n,
-                100.0 * a
-            )
-        });
+        .map_or(
+            "basins (after the first check)".to_string(),
+            |((n, a), baseline)| {
+                format!(
+                    "basins: neural {:.0} %, {baseline} {:.0} %",
+                    100.0 * n,
+                    100.0 * a
+                )
+            },
+        );
     let second = match under.maps.as_ref() {
         Some(maps) if maps.learned_m_d => format!(
             "λ_min M_d (learned): {:.3} to {:.3}",
