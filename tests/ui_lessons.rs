@@ -182,7 +182,7 @@ fn the_lessons_walk_through_with_next_and_back() {
     // paper's mode.
     click(&mut harness, "Next");
     assert_lesson_shown(&harness, 9);
-    assert_eq!(under_title(&harness).as_deref(), Some("Acrobot"));
+    assert_eq!(under_title(&harness).as_deref(), Some("Acrobot"), "still");
     click(&mut harness, "Back");
     assert_lesson_shown(&harness, 8);
     assert_eq!(under_title(&harness), None, "the underactuated mode closed");
@@ -197,10 +197,17 @@ fn under_title(harness: &Harness<'_, ExplorerApp>) -> Option<String> {
 
 /// The acrobot is open with LQR as its baseline, and Gauss-Newton iterates.
 fn assert_acrobot_trains(harness: &mut Harness<'_, ExplorerApp>) {
-    assert_eq!(under_title(harness).as_deref(), Some("Acrobot"));
-    assert!(harness
-        .query_by_label("Closed loop: neural against LQR")
-        .is_some());
+    assert_eq!(
+        under_title(harness).as_deref(),
+        Some("Acrobot"),
+        "the acrobot is open"
+    );
+    assert!(
+        harness
+            .query_by_label("Closed loop: neural against LQR")
+            .is_some(),
+        "the animation with LQR as its baseline"
+    );
     let iterations = |h: &Harness<'_, ExplorerApp>| {
         h.state()
             .state
