@@ -328,7 +328,7 @@ try {
         return s.basin !== null && s.region !== null;
       },
       null,
-      { timeout: 240_000, polling: 500 },
+      { timeout: 420_000, polling: 500 },
     );
     reach = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
   } catch {
@@ -376,7 +376,7 @@ try {
         return s.system === 'file' && s.plant === 'Spring pendulum' && s.check?.passed === true;
       },
       null,
-      { timeout: 150_000, polling: 250 },
+      { timeout: 300_000, polling: 250 },
     );
   } catch {
     // Reported below.

@@ -141,7 +141,7 @@ impl RobustConfig {
 
     /// The sweep of the report: δ = 0, 10, …, 50 %.
     pub fn standard_sweep() -> Vec<f64> {
-        (0..=5).map(|k| 0.1 * k as f64).collect()
+        (0..=5).map(|k| f64::from(k) / 10.0).collect()
     }
 
     /// Every number in range, before anything is run (the plant-specific
