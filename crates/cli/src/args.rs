@@ -10,7 +10,7 @@ use nidapbc_core::design::{Design, ResidualPoints};
 use nidapbc_core::limits;
 use nidapbc_core::plant::System;
 use nidapbc_core::plant_file::{shipped, FilePlant};
-use nidapbc_core::train::config::{Optimizer, Schedule, TrainConfig};
+use nidapbc_core::train::config::{Optimizer, RobustTraining, Schedule, TrainConfig};
 use nidapbc_core::under::plant::UnderPlant;
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
@@ -215,6 +215,20 @@ pub struct TrainArgs {
     /// double pendulum).
     #[arg(long, allow_negative_numbers = true)]
     pub points: Option<usize>,
+    /// Train for robustness: every residual over the points averaged over
+    /// the nominal plant and --robust-variants copies with each physical
+    /// parameter within ±δ, a fraction (0.3: ±30 %; docs/METHOD.md §12).
+    /// The paper's plants and fully actuated plant files. Default: off.
+    #[arg(long, value_name = "DELTA")]
+    pub robust: Option<f64>,
+    /// Perturbed copies for --robust (each costs as much as the nominal
+    /// plant's residuals).
+    #[arg(long, default_value_t = 8)]
+    pub robust_variants: usize,
+    /// Seed of --robust's copies (default 1: other plants than the first
+    /// draws of `nidapbc robust`, whose seed is 0).
+    #[arg(long, default_value_t = 1)]
+    pub robust_seed: u64,
     /// Stop after this many steps (Adam steps + L-BFGS iterations +
     /// Gauss-Newton iterations; default: when the schedule ends).
     #[arg(long, allow_negative_numbers = true)]
@@ -377,7 +391,17 @@ pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)
     } else if g_d_given || args.q_star.is_some() {
         design.k_v = design.default_k_v(&system);
     }
-    let config = training_config(args, &system)?;
+    let mut config = training_config(args, &system)?;
+    if let Some(delta) = args.robust {
+        let robust = RobustTraining {
+            delta,
+            variants: args.robust_variants,
+            seed: args.robust_seed,
+        };
+        nidapbc_core::robust::real_plant::training_variants(&system, &robust, config.points)
+            .map_err(|e| anyhow::anyhow!("--robust: {e}"))?;
+        config.robust = Some(robust);
+    }
     Ok((system, design, config))
 }
 

@@ -42,6 +42,7 @@ fn refuse_fully_actuated_flags(args: &TrainArgs) -> Result<()> {
         (args.sample_margin.is_some(), "--sample-margin"),
         (args.edge_fraction.is_some(), "--edge-fraction"),
         (args.lbfgs_memory.is_some(), "--lbfgs-memory"),
+        (args.robust.is_some(), "--robust"),
     ];
     if let Some((_, flag)) = given.iter().find(|(g, _)| *g) {
         bail!(

@@ -194,3 +194,68 @@ fn bad_robust_input_exits_2_with_a_message() {
     let missing = nidapbc(&["robust", "--weights", "/nonexistent.json"]);
     assert_eq!(missing.status.code(), Some(2), "a missing file");
 }
+
+/// `nidapbc train --robust δ`: the run trains over the nominal plant and
+/// its copies, the file records the settings and reads back; bad settings
+/// and a plant it does not apply to are refused by name.
+#[test]
+fn train_robust_records_its_settings_and_refuses_bad_ones() {
+    let dir = common::scratch_dir("train-robust");
+    let out_path = dir.join("robust.json");
+    let out = nidapbc(&[
+        "train",
+        "--system",
+        "pendulum",
+        "--robust",
+        "0.3",
+        "--robust-variants",
+        "2",
+        "--max-steps",
+        "5",
+        "--out",
+        path_str(&out_path),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let json = std::fs::read_to_string(&out_path).expect("the weights file");
+    let value: serde_json::Value = serde_json::from_str(&json).expect("JSON");
+    let robust = value
+        .pointer("/training/robust")
+        .unwrap_or_else(|| panic!("no training.robust in {json}"));
+    assert_eq!(robust["delta"], 0.3);
+    assert_eq!(robust["variants"], 2);
+    assert_eq!(robust["seed"], 1);
+    let check = nidapbc(&["check", "--weights", path_str(&out_path), "--no-region"]);
+    assert!(
+        check.status.code().is_some_and(|c| c <= 1),
+        "the file checks like any other: {}",
+        text(&check.stderr)
+    );
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["--robust", "1.5"], "--robust: the mismatch δ"),
+        (vec!["--robust", "0"], "--robust: the mismatch δ"),
+        (
+            vec!["--robust", "0.2", "--robust-variants", "0"],
+            "1 to 32 plant variants",
+        ),
+        (
+            vec!["--robust", "0.2", "--points", "500"],
+            "multiple of 128",
+        ),
+        (
+            vec!["--system", "inertia-wheel", "--robust", "0.2"],
+            "--robust",
+        ),
+    ];
+    for (flags, words) in cases {
+        let mut args = vec!["train", "--max-steps", "1", "--out", "/dev/null"];
+        args.extend(&flags);
+        let out = nidapbc(&args);
+        let stderr = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{flags:?}: {stderr}");
+        assert!(
+            stderr.contains(words),
+            "{flags:?}: '{words}' not in {stderr}"
+        );
+        assert!(!stderr.contains("panicked"), "{flags:?}: {stderr}");
+    }
+}

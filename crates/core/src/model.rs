@@ -21,6 +21,9 @@ pub struct TrainingRecord {
     pub gauss_newton_iterations: u64,
     pub lbfgs_iterations: u64,
     pub loss: LossTerms,
+    /// Robust training's settings (`None`: trained on the nominal plant).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robust: Option<crate::train::config::RobustTraining>,
 }
 
 /// Networks, weights and the design they were trained for.

@@ -3,6 +3,8 @@
 //! rows, the step survives a failed factorisation, and (with the trainer)
 //! a GN-trained pendulum passes SPEC §7, bit-identically on any threads.
 
+mod common;
+
 use nidapbc_core::design::{Design, ResidualPoints};
 use nidapbc_core::nn::networks::{NetworkConfig, Networks};
 use nidapbc_core::plant::System;
@@ -54,26 +56,9 @@ fn cases() -> Vec<(System, ResidualPoints)> {
 fn jt_r_is_the_exact_gradient_of_the_squared_part() {
     for (system, points) in cases() {
         let (mut loss, theta) = small_loss(system, points);
-        let n_h = loss.nets().h_a.param_count();
-        let mut grad = vec![0.0; theta.len()];
-        let terms = loss.evaluate(&theta, Some(&mut grad));
-        let rows = residual_rows(&loss, &theta[..n_h]);
-        assert_eq!(
-            rows.count(),
-            10 * rows_per_point(loss.system().dof()) + 2 * loss.system().dof() + 1
-        );
-        let sum = rows.sum_of_squares();
-        assert!(
-            (sum - terms.total).abs() <= 1e-12 * terms.total.abs(),
-            "Σr² {sum} vs loss {}",
-            terms.total
-        );
-        let jt_r = rows.jt_r();
-        let scale = grad[..n_h].iter().fold(0.0_f64, |m, g| m.max(g.abs()));
-        for (i, (ours, exact)) in jt_r.iter().zip(&grad[..n_h]).enumerate() {
-            let err = (2.0 * ours - exact).abs() / scale;
-            assert!(err <= 1e-10, "param {i}: 2Jᵀr {} vs {exact}", 2.0 * ours);
-        }
+        let n = loss.system().dof();
+        let expected = 10 * rows_per_point(n) + 2 * n + 1;
+        common::assert_rows_are_the_exact_gradient(&mut loss, &theta, expected);
     }
 }
 

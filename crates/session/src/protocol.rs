@@ -105,6 +105,8 @@ pub enum HelperReply {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WireLossSetup {
     pub system: WireSystem,
+    #[serde(default)]
+    pub variants: Vec<WireSystem>,
     pub design: Design,
     pub nets: Networks,
     pub term_weights: TermWeights,
@@ -115,6 +117,7 @@ impl WireLossSetup {
     pub fn of(setup: LossSetup) -> Self {
         Self {
             system: WireSystem(setup.system),
+            variants: setup.variants.into_iter().map(WireSystem).collect(),
             design: setup.design,
             nets: setup.nets,
             term_weights: setup.term_weights,
@@ -125,6 +128,7 @@ impl WireLossSetup {
     pub fn into_setup(self) -> LossSetup {
         LossSetup {
             system: self.system.0,
+            variants: self.variants.into_iter().map(|wire| wire.0).collect(),
             design: self.design,
             nets: self.nets,
             term_weights: self.term_weights,

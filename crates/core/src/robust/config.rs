@@ -233,6 +233,12 @@ pub enum RobustError {
     Horizon(f64),
     #[error("{samples:.0} controller samples per run: at most {MAX_SAMPLES_PER_RUN:e} (lower the rate or the horizon)")]
     TooManySamples { samples: f64 },
+    #[error("robust training takes 1 to {max} plant variants, got {0}", max = crate::train::config::MAX_ROBUST_VARIANTS)]
+    Variants(usize),
+    #[error("robust training needs a number of collocation points that is a multiple of {block} (the loss's block), got {0}", block = crate::limits::CHUNK_POINTS)]
+    VariantPoints(usize),
+    #[error("robust training is for the fully actuated plants (the paper's and plant files)")]
+    VariantFamily,
     #[error("the extra damping: {0}")]
     Damping(String),
     #[error("the perturbed plant: {0}")]

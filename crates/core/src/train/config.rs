@@ -110,10 +110,33 @@ impl Schedule {
     }
 }
 
+/// Training for robustness (docs/METHOD.md §12): every residual over
+/// the collocation points is averaged over the nominal plant and
+/// `variants` perturbed copies of it, each physical parameter of copy `k`
+/// scaled by `1 + δ ξ_k` (ξ uniform in [−1, 1], drawn from `seed`, fixed
+/// for the run), as Robust Neural IDA-PBC does. The equilibrium at `x*`
+/// stays the nominal plant's. Off by default.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobustTraining {
+    /// The mismatch δ, a fraction in (0, 1).
+    pub delta: f64,
+    /// Perturbed copies beside the nominal plant.
+    pub variants: usize,
+    /// The seed of their draws.
+    pub seed: u64,
+}
+
+/// The most perturbed copies of a robust training run (each multiplies
+/// the cost of a step).
+pub const MAX_ROBUST_VARIANTS: usize = 32;
+
 /// Everything about a training run except the design.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
     pub points: usize,
+    /// Training for robustness (`None`: the nominal plant alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robust: Option<RobustTraining>,
     /// Where collocation points are drawn (see [`Sampling`]).
     #[serde(default)]
     pub sampling: Sampling,
@@ -140,6 +163,7 @@ impl TrainConfig {
         let gauss_newton = optimizer == Optimizer::GaussNewton;
         Self {
             points: if n == 1 { 512 } else { 1024 },
+            robust: None,
             // Double pendulum, measured (seed 0, J1 = diag(-0.5), 14,000
             // steps): 3×20 on Ω 1.43 %; +10 % margin 1.06 %; 3×32 0.97 %;
             // + half the points denser near the faces 0.83 % (SPEC bar 1 %).

@@ -721,18 +721,42 @@ pub struct Loss {
     design: Design,
     nets: Networks,
     pub term_weights: TermWeights,
+    /// Perturbed copies of `system` (robust training): every residual
+    /// over the points is averaged over the nominal plant and these.
+    variants: Vec<System>,
+    /// The blocks of the nominal plant (the first ones; each variant's
+    /// blocks follow, over the same points).
+    nominal_blocks: usize,
     chunks: Vec<ChunkLoss>,
+    /// Points over every plant (the nominal count times `1 + variants`).
     point_count: usize,
 }
 
 impl Loss {
     /// A loss on the given collocation points (`points × 2n`).
     pub fn new(system: System, design: Design, nets: Networks, colloc_x: Vec<f64>) -> Self {
+        Self::with_variants(system, design, nets, colloc_x, Vec::new())
+    }
+
+    /// A loss averaged over `system` and its perturbed `variants` (robust
+    /// training, docs/METHOD.md §12) at the same points. With variants,
+    /// the point count must fill whole blocks of [`CHUNK_POINTS`] (the
+    /// Gauss–Newton parts count points block by block);
+    /// [`crate::robust::real_plant::training_variants`] checks it.
+    pub fn with_variants(
+        system: System,
+        design: Design,
+        nets: Networks,
+        colloc_x: Vec<f64>,
+        variants: Vec<System>,
+    ) -> Self {
         let mut loss = Self {
             system,
             design,
             nets,
             term_weights: TermWeights::default(),
+            variants,
+            nominal_blocks: 0,
             chunks: vec![],
             point_count: 0,
         };
@@ -743,22 +767,32 @@ impl Loss {
     /// Replaces the collocation points (resampling).
     pub(crate) fn set_points(&mut self, colloc_x: Vec<f64>) {
         let d = 2 * self.system.dof();
-        self.point_count = colloc_x.len() / d;
-        self.chunks = colloc_x
-            .chunks(CHUNK_POINTS * d)
-            .map(|x| {
-                ChunkLoss::new(
-                    self.system.clone(),
-                    self.design.clone(),
-                    self.nets.clone(),
-                    x.to_vec(),
-                )
+        let plants: Vec<&System> = std::iter::once(&self.system)
+            .chain(self.variants.iter())
+            .collect();
+        self.point_count = colloc_x.len() / d * plants.len();
+        self.nominal_blocks = colloc_x.len().div_ceil(CHUNK_POINTS * d);
+        self.chunks = plants
+            .iter()
+            .flat_map(|plant| {
+                colloc_x.chunks(CHUNK_POINTS * d).map(|x| {
+                    ChunkLoss::new(
+                        (*plant).clone(),
+                        self.design.clone(),
+                        self.nets.clone(),
+                        x.to_vec(),
+                    )
+                })
             })
             .collect();
     }
 
     pub fn system(&self) -> &System {
         &self.system
+    }
+    /// The perturbed copies the loss also averages over (robust training).
+    pub fn variants(&self) -> &[System] {
+        &self.variants
     }
     pub fn design(&self) -> &Design {
         &self.design
@@ -859,12 +893,14 @@ impl Loss {
         terms
     }
 
-    /// The collocation points, block after block (`points × 2n`): with the
-    /// system, design, networks and term weights, all another worker needs
-    /// to build this same loss ([`Self::new`]).
+    /// The collocation points, block after block (`points × 2n`), once
+    /// (not per variant): with the system, its variants, the design, the
+    /// networks and the term weights, all another worker needs to build
+    /// this same loss ([`Self::with_variants`]).
     pub fn points(&self) -> Vec<f64> {
         self.chunks
             .iter()
+            .take(self.nominal_blocks)
             .flat_map(|chunk| chunk.colloc.x.iter().copied())
             .collect()
     }

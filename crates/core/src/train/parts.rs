@@ -58,6 +58,8 @@ impl Work {
 #[derive(Clone, Debug, PartialEq)]
 pub struct LossSetup {
     pub system: System,
+    /// Robust training's perturbed copies (empty: none).
+    pub variants: Vec<System>,
     pub design: Design,
     pub nets: Networks,
     pub term_weights: TermWeights,
@@ -69,6 +71,7 @@ impl LossSetup {
     pub fn of(loss: &Loss) -> Self {
         Self {
             system: loss.system().clone(),
+            variants: loss.variants().to_vec(),
             design: loss.design().clone(),
             nets: loss.nets().clone(),
             term_weights: loss.term_weights,
@@ -78,11 +81,12 @@ impl LossSetup {
 
     /// The same loss.
     pub fn build(&self) -> Loss {
-        let mut loss = Loss::new(
+        let mut loss = Loss::with_variants(
             self.system.clone(),
             self.design.clone(),
             self.nets.clone(),
             self.points.clone(),
+            self.variants.clone(),
         );
         loss.term_weights = self.term_weights;
         loss

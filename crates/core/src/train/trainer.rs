@@ -18,6 +18,7 @@ use crate::design::{Design, DesignError, DesignWarning, ValidDesign};
 use crate::model::{TrainedModel, TrainingRecord};
 use crate::nn::networks::Networks;
 use crate::plant::System;
+use crate::robust::real_plant::training_variants;
 use crate::train::collocation::sample_domain_with;
 use crate::train::config::{Optimizer, Schedule, TrainConfig};
 use crate::train::events::{
@@ -263,11 +264,18 @@ impl Trainer {
             config.seed,
             &config.sampling,
         );
-        Loss::new(
+        // Robust training's copies. The faces check the settings before a
+        // trainer is built (`training_variants` is what they call), so a
+        // refusal cannot reach here from them.
+        let variants = config.robust.as_ref().map_or_else(Vec::new, |robust| {
+            training_variants(design.system(), robust, config.points).unwrap_or_default()
+        });
+        Loss::with_variants(
             design.system().clone(),
             design.design().clone(),
             nets.clone(),
             x,
+            variants,
         )
     }
 
@@ -360,6 +368,7 @@ impl Trainer {
                 gauss_newton_iterations: self.progress.gn_iterations,
                 lbfgs_iterations: self.progress.lbfgs_iterations,
                 loss: self.record.last_terms,
+                robust: self.config.robust,
             },
         }
     }

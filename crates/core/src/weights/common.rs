@@ -119,6 +119,10 @@ pub(crate) struct FileTraining<L> {
     #[serde(default)]
     pub(crate) lbfgs_iterations: u64,
     pub(crate) loss: L,
+    /// Robust training's settings (absent: the nominal plant alone; the
+    /// underactuated family has none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) robust: Option<crate::train::config::RobustTraining>,
 }
 
 impl<L> FileTraining<L> {

@@ -133,6 +133,7 @@ pub fn to_json(model: &TrainedModel) -> String {
             gauss_newton_iterations: model.record.gauss_newton_iterations,
             lbfgs_iterations: model.record.lbfgs_iterations,
             loss: model.record.loss,
+            robust: model.record.robust,
         },
     };
     // Serialising plain data to a String cannot fail; fall back to an
@@ -250,6 +251,7 @@ pub(crate) fn from_value(value: Value) -> Result<TrainedModel, WeightsError> {
             gauss_newton_iterations: file.training.gauss_newton_iterations,
             lbfgs_iterations: file.training.lbfgs_iterations,
             loss: file.training.loss,
+            robust: file.training.robust,
         },
     })
 }

@@ -134,6 +134,7 @@ pub fn to_json(model: &UnderModel) -> String {
             gauss_newton_iterations: model.record.gauss_newton_iterations,
             lbfgs_iterations: 0,
             loss: FileTerms::of(&model.record.loss),
+            robust: None,
         },
     };
     // Serialising plain data cannot fail; a non-finite loss is written as null.

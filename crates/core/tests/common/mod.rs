@@ -10,6 +10,8 @@ use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
 use nidapbc_core::train::config::{Optimizer, TrainConfig};
+use nidapbc_core::train::gauss_newton::residual_rows;
+use nidapbc_core::train::loss::Loss;
 use nidapbc_core::train::trainer::Trainer;
 
 /// A trainer for the system's default design on `points` collocation
@@ -70,4 +72,27 @@ pub fn worst_under_gradient_error(trainer: &mut nidapbc_core::under::train::Unde
         worst = worst.max((fd - grad[j]).abs() / (1e-4 + fd.abs().max(grad[j].abs())));
     }
     worst
+}
+
+/// The Gauss–Newton rows of `loss` at `theta`: `expected_rows` of them,
+/// `Σr²` the loss and `2Jᵀr` its exact gradient over the `H_a` weights
+/// (for a loss whose every weighted term is a sum of squares).
+pub fn assert_rows_are_the_exact_gradient(loss: &mut Loss, theta: &[f64], expected_rows: usize) {
+    let n_h = loss.nets().h_a.param_count();
+    let mut grad = vec![0.0; theta.len()];
+    let terms = loss.evaluate(theta, Some(&mut grad));
+    let rows = residual_rows(loss, &theta[..n_h]);
+    assert_eq!(rows.count(), expected_rows, "the rows");
+    let sum = rows.sum_of_squares();
+    assert!(
+        (sum - terms.total).abs() <= 1e-12 * terms.total.abs(),
+        "Σr² {sum} vs loss {}",
+        terms.total
+    );
+    let jt_r = rows.jt_r();
+    let scale = grad[..n_h].iter().fold(0.0_f64, |m, g| m.max(g.abs()));
+    for (i, (ours, exact)) in jt_r.iter().zip(&grad[..n_h]).enumerate() {
+        let err = (2.0 * ours - exact).abs() / scale;
+        assert!(err <= 1e-10, "param {i}: 2Jᵀr {} vs {exact}", 2.0 * ours);
+    }
 }
