@@ -22,7 +22,9 @@ pub struct TrainingRecord {
     pub lbfgs_iterations: u64,
     pub loss: LossTerms,
     /// Robust training's settings (`None`: trained on the nominal plant).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Always written: the wire format (postcard) does not describe
+    /// itself, so a skipped field would shift every field after it.
+    #[serde(default)]
     pub robust: Option<crate::train::config::RobustTraining>,
 }
 

@@ -6,11 +6,13 @@ use std::time::{Duration, Instant};
 use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
-use nidapbc_core::train::config::TrainConfig;
+use nidapbc_core::train::config::{RobustTraining, TrainConfig};
 use nidapbc_core::train::events::PhaseKind;
 use nidapbc_core::train::trainer::Trainer;
 use nidapbc_session::engine::Engine;
-use nidapbc_session::protocol::{decode, encode, Command, Rebuild, Snapshot, WireSystem};
+use nidapbc_session::protocol::{
+    decode, encode, Command, HelperCommand, Rebuild, Snapshot, WireLossSetup, WireModel, WireSystem,
+};
 use nidapbc_session::stepped::{Reply, Stepped};
 use nidapbc_session::thread::EngineThread;
 
@@ -300,4 +302,44 @@ fn basins_and_the_region_estimate_arrive_with_the_torque_limit() {
     engine.handle(Command::SetBasin(false));
     let map = next_map(&mut engine, None);
     assert!(map.basin.is_none());
+}
+
+/// Robust training's settings, its model's record and the loss's copies
+/// cross the wire unchanged (postcard does not describe itself: a field
+/// skipped when empty would shift the ones after it).
+#[test]
+fn robust_settings_and_plant_copies_cross_the_wire() {
+    let (system, design, mut config) = setup();
+    config.robust = Some(RobustTraining {
+        delta: 0.3,
+        variants: 2,
+        seed: 1,
+    });
+    let trainer = Trainer::new(
+        ValidDesign::new(system.clone(), design.clone()).expect("valid"),
+        config.clone(),
+    );
+    let model = trainer.model();
+    assert_eq!(model.record.robust, config.robust);
+    let command = Command::Rebuild(Box::new(Rebuild {
+        system: WireSystem(system),
+        design,
+        config,
+        warm: Some(WireModel(model)),
+        running: false,
+    }));
+    assert_eq!(
+        decode::<Command>(&encode(&command).expect("encodes")),
+        Ok(command)
+    );
+    let setup = WireLossSetup::of(trainer.loss_setup());
+    assert_eq!(setup.variants.len(), 2);
+    let helper = HelperCommand::Setup {
+        id: 7,
+        setup: Box::new(setup),
+    };
+    assert_eq!(
+        decode::<HelperCommand>(&encode(&helper).expect("encodes")),
+        Ok(helper)
+    );
 }

@@ -134,8 +134,9 @@ pub const MAX_ROBUST_VARIANTS: usize = 32;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
     pub points: usize,
-    /// Training for robustness (`None`: the nominal plant alone).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Training for robustness (`None`: the nominal plant alone). Always
+    /// written (see `TrainingRecord::robust`).
+    #[serde(default)]
     pub robust: Option<RobustTraining>,
     /// Where collocation points are drawn (see [`Sampling`]).
     #[serde(default)]
