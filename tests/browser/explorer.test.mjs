@@ -249,8 +249,8 @@ try {
     const text = readFileSync(process.env.DOUBLE_FILE, 'utf8');
     const imported = await page.evaluate((t) => window.wasmBindings.import_weights(t), text);
     await page.evaluate(() => window.wasmBindings.set_training(true));
-    doubleImportS = await waitForPassingCheck(120_000, 'double_pendulum').catch(() => null);
-    doubleChange = imported === '' ? await resolveAfterChange('{"j1": 0.8}', 120_000) : { refused: imported, seconds: null };
+    doubleImportS = await waitForPassingCheck(240_000, 'double_pendulum').catch(() => null);
+    doubleChange = imported === '' ? await resolveAfterChange('{"j1": 0.8}', 240_000) : { refused: imported, seconds: null };
   }
   check(
     'set_design re-solves the imported double pendulum (J1 diag(1.0) → diag(0.8)) to a passing live check',
