@@ -4,6 +4,7 @@
 
 pub use nidapbc_session::analysis::{LandscapeMap, LiveCheck, LiveRegion, MAP_RESOLUTION};
 use nidapbc_session::protocol::Snapshot;
+pub use nidapbc_session::robustness::LiveRobustness;
 
 pub struct AnalysisView {
     pub map: Option<LandscapeMap>,
@@ -11,6 +12,9 @@ pub struct AnalysisView {
     /// The latest Lyapunov region estimates (neural, baseline).
     pub region: Option<LiveRegion>,
     region_progress: Option<f64>,
+    /// The latest robustness sweep on the real plant's loop.
+    pub robustness: Option<LiveRobustness>,
+    robustness_progress: Option<f64>,
     /// Whether the live check runs (the engine is told so).
     pub metrics_enabled: bool,
     progress: Option<f64>,
@@ -23,6 +27,8 @@ impl Default for AnalysisView {
             metrics: None,
             region: None,
             region_progress: None,
+            robustness: None,
+            robustness_progress: None,
             metrics_enabled: true,
             progress: None,
         }
@@ -37,6 +43,8 @@ impl AnalysisView {
         self.progress = None;
         self.region = None;
         self.region_progress = None;
+        self.robustness = None;
+        self.robustness_progress = None;
     }
 
     /// Takes in what a snapshot brought.
@@ -52,6 +60,15 @@ impl AnalysisView {
             self.region = Some(region.clone());
         }
         self.region_progress = snapshot.region_progress;
+        if let Some(robustness) = &snapshot.robustness {
+            self.robustness = Some(robustness.clone());
+        }
+        self.robustness_progress = snapshot.robustness_progress;
+    }
+
+    /// Progress of the robustness sweep in [0, 1], if one is running.
+    pub fn robustness_progress(&self) -> Option<f64> {
+        self.robustness_progress
     }
 
     /// Progress of the region estimate in [0, 1], if one is running.

@@ -5,6 +5,10 @@
 //! say about it holds for what moves on screen): it restarts when a newer
 //! check arrives, and waits, standing, until the first one. With the live
 //! check off, the latest model runs instead, said to be unchecked.
+//!
+//! On a real plant (`set_real_plant`) both run through the digital loop of
+//! `nidapbc robust` instead ([`LiveLoop`]): the plant's parameters drawn
+//! within ±δ, the controllers' model nominal, sampled, held, quantised.
 
 use nalgebra::DVector;
 use web_time::Instant;
@@ -12,7 +16,10 @@ use web_time::Instant;
 use nidapbc_core::design::Design;
 use nidapbc_core::model::{baseline_control, baseline_energy, Evaluator, TrainedModel};
 use nidapbc_core::plant::System;
+use nidapbc_core::robust::digital::LiveLoop;
 use nidapbc_core::sim::{is_blown_up, rk4_step, saturate};
+
+use crate::real_plant::{RealLoop, RealPlantSettings};
 
 /// Integration step, s: the solved check's.
 pub const DT_S: f64 = 0.01;
@@ -40,6 +47,8 @@ pub struct Run {
     pub samples: Vec<Sample>,
     /// Set when the state blew up or became non-finite.
     pub failed: bool,
+    /// On a real plant: the digital loop (the state is its plant's).
+    live: Option<LiveLoop>,
 }
 
 enum Controller<'a> {
@@ -63,16 +72,23 @@ impl Controller<'_> {
 }
 
 impl Run {
-    fn start(x0: &[f64]) -> Self {
+    /// A run at `x0`; on a real plant of `inputs` inputs (`Some`), through
+    /// a digital loop.
+    fn start(x0: &[f64], inputs: Option<usize>) -> Self {
         Self {
             x: x0.to_vec(),
             samples: vec![],
             failed: false,
+            live: inputs.map(|m| LiveLoop::new(x0, m)),
         }
     }
 
     fn record(&mut self, t_s: f64, torque_limit: Option<f64>, controller: &mut Controller<'_>) {
-        let u = saturate(controller.control(&self.x), torque_limit);
+        // On a real plant, the input held over the period.
+        let u = match &self.live {
+            Some(live) => DVector::from_column_slice(live.input()),
+            None => saturate(controller.control(&self.x), torque_limit),
+        };
         let h_d = controller.energy(&self.x);
         self.samples.push(Sample {
             t_s,
@@ -89,9 +105,18 @@ impl Run {
         &mut self,
         system: &System,
         torque_limit: Option<f64>,
+        real: Option<&RealLoop>,
         controller: &mut Controller<'_>,
     ) {
         if self.failed {
+            return;
+        }
+        if let (Some(live), Some(real)) = (self.live.as_mut(), real) {
+            live.advance(DT_S, system.plant(), real.plant.plant(), &real.setup, |x| {
+                controller.control(x)
+            });
+            self.failed = live.blew_up();
+            self.x = live.state().to_vec();
             return;
         }
         let x = DVector::from_column_slice(&self.x);
@@ -129,6 +154,10 @@ pub struct Animation {
     pub unchecked: bool,
     /// Where both runs started, `(q, p)`.
     pub x0: Vec<f64>,
+    /// The real plant asked for (`None`: the model's own plant).
+    pub real_plant: Option<RealPlantSettings>,
+    /// Its loop for the model's system, or why it could not be made.
+    real: Option<Result<RealLoop, String>>,
     evaluator: Option<Evaluator>,
     refreshed: Option<Instant>,
     sample_accumulator: usize,
@@ -158,11 +187,65 @@ impl Animation {
         self.checked_at_step.is_some() || self.unchecked
     }
 
+    /// Runs both on a real plant (`Some`) or on the model's plant, from
+    /// the start again.
+    pub fn set_real_plant(&mut self, settings: Option<RealPlantSettings>) {
+        if settings != self.real_plant {
+            self.real_plant = settings;
+            self.real = None;
+            let x0 = self.x0.clone();
+            self.restart_from(&x0);
+        }
+    }
+
+    /// The real plant's loop the runs are on (`None`: the model's plant),
+    /// or why it could not be made.
+    pub fn real_loop(&self) -> Option<&Result<RealLoop, String>> {
+        self.real.as_ref()
+    }
+
+    /// Makes the real loop for the model's system if it is missing or of
+    /// another system or torque limit; whether the runs must restart.
+    fn refresh_real_loop(&mut self) -> bool {
+        let Some(settings) = &self.real_plant else {
+            return std::mem::take(&mut self.real).is_some();
+        };
+        let Some(model) = self.evaluator.as_ref().map(|e| &e.model) else {
+            return false;
+        };
+        let current = self.real.as_ref().is_some_and(|real| match real {
+            Ok(real) => {
+                real.nominal == model.system && real.setup.torque_limit == self.torque_limit
+            }
+            Err(_) => true,
+        });
+        if current {
+            return false;
+        }
+        self.real = Some(RealLoop::new(
+            &model.system,
+            &model.design.q_star,
+            settings,
+            self.torque_limit,
+        ));
+        true
+    }
+
+    /// The inputs of the model's plant when the runs are on a real one.
+    fn real_inputs(&self) -> Option<usize> {
+        match &self.real {
+            Some(Ok(real)) => Some(real.nominal.plant().input_count()),
+            _ => None,
+        }
+    }
+
     /// Both runs from `x0`, same model.
     pub fn restart_from(&mut self, x0: &[f64]) {
+        self.refresh_real_loop();
+        let inputs = self.real_inputs();
         self.x0 = x0.to_vec();
-        self.neural = Run::start(x0);
-        self.baseline = Run::start(x0);
+        self.neural = Run::start(x0, inputs);
+        self.baseline = Run::start(x0, inputs);
         self.t_s = 0.0;
         self.sample_accumulator = 0;
         self.step_accumulator_s = 0.0;
@@ -173,8 +256,9 @@ impl Animation {
     /// Moves both pendulums to `x` (while dragging) without running.
     pub fn hold_at(&mut self, x: &[f64]) {
         self.held = true;
-        self.neural = Run::start(x);
-        self.baseline = Run::start(x);
+        let inputs = self.real_inputs();
+        self.neural = Run::start(x, inputs);
+        self.baseline = Run::start(x, inputs);
         self.t_s = 0.0;
     }
 
@@ -185,6 +269,9 @@ impl Animation {
             if run.x.len() == 2 * n {
                 for (p, d) in run.x[n..].iter_mut().zip(dp) {
                     *p += d;
+                }
+                if let Some(live) = run.live.as_mut() {
+                    live.push(dp);
                 }
             }
         }
@@ -263,6 +350,11 @@ impl Animation {
         if self.held {
             return;
         }
+        // A new system or torque limit makes a new real plant.
+        if self.refresh_real_loop() {
+            let x0 = self.x0.clone();
+            self.restart_from(&x0);
+        }
         let Some(mut evaluator) = self.evaluator.take() else {
             return;
         };
@@ -278,13 +370,25 @@ impl Animation {
         let design = evaluator.model.design.clone();
         let limit = self.torque_limit;
         let neural_runs = self.neural_runs();
+        let real = match &self.real {
+            Some(Ok(real)) => Some(real.clone()),
+            _ => None,
+        };
         for _ in 0..steps {
             if neural_runs {
-                self.neural
-                    .step(&system, limit, &mut Controller::Neural(&mut evaluator));
+                self.neural.step(
+                    &system,
+                    limit,
+                    real.as_ref(),
+                    &mut Controller::Neural(&mut evaluator),
+                );
             }
-            self.baseline
-                .step(&system, limit, &mut Controller::Baseline(&system, &design));
+            self.baseline.step(
+                &system,
+                limit,
+                real.as_ref(),
+                &mut Controller::Baseline(&system, &design),
+            );
             self.t_s += DT_S;
             self.sample_accumulator += 1;
             if self.sample_accumulator >= 3 {

@@ -48,6 +48,7 @@ pub fn diagnostics_ui(ui: &mut Ui, state: &mut ExplorerState) {
     live_check_ui(ui, state);
     ui.separator();
     region_ui(ui, state);
+    crate::real_plant_ui::robustness_ui(ui, state);
 }
 
 /// After a design change: re-solving (for how long), or solved and how soon.

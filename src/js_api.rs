@@ -213,6 +213,23 @@ pub fn set_design(json: &str) -> String {
     .unwrap_or_else(|| "the app is not running yet".to_string())
 }
 
+/// Runs the closed loop on a real plant (`{"delta": 0.05, "rate_hz": 200,
+/// "encoder_cpr": 4096, "delay": false, "draw": 1}`, any of the keys; the
+/// others keep their values) or on the model's plant (`null`), as the
+/// "real plant" controls would; returns `""` or the error.
+pub fn set_real_plant(json: &str) -> String {
+    with_state(|state| {
+        match crate::real_plant::real_plant_from_json(state.settings.real_plant.as_ref(), json) {
+            Ok(real) => {
+                state.set_real_plant(real);
+                String::new()
+            }
+            Err(message) => message,
+        }
+    })
+    .unwrap_or_else(|| "the app is not running yet".to_string())
+}
+
 /// Types `text` into the plant editor's field `key` (a plant-file key:
 /// `energy.potential`, `parameters.k`, `domain.q_star[0]`, …), opening the
 /// editor on the current plant first if it is closed; returns `""` when the

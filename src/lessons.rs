@@ -79,6 +79,9 @@ pub struct Lesson {
     /// An underactuated plant the lesson opens (the underactuated mode,
     /// training from the seed); the paper's session keeps `preset`.
     pub under: Option<UnderPreset>,
+    /// The closed loop on a real plant of this mismatch δ, the digital
+    /// loop at its defaults (`None`: on the model's plant).
+    pub real_plant: Option<f64>,
 }
 
 impl Lesson {
@@ -124,7 +127,7 @@ const ACROBOT: UnderPreset = UNDER_PRESETS[3];
 
 /// The lessons in order. Text in the proportional font's glyphs (a test
 /// checks): `^T` and `^-1` rather than superscripts it lacks.
-pub const LESSONS: [Lesson; 9] = [
+pub const LESSONS: [Lesson; 10] = [
     Lesson {
         title: "The neural controller against the baseline",
         caption: "The paper's first case: a pendulum to be held sideways at q* = π/2 (90°), with J1 = −0.5. \
@@ -143,6 +146,7 @@ pub const LESSONS: [Lesson; 9] = [
         map_kind: MapKind::Energy,
         plant: None,
         under: None,
+        real_plant: None,
     },
     Lesson {
         title: "What J1 does to the kinetic energy",
@@ -162,6 +166,7 @@ pub const LESSONS: [Lesson; 9] = [
         map_kind: MapKind::Energy,
         plant: None,
         under: None,
+        real_plant: None,
     },
     Lesson {
         title: "A c the design cannot reach",
@@ -184,6 +189,7 @@ pub const LESSONS: [Lesson; 9] = [
         map_kind: MapKind::Lyapunov,
         plant: None,
         under: None,
+        real_plant: None,
     },
     Lesson {
         title: "A singular I + J1 is refused",
@@ -204,6 +210,7 @@ pub const LESSONS: [Lesson; 9] = [
         map_kind: MapKind::Energy,
         plant: None,
         under: None,
+        real_plant: None,
     },
     Lesson {
         title: "The double pendulum's energy slices",
@@ -222,6 +229,7 @@ pub const LESSONS: [Lesson; 9] = [
         map_kind: MapKind::Energy,
         plant: None,
         under: None,
+        real_plant: None,
     },
     Lesson {
         title: "A J1 the matching equation cannot solve",
@@ -242,6 +250,7 @@ pub const LESSONS: [Lesson; 9] = [
         map_kind: MapKind::Matching,
         plant: None,
         under: None,
+        real_plant: None,
     },
     Lesson {
         title: "How far does it reach? Basins and the region H_d proves",
@@ -253,6 +262,7 @@ pub const LESSONS: [Lesson; 9] = [
         map_kind: MapKind::Basin,
         plant: None,
         under: None,
+        real_plant: None,
     },
     Lesson {
         title: "A plant of your own: a pendulum on a torsion spring",
@@ -273,6 +283,7 @@ pub const LESSONS: [Lesson; 9] = [
         map_kind: MapKind::Energy,
         plant: Some(include_str!("../plants/torsion_pendulum.toml")),
         under: None,
+        real_plant: None,
     },
     Lesson {
         title: "What does the network buy over LQR?",
@@ -299,6 +310,31 @@ pub const LESSONS: [Lesson; 9] = [
         map_kind: MapKind::Energy,
         plant: None,
         under: Some(ACROBOT),
+        real_plant: None,
+    },
+    Lesson {
+        title: "The model is not the machine",
+        caption: "Every lesson so far ran the controller on the very plant it was designed for, with exact, \
+            continuous state feedback. A rig differs: its masses and lengths are known to a few per cent, \
+            the controller runs at a sample rate on encoder readings, and its velocities are differences of \
+            those readings. Here both pendulums run on a real plant whose parameters are the model's within \
+            ±5 %, through a digital controller at 200 Hz with 4096-count encoders; both laws keep the \
+            nominal model. Neither has integral action: H_d's minimum is where the model's gravity is \
+            balanced, not the real plant's, so the mismatch moves the rest point off x*, for both. The \
+            robustness sweep asks the engineer's question over many draws: at what mismatch does every \
+            run still end within the solved check's tolerance of x*, and what do the runs cost?",
+        look_at: "The closed loop (bottom): the rest points sit off the grey outline of q*. Raise the \
+            mismatch, press New draw, lower the rate to 50 Hz or tick the delay. Diagnostics (right), \
+            Robustness: the share of runs that reach x* against δ and their median cost, neural against \
+            baseline, and the margin read off those points (nidapbc robust bisects it with 200 draws: a \
+            few tenths of a per cent for both, docs/MEASUREMENTS.md). Try a torque limit too.",
+        preset: PENDULUM_J1_ONE,
+        change: DesignChange::NONE,
+        slice: Slice::Q1Q2,
+        map_kind: MapKind::Energy,
+        plant: None,
+        under: None,
+        real_plant: Some(0.05),
     },
 ];
 

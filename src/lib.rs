@@ -32,6 +32,8 @@ pub mod pendulum_panel;
 pub mod plant_draft;
 pub mod plant_editor_panel;
 pub mod presets;
+pub mod real_plant;
+pub mod real_plant_ui;
 pub mod region_contour;
 pub mod share;
 pub mod state;

@@ -104,6 +104,15 @@ mod js {
         nidapbc_explorer::js_api::set_workers(count)
     }
 
+    /// Runs the closed loop on a real plant (a JSON object of `delta`,
+    /// `draw`, `rate_hz`, `encoder_cpr`, `delay`; the keys left out keep
+    /// their values) or on the model's plant (`null`); returns `""` or the
+    /// error.
+    #[wasm_bindgen]
+    pub fn set_real_plant(json: &str) -> String {
+        nidapbc_explorer::js_api::set_real_plant(json)
+    }
+
     /// The names `load_preset` accepts, as a JSON list.
     #[wasm_bindgen]
     pub fn preset_names() -> String {

@@ -60,6 +60,7 @@ fn pendulum_controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
         }
     });
     torque_limit_ui(ui, state);
+    crate::real_plant_ui::real_plant_ui(ui, state);
     let animation = &state.session.animation;
     let t = animation.t_s;
     ui.small(format!(
@@ -93,7 +94,7 @@ fn which_model_text(state: &ExplorerState) -> String {
                 "not passed"
             }
         });
-    match (animation.unchecked, animation.checked_at_step, verdict) {
+    let text = match (animation.unchecked, animation.checked_at_step, verdict) {
         (true, _, _) => format!(
             "neural: the latest model, unchecked (the live check is off) · from x0 = ({start})"
         ),
@@ -106,6 +107,12 @@ fn which_model_text(state: &ExplorerState) -> String {
         (false, None, _) => {
             format!("neural: waits for the first live check of this design · from x0 = ({start})")
         }
+    };
+    if animation.real_plant.is_some() {
+        // The check judged the model on its own plant; what moves is not.
+        format!("{text} · the check is of the model's plant, this runs on the real one")
+    } else {
+        text
     }
 }
 

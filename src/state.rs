@@ -32,6 +32,7 @@ use super::meters::Meters;
 use super::mode::{ActiveMode, Arrangement};
 use super::notices::{Level, Notice};
 use super::presets::{Preset, TrainingSize, UnderPreset};
+use super::real_plant::RealPlantSettings;
 use super::trainer_view::{RunId, TrainerView, ViewChange};
 use super::under::UnderExplorer;
 use nidapbc_core::under::plant::UnderPlant;
@@ -65,6 +66,9 @@ pub struct Settings {
     /// The motors' limit on every torque, N·m (`None`: no limit): it
     /// saturates both controllers in the animation and the map's runs.
     pub torque_limit: Option<f64>,
+    /// The real plant the closed loop runs on (`None`: the model's plant);
+    /// the robustness sweep is of its loop.
+    pub real_plant: Option<RealPlantSettings>,
 }
 
 impl Default for Settings {
@@ -92,6 +96,7 @@ impl Settings {
             initial_state,
             workers: 0,
             torque_limit: None,
+            real_plant: None,
         }
     }
 
@@ -223,6 +228,7 @@ impl ExplorerState {
         };
         state.rebuild_trainer(None);
         state.set_torque_limit(state.settings.torque_limit);
+        state.set_real_plant(state.settings.real_plant.clone());
         state
     }
 
@@ -240,6 +246,7 @@ impl ExplorerState {
         self.session.started.get_or_insert_with(Instant::now);
         self.rebuild_trainer(warm);
         self.set_torque_limit(self.settings.torque_limit);
+        self.set_real_plant(self.settings.real_plant.clone());
         self
     }
 
@@ -309,6 +316,7 @@ impl ExplorerState {
         self.send(Command::SetLiveCheck(self.session.analysis.metrics_enabled));
         self.send(Command::SetTorqueLimit(self.settings.torque_limit));
         self.send(Command::SetBasin(self.settings.map_kind == MapKind::Basin));
+        self.send_robustness();
         self.send_worker_count();
     }
 
@@ -665,6 +673,24 @@ impl ExplorerState {
         self.settings.torque_limit = limit;
         self.session.animation.torque_limit = limit;
         self.send(Command::SetTorqueLimit(limit));
+        self.send_robustness();
+    }
+
+    /// Runs the closed loop on a real plant (`Some`) or on the model's
+    /// plant; the robustness sweep follows the loop's settings.
+    pub fn set_real_plant(&mut self, settings: Option<RealPlantSettings>) {
+        self.settings.real_plant = settings.clone();
+        self.session.animation.set_real_plant(settings);
+        self.send_robustness();
+    }
+
+    fn send_robustness(&mut self) {
+        let request = self
+            .settings
+            .real_plant
+            .as_ref()
+            .map(|real| real.robustness_request(self.settings.torque_limit));
+        self.send(Command::SetRobustness(request));
     }
 
     /// Animation speed relative to real time.
@@ -715,6 +741,7 @@ impl ExplorerState {
         self.send(Command::SetSlice(self.settings.slice));
         self.send(Command::SetBasin(self.settings.map_kind == MapKind::Basin));
         self.set_torque_limit(self.settings.torque_limit);
+        self.set_real_plant(self.settings.real_plant.clone());
     }
 
     /// Queues a file for import; the next frame imports it.
@@ -1099,6 +1126,10 @@ impl ExplorerState {
         }
         self.set_slice(lesson.slice);
         self.set_map_kind(lesson.map_kind);
+        self.set_real_plant(lesson.real_plant.map(|delta| RealPlantSettings {
+            delta,
+            ..RealPlantSettings::default()
+        }));
         self.set_live_check(true);
         self.set_running(true);
         if let Some(preset) = &lesson.under {

@@ -61,6 +61,8 @@ pub fn status_json(state: &ExplorerState) -> String {
         })
     });
     let value = serde_json::json!({
+        "real_plant": real_plant_json(state),
+        "robustness": robustness_json(state),
         "steps": trainer.map_or(0, TrainerView::steps),
         "adam_steps": trainer.map_or(0, TrainerView::adam_steps),
         "lbfgs_iterations": trainer.map_or(0, TrainerView::lbfgs_iterations),
@@ -114,4 +116,58 @@ fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
     (0..m.nrows())
         .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
         .collect()
+}
+
+/// The real plant the closed loop runs on (`null`: the model's plant).
+fn real_plant_json(state: &ExplorerState) -> serde_json::Value {
+    let Some(real) = &state.settings.real_plant else {
+        return serde_json::Value::Null;
+    };
+    let factors = match state.session.animation.real_loop() {
+        Some(Ok(real)) => serde_json::json!(real.factors),
+        Some(Err(reason)) => serde_json::json!({ "error": reason }),
+        None => serde_json::Value::Null,
+    };
+    serde_json::json!({
+        "delta": real.delta,
+        "draw": real.draw,
+        "rate_hz": real.digital.rate_hz,
+        "encoder_cpr": real.digital.encoder_cpr,
+        "delay": real.digital.delay,
+        "factors": factors,
+    })
+}
+
+/// The latest robustness sweep of the real plant's loop: per δ the share
+/// of runs reaching x* and the median cost, neural and baseline, and the
+/// margins read off the sweep.
+fn robustness_json(state: &ExplorerState) -> serde_json::Value {
+    let Some(live) = &state.session.analysis.robustness else {
+        return serde_json::Value::Null;
+    };
+    let report = match &live.report {
+        Ok(report) => report,
+        Err(reason) => return serde_json::json!({ "at_step": live.at_step, "error": reason }),
+    };
+    let points: Vec<serde_json::Value> = report
+        .evaluations
+        .iter()
+        .map(|e| {
+            serde_json::json!({
+                "delta": e.delta,
+                "neural_success": e.neural.success_fraction(),
+                "baseline_success": e.baseline.success_fraction(),
+                "neural_cost_median": e.neural.cost_median,
+                "baseline_cost_median": e.baseline.cost_median,
+                "draws": e.neural.draws,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "at_step": live.at_step,
+        "took_s": live.took_s,
+        "neural_margin": report.neural_margin,
+        "baseline_margin": report.baseline_margin,
+        "points": points,
+    })
 }

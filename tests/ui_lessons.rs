@@ -178,15 +178,53 @@ fn the_lessons_walk_through_with_next_and_back() {
     assert_lesson_shown(&harness, 9);
     assert_acrobot_trains(&mut harness);
 
-    // The last lesson has no next; Back goes to lesson 8 again, in the
-    // paper's mode.
+    // 10: the pendulum on a real plant, back in the paper's mode.
     click(&mut harness, "Next");
-    assert_lesson_shown(&harness, 9);
-    assert_eq!(under_title(&harness).as_deref(), Some("Acrobot"), "still");
-    click(&mut harness, "Back");
-    assert_lesson_shown(&harness, 8);
-    assert_eq!(under_title(&harness), None, "the underactuated mode closed");
-    assert!(settings(&harness).running, "the paper's plant trains again");
+    assert_lesson_shown(&harness, 10);
+    assert_lesson_ten_runs_on_a_real_plant(&mut harness);
+
+    assert_the_last_lessons_walk_back(&mut harness);
+}
+
+/// The last lesson has no next; Back goes to lesson 9 again (the
+/// acrobot), and to 8, in the paper's mode and on the model's plant.
+fn assert_the_last_lessons_walk_back(harness: &mut Harness<'_, ExplorerApp>) {
+    click(harness, "Next");
+    assert_lesson_shown(harness, 10);
+    click(harness, "Back");
+    assert_lesson_shown(harness, 9);
+    assert_eq!(under_title(harness).as_deref(), Some("Acrobot"), "again");
+    click(harness, "Back");
+    assert_lesson_shown(harness, 8);
+    assert_eq!(under_title(harness), None, "the underactuated mode closed");
+    assert!(settings(harness).real_plant.is_none(), "the model's plant");
+    assert!(settings(harness).running, "the paper's plant trains again");
+}
+
+/// Lesson 10: the pendulum `J1 = 1` trains in the paper's mode, and the
+/// closed loop runs on a real plant of ±5 %, said under the panel.
+fn assert_lesson_ten_runs_on_a_real_plant(harness: &mut Harness<'_, ExplorerApp>) {
+    assert_eq!(under_title(harness), None, "the underactuated mode closed");
+    assert_eq!(settings(harness).system.dof(), 1, "the pendulum");
+    assert_j1_diagonal(harness, &[1.0]);
+    assert_eq!(
+        settings(harness).real_plant.as_ref().map(|r| r.delta),
+        Some(0.05),
+        "the lesson's mismatch"
+    );
+    harness.run_steps(3);
+    let real = harness.state().state.session.animation.real_loop().cloned();
+    assert!(
+        matches!(real, Some(Ok(_))),
+        "the animation's real plant: {real:?}"
+    );
+    assert!(
+        harness
+            .query_by_label_contains("the controllers keep the model")
+            .is_some(),
+        "the panel says which plant moves"
+    );
+    assert_training_reduces_the_loss(harness, "lesson 10");
 }
 
 /// The underactuated plant open, by its title (`None`: the paper's mode).

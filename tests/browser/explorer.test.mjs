@@ -346,6 +346,59 @@ try {
       reach.region.neural.volume_fraction > 0,
     `${reachS.toFixed(1)} s: ${JSON.stringify({ basin: reach.basin, region: reach.region })}`,
   );
+  // Lesson 10 (a link): the closed loop on a real plant, and the
+  // robustness sweep of its loop, computed in the worker once the live
+  // check passes, while training goes on. The page's main-thread CPU per
+  // frame with the real plant on, then off (set_real_plant).
+  const tReal = Date.now();
+  await page.goto('about:blank');
+  await page.goto(`${url}#lesson=10`, { waitUntil: 'load' });
+  await waitForApp(page, START_TIMEOUT_MS);
+  let real = null;
+  try {
+    await page.waitForFunction(
+      () => JSON.parse(window.wasmBindings.status()).robustness !== null,
+      null,
+      { timeout: 300_000, polling: 500 },
+    );
+  } catch {
+    // Reported below with what the status says.
+  }
+  real = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+  const realS = (Date.now() - tReal) / 1000;
+  check(
+    'lesson 10 runs on a real plant and its robustness sweep arrives (the phase says whether training still went on)',
+    real.real_plant !== null &&
+      real.real_plant.delta === 0.05 &&
+      Array.isArray(real.real_plant.factors) &&
+      real.real_plant.factors.length === 3 &&
+      real.robustness !== null &&
+      !real.robustness.error &&
+      real.robustness.points.length === 6 &&
+      real.robustness.points[0].delta === 0 &&
+      real.robustness.neural_margin !== null,
+    `${realS.toFixed(1)} s: ${JSON.stringify({ real_plant: real.real_plant, robustness: real.robustness, phase: real.phase })}`,
+  );
+  const cpuOver = async (ms) => {
+    const values = [];
+    const end = Date.now() + ms;
+    while (Date.now() < end) {
+      await page.waitForTimeout(250);
+      values.push(JSON.parse(await page.evaluate(() => window.wasmBindings.status())).main_thread_cpu_ms);
+    }
+    values.sort((a, b) => a - b);
+    return Number(values[Math.floor(values.length / 2)].toFixed(2));
+  };
+  const realOnCpu = await cpuOver(6000);
+  const refusedReal = await page.evaluate(() => window.wasmBindings.set_real_plant('{"mass": 2}'));
+  const offReal = await page.evaluate(() => window.wasmBindings.set_real_plant('null'));
+  const realOffCpu = await cpuOver(6000);
+  const afterOff = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+  check(
+    'set_real_plant refuses an unknown key and switches the real plant off',
+    refusedReal.includes("'mass'") && offReal === '' && afterOff.real_plant === null,
+    `refused: ${refusedReal}; main-thread CPU per frame (median) ${realOnCpu} ms with the real plant, ${realOffCpu} ms without`,
+  );
   // A plant typed into the plant editor (lesson 8's pendulum on a torsion
   // spring, from the pendulum's fields): a typo is shown with its column,
   // the fixed plant is used and trains in the worker to a passing check.
@@ -507,6 +560,8 @@ try {
     fps_paused: Number(idle.fps.toFixed(1)),
     typed_plant_to_pass_s: typedPlantS,
     lesson_7_basin_and_region_s: Number(reachS.toFixed(1)),
+    lesson_10_robustness_s: Number(realS.toFixed(1)),
+    real_plant_main_thread_cpu_ms: { on: realOnCpu, off: realOffCpu },
     inertia_wheel_pass_s_from_link: Number(wheelS.toFixed(1)),
     inertia_wheel_seconds_to_pass: wheel?.under?.seconds_to_pass ?? null,
     inertia_wheel_main_thread_cpu_ms: wheelCpu,

@@ -7,28 +7,13 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
+use common::{nidapbc, path_str, text};
 use nidapbc_core::plant::System;
 use nidapbc_core::under::design::UnderDesign;
 use nidapbc_core::under::plant::UnderPlant;
 use nidapbc_core::under::train::{UnderTrainConfig, UnderTrainer};
 use nidapbc_core::weights;
-
-fn nidapbc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_nidapbc"))
-        .args(args)
-        .output()
-        .expect("run nidapbc")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
-
-fn path_str(path: &Path) -> &str {
-    path.to_str().expect("utf-8 path")
-}
 
 /// The double pendulum after 200 Adam steps on 64 points: a controller of
 /// some kind, not a solved one.

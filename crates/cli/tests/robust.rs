@@ -5,25 +5,10 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
+use common::{nidapbc, path_str, text};
 use nidapbc_core::plant::System;
 use nidapbc_core::weights;
-
-fn nidapbc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_nidapbc"))
-        .args(args)
-        .output()
-        .expect("run nidapbc")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
-
-fn path_str(path: &Path) -> &str {
-    path.to_str().expect("a UTF-8 path")
-}
 
 fn pendulum_file(dir: &Path) -> PathBuf {
     let model = common::core_common::trained_steps(System::pendulum(), 128, 40);

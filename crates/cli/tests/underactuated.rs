@@ -2,8 +2,8 @@
 //! pass, check (with the region estimate), figures, simulate, and the flags
 //! that do not apply refused by name.
 
+use common::{nidapbc, text};
 use std::path::PathBuf;
-use std::process::{Command, Output};
 
 mod common;
 
@@ -11,17 +11,6 @@ fn temp_dir() -> PathBuf {
     let dir = std::env::temp_dir().join(format!("nidapbc-under-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     dir
-}
-
-fn nidapbc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_nidapbc"))
-        .args(args)
-        .output()
-        .expect("run nidapbc")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
 }
 
 #[test]

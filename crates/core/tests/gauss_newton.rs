@@ -6,7 +6,6 @@
 mod common;
 
 use nidapbc_core::design::{Design, ResidualPoints};
-use nidapbc_core::nn::networks::{NetworkConfig, Networks};
 use nidapbc_core::plant::System;
 use nidapbc_core::train::collocation::sample_domain;
 use nidapbc_core::train::gauss_newton::{
@@ -22,15 +21,7 @@ fn small_loss(system: System, points: ResidualPoints) -> (Loss, Vec<f64>) {
     design.comp_points = points;
     design.lyap_points = points;
     design.lambda = 1.3;
-    let config = NetworkConfig {
-        hidden: vec![9, 8, 7],
-        scale_inputs: true,
-        h_a_output_scale: 2.0,
-    };
-    let nets = Networks::new(system.dof(), &config, &design);
-    let mut theta = nets.init(11);
-    let n_h = nets.h_a.param_count();
-    theta[n_h - 1] += 20.0;
+    let (nets, theta) = common::small_networks_positive(system.dof(), &design);
     let x = sample_domain(&design, 10, 3);
     let mut loss = Loss::new(system, design, nets, x);
     loss.term_weights = TermWeights {

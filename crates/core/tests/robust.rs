@@ -16,7 +16,7 @@ use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::{MechanicalSystem, Pendulum, System};
 use nidapbc_core::plant_file::shipped;
 use nidapbc_core::robust::config::{CoordinateKind, Mismatch, RobustConfig, RobustError};
-use nidapbc_core::robust::digital::{run_digital, LoopSetup};
+use nidapbc_core::robust::digital::{run_digital, LiveLoop, LoopSetup};
 use nidapbc_core::robust::monte_carlo::{quantile, Study};
 use nidapbc_core::robust::real_plant::{holding_input, NominalPlant};
 use nidapbc_core::sim::SimConfig;
@@ -37,18 +37,9 @@ fn small_config(samples: usize, delta: f64) -> RobustConfig {
 fn setup_for(model: &TrainedModel, config: &RobustConfig) -> LoopSetup {
     let nominal = NominalPlant::Full(&model.system);
     LoopSetup {
-        digital: config.digital.clone(),
-        kinds: nominal.coordinate_kinds(),
-        torque_limit: config.mismatch.torque_limit,
-        t_end_s: config.t_end_s,
-        max_dt_s: config.max_dt_s,
-        tolerance: config.tolerance,
-        rho: config.rho,
-        u_star: holding_input(nominal.plant(), &model.design.q_star)
-            .as_slice()
-            .to_vec(),
         record: true,
         stop_early: false,
+        ..LoopSetup::of(nominal, config, &model.design.q_star)
     }
 }
 
@@ -526,4 +517,102 @@ fn quantiles_are_nearest_rank() {
         "a blow-up is the worst"
     );
     assert!(quantile(&mut [], 0.5).is_nan(), "nothing");
+}
+
+/// The explorer's closed loop on a real plant, stepped in frames of a
+/// sixtieth of a second, is the recorded digital run: the same state at
+/// every sample reached and the same held input (encoders, a delay, a
+/// torque limit, a perturbed plant, both controllers).
+#[test]
+fn a_live_loop_stepped_in_frames_is_the_recorded_digital_run() {
+    let model = pendulum_model();
+    let mut config = small_config(1, 0.2);
+    config.digital.delay = true;
+    config.mismatch.torque_limit = Some(8.0);
+    let setup = setup_for(&model, &config);
+    let study = Study::new(&model, NominalPlant::Full(&model.system), config).expect("valid");
+    let real = study.real_plant(0, 0.2).expect("a draw");
+    let x0 = model.initial_states()[1].clone();
+    for controller in [Controller::Neural, Controller::Baseline] {
+        let recorded = run_digital(
+            &model,
+            controller,
+            real.plant(),
+            std::slice::from_ref(&x0),
+            &setup,
+        );
+        let trajectory = recorded[0].trajectory.as_ref().expect("recorded");
+        let mut live = LiveLoop::new(&x0, 1);
+        let mut law = model.law(controller);
+        let mut frames = 0;
+        while live.t_s(&setup) < 3.0 {
+            live.advance(
+                1.0 / 60.0,
+                model.system.plant(),
+                real.plant(),
+                &setup,
+                |x| law.controls(x).remove(0),
+            );
+            frames += 1;
+            let k = (live.t_s(&setup) / setup.period_s()).round() as usize;
+            assert_eq!(
+                live.state(),
+                trajectory.x[k].as_slice(),
+                "{controller:?}: frame {frames}, sample {k}"
+            );
+            assert_eq!(
+                live.input(),
+                trajectory.u[k - 1].as_slice(),
+                "{controller:?}: input at {k}"
+            );
+        }
+        assert!(!live.blew_up(), "{controller:?}: the loop runs");
+        assert!(frames >= 180, "{controller:?}: {frames} frames for 3 s");
+    }
+}
+
+/// The sweep in pieces (the explorer's) is the study's sweep: the same
+/// summaries at every δ; its margin is read off the grid, consistent with
+/// the summaries.
+#[test]
+fn the_sweep_in_pieces_is_the_studys_sweep() {
+    use nidapbc_core::job::{run_to_end, Job};
+    use nidapbc_core::robust::sweep::SweepJob;
+    let model = pendulum_model();
+    let mut config = small_config(3, 0.0);
+    config.sweep = vec![0.0, 0.01, 0.3];
+    config.margin = false;
+    let study = Study::new(&model, NominalPlant::Full(&model.system), config.clone())
+        .expect("valid")
+        .run()
+        .expect("a report");
+    let any = AnyModel::Full(Box::new(model));
+    let mut job = SweepJob::new(any.clone(), config.clone()).expect("a job");
+    let mut pieces = 0;
+    while !job.advance(usize::MAX) {
+        pieces += 1;
+        assert!(job.progress() < 1.0, "unfinished at piece {pieces}");
+    }
+    // δ = 0: one draw per controller; the others every draw.
+    assert_eq!(pieces + 1, 2 * (1 + 3 + 3), "one draw's runs per piece");
+    let report = job.finish();
+    assert_eq!(report.evaluations, study.sweep);
+    let margin = report.neural_margin.clone().expect("a margin");
+    let first_failure = study
+        .sweep
+        .iter()
+        .find(|e| e.neural.draws_succeeded < e.neural.draws)
+        .map(|e| e.delta);
+    assert_eq!(margin.failed_at, first_failure);
+    // Run to its end in one go: the same.
+    assert_eq!(
+        run_to_end(SweepJob::new(any.clone(), config.clone()).expect("a job")),
+        report
+    );
+    // A bad configuration is refused before any run.
+    config.digital.rate_hz = 0.0;
+    assert!(
+        SweepJob::new(any, config).is_err(),
+        "a zero rate is refused"
+    );
 }

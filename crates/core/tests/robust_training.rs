@@ -7,7 +7,7 @@
 mod common;
 
 use nidapbc_core::design::{Design, ValidDesign};
-use nidapbc_core::nn::networks::{NetworkConfig, Networks};
+use nidapbc_core::nn::networks::Networks;
 use nidapbc_core::plant::System;
 use nidapbc_core::robust::config::RobustError;
 use nidapbc_core::robust::real_plant::training_variants;
@@ -33,15 +33,7 @@ fn robust(variants: usize) -> RobustTraining {
 /// equilibrium term is then the nominal plant's at `x*` alone).
 fn setup(system: &System) -> (Design, Networks, Vec<f64>, Vec<f64>) {
     let design = Design::default_for(system);
-    let config = NetworkConfig {
-        hidden: vec![9, 8, 7],
-        scale_inputs: true,
-        h_a_output_scale: 2.0,
-    };
-    let nets = Networks::new(system.dof(), &config, &design);
-    let mut theta = nets.init(11);
-    let n_h = nets.h_a.param_count();
-    theta[n_h - 1] += 20.0;
+    let (nets, theta) = common::small_networks_positive(system.dof(), &design);
     let x = sample_domain(&design, POINTS, 3);
     (design, nets, theta, x)
 }

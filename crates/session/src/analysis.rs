@@ -16,6 +16,7 @@ use nidapbc_core::model::{baseline_energy, TrainedModel};
 use nidapbc_core::region::{RegionConfig, RegionEstimate, RegionJob, RegionReport};
 use nidapbc_core::sim::{SimConfig, Simulation};
 
+use crate::robustness::Robustness;
 use crate::slice::Slice;
 
 /// Grid points per axis of the landscape maps.
@@ -191,6 +192,12 @@ pub struct Analysis {
     region_started: Option<Instant>,
     /// Region estimates finished so far.
     pub regions_finished: u64,
+    /// The view on screen (the map, its basins, the region estimate drawn
+    /// on it) before the live check: set once the check has passed and
+    /// training only polishes.
+    pub view_first: bool,
+    /// The robustness sweep on the real plant's loop, when asked for.
+    pub robustness: Robustness,
 }
 
 impl Default for Analysis {
@@ -210,6 +217,8 @@ impl Default for Analysis {
             region_job: None,
             region_started: None,
             regions_finished: 0,
+            view_first: false,
+            robustness: Robustness::default(),
         }
     }
 }
@@ -229,6 +238,7 @@ impl Analysis {
         self.map_started = None;
         self.region_job = None;
         self.region = None;
+        self.robustness.invalidate();
     }
 
     /// Forces the map to be recomputed soon (a new slice was chosen, a
@@ -249,6 +259,10 @@ impl Analysis {
         budget: Duration,
     ) {
         let start = Instant::now();
+        // The robustness sweep takes a quarter first, and what the others
+        // leave at the end (once the live check has passed).
+        let solved = self.metrics.as_ref().is_some_and(|m| m.report.passed);
+        self.robustness.advance(&model, step, budget / 4, solved);
         let due = self
             .map_started
             .is_none_or(|t| t.elapsed().as_secs_f64() >= MAP_REFRESH_S);
@@ -264,44 +278,27 @@ impl Analysis {
             ));
             self.map_started = Some(Instant::now());
         }
-        if self.metrics_enabled && self.metrics_job.is_none() && self.region_job.is_none() {
-            let stale = self.metrics.as_ref().is_none_or(|m| m.at_step != step);
-            if stale {
-                let model = model();
-                let config = CheckConfig::default_for(model.dof());
-                self.metrics_job = Some(RunningCheck {
-                    job: CheckJob::new(model, config),
-                    at_step: step,
-                    started: Instant::now(),
-                });
-            }
-        }
         // The region estimate follows a live check (it runs with it), at
         // most every REGION_REFRESH_S while the model changes: it costs
-        // several checks (a grid finer than the check's).
-        let region_due = self.region.as_ref().is_none_or(|r| {
-            r.torque_limit != self.torque_limit
-                || self
-                    .region_started
-                    .is_none_or(|t| t.elapsed().as_secs_f64() >= REGION_REFRESH_S)
-        });
-        if self.metrics_enabled
-            && self.metrics_job.is_none()
-            && self.region_job.is_none()
-            && !self.region_current(step)
-            && region_due
-            && nidapbc_core::region::affordable(2 * model().dof()).is_ok()
-        {
-            self.region_started = Some(Instant::now());
-            self.region_job = Some(RunningRegion::new(&model(), step, self.torque_limit));
+        // several checks (a grid finer than the check's). When the view
+        // comes first, it starts before the next check: a solved model
+        // polished on would otherwise start a check at every new step and
+        // never leave the region its turn.
+        if self.view_first {
+            self.start_region(&model, step);
         }
-        // Half the time each, measured in time rather than pieces (a map
-        // piece costs several check pieces); what one leaves, the other
-        // gets.
-        let map_until = if self.metrics_job.is_some() || self.region_job.is_some() {
-            budget / 2
-        } else {
-            budget
+        self.start_check(&model, step);
+        self.start_region(&model, step);
+        // Half the time each (three quarters to the map when the view
+        // comes first), measured in time rather than pieces (a map piece
+        // costs several check pieces); what one leaves, the other gets.
+        let map_until = match (
+            self.metrics_job.is_some() || self.region_job.is_some(),
+            self.view_first,
+        ) {
+            (false, _) => budget,
+            (true, false) => budget / 2,
+            (true, true) => budget * 3 / 4,
         };
         self.advance_map_until(start, map_until);
         while start.elapsed() < budget {
@@ -329,6 +326,51 @@ impl Analysis {
         }
         // A finished check leaves time the map can use.
         self.advance_map_until(start, budget);
+        let left = budget.saturating_sub(start.elapsed());
+        if !left.is_zero() {
+            let solved = self.metrics.as_ref().is_some_and(|m| m.report.passed);
+            self.robustness.advance(&model, step, left, solved);
+        }
+    }
+
+    /// Starts a live check of the model at `step` if none (nor a region
+    /// estimate) runs and the last is of an older step.
+    fn start_check(&mut self, model: &impl Fn() -> TrainedModel, step: u64) {
+        if !self.metrics_enabled || self.metrics_job.is_some() || self.region_job.is_some() {
+            return;
+        }
+        if self.metrics.as_ref().is_none_or(|m| m.at_step != step) {
+            let model = model();
+            let config = CheckConfig::default_for(model.dof());
+            self.metrics_job = Some(RunningCheck {
+                job: CheckJob::new(model, config),
+                at_step: step,
+                started: Instant::now(),
+            });
+        }
+    }
+
+    /// Starts a region estimate of the model at `step` if no job of the
+    /// check's runs, the last estimate is of another step or torque limit,
+    /// and `REGION_REFRESH_S` has passed since the last start (at once for a
+    /// new torque limit).
+    fn start_region(&mut self, model: &impl Fn() -> TrainedModel, step: u64) {
+        let region_due = self.region.as_ref().is_none_or(|r| {
+            r.torque_limit != self.torque_limit
+                || self
+                    .region_started
+                    .is_none_or(|t| t.elapsed().as_secs_f64() >= REGION_REFRESH_S)
+        });
+        if self.metrics_enabled
+            && self.metrics_job.is_none()
+            && self.region_job.is_none()
+            && !self.region_current(step)
+            && region_due
+            && nidapbc_core::region::affordable(2 * model().dof()).is_ok()
+        {
+            self.region_started = Some(Instant::now());
+            self.region_job = Some(RunningRegion::new(&model(), step, self.torque_limit));
+        }
     }
 
     /// Advances the map job until `start + until` or until it finishes.
@@ -366,6 +408,9 @@ impl Analysis {
             && self.region_job.is_none()
             && map_current
             && metrics_current
+            && self
+                .robustness
+                .is_idle(step, self.metrics.as_ref().is_some_and(|m| m.report.passed))
     }
 
     /// Progress of the region estimate in [0, 1], if one is running.

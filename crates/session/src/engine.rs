@@ -60,6 +60,7 @@ pub struct Engine {
     sent_map: Option<u64>,
     sent_metrics: Option<u64>,
     sent_region: Option<u64>,
+    sent_robustness: Option<u64>,
     completed: Vec<u64>,
     error: Option<String>,
     /// Commands handled so far.
@@ -112,6 +113,7 @@ impl Engine {
             sent_map: None,
             sent_metrics: None,
             sent_region: None,
+            sent_robustness: None,
             completed: Vec::new(),
             error: None,
             handled: 0,
@@ -209,7 +211,8 @@ impl Engine {
                     self.analysis.refresh_map();
                 }
             }
-            Command::SetQuiet(quiet) => self.quiet = quiet,
+            Command::SetRobustness(request) => self.analysis.robustness.set(request),
+            Command::SetQuiet(quiet) => self.set_quiet(quiet),
             // The trainer worker starts its helpers itself (worker.rs).
             Command::SetWorkers { .. } => {}
         }
@@ -256,16 +259,25 @@ impl Engine {
         }
     }
 
+    /// Solved, or not: a solved model's training only polishes, so it
+    /// takes a quarter slice now and then, and the analyses of the view
+    /// on screen come first.
+    fn set_quiet(&mut self, quiet: bool) {
+        self.quiet = quiet;
+        self.analysis.view_first = quiet;
+    }
+
     /// The model's design or configuration changed: old analyses go, and
     /// training is at full pace again (a new solve).
     fn model_changed(&mut self) {
         self.revision += 1;
-        self.quiet = false;
+        self.set_quiet(false);
         self.dispatch = None;
         self.analysis.invalidate();
         self.sent_map = None;
         self.sent_metrics = None;
         self.sent_region = None;
+        self.sent_robustness = None;
     }
 
     /// Whether the trainer trains (running, or steps requested).
@@ -498,40 +510,44 @@ impl Engine {
             return Outcome::Idle;
         }
         let start = web_time::Instant::now();
-        let training = self.is_training();
-        // While training, the analyses get a slice at most every
-        // `ANALYSIS_EVERY`: not one per slice, which would delay every
-        // answer of the helpers (a step may be a few milliseconds).
-        let analysis_due = !training
-            || self
-                .last_analysis
-                .is_none_or(|t| t.elapsed() >= EnginePace::ANALYSIS_EVERY);
-        let analysis = if !analysis_due {
-            Duration::ZERO
-        } else if training {
-            EnginePace::ANALYSIS
-        } else {
-            EnginePace::ANALYSIS_IDLE
-        };
-        if analysis_due {
-            self.last_analysis = Some(start);
-        }
-        let train = match (training, self.quiet) {
-            (false, _) => Duration::ZERO,
-            (true, false) => EnginePace::TRAIN,
-            (true, true) => EnginePace::TRAIN / 4,
-        };
+        let (train, analysis) = self.slice_budgets(start);
         let (steps, waiting) = self.work_outcome(train, analysis);
         if waiting {
             Outcome::Waiting
-        } else if self.quiet && !analysis_due {
-            // Quiet: a pause between training slices.
-            Outcome::Idle
         } else if steps > 0 || start.elapsed() >= Duration::from_millis(1) {
             Outcome::Busy
         } else {
-            // An analysis waiting for its refresh time does nothing.
+            // An analysis waiting for its refresh time does nothing, nor
+            // does a quiet trainer between its slices: a pause.
             Outcome::Idle
+        }
+    }
+
+    /// This slice's (training, analysis) budgets. Training at full pace:
+    /// [`EnginePace::TRAIN`], and the analyses [`EnginePace::ANALYSIS`] at
+    /// most every [`EnginePace::ANALYSIS_EVERY`] (not one per slice, which
+    /// would delay every answer of the helpers: a step may be a few
+    /// milliseconds). Quiet (solved, polishing): the analyses get every
+    /// slice and training a quarter slice every `ANALYSIS_EVERY`, so that the
+    /// map, its basins and the region estimate of a solved model arrive at
+    /// the pace of an idle engine.
+    fn slice_budgets(&mut self, start: web_time::Instant) -> (Duration, Duration) {
+        if !self.is_training() {
+            return (Duration::ZERO, EnginePace::ANALYSIS_IDLE);
+        }
+        let due = self
+            .last_analysis
+            .is_none_or(|t| t.elapsed() >= EnginePace::ANALYSIS_EVERY);
+        if due {
+            self.last_analysis = Some(start);
+        }
+        // Steps asked for (`train_steps`) run at full pace, solved or not.
+        let polishing = self.quiet && self.steps_request.is_none();
+        match (polishing, due) {
+            (false, false) => (EnginePace::TRAIN, Duration::ZERO),
+            (false, true) => (EnginePace::TRAIN, EnginePace::ANALYSIS),
+            (true, false) => (Duration::ZERO, EnginePace::ANALYSIS_IDLE),
+            (true, true) => (EnginePace::TRAIN / 4, EnginePace::ANALYSIS_IDLE),
         }
     }
 
@@ -582,6 +598,17 @@ impl Engine {
         if region.is_some() {
             self.sent_region = Some(regions_finished);
         }
+        let robustness_finished = self.analysis.robustness.finished;
+        let robustness = self
+            .analysis
+            .robustness
+            .latest
+            .as_ref()
+            .filter(|_| self.sent_robustness != Some(robustness_finished))
+            .cloned();
+        if robustness.is_some() {
+            self.sent_robustness = Some(robustness_finished);
+        }
         Snapshot {
             generation: self.generation,
             revision: self.revision,
@@ -610,6 +637,8 @@ impl Engine {
             metrics_progress: self.analysis.metrics_progress(),
             region,
             region_progress: self.analysis.region_progress(),
+            robustness,
+            robustness_progress: self.analysis.robustness.progress(),
             completed: std::mem::take(&mut self.completed),
             error: self.error.take(),
             workers: self.workers(),

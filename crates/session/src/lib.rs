@@ -10,6 +10,7 @@ pub mod analysis;
 pub mod engine;
 pub mod helper;
 pub mod protocol;
+pub mod robustness;
 pub mod slice;
 pub mod stepped;
 #[cfg(not(target_arch = "wasm32"))]

@@ -20,6 +20,7 @@ use nidapbc_core::train::loss::{LossTerms, TermWeights};
 use nidapbc_core::train::parts::{LossSetup, PartResult, Work};
 
 use crate::analysis::{LandscapeMap, LiveCheck, LiveRegion};
+use crate::robustness::{LiveRobustness, RobustnessRequest};
 use crate::slice::Slice;
 
 /// What the UI asks of the engine.
@@ -55,6 +56,9 @@ pub enum Command {
     /// Whether the maps include the basins of attraction (the basin view
     /// is shown).
     SetBasin(bool),
+    /// The robustness sweep of the current model on the real plant's
+    /// loop (`None`: none is computed).
+    SetRobustness(Option<RobustnessRequest>),
     /// Trains at a quarter of the pace (`true`: the live check has passed,
     /// the rest is polish) or at full pace; a new design or run goes back
     /// to full pace by itself.
@@ -184,6 +188,10 @@ pub struct Snapshot {
     /// Progress of the running region estimate in [0, 1].
     #[serde(default)]
     pub region_progress: Option<f64>,
+    /// A robustness sweep finished since the last snapshot.
+    pub robustness: Option<LiveRobustness>,
+    /// Progress of the running robustness sweep in [0, 1].
+    pub robustness_progress: Option<f64>,
     /// [`Command::TrainSteps`] requests finished.
     pub completed: Vec<u64>,
     /// A command the engine could not carry out, in words.

@@ -343,3 +343,87 @@ fn robust_settings_and_plant_copies_cross_the_wire() {
         Ok(helper)
     );
 }
+
+/// Once solved, the view comes first: after a live check, a new step
+/// starts the region estimate before the next check (a model polished on
+/// would otherwise start a check at every step and starve the region);
+/// before, the check comes first.
+#[test]
+fn a_solved_model_leaves_the_region_estimate_its_turn() {
+    use nidapbc_session::analysis::Analysis;
+    use nidapbc_session::slice::Slice;
+    let model = direct(24);
+    for view_first in [false, true] {
+        let mut analysis = Analysis::default();
+        analysis.view_first = view_first;
+        let start = Instant::now();
+        // The check and the region estimate of step 1, then the check of
+        // step 2 (its region not due yet).
+        while analysis.metrics.as_ref().is_none_or(|m| m.at_step != 1) || analysis.region.is_none()
+        {
+            analysis.advance(|| model.clone(), 1, Slice::Q1Q2, Duration::from_millis(50));
+            assert!(start.elapsed() < Duration::from_secs(120), "no check");
+        }
+        // A new step, with the region's refresh time past.
+        std::thread::sleep(Duration::from_secs_f64(3.1));
+        analysis.advance(|| model.clone(), 2, Slice::Q1Q2, Duration::from_micros(1));
+        assert_eq!(
+            (
+                analysis.region_progress().is_some(),
+                analysis.metrics_progress().is_some()
+            ),
+            (view_first, !view_first),
+            "view first {view_first}: (region, check) running"
+        );
+    }
+}
+
+/// The robustness sweep waits for a solved model, then runs in pieces
+/// within its share and gives the core's sweep; a new request drops it.
+#[test]
+fn the_robustness_sweep_runs_in_pieces_once_solved() {
+    use nidapbc_core::family::AnyModel;
+    use nidapbc_core::job::run_to_end;
+    use nidapbc_core::robust::config::Digital;
+    use nidapbc_core::robust::sweep::SweepJob;
+    use nidapbc_session::robustness::{Robustness, RobustnessRequest, ROBUSTNESS_SWEEP};
+    let model = direct(24);
+    let request = RobustnessRequest {
+        digital: Digital::default(),
+        torque_limit: Some(20.0),
+        draws: 2,
+        seed: 3,
+    };
+    let mut robustness = Robustness::default();
+    robustness.set(Some(request.clone()));
+    // Not solved: nothing starts, and nothing is left to do.
+    robustness.advance(&|| model.clone(), 24, Duration::from_millis(5), false);
+    assert!(robustness.progress().is_none() && robustness.latest.is_none());
+    assert!(robustness.is_idle(24, false), "an unsolved model waits");
+    let start = Instant::now();
+    let mut calls = 0;
+    while robustness.latest.is_none() {
+        robustness.advance(&|| model.clone(), 24, Duration::from_millis(5), true);
+        calls += 1;
+        assert!(start.elapsed() < Duration::from_secs(120), "no sweep");
+    }
+    assert!(calls > 1, "in pieces: {calls} calls");
+    let live = robustness.latest.clone().expect("a sweep");
+    assert_eq!((live.at_step, &live.request), (24, &request));
+    let any = AnyModel::Full(Box::new(model));
+    let config = request.config_for(&any);
+    assert_eq!(
+        (config.sweep.as_slice(), config.samples),
+        (&ROBUSTNESS_SWEEP[..], 2),
+        "the explorer's sweep, the request's draws"
+    );
+    let whole = run_to_end(SweepJob::new(any, config).expect("a job"));
+    assert_eq!(live.report, Ok(whole));
+    assert!(robustness.is_idle(24, true), "done for this step");
+    // Another request drops the result.
+    robustness.set(Some(RobustnessRequest {
+        draws: 3,
+        ..request
+    }));
+    assert!(robustness.latest.is_none() && !robustness.is_idle(24, true));
+}

@@ -7,9 +7,28 @@
 #![allow(dead_code, reason = "each test file uses its own part of this")]
 
 use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 #[path = "../../../core/tests/common/mod.rs"]
 pub mod core_common;
+
+/// Runs the `nidapbc` binary of this build with `args`.
+pub fn nidapbc(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nidapbc"))
+        .args(args)
+        .output()
+        .expect("run nidapbc")
+}
+
+/// A command's output as text.
+pub fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+/// A path as an argument.
+pub fn path_str(path: &Path) -> &str {
+    path.to_str().expect("a UTF-8 path")
+}
 
 /// An empty scratch directory for this test process.
 pub fn scratch_dir(name: &str) -> PathBuf {

@@ -32,7 +32,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::closed_loop::{ClosedLoop, Controller};
 use crate::plant::MechanicalSystem;
-use crate::robust::config::{CoordinateKind, Digital};
+use crate::robust::config::{CoordinateKind, Digital, RobustConfig};
+use crate::robust::real_plant::{holding_input, NominalPlant};
 use crate::sim::{distance, is_blown_up, rk4_step, saturate, Trajectory};
 
 /// Everything a batch of digital runs needs besides the model and the
@@ -64,6 +65,24 @@ pub struct LoopSetup {
 pub const DWELL_FRACTION: f64 = 0.1;
 
 impl LoopSetup {
+    /// The loop of a study with `config` on `nominal` (equilibrium
+    /// coordinates `q_star`): nothing recorded, the early stop as
+    /// configured.
+    pub fn of(nominal: NominalPlant<'_>, config: &RobustConfig, q_star: &[f64]) -> Self {
+        Self {
+            digital: config.digital.clone(),
+            kinds: nominal.coordinate_kinds(),
+            torque_limit: config.mismatch.torque_limit,
+            t_end_s: config.t_end_s,
+            max_dt_s: config.max_dt_s,
+            tolerance: config.tolerance,
+            rho: config.rho,
+            u_star: holding_input(nominal.plant(), q_star).as_slice().to_vec(),
+            record: false,
+            stop_early: config.stop_early,
+        }
+    }
+
     /// The sample period, s.
     pub fn period_s(&self) -> f64 {
         1.0 / self.digital.rate_hz
@@ -193,6 +212,37 @@ fn settled(run: &Run, k: usize, error: f64, setup: &LoopSetup) -> Option<bool> {
     parked.then_some(false)
 }
 
+/// What the controller reads of the real state `x` at a sample: `(q̂, p̂)`
+/// and the quantised `q̂` (the next sample's previous reading). The
+/// velocity is the backward difference of `q̂` with the `previous` reading
+/// over one period; at the first sample (no previous reading) the true
+/// velocity, from the real plant's `M`. `p̂ = M(q̂) q̇̂` by the nominal model.
+fn measure(
+    nominal: &dyn MechanicalSystem,
+    plant: &dyn MechanicalSystem,
+    setup: &LoopSetup,
+    x: &[f64],
+    previous: Option<&[f64]>,
+) -> (Vec<f64>, Vec<f64>) {
+    let n = nominal.dof();
+    let (q, p) = x.split_at(n);
+    let q_read = setup.quantise(q);
+    let velocity: DVector<f64> = match previous {
+        None => plant.mass_matrix(q).try_inverse().map_or_else(
+            || DVector::from_element(n, f64::NAN),
+            |inv| inv * DVector::from_column_slice(p),
+        ),
+        Some(previous) => DVector::from_fn(n, |j, _| (q_read[j] - previous[j]) / setup.period_s()),
+    };
+    let momenta = nominal.mass_matrix(&q_read) * velocity;
+    let state = q_read
+        .iter()
+        .copied()
+        .chain(momenta.iter().copied())
+        .collect();
+    (state, q_read)
+}
+
 /// What the controller of a run measures at one sample.
 struct Reading {
     /// `(q̂, p̂)`.
@@ -293,24 +343,8 @@ impl Run {
             }
             return None;
         }
-        let nominal = model.plant();
-        let n = nominal.dof();
-        let (q, p) = self.x.as_slice().split_at(n);
-        let q_read = setup.quantise(q);
-        let velocity: DVector<f64> = if k == 0 {
-            plant.mass_matrix(q).try_inverse().map_or_else(
-                || DVector::from_element(n, f64::NAN),
-                |inv| inv * DVector::from_column_slice(p),
-            )
-        } else {
-            DVector::from_fn(n, |j, _| (q_read[j] - self.q_read[j]) / period)
-        };
-        let momenta = nominal.mass_matrix(&q_read) * velocity;
-        let state = q_read
-            .iter()
-            .copied()
-            .chain(momenta.iter().copied())
-            .collect();
+        let previous = (k > 0).then_some(self.q_read.as_slice());
+        let (state, q_read) = measure(model.plant(), plant, setup, self.x.as_slice(), previous);
         self.q_read = q_read;
         Some(Reading { state, error })
     }
@@ -420,4 +454,124 @@ pub fn run_digital<M: ClosedLoop>(
         .zip(x0s)
         .map(|(run, x0)| run.outcome(x0, setup))
         .collect()
+}
+
+/// One digital loop stepped in real time, a frame at a time (the
+/// explorer's closed loop on a real plant): the measurements, the hold,
+/// the saturation and the delay of [`run_digital`], with the same RK4
+/// steps between samples, so that after `k` periods its state is the one
+/// `run_digital` records at sample `k`. Time advances in whole periods:
+/// what is left of a frame is carried to the next.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LiveLoop {
+    x: DVector<f64>,
+    /// Samples taken so far (the next is sample `k`).
+    k: usize,
+    /// Time asked for but not yet run (less than a period), s.
+    carried_s: f64,
+    q_read: Vec<f64>,
+    /// The control computed at the last sample (applied at this one when
+    /// delayed).
+    pending: DVector<f64>,
+    /// The input held until the next sample.
+    applied: DVector<f64>,
+    blew_up: bool,
+}
+
+impl LiveLoop {
+    /// A loop at `x0`, before its first sample, for a plant of `inputs`
+    /// inputs.
+    pub fn new(x0: &[f64], inputs: usize) -> Self {
+        Self {
+            x: DVector::from_column_slice(x0),
+            k: 0,
+            carried_s: 0.0,
+            q_read: Vec::new(),
+            pending: DVector::zeros(inputs),
+            applied: DVector::zeros(inputs),
+            blew_up: false,
+        }
+    }
+
+    /// The real plant's state.
+    pub fn state(&self) -> &[f64] {
+        self.x.as_slice()
+    }
+
+    /// The input applied over the current period.
+    pub fn input(&self) -> &[f64] {
+        self.applied.as_slice()
+    }
+
+    /// The time of the state, s (a whole number of periods).
+    pub fn t_s(&self, setup: &LoopSetup) -> f64 {
+        self.k as f64 * setup.period_s()
+    }
+
+    /// Whether the state or an input became non-finite or blew up (the
+    /// loop then stands still).
+    pub fn blew_up(&self) -> bool {
+        self.blew_up
+    }
+
+    /// Adds `dp` to the real plant's momenta (a push).
+    pub fn push(&mut self, dp: &[f64]) {
+        let n = self.x.len() / 2;
+        for (p, d) in self.x.as_mut_slice()[n..].iter_mut().zip(dp) {
+            *p += d;
+        }
+    }
+
+    /// Runs the loop for `dt_s` more (whole periods; the rest is carried):
+    /// at each sample the controller reads the real state through
+    /// `setup`'s encoders and `nominal`'s `M`, `control` computes the law
+    /// of the nominal model at that reading, and the real `plant` runs one
+    /// period under the held (saturated, perhaps delayed) input.
+    pub fn advance(
+        &mut self,
+        dt_s: f64,
+        nominal: &dyn MechanicalSystem,
+        plant: &dyn MechanicalSystem,
+        setup: &LoopSetup,
+        mut control: impl FnMut(&[f64]) -> DVector<f64>,
+    ) {
+        let period = setup.period_s();
+        self.carried_s += dt_s.max(0.0);
+        while self.carried_s >= period && !self.blew_up {
+            self.carried_s -= period;
+            self.sample(nominal, plant, setup, &mut control);
+        }
+    }
+
+    fn sample(
+        &mut self,
+        nominal: &dyn MechanicalSystem,
+        plant: &dyn MechanicalSystem,
+        setup: &LoopSetup,
+        control: &mut impl FnMut(&[f64]) -> DVector<f64>,
+    ) {
+        if is_blown_up(self.x.as_slice()) {
+            self.blew_up = true;
+            return;
+        }
+        let previous = (self.k > 0).then_some(self.q_read.as_slice());
+        let (reading, q_read) = measure(nominal, plant, setup, self.x.as_slice(), previous);
+        self.q_read = q_read;
+        let u = saturate(control(&reading), setup.torque_limit);
+        if u.iter().any(|v| !v.is_finite()) {
+            self.blew_up = true;
+            return;
+        }
+        self.applied = if setup.digital.delay {
+            std::mem::replace(&mut self.pending, u)
+        } else {
+            u
+        };
+        let substeps = setup.substeps();
+        let h = setup.period_s() / substeps as f64;
+        for _ in 0..substeps {
+            self.x = rk4_step(plant, &self.x, &self.applied, h, |_| self.applied.clone());
+        }
+        self.k += 1;
+    }
 }

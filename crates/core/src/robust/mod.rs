@@ -8,9 +8,11 @@
 //!
 //! `config.rs` holds the shared settings and errors (it imports none of
 //! its siblings); `real_plant.rs` the perturbed plant; `digital.rs` the
-//! sampled loop; `monte_carlo.rs` the draws, the summaries, the margin.
+//! sampled loop; `monte_carlo.rs` the draws, the summaries, the margin; `sweep.rs` the sweep
+//! over `δ` in pieces (the explorer's robustness plot).
 
 pub mod config;
 pub mod digital;
 pub mod monte_carlo;
 pub mod real_plant;
+pub mod sweep;

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use crate::closed_loop::{ClosedLoop, Controller};
 use crate::robust::config::{RobustConfig, RobustError, DELTA_MAX};
 use crate::robust::digital::{run_digital, LoopSetup, RunOutcome};
-use crate::robust::real_plant::{draw_directions, holding_input, NominalPlant, RealPlant};
+use crate::robust::real_plant::{draw_directions, NominalPlant, RealPlant};
 
 /// The bisection stops when its bracket is narrower than this fraction of
 /// its upper end…
@@ -54,7 +54,7 @@ impl ControllerSummary {
         self.succeeded as f64 / self.runs.max(1) as f64
     }
 
-    fn from_outcomes(controller: Controller, per_draw: &[Vec<RunOutcome>]) -> Self {
+    pub(crate) fn from_outcomes(controller: Controller, per_draw: &[Vec<RunOutcome>]) -> Self {
         let runs: Vec<&RunOutcome> = per_draw.iter().flatten().collect();
         let mut costs: Vec<f64> = runs.iter().map(|r| r.cost).collect();
         let mut errors: Vec<f64> = runs.iter().map(|r| r.final_error).collect();
@@ -227,20 +227,7 @@ impl<'a, M: ClosedLoop> Study<'a, M> {
         // The nominal draw must be a plant (D_extra's size and sign).
         nominal.perturbed(&fixed, config.mismatch.extra_damping.as_ref())?;
         let n = nominal.plant().dof();
-        let setup = LoopSetup {
-            digital: config.digital.clone(),
-            kinds: nominal.coordinate_kinds(),
-            torque_limit: config.mismatch.torque_limit,
-            t_end_s: config.t_end_s,
-            max_dt_s: config.max_dt_s,
-            tolerance: config.tolerance,
-            rho: config.rho,
-            u_star: holding_input(nominal.plant(), &model.x_star()[..n])
-                .as_slice()
-                .to_vec(),
-            record: false,
-            stop_early: config.stop_early,
-        };
+        let setup = LoopSetup::of(nominal, &config, &model.x_star()[..n]);
         let directions = draw_directions(config.seed, config.samples, fixed.len());
         Ok(Self {
             x0s: model.initial_states(),

@@ -8,11 +8,35 @@
 
 use nidapbc_core::design::{Design, ValidDesign};
 use nidapbc_core::model::TrainedModel;
+use nidapbc_core::nn::networks::{NetworkConfig, Networks};
 use nidapbc_core::plant::System;
 use nidapbc_core::train::config::{Optimizer, TrainConfig};
 use nidapbc_core::train::gauss_newton::residual_rows;
 use nidapbc_core::train::loss::Loss;
 use nidapbc_core::train::trainer::Trainer;
+
+/// Small networks for the loss tests (9-8-7, scaled inputs, `H_a`'s
+/// output scale 2), initialised with seed 11.
+pub fn small_networks(dof: usize, design: &Design) -> (Networks, Vec<f64>) {
+    let config = NetworkConfig {
+        hidden: vec![9, 8, 7],
+        scale_inputs: true,
+        h_a_output_scale: 2.0,
+    };
+    let nets = Networks::new(dof, &config, design);
+    let theta = nets.init(11);
+    (nets, theta)
+}
+
+/// [`small_networks`] with `H_a`'s output bias raised by 20, so that
+/// `H_d > 0` at every point (the `max{0, −H_d}` hinge of the equilibrium
+/// term inactive).
+pub fn small_networks_positive(dof: usize, design: &Design) -> (Networks, Vec<f64>) {
+    let (nets, mut theta) = small_networks(dof, design);
+    let n_h = nets.h_a.param_count();
+    theta[n_h - 1] += 20.0;
+    (nets, theta)
+}
 
 /// A trainer for the system's default design on `points` collocation
 /// points, everything else as shipped.
