@@ -198,6 +198,10 @@ pub struct Analysis {
     pub view_first: bool,
     /// The robustness sweep on the real plant's loop, when asked for.
     pub robustness: Robustness,
+    /// A live check starts only for a model past this step (after a design
+    /// change while training: the weights at it are the old design's, and
+    /// their check would fail and hold the next one back).
+    pub check_from_step: Option<u64>,
 }
 
 impl Default for Analysis {
@@ -219,6 +223,7 @@ impl Default for Analysis {
             regions_finished: 0,
             view_first: false,
             robustness: Robustness::default(),
+            check_from_step: None,
         }
     }
 }
@@ -239,6 +244,7 @@ impl Analysis {
         self.region_job = None;
         self.region = None;
         self.robustness.invalidate();
+        self.check_from_step = None;
     }
 
     /// Forces the map to be recomputed soon (a new slice was chosen, a
@@ -289,15 +295,17 @@ impl Analysis {
         }
         self.start_check(&model, step);
         self.start_region(&model, step);
-        // Half the time each (three quarters to the map when the view
-        // comes first), measured in time rather than pieces (a map piece
-        // costs several check pieces); what one leaves, the other gets.
+        // Until solved the live check comes first (three quarters of the
+        // time: it says when the design is solved), then the view (three
+        // quarters to the map); measured in time rather than pieces (a map
+        // piece costs several check pieces); what one leaves, the other
+        // gets.
         let map_until = match (
             self.metrics_job.is_some() || self.region_job.is_some(),
             self.view_first,
         ) {
             (false, _) => budget,
-            (true, false) => budget / 2,
+            (true, false) => budget / 4,
             (true, true) => budget * 3 / 4,
         };
         self.advance_map_until(start, map_until);
@@ -339,6 +347,10 @@ impl Analysis {
         if !self.metrics_enabled || self.metrics_job.is_some() || self.region_job.is_some() {
             return;
         }
+        if self.check_from_step.is_some_and(|from| step <= from) {
+            return;
+        }
+        self.check_from_step = None;
         if self.metrics.as_ref().is_none_or(|m| m.at_step != step) {
             let model = model();
             let config = CheckConfig::default_for(model.dof());
@@ -351,7 +363,8 @@ impl Analysis {
     }
 
     /// Starts a region estimate of the model at `step` if no job of the
-    /// check's runs, the last estimate is of another step or torque limit,
+    /// check's runs nor waits (`check_from_step`: the check comes first),
+    /// the last estimate is of another step or torque limit,
     /// and `REGION_REFRESH_S` has passed since the last start (at once for a
     /// new torque limit).
     fn start_region(&mut self, model: &impl Fn() -> TrainedModel, step: u64) {
@@ -364,6 +377,7 @@ impl Analysis {
         if self.metrics_enabled
             && self.metrics_job.is_none()
             && self.region_job.is_none()
+            && self.check_from_step.is_none()
             && !self.region_current(step)
             && region_due
             && nidapbc_core::region::affordable(2 * model().dof()).is_ok()

@@ -141,7 +141,15 @@ impl Engine {
             Command::SetDesign(design) => {
                 if let Some(trainer) = self.trainer.as_mut() {
                     match trainer.set_design(design) {
-                        Ok(()) => self.model_changed(),
+                        Ok(()) => {
+                            let step = trainer.steps();
+                            self.model_changed();
+                            // The weights on screen are the old design's: while
+                            // training, the first check is of a step past them.
+                            if self.is_training() {
+                                self.analysis.check_from_step = Some(step);
+                            }
+                        }
                         Err(e) => self.error = Some(e.to_string()),
                     }
                 }
@@ -161,6 +169,9 @@ impl Engine {
                 self.running = running;
                 if running {
                     self.steps_request = None;
+                } else {
+                    // Paused: no newer step comes; check the one there is.
+                    self.analysis.check_from_step = None;
                 }
             }
             Command::Hold(hold) => self.held = hold,

@@ -427,3 +427,49 @@ fn the_robustness_sweep_runs_in_pieces_once_solved() {
     }));
     assert!(robustness.latest.is_none() && !robustness.is_idle(24, true));
 }
+
+/// A design changed while training: the weights at the change are the
+/// old design's, so the first live check is of a later step (a check of
+/// them would fail and hold back the one that can pass); paused, the
+/// check runs on the step there is.
+#[test]
+fn after_a_design_change_the_first_check_is_of_a_new_step() {
+    let mut engine = Engine::new();
+    let (system, design, mut config) = setup();
+    config.points = 128;
+    engine.handle(Command::Rebuild(Box::new(Rebuild {
+        system: WireSystem(system),
+        design: design.clone(),
+        config,
+        warm: None,
+        running: true,
+    })));
+    while engine.trainer().expect("a trainer").steps() < 22 {
+        engine.work(Duration::from_millis(20), Duration::ZERO);
+    }
+    let mut changed = design;
+    changed.j1[(0, 0)] = 0.8;
+    let first_check_after = |engine: &mut Engine, train: Duration| {
+        let start = Instant::now();
+        loop {
+            engine.work(train, Duration::from_millis(20));
+            if let Some(check) = engine.snapshot().metrics {
+                return check.at_step;
+            }
+            assert!(start.elapsed() < Duration::from_secs(120), "no check");
+        }
+    };
+    engine.handle(Command::SetDesign(changed.clone()));
+    let at_change = engine.trainer().expect("a trainer").steps();
+    let checked = first_check_after(&mut engine, Duration::from_millis(5));
+    assert!(
+        checked > at_change,
+        "checked step {checked}, changed at {at_change}"
+    );
+    // Paused right after a change: the step there is gets its check.
+    changed.j1[(0, 0)] = 0.9;
+    engine.handle(Command::SetDesign(changed));
+    engine.handle(Command::SetRunning(false));
+    let paused_at = engine.trainer().expect("a trainer").steps();
+    assert_eq!(first_check_after(&mut engine, Duration::ZERO), paused_at);
+}
