@@ -137,6 +137,10 @@ pub struct Session {
     pub engine_count: u64,
     /// Commands sent to the current engine.
     pub commands_sent: u64,
+    /// The analyses of snapshots taken before the engine handled this
+    /// many commands are of a model the UI has replaced (a rebuild sent
+    /// since): they are not shown.
+    pub analysis_from: u64,
     /// The trainer as of the engine's last snapshot.
     pub trainer: Option<TrainerView>,
     /// Why the design in the settings is not the one being trained.
@@ -298,6 +302,7 @@ impl ExplorerState {
         self.session.driver = driver;
         self.session.engine_count += 1;
         self.session.commands_sent = 0;
+        self.session.analysis_from = 0;
         match self.session.trainer.as_ref() {
             Some(view) => {
                 self.session.engine_system = Some(view.system().clone());
@@ -406,8 +411,13 @@ impl ExplorerState {
             .metrics
             .as_ref()
             .is_some_and(|check| check.report.passed);
-        self.session.analysis.take(&snapshot);
-        if passed && revision_matches {
+        // A snapshot from before the last model change carries analyses
+        // of the old model (a check finished just before the change).
+        let current = snapshot.handled >= self.session.analysis_from;
+        if current {
+            self.session.analysis.take(&snapshot);
+        }
+        if passed && revision_matches && current {
             self.live_check_passed();
         }
         self.session.engine_workers = snapshot.workers;
@@ -496,6 +506,7 @@ impl ExplorerState {
                     running: settings.running,
                 }));
                 self.send(command);
+                self.session.analysis_from = self.session.commands_sent;
             }
             Err(e) => self.set_design_error(Some(e.to_string())),
         }
@@ -523,6 +534,7 @@ impl ExplorerState {
                     solved_after_s: None,
                 });
                 self.send(Command::SetDesign(design));
+                self.session.analysis_from = self.session.commands_sent;
             }
             Err(e) => self.set_design_error(Some(e.to_string())),
         }
@@ -535,6 +547,7 @@ impl ExplorerState {
         self.settings.config = config.clone();
         if self.session.trainer.is_some() && !net_changed {
             self.send(Command::SetConfig(config));
+            self.session.analysis_from = self.session.commands_sent;
         } else {
             self.rebuild_trainer(None);
         }
@@ -1174,5 +1187,63 @@ pub(crate) fn same_plant_kind(new: &System, old: &System) -> bool {
         }
         (System::File { .. }, _) | (_, System::File { .. }) => false,
         _ => new.dof() == old.dof(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nidapbc_session::slice::Slice;
+    use nidapbc_session::stepped::Stepped;
+
+    /// An engine's snapshot carrying a finished live check, after the
+    /// engine has handled `commands` commands.
+    fn snapshot_with_a_check(commands: u64) -> Snapshot {
+        let mut engine = Engine::new();
+        let system = System::pendulum();
+        let mut config = TrainConfig::default_for(&system);
+        config.points = 64;
+        engine.handle(Command::Rebuild(Box::new(Rebuild {
+            design: Design::default_for(&system),
+            system: WireSystem(system),
+            config,
+            warm: None,
+            running: false,
+        })));
+        for _ in 1..commands {
+            engine.handle(Command::SetSlice(Slice::Q1Q2));
+        }
+        let start = Instant::now();
+        loop {
+            engine.work(Duration::ZERO, Duration::from_millis(20));
+            let snapshot = engine.snapshot();
+            if snapshot.metrics.is_some() {
+                return snapshot;
+            }
+            assert!(start.elapsed() < Duration::from_secs(60), "a check");
+        }
+    }
+
+    /// A check that finished just before a rebuild reached the engine is
+    /// of the old model: it is not shown; one from after it is.
+    #[test]
+    fn a_check_from_before_a_rebuild_is_not_shown() {
+        let mut state = ExplorerState::new(Settings {
+            running: false,
+            ..Settings::default()
+        });
+        state.rebuild_trainer(None);
+        let from = state.session.analysis_from;
+        assert!(from > 1, "the rebuild is command {from}");
+        state.apply(snapshot_with_a_check(from - 1));
+        assert!(
+            state.session.analysis.metrics.is_none(),
+            "a stale check is not shown"
+        );
+        state.apply(snapshot_with_a_check(from));
+        assert!(
+            state.session.analysis.metrics.is_some(),
+            "a check of the new model is"
+        );
     }
 }

@@ -426,7 +426,8 @@ try {
     await page.waitForFunction(
       () => {
         const s = JSON.parse(window.wasmBindings.status());
-        return s.system === 'file' && s.plant === 'Spring pendulum' && s.check?.passed === true;
+        return s.system === 'file' && s.trained_system === 'file' && s.plant === 'Spring pendulum' &&
+          s.check?.passed === true;
       },
       null,
       { timeout: 300_000, polling: 250 },
