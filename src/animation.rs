@@ -370,8 +370,10 @@ impl Animation {
         let design = evaluator.model.design.clone();
         let limit = self.torque_limit;
         let neural_runs = self.neural_runs();
-        let real = match &self.real {
-            Some(Ok(real)) => Some(real.clone()),
+        // Lent for the frame (as the evaluator is), not cloned.
+        let real = self.real.take();
+        let real_loop = match &real {
+            Some(Ok(real)) => Some(real),
             _ => None,
         };
         for _ in 0..steps {
@@ -379,14 +381,14 @@ impl Animation {
                 self.neural.step(
                     &system,
                     limit,
-                    real.as_ref(),
+                    real_loop,
                     &mut Controller::Neural(&mut evaluator),
                 );
             }
             self.baseline.step(
                 &system,
                 limit,
-                real.as_ref(),
+                real_loop,
                 &mut Controller::Baseline(&system, &design),
             );
             self.t_s += DT_S;
@@ -396,11 +398,13 @@ impl Animation {
                 self.record_with(&mut evaluator);
             }
             if loop_after_s > 0.0 && self.t_s >= loop_after_s {
+                self.real = real;
                 self.evaluator = Some(evaluator);
                 self.restart_from(x0);
                 return;
             }
         }
+        self.real = real;
         self.evaluator = Some(evaluator);
     }
 }

@@ -14,6 +14,8 @@ use nidapbc_session::robustness::{RobustnessRequest, ROBUSTNESS_DRAWS};
 
 /// The largest mismatch the slider offers.
 pub const MAX_DELTA: f64 = 0.5;
+/// The sample rates offered, Hz.
+pub const RATE_HZ: std::ops::RangeInclusive<f64> = 10.0..=2000.0;
 
 /// What the user chose.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -95,8 +97,12 @@ pub fn real_plant_from_json(
             }
             "rate_hz" => {
                 let rate = number()?;
-                if !(10.0..=2000.0).contains(&rate) {
-                    return Err(format!("rate_hz: {rate} is not in [10, 2000]"));
+                if !RATE_HZ.contains(&rate) {
+                    return Err(format!(
+                        "rate_hz: {rate} is not in [{}, {}]",
+                        RATE_HZ.start(),
+                        RATE_HZ.end()
+                    ));
                 }
                 real.digital.rate_hz = rate;
             }

@@ -8,7 +8,7 @@ use egui_plot::{Legend, Line, Plot, PlotPoints, Points};
 
 use nidapbc_core::robust::monte_carlo::{ControllerSummary, Margin};
 
-use super::real_plant::{RealPlantSettings, MAX_DELTA};
+use super::real_plant::{RealPlantSettings, MAX_DELTA, RATE_HZ};
 use super::state::ExplorerState;
 
 const NEURAL_COLOR: Color32 = Color32::from_rgb(255, 110, 80);
@@ -85,7 +85,7 @@ pub fn real_plant_ui(ui: &mut Ui, state: &mut ExplorerState) {
 fn digital_ui(ui: &mut Ui, real: &mut RealPlantSettings) {
     ui.add(
         DragValue::new(&mut real.digital.rate_hz)
-            .range(10.0..=2000.0)
+            .range(RATE_HZ)
             .speed(5.0)
             .suffix(" Hz"),
     )

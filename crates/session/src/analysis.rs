@@ -267,8 +267,8 @@ impl Analysis {
         let start = Instant::now();
         // The robustness sweep takes a quarter first, and what the others
         // leave at the end (once the live check has passed).
-        let solved = self.metrics.as_ref().is_some_and(|m| m.report.passed);
-        self.robustness.advance(&model, step, budget / 4, solved);
+        self.robustness
+            .advance(&model, step, budget / 4, self.check_passed());
         let due = self
             .map_started
             .is_none_or(|t| t.elapsed().as_secs_f64() >= MAP_REFRESH_S);
@@ -336,9 +336,14 @@ impl Analysis {
         self.advance_map_until(start, budget);
         let left = budget.saturating_sub(start.elapsed());
         if !left.is_zero() {
-            let solved = self.metrics.as_ref().is_some_and(|m| m.report.passed);
-            self.robustness.advance(&model, step, left, solved);
+            self.robustness
+                .advance(&model, step, left, self.check_passed());
         }
+    }
+
+    /// Whether the latest live check passed.
+    fn check_passed(&self) -> bool {
+        self.metrics.as_ref().is_some_and(|m| m.report.passed)
     }
 
     /// Starts a live check of the model at `step` if none (nor a region
@@ -422,9 +427,7 @@ impl Analysis {
             && self.region_job.is_none()
             && map_current
             && metrics_current
-            && self
-                .robustness
-                .is_idle(step, self.metrics.as_ref().is_some_and(|m| m.report.passed))
+            && self.robustness.is_idle(step, self.check_passed())
     }
 
     /// Progress of the region estimate in [0, 1], if one is running.
