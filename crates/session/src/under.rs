@@ -127,6 +127,9 @@ impl UnderEngine {
                         self.trainer = Some(trainer);
                         self.running = true;
                         self.model_dirty = true;
+                        // A new run's first model is shown at once, not
+                        // up to MODEL_EVERY after the last run's.
+                        self.model_sent = None;
                     }
                     Err(message) => self.error = Some(message),
                 }

@@ -102,4 +102,24 @@ fn an_infeasible_start_is_reported_not_trained() {
         .model_json
         .expect("the stepped model crosses");
     assert_eq!(json, file::to_json(&trainer.model()));
+    // A new run's first model crosses at once, though the last run's
+    // crossed just now (a plant switched in the explorer is drawn at once).
+    let ball_beam = UnderPlant::ball_beam();
+    let design = UnderDesign::default_for(&ball_beam);
+    engine.handle(UnderCommand::start(
+        4,
+        &ball_beam,
+        &design,
+        UnderTrainConfig::default_for(&design),
+    ));
+    let snapshot = engine.snapshot();
+    assert_eq!(snapshot.generation, 4);
+    let json = snapshot.model_json.expect("the new run's model crosses");
+    let fresh = UnderTrainer::new(
+        ball_beam,
+        design.clone(),
+        UnderTrainConfig::default_for(&design),
+    )
+    .expect("valid");
+    assert_eq!(json, file::to_json(&fresh.model()));
 }
