@@ -305,10 +305,40 @@ def under_plant(system, q):
     return mass, mass_grad, v_grad, g_in
 
 
+def file_baseline_shaping(system, q):
+    """M_d(q), dM_d/dq_i and the J2 coefficients of a plant file's known
+    solution ([baseline]): J2[0][1] = j(q).p, evaluated at p = e1 and e2."""
+    plant = system["plant"]
+    baseline = plant.get("baseline")
+    if baseline is None:
+        raise ValueError("design.inertia is file_baseline but the plant file has no [baseline]")
+    names = plant["coordinates"]
+    env = dict(plant.get("parameters", {}))
+    env.update(system.get("params", {}))
+    for i, name in enumerate(names):
+        env[name] = Dual(q[i], np.eye(2)[i])
+    entries = [[formula_value(e, env, 2) for e in row] for row in baseline["inertia"]]
+    m_d = [[entries[min(i, j)][max(i, j)].value for j in range(2)] for i in range(2)]
+    m_d_grad = [
+        [[entries[min(i, j)][max(i, j)].grad[k] for j in range(2)] for i in range(2)]
+        for k in range(2)
+    ]
+    j_coef = [0.0, 0.0]
+    if baseline.get("j2") is not None:
+        for k in range(2):
+            at = dict(env)
+            for i, name in enumerate(names):
+                at["p_" + name] = 1.0 if i == k else 0.0
+            j_coef[k] = formula_value(baseline["j2"][0][1], at, 2).value
+    return m_d, m_d_grad, j_coef
+
+
 def inertia_kind(inertia):
-    """("constant", {a1, a2, a3}), ("ball_beam_analytic", {}) or ("learned", {...})."""
+    """("constant", {a1, a2, a3}), ("ball_beam_analytic", {}), ("file_baseline", {}) or
+    ("learned", {...})."""
     if isinstance(inertia, str):  # an externally tagged unit variant
-        return {"BallBeamAnalytic": "ball_beam_analytic"}.get(inertia, inertia), {}
+        units = {"BallBeamAnalytic": "ball_beam_analytic", "FileBaseline": "file_baseline"}
+        return units.get(inertia, inertia), {}
     if "kind" in inertia:
         return inertia["kind"], inertia
     ((name, fields),) = inertia.items()  # externally tagged {"Constant": {...}}
@@ -333,6 +363,8 @@ def shaping(doc, q):
         m_d = [[SQRT_2 * root, s], [s, SQRT_2 * s * root]]
         dm = [[SQRT_2 * q1 / root, 2.0 * q1], [2.0 * q1, 3.0 * SQRT_2 * q1 * root]]
         return m_d, [dm, [[0.0, 0.0], [0.0, 0.0]]], [q1, -q1 * SQRT_2 / root]
+    if kind == "file_baseline":
+        return file_baseline_shaping(system, q)
     if kind == "learned":
         shape = doc["shape"]
         eps = shape.get("epsilon", M_D_EPSILON)

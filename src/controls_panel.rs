@@ -235,7 +235,8 @@ fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
             && !triple
         {
             if let Some(plant) = nidapbc_core::plant_file::shipped("triple_pendulum") {
-                state.use_plant(plant);
+                // A shipped file is always taken (a refusal would be a notice).
+                state.use_plant(plant).ok();
             }
         }
         if ui

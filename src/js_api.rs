@@ -257,22 +257,23 @@ pub fn edit_plant(key: &str, text: &str) -> String {
 }
 
 /// "Use this plant" of the plant editor: `""`, or why not (no editor, an
-/// error standing, an underactuated plant).
+/// error standing, an underactuated plant its method cannot take).
 pub fn use_edited_plant() -> String {
     with_state(|state| {
         let Some(draft) = state.session.plant_editor.as_ref() else {
             return "the plant editor is not open".to_string();
         };
         match &draft.checked {
-            Ok(plant) if plant.is_underactuated() => {
-                "the explorer trains fully actuated plant files only".to_string()
-            }
             Ok(plant) => {
                 let plant = plant.clone();
-                // As the button does: the editor closes on the plant used.
-                state.session.plant_editor = None;
-                state.use_plant(plant);
-                String::new()
+                match state.use_plant(plant) {
+                    // As the button does: the editor closes on the plant used.
+                    Ok(()) => {
+                        state.session.plant_editor = None;
+                        String::new()
+                    }
+                    Err(why) => why,
+                }
             }
             Err(e) => e.to_string(),
         }

@@ -466,6 +466,22 @@ fn region_contours(map: &LandscapeMap, region: Option<&LiveRegion>) -> Vec<(Vec<
     out
 }
 
+/// The colour of a basin cell, for every family's basin map: both
+/// controllers reach `x*` (green), the neural only (blue), the baseline
+/// only (orange), neither (dark). `neural_brightness` (0.4 to 1, `None`
+/// where the neural run fails) dims the neural cells by settling time.
+pub(crate) fn basin_cell_color(neural_brightness: Option<f64>, baseline: bool) -> Color32 {
+    let shade = |s: f64, (r, g, b): (f64, f64, f64)| {
+        Color32::from_rgb((r * s) as u8, (g * s) as u8, (b * s) as u8)
+    };
+    match (neural_brightness, baseline) {
+        (Some(s), true) => shade(s, (40.0, 230.0, 90.0)),
+        (Some(s), false) => shade(s, (60.0, 120.0, 255.0)),
+        (None, true) => Color32::from_rgb(235, 140, 30),
+        (None, false) => Color32::from_gray(35),
+    }
+}
+
 /// The basins as an image (see [`MapKind::Basin`]'s hover text); the
 /// scale is the neural settling time's range, s.
 fn basin_image(basin: &nidapbc_core::basin::BasinMap) -> (ColorImage, (f64, f64)) {
@@ -479,19 +495,8 @@ fn basin_image(basin: &nidapbc_core::basin::BasinMap) -> (ColorImage, (f64, f64)
             let k = row * res + col;
             let neural = basin.neural.get(k).copied().flatten();
             let baseline = basin.baseline.get(k).copied().flatten();
-            let speed = |t: f64| 1.0 - 0.6 * (t / slowest).clamp(0.0, 1.0);
-            let c = match (neural, baseline) {
-                (Some(t), Some(_)) => {
-                    let s = speed(t);
-                    Color32::from_rgb((40.0 * s) as u8, (230.0 * s) as u8, (90.0 * s) as u8)
-                }
-                (Some(t), None) => {
-                    let s = speed(t);
-                    Color32::from_rgb((60.0 * s) as u8, (120.0 * s) as u8, (255.0 * s) as u8)
-                }
-                (None, Some(_)) => Color32::from_rgb(235, 140, 30),
-                (None, None) => Color32::from_gray(35),
-            };
+            let brightness = neural.map(|t| 1.0 - 0.6 * (t / slowest).clamp(0.0, 1.0));
+            let c = basin_cell_color(brightness, baseline.is_some());
             pixels.extend_from_slice(&[c.r(), c.g(), c.b(), 255]);
         }
     }

@@ -109,25 +109,36 @@ fn heading_ui(ui: &mut Ui, state: &ExplorerState) {
 }
 
 fn side_by_side_ui(ui: &mut Ui, state: &mut ExplorerState, views: &mut Views) {
-    egui::Panel::left("controls")
+    let controls = egui::Panel::left("controls")
         .frame(unfilled(egui::Frame::side_top_panel(ui.style())))
         .resizable(true)
         .default_size(300.0)
         .show(ui, |ui| {
-            egui::ScrollArea::vertical().show(ui, |ui| {
-                heading_ui(ui, state);
-                panel_ui(ui, state, views, Panel::Controls);
-            });
+            // Full width: a scroll area that hugs its labels shrinks the
+            // resizable panel, which keeps its last width, to its widest
+            // word (the underactuated check's column fell to ~110 px).
+            egui::ScrollArea::vertical()
+                .auto_shrink([false, true])
+                .show(ui, |ui| {
+                    heading_ui(ui, state);
+                    panel_ui(ui, state, views, Panel::Controls);
+                });
         });
-    egui::Panel::right("diagnostics")
+    let diagnostics = egui::Panel::right("diagnostics")
         .frame(unfilled(egui::Frame::side_top_panel(ui.style())))
         .resizable(true)
         .default_size(340.0)
         .show(ui, |ui| {
-            egui::ScrollArea::vertical().show(ui, |ui| {
-                panel_ui(ui, state, views, Panel::Diagnostics);
-            });
+            egui::ScrollArea::vertical()
+                .auto_shrink([false, true])
+                .show(ui, |ui| {
+                    panel_ui(ui, state, views, Panel::Diagnostics);
+                });
         });
+    state.session.column_widths = Some((
+        controls.response.rect.width(),
+        diagnostics.response.rect.width(),
+    ));
     egui::CentralPanel::default()
         .frame(unfilled(egui::Frame::central_panel(ui.style())))
         .show(ui, |ui| {

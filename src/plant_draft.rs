@@ -3,8 +3,8 @@
 //! (`plant_editor_panel`) shows each error under its field as you type.
 
 use nidapbc_core::plant_file::{
-    DomainSection, DrawingKind, DrawingSection, EnergySection, Entry, FilePlant, Parameters,
-    PlantFile, PlantFileError,
+    BaselineSection, CheckSection, DomainSection, DrawingKind, DrawingSection, EnergySection,
+    Entry, FilePlant, Parameters, PlantFile, PlantFileError,
 };
 
 /// The editor's fields (all text) and the last check of them.
@@ -19,11 +19,17 @@ pub struct PlantDraft {
     pub mass_matrix: Vec<Vec<String>>,
     pub potential: String,
     pub damping: Vec<Vec<String>>,
+    /// `G`, n × m (constant); `None`: every coordinate actuated (`G = I`).
+    pub input_matrix: Option<Vec<Vec<String>>>,
     pub q_star: Vec<String>,
     pub q_range: Vec<[String; 2]>,
     pub p_max: Vec<String>,
     pub drawing: DrawingKind,
     pub links: Vec<String>,
+    /// The sections the editor has no fields for (a known solution, the
+    /// check's states), carried through unchanged.
+    pub baseline: Option<BaselineSection>,
+    pub check_section: Option<CheckSection>,
     /// The plant the fields describe, or the first thing wrong with them.
     pub checked: Result<FilePlant, PlantFileError>,
 }
@@ -61,6 +67,7 @@ impl PlantDraft {
                 .damping
                 .as_deref()
                 .map_or_else(|| vec![vec!["0".to_owned(); n]; n], text_rows),
+            input_matrix: file.energy.input_matrix.as_deref().map(text_rows),
             q_star: file.domain.q_star.iter().map(Entry::text).collect(),
             q_range: file
                 .domain
@@ -80,6 +87,8 @@ impl PlantDraft {
                 .as_ref()
                 .map(|d| d.links.iter().map(Entry::text).collect())
                 .unwrap_or_default(),
+            baseline: file.baseline.clone(),
+            check_section: file.check.clone(),
             checked: FilePlant::new(file.clone()),
         };
         draft.fit_to_coordinates();
@@ -118,6 +127,13 @@ impl PlantDraft {
             if i == j { "1" } else { "0" }.to_owned()
         });
         square(&mut self.damping, &|_, _| "0".to_owned());
+        if let Some(rows) = &mut self.input_matrix {
+            let m = rows.first().map_or(1, Vec::len).clamp(1, n);
+            rows.resize_with(n, || vec!["0".to_owned(); m]);
+            for row in rows.iter_mut() {
+                row.resize(m, "0".to_owned());
+            }
+        }
         self.q_star.resize(n, "0".to_owned());
         self.q_range
             .resize_with(n, || ["-pi".to_owned(), "pi".to_owned()]);
@@ -129,6 +145,31 @@ impl PlantDraft {
             DrawingKind::CartPole => self.links.resize(1, "1".to_owned()),
             DrawingKind::Bars => {}
         }
+    }
+
+    /// The number of inputs `m` (`None`: every coordinate actuated).
+    pub fn inputs(&self) -> Option<usize> {
+        self.input_matrix
+            .as_ref()
+            .map(|rows| rows.first().map_or(0, Vec::len))
+    }
+
+    /// Sets the number of inputs: `None` actuates every coordinate
+    /// (`G = I`); `Some(m)` gives an n × m `G` whose columns act on the
+    /// last `m` coordinates, entries the person then edits.
+    pub fn set_inputs(&mut self, inputs: Option<usize>) {
+        let n = self.mass_matrix.len();
+        self.input_matrix = inputs.map(|m| {
+            let m = m.clamp(1, n);
+            (0..n)
+                .map(|i| {
+                    (0..m)
+                        .map(|k| if i + m == n + k { "1" } else { "0" }.to_owned())
+                        .collect()
+                })
+                .collect()
+        });
+        self.check();
     }
 
     /// The plant file the fields describe (a value that is not a number is
@@ -156,7 +197,7 @@ impl PlantDraft {
                 mass_matrix: entry_rows(&self.mass_matrix),
                 potential: Entry::Formula(self.potential.clone()),
                 damping: Some(entry_rows(&self.damping)),
-                input_matrix: None,
+                input_matrix: self.input_matrix.as_deref().map(entry_rows),
             },
             domain: DomainSection {
                 q_star: self
@@ -177,7 +218,7 @@ impl PlantDraft {
                     .map(|t| Entry::Formula(t.clone()))
                     .collect(),
             },
-            baseline: None,
+            baseline: self.baseline.clone(),
             drawing: (self.drawing != DrawingKind::Bars).then(|| DrawingSection {
                 kind: self.drawing,
                 links: self
@@ -186,13 +227,14 @@ impl PlantDraft {
                     .map(|t| Entry::Formula(t.clone()))
                     .collect(),
             }),
-            check: None,
+            check: self.check_section.clone(),
         })
     }
 
     /// Types `text` into the field of plant-file key `key` (`name`,
     /// `coordinates`, `parameters.k` (added if new), `energy.potential`,
     /// `energy.mass_matrix[i][j]`, `energy.damping[i][j]`,
+    /// `energy.input_matrix[i][k]` (of an underactuated draft),
     /// `domain.q_star[i]`, `domain.q_range[i][0]` or `[1]`,
     /// `domain.p_max[i]`) and checks the fields again, as the editor does
     /// on a keystroke; `Err` names a key the editor has no field for.
@@ -226,6 +268,11 @@ impl PlantDraft {
                     self.mass_matrix.get_mut(*i).and_then(|r| r.get_mut(*j))
                 }
                 ("energy.damping", [i, j]) => self.damping.get_mut(*i).and_then(|r| r.get_mut(*j)),
+                ("energy.input_matrix", [i, k]) => self
+                    .input_matrix
+                    .as_mut()
+                    .and_then(|rows| rows.get_mut(*i))
+                    .and_then(|r| r.get_mut(*k)),
                 ("domain.q_star", [i]) => self.q_star.get_mut(*i),
                 ("domain.q_range", [i, k]) => self.q_range.get_mut(*i).and_then(|r| r.get_mut(*k)),
                 ("domain.p_max", [i]) => self.p_max.get_mut(*i),
@@ -312,6 +359,9 @@ mod tests {
             use nidapbc_core::plant::MechanicalSystem;
             assert_eq!(again.mass_matrix(&q), plant.mass_matrix(&q), "{name}: M(q)");
             assert_eq!(again.potential(&q), plant.potential(&q), "{name}: V(q)");
+            assert_eq!(again.input_matrix(), plant.input_matrix(), "{name}: G");
+            assert_eq!(again.file().baseline, plant.file().baseline, "{name}");
+            assert_eq!(again.check_states(), plant.check_states(), "{name}");
         }
     }
 
@@ -351,5 +401,38 @@ mod tests {
             (2, 2, 2)
         );
         assert_eq!(draft.mass_matrix[0][0], "m*l^2", "kept");
+    }
+
+    #[test]
+    fn a_draft_can_be_made_underactuated_and_back() {
+        use nidapbc_core::plant::MechanicalSystem;
+        let mut draft = PlantDraft::of(shipped("double_pendulum").expect("shipped").file());
+        assert_eq!(draft.inputs(), None, "fully actuated");
+        draft.set_inputs(Some(1));
+        assert_eq!(
+            draft.input_matrix,
+            Some(vec![vec!["0".to_owned()], vec!["1".to_owned()]]),
+            "the elbow actuated"
+        );
+        let plant = draft.checked.as_ref().expect("valid");
+        assert!(plant.is_underactuated());
+        draft
+            .set_field("energy.input_matrix[0][0]", "1")
+            .expect("a field");
+        draft
+            .set_field("energy.input_matrix[1][0]", "0")
+            .expect("a field");
+        let plant = draft.checked.as_ref().expect("valid");
+        assert_eq!(plant.input_matrix()[(0, 0)], 1.0, "the shoulder");
+        draft
+            .set_field("energy.input_matrix[0][0]", "0")
+            .expect("a field");
+        assert_eq!(
+            draft.checked.as_ref().err().map(|e| e.key.as_str()),
+            Some("energy.input_matrix"),
+            "G = 0 has not rank 1"
+        );
+        draft.set_inputs(None);
+        assert!(!draft.checked.as_ref().expect("valid").is_underactuated());
     }
 }

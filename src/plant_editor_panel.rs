@@ -10,11 +10,13 @@ use nidapbc_core::plant_file::{shipped, DrawingKind, PlantFileError};
 use super::plant_draft::PlantDraft;
 use super::state::ExplorerState;
 
-/// Shipped plants the editor can start from (fully actuated).
-const STARTS: [(&str, &str); 3] = [
+/// Shipped plants the editor can start from.
+const STARTS: [(&str, &str); 5] = [
     ("pendulum", "Pendulum"),
     ("double_pendulum", "Double pendulum"),
     ("triple_pendulum", "Triple pendulum"),
+    ("cart_pole", "Cart-pole"),
+    ("acrobot", "Acrobot"),
 ];
 
 pub fn plant_editor_ui(ctx: &Context, state: &mut ExplorerState) {
@@ -35,11 +37,13 @@ pub fn plant_editor_ui(ctx: &Context, state: &mut ExplorerState) {
         super::files::open_picker(state);
     }
     if apply {
+        // Out of the way of the training it started (on a phone the window
+        // covers the page); the button reopens it on the plant. A plant
+        // the method refuses keeps the editor open on it.
         if let Ok(plant) = &draft.checked {
-            state.use_plant(plant.clone());
-            // Out of the way of the training it started (on a phone the
-            // window covers the page); the button reopens it on the plant.
-            open = false;
+            if state.use_plant(plant.clone()).is_ok() {
+                open = false;
+            }
         }
     }
     if open {
@@ -206,8 +210,38 @@ fn energy_ui(ui: &mut Ui, draft: &mut PlantDraft, placed: &mut Vec<String>) -> b
         "n × n, constant in q (parameters and numbers only), symmetric positive semidefinite",
     );
     changed |= matrix_ui(ui, draft, "energy.damping", Matrix::Damping, placed);
-
+    changed |= inputs_ui(ui, draft, placed);
     changed
+}
+
+/// Which coordinates the motors drive: all (`G = I`) or `m < n` inputs
+/// through a constant `G` (an underactuated plant, for the underactuated
+/// method).
+fn inputs_ui(ui: &mut Ui, draft: &mut PlantDraft, placed: &mut Vec<String>) -> bool {
+    let n = draft.mass_matrix.len();
+    let inputs = draft.inputs();
+    ui.label(RichText::new("Inputs G").strong()).on_hover_text(
+        "Where the motors act: u enters the momentum equations as G u. Every coordinate actuated is G = I (the paper's method); fewer inputs make the plant underactuated, trained by the underactuated method (two coordinates, one input, q* = 0)",
+    );
+    let mut chosen = inputs;
+    ui.horizontal_wrapped(|ui| {
+        ui.radio_value(&mut chosen, None, "every coordinate (G = I)");
+        for m in 1..n {
+            ui.radio_value(
+                &mut chosen,
+                Some(m),
+                format!("{m} input{}", if m == 1 { "" } else { "s" }),
+            );
+        }
+    });
+    if chosen != inputs {
+        draft.set_inputs(chosen);
+        return false;
+    }
+    if draft.input_matrix.is_none() {
+        return false;
+    }
+    matrix_ui(ui, draft, "energy.input_matrix", Matrix::Input, placed)
 }
 
 fn domain_ui(ui: &mut Ui, draft: &mut PlantDraft, placed: &mut Vec<String>) -> bool {
@@ -309,15 +343,20 @@ fn verdict_ui(ui: &mut Ui, draft: &PlantDraft) -> bool {
             ui.colored_label(
                 Color32::from_rgb(120, 200, 120),
                 format!(
-                    "Valid: n = {}, {} input{}, M(q) positive definite over Ω",
+                    "Valid: n = {}, {} input{}, M(q) positive definite over Ω{}",
                     plant.dof(),
                     plant.input_count(),
-                    if plant.input_count() == 1 { "" } else { "s" }
+                    if plant.input_count() == 1 { "" } else { "s" },
+                    if plant.is_underactuated() {
+                        " (underactuated)"
+                    } else {
+                        ""
+                    }
                 ),
             );
             apply = ui
-                .add_enabled(!plant.is_underactuated(), egui::Button::new("Use this plant"))
-                .on_hover_text("Trains the explorer on this plant from the seed, with its q* and Ω and the default design")
+                .button("Use this plant")
+                .on_hover_text("Trains the explorer on this plant from the seed, with its q* and Ω and the default design; an underactuated plant opens the underactuated mode (or says why its method cannot take it)")
                 .clicked();
         }
         Err(_) => {
@@ -332,6 +371,7 @@ fn verdict_ui(ui: &mut Ui, draft: &PlantDraft) -> bool {
 enum Matrix {
     Mass,
     Damping,
+    Input,
 }
 
 /// An n × n grid of formula fields with each entry's error under the grid.
@@ -343,12 +383,14 @@ fn matrix_ui(
     placed: &mut Vec<String>,
 ) -> bool {
     let mut changed = false;
+    let mut no_input = Vec::new();
     let rows = match which {
         Matrix::Mass => &mut draft.mass_matrix,
         Matrix::Damping => &mut draft.damping,
+        Matrix::Input => draft.input_matrix.as_mut().unwrap_or(&mut no_input),
     };
-    let n = rows.len();
-    egui::Grid::new(key).num_columns(n).show(ui, |ui| {
+    let (n, columns) = (rows.len(), rows.first().map_or(0, Vec::len));
+    egui::Grid::new(key).num_columns(columns).show(ui, |ui| {
         for row in rows.iter_mut() {
             for entry in row.iter_mut() {
                 changed |= ui
@@ -365,7 +407,7 @@ fn matrix_ui(
     error_line(ui, draft, key);
     placed.push(key.to_owned());
     for i in 0..n {
-        for j in 0..n {
+        for j in 0..columns {
             let entry_key = format!("{key}[{i}][{j}]");
             error_line(ui, draft, &entry_key);
             placed.push(entry_key);

@@ -183,6 +183,9 @@ pub struct Session {
     pub mode: ActiveMode,
     /// How the layout arranged the panels in the last frame.
     pub arrangement: Arrangement,
+    /// The side columns' widths (controls, check) in the last side-by-side
+    /// frame, points.
+    pub column_widths: Option<(f32, f32)>,
     /// The plant editor's fields, while it is open.
     pub plant_editor: Option<crate::plant_draft::PlantDraft>,
 }
@@ -856,27 +859,46 @@ impl ExplorerState {
     /// Opens the plant editor on the current plant (a plant file's own
     /// fields; the paper's plants as their shipped files).
     pub fn open_plant_editor(&mut self) {
-        let file = match &self.settings.system {
-            System::File { plant } => Some(plant.file().clone()),
-            System::Pendulum(_) => shipped("pendulum").map(|p| p.file().clone()),
-            System::DoublePendulum(_) => shipped("double_pendulum").map(|p| p.file().clone()),
+        let file = match (self.session.mode.under(), &self.settings.system) {
+            (Some(under), _) => match &under.plant {
+                UnderPlant::File { plant } => Some(plant.file().clone()),
+                UnderPlant::InertiaWheel(_) => shipped("inertia_wheel").map(|p| p.file().clone()),
+                UnderPlant::BallBeam(_) => shipped("ball_beam").map(|p| p.file().clone()),
+            },
+            (None, System::File { plant }) => Some(plant.file().clone()),
+            (None, System::Pendulum(_)) => shipped("pendulum").map(|p| p.file().clone()),
+            (None, System::DoublePendulum(_)) => {
+                shipped("double_pendulum").map(|p| p.file().clone())
+            }
         };
         if let Some(file) = file {
             self.session.plant_editor = Some(crate::plant_draft::PlantDraft::of(&file));
         }
     }
 
-    /// Trains on a plant file's plant (fully actuated), from the seed with
-    /// its own `q*`, `Ω` and the default design.
-    pub fn use_plant(&mut self, plant: FilePlant) {
+    /// Trains on a plant file's plant, from the seed with its own `q*`,
+    /// `Ω` and the default design: a fully actuated one in the paper's
+    /// mode, an underactuated one in the underactuated mode. `Err` (also
+    /// shown as a notice) says why the plant's method cannot take it;
+    /// nothing changes then.
+    pub fn use_plant(&mut self, plant: FilePlant) -> Result<(), String> {
         let name = plant.name().to_owned();
-        match System::from_file(plant) {
-            Ok(system) => {
+        let taken = if plant.is_underactuated() {
+            UnderPlant::from_file(plant).map(|under| {
+                self.open_underactuated_plant(under, &format!("Plant: {name} (underactuated)"));
+            })
+        } else {
+            System::from_file(plant).map(|system| {
+                self.close_underactuated();
                 self.set_system(system);
                 self.notice(Level::Info, format!("Plant: {name}"));
-            }
-            Err(e) => self.notice(Level::Error, e.to_string()),
-        }
+            })
+        };
+        taken.map_err(|e| {
+            let text = format!("Could not use the plant {name}: {e}. Nothing changed.");
+            self.notice(Level::Error, text.clone());
+            text
+        })
     }
 
     /// A plant file's text (a `.toml` dropped or picked): into the editor,
@@ -884,8 +906,9 @@ impl ExplorerState {
     /// changes.
     pub fn receive_plant_file(&mut self, name: &str, text: &str) -> Result<(), String> {
         match FilePlant::from_toml(text) {
-            // The editor is for fully actuated plants: an underactuated
-            // file goes to the underactuated method, or is refused there.
+            // An underactuated file goes straight to the underactuated
+            // method (or is refused there); the editor opens on it from
+            // the underactuated mode's controls.
             Ok(plant) if plant.is_underactuated() => {
                 let title = plant.name().to_owned();
                 match UnderPlant::from_file(plant) {

@@ -101,6 +101,7 @@ pub fn status_json(state: &ExplorerState) -> String {
         "design_changed_at_s": state.session.design_change.map(|c| c.at_s),
         "solved_after_change_s": state.session.design_change.and_then(|c| c.solved_after_s),
         "layout": state.session.arrangement.name(),
+        "column_widths": state.session.column_widths.map(|(controls, check)| [controls, check]),
         "animation": {
             "checked_at_step": state.session.animation.checked_at_step,
             "unchecked": state.session.animation.unchecked,

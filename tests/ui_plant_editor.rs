@@ -152,3 +152,90 @@ fn the_triple_pendulum_button_trains_a_three_link_plant() {
         "the loss falls: {first} -> {last}"
     );
 }
+
+/// The editor takes underactuated plants: fewer inputs than coordinates
+/// give a `G` to edit, a plant its method cannot take (the double pendulum
+/// with one motor keeps q* = (π/2, π/2)) is refused with the reason and
+/// the editor stays open, and the cart-pole typed from its shipped file
+/// opens the underactuated mode and trains there; back in that mode the
+/// editor opens on the plant on screen.
+#[test]
+fn an_underactuated_plant_from_the_editor_trains_in_the_underactuated_mode() {
+    let mut harness = harness_from(ExplorerState::new(paused()));
+    harness.run_steps(1);
+    click(&mut harness, "Double pendulum");
+    click(&mut harness, "Plant editor…");
+    click(&mut harness, "1 input");
+    assert!(
+        harness
+            .query_by_label_contains(
+                "Valid: n = 2, 1 input, M(q) positive definite over Ω (underactuated)"
+            )
+            .is_some(),
+        "a valid underactuated plant"
+    );
+    assert_eq!(
+        draft(&mut harness).input_matrix,
+        Some(vec![vec!["0".to_owned()], vec!["1".to_owned()]]),
+        "G edits as an n × m grid"
+    );
+    let before = harness.state().state.settings.clone();
+    click(&mut harness, "Use this plant");
+    assert!(
+        harness
+            .query_by_label_contains("write the coordinates so that the equilibrium is q* = 0")
+            .is_some(),
+        "refused with the reason"
+    );
+    assert!(
+        harness.state().state.session.plant_editor.is_some(),
+        "still open"
+    );
+    assert!(harness.state().state.session.mode.under().is_none());
+    assert_eq!(harness.state().state.settings, before, "nothing changed");
+
+    // As "Start from: Cart-pole" does (the label is also a preset's).
+    *draft(&mut harness) = nidapbc_explorer::plant_draft::PlantDraft::of(
+        nidapbc_core::plant_file::shipped("cart_pole")
+            .expect("shipped")
+            .file(),
+    );
+    harness.run_steps(2);
+    assert_eq!(draft(&mut harness).inputs(), Some(1), "the cart's force");
+    click(&mut harness, "Use this plant");
+    assert!(
+        harness.state().state.session.plant_editor.is_none(),
+        "closes"
+    );
+    let under = harness
+        .state()
+        .state
+        .session
+        .mode
+        .under()
+        .expect("the underactuated mode");
+    assert_eq!(under.plant.title(), "Cart-pole");
+    let start = under.iterations();
+    let mut frames = 0;
+    while harness
+        .state()
+        .state
+        .session
+        .mode
+        .under()
+        .is_some_and(|u| u.iterations() < start + 2)
+        && frames < 600
+    {
+        harness.run_steps(5);
+        frames += 5;
+    }
+    let under = harness.state().state.session.mode.under().expect("open");
+    assert!(under.iterations() >= start + 2, "it trains");
+
+    click(&mut harness, "Plant editor…");
+    assert_eq!(
+        draft(&mut harness).name,
+        "Cart-pole",
+        "the editor opens on the plant on screen"
+    );
+}

@@ -358,9 +358,11 @@ fn the_closed_loop_rate_control_reaches_the_trainer() {
     assert_eq!(harness.state().state.settings.design.rate, Some(1.0));
     assert_eq!(trainer(&harness).design().rate, Some(1.0));
     // It is part of the loss now: the rate residual has a value.
+    let before = trainer(&harness).model();
     harness.get_by_label("Step").click();
     harness.run_steps(3);
     let view = trainer(&harness);
+    let after = view.model();
     let terms = view.last_terms();
     let lambda = view.design().lambda;
     let sum = terms.damping
@@ -374,9 +376,26 @@ fn the_closed_loop_rate_control_reaches_the_trainer() {
         (terms.total - sum).abs() <= 1e-12 * terms.total.abs().max(1.0),
         "the total includes the rate term: {terms:?}"
     );
+    // The hinge max{0, c_cl + ρ}, ρ = max Re σ(F_d ∇²H_d)(x*), computed
+    // apart from the loss, of the weights the step's loss was taken at
+    // (those before the step, or the accepted ones after it).
+    let hinge = |model: &nidapbc_core::model::TrainedModel| {
+        let mut evaluator = model.evaluator();
+        let x_star = model.design.x_star();
+        let product = evaluator.f_d(&x_star) * evaluator.desired_energy(&x_star).h_d_hess;
+        let rho = product
+            .complex_eigenvalues()
+            .iter()
+            .map(|e| e.re)
+            .fold(f64::NEG_INFINITY, f64::max);
+        (1.0 + rho).max(0.0)
+    };
+    let (hinge_before, hinge_after) = (hinge(&before), hinge(&after));
     assert!(
-        terms.rate.is_finite() && terms.rate >= 0.0,
-        "a hinge value: {}",
+        [hinge_before, hinge_after]
+            .iter()
+            .any(|h| (terms.rate - h).abs() <= 1e-9 * (1.0 + h)),
+        "the rate term {} is the hinge of the weights before ({hinge_before}) or after ({hinge_after}) the step",
         terms.rate
     );
     harness.get_by_label("closed-loop rate").click();

@@ -31,6 +31,17 @@ fn status(harness: &Harness<'_, ExplorerApp>) -> serde_json::Value {
     .expect("status JSON")
 }
 
+/// The check's column keeps its width (it shrank to its widest word,
+/// about 110 px, wrapping each line of the report to 6-10 lines).
+fn assert_the_check_column_keeps_its_width(harness: &Harness<'_, ExplorerApp>) {
+    let column_left = harness.get_by_label("Solved check").rect().left();
+    assert!(
+        1400.0 - column_left >= 300.0,
+        "the check's column is {:.0} px wide",
+        1400.0 - column_left
+    );
+}
+
 #[test]
 fn the_underactuated_plants_train_from_their_presets() {
     let mut harness = harness(paused());
@@ -81,6 +92,7 @@ fn the_underactuated_plants_train_from_their_presets() {
         .is_some_and(|s| s > 0.0));
     assert!(wheel.closed_loop.message.is_none(), "no blow-up");
     assert!(harness.query_by_label("Check passed: solved").is_some());
+    assert_the_check_column_keeps_its_width(&harness);
     // The basins of the check, over the q-plane, replace the residual map.
     harness.get_by_label("basins").click();
     harness.run_steps(2);
@@ -185,6 +197,16 @@ fn a_link_names_an_underactuated_plant() {
         refused.contains("acrobot"),
         "names the known ones: {refused}"
     );
+
+    // Opened from the link, before any check: the check's column has the
+    // width of the layout, not of its few short lines (a scroll area that
+    // hugged them kept the column at its widest word, about 110 px, and the
+    // report then wrapped each line to 6-10 lines).
+    let mut state = nidapbc_explorer::ExplorerState::new(paused());
+    state.open_underactuated(&wheel.expect("the wheel"));
+    let mut harness = common::harness_from(state);
+    harness.run_steps(5);
+    assert_the_check_column_keeps_its_width(&harness);
 }
 
 /// An underactuated plant file dropped on the window (the cart-pole) opens

@@ -316,7 +316,7 @@ fn state_from_pointer(
 
 /// The baseline's name over its drawing.
 fn baseline_title(plant: &UnderPlant) -> &'static str {
-    if plant.file_plant().is_some() {
+    if plant.baseline_is_lqr() {
         "LQR"
     } else {
         "Analytic IDA-PBC"

@@ -57,6 +57,15 @@ pub fn controls_ui(ui: &mut Ui, state: &mut ExplorerState) {
         "Two degrees of freedom, one motor: the matching equations become PDEs (Method, section 9)",
         "",
     );
+    if ui
+        .button("Plant editor…")
+        .on_hover_text(
+            "This plant's file in the plant editor: change its formulas, its inputs G or its domain, check it as you type, and train on it (a fully actuated plant goes back to the paper's mode)",
+        )
+        .clicked()
+    {
+        state.open_plant_editor();
+    }
     let Some(under) = state.session.mode.under_mut() else {
         return;
     };
@@ -135,45 +144,8 @@ fn design_ui(ui: &mut Ui, under: &mut UnderExplorer) {
     );
     let mut design = under.draft_design.clone();
     let plant = under.draft_plant.clone();
-    match (&plant, &mut design.inertia) {
-        (UnderPlant::InertiaWheel(_), InertiaDesign::Constant { a1, a2, a3 }) => {
-            ui.label("M_d = [[a1, a2], [a2, a3]] (constant, J2 = 0)").on_hover_text(
-                "The desired inertia: the closed loop moves as if its mass matrix were M_d. Needs a1 > 0, a1·a3 > a2² (positive definite) and a1 + a2 < 0 (else no V_d has a minimum upright)",
-            );
-            ui.horizontal(|ui| {
-                number_ui(ui, "a1", a1, 0.01, "M_d[1,1]: must be > 0");
-                number_ui(ui, "a2", a2, 0.01, "M_d[1,2]: a1 + a2 < 0");
-                number_ui(ui, "a3", a3, 0.01, "M_d[2,2]: a1·a3 > a2²");
-            });
-        }
-        (UnderPlant::BallBeam(_), inertia) => {
-            let analytic = matches!(inertia, InertiaDesign::BallBeamAnalytic);
-            if ui
-                .radio(analytic, "analytic M_d, J2")
-                .on_hover_text(
-                    "Ortega et al.'s M_d(q) and J2(q, p); the network learns V_d from the potential PDE",
-                )
-                .clicked()
-                && !analytic
-            {
-                *inertia = InertiaDesign::BallBeamAnalytic;
-            }
-            if ui
-                .radio(!analytic, "learned M_d, J2 (experimental)")
-                .on_hover_text(
-                    "M_d = L L^T + εI and J2 learned too, from both PDEs, with M_d11(q*) fixed to √2 L (the scale matching leaves free), starting from the analytic M_d at q*. Slow: an iteration takes ~70 ms natively, and it passed the check after 240 of them (about 17 s natively, minutes in the browser); it then settles about twice as slowly as the analytic design",
-                )
-                .clicked()
-                && analytic
-            {
-                if let Some(learned) = InertiaDesign::learned_for(&plant) {
-                    *inertia = learned;
-                }
-            }
-        }
-        _ => {}
-    }
-    if plant.file_plant().is_some() {
+    inertia_ui(ui, &plant, &mut design.inertia);
+    if plant.baseline_is_lqr() {
         ui.label("M_d(q) = L L^T + εI and J2 learned, from the linearised start M_d0")
             .on_hover_text("The baseline is the LQR at x* (Q = I, R = 1)");
     }
@@ -219,6 +191,74 @@ fn design_ui(ui: &mut Ui, under: &mut UnderExplorer) {
     }
     if design != under.draft_design {
         under.set_draft(plant, design);
+    }
+}
+
+/// How `M_d` is obtained, as the plant allows: the wheel's constant `M_d`,
+/// the ball and beam's or a plant file's known one, or a learned one.
+fn inertia_ui(ui: &mut Ui, plant: &UnderPlant, inertia: &mut InertiaDesign) {
+    match (plant, inertia) {
+        (UnderPlant::InertiaWheel(_), InertiaDesign::Constant { a1, a2, a3 }) => {
+            ui.label("M_d = [[a1, a2], [a2, a3]] (constant, J2 = 0)").on_hover_text(
+                "The desired inertia: the closed loop moves as if its mass matrix were M_d. Needs a1 > 0, a1·a3 > a2² (positive definite) and a1 + a2 < 0 (else no V_d has a minimum upright)",
+            );
+            ui.horizontal(|ui| {
+                number_ui(ui, "a1", a1, 0.01, "M_d[1,1]: must be > 0");
+                number_ui(ui, "a2", a2, 0.01, "M_d[1,2]: a1 + a2 < 0");
+                number_ui(ui, "a3", a3, 0.01, "M_d[2,2]: a1·a3 > a2²");
+            });
+        }
+        (UnderPlant::BallBeam(_), inertia) => {
+            let analytic = matches!(inertia, InertiaDesign::BallBeamAnalytic);
+            if ui
+                .radio(analytic, "analytic M_d, J2")
+                .on_hover_text(
+                    "Ortega et al.'s M_d(q) and J2(q, p); the network learns V_d from the potential PDE",
+                )
+                .clicked()
+                && !analytic
+            {
+                *inertia = InertiaDesign::BallBeamAnalytic;
+            }
+            if ui
+                .radio(!analytic, "learned M_d, J2 (experimental)")
+                .on_hover_text(
+                    "M_d = L L^T + εI and J2 learned too, from both PDEs, with M_d11(q*) fixed to √2 L (the scale matching leaves free), starting from the analytic M_d at q*. Slow: an iteration takes ~70 ms natively, and it passed the check after 240 of them (about 17 s natively, minutes in the browser); it then settles about twice as slowly as the analytic design",
+                )
+                .clicked()
+                && analytic
+            {
+                if let Some(learned) = InertiaDesign::learned_for(plant) {
+                    *inertia = learned;
+                }
+            }
+        }
+        (UnderPlant::File { plant: file }, inertia) if file.baseline().is_some() => {
+            let known = matches!(inertia, InertiaDesign::FileBaseline);
+            if ui
+                .radio(known, "the file's M_d, J2")
+                .on_hover_text(
+                    "The known solution the plant file gives ([baseline]): its M_d(q) and J2(q, p); the network learns V_d from the potential PDE. The file's V_d is the baseline",
+                )
+                .clicked()
+                && !known
+            {
+                *inertia = InertiaDesign::FileBaseline;
+            }
+            if ui
+                .radio(!known, "learned M_d, J2")
+                .on_hover_text(
+                    "M_d = L L^T + εI and J2 learned too, from both PDEs, from the linearised start M_d0; the file's known solution stays the baseline",
+                )
+                .clicked()
+                && known
+            {
+                if let Some(learned) = InertiaDesign::learned_for(plant) {
+                    *inertia = learned;
+                }
+            }
+        }
+        _ => {}
     }
 }
 

@@ -5,7 +5,7 @@
 use egui::{Color32, ColorImage, TextureHandle, TextureOptions, Ui};
 use egui_plot::{HoverPosition, MarkerShape, Plot, PlotImage, PlotPoint, Points};
 
-use super::super::landscape_panel::{magma, viridis};
+use super::super::landscape_panel::{basin_cell_color, magma, viridis};
 use super::super::widgets::outline_plot;
 use nidapbc_core::check::under::UnderCheckReport;
 
@@ -30,13 +30,6 @@ pub struct UnderLandscapeView {
     basin_drawn: Option<(u64, u64)>,
 }
 
-/// The basins' colours, as on the paper's basin map: both controllers
-/// reach x*, the neural only, the analytic only, neither.
-const BOTH: Color32 = Color32::from_rgb(60, 170, 90);
-const NEURAL_ONLY: Color32 = Color32::from_rgb(70, 130, 230);
-const ANALYTIC_ONLY: Color32 = Color32::from_rgb(235, 150, 50);
-const NEITHER: Color32 = Color32::from_gray(35);
-
 /// The basin cells of a report as an image (`q1` across, `q2` up).
 fn basin_image(report: &UnderCheckReport) -> Option<ColorImage> {
     let n = report.basin_grid;
@@ -47,12 +40,10 @@ fn basin_image(report: &UnderCheckReport) -> Option<ColorImage> {
     for row in 0..n {
         for col in 0..n {
             let k = col * n + (n - 1 - row);
-            let c = match (report.basin_neural[k], report.basin_analytic[k]) {
-                (true, true) => BOTH,
-                (true, false) => NEURAL_ONLY,
-                (false, true) => ANALYTIC_ONLY,
-                (false, false) => NEITHER,
-            };
+            // The report keeps whether each run arrived, not how fast: the
+            // neural cells at full brightness.
+            let neural = report.basin_neural[k].then_some(1.0);
+            let c = basin_cell_color(neural, report.basin_analytic[k]);
             pixels.extend_from_slice(&[c.r(), c.g(), c.b(), 255]);
         }
     }

@@ -529,14 +529,30 @@ try {
     // A few frames at the new size (the app repaints every frame).
     await page.waitForTimeout(1500);
     const shot = await page.screenshot();
-    const layout = JSON.parse(await page.evaluate(() => window.wasmBindings.status())).layout;
+    const shown = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+    const layout = shown.layout;
     const shotBusy = pngBusyFraction(shot);
-    layouts[`${width}x${height}`] = { layout, busy: Number(shotBusy.toFixed(3)) };
+    layouts[`${width}x${height}`] = {
+      layout,
+      busy: Number(shotBusy.toFixed(3)),
+      columns: shown.column_widths,
+    };
     check(
       `at ${width}×${height} the layout is ${expected} and draws`,
       layout === expected && shotBusy > 0.02,
       `${layout}, ${(100 * shotBusy).toFixed(1)}% busy bytes`,
     );
+    if (expected === 'side_by_side') {
+      // The check's column keeps the layout's width (it shrank to its
+      // widest word, about 110 px, and wrapped each report line).
+      // column_widths: [controls, check], points.
+      const checkWidth = shown.column_widths ? shown.column_widths[1] : 0;
+      check(
+        `at ${width}×${height} the check's column is wide enough to read`,
+        checkWidth >= 300,
+        `${Math.round(checkWidth)} px`,
+      );
+    }
     if (process.env.SCREENSHOT_DIR) {
       mkdirSync(process.env.SCREENSHOT_DIR, { recursive: true });
       const file = join(process.env.SCREENSHOT_DIR, `explorer-${width}x${height}.png`);

@@ -90,7 +90,7 @@ pub fn setup(args: &TrainArgs, plant: &mut UnderPlant) -> Result<(UnderDesign, U
     }
     if args.learn_inertia {
         let Some(learned) = InertiaDesign::learned_for(plant) else {
-            bail!("--learn-inertia applies to the ball and beam");
+            bail!("--learn-inertia applies to the ball and beam and to plant files with a linearised start");
         };
         design.inertia = match args.m_d11 {
             Some(m_d11_star) => InertiaDesign::Learned { m_d11_star },

@@ -100,7 +100,11 @@ fn under_case(plant: UnderPlant, learned: bool) -> Case {
         design.inertia = InertiaDesign::learned_for(&plant)
             .unwrap_or_else(|| panic!("the {} has no learned M_d", plant.title()));
     }
-    let name = format!("{}{}", plant.name(), if learned { "-learned" } else { "" });
+    let name = format!(
+        "{}{}",
+        plant.title().replace(' ', "_"),
+        if learned { "-learned" } else { "" }
+    );
     let config = UnderTrainConfig::default_for(&design);
     let mut trainer = UnderTrainer::new(plant, design, config)
         .unwrap_or_else(|e| panic!("{name}: the default design is refused: {e}"));
@@ -281,6 +285,13 @@ fn numpy_loader_agrees_with_nidapbc_eval() {
         under_case(UnderPlant::inertia_wheel(), false),
         under_case(UnderPlant::ball_beam(), false),
         under_case(UnderPlant::ball_beam(), true),
+        // A plant file's known M_d, J2 ([baseline]), evaluated by the
+        // script from the file's formulas.
+        under_case(
+            UnderPlant::from_file(nidapbc_core::plant_file::shipped("ball_beam").expect("shipped"))
+                .expect("the underactuated method takes it"),
+            false,
+        ),
         // An underactuated plant file (M_d and J2 learned, the plant's
         // formulas evaluated by the script).
         under_case(

@@ -8,6 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::check::verdict::FINAL_STATE_TOLERANCE;
 use crate::closed_loop::{advance, advance_until_arrived, settling_time, ClosedLoop, Controller};
 use crate::job::{run_to_end, Job};
 use crate::sim::{BatchSimulation, SimConfig};
@@ -44,7 +45,7 @@ impl BasinConfig {
                 record_every: 10,
                 ..SimConfig::default()
             },
-            tolerance: 0.01,
+            tolerance: FINAL_STATE_TOLERANCE,
             stop_on_arrival: true,
         }
     }

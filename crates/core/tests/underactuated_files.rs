@@ -290,3 +290,112 @@ fn the_acrobot_file_has_a_start_and_its_lqr_balances_it_from_the_check_s_states(
         );
     }
 }
+
+/// A plant file's known solution (`[baseline]`) is the design and the
+/// baseline: the ball and beam from its file carries Ortega et al.'s
+/// `M_d`, `J2` and `V_d` as formulas, equal to the hand-written design's
+/// (values and exact derivatives, 1,000 points of Ω), and trains to a pass
+/// of the solved check against that solution, as the hand-written ball
+/// and beam does.
+#[test]
+fn the_ball_and_beam_from_its_file_trains_beside_its_known_solution_to_a_pass() {
+    use nidapbc_core::check::under::check;
+    use nidapbc_core::under::design::InertiaDesign;
+    use nidapbc_core::under::shaping::{analytic_v_d, fixed_shaping};
+    use rand_chacha::rand_core::{RngCore, SeedableRng};
+
+    let plant = UnderPlant::from_file(shipped("ball_beam").expect("shipped")).expect("the method");
+    let design = UnderDesign::default_for(&plant);
+    assert_eq!(
+        design.inertia,
+        InertiaDesign::FileBaseline,
+        "the file's M_d"
+    );
+    assert_eq!(design.k_v, 150.0, "the file's K_v");
+    let hand = UnderPlant::ball_beam();
+    let hand_design = UnderDesign::default_for(&hand);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut uniform =
+        |lo: f64, hi: f64| lo + (hi - lo) * (rng.next_u64() >> 11) as f64 / (1_u64 << 53) as f64;
+    let close = |what: &str, a: &[f64], b: &[f64]| {
+        let scale = b.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
+        for (x, y) in a.iter().zip(b) {
+            assert!(
+                (x - y).abs() <= 1e-13 * scale,
+                "{what}: {a:?} against {b:?}"
+            );
+        }
+    };
+    for _ in 0..1000 {
+        let q = [uniform(-3.0, 3.0), uniform(-1.0, 1.0)];
+        let file = fixed_shaping(&plant, &design, &q).expect("the file's shaping");
+        let reference = fixed_shaping(&hand, &hand_design, &q).expect("Ortega's");
+        close("M_d", file.m_d.as_flattened(), reference.m_d.as_flattened());
+        for i in 0..2 {
+            close(
+                "∂M_d/∂q",
+                file.m_d_grad[i].as_flattened(),
+                reference.m_d_grad[i].as_flattened(),
+            );
+        }
+        close("J2", &file.j2_coef, &reference.j2_coef);
+        let (v, grad, hess) = analytic_v_d(&plant, &design, &q).expect("the file's V_d");
+        let (v_ref, grad_ref, hess_ref) = analytic_v_d(&hand, &hand_design, &q).expect("V_d");
+        close("V_d", &[v], &[v_ref]);
+        close("∇V_d", grad.as_slice(), grad_ref.as_slice());
+        close("∇²V_d", hess.as_slice(), hess_ref.as_slice());
+    }
+
+    let config = UnderTrainConfig::default_for(&design);
+    let mut trainer = UnderTrainer::new(plant.clone(), design, config).expect("valid");
+    trainer.run();
+    let report = check(&trainer.model(), &UnderCheckConfig::default_for(&plant));
+    assert!(report.passed, "{}", report.lines().join("\n"));
+    assert_eq!(report.baseline, "known solution", "the file's [baseline]");
+    assert_eq!(report.cases.len(), 6, "the file's [check] states");
+    assert!(
+        report
+            .cases
+            .iter()
+            .all(|c| c.analytic_settling_time_s.is_some()),
+        "the known solution settles from every state"
+    );
+
+    // A file without a known solution cannot take the design.
+    let mut borrowed = UnderDesign::default_for(&cart_pole());
+    borrowed.inertia = InertiaDesign::FileBaseline;
+    let error = borrowed.validate(&cart_pole()).expect_err("no [baseline]");
+    assert!(error.to_string().contains("[baseline]"), "{error}");
+}
+
+/// `[baseline]` is validated as the plant is: a J2 that is not skew or not
+/// linear in p, an indefinite M_d and a negative K_v are refused by key.
+#[test]
+fn a_plant_file_s_known_solution_is_validated_by_key() {
+    let text = SHIPPED
+        .iter()
+        .find(|(name, _)| *name == "ball_beam")
+        .expect("shipped")
+        .1;
+    let with = |find: &str, replace: &str| {
+        assert!(text.contains(find), "{find}");
+        FilePlant::from_toml(&text.replace(find, replace))
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    };
+    let error = with(
+        r#"["-q1*(p_q1 - sqrt(2/(l^2 + q1^2))*p_q2)", "0"]"#,
+        r#"["q1*(p_q1 - sqrt(2/(l^2 + q1^2))*p_q2)", "0"]"#,
+    )
+    .expect_err("J2 not skew");
+    assert!(error.contains("baseline.j2[1][0]"), "{error}");
+    let error = with("p_q1 - sqrt", "p_q1^2 - sqrt").expect_err("J2 not linear in p");
+    assert!(error.contains("baseline.j2[0][1]"), "{error}");
+    let error = with(r#"["l^2 + q1^2", "sqrt(2)"#, r#"["-l^2 - q1^2", "sqrt(2)"#)
+        .expect_err("M_d not symmetric");
+    assert!(error.contains("baseline.inertia[1][0]"), "{error}");
+    let error = with(r#"k_v = [["150"]]"#, r#"k_v = [["-1"]]"#).expect_err("K_v < 0");
+    assert!(error.contains("baseline.k_v"), "{error}");
+    let error = with("kp/2*", "kp/2*p_q1*").expect_err("V_d of q only");
+    assert!(error.contains("baseline.potential"), "{error}");
+}

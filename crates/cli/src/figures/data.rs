@@ -4,6 +4,8 @@
 use nalgebra::DMatrix;
 
 use nidapbc_core::check::full::CheckConfig;
+// The plotted time window ends once both runs settle as the check counts it.
+use nidapbc_core::check::verdict::FINAL_STATE_TOLERANCE;
 use nidapbc_core::design::spec_initial_offsets;
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::model::{simulate_baseline, simulate_neural};
@@ -13,8 +15,6 @@ use nidapbc_core::sim::{SimConfig, Trajectory};
 /// vector file stays a few hundred kilobytes.
 const PNG_MAP_CELLS: usize = 160;
 const SVG_MAP_CELLS: usize = 70;
-/// Settling tolerance used to choose the plotted time window (SPEC §7).
-const SETTLE_TOLERANCE: f64 = 1e-2;
 
 /// Which of the two energy maps a file shows (see `FigureData`).
 #[derive(Clone, Copy)]
@@ -145,7 +145,7 @@ impl FigureData {
             .iter()
             .flat_map(|r| [&r.neural, &r.baseline])
             .map(|t| {
-                t.settling_time(&x_star, SETTLE_TOLERANCE)
+                t.settling_time(&x_star, FINAL_STATE_TOLERANCE)
                     .unwrap_or(sim.t_end_s)
             })
             .fold(0.0, f64::max);

@@ -99,7 +99,7 @@ pub struct UnderCase {
 pub struct UnderCheckReport {
     pub plant: String,
     /// What the neural controller is compared with: the analytic IDA-PBC
-    /// design, or a plant file's LQR.
+    /// design, a plant file's known solution (`[baseline]`), or its LQR.
     #[serde(default = "analytic_label")]
     pub baseline: String,
     /// RMS of the potential residual over RMS of `G⊥∇V` on the grid.
@@ -399,8 +399,10 @@ impl Job for UnderCheckJob {
         let closed_loop_ok = !cases.is_empty() && cases.iter().all(|c| c.passed);
         UnderCheckReport {
             plant: model.plant.name().to_string(),
-            baseline: if model.plant.file_plant().is_some() {
+            baseline: if model.plant.baseline_is_lqr() {
                 "LQR (Q = I, R = 1)".into()
+            } else if model.plant.file_plant().is_some() {
+                "known solution".into()
             } else {
                 analytic_label()
             },

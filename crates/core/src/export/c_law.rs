@@ -117,6 +117,7 @@ fn header_comment(
                     format!("constant M_d = [{a1}, {a2}; {a2}, {a3}]")
                 }
                 InertiaDesign::BallBeamAnalytic => "Ortega et al.'s M_d(q), J2(q, p)".into(),
+                InertiaDesign::FileBaseline => "the plant file's M_d(q), J2(q, p)".into(),
                 InertiaDesign::Learned { .. } => "learned M_d(q) = L L^T + eps I and J2".into(),
             };
             let _ = writeln!(
@@ -337,6 +338,11 @@ fn shaping_code(c: &mut CText, model: &UnderModel) -> Result<(), ExportError> {
 
 "
             ));
+        }
+        (InertiaDesign::FileBaseline, _, _) => {
+            return Err(ExportError::FileBaseline {
+                plant: model.plant.title(),
+            })
         }
         (InertiaDesign::Constant { a1, a2, a3 }, _, _) => {
             let (a1, a2, a3) = (c.lit(*a1), c.lit(*a2), c.lit(*a3));

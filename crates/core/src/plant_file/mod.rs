@@ -9,51 +9,24 @@
 //! at `q*` or at sampled points of Ω, `D` not symmetric PSD, `G` of the
 //! wrong rank, `q*` outside Ω, non-finite values.
 
+mod baseline;
 mod description;
 mod eval;
+mod scope;
 
+pub use baseline::{BaselineAt, FileBaseline};
 pub use description::{
-    BaselineSection, DomainSection, DrawingKind, DrawingSection, EnergySection, Entry, Parameters,
-    PlantFile,
+    BaselineSection, CheckSection, DomainSection, DrawingKind, DrawingSection, EnergySection,
+    Entry, Parameters, PlantFile,
 };
+pub use scope::PlantFileError;
 
 use nalgebra::{DMatrix, DVector};
-use std::fmt;
 
-use crate::expr::{is_reserved, Binding, Formula, Program};
+use crate::expr::{is_reserved, Program};
 use crate::limits::{MAX_CHECK_HORIZON_S, MAX_CHECK_STATES, MAX_COORDINATES, MAX_PLANT_FILE_BYTES};
 use crate::mechanical::{ConfigurationTerms, MechanicalSystem};
-
-/// A plant file refused: the key (`energy.mass_matrix[0][1]`), the column
-/// within that key's formula when the formula is at fault, and why.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct PlantFileError {
-    pub key: String,
-    pub column: Option<usize>,
-    pub message: String,
-}
-
-impl PlantFileError {
-    fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
-        Self {
-            key: key.into(),
-            column: None,
-            message: message.into(),
-        }
-    }
-}
-
-impl fmt::Display for PlantFileError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match (self.key.is_empty(), self.column) {
-            (true, _) => write!(f, "{}", self.message),
-            (false, Some(column)) => write!(f, "{}, column {column}: {}", self.key, self.message),
-            (false, None) => write!(f, "{}: {}", self.key, self.message),
-        }
-    }
-}
-
-impl std::error::Error for PlantFileError {}
+use crate::plant_file::scope::{check_rows, Scope};
 
 /// A compiled, validated plant file.
 #[derive(Clone, Debug)]
@@ -73,6 +46,8 @@ pub struct FilePlant {
     p_max: Vec<f64>,
     /// Link lengths for drawing chains.
     links: Vec<f64>,
+    /// `[baseline]`, compiled and validated.
+    baseline: Option<FileBaseline>,
 }
 
 impl PartialEq for FilePlant {
@@ -100,113 +75,6 @@ fn is_identifier(name: &str) -> bool {
         .next()
         .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
         && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
-}
-
-/// The names a formula may use and what they stand for.
-struct Scope<'a> {
-    coordinates: &'a [String],
-    parameters: &'a Parameters,
-}
-
-impl Scope<'_> {
-    fn known(&self) -> Vec<&str> {
-        self.coordinates
-            .iter()
-            .map(String::as_str)
-            .chain(self.parameters.names())
-            .collect()
-    }
-
-    fn compile(&self, key: &str, entry: &Entry) -> Result<Program, PlantFileError> {
-        let text = entry.text();
-        let with_key = |e: crate::expr::ExprError| PlantFileError {
-            key: key.to_owned(),
-            column: Some(e.column),
-            message: e.message,
-        };
-        let formula = Formula::parse(&text).map_err(with_key)?;
-        let bind = |name: &str| {
-            if let Some(i) = self.coordinates.iter().position(|c| c == name) {
-                Some(Binding::Coordinate(i))
-            } else {
-                self.parameters.get(name).map(Binding::Value)
-            }
-        };
-        formula.compile(&bind, &self.known()).map_err(with_key)
-    }
-
-    /// A formula of the parameters only (a constant), finite.
-    fn constant(&self, key: &str, entry: &Entry, what: &str) -> Result<f64, PlantFileError> {
-        let program = self.compile(key, entry)?;
-        if program.reads_any() {
-            let used: Vec<&str> = self
-                .coordinates
-                .iter()
-                .enumerate()
-                .filter(|(i, _)| program.reads(*i))
-                .map(|(_, c)| c.as_str())
-                .collect();
-            return Err(PlantFileError::new(
-                key,
-                format!("{what} must be constant in q (it uses {})", used.join(", ")),
-            ));
-        }
-        let value = program.value(&[]);
-        if !value.is_finite() {
-            return Err(PlantFileError::new(
-                key,
-                format!("is {value}, not a finite number"),
-            ));
-        }
-        Ok(value)
-    }
-
-    fn constant_matrix(
-        &self,
-        key: &str,
-        rows: &[Vec<Entry>],
-        shape: (usize, Option<usize>),
-        what: &str,
-    ) -> Result<DMatrix<f64>, PlantFileError> {
-        let (nrows, ncols) = shape;
-        check_rows(key, rows, nrows, ncols)?;
-        let ncols = rows.first().map_or(0, Vec::len);
-        let mut out = DMatrix::zeros(nrows, ncols);
-        for (i, row) in rows.iter().enumerate() {
-            for (j, entry) in row.iter().enumerate() {
-                out[(i, j)] = self.constant(&format!("{key}[{i}][{j}]"), entry, what)?;
-            }
-        }
-        Ok(out)
-    }
-}
-
-/// `rows` is `nrows × ncols` (`ncols` free when `None`, but the same for
-/// every row and at least 1).
-fn check_rows(
-    key: &str,
-    rows: &[Vec<Entry>],
-    nrows: usize,
-    ncols: Option<usize>,
-) -> Result<(), PlantFileError> {
-    let width = rows.first().map_or(0, Vec::len);
-    let wanted = ncols.unwrap_or(width.max(1));
-    let shape_text = match ncols {
-        Some(c) => format!("{nrows}×{c}"),
-        None => format!("{nrows} rows of the same length"),
-    };
-    if rows.len() != nrows || rows.iter().any(|row| row.len() != wanted) || wanted == 0 {
-        let got: Vec<String> = rows.iter().map(|r| r.len().to_string()).collect();
-        return Err(PlantFileError::new(
-            key,
-            format!(
-                "must be {shape_text} (one row per coordinate), got {} rows of lengths [{}]",
-                rows.len(),
-                got.join(", ")
-            ),
-        ));
-    }
-    Ok(())
 }
 
 /// Points of Ω where `M(q)` must be symmetric positive definite and the
@@ -309,6 +177,15 @@ impl FilePlant {
                 "a known solution is for underactuated plants; a fully actuated plant's baseline is the potential compensation",
             ));
         }
+        let baseline = match &file.baseline {
+            Some(section) => Some(FileBaseline::compile(
+                &scope,
+                section,
+                n,
+                &validation_points(&q_star, &q_min, &q_max),
+            )?),
+            None => None,
+        };
 
         let plant = Self {
             n,
@@ -322,6 +199,7 @@ impl FilePlant {
             q_max,
             p_max,
             links,
+            baseline,
             file,
         };
         plant.validate_over_domain(&mass_lower)?;
@@ -553,6 +431,11 @@ impl FilePlant {
 
     pub fn p_max(&self) -> &[f64] {
         &self.p_max
+    }
+
+    /// The file's known solution (`[baseline]`), if it gives one.
+    pub fn baseline(&self) -> Option<&FileBaseline> {
+        self.baseline.as_ref()
     }
 
     pub fn is_underactuated(&self) -> bool {

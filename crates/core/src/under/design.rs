@@ -23,6 +23,10 @@ pub enum InertiaDesign {
     /// Ortega et al.'s `M_d(q)`, `J2(q, p)` for the ball and beam (SPEC §9);
     /// the network learns `V_d`.
     BallBeamAnalytic,
+    /// A plant file's known solution (`[baseline]`): its `M_d(q)` and
+    /// `J2(q, p)`; the network learns `V_d` (the analytic ball-and-beam
+    /// design, written as formulas).
+    FileBaseline,
     /// `M_d(q) = L(q) L(q)ᵀ + εI` and `J2 = [[0, j], [−j, 0]]`,
     /// `j = j(q)·p`, learned with `V_d`; `M_d11(q*)` is held at
     /// `m_d11_star` because `(αM_d, αV_d)` matches whenever `(M_d, V_d)` does.
@@ -134,25 +138,42 @@ impl UnderDesign {
             },
             UnderPlant::File { plant: file } => {
                 let (q_min, q_max) = file.q_range();
-                Self {
+                let (inertia, k_v, weights) = match file.baseline() {
+                    // As the hand-written ball and beam: the known M_d, J2,
+                    // the network learns V_d, the equilibrium rows weighted.
+                    Some(known) => (
+                        InertiaDesign::FileBaseline,
+                        known.k_v().unwrap_or(1.0),
+                        UnderWeights {
+                            eq: 100.0,
+                            ..UnderWeights::default()
+                        },
+                    ),
                     // Without a start there is nothing to train; validate
                     // then says why.
-                    inertia: InertiaDesign::learned_for(plant)
-                        .unwrap_or(InertiaDesign::Learned { m_d11_star: 0.0 }),
-                    k_v: 1.0,
+                    None => (
+                        InertiaDesign::learned_for(plant)
+                            .unwrap_or(InertiaDesign::Learned { m_d11_star: 0.0 }),
+                        1.0,
+                        UnderWeights {
+                            eq: 100.0,
+                            lyap: 100.0,
+                            linear: 100.0,
+                            // M_d(q*) held at the start (see under::train).
+                            scale: 100.0,
+                            ..UnderWeights::default()
+                        },
+                    ),
+                };
+                Self {
+                    inertia,
+                    k_v,
                     c: 0.05,
                     baseline_gain: 1.0,
                     q_min: q_min.to_vec(),
                     q_max: q_max.to_vec(),
                     p_max: file.p_max().to_vec(),
-                    weights: UnderWeights {
-                        eq: 100.0,
-                        lyap: 100.0,
-                        linear: 100.0,
-                        // M_d(q*) held at the start (see under::train).
-                        scale: 100.0,
-                        ..UnderWeights::default()
-                    },
+                    weights,
                 }
             }
             UnderPlant::BallBeam(_) => Self {
@@ -258,6 +279,14 @@ impl UnderDesign {
                 Ok(())
             }
             (UnderPlant::BallBeam(_), InertiaDesign::BallBeamAnalytic) => Ok(()),
+            (UnderPlant::File { plant: file }, InertiaDesign::FileBaseline) => {
+                if file.baseline().is_none() {
+                    return Err(UnderDesignError::NoFileBaseline {
+                        plant: plant.title(),
+                    });
+                }
+                Ok(())
+            }
             (UnderPlant::File { plant: file }, InertiaDesign::Constant { a1, a2, a3 }) => {
                 validate_file_constant(plant, file, [*a1, *a2, *a3])
             }
@@ -374,6 +403,11 @@ pub enum UnderDesignError {
     Unsupported { plant: String },
     #[error("{why}")]
     NoStart { why: String },
+    #[error(
+        "the {plant}'s file gives no known solution ([baseline] with its M_d, J2 and V_d); \
+         learn M_d instead"
+    )]
+    NoFileBaseline { plant: String },
     #[error(
         "a constant M_d (J2 = 0) matches the {plant}'s kinetic equation only if its M(q) is \
          constant; learn M_d instead"

@@ -174,12 +174,13 @@ pub struct Landscape {
 }
 
 /// How the underactuated views name a controller: the baseline is the
-/// analytic IDA-PBC solution, or a plant file's LQR.
+/// analytic IDA-PBC solution (a plant file's known one too), or the LQR
+/// of a plant file that gives none.
 pub fn controller_label(plant: &UnderPlant, controller: Controller) -> &'static str {
-    match (controller, plant.file_plant()) {
-        (Controller::Neural, _) => "neural",
-        (Controller::Baseline, None) => "analytic",
-        (Controller::Baseline, Some(_)) => "LQR",
+    match controller {
+        Controller::Neural => "neural",
+        Controller::Baseline if plant.baseline_is_lqr() => "LQR",
+        Controller::Baseline => "analytic",
     }
 }
 
@@ -204,7 +205,9 @@ impl UnderModel {
     /// (`None` for the plants with an analytic baseline, or if the
     /// Riccati equation has no stabilising solution).
     pub fn lqr(&self) -> Option<Lqr> {
-        self.plant.file_plant()?;
+        if !self.plant.baseline_is_lqr() {
+            return None;
+        }
         let (q_weight, r_weight) = default_weights(4, 1);
         Lqr::design(
             self.plant.plant(),
@@ -245,7 +248,7 @@ impl UnderModel {
     pub fn landscape(&self, qs: &[f64]) -> Landscape {
         let mut ev = self.evaluator();
         let values = self.point_values(&mut ev, qs);
-        let baseline = baseline_design(&self.design);
+        let baseline = baseline_design(&self.plant, &self.design);
         let mut landscape = Landscape {
             v_d: Vec::with_capacity(values.len()),
             analytic_v_d: Vec::with_capacity(values.len()),
@@ -330,7 +333,7 @@ impl UnderModel {
                     })
                     .collect()
             }
-            Controller::Baseline if self.plant.file_plant().is_some() => states
+            Controller::Baseline if self.plant.baseline_is_lqr() => states
                 .iter()
                 .map(|x| match &ev.lqr {
                     Some(lqr) => {
@@ -345,7 +348,7 @@ impl UnderModel {
                 })
                 .collect(),
             Controller::Baseline => {
-                let baseline = baseline_design(&self.design);
+                let baseline = baseline_design(&self.plant, &self.design);
                 states
                     .iter()
                     .map(|x| baseline_control(&self.plant, &baseline, x))
@@ -489,14 +492,14 @@ pub(crate) fn analytic_linearisation(
     plant: &UnderPlant,
     design: &UnderDesign,
 ) -> nalgebra::Matrix4<f64> {
-    if let Some(file) = plant.file_plant() {
+    if let Some(file) = plant.file_plant().filter(|_| plant.baseline_is_lqr()) {
         let (q_weight, r_weight) = default_weights(4, 1);
         return match Lqr::design(file, &design.q_star(), q_weight, r_weight) {
             Ok(lqr) => nalgebra::Matrix4::from_iterator(lqr.closed_loop().iter().copied()),
             Err(_) => nalgebra::Matrix4::from_element(f64::NAN),
         };
     }
-    let baseline = baseline_design(design);
+    let baseline = baseline_design(plant, design);
     let q = baseline.q_star();
     match (
         fixed_shaping(plant, &baseline, &q),

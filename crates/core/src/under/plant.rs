@@ -225,6 +225,13 @@ impl UnderPlant {
             UnderPlant::File { plant } => plant.as_ref(),
         }
     }
+    /// Whether the baseline is the LQR at `x*`: a plant file that gives no
+    /// known solution (`[baseline]`); the other plants have an analytic one.
+    pub fn baseline_is_lqr(&self) -> bool {
+        self.file_plant()
+            .is_some_and(|file| file.baseline().is_none())
+    }
+
     /// The plant file, for a file's plant.
     pub fn file_plant(&self) -> Option<&FilePlant> {
         match self {

@@ -186,6 +186,15 @@ pub fn fixed_shaping(plant: &UnderPlant, design: &UnderDesign, q: &[f64]) -> Opt
         (InertiaDesign::BallBeamAnalytic, UnderPlant::BallBeam(b)) => {
             Some(ball_beam_shaping(b.l, q[0]))
         }
+        (InertiaDesign::FileBaseline, UnderPlant::File { plant }) => {
+            let at = plant.baseline()?.at(q);
+            let entries = |m: &Matrix2<f64>| [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]];
+            Some(Shaping {
+                m_d: entries(&at.m_d),
+                m_d_grad: [entries(&at.m_d_grad[0]), entries(&at.m_d_grad[1])],
+                j2_coef: at.j2_coef,
+            })
+        }
         _ => None,
     }
 }
@@ -250,6 +259,10 @@ pub fn analytic_v_d(
                 ),
             ))
         }
+        (UnderPlant::File { plant }, InertiaDesign::FileBaseline) => {
+            let at = plant.baseline()?.at(q);
+            Some((at.v_d, at.v_d_grad, at.v_d_hess))
+        }
         _ => None,
     }
 }
@@ -286,11 +299,16 @@ pub(crate) fn linearised_residual<D: DualNum<f64> + Copy>(
     ]
 }
 
-/// The design the analytic baseline uses: the design itself, or for a
-/// learned `M_d` the analytic ball-and-beam design with the same gains.
-pub(crate) fn baseline_design(design: &UnderDesign) -> UnderDesign {
+/// The design the analytic baseline uses: for a plant file with a known
+/// solution, that solution (its `K_v` if it gives one); else the design
+/// itself, or for a learned `M_d` the analytic ball-and-beam design with
+/// the same gains.
+pub(crate) fn baseline_design(plant: &UnderPlant, design: &UnderDesign) -> UnderDesign {
     let mut baseline = design.clone();
-    if design.learns_inertia() {
+    if let Some(known) = plant.file_plant().and_then(|file| file.baseline()) {
+        baseline.inertia = InertiaDesign::FileBaseline;
+        baseline.k_v = known.k_v().unwrap_or(design.k_v);
+    } else if design.learns_inertia() {
         baseline.inertia = InertiaDesign::BallBeamAnalytic;
     }
     baseline
