@@ -119,9 +119,11 @@ mod js {
         nidapbc_explorer::js_api::preset_names()
     }
 
-    /// The training-step benchmark of `nidapbc bench`, run in this browser:
-    /// one JSON row per line (both systems, N = 256 and 1024; blocks the
-    /// page for a few seconds).
+    /// The training-step and Gauss–Newton benchmarks of `nidapbc bench`,
+    /// run in this browser on its main thread (one core, as the native
+    /// single-thread rows): one JSON row per line (both systems, the step
+    /// at N = 256 and 1024, then the parts of one Gauss–Newton iteration
+    /// at the defaults; blocks the page for a few seconds).
     #[wasm_bindgen]
     pub fn bench() -> String {
         use nidapbc_core::plant::System;
@@ -129,6 +131,9 @@ mod js {
         for system in [System::pendulum(), System::double_pendulum()] {
             for points in [256, 1024] {
                 rows.push(nidapbc_core::bench::step_benchmark(&system, points, 15).to_json_line());
+            }
+            for row in nidapbc_core::bench::gauss_newton_benchmark(&system, 5) {
+                rows.push(row.to_json_line());
             }
         }
         rows.join("\n")

@@ -40,9 +40,8 @@
 //! predicted reduction of the loss; `μ` follows Nielsen's schedule. A
 //! failed factorisation raises `μ`; nothing here panics.
 
-use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::Solve;
-use faer::{Accum, Col, ColRef, Mat, MatRef, Par, Side};
+use faer::{Col, ColRef, Mat, Side};
 use nalgebra::DMatrix;
 
 use crate::nn::kernel::{gradient_channel, Mlp, Order, Workspace, VALUE_CHANNEL};
@@ -416,24 +415,9 @@ impl GramBuild {
     /// Up to `count` more column blocks of `rows` (the rows of [`Self::new`]).
     pub fn advance(&mut self, rows: &Rows, count: usize) {
         let p = self.params;
-        let m = rows.count();
-        // Row-major `m × p` read column-major is `Jᵀ` (`p × m`).
-        let jt = MatRef::from_column_major_slice(&rows.jacobian, p, m);
         let done = self.blocks.len();
         let end = done.saturating_add(count).min(self.starts.len());
-        let block = |&c0: &usize| {
-            let width = GRAM_BLOCK.min(p - c0);
-            let mut out = Mat::<f64>::zeros(p - c0, width);
-            matmul(
-                out.as_mut(),
-                Accum::Replace,
-                jt.subrows(c0, p - c0),
-                jt.subrows(c0, width).transpose(),
-                1.0,
-                Par::Seq,
-            );
-            out
-        };
+        let block = |&c0: &usize| gram_block(rows, p, c0);
         let todo = &self.starts[done..end];
         #[cfg(not(target_arch = "wasm32"))]
         let blocks: Vec<Mat<f64>> = {
@@ -486,6 +470,59 @@ impl GramBuild {
 pub struct GramPart {
     pub params: usize,
     pub lower: Vec<f64>,
+}
+
+/// Column block `c0` of `JᵀJ`: rows `c0..p`, columns `c0..c0 + width`.
+#[cfg(not(target_arch = "wasm32"))]
+fn gram_block(rows: &Rows, p: usize, c0: usize) -> Mat<f64> {
+    use faer::linalg::matmul::matmul;
+    use faer::{Accum, MatRef, Par};
+    // Row-major `m × p` read column-major is `Jᵀ` (`p × m`).
+    let jt = MatRef::from_column_major_slice(&rows.jacobian, p, rows.count());
+    let width = GRAM_BLOCK.min(p - c0);
+    let mut out = Mat::<f64>::zeros(p - c0, width);
+    matmul(
+        out.as_mut(),
+        Accum::Replace,
+        jt.subrows(c0, p - c0),
+        jt.subrows(c0, width).transpose(),
+        1.0,
+        Par::Seq,
+    );
+    out
+}
+
+/// [`gram_block`] on wasm32, where faer's matmul has no SIMD kernel (`JᵀJ`
+/// took 11–17× the native single-thread time in Chromium): the kernel's
+/// GEMM (matrixmultiply, simd128). `Jᵀ[c0.., :]` is the row-major Jacobian
+/// from column `c0` read with strides `(1, p)`, the columns
+/// `J[:, c0..c0 + width]` with `(p, 1)`.
+#[cfg(target_arch = "wasm32")]
+fn gram_block(rows: &Rows, p: usize, c0: usize) -> Mat<f64> {
+    gram_block_strided(rows, p, c0)
+}
+
+/// The strided GEMM of the wasm32 [`gram_block`] (built natively for its
+/// test against faer's).
+#[cfg(any(target_arch = "wasm32", test))]
+fn gram_block_strided(rows: &Rows, p: usize, c0: usize) -> Mat<f64> {
+    let (height, width) = (p - c0, GRAM_BLOCK.min(p - c0));
+    let mut out = vec![0.0; height * width];
+    let from_c0 = &rows.jacobian[c0..];
+    crate::nn::simd::gemm(
+        height,
+        rows.count(),
+        width,
+        1.0,
+        from_c0,
+        (1, p),
+        from_c0,
+        (p, 1),
+        0.0,
+        &mut out,
+        (1, height),
+    );
+    Mat::from_fn(height, width, |i, j| out[i + j * height])
 }
 
 /// Parts of `JᵀJ` for `loss`: one per block of points
@@ -629,4 +666,43 @@ pub fn predicted_reduction(gram: &Gram, grad: &[f64], delta: &[f64]) -> f64 {
         .sum();
     let slope: f64 = grad.iter().zip(delta).map(|(a, b)| a * b).sum();
     -(slope + curvature)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The wasm32 block (strided GEMM over the row-major Jacobian) is the
+    /// native one (faer's matmul) to rounding, for every block of a
+    /// Jacobian whose width is not a multiple of the block.
+    #[test]
+    fn the_wasm_gram_block_is_the_native_one() {
+        let (m, p) = (37, 2 * GRAM_BLOCK + 5);
+        let jacobian: Vec<f64> = (0..m * p)
+            .map(|k| ((k * 7919) % 1013) as f64 / 1013.0 - 0.5)
+            .collect();
+        let rows = Rows {
+            residuals: vec![0.0; m],
+            jacobian,
+            params: p,
+        };
+        for c0 in (0..p).step_by(GRAM_BLOCK) {
+            let native = gram_block(&rows, p, c0);
+            let strided = gram_block_strided(&rows, p, c0);
+            assert_eq!(
+                (native.nrows(), native.ncols()),
+                (strided.nrows(), strided.ncols()),
+                "block {c0}: shape"
+            );
+            for j in 0..native.ncols() {
+                for i in 0..native.nrows() {
+                    let (a, b) = (native[(i, j)], strided[(i, j)]);
+                    assert!(
+                        (a - b).abs() <= 1e-12 * (1.0 + a.abs()),
+                        "block {c0} ({i}, {j}): {a} against {b}"
+                    );
+                }
+            }
+        }
+    }
 }
