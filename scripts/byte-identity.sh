@@ -4,6 +4,8 @@
 # builds (before and after a restructuring) can be compared with `cmp`
 # (results must not change unless a change says so). Usage:
 #   bash scripts/byte-identity.sh target/release/nidapbc /tmp/after
+# Where a change alters a file format on purpose, scripts/compare-runs.py
+# compares the networks, designs and check numbers instead.
 set -euo pipefail
 B="$1"
 OUT="$2"
