@@ -9,7 +9,22 @@ cd "$(dirname "$0")/.."
 export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$HOME/.cargo/bin:$PATH"
 # shellcheck source=scripts/web-tools.sh
 source scripts/web-tools.sh
+# On a fresh machine Trunk and wasm-bindgen-cli build from source; the
+# explorer's wasm builds need neither, so they run beside the install and
+# Trunk's own build then finds them done.
+prebuild_pid=""
+prebuild_log="$(mktemp -t nidapbc-prebuild.XXXXXX)"
+if ! web_tools_present; then
+    rustup target list --installed 2>/dev/null | grep -qx wasm32-unknown-unknown ||
+        rustup target add wasm32-unknown-unknown
+    echo "building the explorer for wasm32 while the web tools install (log: $prebuild_log)"
+    prebuild_wasm >"$prebuild_log" 2>&1 &
+    prebuild_pid=$!
+fi
 install_web_tools
+if [ -n "$prebuild_pid" ] && ! wait "$prebuild_pid"; then
+    echo "the early wasm build failed (Trunk builds again and shows why): $prebuild_log"
+fi
 
 PORT="${PORT:-8080}"
 echo

@@ -30,6 +30,20 @@ cheap_install() {
         cargo install "$@"
 }
 
+# Whether Trunk and the wasm-bindgen-cli of Cargo.lock are installed.
+web_tools_present() {
+    command -v trunk >/dev/null 2>&1 && command -v wasm-bindgen >/dev/null 2>&1 &&
+        [ "$(wasm-bindgen --version | awk '{print $2}')" = "$(wasm_bindgen_version)" ]
+}
+
+# The two wasm builds Trunk runs for index.html (the explorer, the training
+# worker), as Trunk runs them, so that its own build then finds them done.
+prebuild_wasm() {
+    cargo build --release --target wasm32-unknown-unknown --bin explorer
+    cargo build --release --target wasm32-unknown-unknown \
+        --manifest-path crates/session/Cargo.toml --bin trainer_worker
+}
+
 install_web_tools() {
     if ! rustup target list --installed 2>/dev/null | grep -qx wasm32-unknown-unknown; then
         echo "installing the rustup target wasm32-unknown-unknown"

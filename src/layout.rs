@@ -97,7 +97,10 @@ pub fn root_ui(ui: &mut Ui, state: &mut ExplorerState, views: &mut Views) {
     state.session.arrangement = arrangement;
     match arrangement {
         Arrangement::SideBySide => side_by_side_ui(ui, state, views),
-        Arrangement::Stacked => stacked_ui(ui, state, views),
+        Arrangement::Stacked => {
+            state.session.column_widths = None;
+            stacked_ui(ui, state, views);
+        }
     }
 }
 

@@ -143,15 +143,22 @@ try {
   );
   const unknown = await page.evaluate(() => window.wasmBindings.load_preset('nope'));
   check('load_preset() refuses an unknown name with a message', unknown.includes('unknown preset'));
-  // The step benchmark of `nidapbc bench`, in wasm (numbers reported, not asserted).
-  const benchRows = (await page.evaluate(() => window.wasmBindings.bench()))
+  // The step and Gauss–Newton benchmarks of `nidapbc bench`, in wasm
+  // (numbers reported, not asserted).
+  const allBenchRows = (await page.evaluate(() => window.wasmBindings.bench()))
     .split('\n')
     .filter((line) => line.length > 0)
     .map((line) => JSON.parse(line));
+  const benchRows = allBenchRows.filter((r) => r.bench === 'step');
+  const gnRows = allBenchRows.filter((r) => r.bench === 'gauss_newton');
   check(
-    'bench() runs the step benchmark in the browser',
-    benchRows.length === 4 && benchRows.every((r) => r.bench === 'step' && r.ms_per_step > 0),
-    benchRows.map((r) => `${r.system} N=${r.points}: ${r.ms_per_step.toFixed(2)} ms`).join(', '),
+    'bench() runs the step and Gauss–Newton benchmarks in the browser',
+    benchRows.length === 4 &&
+      gnRows.length === 6 &&
+      allBenchRows.every((r) => r.ms_per_step > 0),
+    allBenchRows
+      .map((r) => `${r.system} ${r.case ?? `N=${r.points}`}: ${r.ms_per_step.toFixed(2)} ms`)
+      .join(', '),
   );
 
   // Training runs in Web Workers, and the result does not depend on where
@@ -591,6 +598,7 @@ try {
       double_change_s: doubleChange.seconds,
     },
     wasm_step_ms: Object.fromEntries(benchRows.map((r) => [`${r.system}_${r.points}`, r.ms_per_step])),
+    wasm_gauss_newton_ms: Object.fromEntries(gnRows.map((r) => [`${r.system} ${r.case}`, r.ms_per_step])),
   };
   console.log(`measurements: ${JSON.stringify(measurements)}`);
 } catch (e) {
