@@ -71,7 +71,9 @@ install_web_tools() {
         local start
         start=$(date +%s)
         # Without --locked: its lock file pins a crate this registry lacks.
-        cheap_install 1 wasm-bindgen-cli --version "$wanted"
+        # --force: cargo's record may list the version whose binary is gone
+        # (it then skips the install and leaves no wasm-bindgen).
+        cheap_install 1 --force wasm-bindgen-cli --version "$wanted"
         echo "wasm-bindgen-cli installed in $(( $(date +%s) - start )) s"
     fi
 }
