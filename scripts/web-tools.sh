@@ -49,29 +49,23 @@ install_web_tools() {
         echo "installing the rustup target wasm32-unknown-unknown"
         rustup target add wasm32-unknown-unknown
     fi
+    if ! command -v trunk >/dev/null 2>&1; then
+        echo "installing trunk 0.22.1 from source"
+        local start
+        start=$(date +%s)
+        cheap_install 0 --locked --ignore-rust-version trunk --version 0.22.1
+        echo "trunk installed in $(( $(date +%s) - start )) s"
+    fi
     local wanted
     wanted="$(wasm_bindgen_version)"
     if [ -z "$wanted" ]; then
         echo "error: no wasm-bindgen in Cargo.lock" >&2
         return 1
     fi
-    # The two installs run side by side: each has long single-threaded
-    # stretches (the last crates, the link) that the other fills.
-    local trunk_pid=""
-    if ! command -v trunk >/dev/null 2>&1; then
-        echo "installing trunk 0.22.1 from source"
-        (
-            start=$(date +%s)
-            cheap_install 0 --locked --ignore-rust-version trunk --version 0.22.1
-            echo "trunk installed in $(( $(date +%s) - start )) s"
-        ) &
-        trunk_pid=$!
-    fi
     local have=""
     if command -v wasm-bindgen >/dev/null 2>&1; then
         have="$(wasm-bindgen --version | awk '{print $2}')"
     fi
-    local status=0
     if [ "$have" != "$wanted" ]; then
         echo "installing wasm-bindgen-cli $wanted (found '${have:-none}')"
         local start
@@ -79,13 +73,9 @@ install_web_tools() {
         # Without --locked: its lock file pins a crate this registry lacks.
         # --force: cargo's record may list the version whose binary is gone
         # (it then skips the install and leaves no wasm-bindgen).
-        cheap_install 1 --force wasm-bindgen-cli --version "$wanted" || status=1
+        cheap_install 1 --force wasm-bindgen-cli --version "$wanted"
         echo "wasm-bindgen-cli installed in $(( $(date +%s) - start )) s"
     fi
-    if [ -n "$trunk_pid" ] && ! wait "$trunk_pid"; then
-        status=1
-    fi
-    return "$status"
 }
 
 # Chromium (Debian's) and playwright-core (no browser download), for the
