@@ -13,8 +13,8 @@ use crate::nn::rng::seeded_rng;
 use crate::under::design::{check_initial_states, UnderDesign};
 use crate::under::plant::UnderPlant;
 use crate::under::shaping::{
-    analytic_v_d, baseline_design, control_law_and_grad, fixed_shaping, learned_shaping,
-    linearisation, potential_residual, PlantAt, Shaping,
+    analytic_v_d, baseline_at, baseline_design, control_law_and_grad, fixed_shaping,
+    learned_shaping, linearisation, potential_residual, PlantAt, Shaping,
 };
 
 /// Outputs of the shape network: `L` (3) then `j` (2).
@@ -389,15 +389,11 @@ fn nan_shaping() -> Shaping<f64> {
 /// for the baseline's own design ([`baseline_design`]; made once per
 /// batch, not per state).
 fn baseline_control(plant: &UnderPlant, baseline: &UnderDesign, x: &[f64]) -> (f64, f64, [f64; 4]) {
-    let q = &x[..2];
-    match (
-        fixed_shaping(plant, baseline, q),
-        analytic_v_d(plant, baseline, q),
-    ) {
-        (Some(shaping), Some((v_d, grad, _))) => {
+    match baseline_at(plant, baseline, &x[..2]) {
+        Some((shaping, (v_d, grad, _))) => {
             control_law_and_grad(plant, &shaping, v_d, grad, baseline.k_v, x)
         }
-        _ => (f64::NAN, f64::NAN, [f64::NAN; 4]),
+        None => (f64::NAN, f64::NAN, [f64::NAN; 4]),
     }
 }
 
@@ -501,13 +497,10 @@ pub(crate) fn analytic_linearisation(
     }
     let baseline = baseline_design(plant, design);
     let q = baseline.q_star();
-    match (
-        fixed_shaping(plant, &baseline, &q),
-        analytic_v_d(plant, &baseline, &q),
-    ) {
-        (Some(shaping), Some((_, grad, hess))) => {
+    match baseline_at(plant, &baseline, &q) {
+        Some((shaping, (_, grad, hess))) => {
             linearisation(plant, &shaping, grad, hess, baseline.k_v)
         }
-        _ => nalgebra::Matrix4::from_element(f64::NAN),
+        None => nalgebra::Matrix4::from_element(f64::NAN),
     }
 }

@@ -187,16 +187,43 @@ pub fn fixed_shaping(plant: &UnderPlant, design: &UnderDesign, q: &[f64]) -> Opt
             Some(ball_beam_shaping(b.l, q[0]))
         }
         (InertiaDesign::FileBaseline, UnderPlant::File { plant }) => {
-            let at = plant.baseline()?.at(q);
-            let entries = |m: &Matrix2<f64>| [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]];
-            Some(Shaping {
-                m_d: entries(&at.m_d),
-                m_d_grad: [entries(&at.m_d_grad[0]), entries(&at.m_d_grad[1])],
-                j2_coef: at.j2_coef,
-            })
+            Some(file_shaping(&plant.baseline()?.at(q)))
         }
         _ => None,
     }
+}
+
+/// A plant file's known `M_d`, `∂M_d/∂q` and `J2` at one `q`.
+fn file_shaping(at: &crate::plant_file::BaselineAt) -> Shaping<f64> {
+    let entries = |m: &Matrix2<f64>| [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]];
+    Shaping {
+        m_d: entries(&at.m_d),
+        m_d_grad: [entries(&at.m_d_grad[0]), entries(&at.m_d_grad[1])],
+        j2_coef: at.j2_coef,
+    }
+}
+
+/// `V_d`, `∇V_d`, `∇²V_d` at one `q`.
+pub(crate) type PotentialAt = (f64, Vector2<f64>, Matrix2<f64>);
+
+/// [`fixed_shaping`] and [`analytic_v_d`] of a baseline design at `q`
+/// together: a plant file's known solution is evaluated once (its
+/// formulas give both), not once for each.
+pub(crate) fn baseline_at(
+    plant: &UnderPlant,
+    baseline: &UnderDesign,
+    q: &[f64],
+) -> Option<(Shaping<f64>, PotentialAt)> {
+    if let (InertiaDesign::FileBaseline, UnderPlant::File { plant: file }) =
+        (&baseline.inertia, plant)
+    {
+        let at = file.baseline()?.at(q);
+        return Some((file_shaping(&at), (at.v_d, at.v_d_grad, at.v_d_hess)));
+    }
+    Some((
+        fixed_shaping(plant, baseline, q)?,
+        analytic_v_d(plant, baseline, q)?,
+    ))
 }
 
 /// Ortega et al.'s ball-and-beam `M_d`, `J2`: `s = L² + q1²`,
