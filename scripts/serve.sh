@@ -15,8 +15,7 @@ source scripts/web-tools.sh
 prebuild_pid=""
 prebuild_log="$(mktemp -t nidapbc-prebuild.XXXXXX)"
 if ! web_tools_present; then
-    rustup target list --installed 2>/dev/null | grep -qx wasm32-unknown-unknown ||
-        rustup target add wasm32-unknown-unknown
+    ensure_wasm_target
     echo "building the explorer for wasm32 while the web tools install (log: $prebuild_log)"
     prebuild_wasm >"$prebuild_log" 2>&1 &
     prebuild_pid=$!

@@ -44,11 +44,16 @@ prebuild_wasm() {
         --manifest-path crates/session/Cargo.toml --bin trainer_worker
 }
 
-install_web_tools() {
+# The rustup target wasm32-unknown-unknown, where missing.
+ensure_wasm_target() {
     if ! rustup target list --installed 2>/dev/null | grep -qx wasm32-unknown-unknown; then
         echo "installing the rustup target wasm32-unknown-unknown"
         rustup target add wasm32-unknown-unknown
     fi
+}
+
+install_web_tools() {
+    ensure_wasm_target
     if ! command -v trunk >/dev/null 2>&1; then
         echo "installing trunk 0.22.1 from source"
         local start
