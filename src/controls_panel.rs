@@ -187,13 +187,13 @@ fn optimizer_ui(ui: &mut Ui, state: &mut ExplorerState) {
 
 fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.heading("System");
-    let is_file = state.settings.system.file_plant().is_some();
-    let current = if is_file {
-        0
-    } else {
-        state.settings.system.dof()
+    // 1 or 2 for the paper's plants, 0 for any other file.
+    let current = match state.settings.system.paper_plant() {
+        Some(_) => state.settings.system.dof(),
+        None => 0,
     };
-    if let Some(plant) = state.settings.system.file_plant() {
+    if current == 0 {
+        let plant = state.settings.system.file_plant();
         ui.label(format!(
             "Plant file: {} ({} coordinates)",
             plant.name(),
@@ -221,11 +221,7 @@ fn system_ui(ui: &mut Ui, state: &mut ExplorerState) {
         {
             state.set_system(System::double_pendulum());
         }
-        let triple = state
-            .settings
-            .system
-            .file_plant()
-            .is_some_and(|p| p.name() == "Triple pendulum");
+        let triple = current == 0 && state.settings.system.file_plant().name() == "Triple pendulum";
         if ui
             .selectable_label(triple, "Triple pendulum")
             .on_hover_text(
@@ -592,44 +588,39 @@ fn physical_ui(ui: &mut Ui, state: &mut ExplorerState) {
     let n = state.dof();
     let mut system = state.settings.system.clone();
     egui::Grid::new("physical").num_columns(2).show(ui, |ui| {
-        let row = |ui: &mut Ui, name: &str, hover: &str, value: &mut f64| {
-            ui.label(name).on_hover_text(hover);
-            ui.add(DragValue::new(value).speed(0.01).range(0.01..=100.0))
-                .on_hover_text(hover);
-            ui.end_row();
-        };
         const MASS: &str = "A point mass at the end of the link, kg: changes the mass matrix M(q) and the weight U(q). Training goes on from the current weights, which must now fit the new plant";
         const LENGTH: &str = "The length of the link, m: changes M(q) and U(q). Training goes on from the current weights";
         const GRAVITY: &str = "Gravity, m/s²: how hard the pendulum is pulled down, which the controller must hold against at q*";
-        match &mut system {
-            System::Pendulum(p) => {
-                row(ui, "m (kg)", MASS, &mut p.m);
-                row(ui, "l (m)", LENGTH, &mut p.l);
-                row(ui, "g (m/s²)", GRAVITY, &mut p.g);
-            }
-            System::DoublePendulum(p) => {
-                row(ui, "m1 (kg)", MASS, &mut p.m1);
-                row(ui, "m2 (kg)", MASS, &mut p.m2);
-                row(ui, "l1 (m)", LENGTH, &mut p.l1);
-                row(ui, "l2 (m)", LENGTH, &mut p.l2);
-                row(ui, "g (m/s²)", GRAVITY, &mut p.g);
-            }
-            System::File { plant } => {
-                const PARAMETER: &str = "A parameter of the plant file: changes the formulas of M(q), V(q) or D where it appears. Training goes on from the current weights";
-                for (name, value) in plant.parameters().to_vec() {
-                    let mut edited = value;
-                    ui.label(&name).on_hover_text(PARAMETER);
-                    ui.add(DragValue::new(&mut edited).speed(0.01 * value.abs().max(0.1)))
-                        .on_hover_text(PARAMETER);
-                    ui.end_row();
-                    if edited != value {
-                        match plant.with_parameter(&name, edited) {
-                            Ok(changed) => **plant = changed,
-                            Err(e) => {
-                                ui.label(RichText::new(e.to_string()).color(ui.visuals().error_fg_color).small());
-                                ui.end_row();
-                            }
-                        }
+        const PARAMETER: &str = "A parameter of the plant file: changes the formulas of M(q), V(q) or D where it appears. Training goes on from the current weights";
+        let paper = system.paper_plant().is_some();
+        for (name, value) in system.params() {
+            // The paper's plants name their masses m…, lengths l… and
+            // gravity g: their rows say so, with units.
+            let (label, hover) = match name.chars().next() {
+                Some('m') if paper => (format!("{name} (kg)"), MASS),
+                Some('l') if paper => (format!("{name} (m)"), LENGTH),
+                Some('g') if paper => (format!("{name} (m/s²)"), GRAVITY),
+                _ => (name.clone(), PARAMETER),
+            };
+            let mut edited = value;
+            ui.label(label).on_hover_text(hover);
+            let field = if paper {
+                DragValue::new(&mut edited).speed(0.01).range(0.01..=100.0)
+            } else {
+                DragValue::new(&mut edited).speed(0.01 * value.abs().max(0.1))
+            };
+            ui.add(field).on_hover_text(hover);
+            ui.end_row();
+            if edited != value {
+                match system.with_parameter(&name, edited) {
+                    Ok(changed) => system = changed,
+                    Err(e) => {
+                        ui.label(
+                            RichText::new(e.to_string())
+                                .color(ui.visuals().error_fg_color)
+                                .small(),
+                        );
+                        ui.end_row();
                     }
                 }
             }

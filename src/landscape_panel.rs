@@ -83,7 +83,7 @@ fn choices_ui(ui: &mut Ui, state: &mut ExplorerState) {
         if chosen != state.settings.map_kind {
             state.set_map_kind(chosen);
         }
-        if n > 2 || (n == 2 && state.settings.system.file_plant().is_some()) {
+        if n > 2 || (n == 2 && state.settings.system.paper_plant().is_none()) {
             // Any two of the 2n state coordinates, the others at x*.
             let names = state.settings.system.coordinate_names();
             let label = |i: usize| {

@@ -242,30 +242,20 @@ enum Shape {
 
 impl Shape {
     fn of(system: &System) -> Self {
-        match system {
-            System::Pendulum(p) => Shape::Chain {
-                links: vec![p.l],
+        match system.file_plant().drawing() {
+            (DrawingKind::AbsoluteChain, links) => Shape::Chain {
+                links: links.to_vec(),
                 relative: false,
             },
-            System::DoublePendulum(p) => Shape::Chain {
-                links: vec![p.l1, p.l2],
-                relative: false,
+            (DrawingKind::RelativeChain, links) => Shape::Chain {
+                links: links.to_vec(),
+                relative: true,
             },
-            System::File { plant } => match plant.drawing() {
-                (DrawingKind::AbsoluteChain, links) => Shape::Chain {
-                    links: links.to_vec(),
-                    relative: false,
-                },
-                (DrawingKind::RelativeChain, links) => Shape::Chain {
-                    links: links.to_vec(),
-                    relative: true,
-                },
-                // A fully actuated cart-pole or upright chain is drawn as
-                // its coordinates.
-                (DrawingKind::Bars | DrawingKind::CartPole | DrawingKind::UprightChain, _) => {
-                    Shape::Bars
-                }
-            },
+            // A fully actuated cart-pole or upright chain is drawn as its
+            // coordinates.
+            (DrawingKind::Bars | DrawingKind::CartPole | DrawingKind::UprightChain, _) => {
+                Shape::Bars
+            }
         }
     }
 
@@ -355,10 +345,7 @@ impl Geometry {
                 };
             }
             Shape::Bars => {
-                let (lower, upper) = system
-                    .file_plant()
-                    .map(|plant| plant.q_range())
-                    .unwrap_or((&[], &[]));
+                let (lower, upper) = system.file_plant().q_range();
                 let nearest = (0..n)
                     .min_by(|&a, &b| {
                         let distance = |k: usize| (self.bar_track(k, n).0.y - pointer.y).abs();
@@ -426,10 +413,7 @@ fn draw_bars(
 ) {
     let n = system.dof();
     let names = system.coordinate_names();
-    let (lower, upper) = system
-        .file_plant()
-        .map(|plant| plant.q_range())
-        .unwrap_or((&[], &[]));
+    let (lower, upper) = system.file_plant().q_range();
     for i in 0..n {
         let (left, right) = g.bar_track(i, n);
         let (Some(lo), Some(hi)) = (lower.get(i), upper.get(i)) else {

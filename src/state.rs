@@ -865,11 +865,7 @@ impl ExplorerState {
                 UnderPlant::InertiaWheel(_) => shipped("inertia_wheel").map(|p| p.file().clone()),
                 UnderPlant::BallBeam(_) => shipped("ball_beam").map(|p| p.file().clone()),
             },
-            (None, System::File { plant }) => Some(plant.file().clone()),
-            (None, System::Pendulum(_)) => shipped("pendulum").map(|p| p.file().clone()),
-            (None, System::DoublePendulum(_)) => {
-                shipped("double_pendulum").map(|p| p.file().clone())
-            }
+            (None, system) => Some(system.file_plant().file().clone()),
         };
         if let Some(file) = file {
             self.session.plant_editor = Some(crate::plant_draft::PlantDraft::of(&file));
@@ -1148,10 +1144,9 @@ impl ExplorerState {
             Some(system) => {
                 // Its own plant, from the seed, shown in the plant editor.
                 self.load_preset(&lesson.preset);
-                if let Some(plant) = system.file_plant() {
-                    self.session.plant_editor =
-                        Some(crate::plant_draft::PlantDraft::of(plant.file()));
-                }
+                self.session.plant_editor = Some(crate::plant_draft::PlantDraft::of(
+                    system.file_plant().file(),
+                ));
                 self.set_system(system);
             }
             None => self.load_preset(&lesson.preset),
@@ -1200,16 +1195,17 @@ fn is_plant_file(name: &str, text: &str) -> bool {
 /// numbers. Another plant, or a file with other coordinates or another
 /// domain, starts from its own defaults.
 pub(crate) fn same_plant_kind(new: &System, old: &System) -> bool {
-    match (new, old) {
-        (System::File { plant: a }, System::File { plant: b }) => {
+    match (new.paper_plant(), old.paper_plant()) {
+        (Some(a), Some(b)) => a == b,
+        (None, None) => {
+            let (a, b) = (new.file_plant(), old.file_plant());
             a.name() == b.name()
                 && a.coordinates() == b.coordinates()
                 && a.q_star() == b.q_star()
                 && a.q_range() == b.q_range()
                 && a.p_max() == b.p_max()
         }
-        (System::File { .. }, _) | (_, System::File { .. }) => false,
-        _ => new.dof() == old.dof(),
+        _ => false,
     }
 }
 

@@ -155,14 +155,10 @@ fn the_lessons_walk_through_with_next_and_back() {
     // in the plant editor; it trains.
     click(&mut harness, "Next");
     assert_lesson_shown(&harness, 8);
-    let plant = settings(&harness)
-        .system
-        .file_plant()
-        .cloned()
-        .expect("the lesson's plant is a plant file");
+    let plant = settings(&harness).system.file_plant().clone();
     assert_eq!(plant.name(), "Pendulum on a torsion spring");
     assert!(
-        trainer(&harness).system().file_plant().is_some(),
+        trainer(&harness).system().file_plant().name() == "Pendulum on a torsion spring",
         "the trainer trains the plant file"
     );
     assert!(

@@ -73,7 +73,8 @@ fn a_plant_typed_in_the_editor_trains_and_its_errors_show_under_the_field() {
         "the editor closes on the plant it started"
     );
     let system = harness.state().state.settings.system.clone();
-    let plant = system.file_plant().expect("a plant file");
+    assert!(system.paper_plant().is_none(), "a plant file of its own");
+    let plant = system.file_plant();
     assert_eq!(plant.name(), "Spring pendulum");
     assert_eq!(
         plant.parameters().last(),
@@ -135,10 +136,7 @@ fn the_triple_pendulum_button_trains_a_three_link_plant() {
     click(&mut harness, "Triple pendulum");
     let system = harness.state().state.settings.system.clone();
     assert_eq!(system.dof(), 3, "three coordinates");
-    assert_eq!(
-        system.file_plant().map(|p| p.name().to_owned()).as_deref(),
-        Some("Triple pendulum")
-    );
+    assert_eq!(system.file_plant().name(), "Triple pendulum");
     assert_eq!(harness.state().state.settings.initial_state.len(), 6);
     harness.state_mut().state.set_running(true);
     harness.run_steps(3);

@@ -341,7 +341,7 @@ pub fn setup_from_args(args: &TrainArgs) -> Result<(System, Design, TrainConfig)
         (args.learn_inertia, "--learn-inertia"),
         (args.m_d11.is_some(), "--m-d11"),
         (
-            !args.params.is_empty() && system.file_plant().is_none(),
+            !args.params.is_empty() && system.paper_plant().is_some(),
             "--param",
         ),
     ] {

@@ -202,9 +202,9 @@ pub fn run(options: &BenchOptions) {
 fn micro_benchmarks(quick: bool, emit: &mut dyn FnMut(BenchRow)) {
     let budget_s = if quick { 0.6 } else { 2.0 };
     let systems = [System::pendulum(), System::double_pendulum()];
-    // The same two plants from their files (plants/), for the rows that
-    // compare the file path with the hand-written code.
-    let files: Vec<System> = ["pendulum", "double_pendulum"]
+    // A plant beyond the paper's two (n = 3), for the training, control,
+    // closed-loop and plant rows.
+    let files: Vec<System> = ["triple_pendulum"]
         .into_iter()
         .filter_map(nidapbc_core::plant_file::shipped)
         .filter_map(|plant| System::from_file(plant).ok())
@@ -222,7 +222,7 @@ fn micro_benchmarks(quick: bool, emit: &mut dyn FnMut(BenchRow)) {
             }
         }
     }
-    // The training step from the files, at the default 1,024 points.
+    // The training step of the other files, at the default 1,024 points.
     for system in &files {
         for threads in thread_counts() {
             let row = on_threads(threads, || {

@@ -164,20 +164,20 @@ pub struct BenchRow {
     pub code_bytes: Option<usize>,
 }
 
-/// The row's system: its name, or for a plant file its own name and
-/// `_file` (`double_pendulum_file`), so a file beside the hand-written
-/// plant it describes reads apart.
+/// The row's system: a paper plant's name, or for any other plant file
+/// its own name and `_file` (`triple_pendulum_file`).
 pub fn system_label(system: &System) -> String {
-    match system.file_plant() {
-        Some(plant) => format!(
+    match system.paper_plant() {
+        Some(paper) => paper.name().to_string(),
+        None => format!(
             "{}_file",
-            plant
+            system
+                .file_plant()
                 .name()
                 .to_lowercase()
                 .replace("simple ", "")
                 .replace(' ', "_")
         ),
-        None => system.name().to_string(),
     }
 }
 

@@ -6,7 +6,6 @@
 
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
-use std::f64::consts::PI;
 use thiserror::Error;
 
 use crate::plant::{System, SystemError};
@@ -132,42 +131,24 @@ impl Design {
     /// file's own `q*` and Ω.
     pub fn default_for(system: &System) -> Self {
         let n = system.dof();
-        let half_pi = PI / 2.0;
-        let mut q_star = vec![half_pi; n];
-        let (mut domain, c, points) = match n {
-            1 => (
-                Domain {
-                    q_min: vec![half_pi - PI],
-                    q_max: vec![half_pi + PI],
-                    p_min: vec![-5.0],
-                    p_max: vec![5.0],
-                },
-                0.4,
-                ResidualPoints::Collocation,
-            ),
-            _ => (
-                Domain {
-                    q_min: vec![half_pi - PI / 2.0; n],
-                    q_max: vec![half_pi + PI / 2.0; n],
-                    p_min: vec![-2.0; n],
-                    p_max: vec![2.0; n],
-                },
-                0.4,
-                ResidualPoints::ZeroMomentum,
-            ),
+        let plant = system.file_plant();
+        // The paper's residual points: collocation for the pendulum, zero
+        // momentum for more coordinates (SPEC §2).
+        let points = if n == 1 {
+            ResidualPoints::Collocation
+        } else {
+            ResidualPoints::ZeroMomentum
         };
-        if let Some(plant) = system.file_plant() {
-            let (q_min, q_max) = plant.q_range();
-            q_star = plant.q_star().to_vec();
-            domain = Domain {
-                q_min: q_min.to_vec(),
-                q_max: q_max.to_vec(),
-                p_min: plant.p_max().iter().map(|p| -p).collect(),
-                p_max: plant.p_max().to_vec(),
-            };
-        }
+        let (q_min, q_max) = plant.q_range();
+        let q_star = plant.q_star().to_vec();
+        let domain = Domain {
+            q_min: q_min.to_vec(),
+            q_max: q_max.to_vec(),
+            p_min: plant.p_max().iter().map(|p| -p).collect(),
+            p_max: plant.p_max().to_vec(),
+        };
+        let c = 0.4;
         let g_d = DMatrix::identity(n, n) * 5.0;
-        let file_plant = system.file_plant().is_some();
         let mut design = Design {
             q_star,
             j1: DMatrix::identity(n, n) * -0.5,
@@ -182,9 +163,7 @@ impl Design {
             rate: None,
         };
         design.k_v = design.default_k_v(system);
-        if file_plant {
-            design.c = design.default_c(system);
-        }
+        design.c = design.default_c(system);
         design
     }
 
@@ -202,16 +181,16 @@ impl Design {
     }
 
     /// The default `c` for this design's `J1`: the paper's
-    /// ([`Design::paper_c`]), unless the plant is a file and that `c`
-    /// exceeds the p-curvature bound the matching equation fixes over Ω
+    /// ([`Design::paper_c`]), unless the plant is not one of the paper's
+    /// and that `c` exceeds the p-curvature bound the matching equation fixes over Ω
     /// ([`Design::lyapunov_bound`]): then half the bound. Over the triple
     /// pendulum's bound of 0.396, c = 0.4 stalls at 14 % held-out matching,
     /// c = 0.3 at 11 %, c = 0.2 reaches 2.9 % (docs/MEASUREMENTS.md); where
     /// the paper's c is below the bound (the pendulum and double pendulum
-    /// files) it stays, as for their hand-written twins.
+    /// given as other files) it stays.
     pub fn default_c(&self, system: &System) -> f64 {
         let paper = Self::paper_c(system, &self.j1);
-        if system.file_plant().is_none() {
+        if system.paper_plant().is_some() {
             return paper;
         }
         match self.lyapunov_bound(system) {

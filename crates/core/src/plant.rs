@@ -2,193 +2,97 @@
 //!
 //! `ṗ = −∂H/∂q − D ∂H/∂p + G u`: the fully actuated plants of the paper
 //! have `G = I`; the underactuated ones of SPEC §9 (`crate::under`) give an
-//! `n × m` input matrix of rank `m < n`. A plant supplies its inertia matrix `M(q)`, potential `U(q)` and their
-//! analytic q-derivatives; the exact `H`, `∇H` and `∇²H` (including the
-//! q-dependence of `M(q)⁻¹`) are assembled generically from those.
+//! `n × m` input matrix of rank `m < n`. Every plant is a plant file
+//! (`crate::plant_file`, the paper's two shipped in `plants/`): its
+//! formulas give `M(q)`, `U(q)` and their exact q-derivatives, from which
+//! `H`, `∇H` and `∇²H` (including the q-dependence of `M(q)⁻¹`) are
+//! assembled generically (`crate::mechanical`).
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::plant_file::FilePlant;
+use crate::plant_file::{shipped, FilePlant};
 
 pub use crate::mechanical::{ConfigurationTerms, EnergyDerivatives, MechanicalSystem};
 
-/// Simple pendulum: `M = m l²`, `U = m g₀ l (1 - cos q)`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Pendulum {
-    /// Bob mass, kg.
-    pub m: f64,
-    /// Rod length, m.
-    pub l: f64,
-    /// Gravitational acceleration, m/s².
-    pub g: f64,
-    /// Natural damping `D` (1 × 1), N·m·s.
-    pub damping: DMatrix<f64>,
+/// The paper's two plants (SPEC §1), shipped as `plants/pendulum.toml` and
+/// `plants/double_pendulum.toml`: a [`System`] made from one of them keeps
+/// the name the weights file and the command line give it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PaperPlant {
+    /// Simple pendulum: `M = m l²`, `U = m g l (1 − cos q)`.
+    Pendulum,
+    /// Double pendulum in absolute link angles.
+    DoublePendulum,
 }
 
-impl Default for Pendulum {
-    fn default() -> Self {
-        Self {
-            m: 1.0,
-            l: 1.0,
-            g: 9.81,
-            damping: DMatrix::zeros(1, 1),
+impl PaperPlant {
+    /// The name in weights files, on the command line and in `plants/`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PaperPlant::Pendulum => "pendulum",
+            PaperPlant::DoublePendulum => "double_pendulum",
         }
     }
-}
-
-impl MechanicalSystem for Pendulum {
-    fn dof(&self) -> usize {
-        1
+    /// The paper's plant of that name.
+    pub fn of_name(name: &str) -> Option<Self> {
+        [PaperPlant::Pendulum, PaperPlant::DoublePendulum]
+            .into_iter()
+            .find(|plant| plant.name() == name)
     }
-    fn mass_matrix(&self, _q: &[f64]) -> DMatrix<f64> {
-        DMatrix::from_element(1, 1, self.m * self.l * self.l)
-    }
-    fn mass_matrix_grad(&self, _q: &[f64]) -> Vec<DMatrix<f64>> {
-        vec![DMatrix::zeros(1, 1)]
-    }
-    fn mass_matrix_hess(&self, _q: &[f64]) -> Vec<DMatrix<f64>> {
-        vec![DMatrix::zeros(1, 1)]
-    }
-    fn potential(&self, q: &[f64]) -> f64 {
-        self.m * self.g * self.l * (1.0 - q[0].cos())
-    }
-    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
-        DVector::from_element(1, self.m * self.g * self.l * q[0].sin())
-    }
-    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
-        DMatrix::from_element(1, 1, self.m * self.g * self.l * q[0].cos())
-    }
-    fn damping(&self) -> &DMatrix<f64> {
-        &self.damping
-    }
-    /// The generic `∇H` without its matrices (the closed loops' hot path:
-    /// every RK4 stage): the same operations in the same order, so the
-    /// same bits (`tests/plant_file.rs` compares).
-    fn energy_grad(&self, x: &[f64]) -> DVector<f64> {
-        let inertia = self.m * self.l * self.l;
-        // `M⁻¹ p`, as the generic path's 1 × 1 inverse and product.
-        let velocity = if inertia == 0.0 {
-            f64::NAN
-        } else {
-            x[1] * (1.0 / inertia)
-        };
-        // `−½ vᵀ (∂M/∂q) v + ∂U/∂q` with `∂M/∂q = 0`: `∂U/∂q` (NaN
-        // with `v`, as `0 · ∞` is in the generic path).
-        let force = self.m * self.g * self.l * x[0].sin();
-        let q_part = if velocity.is_finite() {
-            force
-        } else {
-            f64::NAN
-        };
-        DVector::from_column_slice(&[q_part, velocity])
+    /// Its shipped file, compiled.
+    pub fn file(self) -> FilePlant {
+        // The shipped files are compiled in and tested to load
+        // (`tests/plant_file.rs`), so this cannot fail at run time.
+        shipped(self.name()).unwrap_or_else(|| unreachable!("{} is shipped", self.name()))
     }
 }
 
-/// Double pendulum in absolute link angles (SPEC §1).
+/// A fully actuated plant (`G = I`, n ≤ 4): a plant file, either one of
+/// the paper's two (shipped in `plants/`, named as before in the weights
+/// file) or any other file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct DoublePendulum {
-    /// Link masses, kg.
-    pub m1: f64,
-    pub m2: f64,
-    /// Link lengths, m.
-    pub l1: f64,
-    pub l2: f64,
-    /// Gravitational acceleration, m/s².
-    pub g: f64,
-    /// Natural damping `D` (2 × 2), N·m·s.
-    pub damping: DMatrix<f64>,
-}
-
-impl Default for DoublePendulum {
-    fn default() -> Self {
-        Self {
-            m1: 1.0,
-            m2: 1.0,
-            l1: 1.0,
-            l2: 1.0,
-            g: 9.81,
-            damping: DMatrix::zeros(2, 2),
-        }
-    }
-}
-
-impl MechanicalSystem for DoublePendulum {
-    fn dof(&self) -> usize {
-        2
-    }
-    fn mass_matrix(&self, q: &[f64]) -> DMatrix<f64> {
-        let off = self.m2 * self.l1 * self.l2 * (q[0] - q[1]).cos();
-        DMatrix::from_row_slice(
-            2,
-            2,
-            &[
-                (self.m1 + self.m2) * self.l1 * self.l1,
-                off,
-                off,
-                self.m2 * self.l2 * self.l2,
-            ],
-        )
-    }
-    fn mass_matrix_grad(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
-        // Only the off-diagonal term depends on q, through q1 - q2.
-        let d_off = -self.m2 * self.l1 * self.l2 * (q[0] - q[1]).sin();
-        let off = |s: f64| DMatrix::from_row_slice(2, 2, &[0.0, s, s, 0.0]);
-        vec![off(d_off), off(-d_off)]
-    }
-    fn mass_matrix_hess(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
-        let dd_off = -self.m2 * self.l1 * self.l2 * (q[0] - q[1]).cos();
-        let off = |s: f64| DMatrix::from_row_slice(2, 2, &[0.0, s, s, 0.0]);
-        vec![off(dd_off), off(-dd_off), off(-dd_off), off(dd_off)]
-    }
-    fn potential(&self, q: &[f64]) -> f64 {
-        (self.m1 + self.m2) * self.g * self.l1 * (1.0 - q[0].cos())
-            + self.m2 * self.g * self.l2 * (1.0 - q[1].cos())
-    }
-    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
-        DVector::from_column_slice(&[
-            (self.m1 + self.m2) * self.g * self.l1 * q[0].sin(),
-            self.m2 * self.g * self.l2 * q[1].sin(),
-        ])
-    }
-    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
-        DMatrix::from_row_slice(
-            2,
-            2,
-            &[
-                (self.m1 + self.m2) * self.g * self.l1 * q[0].cos(),
-                0.0,
-                0.0,
-                self.m2 * self.g * self.l2 * q[1].cos(),
-            ],
-        )
-    }
-    fn damping(&self) -> &DMatrix<f64> {
-        &self.damping
-    }
-}
-
-/// A fully actuated plant, as one serialisable value: the paper's two
-/// (hand-written, the fast path; `plants/` holds their files, tested
-/// equal) or any plant file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "name", rename_all = "snake_case")]
-pub enum System {
-    Pendulum(Pendulum),
-    DoublePendulum(DoublePendulum),
-    /// A fully actuated plant file (`G = I`, n ≤ 4).
-    File {
-        plant: Box<FilePlant>,
-    },
+#[serde(try_from = "SystemRepr", into = "SystemRepr")]
+pub struct System {
+    /// Which of the paper's plants this is (its parameters and damping may
+    /// differ from the shipped values); `None` for any other file.
+    paper: Option<PaperPlant>,
+    plant: Box<FilePlant>,
 }
 
 impl System {
     pub fn pendulum() -> Self {
-        System::Pendulum(Pendulum::default())
+        Self::paper(PaperPlant::Pendulum)
     }
     pub fn double_pendulum() -> Self {
-        System::DoublePendulum(DoublePendulum::default())
+        Self::paper(PaperPlant::DoublePendulum)
+    }
+    /// One of the paper's plants with its shipped parameters.
+    pub fn paper(plant: PaperPlant) -> Self {
+        System {
+            paper: Some(plant),
+            plant: Box::new(plant.file()),
+        }
+    }
+    /// One of the paper's plants with these parameters (each positive and
+    /// finite) and natural damping.
+    pub fn paper_with(
+        paper: PaperPlant,
+        params: &[(String, f64)],
+        damping: DMatrix<f64>,
+    ) -> Result<Self, SystemError> {
+        let mut system = Self::paper(paper);
+        for (name, value) in params {
+            let unchanged = system.params().iter().any(|(n, v)| n == name && v == value);
+            if !unchanged {
+                system = system.with_parameter(name, *value)?;
+            }
+        }
+        if &damping != system.damping() {
+            system.set_damping(damping)?;
+        }
+        Ok(system)
     }
     /// A fully actuated plant file as a system (an underactuated one is
     /// refused: it goes to the underactuated method).
@@ -198,96 +102,174 @@ impl System {
                 name: plant.name().to_owned(),
             });
         }
-        Ok(System::File {
+        Ok(System {
+            paper: None,
             plant: Box::new(plant),
         })
     }
-    /// The kind used in files and on the command line (`file` for a plant
-    /// file; [`System::title`] is its own name).
+    /// The kind used in files and on the command line: the paper plant's
+    /// name, or `file` for any other plant file ([`System::title`] is its
+    /// own name).
     pub fn name(&self) -> &'static str {
-        match self {
-            System::Pendulum(_) => "pendulum",
-            System::DoublePendulum(_) => "double_pendulum",
-            System::File { .. } => "file",
-        }
+        self.paper.map_or("file", PaperPlant::name)
+    }
+    /// Which of the paper's plants this is, if one.
+    pub fn paper_plant(&self) -> Option<PaperPlant> {
+        self.paper
     }
     /// The plant's name for people.
     pub fn title(&self) -> String {
-        match self {
-            System::Pendulum(_) => "Simple pendulum".into(),
-            System::DoublePendulum(_) => "Double pendulum".into(),
-            System::File { plant } => plant.name().to_owned(),
-        }
+        self.plant.name().to_owned()
     }
-    /// The plant file behind a file system.
-    pub fn file_plant(&self) -> Option<&FilePlant> {
-        match self {
-            System::File { plant } => Some(plant),
-            _ => None,
-        }
+    /// The plant file behind the system.
+    pub fn file_plant(&self) -> &FilePlant {
+        &self.plant
+    }
+    /// The same kind of system on another file (a parameter changed, the
+    /// plant scaled for a robustness draw): a paper plant stays one.
+    pub fn with_file_plant(&self, plant: FilePlant) -> Result<Self, SystemError> {
+        let mut system = Self::from_file(plant)?;
+        system.paper = self.paper;
+        Ok(system)
     }
     /// The coordinates' names.
     pub fn coordinate_names(&self) -> Vec<String> {
-        match self {
-            System::Pendulum(_) => vec!["q".into()],
-            System::DoublePendulum(_) => vec!["q1".into(), "q2".into()],
-            System::File { plant } => plant.coordinates().to_vec(),
-        }
+        self.plant.coordinates().to_vec()
     }
     pub fn plant(&self) -> &dyn MechanicalSystem {
-        match self {
-            System::Pendulum(p) => p,
-            System::DoublePendulum(p) => p,
-            System::File { plant } => plant.as_ref(),
-        }
+        self.plant.as_ref()
     }
     pub fn dof(&self) -> usize {
-        self.plant().dof()
+        self.plant.dof()
     }
     /// Physical parameters by name, as written to the weights file.
     pub fn params(&self) -> Vec<(String, f64)> {
-        match self {
-            System::Pendulum(p) => named_params(&[("m", p.m), ("l", p.l), ("g", p.g)]),
-            System::DoublePendulum(p) => named_params(&[
-                ("m1", p.m1),
-                ("m2", p.m2),
-                ("l1", p.l1),
-                ("l2", p.l2),
-                ("g", p.g),
-            ]),
-            System::File { plant } => plant.parameters().to_vec(),
+        self.plant.parameters().to_vec()
+    }
+    /// The same system with one physical parameter changed (recompiled and
+    /// checked; refused with the plant's reason, the system unchanged).
+    pub fn with_parameter(&self, name: &str, value: f64) -> Result<Self, SystemError> {
+        if self.paper.is_some() && !(value.is_finite() && value > 0.0) {
+            return Err(SystemError::Parameter {
+                name: name.to_owned(),
+                value,
+            });
         }
+        let plant = self
+            .plant
+            .with_parameter(name, value)
+            .map_err(|e| SystemError::File(e.to_string()))?;
+        self.with_file_plant(plant)
     }
     pub fn damping(&self) -> &DMatrix<f64> {
-        self.plant().damping()
+        self.plant.damping()
     }
-    /// Sets the natural damping `D` (checked by [`System::validate`]; a
-    /// plant file checks it at once and keeps its `D` if it is refused).
+    /// Sets the natural damping `D` (checked at once; a refused `D` leaves
+    /// the plant's own).
     pub fn set_damping(&mut self, damping: DMatrix<f64>) -> Result<(), SystemError> {
-        match self {
-            System::Pendulum(p) => p.damping = damping,
-            System::DoublePendulum(p) => p.damping = damping,
-            System::File { plant } => {
-                validate_damping(&damping, plant.dof())?;
-                **plant = plant
-                    .with_damping(&damping)
-                    .map_err(|e| SystemError::File(e.to_string()))?;
-            }
-        }
+        validate_damping(&damping, self.dof())?;
+        *self.plant = self
+            .plant
+            .with_damping(&damping)
+            .map_err(|e| SystemError::File(e.to_string()))?;
         Ok(())
     }
-    /// Checks that every physical parameter is finite and positive and `D`
-    /// is symmetric PSD (a plant file was checked when it was read).
+    /// Checks that the paper plants' physical parameters are finite and
+    /// positive (any plant file was checked when it was compiled).
     pub fn validate(&self) -> Result<(), SystemError> {
-        if self.file_plant().is_some() {
-            return Ok(());
-        }
-        for (name, value) in self.params() {
-            if !value.is_finite() || value <= 0.0 {
-                return Err(SystemError::Parameter { name, value });
+        if self.paper.is_some() {
+            for (name, value) in self.params() {
+                if !value.is_finite() || value <= 0.0 {
+                    return Err(SystemError::Parameter { name, value });
+                }
             }
         }
         validate_damping(self.damping(), self.dof())
+    }
+}
+
+/// How a [`System`] is written (shared links, the engine's messages): a
+/// paper plant by its name and numbers, any other file with its formulas,
+/// as when the paper's plants were written in Rust, so links and messages
+/// from before read the same.
+#[derive(Serialize, Deserialize)]
+#[serde(tag = "name", rename_all = "snake_case")]
+enum SystemRepr {
+    Pendulum {
+        m: f64,
+        l: f64,
+        g: f64,
+        damping: DMatrix<f64>,
+    },
+    DoublePendulum {
+        m1: f64,
+        m2: f64,
+        l1: f64,
+        l2: f64,
+        g: f64,
+        damping: DMatrix<f64>,
+    },
+    File {
+        plant: Box<FilePlant>,
+    },
+}
+
+impl From<System> for SystemRepr {
+    fn from(system: System) -> Self {
+        let value = |name: &str| {
+            system
+                .params()
+                .iter()
+                .find(|(n, _)| n == name)
+                .map_or(f64::NAN, |(_, v)| *v)
+        };
+        let damping = system.damping().clone();
+        match system.paper {
+            Some(PaperPlant::Pendulum) => SystemRepr::Pendulum {
+                m: value("m"),
+                l: value("l"),
+                g: value("g"),
+                damping,
+            },
+            Some(PaperPlant::DoublePendulum) => SystemRepr::DoublePendulum {
+                m1: value("m1"),
+                m2: value("m2"),
+                l1: value("l1"),
+                l2: value("l2"),
+                g: value("g"),
+                damping,
+            },
+            None => SystemRepr::File {
+                plant: system.plant,
+            },
+        }
+    }
+}
+
+impl TryFrom<SystemRepr> for System {
+    type Error = SystemError;
+    fn try_from(repr: SystemRepr) -> Result<Self, SystemError> {
+        let (paper, params, damping) = match repr {
+            SystemRepr::File { plant } => return System::from_file(*plant),
+            SystemRepr::Pendulum { m, l, g, damping } => (
+                PaperPlant::Pendulum,
+                named_params(&[("m", m), ("l", l), ("g", g)]),
+                damping,
+            ),
+            SystemRepr::DoublePendulum {
+                m1,
+                m2,
+                l1,
+                l2,
+                g,
+                damping,
+            } => (
+                PaperPlant::DoublePendulum,
+                named_params(&[("m1", m1), ("m2", m2), ("l1", l1), ("l2", l2), ("g", g)]),
+                damping,
+            ),
+        };
+        System::paper_with(paper, &params, damping)
     }
 }
 
@@ -380,4 +362,67 @@ pub enum SystemError {
     DampingAsymmetric,
     #[error("damping D must be positive semidefinite (smallest eigenvalue {min_eig:.3e})")]
     DampingIndefinite { min_eig: f64 },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn a_paper_plant_is_written_as_when_it_was_hand_written() {
+        let system = System::pendulum()
+            .with_parameter("m", 1.5)
+            .expect("a positive mass");
+        let damping = DMatrix::from_element(1, 1, 0.25);
+        let mut damped = system.clone();
+        damped.set_damping(damping.clone()).expect("PSD");
+        let written = serde_json::to_value(&damped).expect("serialises");
+        // The shape the derived serde of the hand-written `Pendulum` gave,
+        // so links and messages written before read the same.
+        let before = json!({
+            "name": "pendulum",
+            "m": 1.5,
+            "l": 1.0,
+            "g": 9.81,
+            "damping": serde_json::to_value(&damping).expect("matrix"),
+        });
+        assert_eq!(written, before, "the old shape");
+        let back: System = serde_json::from_value(before).expect("reads back");
+        assert_eq!(back, damped, "the same plant");
+        assert_eq!(
+            back.paper_plant(),
+            Some(PaperPlant::Pendulum),
+            "still the paper's"
+        );
+        assert!(
+            (back.hamiltonian(&[0.3, 0.4]) - damped.hamiltonian(&[0.3, 0.4])).abs() == 0.0,
+            "the same energy"
+        );
+
+        let double = System::double_pendulum();
+        let written = serde_json::to_value(&double).expect("serialises");
+        assert_eq!(written["name"], "double_pendulum", "named");
+        for key in ["m1", "m2", "l1", "l2", "g", "damping"] {
+            assert!(written.get(key).is_some(), "{key} written");
+        }
+        let back: System = serde_json::from_value(written).expect("reads back");
+        assert_eq!(back, double, "the double pendulum reads back");
+    }
+
+    #[test]
+    fn a_bad_paper_parameter_is_refused_by_name() {
+        let refused = serde_json::from_value::<System>(json!({
+            "name": "pendulum", "m": -1.0, "l": 1.0, "g": 9.81,
+            "damping": serde_json::to_value(DMatrix::<f64>::zeros(1, 1)).expect("matrix"),
+        }));
+        let message = refused.expect_err("a negative mass").to_string();
+        assert!(message.contains("m = -1"), "{message}");
+        let system = System::pendulum();
+        let message = system
+            .with_parameter("k", 2.0)
+            .expect_err("no such parameter")
+            .to_string();
+        assert!(message.contains("parameters.k"), "{message}");
+    }
 }

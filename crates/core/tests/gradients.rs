@@ -7,7 +7,7 @@ use nalgebra::{DVector, Dyn};
 use nidapbc_core::design::{Design, ResidualPoints};
 use nidapbc_core::nn::kernel::{hessian_channel, Layer, Mlp, Order, Workspace};
 use nidapbc_core::nn::networks::{NetworkConfig, Networks};
-use nidapbc_core::plant::System;
+use nidapbc_core::plant::{PaperPlant, System};
 use nidapbc_core::train::collocation::sample_domain;
 use nidapbc_core::train::loss::{Loss, Residual, TermWeights};
 use num_dual::{hessian, DualNum};
@@ -92,16 +92,31 @@ fn kernel_value_gradient_hessian_match_num_dual() {
 
 /// The plant's energy, written independently over dual numbers.
 fn energy_generic<T: DualNum<f64> + Clone>(system: &System, x: &[T]) -> T {
-    match system {
-        System::Pendulum(p) => {
-            let m = p.m * p.l * p.l;
-            x[1].clone() * x[1].clone() * (0.5 / m)
-                + (-x[0].clone().cos() + 1.0) * (p.m * p.g * p.l)
+    let value = |name: &str| {
+        system
+            .params()
+            .into_iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v)
+            .unwrap_or_else(|| panic!("{} has no parameter {name}", system.title()))
+    };
+    match system.paper_plant() {
+        Some(PaperPlant::Pendulum) => {
+            let (m, l, g) = (value("m"), value("l"), value("g"));
+            x[1].clone() * x[1].clone() * (0.5 / (m * l * l))
+                + (-x[0].clone().cos() + 1.0) * (m * g * l)
         }
-        System::DoublePendulum(p) => {
-            let m11 = (p.m1 + p.m2) * p.l1 * p.l1;
-            let m22 = p.m2 * p.l2 * p.l2;
-            let m12 = (x[0].clone() - x[1].clone()).cos() * (p.m2 * p.l1 * p.l2);
+        Some(PaperPlant::DoublePendulum) => {
+            let (m1, m2, l1, l2, g) = (
+                value("m1"),
+                value("m2"),
+                value("l1"),
+                value("l2"),
+                value("g"),
+            );
+            let m11 = (m1 + m2) * l1 * l1;
+            let m22 = m2 * l2 * l2;
+            let m12 = (x[0].clone() - x[1].clone()).cos() * (m2 * l1 * l2);
             let det = -m12.clone() * m12.clone() + m11 * m22;
             let (p1, p2) = (x[2].clone(), x[3].clone());
             // pᵀ M⁻¹ p with M⁻¹ = adj(M)/det
@@ -109,10 +124,10 @@ fn energy_generic<T: DualNum<f64> + Clone>(system: &System, x: &[T]) -> T {
                 + p2.clone() * p2 * m11)
                 / det;
             quad * 0.5
-                + (-x[0].clone().cos() + 1.0) * ((p.m1 + p.m2) * p.g * p.l1)
-                + (-x[1].clone().cos() + 1.0) * (p.m2 * p.g * p.l2)
+                + (-x[0].clone().cos() + 1.0) * ((m1 + m2) * g * l1)
+                + (-x[1].clone().cos() + 1.0) * (m2 * g * l2)
         }
-        System::File { .. } => unreachable!("the reference covers the two paper plants"),
+        None => unreachable!("the reference covers the two paper plants"),
     }
 }
 

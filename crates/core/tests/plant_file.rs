@@ -5,9 +5,143 @@
 use nalgebra::{DMatrix, DVector};
 use nidapbc_core::expr::{Binding, Formula};
 use nidapbc_core::nn::rng::{seeded_rng, uniform01};
-use nidapbc_core::plant::{DoublePendulum, MechanicalSystem, Pendulum};
+use nidapbc_core::plant::MechanicalSystem;
 use nidapbc_core::plant_file::{shipped, FilePlant, PlantFileError, SHIPPED};
 use nidapbc_core::under::plant::{BallBeam, InertiaWheel};
+
+/// The simple pendulum written out by hand (the reference for
+/// `plants/pendulum.toml`): `M = m l²`, `U = m g₀ l (1 - cos q)`.
+struct Pendulum {
+    /// Bob mass, kg.
+    m: f64,
+    /// Rod length, m.
+    l: f64,
+    /// Gravitational acceleration, m/s².
+    g: f64,
+    /// Natural damping `D` (1 × 1), N·m·s.
+    damping: DMatrix<f64>,
+}
+
+impl Default for Pendulum {
+    fn default() -> Self {
+        Self {
+            m: 1.0,
+            l: 1.0,
+            g: 9.81,
+            damping: DMatrix::zeros(1, 1),
+        }
+    }
+}
+
+impl MechanicalSystem for Pendulum {
+    fn dof(&self) -> usize {
+        1
+    }
+    fn mass_matrix(&self, _q: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_element(1, 1, self.m * self.l * self.l)
+    }
+    fn mass_matrix_grad(&self, _q: &[f64]) -> Vec<DMatrix<f64>> {
+        vec![DMatrix::zeros(1, 1)]
+    }
+    fn mass_matrix_hess(&self, _q: &[f64]) -> Vec<DMatrix<f64>> {
+        vec![DMatrix::zeros(1, 1)]
+    }
+    fn potential(&self, q: &[f64]) -> f64 {
+        self.m * self.g * self.l * (1.0 - q[0].cos())
+    }
+    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
+        DVector::from_element(1, self.m * self.g * self.l * q[0].sin())
+    }
+    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_element(1, 1, self.m * self.g * self.l * q[0].cos())
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        &self.damping
+    }
+}
+
+/// The double pendulum written out by hand, absolute link angles (SPEC §1):
+/// the reference for `plants/double_pendulum.toml`.
+struct DoublePendulum {
+    /// Link masses, kg.
+    m1: f64,
+    m2: f64,
+    /// Link lengths, m.
+    l1: f64,
+    l2: f64,
+    /// Gravitational acceleration, m/s².
+    g: f64,
+    /// Natural damping `D` (2 × 2), N·m·s.
+    damping: DMatrix<f64>,
+}
+
+impl Default for DoublePendulum {
+    fn default() -> Self {
+        Self {
+            m1: 1.0,
+            m2: 1.0,
+            l1: 1.0,
+            l2: 1.0,
+            g: 9.81,
+            damping: DMatrix::zeros(2, 2),
+        }
+    }
+}
+
+impl MechanicalSystem for DoublePendulum {
+    fn dof(&self) -> usize {
+        2
+    }
+    fn mass_matrix(&self, q: &[f64]) -> DMatrix<f64> {
+        let off = self.m2 * self.l1 * self.l2 * (q[0] - q[1]).cos();
+        DMatrix::from_row_slice(
+            2,
+            2,
+            &[
+                (self.m1 + self.m2) * self.l1 * self.l1,
+                off,
+                off,
+                self.m2 * self.l2 * self.l2,
+            ],
+        )
+    }
+    fn mass_matrix_grad(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
+        // Only the off-diagonal term depends on q, through q1 - q2.
+        let d_off = -self.m2 * self.l1 * self.l2 * (q[0] - q[1]).sin();
+        let off = |s: f64| DMatrix::from_row_slice(2, 2, &[0.0, s, s, 0.0]);
+        vec![off(d_off), off(-d_off)]
+    }
+    fn mass_matrix_hess(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
+        let dd_off = -self.m2 * self.l1 * self.l2 * (q[0] - q[1]).cos();
+        let off = |s: f64| DMatrix::from_row_slice(2, 2, &[0.0, s, s, 0.0]);
+        vec![off(dd_off), off(-dd_off), off(-dd_off), off(dd_off)]
+    }
+    fn potential(&self, q: &[f64]) -> f64 {
+        (self.m1 + self.m2) * self.g * self.l1 * (1.0 - q[0].cos())
+            + self.m2 * self.g * self.l2 * (1.0 - q[1].cos())
+    }
+    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
+        DVector::from_column_slice(&[
+            (self.m1 + self.m2) * self.g * self.l1 * q[0].sin(),
+            self.m2 * self.g * self.l2 * q[1].sin(),
+        ])
+    }
+    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_row_slice(
+            2,
+            2,
+            &[
+                (self.m1 + self.m2) * self.g * self.l1 * q[0].cos(),
+                0.0,
+                0.0,
+                self.m2 * self.g * self.l2 * q[1].cos(),
+            ],
+        )
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        &self.damping
+    }
+}
 
 /// The triple pendulum written out by hand (absolute angles, point masses
 /// at the link ends): the reference for `plants/triple_pendulum.toml`.

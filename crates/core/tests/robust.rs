@@ -7,13 +7,13 @@
 
 mod common;
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 
 use common::trained_steps;
 use nidapbc_core::closed_loop::{ClosedLoop, Controller};
 use nidapbc_core::family::AnyModel;
 use nidapbc_core::model::TrainedModel;
-use nidapbc_core::plant::{MechanicalSystem, Pendulum, System};
+use nidapbc_core::plant::System;
 use nidapbc_core::plant_file::shipped;
 use nidapbc_core::robust::config::{CoordinateKind, Mismatch, RobustConfig, RobustError};
 use nidapbc_core::robust::digital::{run_digital, LiveLoop, LoopSetup};
@@ -40,64 +40,6 @@ fn setup_for(model: &TrainedModel, config: &RobustConfig) -> LoopSetup {
         record: true,
         stop_early: false,
         ..LoopSetup::of(nominal, config, &model.design.q_star)
-    }
-}
-
-/// The pendulum through the generic `MechanicalSystem` path.
-struct Generic(Pendulum);
-
-impl MechanicalSystem for Generic {
-    fn dof(&self) -> usize {
-        1
-    }
-    fn mass_matrix(&self, q: &[f64]) -> DMatrix<f64> {
-        self.0.mass_matrix(q)
-    }
-    fn mass_matrix_grad(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
-        self.0.mass_matrix_grad(q)
-    }
-    fn mass_matrix_hess(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
-        self.0.mass_matrix_hess(q)
-    }
-    fn potential(&self, q: &[f64]) -> f64 {
-        self.0.potential(q)
-    }
-    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
-        self.0.potential_grad(q)
-    }
-    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
-        self.0.potential_hess(q)
-    }
-    fn damping(&self) -> &DMatrix<f64> {
-        self.0.damping()
-    }
-}
-
-#[test]
-fn the_pendulums_fast_gradient_is_the_generic_one_to_the_bit() {
-    let pendulum = Pendulum {
-        m: 1.3,
-        l: 0.7,
-        g: 9.81,
-        damping: DMatrix::from_element(1, 1, 0.2),
-    };
-    let generic = Generic(pendulum.clone());
-    let mut states = vec![[0.0, 0.0], [-0.0, 0.0], [0.0, -0.0]];
-    for i in 0..40 {
-        let t = i as f64;
-        states.push([(0.37 * t).sin() * 4.0, (0.91 * t).cos() * 6.0 - 0.5]);
-    }
-    for x in states {
-        let (fast, slow) = (pendulum.energy_grad(&x), generic.energy_grad(&x));
-        for (a, b) in fast.iter().zip(slow.iter()) {
-            assert_eq!(a.to_bits(), b.to_bits(), "∇H at {x:?}: {a} against {b}");
-        }
-        let u = [0.4];
-        assert_eq!(
-            pendulum.dynamics(&x, &u),
-            generic.dynamics(&x, &u),
-            "ẋ at {x:?}"
-        );
     }
 }
 

@@ -11,7 +11,6 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use nidapbc_core::closed_loop::Controller;
 use nidapbc_core::family::AnyModel;
-use nidapbc_core::plant::System;
 use nidapbc_core::plant_file::{DrawingKind, FilePlant};
 use nidapbc_core::under::model::controller_label;
 use nidapbc_core::under::plant::UnderPlant;
@@ -130,19 +129,7 @@ impl Scene {
         let n = model.state_dim() / 2;
         let (shape, baseline, plant) = match model {
             AnyModel::Full(model) => (
-                match &model.system {
-                    System::Pendulum(p) => Shape::Chain {
-                        links: vec![p.l],
-                        relative: false,
-                        upright: false,
-                    },
-                    System::DoublePendulum(p) => Shape::Chain {
-                        links: vec![p.l1, p.l2],
-                        relative: false,
-                        upright: false,
-                    },
-                    System::File { plant } => Shape::of_file(plant),
-                },
+                Shape::of_file(model.system.file_plant()),
                 "Baseline (J_a = 0)".to_string(),
                 model.system.title(),
             ),

@@ -63,9 +63,9 @@ impl FigureData {
         let n = model.dof();
         let design = &model.design;
         let domain = &design.domain;
-        let system_label = match &model.system {
-            nidapbc_core::plant::System::Pendulum(_) => "Pendulum".to_string(),
-            system => system.title(),
+        let system_label = match model.system.paper_plant() {
+            Some(nidapbc_core::plant::PaperPlant::Pendulum) => "Pendulum".to_string(),
+            _ => model.system.title(),
         };
         let mut case_label = format!(
             "{system_label}, J₁ = {}, c = {}, λ = {}",

@@ -11,7 +11,6 @@ use crate::export::options::{CExport, CExportOptions, ExportError, Precision};
 use crate::family::AnyModel;
 use crate::model::TrainedModel;
 use crate::nn::networks::R2_EPSILON;
-use crate::plant::System;
 use crate::plant_file::{shipped, FilePlant};
 use crate::under::design::{InertiaDesign, M_D_EPSILON};
 use crate::under::model::UnderModel;
@@ -19,7 +18,7 @@ use crate::under::plant::UnderPlant;
 
 pub(crate) fn export(model: &AnyModel, options: &CExportOptions) -> Result<CExport, ExportError> {
     let (formulas, inputs) = match model {
-        AnyModel::Full(m) => (full_formulas(&m.system)?, m.dof()),
+        AnyModel::Full(m) => (m.system.file_plant().clone(), m.dof()),
         AnyModel::Under(m) => (under_formulas(&m.plant)?, 1),
     };
     let states = 2 * formulas.coordinates().len();
@@ -439,17 +438,6 @@ double nidapbc_desired_energy(const double *x)
 "
     ));
     Ok(())
-}
-
-/// The plant's formulas: its own file, or the shipped file of a
-/// hand-written plant with its parameters and damping.
-fn full_formulas(system: &System) -> Result<FilePlant, ExportError> {
-    let (short, params) = match system {
-        System::File { plant } => return Ok((**plant).clone()),
-        System::Pendulum(_) => ("pendulum", system.params()),
-        System::DoublePendulum(_) => ("double_pendulum", system.params()),
-    };
-    with_values(short, &system.title(), &params, system.damping())
 }
 
 fn under_formulas(plant: &UnderPlant) -> Result<FilePlant, ExportError> {

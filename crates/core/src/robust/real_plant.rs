@@ -68,7 +68,7 @@ impl NominalPlant<'_> {
                 kinds[0] = CoordinateKind::Linear;
                 None
             }
-            NominalPlant::Full(system) => system.file_plant(),
+            NominalPlant::Full(system) => Some(system.file_plant()),
             NominalPlant::Under(plant) => plant.file_plant(),
         };
         if file.is_some_and(|file| file.drawing().0 == DrawingKind::CartPole) {
@@ -137,27 +137,9 @@ impl NominalPlant<'_> {
         let plant = |e: String| RobustError::Plant(e);
         match self {
             NominalPlant::Full(system) => {
-                let mut real = match system {
-                    System::Pendulum(p) => {
-                        let mut p = p.clone();
-                        [p.m, p.l, p.g] = [scaled[0].1, scaled[1].1, scaled[2].1];
-                        System::Pendulum(p)
-                    }
-                    System::DoublePendulum(p) => {
-                        let mut p = p.clone();
-                        [p.m1, p.m2, p.l1, p.l2, p.g] = [
-                            scaled[0].1,
-                            scaled[1].1,
-                            scaled[2].1,
-                            scaled[3].1,
-                            scaled[4].1,
-                        ];
-                        System::DoublePendulum(p)
-                    }
-                    System::File { plant: file } => System::File {
-                        plant: Box::new(file_with(file, &scaled)?),
-                    },
-                };
+                let mut real = system
+                    .with_file_plant(file_with(system.file_plant(), &scaled)?)
+                    .map_err(|e| plant(e.to_string()))?;
                 if let Some(extra) = damping {
                     let total = real.damping() + extra;
                     real.set_damping(total).map_err(|e| plant(e.to_string()))?;

@@ -10,7 +10,7 @@ use crate::design::{Design, Domain, ResidualPoints};
 use crate::family::Family;
 use crate::model::{TrainedModel, TrainingRecord};
 use crate::nn::networks::{Networks, R2_EPSILON};
-use crate::plant::{DoublePendulum, Pendulum, System};
+use crate::plant::{PaperPlant, System};
 use crate::plant_file::PlantFile;
 use crate::train::loss::LossTerms;
 use crate::weights::common::{
@@ -98,7 +98,9 @@ pub fn to_json(model: &TrainedModel) -> String {
                 model.dof(),
                 model.dof(),
             ))),
-            plant: model.system.file_plant().map(|plant| plant.file().clone()),
+            // A paper plant is named; any other file carries its formulas.
+            plant: (model.system.paper_plant().is_none())
+                .then(|| model.system.file_plant().file().clone()),
         },
         design: FileDesign {
             q_star: design.q_star.clone(),
@@ -162,6 +164,21 @@ fn file_system(system: &FileSystem) -> Result<System, WeightsError> {
     System::from_file(plant).map_err(|e| invalid("system.plant", e.to_string()))
 }
 
+/// One of the paper's plants by its name, with the file's parameters (each
+/// of the shipped file's, positive and finite).
+fn paper_system(name: &str, params: &Map<String, Value>) -> Result<System, WeightsError> {
+    let paper =
+        PaperPlant::of_name(name).ok_or_else(|| WeightsError::UnknownSystem(name.into()))?;
+    let shipped = System::paper(paper);
+    let values = shipped
+        .params()
+        .into_iter()
+        .map(|(parameter, _)| Ok((parameter.clone(), param(params, &parameter)?)))
+        .collect::<Result<Vec<_>, WeightsError>>()?;
+    let damping = shipped.damping().clone();
+    System::paper_with(paper, &values, damping).map_err(|e| invalid("system.params", e.to_string()))
+}
+
 /// [`from_json`] of a document whose header has been read.
 pub(crate) fn from_value(value: Value) -> Result<TrainedModel, WeightsError> {
     let file: WeightsFile =
@@ -170,22 +187,8 @@ pub(crate) fn from_value(value: Value) -> Result<TrainedModel, WeightsError> {
 
     let damping_rows = &file.system.damping;
     let mut system = match file.system.name.as_str() {
-        "pendulum" => System::Pendulum(Pendulum {
-            m: param(&file.system.params, "m")?,
-            l: param(&file.system.params, "l")?,
-            g: param(&file.system.params, "g")?,
-            damping: DMatrix::zeros(1, 1),
-        }),
-        "double_pendulum" => System::DoublePendulum(DoublePendulum {
-            m1: param(&file.system.params, "m1")?,
-            m2: param(&file.system.params, "m2")?,
-            l1: param(&file.system.params, "l1")?,
-            l2: param(&file.system.params, "l2")?,
-            g: param(&file.system.params, "g")?,
-            damping: DMatrix::zeros(2, 2),
-        }),
         "file" => file_system(&file.system)?,
-        other => return Err(WeightsError::UnknownSystem(other.into())),
+        name => paper_system(name, &file.system.params)?,
     };
     let n = system.dof();
     system
