@@ -251,11 +251,16 @@ impl Shape {
                 links: links.to_vec(),
                 relative: true,
             },
-            // A fully actuated cart-pole or upright chain is drawn as its
-            // coordinates.
-            (DrawingKind::Bars | DrawingKind::CartPole | DrawingKind::UprightChain, _) => {
-                Shape::Bars
-            }
+            // A fully actuated cart-pole, upright chain, ball and beam or
+            // wheel is drawn as its coordinates.
+            (
+                DrawingKind::Bars
+                | DrawingKind::CartPole
+                | DrawingKind::UprightChain
+                | DrawingKind::BallBeam
+                | DrawingKind::InertiaWheel,
+                _,
+            ) => Shape::Bars,
         }
     }
 

@@ -143,6 +143,8 @@ impl PlantDraft {
                 self.links.resize(n, "1".to_owned());
             }
             DrawingKind::CartPole => self.links.resize(1, "1".to_owned()),
+            // Drawn from the coordinates alone.
+            DrawingKind::BallBeam | DrawingKind::InertiaWheel => self.links.clear(),
             DrawingKind::Bars => {}
         }
     }

@@ -315,7 +315,11 @@ fn drawing_ui(ui: &mut Ui, draft: &mut PlantDraft, placed: &mut Vec<String>) -> 
             }
         }
     });
-    if draft.drawing != DrawingKind::Bars {
+    let has_links = !matches!(
+        draft.drawing,
+        DrawingKind::Bars | DrawingKind::BallBeam | DrawingKind::InertiaWheel
+    );
+    if has_links {
         ui.horizontal(|ui| {
             ui.label("link lengths");
             for link in &mut draft.links {

@@ -863,7 +863,6 @@ impl ExplorerState {
             (Some(under), _) => match &under.plant {
                 UnderPlant::File { plant } => Some(plant.file().clone()),
                 UnderPlant::InertiaWheel(_) => shipped("inertia_wheel").map(|p| p.file().clone()),
-                UnderPlant::BallBeam(_) => shipped("ball_beam").map(|p| p.file().clone()),
             },
             (None, system) => Some(system.file_plant().file().clone()),
         };

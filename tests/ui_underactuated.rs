@@ -116,7 +116,7 @@ fn the_underactuated_plants_train_from_their_presets() {
 
     harness.get_by_label("Ball and beam").click();
     harness.run_steps(2);
-    assert_eq!(under(&harness).plant.name(), "ball_beam");
+    assert_eq!(under(&harness).plant.title(), "Ball and beam");
     assert!(under(&harness).design_error.is_none());
     let start = under(&harness).first_loss();
     harness.run_steps(60);
@@ -129,9 +129,7 @@ fn the_underactuated_plants_train_from_their_presets() {
     );
 
     // The experimental learned M_d, J2 trains too (a few iterations here).
-    harness
-        .get_by_label("learned M_d, J2 (experimental)")
-        .click();
+    harness.get_by_label("learned M_d, J2").click();
     harness.run_steps(3);
     let learned = under(&harness);
     assert!(learned.design.learns_inertia(), "the learned design trains");

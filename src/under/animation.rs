@@ -50,37 +50,36 @@ struct Geometry {
 impl Geometry {
     fn new(rect: Rect, plant: &UnderPlant) -> Self {
         let size = rect.width().min(rect.height());
-        match plant {
-            UnderPlant::InertiaWheel(_) => Self {
+        match FileDrawing::of(plant) {
+            FileDrawing::Wheel => Self {
                 pivot: rect.center() + Vec2::new(0.0, 0.15 * rect.height()),
                 scale: 0.36 * size,
             },
-            UnderPlant::BallBeam(_) => Self {
+            FileDrawing::BallBeam => Self {
                 pivot: rect.center(),
                 scale: 0.46 * rect.width() / BEAM_HALF_LENGTH as f32,
             },
-            UnderPlant::File { plant: file } => match FileDrawing::of(file) {
-                // A cart on a rail: the rail spans the domain's q1.
-                FileDrawing::CartPole { .. } => {
+            // A cart on a rail: the rail spans the domain's q1.
+            FileDrawing::CartPole { .. } => {
+                let reach = plant.file_plant().map_or(1.0, |file| {
                     let (q_min, q_max) = file.q_range();
-                    let reach = q_min[0].abs().max(q_max[0].abs()).max(1e-3);
-                    Self {
-                        pivot: rect.center() + Vec2::new(0.0, 0.2 * rect.height()),
-                        scale: 0.42 * rect.width() / reach as f32,
-                    }
+                    q_min[0].abs().max(q_max[0].abs()).max(1e-3)
+                });
+                Self {
+                    pivot: rect.center() + Vec2::new(0.0, 0.2 * rect.height()),
+                    scale: 0.42 * rect.width() / reach as f32,
                 }
-                // An arm standing on a pivot below the centre; `scale`
-                // is pixels per metre of link.
-                FileDrawing::Arm { links } => Self {
-                    pivot: rect.center() + Vec2::new(0.0, 0.3 * rect.height()),
-                    scale: 0.36 * size
-                        / links.iter().map(|l| l.abs()).sum::<f64>().max(1e-6) as f32,
-                },
-                // Bars across the middle; `scale` is the half bar.
-                FileDrawing::Bars => Self {
-                    pivot: rect.center(),
-                    scale: 0.4 * rect.width(),
-                },
+            }
+            // An arm standing on a pivot below the centre; `scale` is
+            // pixels per metre of link.
+            FileDrawing::Arm { links } => Self {
+                pivot: rect.center() + Vec2::new(0.0, 0.3 * rect.height()),
+                scale: 0.36 * size / links.iter().map(|l| l.abs()).sum::<f64>().max(1e-6) as f32,
+            },
+            // Bars across the middle; `scale` is the half bar.
+            FileDrawing::Bars => Self {
+                pivot: rect.center(),
+                scale: 0.4 * rect.width(),
             },
         }
     }
@@ -178,28 +177,38 @@ fn draw(
     color: Color32,
     ghost: bool,
 ) {
-    match plant {
-        UnderPlant::InertiaWheel(_) => draw_wheel_pendulum(painter, g, q, color, ghost),
-        UnderPlant::BallBeam(_) => draw_ball_beam(painter, g, q, color, ghost),
-        UnderPlant::File { plant: file } => match FileDrawing::of(file) {
-            FileDrawing::CartPole { pole_m } => draw_cart_pole(painter, g, pole_m, q, color, ghost),
-            FileDrawing::Arm { links } => draw_arm(painter, g, &links, q, color, ghost),
-            FileDrawing::Bars => draw_bars(painter, g, file, q, color, ghost),
-        },
+    match FileDrawing::of(plant) {
+        FileDrawing::Wheel => draw_wheel_pendulum(painter, g, q, color, ghost),
+        FileDrawing::BallBeam => draw_ball_beam(painter, g, q, color, ghost),
+        FileDrawing::CartPole { pole_m } => draw_cart_pole(painter, g, pole_m, q, color, ghost),
+        FileDrawing::Arm { links } => draw_arm(painter, g, &links, q, color, ghost),
+        FileDrawing::Bars => {
+            if let Some(file) = plant.file_plant() {
+                draw_bars(painter, g, file, q, color, ghost);
+            }
+        }
     }
 }
 
-/// How a plant file's underactuated plant is drawn.
+/// How an underactuated plant is drawn (a plant file by its `[drawing]`).
 enum FileDrawing {
+    Wheel,
+    BallBeam,
     CartPole { pole_m: f64 },
     Arm { links: Vec<f64> },
     Bars,
 }
 
 impl FileDrawing {
-    fn of(file: &nidapbc_core::plant_file::FilePlant) -> Self {
+    fn of(plant: &UnderPlant) -> Self {
         use nidapbc_core::plant_file::DrawingKind;
+        let Some(file) = plant.file_plant() else {
+            // The wheel, written out in the core.
+            return FileDrawing::Wheel;
+        };
         match file.drawing() {
+            (DrawingKind::InertiaWheel, _) => FileDrawing::Wheel,
+            (DrawingKind::BallBeam, _) => FileDrawing::BallBeam,
             (DrawingKind::CartPole, links) => FileDrawing::CartPole {
                 pole_m: links.first().copied().unwrap_or(1.0),
             },
@@ -290,17 +299,16 @@ fn state_from_pointer(
 ) -> Vec<f64> {
     let d = pointer - g.pivot;
     let (mut q1, mut q2) = (x[0], x[1]);
-    match (plant, grab) {
-        (UnderPlant::InertiaWheel(_), _) => q1 = f64::from(d.x).atan2(f64::from(-d.y)),
-        (UnderPlant::BallBeam(_), Grab::Ball) => {
+    match (FileDrawing::of(plant), grab) {
+        (FileDrawing::Wheel | FileDrawing::Arm { .. }, _) => {
+            q1 = f64::from(d.x).atan2(f64::from(-d.y));
+        }
+        (FileDrawing::BallBeam, Grab::Ball) => {
             let along = d.dot(Geometry::beam_direction(q2)) / g.scale;
             q1 = f64::from(along).clamp(-BEAM_HALF_LENGTH, BEAM_HALF_LENGTH);
         }
-        (UnderPlant::File { plant: file }, _) => match FileDrawing::of(file) {
-            FileDrawing::Arm { .. } => q1 = f64::from(d.x).atan2(f64::from(-d.y)),
-            FileDrawing::CartPole { .. } | FileDrawing::Bars => q1 = f64::from(d.x / g.scale),
-        },
-        (UnderPlant::BallBeam(_), Grab::Beam) => {
+        (FileDrawing::CartPole { .. } | FileDrawing::Bars, _) => q1 = f64::from(d.x / g.scale),
+        (FileDrawing::BallBeam, Grab::Beam) => {
             // Either end of the beam can be grabbed.
             let (dx, dy) = (f64::from(d.x), f64::from(d.y));
             let tilt = if dx >= 0.0 {

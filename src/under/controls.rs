@@ -149,11 +149,6 @@ fn design_ui(ui: &mut Ui, under: &mut UnderExplorer) {
         ui.label("M_d(q) = L L^T + εI and J2 learned, from the linearised start M_d0")
             .on_hover_text("The baseline is the LQR at x* (Q = I, R = 1)");
     }
-    let gain_name = match plant {
-        UnderPlant::InertiaWheel(_) => "k",
-        UnderPlant::BallBeam(_) => "k_p",
-        UnderPlant::File { .. } => "gain",
-    };
     ui.horizontal_wrapped(|ui| {
         number_ui(
             ui,
@@ -169,13 +164,17 @@ fn design_ui(ui: &mut Ui, under: &mut UnderExplorer) {
             0.005,
             "Required smallest eigenvalue of Hess V_d(q*): how strict the minimum must be",
         );
-        number_ui(
-            ui,
-            gain_name,
-            &mut design.baseline_gain,
-            0.01,
-            "The analytic baseline's free gain (the stiffness of (k/2) z² for the wheel, k_p for the ball and beam)",
-        );
+        // Only the wheel's analytic V_d has a free gain in the design; a
+        // plant file's known V_d takes its gains from the file's parameters.
+        if matches!(plant, UnderPlant::InertiaWheel(_)) {
+            number_ui(
+                ui,
+                "k",
+                &mut design.baseline_gain,
+                0.01,
+                "The analytic baseline's free gain: the stiffness of (k/2) z²",
+            );
+        }
     });
     if let Some(gamma2) = design.wheel_gamma2(&plant) {
         ui.small(format!(
@@ -195,7 +194,7 @@ fn design_ui(ui: &mut Ui, under: &mut UnderExplorer) {
 }
 
 /// How `M_d` is obtained, as the plant allows: the wheel's constant `M_d`,
-/// the ball and beam's or a plant file's known one, or a learned one.
+/// a plant file's known one (the ball and beam's), or a learned one.
 fn inertia_ui(ui: &mut Ui, plant: &UnderPlant, inertia: &mut InertiaDesign) {
     match (plant, inertia) {
         (UnderPlant::InertiaWheel(_), InertiaDesign::Constant { a1, a2, a3 }) => {
@@ -207,31 +206,6 @@ fn inertia_ui(ui: &mut Ui, plant: &UnderPlant, inertia: &mut InertiaDesign) {
                 number_ui(ui, "a2", a2, 0.01, "M_d[1,2]: a1 + a2 < 0");
                 number_ui(ui, "a3", a3, 0.01, "M_d[2,2]: a1·a3 > a2²");
             });
-        }
-        (UnderPlant::BallBeam(_), inertia) => {
-            let analytic = matches!(inertia, InertiaDesign::BallBeamAnalytic);
-            if ui
-                .radio(analytic, "analytic M_d, J2")
-                .on_hover_text(
-                    "Ortega et al.'s M_d(q) and J2(q, p); the network learns V_d from the potential PDE",
-                )
-                .clicked()
-                && !analytic
-            {
-                *inertia = InertiaDesign::BallBeamAnalytic;
-            }
-            if ui
-                .radio(!analytic, "learned M_d, J2 (experimental)")
-                .on_hover_text(
-                    "M_d = L L^T + εI and J2 learned too, from both PDEs, with M_d11(q*) fixed to √2 L (the scale matching leaves free), starting from the analytic M_d at q*. Slow: an iteration takes ~70 ms natively, and it passed the check after 240 of them (about 17 s natively, minutes in the browser); it then settles about twice as slowly as the analytic design",
-                )
-                .clicked()
-                && analytic
-            {
-                if let Some(learned) = InertiaDesign::learned_for(plant) {
-                    *inertia = learned;
-                }
-            }
         }
         (UnderPlant::File { plant: file }, inertia) if file.baseline().is_some() => {
             let known = matches!(inertia, InertiaDesign::FileBaseline);
@@ -248,7 +222,7 @@ fn inertia_ui(ui: &mut Ui, plant: &UnderPlant, inertia: &mut InertiaDesign) {
             if ui
                 .radio(!known, "learned M_d, J2")
                 .on_hover_text(
-                    "M_d = L L^T + εI and J2 learned too, from both PDEs, from the linearised start M_d0; the file's known solution stays the baseline",
+                    "M_d = L L^T + εI and J2 learned too, from both PDEs, starting from the file's M_d at q* with M_d11(q*) held there (the scale matching leaves free); the file's known solution stays the baseline. Slower: for the ball and beam an iteration takes ~70 ms natively and it passed the check after 240 of them (about 17 s natively, minutes in the browser), then settles about twice as slowly as the file's design",
                 )
                 .clicked()
                 && known
@@ -277,10 +251,6 @@ fn plant_ui(ui: &mut Ui, under: &mut UnderExplorer) {
             );
             number_ui(ui, "I2", &mut w.i2, 0.005, "Wheel inertia, kg·m²");
             number_ui(ui, "m3", &mut w.m3, 0.05, "Gravity torque scale m g l, N·m");
-        }
-        UnderPlant::BallBeam(b) => {
-            number_ui(ui, "L", &mut b.l, 0.05, "L of the beam inertia L² + q1², m");
-            number_ui(ui, "g", &mut b.g, 0.05, "Gravity, m/s²");
         }
         UnderPlant::File { plant: file } => {
             for (name, value) in file.parameters().to_vec() {

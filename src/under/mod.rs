@@ -88,12 +88,12 @@ pub fn display_text(text: &str) -> String {
         .replace('⊥', "_perp")
 }
 
-/// The animation's start for each plant: a wide swing of the pendulum, the
-/// ball off centre (both among the solved check's initial states).
+/// The animation's start for each plant: a wide swing of the pendulum; a
+/// plant file's first check state (the ball and beam's: the ball well off
+/// centre).
 pub fn default_start(plant: &UnderPlant) -> Vec<f64> {
     match plant {
         UnderPlant::InertiaWheel(_) => vec![1.5, 0.0, 0.0, 0.0],
-        UnderPlant::BallBeam(_) => vec![2.0, 0.0, 0.0, 0.0],
         // A plant file: its check's first initial state.
         UnderPlant::File { plant } => plant
             .check_states()

@@ -80,9 +80,6 @@ pub fn setup(args: &TrainArgs, plant: &mut UnderPlant) -> Result<(UnderDesign, U
         .map_err(|e| anyhow::anyhow!("--param: {e}"))?;
     let mut design = UnderDesign::default_for(plant);
     if let Some(m_d) = &args.m_d {
-        if matches!(plant, UnderPlant::BallBeam(_)) {
-            bail!("--m-d sets a constant M_d (the wheel, or a plant file with a constant M); for the ball and beam see --learn-inertia");
-        }
         let [a1, a2, a3] = m_d[..] else {
             bail!("--m-d takes three numbers a1,a2,a3 (got {})", m_d.len());
         };

@@ -15,7 +15,7 @@ use nidapbc::export_c::{
     build_harness, parse_line, run_harness, HarnessLine, MEASURE_SEED, MEASURE_STATES, SMALL_FLAGS,
     STRICT_FLAGS,
 };
-use nidapbc_core::closed_loop::ClosedLoop;
+use nidapbc_core::closed_loop::{ClosedLoop, Controller};
 use nidapbc_core::export::{sample_states, CExport};
 use nidapbc_core::family::AnyModel;
 use nidapbc_core::plant::System;
@@ -67,6 +67,7 @@ fn models() -> Vec<(&'static str, AnyModel)> {
             "inertia_wheel",
             under_model(UnderPlant::inertia_wheel(), false),
         ),
+        // Its default design keeps the file's known M_d(q), J2(q, p).
         ("ball_beam", under_model(UnderPlant::ball_beam(), false)),
         (
             "ball_beam_learned",
@@ -251,6 +252,7 @@ fn the_f32_variant_states_its_measured_error_and_keeps_to_it() {
                 true,
             ),
         ),
+        ("ball_beam", under_model(UnderPlant::ball_beam(), false)),
     ] {
         let case = dir.join(name);
         std::fs::create_dir_all(&case).expect("dir");
@@ -339,56 +341,25 @@ impl Drop for CController {
     }
 }
 
-#[test]
-fn a_closed_loop_through_the_c_controller_reaches_x_star_like_the_rust_one() {
-    let dir = common::scratch_dir("export-loop");
-    let weights = dir.join("pendulum.json");
-    let train = nidapbc()
-        .args([
-            "train",
-            "--system",
-            "pendulum",
-            "--seed",
-            "11",
-            "--until-solved",
-        ])
-        .arg("--out")
-        .arg(&weights)
-        .output()
-        .expect("train");
-    assert!(
-        train.status.success(),
-        "{}",
-        String::from_utf8_lossy(&train.stderr)
-    );
-    let model =
-        from_json_any(&std::fs::read_to_string(&weights).expect("weights")).expect("a model");
-    let AnyModel::Full(full) = &model else {
-        panic!("the pendulum is fully actuated");
-    };
-    let generated = export(&weights, &dir.join("controller.c"), &[]);
-    let binary = build_harness(&dir.join("build"), &generated, &STRICT_FLAGS).expect("builds");
-    let config = SimConfig {
-        dt_s: 0.01,
-        t_end_s: 20.0,
-        torque_limit: None,
-        record_every: 1,
-    };
-    let x_star = full.x_star();
-    for x0 in full.initial_states() {
-        let mut c = CController::start(&binary);
-        let through_c = simulate(&full.system, &x0, &config, |x| c.control(x), |_| 0.0);
-        let mut evaluator = full.evaluator();
+/// The check's initial states through the C controller and through the
+/// Rust one (its neural law), `config`'s step and horizon: both runs end
+/// within 1e-2 of x* and within 1e-9 of each other.
+fn loop_through_c<M: ClosedLoop>(name: &str, model: &M, binary: &Path, config: &SimConfig) {
+    let x_star = model.x_star();
+    for x0 in model.initial_states() {
+        let mut c = CController::start(binary);
+        let through_c = simulate(model.plant(), &x0, config, |x| c.control(x), |_| 0.0);
+        let mut law = model.law(Controller::Neural);
         let through_rust = simulate(
-            &full.system,
+            model.plant(),
             &x0,
-            &config,
-            |x| evaluator.control(x),
+            config,
+            |x| law.controls(x).swap_remove(0),
             |_| 0.0,
         );
         assert!(
             through_c.failure.is_none(),
-            "{x0:?}: {:?}",
+            "{name} {x0:?}: {:?}",
             through_c.failure
         );
         let last = through_c.x.last().expect("states");
@@ -398,13 +369,66 @@ fn a_closed_loop_through_the_c_controller_reaches_x_star_like_the_rust_one() {
             .map(|(a, b)| (a - b).powi(2))
             .sum::<f64>()
             .sqrt();
-        assert!(distance < 1e-2, "{x0:?}: ends {distance:.3e} from x*");
+        assert!(
+            distance < 1e-2,
+            "{name} {x0:?}: ends {distance:.3e} from x*"
+        );
         let apart = through_c
             .x
             .iter()
             .zip(&through_rust.x)
             .flat_map(|(a, b)| a.iter().zip(b).map(|(p, q)| (p - q).abs()))
             .fold(0.0, f64::max);
-        assert!(apart < 1e-9, "{x0:?}: C and Rust runs {apart:.3e} apart");
+        println!("{name} {x0:?}: ends {distance:.2e} from x*, C and Rust {apart:.2e} apart");
+        assert!(
+            apart < 1e-9,
+            "{name} {x0:?}: C and Rust runs {apart:.3e} apart"
+        );
+    }
+}
+
+#[test]
+fn a_closed_loop_through_the_c_controller_reaches_x_star_like_the_rust_one() {
+    let dir = common::scratch_dir("export-loop");
+    // The pendulum (20 s at 10 ms), and the ball and beam's file with its
+    // known M_d(q), J2(q, p) (its check's 40 s at 10 ms).
+    for (name, plant) in [
+        ("pendulum", ["--system", "pendulum"]),
+        ("ball_beam_file", ["--plant", "plants/ball_beam.toml"]),
+    ] {
+        let case = dir.join(name);
+        std::fs::create_dir_all(&case).expect("dir");
+        let weights = case.join(format!("{name}.json"));
+        let train = nidapbc()
+            .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."))
+            .arg("train")
+            .args(plant)
+            .args(["--seed", "11", "--until-solved"])
+            .arg("--out")
+            .arg(&weights)
+            .output()
+            .expect("train");
+        assert!(
+            train.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&train.stderr)
+        );
+        let model =
+            from_json_any(&std::fs::read_to_string(&weights).expect("weights")).expect("a model");
+        let generated = export(&weights, &case.join("controller.c"), &[]);
+        let binary = build_harness(&case.join("build"), &generated, &STRICT_FLAGS).expect("builds");
+        let mut config = SimConfig {
+            dt_s: 0.01,
+            t_end_s: 20.0,
+            torque_limit: None,
+            record_every: 1,
+        };
+        match &model {
+            AnyModel::Full(full) => loop_through_c(name, full.as_ref(), &binary, &config),
+            AnyModel::Under(under) => {
+                config.t_end_s = model.check_sim().t_end_s;
+                loop_through_c(name, under.as_ref(), &binary, &config);
+            }
+        }
     }
 }

@@ -174,7 +174,10 @@ fn flags_that_do_not_apply_and_infeasible_designs_are_refused() {
     let out_s = out.to_str().expect("utf-8 path");
     for (args, phrase) in [
         (vec!["--system", "inertia-wheel", "--j1", "1"], "--j1"),
-        (vec!["--system", "ball-beam", "--m-d", "1,-1.5,6"], "--m-d"),
+        (
+            vec!["--system", "ball-beam", "--m-d", "1,-1.5,6"],
+            "only if its M(q) is constant",
+        ),
         (
             vec!["--system", "inertia-wheel", "--m-d", "1,1,6"],
             "a1 + a2",

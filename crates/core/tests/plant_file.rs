@@ -7,7 +7,7 @@ use nidapbc_core::expr::{Binding, Formula};
 use nidapbc_core::nn::rng::{seeded_rng, uniform01};
 use nidapbc_core::plant::MechanicalSystem;
 use nidapbc_core::plant_file::{shipped, FilePlant, PlantFileError, SHIPPED};
-use nidapbc_core::under::plant::{BallBeam, InertiaWheel};
+use nidapbc_core::under::plant::InertiaWheel;
 
 /// The simple pendulum written out by hand (the reference for
 /// `plants/pendulum.toml`): `M = m l²`, `U = m g₀ l (1 - cos q)`.
@@ -140,6 +140,76 @@ impl MechanicalSystem for DoublePendulum {
     }
     fn damping(&self) -> &DMatrix<f64> {
         &self.damping
+    }
+}
+
+/// The ball and beam written out by hand (the reference for
+/// `plants/ball_beam.toml`): `q1` ball position along the beam, `q2` beam angle; the
+/// torque acts on the beam, `G = (0, 1)ᵀ`. `M = diag(1, L² + q1²)`,
+/// `V = g₀ q1 sin q2` (unit ball mass, as in Ortega et al. 2002).
+struct BallBeam {
+    /// `L` of the beam inertia `L² + q1²`, m.
+    l: f64,
+    /// Gravitational acceleration, m/s².
+    g: f64,
+    /// Natural damping `D` (2 × 2).
+    damping: DMatrix<f64>,
+}
+
+impl Default for BallBeam {
+    /// `L = 5`, as in swankun/MLBasedESC.jl's example (SPEC §9).
+    fn default() -> Self {
+        Self {
+            l: 5.0,
+            g: 9.81,
+            damping: DMatrix::zeros(2, 2),
+        }
+    }
+}
+
+impl MechanicalSystem for BallBeam {
+    fn dof(&self) -> usize {
+        2
+    }
+    fn mass_matrix(&self, q: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, self.l * self.l + q[0] * q[0]])
+    }
+    fn mass_matrix_grad(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
+        vec![
+            DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, 2.0 * q[0]]),
+            DMatrix::zeros(2, 2),
+        ]
+    }
+    fn mass_matrix_hess(&self, _q: &[f64]) -> Vec<DMatrix<f64>> {
+        let mut hess = vec![DMatrix::zeros(2, 2); 4];
+        hess[0][(1, 1)] = 2.0;
+        hess
+    }
+    fn potential(&self, q: &[f64]) -> f64 {
+        self.g * q[0] * q[1].sin()
+    }
+    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
+        DVector::from_column_slice(&[self.g * q[1].sin(), self.g * q[0] * q[1].cos()])
+    }
+    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
+        let (s, c) = q[1].sin_cos();
+        DMatrix::from_row_slice(2, 2, &[0.0, self.g * c, self.g * c, -self.g * q[0] * s])
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        &self.damping
+    }
+    fn input_count(&self) -> usize {
+        1
+    }
+    fn input_matrix(&self) -> DMatrix<f64> {
+        DMatrix::from_column_slice(2, 1, &[0.0, 1.0])
+    }
+    fn input_force(&self, u: &[f64], i: usize) -> f64 {
+        if i == 1 {
+            u[0]
+        } else {
+            0.0
+        }
     }
 }
 

@@ -180,7 +180,11 @@ fn analytic_wheel_reaches_x_star_from_the_nine_states_within_60_s() {
 fn analytic_ball_beam_settles_with_the_documented_gains() {
     let plant = UnderPlant::ball_beam();
     let design = UnderDesign::default_for(&plant);
-    assert_eq!((design.baseline_gain, design.k_v), (5.0, 150.0));
+    assert_eq!(design.k_v, 150.0, "the file's K_v");
+    assert!(
+        plant.params().contains(&("kp".to_string(), 5.0)),
+        "the file's k_p"
+    );
     let model = untrained(plant.clone(), design.clone());
     let config = UnderCheckConfig::default_for(&plant);
     let runs = simulate(
@@ -198,9 +202,10 @@ fn analytic_ball_beam_settles_with_the_documented_gains() {
     }
     // SPEC §9's gains k_p = K_v = 1 are matched but do not settle in 40 s.
     let mut slow = design;
-    slow.baseline_gain = 1.0;
     slow.k_v = 1.0;
-    let slow_model = untrained(plant, slow);
+    let mut slow_plant = plant;
+    assert!(slow_plant.set_param("kp", 1.0), "k_p is the file's");
+    let slow_model = untrained(slow_plant, slow);
     let runs = simulate(
         &slow_model,
         Controller::Baseline,

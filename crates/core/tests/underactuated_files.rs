@@ -293,10 +293,9 @@ fn the_acrobot_file_has_a_start_and_its_lqr_balances_it_from_the_check_s_states(
 
 /// A plant file's known solution (`[baseline]`) is the design and the
 /// baseline: the ball and beam from its file carries Ortega et al.'s
-/// `M_d`, `J2` and `V_d` as formulas, equal to the hand-written design's
-/// (values and exact derivatives, 1,000 points of Ω), and trains to a pass
-/// of the solved check against that solution, as the hand-written ball
-/// and beam does.
+/// `M_d`, `J2` and `V_d` as formulas, equal to their closed forms written
+/// out here (values and exact derivatives, 1,000 points of Ω), and trains
+/// to a pass of the solved check against that solution.
 #[test]
 fn the_ball_and_beam_from_its_file_trains_beside_its_known_solution_to_a_pass() {
     use nidapbc_core::check::under::check;
@@ -312,8 +311,6 @@ fn the_ball_and_beam_from_its_file_trains_beside_its_known_solution_to_a_pass() 
         "the file's M_d"
     );
     assert_eq!(design.k_v, 150.0, "the file's K_v");
-    let hand = UnderPlant::ball_beam();
-    let hand_design = UnderDesign::default_for(&hand);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let mut uniform =
         |lo: f64, hi: f64| lo + (hi - lo) * (rng.next_u64() >> 11) as f64 / (1_u64 << 53) as f64;
@@ -329,21 +326,19 @@ fn the_ball_and_beam_from_its_file_trains_beside_its_known_solution_to_a_pass() 
     for _ in 0..1000 {
         let q = [uniform(-3.0, 3.0), uniform(-1.0, 1.0)];
         let file = fixed_shaping(&plant, &design, &q).expect("the file's shaping");
-        let reference = fixed_shaping(&hand, &hand_design, &q).expect("Ortega's");
+        let reference = ortega_ball_beam(5.0, 9.81, 5.0, q);
         close("M_d", file.m_d.as_flattened(), reference.m_d.as_flattened());
-        for i in 0..2 {
-            close(
-                "∂M_d/∂q",
-                file.m_d_grad[i].as_flattened(),
-                reference.m_d_grad[i].as_flattened(),
-            );
-        }
+        close(
+            "∂M_d/∂q1",
+            file.m_d_grad[0].as_flattened(),
+            reference.m_d_q1.as_flattened(),
+        );
+        close("∂M_d/∂q2", file.m_d_grad[1].as_flattened(), &[0.0; 4]);
         close("J2", &file.j2_coef, &reference.j2_coef);
         let (v, grad, hess) = analytic_v_d(&plant, &design, &q).expect("the file's V_d");
-        let (v_ref, grad_ref, hess_ref) = analytic_v_d(&hand, &hand_design, &q).expect("V_d");
-        close("V_d", &[v], &[v_ref]);
-        close("∇V_d", grad.as_slice(), grad_ref.as_slice());
-        close("∇²V_d", hess.as_slice(), hess_ref.as_slice());
+        close("V_d", &[v], &[reference.v_d]);
+        close("∇V_d", grad.as_slice(), &reference.v_d_grad);
+        close("∇²V_d", hess.as_slice(), reference.v_d_hess.as_flattened());
     }
 
     let config = UnderTrainConfig::default_for(&design);
@@ -366,6 +361,48 @@ fn the_ball_and_beam_from_its_file_trains_beside_its_known_solution_to_a_pass() 
     borrowed.inertia = InertiaDesign::FileBaseline;
     let error = borrowed.validate(&cart_pole()).expect_err("no [baseline]");
     assert!(error.to_string().contains("[baseline]"), "{error}");
+}
+
+/// Ortega et al.'s ball-and-beam solution in closed form (the reference
+/// the file's formulas are tested against).
+struct Ortega {
+    m_d: [[f64; 2]; 2],
+    m_d_q1: [[f64; 2]; 2],
+    j2_coef: [f64; 2],
+    v_d: f64,
+    v_d_grad: [f64; 2],
+    /// Column-major, as nalgebra's `as_slice`.
+    v_d_hess: [[f64; 2]; 2],
+}
+
+/// `s = L² + q1²`, `M_d = s [[√(2/s), 1], [1, √(2s)]]`,
+/// `j = q1 (p1 − √(2/s) p2)`, `V_d = g (1 − cos q2) + (k_p/2) e²` with
+/// `e = q2 − asinh(q1/L)/√2`.
+fn ortega_ball_beam(l: f64, g: f64, k_p: f64, q: [f64; 2]) -> Ortega {
+    let s = l * l + q[0] * q[0];
+    let root = s.sqrt();
+    let sqrt2 = std::f64::consts::SQRT_2;
+    let e = q[1] - (q[0] / l).asinh() / sqrt2;
+    let de_dq1 = -1.0 / (sqrt2 * root);
+    let (sn, cs) = q[1].sin_cos();
+    let h12 = k_p * de_dq1;
+    Ortega {
+        m_d: [[sqrt2 * root, s], [s, sqrt2 * s * root]],
+        m_d_q1: [
+            [sqrt2 * q[0] / root, 2.0 * q[0]],
+            [2.0 * q[0], 3.0 * sqrt2 * q[0] * root],
+        ],
+        j2_coef: [q[0], -q[0] * sqrt2 / root],
+        v_d: g * (1.0 - cs) + 0.5 * k_p * e * e,
+        v_d_grad: [k_p * e * de_dq1, g * sn + k_p * e],
+        v_d_hess: [
+            [
+                k_p * de_dq1 * de_dq1 + k_p * e * q[0] / (sqrt2 * s * root),
+                h12,
+            ],
+            [h12, g * cs + k_p],
+        ],
+    }
 }
 
 /// `[baseline]` is validated as the plant is: a J2 that is not skew or not

@@ -100,6 +100,8 @@ impl Shape {
                 relative: true,
                 upright: true,
             },
+            (DrawingKind::BallBeam, _) => Shape::BallBeam,
+            (DrawingKind::InertiaWheel, _) => Shape::Wheel,
             (DrawingKind::CartPole, links) => Shape::CartPole {
                 pole_m: links.first().copied().unwrap_or(1.0),
                 rail_m: lower[0].abs().max(upper[0].abs()).max(1e-3),
@@ -136,7 +138,6 @@ impl Scene {
             AnyModel::Under(model) => (
                 match &model.plant {
                     UnderPlant::InertiaWheel(_) => Shape::Wheel,
-                    UnderPlant::BallBeam(_) => Shape::BallBeam,
                     UnderPlant::File { plant } => Shape::of_file(plant),
                 },
                 under_baseline_title(&model.plant),

@@ -41,7 +41,6 @@ impl UnderCheckConfig {
     pub fn default_for(plant: &UnderPlant) -> Self {
         let t_end_s = match plant {
             UnderPlant::InertiaWheel(_) => 60.0,
-            UnderPlant::BallBeam(_) => 40.0,
             UnderPlant::File { plant } => plant.check_horizon_s().unwrap_or(40.0),
         };
         Self {

@@ -5,7 +5,7 @@ use std::fmt::Write;
 
 use nalgebra::DMatrix;
 
-use crate::export::c_plant::plant_code;
+use crate::export::c_plant::{baseline_shaping, plant_code, Duals};
 use crate::export::c_text::{line, network, CText, NetRoutine};
 use crate::export::options::{CExport, CExportOptions, ExportError, Precision};
 use crate::family::AnyModel;
@@ -38,11 +38,16 @@ pub(crate) fn export(model: &AnyModel, options: &CExportOptions) -> Result<CExpo
     line!(c, "typedef {real} nreal;");
     line!(c, "#define NIDAPBC_N {}", states / 2);
     line!(c, "");
-    plant_code(&mut c, &formulas);
+    // The law first, on its own: the dual prelude ahead of the plant's code
+    // defines the dual functions of both.
+    let mut law = CText::new(options.precision);
+    let mut duals = Duals::default();
     match model {
-        AnyModel::Full(m) => full_law(&mut c, m)?,
-        AnyModel::Under(m) => under_law(&mut c, m)?,
+        AnyModel::Full(m) => full_law(&mut law, m)?,
+        AnyModel::Under(m) => under_law(&mut law, m, &mut duals)?,
     }
+    plant_code(&mut c, &formulas, &mut duals);
+    c.push(&law.text);
     Ok(CExport {
         header: format!("{comment}{interface}"),
         source: c.text,
@@ -115,7 +120,6 @@ fn header_comment(
                 InertiaDesign::Constant { a1, a2, a3 } => {
                     format!("constant M_d = [{a1}, {a2}; {a2}, {a3}]")
                 }
-                InertiaDesign::BallBeamAnalytic => "Ortega et al.'s M_d(q), J2(q, p)".into(),
                 InertiaDesign::FileBaseline => "the plant file's M_d(q), J2(q, p)".into(),
                 InertiaDesign::Learned { .. } => "learned M_d(q) = L L^T + eps I and J2".into(),
             };
@@ -278,7 +282,7 @@ double nidapbc_desired_energy(const double *x)
 
 /// `shaping(q, m_d, m_d_grad, j2_coef)`: `M_d(q)`, `∂M_d/∂q_k` and the `J2`
 /// coefficients (`J2 = [[0, j·p], [−j·p, 0]]`).
-fn shaping_code(c: &mut CText, model: &UnderModel) -> Result<(), ExportError> {
+fn shaping_code(c: &mut CText, model: &UnderModel, duals: &mut Duals) -> Result<(), ExportError> {
     let signature = "static void shaping(const nreal *q, nreal m_d[2][2], nreal m_d_grad[2][2][2], nreal *j2_coef)";
     match (&model.design.inertia, &model.plant, &model.nets.shape) {
         (InertiaDesign::Learned { .. }, _, Some(shape)) => {
@@ -316,32 +320,14 @@ fn shaping_code(c: &mut CText, model: &UnderModel) -> Result<(), ExportError> {
 "
             ));
         }
-        (InertiaDesign::BallBeamAnalytic, UnderPlant::BallBeam(beam), _) => {
-            let l_squared = c.lit(beam.l * beam.l);
-            let sqrt = c.math("sqrt");
-            let sqrt2 = c.lit(std::f64::consts::SQRT_2);
-            c.push(&format!(
-                r"/* Ortega et al.'s M_d, J2: s = L^2 + q1^2, M_d = s [sqrt(2/s) 1; 1 sqrt(2s)], j = q1 (p1 - sqrt(2/s) p2). */
-{signature}
-{{
-    nreal q1 = q[0], s = {l_squared} + q1 * q1, root = {sqrt}(s);
-    int i, j;
-    m_d[0][0] = {sqrt2} * root; m_d[0][1] = s; m_d[1][0] = s; m_d[1][1] = {sqrt2} * s * root;
-    m_d_grad[0][0][0] = {sqrt2} * q1 / root; m_d_grad[0][0][1] = 2 * q1;
-    m_d_grad[0][1][0] = 2 * q1; m_d_grad[0][1][1] = 3 * {sqrt2} * q1 * root;
-    for (i = 0; i < 2; i++)
-        for (j = 0; j < 2; j++) m_d_grad[1][i][j] = 0;
-    j2_coef[0] = q1;
-    j2_coef[1] = -q1 * {sqrt2} / root;
-}}
-
-"
-            ));
-        }
-        (InertiaDesign::FileBaseline, _, _) => {
-            return Err(ExportError::FileBaseline {
+        (InertiaDesign::FileBaseline, UnderPlant::File { plant: file }, _) => {
+            let baseline = file.baseline().ok_or_else(|| ExportError::Formulas {
                 plant: model.plant.title(),
-            })
+                why:
+                    "its design keeps the plant file's known solution, which the file does not give"
+                        .into(),
+            })?;
+            baseline_shaping(c, duals, baseline, signature);
         }
         (InertiaDesign::Constant { a1, a2, a3 }, _, _) => {
             let (a1, a2, a3) = (c.lit(*a1), c.lit(*a2), c.lit(*a3));
@@ -372,14 +358,14 @@ fn shaping_code(c: &mut CText, model: &UnderModel) -> Result<(), ExportError> {
     Ok(())
 }
 
-fn under_law(c: &mut CText, model: &UnderModel) -> Result<(), ExportError> {
+fn under_law(c: &mut CText, model: &UnderModel, duals: &mut Duals) -> Result<(), ExportError> {
     let (theta_v, _) = model.nets.split(&model.theta);
     if model.nets.v_d.sizes.len() < 3 {
         return Err(ExportError::NoHiddenLayer);
     }
     line!(c, "/* V_d(q): the desired potential. */");
     network(c, "v_d", &model.nets.v_d, theta_v, NetRoutine::ValueGrad);
-    shaping_code(c, model)?;
+    shaping_code(c, model, duals)?;
     let g = model.plant.g();
     let (g0, g1, g_squared) = (c.lit(g[0]), c.lit(g[1]), c.lit(g.norm_squared()));
     let k_v = c.lit(model.design.k_v);
@@ -444,12 +430,9 @@ fn under_formulas(plant: &UnderPlant) -> Result<FilePlant, ExportError> {
     if let Some(file) = plant.file_plant() {
         return Ok(file.clone());
     }
-    let short = match plant {
-        UnderPlant::InertiaWheel(_) => "inertia_wheel",
-        _ => "ball_beam",
-    };
+    // The wheel (the one plant still written out) through its shipped file.
     with_values(
-        short,
+        "inertia_wheel",
         &plant.title(),
         &plant.params(),
         plant.plant().damping(),

@@ -1,14 +1,16 @@
 //! The plant in C: `M(q)`, `U(q)` and their q-derivatives from the plant's
 //! formulas (each compiled stack program becomes straight-line code over
 //! forward-mode dual numbers with one partial per coordinate), then `H`,
-//! `∇H` and the momenta `p = M(q) q̇`.
+//! `∇H` and the momenta `p = M(q) q̇`; and, through the same code, a plant
+//! file's known `M_d(q)`, `J2(q, p)` (`[baseline]`) for the design that keeps
+//! them.
 
 use std::collections::BTreeSet;
 use std::fmt::Write;
 
 use crate::export::c_text::{line, CText};
 use crate::expr::{Func, Op, Program};
-use crate::plant_file::FilePlant;
+use crate::plant_file::{FileBaseline, FilePlant};
 
 /// The dual-number functions, each with the ones it calls.
 fn dual_function(c: &CText, name: &str) -> (String, &'static [&'static str]) {
@@ -119,128 +121,191 @@ fn func_name(func: Func) -> &'static str {
     }
 }
 
-/// Straight-line code of one program over the dual stack `st`, leaving its
-/// value in `st[0]`; records the dual functions it calls.
-fn program_code(c: &CText, program: &Program, used: &mut BTreeSet<&'static str>) -> String {
-    let mut code = String::new();
-    let mut depth = 0_usize;
-    for op in program.ops() {
-        let mut call = |name: &'static str, args: String, target: usize| {
-            used.insert(name);
-            let _ = writeln!(code, "    st[{target}] = {name}({args});");
-        };
-        match *op {
-            Op::Const(value) => {
-                call("d_c", c.lit(value), depth);
-                depth += 1;
-            }
-            Op::Coord(i) => {
-                call("d_q", format!("q, {i}"), depth);
-                depth += 1;
-            }
-            Op::Neg => call("d_neg", format!("st[{}]", depth - 1), depth - 1),
-            Op::PowInt(k) => call("d_powi", format!("st[{}], {k}", depth - 1), depth - 1),
-            Op::PowConst(e) => call(
-                "d_powc",
-                format!("st[{}], {}", depth - 1, c.lit(e)),
-                depth - 1,
-            ),
-            Op::Call(func) => call(func_name(func), format!("st[{}]", depth - 1), depth - 1),
-            Op::Add | Op::Sub | Op::Mul | Op::Div | Op::Pow => {
-                let name = match op {
-                    Op::Add => "d_add",
-                    Op::Sub => "d_sub",
-                    Op::Mul => "d_mul",
-                    Op::Div => "d_div",
-                    _ => "d_pow",
-                };
-                call(
-                    name,
-                    format!("st[{}], st[{}]", depth - 2, depth - 1),
-                    depth - 2,
-                );
-                depth -= 1;
-            }
-        }
-    }
-    code
+/// What a program's variable `Coord(i)` reads in C.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Vars {
+    /// `q[i]`, seeded as the `i`-th partial: the value and its
+    /// q-derivatives (the programs over the coordinates).
+    Seeded,
+    /// `<array>[i]` without partials: the value alone (a program over more
+    /// variables than `q`, such as `J2`'s over `(q, p)`).
+    Values(&'static str),
 }
 
-/// The dual type and the functions `used` calls (dependencies first).
-fn dual_prelude(c: &mut CText, used: &BTreeSet<&'static str>) {
-    let mut all: Vec<&'static str> = Vec::new();
-    fn visit(c: &CText, name: &'static str, all: &mut Vec<&'static str>) {
-        if all.contains(&name) {
-            return;
-        }
-        let (_, deps) = dual_function(c, name);
-        for dep in deps {
-            visit(c, dep, all);
-        }
-        all.push(name);
-    }
-    for name in used {
-        visit(c, name, &mut all);
-    }
-    line!(
-        c,
-        "/* Forward-mode dual numbers: a value and its q-derivatives. */"
-    );
-    line!(c, "typedef struct {{ nreal v; nreal d[NIDAPBC_N]; }} dual;");
-    for name in all {
-        let (code, _) = dual_function(c, name);
-        line!(c, "{code}");
-    }
-    line!(c, "");
+/// The dual-number code of a controller's programs: the dual functions the
+/// code written so far calls, which [`Duals::prelude`] then defines, once,
+/// ahead of all of it.
+#[derive(Debug, Default)]
+pub(crate) struct Duals {
+    used: BTreeSet<&'static str>,
 }
 
-/// `plant_terms`, `solve_spd`, `plant_energy` and `nidapbc_momenta` of a plant.
-pub(crate) fn plant_code(c: &mut CText, plant: &FilePlant) {
-    let n = plant.coordinates().len();
-    let (mass, potential) = plant.programs();
-    let mut used = BTreeSet::new();
-    let mut body = String::new();
-    let reads_q = mass.iter().any(Program::reads_any) || potential.reads_any();
-    let mut assign =
-        |body: &mut String, program: &Program, value: &str, grad: &str| match program.constant() {
+impl Duals {
+    /// Straight-line code of one program over the dual stack `st`, leaving
+    /// its value in `st[0]`.
+    fn program(&mut self, c: &CText, program: &Program, vars: Vars) -> String {
+        let mut code = String::new();
+        let mut depth = 0_usize;
+        for op in program.ops() {
+            let mut call = |name: &'static str, args: String, target: usize| {
+                self.used.insert(name);
+                let _ = writeln!(code, "    st[{target}] = {name}({args});");
+            };
+            match *op {
+                Op::Const(value) => {
+                    call("d_c", c.lit(value), depth);
+                    depth += 1;
+                }
+                Op::Coord(i) => {
+                    match vars {
+                        Vars::Seeded => call("d_q", format!("q, {i}"), depth),
+                        Vars::Values(array) => call("d_c", format!("{array}[{i}]"), depth),
+                    }
+                    depth += 1;
+                }
+                Op::Neg => call("d_neg", format!("st[{}]", depth - 1), depth - 1),
+                Op::PowInt(k) => call("d_powi", format!("st[{}], {k}", depth - 1), depth - 1),
+                Op::PowConst(e) => call(
+                    "d_powc",
+                    format!("st[{}], {}", depth - 1, c.lit(e)),
+                    depth - 1,
+                ),
+                Op::Call(func) => call(func_name(func), format!("st[{}]", depth - 1), depth - 1),
+                Op::Add | Op::Sub | Op::Mul | Op::Div | Op::Pow => {
+                    let name = match op {
+                        Op::Add => "d_add",
+                        Op::Sub => "d_sub",
+                        Op::Mul => "d_mul",
+                        Op::Div => "d_div",
+                        _ => "d_pow",
+                    };
+                    call(
+                        name,
+                        format!("st[{}], st[{}]", depth - 2, depth - 1),
+                        depth - 2,
+                    );
+                    depth -= 1;
+                }
+            }
+        }
+        code
+    }
+
+    /// `value = program(q)` and `grad` (indexed by `k`) its q-derivatives,
+    /// appended to `body`; a constant program without the dual stack.
+    fn value_grad(
+        &mut self,
+        c: &CText,
+        body: &mut String,
+        program: &Program,
+        value: &str,
+        grad: &str,
+    ) {
+        match program.constant() {
             Some(v) => {
                 let _ = writeln!(body, "    {value} = {};", c.lit(v));
                 let _ = writeln!(body, "    for (k = 0; k < NIDAPBC_N; k++) {grad} = 0;");
             }
             None => {
-                body.push_str(&program_code(c, program, &mut used));
+                body.push_str(&self.program(c, program, Vars::Seeded));
                 let _ = writeln!(body, "    {value} = st[0].v;");
                 let _ = writeln!(
                     body,
                     "    for (k = 0; k < NIDAPBC_N; k++) {grad} = st[0].d[k];"
                 );
             }
-        };
-    let mut entry = 0;
-    for i in 0..n {
-        for j in i..n {
-            let _ = writeln!(body, "    /* M[{i}][{j}] */");
-            assign(
-                &mut body,
-                &mass[entry],
-                &format!("mass[{i}][{j}]"),
-                &format!("mass_grad[k][{i}][{j}]"),
-            );
-            if i != j {
-                let _ = writeln!(body, "    mass[{j}][{i}] = mass[{i}][{j}];");
-                let _ = writeln!(
-                    body,
-                    "    for (k = 0; k < NIDAPBC_N; k++) mass_grad[k][{j}][{i}] = mass_grad[k][{i}][{j}];"
-                );
-            }
-            entry += 1;
         }
     }
-    let _ = writeln!(body, "    /* U */");
-    assign(&mut body, potential, "*potential", "potential_grad[k]");
-    if reads_q {
-        dual_prelude(c, &used);
+
+    /// `value[i][j]` and `grad[k][i][j]` (`∂/∂q_k`) of a symmetric `n × n`
+    /// matrix from its upper triangle `upper` (row-major, `i ≤ j`), mirrored
+    /// below; `label` names the entries in comments.
+    fn symmetric(
+        &mut self,
+        c: &CText,
+        body: &mut String,
+        upper: &[Program],
+        n: usize,
+        (label, value, grad): (&str, &str, &str),
+    ) {
+        let mut entry = 0;
+        for i in 0..n {
+            for j in i..n {
+                let _ = writeln!(body, "    /* {label}[{i}][{j}] */");
+                self.value_grad(
+                    c,
+                    body,
+                    &upper[entry],
+                    &format!("{value}[{i}][{j}]"),
+                    &format!("{grad}[k][{i}][{j}]"),
+                );
+                if i != j {
+                    let _ = writeln!(body, "    {value}[{j}][{i}] = {value}[{i}][{j}];");
+                    let _ = writeln!(
+                        body,
+                        "    for (k = 0; k < NIDAPBC_N; k++) {grad}[k][{j}][{i}] = {grad}[k][{i}][{j}];"
+                    );
+                }
+                entry += 1;
+            }
+        }
     }
+
+    /// The dual type and the functions called so far (dependencies first);
+    /// nothing if no code calls any.
+    fn prelude(&self, c: &mut CText) {
+        fn visit(c: &CText, name: &'static str, all: &mut Vec<&'static str>) {
+            if all.contains(&name) {
+                return;
+            }
+            let (_, deps) = dual_function(c, name);
+            for dep in deps {
+                visit(c, dep, all);
+            }
+            all.push(name);
+        }
+        if self.used.is_empty() {
+            return;
+        }
+        let mut all: Vec<&'static str> = Vec::new();
+        for name in &self.used {
+            visit(c, name, &mut all);
+        }
+        line!(
+            c,
+            "/* Forward-mode dual numbers: a value and its q-derivatives. */"
+        );
+        line!(c, "typedef struct {{ nreal v; nreal d[NIDAPBC_N]; }} dual;");
+        for name in all {
+            let (code, _) = dual_function(c, name);
+            line!(c, "{code}");
+        }
+        line!(c, "");
+    }
+}
+
+/// The dual stack of a function that evaluates `programs` (`None` when
+/// every one is a constant, written without it).
+fn stack_declaration<'a>(programs: impl Iterator<Item = &'a Program>) -> Option<String> {
+    programs
+        .filter(|p| p.constant().is_none())
+        .map(Program::stack_depth)
+        .max()
+        .map(|depth| format!("    dual st[{}];", depth.max(1)))
+}
+
+/// The dual prelude, then `plant_terms`, `solve_spd`, `plant_energy` and
+/// `nidapbc_momenta` of a plant. The prelude defines the dual functions of
+/// all the code `duals` has written so far (the law's, written before this)
+/// and of the plant's.
+pub(crate) fn plant_code(c: &mut CText, plant: &FilePlant, duals: &mut Duals) {
+    let n = plant.coordinates().len();
+    let (mass, potential) = plant.programs();
+    let mut body = String::new();
+    duals.symmetric(c, &mut body, mass, n, ("M", "mass", "mass_grad"));
+    let _ = writeln!(body, "    /* U */");
+    duals.value_grad(c, &mut body, potential, "*potential", "potential_grad[k]");
+    duals.prelude(c);
     line!(
         c,
         "/* M(q), dM/dq_k (mass_grad[k]), U(q) and dU/dq_k from the plant's formulas. */"
@@ -249,24 +314,89 @@ pub(crate) fn plant_code(c: &mut CText, plant: &FilePlant) {
         c,
         "static void plant_terms(const nreal *q, nreal mass[NIDAPBC_N][NIDAPBC_N], nreal mass_grad[NIDAPBC_N][NIDAPBC_N][NIDAPBC_N], nreal *potential, nreal *potential_grad)"
     );
+    function_body(
+        c,
+        &body,
+        mass.iter().chain(std::iter::once(potential)),
+        None,
+    );
+    c.push(&spd_and_energy(c));
+}
+
+/// The `shaping` function (`signature`) of a plant file's known solution:
+/// `M_d(q)` and `∂M_d/∂q_k` from its formulas over dual numbers, and the
+/// `J2` coefficients from its `J2[0][1]`.
+pub(crate) fn baseline_shaping(
+    c: &mut CText,
+    duals: &mut Duals,
+    baseline: &FileBaseline,
+    signature: &str,
+) {
+    let (inertia, j2) = baseline.programs();
+    // A constant J2[0][1] is 0 (validated linear in p): J2 = 0, as None.
+    let j2 = j2.filter(|p| p.constant().is_none());
+    let mut body = String::new();
+    duals.symmetric(c, &mut body, inertia, 2, ("M_d", "m_d", "m_d_grad"));
+    match j2 {
+        Some(j2) => {
+            // J2[0][1] reads z = (q1, q2, p1, p2). It is validated linear in
+            // p, so j2_coef[k] is its value at p = e_k (as the Rust baseline
+            // takes it, rather than its derivative in p_k): the values alone,
+            // no partials seeded.
+            let code = duals.program(c, j2, Vars::Values("z"));
+            body.push_str(
+                "    /* J2[0][1] = j2_coef . p: its value at p = e_k */
+    z[0] = q[0];
+    z[1] = q[1];
+    for (k = 0; k < 2; k++) {
+        z[2] = (nreal)(k == 0);
+        z[3] = (nreal)(k == 1);
+",
+            );
+            for line in code.lines() {
+                let _ = writeln!(body, "    {line}");
+            }
+            body.push_str("        j2_coef[k] = st[0].v;\n    }\n");
+        }
+        None => body.push_str("    j2_coef[0] = 0;\n    j2_coef[1] = 0;\n"),
+    }
+    line!(
+        c,
+        "/* The plant file's known M_d(q) and J2(q, p) ([baseline]), from its formulas. */"
+    );
+    line!(c, "{signature}");
+    function_body(
+        c,
+        &body,
+        inertia.iter().chain(j2),
+        j2.is_some().then_some("    nreal z[4];"),
+    );
+}
+
+/// `{ declarations; body }` of a function over `q` whose body evaluates
+/// `programs` (the dual stack they need, `extra` declarations, `k`; `q`
+/// marked used when no program reads it).
+fn function_body<'a>(
+    c: &mut CText,
+    body: &str,
+    programs: impl Iterator<Item = &'a Program>,
+    extra: Option<&str>,
+) {
     line!(c, "{{");
-    if reads_q {
-        let depth = mass
-            .iter()
-            .chain(std::iter::once(potential))
-            .map(Program::stack_depth)
-            .max()
-            .unwrap_or(1)
-            .max(1);
-        line!(c, "    dual st[{depth}];");
-    } else {
-        line!(c, "    (void)q;");
+    let stack = stack_declaration(programs);
+    if let Some(stack) = &stack {
+        line!(c, "{stack}");
+    }
+    if let Some(extra) = extra {
+        line!(c, "{extra}");
     }
     line!(c, "    int k;");
-    c.push(&body);
+    if stack.is_none() {
+        line!(c, "    (void)q;");
+    }
+    c.push(body);
     line!(c, "}}");
     line!(c, "");
-    c.push(&spd_and_energy(c));
 }
 
 /// The Cholesky solve, `H` and `∇H`, and the momenta.

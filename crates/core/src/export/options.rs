@@ -54,6 +54,4 @@ pub enum ExportError {
     Formulas { plant: String, why: String },
     #[error("the C export needs networks with at least one hidden layer")]
     NoHiddenLayer,
-    #[error("the C export does not write a plant file's known M_d(q), J2(q, p) ([baseline]) yet; export a model of the {plant} with a learned M_d")]
-    FileBaseline { plant: String },
 }

@@ -14,7 +14,7 @@ use nalgebra::{Matrix2, Vector2};
 
 use crate::expr::Program;
 use crate::plant_file::description::BaselineSection;
-use crate::plant_file::eval::second_order;
+use crate::plant_file::eval::{first_order, second_order};
 use crate::plant_file::scope::{check_rows, PlantFileError, Scope};
 
 /// A compiled `[baseline]` (two coordinates).
@@ -39,6 +39,20 @@ pub struct BaselineAt {
     pub v_d: f64,
     pub v_d_grad: Vector2<f64>,
     pub v_d_hess: Matrix2<f64>,
+}
+
+/// [`BaselineAt`] without `∇²V_d`: what the control law needs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BaselineLawAt {
+    pub m_d: Matrix2<f64>,
+    pub m_d_grad: [Matrix2<f64>; 2],
+    pub j2_coef: [f64; 2],
+    pub v_d: f64,
+    pub v_d_grad: Vector2<f64>,
+}
+
+fn matrix2(m: &nalgebra::DMatrix<f64>) -> Matrix2<f64> {
+    Matrix2::new(m[(0, 0)], m[(0, 1)], m[(1, 0)], m[(1, 1)])
 }
 
 /// Momenta at which `J2` is checked to be skew-symmetric and linear.
@@ -161,23 +175,47 @@ impl FileBaseline {
     /// The baseline at `q` (two coordinates).
     pub fn at(&self, q: &[f64]) -> BaselineAt {
         let terms = second_order(2, &self.inertia, &self.potential, q);
-        let matrix =
-            |m: &nalgebra::DMatrix<f64>| Matrix2::new(m[(0, 0)], m[(0, 1)], m[(1, 0)], m[(1, 1)]);
-        let j2_coef = match &self.j2 {
+        BaselineAt {
+            m_d: matrix2(&terms.m),
+            m_d_grad: [matrix2(&terms.m_grad[0]), matrix2(&terms.m_grad[1])],
+            j2_coef: self.j2_coef(q),
+            v_d: terms.u,
+            v_d_grad: Vector2::new(terms.u_grad[0], terms.u_grad[1]),
+            v_d_hess: matrix2(&terms.u_hess),
+        }
+    }
+
+    /// What the control law needs at `q`: [`FileBaseline::at`] without
+    /// `∇²V_d` (and the Hessian of `M_d` under it), from first-order duals
+    /// (the closed loop evaluates this at every RK4 stage).
+    pub fn law_at(&self, q: &[f64]) -> BaselineLawAt {
+        let (m_d, m_d_grad, v_d_grad) = first_order(2, &self.inertia, &self.potential, q);
+        BaselineLawAt {
+            m_d: matrix2(&m_d),
+            m_d_grad: [matrix2(&m_d_grad[0]), matrix2(&m_d_grad[1])],
+            j2_coef: self.j2_coef(q),
+            v_d: self.potential.value(q),
+            v_d_grad: Vector2::new(v_d_grad[0], v_d_grad[1]),
+        }
+    }
+
+    /// `J2`'s coefficients at `q`: it is linear in `p` (validated), so the
+    /// value at `p = e_k` is the coefficient of `p_k`.
+    fn j2_coef(&self, q: &[f64]) -> [f64; 2] {
+        match &self.j2 {
             Some(j2) => [
                 j2.value(&[q[0], q[1], 1.0, 0.0]),
                 j2.value(&[q[0], q[1], 0.0, 1.0]),
             ],
             None => [0.0; 2],
-        };
-        BaselineAt {
-            m_d: matrix(&terms.m),
-            m_d_grad: [matrix(&terms.m_grad[0]), matrix(&terms.m_grad[1])],
-            j2_coef,
-            v_d: terms.u,
-            v_d_grad: Vector2::new(terms.u_grad[0], terms.u_grad[1]),
-            v_d_hess: matrix(&terms.u_hess),
         }
+    }
+
+    /// `M_d`'s upper triangle (`[00, 01, 11]`, over `q`) and `J2[0][1]`
+    /// (over `(q1, q2, p1, p2)`: the coordinates, then the momenta; `None`
+    /// for `J2 = 0`) as compiled programs (the C export writes them out).
+    pub(crate) fn programs(&self) -> (&[Program], Option<&Program>) {
+        (&self.inertia, self.j2.as_ref())
     }
 
     /// The damping injection gain the file gives, if any.

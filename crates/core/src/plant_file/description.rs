@@ -150,6 +150,10 @@ pub enum DrawingKind {
     /// A chain standing up from a pivot: link 1 at `q1` from the upward
     /// vertical, link `i` at `q_i` relative to link `i − 1` (the acrobot).
     UprightChain,
+    /// A ball at `q1` (m) along a beam tilted by `q2` from level.
+    BallBeam,
+    /// A pendulum at `q1` from upright carrying a wheel turned to `q2`.
+    InertiaWheel,
 }
 
 /// `[drawing]`: optional; left out, the plant is drawn as bars.

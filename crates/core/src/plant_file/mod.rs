@@ -14,7 +14,7 @@ mod description;
 mod eval;
 mod scope;
 
-pub use baseline::{BaselineAt, FileBaseline};
+pub use baseline::{BaselineAt, BaselineLawAt, FileBaseline};
 pub use description::{
     BaselineSection, CheckSection, DomainSection, DrawingKind, DrawingSection, EnergySection,
     Entry, Parameters, PlantFile,
@@ -784,6 +784,19 @@ fn links_of(scope: &Scope<'_>, file: &PlantFile, n: usize) -> Result<Vec<f64>, P
             return Err(PlantFileError::new(
                 "drawing.links",
                 "a cart-pole has two coordinates (cart, pole) and one link length (the pole's)",
+            ));
+        }
+        let two_bodies = match drawing.kind {
+            DrawingKind::BallBeam => Some("a ball and beam has two coordinates (ball, beam)"),
+            DrawingKind::InertiaWheel => {
+                Some("an inertia-wheel pendulum has two coordinates (pendulum, wheel)")
+            }
+            _ => None,
+        };
+        if let Some(why) = two_bodies.filter(|_| n != 2 || !links.is_empty()) {
+            return Err(PlantFileError::new(
+                "drawing",
+                format!("{why} and no link lengths"),
             ));
         }
     }

@@ -57,21 +57,22 @@ impl NominalPlant<'_> {
     }
 
     /// How each coordinate is measured. Every coordinate is an angle unless
-    /// the plant says it is a length: the ball's position on the beam, and
-    /// the cart of a plant file drawn as a cart-pole (its `q1`). A plant
-    /// file drawn otherwise counts every coordinate as an angle.
+    /// the plant's drawing says it is a length: the cart of a cart-pole and
+    /// the ball on a beam (their `q1`). A plant file drawn otherwise counts
+    /// every coordinate as an angle.
     pub fn coordinate_kinds(&self) -> Vec<CoordinateKind> {
         let n = self.plant().dof();
         let mut kinds = vec![CoordinateKind::Angle; n];
         let file = match self {
-            NominalPlant::Under(UnderPlant::BallBeam(_)) => {
-                kinds[0] = CoordinateKind::Linear;
-                None
-            }
             NominalPlant::Full(system) => Some(system.file_plant()),
             NominalPlant::Under(plant) => plant.file_plant(),
         };
-        if file.is_some_and(|file| file.drawing().0 == DrawingKind::CartPole) {
+        if file.is_some_and(|file| {
+            matches!(
+                file.drawing().0,
+                DrawingKind::CartPole | DrawingKind::BallBeam
+            )
+        }) {
             kinds[0] = CoordinateKind::Linear;
         }
         kinds

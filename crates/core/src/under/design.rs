@@ -20,39 +20,42 @@ pub enum InertiaDesign {
     /// inertia-wheel pendulum's design, where the kinetic equation holds
     /// identically and the network learns `V_d` only.
     Constant { a1: f64, a2: f64, a3: f64 },
-    /// Ortega et al.'s `M_d(q)`, `J2(q, p)` for the ball and beam (SPEC §9);
-    /// the network learns `V_d`.
-    BallBeamAnalytic,
     /// A plant file's known solution (`[baseline]`): its `M_d(q)` and
-    /// `J2(q, p)`; the network learns `V_d` (the analytic ball-and-beam
-    /// design, written as formulas).
+    /// `J2(q, p)`; the network learns `V_d` (the ball and beam's Ortega et
+    /// al. design, SPEC §9; weights files from before it was a file call
+    /// it `ball_beam_analytic`).
+    #[serde(alias = "ball_beam_analytic")]
     FileBaseline,
     /// `M_d(q) = L(q) L(q)ᵀ + εI` and `J2 = [[0, j], [−j, 0]]`,
     /// `j = j(q)·p`, learned with `V_d`; `M_d11(q*)` is held at
     /// `m_d11_star` because `(αM_d, αV_d)` matches whenever `(M_d, V_d)` does.
-    /// Training starts from Ortega et al.'s `M_d(q*)` scaled to that value
-    /// (a constant; see `under::train` for the starts measured).
+    /// Training starts from the file's known `M_d(q*)` (Ortega et al.'s for
+    /// the ball and beam) or else the linearised start, scaled to that
+    /// value (a constant; see `under::train` for the starts measured).
     Learned { m_d11_star: f64 },
 }
 
 impl InertiaDesign {
-    /// The learned `M_d` at the analytic design's scale: Ortega et al.'s
-    /// `M_d11(q*) = √(2L²)` (the ball and beam only; `None` for the wheel,
-    /// whose `M_d` is the user's constant).
-    /// For a plant file, the scale of the linearised start `M_d0`
-    /// ([`crate::under::start`]; `None` if there is none).
+    /// The learned `M_d` at the scale of its start (`learned_start_m_d`:
+    /// for the ball and beam Ortega et al.'s `M_d11(q*) = √(2L²)`); `None`
+    /// for the wheel, whose `M_d` is the user's constant, and for a file
+    /// with no start.
     pub fn learned_for(plant: &UnderPlant) -> Option<Self> {
-        match plant {
-            UnderPlant::BallBeam(beam) => Some(InertiaDesign::Learned {
-                m_d11_star: (2.0 * beam.l * beam.l).sqrt(),
-            }),
-            UnderPlant::InertiaWheel(_) => None,
-            UnderPlant::File { .. } => crate::under::start::linearised_start(plant, M_D_EPSILON)
-                .ok()
-                .map(|m_d0| InertiaDesign::Learned {
-                    m_d11_star: m_d0[(0, 0)],
-                }),
-        }
+        learned_start_m_d(plant).map(|m_d0| InertiaDesign::Learned {
+            m_d11_star: m_d0[(0, 0)],
+        })
+    }
+}
+
+/// Where a learned `M_d` starts (a constant): a plant file's known
+/// `M_d(q*)` when it gives one (`[baseline]`; the ball and beam's
+/// Ortega et al. design), else the linearised start `M_d0`
+/// ([`crate::under::start`]); `None` for the wheel or without a start.
+pub(crate) fn learned_start_m_d(plant: &UnderPlant) -> Option<nalgebra::Matrix2<f64>> {
+    let file = plant.file_plant()?;
+    match file.baseline() {
+        Some(known) => Some(known.at(&[0.0, 0.0]).m_d),
+        None => crate::under::start::linearised_start(plant, M_D_EPSILON).ok(),
     }
 }
 
@@ -117,9 +120,10 @@ pub(crate) const M_D_EPSILON: f64 = 1e-2;
 
 impl UnderDesign {
     /// The defaults of each plant: the paper values for the wheel
-    /// (`a = (1, −1.5, 6)`, `k = 0.1`, `K_v = 10`, SPEC §9); the analytic
-    /// `M_d` for the ball and beam with the gains measured to converge
-    /// (`k_p = 5`, `K_v = 150`, docs/METHOD.md §9).
+    /// (`a = (1, −1.5, 6)`, `k = 0.1`, `K_v = 10`, SPEC §9); a plant file's
+    /// known `M_d`, `J2` with its `K_v` where it gives them (the ball and
+    /// beam: Ortega et al.'s, `K_v = 150` and `k_p = 5` measured to converge,
+    /// docs/METHOD.md §9), else a learned `M_d` from the linearised start.
     pub fn default_for(plant: &UnderPlant) -> Self {
         match plant {
             UnderPlant::InertiaWheel(_) => Self {
@@ -176,19 +180,6 @@ impl UnderDesign {
                     weights,
                 }
             }
-            UnderPlant::BallBeam(_) => Self {
-                inertia: InertiaDesign::BallBeamAnalytic,
-                k_v: 150.0,
-                c: 0.05,
-                baseline_gain: 5.0,
-                q_min: vec![-3.0, -1.0],
-                q_max: vec![3.0, 1.0],
-                p_max: vec![2.0, 10.0],
-                weights: UnderWeights {
-                    eq: 100.0,
-                    ..UnderWeights::default()
-                },
-            },
         }
     }
 
@@ -278,7 +269,6 @@ impl UnderDesign {
                 }
                 Ok(())
             }
-            (UnderPlant::BallBeam(_), InertiaDesign::BallBeamAnalytic) => Ok(()),
             (UnderPlant::File { plant: file }, InertiaDesign::FileBaseline) => {
                 if file.baseline().is_none() {
                     return Err(UnderDesignError::NoFileBaseline {
@@ -290,12 +280,13 @@ impl UnderDesign {
             (UnderPlant::File { plant: file }, InertiaDesign::Constant { a1, a2, a3 }) => {
                 validate_file_constant(plant, file, [*a1, *a2, *a3])
             }
-            (UnderPlant::File { .. }, InertiaDesign::Learned { .. }) => {
-                crate::under::start::linearised_start(plant, M_D_EPSILON)
-                    .map_err(|why| UnderDesignError::NoStart { why })?;
+            (UnderPlant::File { plant: file }, InertiaDesign::Learned { .. }) => {
+                if file.baseline().is_none() {
+                    crate::under::start::linearised_start(plant, M_D_EPSILON)
+                        .map_err(|why| UnderDesignError::NoStart { why })?;
+                }
                 self.validate_scale()
             }
-            (UnderPlant::BallBeam(_), InertiaDesign::Learned { .. }) => self.validate_scale(),
             (plant, _) => Err(UnderDesignError::Unsupported {
                 plant: plant.title(),
             }),
@@ -421,9 +412,9 @@ pub enum UnderDesignError {
 }
 
 /// The solved check's initial states `(q1, q2, p1, p2)`: for the wheel
-/// SPEC §9's, with the swing-up from `q1 = 3` mirrored (nine); for the ball
-/// and beam the ball off centre either way, the beam tilted, both, and a
-/// push.
+/// SPEC §9's, with the swing-up from `q1 = 3` mirrored (nine); for a plant
+/// file its `[check]` states (the ball and beam's: the ball off centre
+/// either way, the beam tilted, both, and a push).
 pub fn check_initial_states(plant: &UnderPlant) -> Vec<Vec<f64>> {
     match plant {
         UnderPlant::InertiaWheel(_) => vec![
@@ -438,13 +429,5 @@ pub fn check_initial_states(plant: &UnderPlant) -> Vec<Vec<f64>> {
             vec![-3.0, 0.0, 0.0, 0.0],
         ],
         UnderPlant::File { plant } => plant.check_states(),
-        UnderPlant::BallBeam(_) => vec![
-            vec![1.0, 0.0, 0.0, 0.0],
-            vec![-1.0, 0.0, 0.0, 0.0],
-            vec![2.0, 0.0, 0.0, 0.0],
-            vec![0.0, 0.3, 0.0, 0.0],
-            vec![1.0, -0.2, 0.0, 0.0],
-            vec![0.0, 0.0, 0.5, 0.0],
-        ],
     }
 }

@@ -13,8 +13,8 @@ use crate::nn::rng::seeded_rng;
 use crate::under::design::{check_initial_states, UnderDesign};
 use crate::under::plant::UnderPlant;
 use crate::under::shaping::{
-    analytic_v_d, baseline_at, baseline_design, control_law_and_grad, fixed_shaping,
-    learned_shaping, linearisation, potential_residual, PlantAt, Shaping,
+    analytic_v_d, baseline_at, baseline_design, baseline_law_at, control_law_and_grad,
+    fixed_shaping, learned_shaping, linearisation, potential_residual, PlantAt, Shaping,
 };
 
 /// Outputs of the shape network: `L` (3) then `j` (2).
@@ -389,8 +389,8 @@ fn nan_shaping() -> Shaping<f64> {
 /// for the baseline's own design ([`baseline_design`]; made once per
 /// batch, not per state).
 fn baseline_control(plant: &UnderPlant, baseline: &UnderDesign, x: &[f64]) -> (f64, f64, [f64; 4]) {
-    match baseline_at(plant, baseline, &x[..2]) {
-        Some((shaping, (v_d, grad, _))) => {
+    match baseline_law_at(plant, baseline, &x[..2]) {
+        Some((shaping, v_d, grad)) => {
             control_law_and_grad(plant, &shaping, v_d, grad, baseline.k_v, x)
         }
         None => (f64::NAN, f64::NAN, [f64::NAN; 4]),

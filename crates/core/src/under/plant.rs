@@ -1,9 +1,11 @@
 //! The underactuated plants of SPEC §9: two degrees of freedom, one input.
 //!
-//! Both implement [`MechanicalSystem`] (so `H`, `∇H`, `∇²H` come exactly
-//! from `M(q)`, `V(q)` and their closed-form derivatives, and the closed
-//! loop is integrated by the project's one RK4) and add their input matrix
-//! `G` and its left annihilator `G⊥` (`G⊥ G = 0`).
+//! Each implements [`MechanicalSystem`] (so `H`, `∇H`, `∇²H` come exactly
+//! from `M(q)`, `V(q)` and their derivatives, and the closed loop is
+//! integrated by the project's one RK4) and adds its input matrix `G` and
+//! its left annihilator `G⊥` (`G⊥ G = 0`). The ball and beam, the
+//! cart-pole and the acrobot are plant files (`plants/`); the
+//! inertia-wheel pendulum is still written out here.
 
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
@@ -77,82 +79,11 @@ impl MechanicalSystem for InertiaWheel {
     }
 }
 
-/// Ball and beam: `q1` ball position along the beam, `q2` beam angle; the
-/// torque acts on the beam, `G = (0, 1)ᵀ`. `M = diag(1, L² + q1²)`,
-/// `V = g₀ q1 sin q2` (unit ball mass, as in Ortega et al. 2002).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct BallBeam {
-    /// `L` of the beam inertia `L² + q1²`, m.
-    pub l: f64,
-    /// Gravitational acceleration, m/s².
-    pub g: f64,
-    /// Natural damping `D` (2 × 2).
-    pub damping: DMatrix<f64>,
-}
-
-impl Default for BallBeam {
-    /// `L = 5`, as in swankun/MLBasedESC.jl's example (SPEC §9).
-    fn default() -> Self {
-        Self {
-            l: 5.0,
-            g: 9.81,
-            damping: DMatrix::zeros(2, 2),
-        }
-    }
-}
-
-impl MechanicalSystem for BallBeam {
-    fn dof(&self) -> usize {
-        2
-    }
-    fn mass_matrix(&self, q: &[f64]) -> DMatrix<f64> {
-        DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, self.l * self.l + q[0] * q[0]])
-    }
-    fn mass_matrix_grad(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
-        vec![
-            DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, 2.0 * q[0]]),
-            DMatrix::zeros(2, 2),
-        ]
-    }
-    fn mass_matrix_hess(&self, _q: &[f64]) -> Vec<DMatrix<f64>> {
-        let mut hess = vec![DMatrix::zeros(2, 2); 4];
-        hess[0][(1, 1)] = 2.0;
-        hess
-    }
-    fn potential(&self, q: &[f64]) -> f64 {
-        self.g * q[0] * q[1].sin()
-    }
-    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
-        DVector::from_column_slice(&[self.g * q[1].sin(), self.g * q[0] * q[1].cos()])
-    }
-    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
-        let (s, c) = q[1].sin_cos();
-        DMatrix::from_row_slice(2, 2, &[0.0, self.g * c, self.g * c, -self.g * q[0] * s])
-    }
-    fn damping(&self) -> &DMatrix<f64> {
-        &self.damping
-    }
-    fn input_count(&self) -> usize {
-        1
-    }
-    fn input_matrix(&self) -> DMatrix<f64> {
-        DMatrix::from_column_slice(2, 1, &[0.0, 1.0])
-    }
-    fn input_force(&self, u: &[f64], i: usize) -> f64 {
-        if i == 1 {
-            u[0]
-        } else {
-            0.0
-        }
-    }
-}
-
 /// The underactuated plants, as one serialisable value.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "name", rename_all = "snake_case")]
 pub enum UnderPlant {
     InertiaWheel(InertiaWheel),
-    BallBeam(BallBeam),
     /// A plant file with two coordinates, one input (constant `G`) and
     /// `q* = 0` ([`UnderPlant::from_file`] checks).
     File {
@@ -164,8 +95,18 @@ impl UnderPlant {
     pub fn inertia_wheel() -> Self {
         UnderPlant::InertiaWheel(InertiaWheel::default())
     }
+    /// The ball and beam of SPEC §9 (`plants/ball_beam.toml`, with Ortega
+    /// et al.'s solution as its known baseline).
     pub fn ball_beam() -> Self {
-        UnderPlant::BallBeam(BallBeam::default())
+        Self::shipped("ball_beam")
+    }
+    /// A shipped underactuated plant by its short name. The shipped files
+    /// are compiled in and tested to load and to take this method
+    /// (`tests/plant_file.rs`), so this cannot fail at run time.
+    fn shipped(name: &str) -> Self {
+        crate::plant_file::shipped(name)
+            .and_then(|plant| Self::from_file(plant).ok())
+            .unwrap_or_else(|| unreachable!("{name} is shipped"))
     }
     /// An underactuated plant file as a plant of this method: two
     /// coordinates, one input and `q* = 0` (the method's designs and the
@@ -206,7 +147,6 @@ impl UnderPlant {
     pub fn name(&self) -> &'static str {
         match self {
             UnderPlant::InertiaWheel(_) => "inertia_wheel",
-            UnderPlant::BallBeam(_) => "ball_beam",
             UnderPlant::File { .. } => "file",
         }
     }
@@ -214,14 +154,12 @@ impl UnderPlant {
     pub fn title(&self) -> String {
         match self {
             UnderPlant::InertiaWheel(_) => "inertia-wheel pendulum".into(),
-            UnderPlant::BallBeam(_) => "ball and beam".into(),
             UnderPlant::File { plant } => plant.name().to_owned(),
         }
     }
     pub fn plant(&self) -> &dyn MechanicalSystem {
         match self {
             UnderPlant::InertiaWheel(p) => p,
-            UnderPlant::BallBeam(p) => p,
             UnderPlant::File { plant } => plant.as_ref(),
         }
     }
@@ -243,7 +181,6 @@ impl UnderPlant {
     pub fn g(&self) -> Vector2<f64> {
         match self {
             UnderPlant::InertiaWheel(_) => Vector2::new(-1.0, 1.0),
-            UnderPlant::BallBeam(_) => Vector2::new(0.0, 1.0),
             UnderPlant::File { plant } => {
                 let g = plant.input_matrix();
                 Vector2::new(g[(0, 0)], g[(1, 0)])
@@ -282,7 +219,6 @@ impl UnderPlant {
             UnderPlant::InertiaWheel(p) => {
                 named_params(&[("i1", p.i1), ("i2", p.i2), ("m3", p.m3)])
             }
-            UnderPlant::BallBeam(p) => named_params(&[("l", p.l), ("g", p.g)]),
             UnderPlant::File { plant } => plant.parameters().to_vec(),
         }
     }
@@ -302,8 +238,6 @@ impl UnderPlant {
             (UnderPlant::InertiaWheel(p), "i1") => &mut p.i1,
             (UnderPlant::InertiaWheel(p), "i2") => &mut p.i2,
             (UnderPlant::InertiaWheel(p), "m3") => &mut p.m3,
-            (UnderPlant::BallBeam(p), "l") => &mut p.l,
-            (UnderPlant::BallBeam(p), "g") => &mut p.g,
             _ => return false,
         };
         *slot = value;
@@ -314,7 +248,6 @@ impl UnderPlant {
     pub fn set_damping(&mut self, damping: DMatrix<f64>) -> Result<(), SystemError> {
         match self {
             UnderPlant::InertiaWheel(p) => p.damping = damping,
-            UnderPlant::BallBeam(p) => p.damping = damping,
             UnderPlant::File { plant } => {
                 **plant = plant
                     .with_damping(&damping)

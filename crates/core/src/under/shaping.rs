@@ -183,24 +183,31 @@ pub fn fixed_shaping(plant: &UnderPlant, design: &UnderDesign, q: &[f64]) -> Opt
             m_d_grad: [[[0.0; 2]; 2]; 2],
             j2_coef: [0.0; 2],
         }),
-        (InertiaDesign::BallBeamAnalytic, UnderPlant::BallBeam(b)) => {
-            Some(ball_beam_shaping(b.l, q[0]))
-        }
+        // First order: the law and the residuals need M_d, ∂M_d and J2.
         (InertiaDesign::FileBaseline, UnderPlant::File { plant }) => {
-            Some(file_shaping(&plant.baseline()?.at(q)))
+            Some(law_shaping(&plant.baseline()?.law_at(q)))
         }
         _ => None,
     }
 }
 
 /// A plant file's known `M_d`, `∂M_d/∂q` and `J2` at one `q`.
-fn file_shaping(at: &crate::plant_file::BaselineAt) -> Shaping<f64> {
+fn file_shaping(
+    m_d: &Matrix2<f64>,
+    m_d_grad: &[Matrix2<f64>; 2],
+    j2_coef: [f64; 2],
+) -> Shaping<f64> {
     let entries = |m: &Matrix2<f64>| [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]];
     Shaping {
-        m_d: entries(&at.m_d),
-        m_d_grad: [entries(&at.m_d_grad[0]), entries(&at.m_d_grad[1])],
-        j2_coef: at.j2_coef,
+        m_d: entries(m_d),
+        m_d_grad: [entries(&m_d_grad[0]), entries(&m_d_grad[1])],
+        j2_coef,
     }
+}
+
+/// [`file_shaping`] of the first-order evaluation the control law uses.
+fn law_shaping(at: &crate::plant_file::BaselineLawAt) -> Shaping<f64> {
+    file_shaping(&at.m_d, &at.m_d_grad, at.j2_coef)
 }
 
 /// `V_d`, `∇V_d`, `∇²V_d` at one `q`.
@@ -218,7 +225,8 @@ pub(crate) fn baseline_at(
         (&baseline.inertia, plant)
     {
         let at = file.baseline()?.at(q);
-        return Some((file_shaping(&at), (at.v_d, at.v_d_grad, at.v_d_hess)));
+        let shaping = file_shaping(&at.m_d, &at.m_d_grad, at.j2_coef);
+        return Some((shaping, (at.v_d, at.v_d_grad, at.v_d_hess)));
     }
     Some((
         fixed_shaping(plant, baseline, q)?,
@@ -226,29 +234,27 @@ pub(crate) fn baseline_at(
     ))
 }
 
-/// Ortega et al.'s ball-and-beam `M_d`, `J2`: `s = L² + q1²`,
-/// `M_d = s [[√(2/s), 1], [1, √(2s)]]`, `j = q1 (p1 − √(2/s) p2)`.
-pub(crate) fn ball_beam_shaping(l: f64, q1: f64) -> Shaping<f64> {
-    let s = l * l + q1 * q1;
-    let root = s.sqrt();
-    let sqrt2 = std::f64::consts::SQRT_2;
-    let m_d = [[sqrt2 * root, s], [s, sqrt2 * s * root]];
-    // d/dq1: ds = 2 q1.
-    let dm = [
-        [sqrt2 * q1 / root, 2.0 * q1],
-        [2.0 * q1, 3.0 * sqrt2 * q1 * root],
-    ];
-    Shaping {
-        m_d,
-        m_d_grad: [dm, [[0.0; 2]; 2]],
-        j2_coef: [q1, -q1 * sqrt2 / root],
+/// What the baseline's control law needs at `q`: [`baseline_at`] without
+/// `∇²V_d` (a plant file's known solution from first-order duals: this
+/// runs at every RK4 stage of the baseline's closed loop).
+pub(crate) fn baseline_law_at(
+    plant: &UnderPlant,
+    baseline: &UnderDesign,
+    q: &[f64],
+) -> Option<(Shaping<f64>, f64, Vector2<f64>)> {
+    if let (InertiaDesign::FileBaseline, UnderPlant::File { plant: file }) =
+        (&baseline.inertia, plant)
+    {
+        let at = file.baseline()?.law_at(q);
+        return Some((law_shaping(&at), at.v_d, at.v_d_grad));
     }
+    let (shaping, (v_d, v_d_grad, _)) = baseline_at(plant, baseline, q)?;
+    Some((shaping, v_d, v_d_grad))
 }
 
 /// `V_d`, `∇V_d`, `∇²V_d` of a plant's analytic baseline at `q`
-/// (`V_d(q*) = 0`), or `None` where the design has none (learned `M_d`: the
-/// ball and beam's baseline is then Ortega et al.'s design with the
-/// analytic `M_d`, see `baseline_design`).
+/// (`V_d(q*) = 0`), or `None` where the design has none (a learned `M_d`:
+/// a file's baseline is then its known solution, see `baseline_design`).
 pub fn analytic_v_d(
     plant: &UnderPlant,
     design: &UnderDesign,
@@ -265,25 +271,6 @@ pub fn analytic_v_d(
                 amp * (c - 1.0) + 0.5 * k * z * z,
                 Vector2::new(-amp * s + k * z * gamma2, k * z),
                 Matrix2::new(-amp * c + k * gamma2 * gamma2, k * gamma2, k * gamma2, k),
-            ))
-        }
-        (UnderPlant::BallBeam(b), InertiaDesign::BallBeamAnalytic) => {
-            let g = b.g;
-            let s = b.l * b.l + q[0] * q[0];
-            let root = s.sqrt();
-            let sqrt2 = std::f64::consts::SQRT_2;
-            let e = q[1] - (q[0] / b.l).asinh() / sqrt2;
-            let de_dq1 = -1.0 / (sqrt2 * root);
-            let (sn, cs) = q[1].sin_cos();
-            Some((
-                g * (1.0 - cs) + 0.5 * k * e * e,
-                Vector2::new(k * e * de_dq1, g * sn + k * e),
-                Matrix2::new(
-                    k * de_dq1 * de_dq1 + k * e * q[0] / (sqrt2 * s * root),
-                    k * de_dq1,
-                    k * de_dq1,
-                    g * cs + k,
-                ),
             ))
         }
         (UnderPlant::File { plant }, InertiaDesign::FileBaseline) => {
@@ -327,16 +314,19 @@ pub(crate) fn linearised_residual<D: DualNum<f64> + Copy>(
 }
 
 /// The design the analytic baseline uses: for a plant file with a known
-/// solution, that solution (its `K_v` if it gives one); else the design
-/// itself, or for a learned `M_d` the analytic ball-and-beam design with
-/// the same gains.
+/// solution, that solution (with the design's `K_v`); else the design
+/// itself (the wheel's constant `M_d` with its analytic `V_d`; a file
+/// without a known solution has the LQR instead).
 pub(crate) fn baseline_design(plant: &UnderPlant, design: &UnderDesign) -> UnderDesign {
     let mut baseline = design.clone();
-    if let Some(known) = plant.file_plant().and_then(|file| file.baseline()) {
+    if plant
+        .file_plant()
+        .and_then(|file| file.baseline())
+        .is_some()
+    {
+        // The design's K_v (by default the file's): the K_v slider moves
+        // both controllers, which are then compared at the same damping.
         baseline.inertia = InertiaDesign::FileBaseline;
-        baseline.k_v = known.k_v().unwrap_or(design.k_v);
-    } else if design.learns_inertia() {
-        baseline.inertia = InertiaDesign::BallBeamAnalytic;
     }
     baseline
 }

@@ -105,7 +105,8 @@ pub struct UnderTrainer {
     /// The plant at `q*` and `∇²V(q*)`, for the first-order matching rows.
     at_star: PlantAt,
     v_hess_star: Matrix2<f64>,
-    /// For a plant file, where `M_d(q*)` is held (`[M_d11, M_d12, M_d22]`):
+    /// For a plant file without a known solution, where `M_d(q*)` is held
+    /// (`[M_d11, M_d12, M_d22]`):
     /// the start `M_d0` at the design's scale. Holding `M_d11` alone let
     /// `M_d(q*)` leave the cone where a `V_d` with a minimum can match
     /// (the cart-pole, docs/MEASUREMENTS.md).
@@ -126,30 +127,17 @@ pub struct UnderTrainer {
 /// `M_d = M_d11(q*)·I` it matched (kinetic 6e-3) but the closed loop was
 /// ten times slower than the baseline's and settled from none of the
 /// states. So the shape network's output bias starts at the Cholesky
-/// factor of Ortega et al.'s `M_d(q*)` scaled to `M_d11(q*) = m_d11_star`
-/// (a constant, `J2 = 0`): the network learns the q-dependence and `J2`.
-/// A plant file starts from the linearised start `M_d0`
+/// factor of the file's known `M_d(q*)` (Ortega et al.'s for the ball and
+/// beam) scaled to `M_d11(q*) = m_d11_star` (a constant, `J2 = 0`): the
+/// network learns the q-dependence and `J2`. A plant file without a known
+/// solution starts from the linearised start `M_d0`
 /// ([`crate::under::start`]), scaled the same way. Returns `L` (3) and
 /// `j` (2).
 fn learned_start(plant: &UnderPlant, design: &UnderDesign) -> Option<[f64; SHAPE_OUTPUTS]> {
     let InertiaDesign::Learned { m_d11_star } = design.inertia else {
         return None;
     };
-    let m_d0 = match plant {
-        UnderPlant::BallBeam(beam) => {
-            let analytic = crate::under::shaping::ball_beam_shaping(beam.l, 0.0).m_d;
-            Matrix2::new(
-                analytic[0][0],
-                analytic[0][1],
-                analytic[1][0],
-                analytic[1][1],
-            )
-        }
-        UnderPlant::File { .. } => {
-            crate::under::start::linearised_start(plant, M_D_EPSILON).ok()?
-        }
-        UnderPlant::InertiaWheel(_) => return None,
-    };
+    let m_d0 = crate::under::design::learned_start_m_d(plant)?;
     let k = m_d11_star / m_d0[(0, 0)];
     let (a, b, c) = (
         k * m_d0[(0, 0)] - M_D_EPSILON,
@@ -259,7 +247,11 @@ impl UnderTrainer {
         let at_star = PlantAt::new(&model.plant, &q_star);
         let v_hess_star = model.plant.potential_hess(&q_star);
         let m_d_star = match (&model.plant, &model.design.inertia) {
-            (UnderPlant::File { .. }, InertiaDesign::Learned { m_d11_star }) => {
+            // A file with a known solution starts from its M_d(q*) and
+            // holds M_d11 alone, as the ball and beam always did (§9).
+            (UnderPlant::File { plant }, InertiaDesign::Learned { m_d11_star })
+                if plant.baseline().is_none() =>
+            {
                 crate::under::start::linearised_start(&model.plant, M_D_EPSILON)
                     .ok()
                     .map(|m_d0| {

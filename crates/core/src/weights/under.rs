@@ -14,7 +14,7 @@ use crate::family::Family;
 use crate::plant_file::PlantFile;
 use crate::under::design::{UnderDesign, M_D_EPSILON};
 use crate::under::model::{UnderModel, UnderNetworks, UnderRecord, UnderTerms, SHAPE_OUTPUTS};
-use crate::under::plant::{BallBeam, InertiaWheel, UnderPlant};
+use crate::under::plant::{InertiaWheel, UnderPlant};
 use crate::weights::common::{
     check_network, family_of, file_plant_of, invalid, matrix_from_rows, param, read_header,
     rows_from_matrix, FileNetwork, FileTraining, WeightsError, FORMAT, VERSION,
@@ -171,6 +171,29 @@ fn upgrade_old_training(value: &mut Value) {
     training.insert("loss".into(), serde_json::json!({ "total": total }));
 }
 
+/// The ball and beam of a file written when it was hand-written (`name` =
+/// `ball_beam`, parameters `l`, `g`, the known solution's `k_p` as the
+/// design's baseline gain): its shipped file with those numbers.
+fn ball_beam_before_its_file(
+    params: &Map<String, Value>,
+    k_p: f64,
+) -> Result<UnderPlant, WeightsError> {
+    let mut plant = UnderPlant::ball_beam();
+    for (name, value) in [
+        ("l", param(params, "l")?),
+        ("g", param(params, "g")?),
+        ("kp", k_p),
+    ] {
+        if !plant.set_param(name, value) {
+            return Err(invalid(
+                &format!("system.params.{name}"),
+                format!("{value} is refused by the ball and beam's file"),
+            ));
+        }
+    }
+    Ok(plant)
+}
+
 /// [`from_json`] of a document whose header has been read.
 pub(crate) fn from_value(mut value: Value) -> Result<UnderModel, WeightsError> {
     upgrade_old_training(&mut value);
@@ -190,11 +213,7 @@ pub(crate) fn from_value(mut value: Value) -> Result<UnderModel, WeightsError> {
             m3: param(p, "m3")?,
             damping: DMatrix::zeros(2, 2),
         }),
-        "ball_beam" => UnderPlant::BallBeam(BallBeam {
-            l: param(p, "l")?,
-            g: param(p, "g")?,
-            damping: DMatrix::zeros(2, 2),
-        }),
+        "ball_beam" => ball_beam_before_its_file(p, file.design.design.baseline_gain)?,
         "file" => UnderPlant::from_file(file_plant_of(file.system.plant.as_ref(), p)?)
             .map_err(|e| invalid("system.plant", e.to_string()))?,
         other => return Err(WeightsError::UnknownSystem(other.into())),
