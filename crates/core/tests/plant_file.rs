@@ -349,6 +349,69 @@ fn assert_equal_plants(name: &str, reference: &dyn MechanicalSystem, p_scale: f6
     }
 }
 
+/// A plant file through the trait's generic `∇H` (its own `energy_grad`
+/// is a fixed-size fast path, tested equal to this: the same numbers).
+struct Generic<'a>(&'a FilePlant);
+
+impl MechanicalSystem for Generic<'_> {
+    fn dof(&self) -> usize {
+        self.0.dof()
+    }
+    fn mass_matrix(&self, q: &[f64]) -> DMatrix<f64> {
+        self.0.mass_matrix(q)
+    }
+    fn mass_matrix_grad(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
+        self.0.mass_matrix_grad(q)
+    }
+    fn mass_matrix_hess(&self, q: &[f64]) -> Vec<DMatrix<f64>> {
+        self.0.mass_matrix_hess(q)
+    }
+    fn potential(&self, q: &[f64]) -> f64 {
+        self.0.potential(q)
+    }
+    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
+        self.0.potential_grad(q)
+    }
+    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
+        self.0.potential_hess(q)
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        self.0.damping()
+    }
+    fn first_order_terms(&self, q: &[f64]) -> (DMatrix<f64>, Vec<DMatrix<f64>>, DVector<f64>) {
+        self.0.first_order_terms(q)
+    }
+}
+
+#[test]
+fn a_plant_file_s_fast_gradient_is_the_generic_one() {
+    let mut rng = seeded_rng(3);
+    for (name, _) in SHIPPED {
+        let file = shipped(name).unwrap_or_else(|| panic!("{name} is shipped"));
+        let generic = Generic(&file);
+        let n = file.dof();
+        let mut states = vec![vec![0.0; 2 * n], vec![-0.0; 2 * n]];
+        for _ in 0..200 {
+            states.push(
+                (0..2 * n)
+                    .map(|_| 6.0 * uniform01(&mut rng) - 3.0)
+                    .collect(),
+            );
+        }
+        for x in states {
+            let (fast, slow) = (file.energy_grad(&x), generic.energy_grad(&x));
+            for (a, b) in fast.iter().zip(slow.iter()) {
+                // The same number (a zero's sign may differ: the static
+                // and the dynamic products skip exact zeros differently).
+                assert!(
+                    a == b || (a.is_nan() && b.is_nan()),
+                    "{name} ∇H at {x:?}: {a} against {b}"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn shipped_files_equal_the_hand_written_plants() {
     assert_equal_plants("pendulum", &Pendulum::default(), 5.0);

@@ -14,7 +14,7 @@ use nalgebra::{Matrix2, Vector2};
 
 use crate::expr::Program;
 use crate::plant_file::description::BaselineSection;
-use crate::plant_file::eval::{first_order, second_order};
+use crate::plant_file::eval::{first_order_static, second_order};
 use crate::plant_file::scope::{check_rows, PlantFileError, Scope};
 
 /// A compiled `[baseline]` (two coordinates).
@@ -189,13 +189,13 @@ impl FileBaseline {
     /// `∇²V_d` (and the Hessian of `M_d` under it), from first-order duals
     /// (the closed loop evaluates this at every RK4 stage).
     pub fn law_at(&self, q: &[f64]) -> BaselineLawAt {
-        let (m_d, m_d_grad, v_d_grad) = first_order(2, &self.inertia, &self.potential, q);
+        let terms = first_order_static::<2>(&self.inertia, &self.potential, q);
         BaselineLawAt {
-            m_d: matrix2(&m_d),
-            m_d_grad: [matrix2(&m_d_grad[0]), matrix2(&m_d_grad[1])],
+            m_d: terms.m,
+            m_d_grad: terms.m_grad,
             j2_coef: self.j2_coef(q),
-            v_d: self.potential.value(q),
-            v_d_grad: Vector2::new(v_d_grad[0], v_d_grad[1]),
+            v_d: terms.u,
+            v_d_grad: terms.u_grad,
         }
     }
 

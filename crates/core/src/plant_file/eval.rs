@@ -3,7 +3,7 @@
 //! coordinates (`DualSVec64<N>` for gradients, `Dual2SVec64<N>` for
 //! gradients and Hessians), `N = n` fixed at compile time for n ≤ 4.
 
-use nalgebra::{Const, DMatrix, DVector, U1};
+use nalgebra::{Const, DMatrix, DVector, SMatrix, SVector, U1};
 use num_dual::{Derivative, Dual2SVec64, DualSVec64};
 
 use crate::expr::Program;
@@ -49,6 +49,37 @@ pub(crate) fn first_order(
     with_dof!(n, first_order_n(mass, potential, q))
 }
 
+/// `∇H` at `x = (q, p)` with fixed-size matrices (no allocation but the
+/// formulas' stack and the result): the same operations in the same order
+/// as the generic `MechanicalSystem::energy_grad`, so the same numbers
+/// (`tests/plant_file.rs` compares; a zero's sign aside). The closed loops'
+/// hot path: every RK4 stage of every run.
+pub(crate) fn energy_grad(
+    n: usize,
+    mass: &[Program],
+    potential: &Program,
+    x: &[f64],
+) -> DVector<f64> {
+    with_dof!(n, energy_grad_n(mass, potential, x))
+}
+
+fn energy_grad_n<const N: usize>(mass: &[Program], potential: &Program, x: &[f64]) -> DVector<f64> {
+    let FirstOrder {
+        m, m_grad, u_grad, ..
+    } = first_order_static::<N>(mass, potential, &x[..N]);
+    let p = SVector::<f64, N>::from_column_slice(&x[N..2 * N]);
+    let m_inv = m
+        .try_inverse()
+        .unwrap_or_else(|| SMatrix::from_element(f64::NAN));
+    let v = m_inv * p;
+    let mut grad = DVector::zeros(2 * N);
+    for (i, mi) in m_grad.iter().enumerate() {
+        grad[i] = -0.5 * v.dot(&(mi * v)) + u_grad[i];
+        grad[N + i] = v[i];
+    }
+    grad
+}
+
 pub(crate) fn second_order(
     n: usize,
     mass: &[Program],
@@ -58,17 +89,26 @@ pub(crate) fn second_order(
     with_dof!(n, second_order_n(mass, potential, q))
 }
 
-fn first_order_n<const N: usize>(
+/// `M`, `∂M/∂q_k`, `U` and `∇U` at `q` in fixed-size matrices: each
+/// formula once over first-order duals.
+pub(crate) struct FirstOrder<const N: usize> {
+    pub(crate) m: SMatrix<f64, N, N>,
+    pub(crate) m_grad: [SMatrix<f64, N, N>; N],
+    pub(crate) u: f64,
+    pub(crate) u_grad: SVector<f64, N>,
+}
+
+pub(crate) fn first_order_static<const N: usize>(
     mass: &[Program],
     potential: &Program,
     q: &[f64],
-) -> (DMatrix<f64>, Vec<DMatrix<f64>>, DVector<f64>) {
-    let coords: Vec<DualSVec64<N>> = (0..N)
-        .map(|i| DualSVec64::<N>::new(q[i], Derivative::derivative_generic(Const::<N>, U1, i)))
-        .collect();
+) -> FirstOrder<N> {
+    let coords: [DualSVec64<N>; N] = std::array::from_fn(|i| {
+        DualSVec64::<N>::new(q[i], Derivative::derivative_generic(Const::<N>, U1, i))
+    });
     let mut stack = Vec::new();
-    let mut m = DMatrix::zeros(N, N);
-    let mut m_grad = vec![DMatrix::zeros(N, N); N];
+    let mut m = SMatrix::<f64, N, N>::zeros();
+    let mut m_grad = [SMatrix::<f64, N, N>::zeros(); N];
     for i in 0..N {
         for j in i..N {
             let program = &mass[upper(N, i, j)];
@@ -87,9 +127,27 @@ fn first_order_n<const N: usize>(
             }
         }
     }
-    let v = potential.eval(&coords, &mut stack);
-    let v_grad = v.eps.unwrap_generic(Const::<N>, U1);
-    (m, m_grad, DVector::from_iterator(N, v_grad.iter().copied()))
+    let u = potential.eval(&coords, &mut stack);
+    FirstOrder {
+        m,
+        m_grad,
+        u: u.re,
+        u_grad: u.eps.unwrap_generic(Const::<N>, U1),
+    }
+}
+
+fn first_order_n<const N: usize>(
+    mass: &[Program],
+    potential: &Program,
+    q: &[f64],
+) -> (DMatrix<f64>, Vec<DMatrix<f64>>, DVector<f64>) {
+    let terms = first_order_static::<N>(mass, potential, q);
+    let dynamic = |m: &SMatrix<f64, N, N>| DMatrix::from_column_slice(N, N, m.as_slice());
+    (
+        dynamic(&terms.m),
+        terms.m_grad.iter().map(dynamic).collect(),
+        DVector::from_column_slice(terms.u_grad.as_slice()),
+    )
 }
 
 fn second_order_n<const N: usize>(

@@ -490,6 +490,9 @@ impl MechanicalSystem for FilePlant {
     fn first_order_terms(&self, q: &[f64]) -> (DMatrix<f64>, Vec<DMatrix<f64>>, DVector<f64>) {
         eval::first_order(self.n, &self.mass, &self.potential, q)
     }
+    fn energy_grad(&self, x: &[f64]) -> DVector<f64> {
+        eval::energy_grad(self.n, &self.mass, &self.potential, x)
+    }
 }
 
 /// The plants shipped in `plants/`, by their short names (what
