@@ -354,8 +354,13 @@ pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnim
     let cell = ui.max_rect();
     header_ui(ui, under, view);
     let loop_state = &under.closed_loop;
+    let drag = match FileDrawing::of(&under.plant) {
+        FileDrawing::BallBeam => "tilt the beam, or move the ball",
+        FileDrawing::Wheel | FileDrawing::Arm { .. } => "swing the pendulum",
+        FileDrawing::CartPole { .. } | FileDrawing::Bars => "move q1 sideways",
+    };
     ui.small(format!(
-        "t = {:.1} s · drag to set a start at rest (the beam: tilt it, or move the ball)",
+        "t = {:.1} s · drag to set a start at rest ({drag})",
         loop_state.t_s
     ));
     let start = loop_state
