@@ -253,15 +253,21 @@ fn plant_ui(ui: &mut Ui, under: &mut UnderExplorer) {
             number_ui(ui, "m3", &mut w.m3, 0.05, "Gravity torque scale m g l, N·m");
         }
         UnderPlant::File { plant: file } => {
-            for (name, value) in file.parameters().to_vec() {
+            // The plant's own parameters first, then the known solution's
+            // gains (parameters no formula of the plant names).
+            let mut parameters = file.parameters().to_vec();
+            parameters.sort_by_key(|(name, _)| !file.enters_plant(name));
+            for (name, value) in parameters {
                 let mut edited = value;
-                number_ui(
-                    ui,
-                    &name,
-                    &mut edited,
-                    0.01,
-                    "A parameter of the plant file",
-                );
+                let (label, hover) = if file.enters_plant(&name) {
+                    (name.clone(), "A parameter of the plant file")
+                } else {
+                    (
+                        format!("{name} (known solution)"),
+                        "A gain of the file's known solution ([baseline]): it changes the baseline's V_d, not the plant",
+                    )
+                };
+                number_ui(ui, &label, &mut edited, 0.01, hover);
                 if edited != value {
                     // A value the file refuses is not taken.
                     if let Ok(changed) = file.with_parameter(&name, edited) {

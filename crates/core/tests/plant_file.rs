@@ -664,3 +664,18 @@ fn bad_files_are_refused_naming_the_key() {
     let e = refused(FilePlant::from_toml("this is not toml"));
     assert!(e.message.contains("not a valid plant file"), "{e}");
 }
+
+#[test]
+fn a_gain_of_the_known_solution_alone_does_not_enter_the_plant() {
+    let beam = shipped("ball_beam").expect("shipped");
+    assert!(beam.enters_plant("l"), "l is in M(q)");
+    assert!(beam.enters_plant("g"), "g is in V(q)");
+    assert!(!beam.enters_plant("kp"), "kp is only in [baseline]");
+    let double = shipped("double_pendulum").expect("shipped");
+    for name in ["m1", "m2", "l1", "l2", "g"] {
+        assert!(
+            double.enters_plant(name),
+            "{name} enters the double pendulum"
+        );
+    }
+}

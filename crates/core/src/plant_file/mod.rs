@@ -433,6 +433,33 @@ impl FilePlant {
         &self.p_max
     }
 
+    /// Whether the parameter `name` enters the plant (a formula of
+    /// `[energy]`, `[domain]` or `[drawing]` names it); one that does not
+    /// is a gain of the known solution alone (the ball and beam's `kp`).
+    pub fn enters_plant(&self, name: &str) -> bool {
+        let names = |entry: &Entry| {
+            entry
+                .text()
+                .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+                .any(|token| token == name)
+        };
+        let energy = &self.file.energy;
+        let rows = |rows: &Option<Vec<Vec<Entry>>>| rows.iter().flatten().flatten().any(&names);
+        let domain = &self.file.domain;
+        energy.mass_matrix.iter().flatten().any(&names)
+            || names(&energy.potential)
+            || rows(&energy.damping)
+            || rows(&energy.input_matrix)
+            || domain.q_star.iter().any(&names)
+            || domain.q_range.iter().flatten().any(&names)
+            || self
+                .file
+                .drawing
+                .iter()
+                .flat_map(|drawing| &drawing.links)
+                .any(&names)
+    }
+
     /// The file's known solution (`[baseline]`), if it gives one.
     pub fn baseline(&self) -> Option<&FileBaseline> {
         self.baseline.as_ref()
