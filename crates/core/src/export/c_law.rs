@@ -447,7 +447,7 @@ fn with_values(
 ) -> Result<FilePlant, ExportError> {
     let fail = |why: String| ExportError::Formulas {
         plant: title.to_owned(),
-        why,
+        why: format!("its shipped plant file would not take the parameters: {why}"),
     };
     let mut plant = shipped(short).ok_or_else(|| fail(format!("no shipped file {short}")))?;
     for (name, value) in params {

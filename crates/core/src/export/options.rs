@@ -50,7 +50,7 @@ pub struct CExport {
 /// A model the C export cannot write.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum ExportError {
-    #[error("the C export needs the formulas of {plant}, and its shipped plant file would not take the parameters: {why}")]
+    #[error("the C export cannot write the controller of {plant}: {why}")]
     Formulas { plant: String, why: String },
     #[error("the C export needs networks with at least one hidden layer")]
     NoHiddenLayer,
