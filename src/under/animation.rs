@@ -50,17 +50,17 @@ struct Geometry {
 impl Geometry {
     fn new(rect: Rect, plant: &UnderPlant) -> Self {
         let size = rect.width().min(rect.height());
-        match FileDrawing::of(plant) {
-            FileDrawing::Wheel => Self {
+        match UnderDrawing::of(plant) {
+            UnderDrawing::Wheel => Self {
                 pivot: rect.center() + Vec2::new(0.0, 0.15 * rect.height()),
                 scale: 0.36 * size,
             },
-            FileDrawing::BallBeam => Self {
+            UnderDrawing::BallBeam => Self {
                 pivot: rect.center(),
                 scale: 0.46 * rect.width() / BEAM_HALF_LENGTH as f32,
             },
             // A cart on a rail: the rail spans the domain's q1.
-            FileDrawing::CartPole { .. } => {
+            UnderDrawing::CartPole { .. } => {
                 let reach = plant.file_plant().map_or(1.0, |file| {
                     let (q_min, q_max) = file.q_range();
                     q_min[0].abs().max(q_max[0].abs()).max(1e-3)
@@ -72,12 +72,12 @@ impl Geometry {
             }
             // An arm standing on a pivot below the centre; `scale` is
             // pixels per metre of link.
-            FileDrawing::Arm { links } => Self {
+            UnderDrawing::Arm { links } => Self {
                 pivot: rect.center() + Vec2::new(0.0, 0.3 * rect.height()),
                 scale: 0.36 * size / links.iter().map(|l| l.abs()).sum::<f64>().max(1e-6) as f32,
             },
             // Bars across the middle; `scale` is the half bar.
-            FileDrawing::Bars => Self {
+            UnderDrawing::Bars => Self {
                 pivot: rect.center(),
                 scale: 0.4 * rect.width(),
             },
@@ -177,12 +177,12 @@ fn draw(
     color: Color32,
     ghost: bool,
 ) {
-    match FileDrawing::of(plant) {
-        FileDrawing::Wheel => draw_wheel_pendulum(painter, g, q, color, ghost),
-        FileDrawing::BallBeam => draw_ball_beam(painter, g, q, color, ghost),
-        FileDrawing::CartPole { pole_m } => draw_cart_pole(painter, g, pole_m, q, color, ghost),
-        FileDrawing::Arm { links } => draw_arm(painter, g, &links, q, color, ghost),
-        FileDrawing::Bars => {
+    match UnderDrawing::of(plant) {
+        UnderDrawing::Wheel => draw_wheel_pendulum(painter, g, q, color, ghost),
+        UnderDrawing::BallBeam => draw_ball_beam(painter, g, q, color, ghost),
+        UnderDrawing::CartPole { pole_m } => draw_cart_pole(painter, g, pole_m, q, color, ghost),
+        UnderDrawing::Arm { links } => draw_arm(painter, g, &links, q, color, ghost),
+        UnderDrawing::Bars => {
             if let Some(file) = plant.file_plant() {
                 draw_bars(painter, g, file, q, color, ghost);
             }
@@ -191,7 +191,7 @@ fn draw(
 }
 
 /// How an underactuated plant is drawn (a plant file by its `[drawing]`).
-enum FileDrawing {
+enum UnderDrawing {
     Wheel,
     BallBeam,
     CartPole { pole_m: f64 },
@@ -199,24 +199,24 @@ enum FileDrawing {
     Bars,
 }
 
-impl FileDrawing {
+impl UnderDrawing {
     fn of(plant: &UnderPlant) -> Self {
         use nidapbc_core::plant_file::DrawingKind;
         let Some(file) = plant.file_plant() else {
             // The wheel, written out in the core.
-            return FileDrawing::Wheel;
+            return UnderDrawing::Wheel;
         };
         match file.drawing() {
-            (DrawingKind::InertiaWheel, _) => FileDrawing::Wheel,
-            (DrawingKind::BallBeam, _) => FileDrawing::BallBeam,
-            (DrawingKind::CartPole, links) => FileDrawing::CartPole {
+            (DrawingKind::InertiaWheel, _) => UnderDrawing::Wheel,
+            (DrawingKind::BallBeam, _) => UnderDrawing::BallBeam,
+            (DrawingKind::CartPole, links) => UnderDrawing::CartPole {
                 pole_m: links.first().copied().unwrap_or(1.0),
             },
-            (DrawingKind::UprightChain, links) => FileDrawing::Arm {
+            (DrawingKind::UprightChain, links) => UnderDrawing::Arm {
                 links: links.to_vec(),
             },
             // Hanging chains and the rest: one bar per coordinate.
-            _ => FileDrawing::Bars,
+            _ => UnderDrawing::Bars,
         }
     }
 }
@@ -299,16 +299,16 @@ fn state_from_pointer(
 ) -> Vec<f64> {
     let d = pointer - g.pivot;
     let (mut q1, mut q2) = (x[0], x[1]);
-    match (FileDrawing::of(plant), grab) {
-        (FileDrawing::Wheel | FileDrawing::Arm { .. }, _) => {
+    match (UnderDrawing::of(plant), grab) {
+        (UnderDrawing::Wheel | UnderDrawing::Arm { .. }, _) => {
             q1 = f64::from(d.x).atan2(f64::from(-d.y));
         }
-        (FileDrawing::BallBeam, Grab::Ball) => {
+        (UnderDrawing::BallBeam, Grab::Ball) => {
             let along = d.dot(Geometry::beam_direction(q2)) / g.scale;
             q1 = f64::from(along).clamp(-BEAM_HALF_LENGTH, BEAM_HALF_LENGTH);
         }
-        (FileDrawing::CartPole { .. } | FileDrawing::Bars, _) => q1 = f64::from(d.x / g.scale),
-        (FileDrawing::BallBeam, Grab::Beam) => {
+        (UnderDrawing::CartPole { .. } | UnderDrawing::Bars, _) => q1 = f64::from(d.x / g.scale),
+        (UnderDrawing::BallBeam, Grab::Beam) => {
             // Either end of the beam can be grabbed.
             let (dx, dy) = (f64::from(d.x), f64::from(d.y));
             let tilt = if dx >= 0.0 {
@@ -354,10 +354,10 @@ pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnim
     let cell = ui.max_rect();
     header_ui(ui, under, view);
     let loop_state = &under.closed_loop;
-    let drag = match FileDrawing::of(&under.plant) {
-        FileDrawing::BallBeam => "tilt the beam, or move the ball",
-        FileDrawing::Wheel | FileDrawing::Arm { .. } => "swing the pendulum",
-        FileDrawing::CartPole { .. } | FileDrawing::Bars => "move q1 sideways",
+    let drag = match UnderDrawing::of(&under.plant) {
+        UnderDrawing::BallBeam => "tilt the beam, or move the ball",
+        UnderDrawing::Wheel | UnderDrawing::Arm { .. } => "swing the pendulum",
+        UnderDrawing::CartPole { .. } | UnderDrawing::Bars => "move q1 sideways",
     };
     ui.small(format!(
         "t = {:.1} s · drag to set a start at rest ({drag})",

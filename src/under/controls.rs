@@ -255,11 +255,14 @@ fn plant_ui(ui: &mut Ui, under: &mut UnderExplorer) {
         UnderPlant::File { plant: file } => {
             // The plant's own parameters first, then the known solution's
             // gains (parameters no formula of the plant names).
-            let mut parameters = file.parameters().to_vec();
-            parameters.sort_by_key(|(name, _)| !file.enters_plant(name));
-            for (name, value) in parameters {
+            let (own, gains): (Vec<_>, Vec<_>) = file
+                .parameters()
+                .iter()
+                .map(|(name, value)| (name.clone(), *value, file.enters_plant(name)))
+                .partition(|(_, _, enters)| *enters);
+            for (name, value, enters) in own.into_iter().chain(gains) {
                 let mut edited = value;
-                let (label, hover) = if file.enters_plant(&name) {
+                let (label, hover) = if enters {
                     (name.clone(), "A parameter of the plant file")
                 } else {
                     (

@@ -75,20 +75,26 @@ impl System {
             plant: Box::new(plant.file()),
         }
     }
-    /// One of the paper's plants with these parameters (each positive and
-    /// finite) and natural damping.
-    pub fn paper_with(
-        paper: PaperPlant,
+    /// The same system with these parameter values (a paper plant's each
+    /// positive and finite) and natural damping, compiled once.
+    pub fn with_values(
+        &self,
         params: &[(String, f64)],
         damping: DMatrix<f64>,
     ) -> Result<Self, SystemError> {
-        let mut system = Self::paper(paper);
-        for (name, value) in params {
-            let unchanged = system.params().iter().any(|(n, v)| n == name && v == value);
-            if !unchanged {
-                system = system.with_parameter(name, *value)?;
+        if self.paper.is_some() {
+            if let Some((name, value)) = params.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+                return Err(SystemError::Parameter {
+                    name: name.clone(),
+                    value: *value,
+                });
             }
         }
+        let plant = self
+            .plant
+            .with_parameters(params)
+            .map_err(|e| SystemError::File(e.to_string()))?;
+        let mut system = self.with_file_plant(plant)?;
         if &damping != system.damping() {
             system.set_damping(damping)?;
         }
@@ -149,17 +155,7 @@ impl System {
     /// The same system with one physical parameter changed (recompiled and
     /// checked; refused with the plant's reason, the system unchanged).
     pub fn with_parameter(&self, name: &str, value: f64) -> Result<Self, SystemError> {
-        if self.paper.is_some() && !(value.is_finite() && value > 0.0) {
-            return Err(SystemError::Parameter {
-                name: name.to_owned(),
-                value,
-            });
-        }
-        let plant = self
-            .plant
-            .with_parameter(name, value)
-            .map_err(|e| SystemError::File(e.to_string()))?;
-        self.with_file_plant(plant)
+        self.with_values(&[(name.to_owned(), value)], self.damping().clone())
     }
     pub fn damping(&self) -> &DMatrix<f64> {
         self.plant.damping()
@@ -218,7 +214,8 @@ impl From<System> for SystemRepr {
     fn from(system: System) -> Self {
         let value = |name: &str| {
             system
-                .params()
+                .plant
+                .parameters()
                 .iter()
                 .find(|(n, _)| n == name)
                 .map_or(f64::NAN, |(_, v)| *v)
@@ -269,11 +266,10 @@ impl TryFrom<SystemRepr> for System {
                 damping,
             ),
         };
-        System::paper_with(paper, &params, damping)
+        System::paper(paper).with_values(&params, damping)
     }
 }
 
-/// `D` is `n × n`, finite, symmetric and positive semidefinite.
 /// Parameters named as the weights file writes them.
 pub(crate) fn named_params(pairs: &[(&str, f64)]) -> Vec<(String, f64)> {
     pairs
@@ -282,6 +278,7 @@ pub(crate) fn named_params(pairs: &[(&str, f64)]) -> Vec<(String, f64)> {
         .collect()
 }
 
+/// `D` is `n × n`, finite, symmetric and positive semidefinite.
 pub(crate) fn validate_damping(d: &DMatrix<f64>, n: usize) -> Result<(), SystemError> {
     if d.nrows() != n || d.ncols() != n {
         return Err(SystemError::DampingSize { n });

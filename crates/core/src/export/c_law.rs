@@ -449,13 +449,11 @@ fn with_values(
         plant: title.to_owned(),
         why: format!("its shipped plant file would not take the parameters: {why}"),
     };
-    let mut plant = shipped(short).ok_or_else(|| fail(format!("no shipped file {short}")))?;
-    for (name, value) in params {
-        plant = plant
-            .with_parameter(name, *value)
-            .map_err(|e| fail(e.to_string()))?;
-    }
-    plant.with_damping(damping).map_err(|e| fail(e.to_string()))
+    let plant = shipped(short).ok_or_else(|| fail(format!("no shipped file {short}")))?;
+    plant
+        .with_parameters(params)
+        .and_then(|plant| plant.with_damping(damping))
+        .map_err(|e| fail(e.to_string()))
 }
 
 /// SHA-256 of `bytes`, lower-case hex.

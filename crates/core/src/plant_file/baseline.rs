@@ -51,6 +51,19 @@ pub struct BaselineLawAt {
     pub v_d_grad: Vector2<f64>,
 }
 
+impl BaselineAt {
+    /// What of it the control law needs.
+    pub fn law(&self) -> BaselineLawAt {
+        BaselineLawAt {
+            m_d: self.m_d,
+            m_d_grad: self.m_d_grad,
+            j2_coef: self.j2_coef,
+            v_d: self.v_d,
+            v_d_grad: self.v_d_grad,
+        }
+    }
+}
+
 fn matrix2(m: &nalgebra::DMatrix<f64>) -> Matrix2<f64> {
     Matrix2::new(m[(0, 0)], m[(0, 1)], m[(1, 0)], m[(1, 1)])
 }

@@ -382,17 +382,33 @@ impl FilePlant {
 
     /// The same plant with one parameter changed (recompiled, validated).
     pub fn with_parameter(&self, name: &str, value: f64) -> Result<Self, PlantFileError> {
+        self.with_parameters(&[(name.to_owned(), value)])
+    }
+
+    /// The same plant with these parameters changed, recompiled and
+    /// validated once (unchanged values cost no compilation).
+    pub fn with_parameters(&self, values: &[(String, f64)]) -> Result<Self, PlantFileError> {
         let mut file = self.file.clone();
-        match file.parameters.0.iter_mut().find(|(n, _)| n == name) {
-            Some(slot) => slot.1 = value,
-            None => {
-                return Err(PlantFileError::new(
-                    format!("parameters.{name}"),
-                    "the plant has no such parameter",
-                ))
+        let mut changed = false;
+        for (name, value) in values {
+            match file.parameters.0.iter_mut().find(|(n, _)| n == name) {
+                Some(slot) => {
+                    changed |= slot.1 != *value;
+                    slot.1 = *value;
+                }
+                None => {
+                    return Err(PlantFileError::new(
+                        format!("parameters.{name}"),
+                        "the plant has no such parameter",
+                    ))
+                }
             }
         }
-        Self::new(file)
+        if changed {
+            Self::new(file)
+        } else {
+            Ok(self.clone())
+        }
     }
 
     /// The same plant with natural damping `D` (written into the file as

@@ -178,11 +178,8 @@ impl NominalPlant<'_> {
 /// A plant file with new parameter values (recompiled once, validated; a
 /// damping written as formulas follows its parameters).
 fn file_with(file: &FilePlant, params: &[(String, f64)]) -> Result<FilePlant, RobustError> {
-    let mut description = file.file().clone();
-    for (slot, (_, value)) in description.parameters.0.iter_mut().zip(params) {
-        slot.1 = *value;
-    }
-    FilePlant::new(description).map_err(|e| RobustError::Plant(e.to_string()))
+    file.with_parameters(params)
+        .map_err(|e| RobustError::Plant(e.to_string()))
 }
 
 /// The input that holds `q*` at rest on `plant`: `G u* = ∇U(q*)` in the

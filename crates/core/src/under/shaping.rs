@@ -185,29 +185,20 @@ pub fn fixed_shaping(plant: &UnderPlant, design: &UnderDesign, q: &[f64]) -> Opt
         }),
         // First order: the law and the residuals need M_d, ∂M_d and J2.
         (InertiaDesign::FileBaseline, UnderPlant::File { plant }) => {
-            Some(law_shaping(&plant.baseline()?.law_at(q)))
+            Some(file_shaping(&plant.baseline()?.law_at(q)))
         }
         _ => None,
     }
 }
 
 /// A plant file's known `M_d`, `∂M_d/∂q` and `J2` at one `q`.
-fn file_shaping(
-    m_d: &Matrix2<f64>,
-    m_d_grad: &[Matrix2<f64>; 2],
-    j2_coef: [f64; 2],
-) -> Shaping<f64> {
+fn file_shaping(at: &crate::plant_file::BaselineLawAt) -> Shaping<f64> {
     let entries = |m: &Matrix2<f64>| [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]];
     Shaping {
-        m_d: entries(m_d),
-        m_d_grad: [entries(&m_d_grad[0]), entries(&m_d_grad[1])],
-        j2_coef,
+        m_d: entries(&at.m_d),
+        m_d_grad: [entries(&at.m_d_grad[0]), entries(&at.m_d_grad[1])],
+        j2_coef: at.j2_coef,
     }
-}
-
-/// [`file_shaping`] of the first-order evaluation the control law uses.
-fn law_shaping(at: &crate::plant_file::BaselineLawAt) -> Shaping<f64> {
-    file_shaping(&at.m_d, &at.m_d_grad, at.j2_coef)
 }
 
 /// `V_d`, `∇V_d`, `∇²V_d` at one `q`.
@@ -225,8 +216,7 @@ pub(crate) fn baseline_at(
         (&baseline.inertia, plant)
     {
         let at = file.baseline()?.at(q);
-        let shaping = file_shaping(&at.m_d, &at.m_d_grad, at.j2_coef);
-        return Some((shaping, (at.v_d, at.v_d_grad, at.v_d_hess)));
+        return Some((file_shaping(&at.law()), (at.v_d, at.v_d_grad, at.v_d_hess)));
     }
     Some((
         fixed_shaping(plant, baseline, q)?,
@@ -246,7 +236,7 @@ pub(crate) fn baseline_law_at(
         (&baseline.inertia, plant)
     {
         let at = file.baseline()?.law_at(q);
-        return Some((law_shaping(&at), at.v_d, at.v_d_grad));
+        return Some((file_shaping(&at), at.v_d, at.v_d_grad));
     }
     let (shaping, (v_d, v_d_grad, _)) = baseline_at(plant, baseline, q)?;
     Some((shaping, v_d, v_d_grad))

@@ -184,19 +184,20 @@ pub(crate) fn file_plant_of(
     let description = description
         .cloned()
         .ok_or_else(|| invalid("system.plant", "a file system must carry its plant"))?;
-    let mut plant = crate::plant_file::FilePlant::new(description)
+    let plant = crate::plant_file::FilePlant::new(description)
         .map_err(|e| invalid("system.plant", e.to_string()))?;
-    for (name, value) in params {
-        let value = value
-            .as_f64()
-            .ok_or_else(|| invalid(&format!("system.params.{name}"), "must be a number"))?;
-        if plant.file().parameters.get(name) != Some(value) {
-            plant = plant
-                .with_parameter(name, value)
-                .map_err(|e| invalid("system.params", e.to_string()))?;
-        }
-    }
-    Ok(plant)
+    let values = params
+        .iter()
+        .map(|(name, value)| {
+            let value = value
+                .as_f64()
+                .ok_or_else(|| invalid(&format!("system.params.{name}"), "must be a number"))?;
+            Ok((name.clone(), value))
+        })
+        .collect::<Result<Vec<_>, WeightsError>>()?;
+    plant
+        .with_parameters(&values)
+        .map_err(|e| invalid("system.params", e.to_string()))
 }
 
 pub(crate) fn param(params: &Map<String, Value>, name: &str) -> Result<f64, WeightsError> {

@@ -176,7 +176,9 @@ fn paper_system(name: &str, params: &Map<String, Value>) -> Result<System, Weigh
         .map(|(parameter, _)| Ok((parameter.clone(), param(params, &parameter)?)))
         .collect::<Result<Vec<_>, WeightsError>>()?;
     let damping = shipped.damping().clone();
-    System::paper_with(paper, &values, damping).map_err(|e| invalid("system.params", e.to_string()))
+    shipped
+        .with_values(&values, damping)
+        .map_err(|e| invalid("system.params", e.to_string()))
 }
 
 /// [`from_json`] of a document whose header has been read.
