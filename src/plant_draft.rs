@@ -3,8 +3,8 @@
 //! (`plant_editor_panel`) shows each error under its field as you type.
 
 use nidapbc_core::plant_file::{
-    BaselineSection, CheckSection, DomainSection, DrawingKind, DrawingSection, EnergySection,
-    Entry, FilePlant, Parameters, PlantFile, PlantFileError,
+    BaselineSection, CheckSection, DesignSection, DomainSection, DrawingKind, DrawingSection,
+    EnergySection, Entry, FilePlant, Parameters, PlantFile, PlantFileError,
 };
 
 /// The editor's fields (all text) and the last check of them.
@@ -26,9 +26,10 @@ pub struct PlantDraft {
     pub p_max: Vec<String>,
     pub drawing: DrawingKind,
     pub links: Vec<String>,
-    /// The sections the editor has no fields for (a known solution, the
-    /// check's states), carried through unchanged.
+    /// The sections the editor has no fields for (a known solution, a
+    /// suggested design, the check's states), carried through unchanged.
     pub baseline: Option<BaselineSection>,
+    pub design_section: Option<DesignSection>,
     pub check_section: Option<CheckSection>,
     /// The plant the fields describe, or the first thing wrong with them.
     pub checked: Result<FilePlant, PlantFileError>,
@@ -88,6 +89,7 @@ impl PlantDraft {
                 .map(|d| d.links.iter().map(Entry::text).collect())
                 .unwrap_or_default(),
             baseline: file.baseline.clone(),
+            design_section: file.design.clone(),
             check_section: file.check.clone(),
             checked: FilePlant::new(file.clone()),
         };
@@ -221,6 +223,7 @@ impl PlantDraft {
                     .collect(),
             },
             baseline: self.baseline.clone(),
+            design: self.design_section.clone(),
             drawing: (self.drawing != DrawingKind::Bars).then(|| DrawingSection {
                 kind: self.drawing,
                 links: self

@@ -113,38 +113,30 @@ pub struct UnderPreset {
     pub id: &'static str,
     /// Button text.
     pub label: &'static str,
-    plant: UnderKind,
-}
-
-/// Which plant an underactuated preset opens.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum UnderKind {
-    InertiaWheel,
-    BallBeam,
-    /// A shipped plant file (plants/), by its short name.
-    File(&'static str),
+    /// The shipped plant file it opens (plants/), by its short name.
+    file: &'static str,
 }
 
 pub const UNDER_PRESETS: [UnderPreset; 4] = [
     UnderPreset {
         id: "inertia-wheel",
         label: "Inertia-wheel pendulum",
-        plant: UnderKind::InertiaWheel,
+        file: "inertia_wheel",
     },
     UnderPreset {
         id: "ball-beam",
         label: "Ball and beam",
-        plant: UnderKind::BallBeam,
+        file: "ball_beam",
     },
     UnderPreset {
         id: "cart-pole",
         label: "Cart-pole",
-        plant: UnderKind::File("cart_pole"),
+        file: "cart_pole",
     },
     UnderPreset {
         id: "acrobot",
         label: "Acrobot",
-        plant: UnderKind::File("acrobot"),
+        file: "acrobot",
     },
 ];
 
@@ -161,13 +153,9 @@ impl UnderPreset {
     /// not load falls back to the wheel; the core's tests load each one).
     pub fn plant(&self) -> nidapbc_core::under::plant::UnderPlant {
         use nidapbc_core::under::plant::UnderPlant;
-        match self.plant {
-            UnderKind::InertiaWheel => UnderPlant::inertia_wheel(),
-            UnderKind::BallBeam => UnderPlant::ball_beam(),
-            UnderKind::File(name) => nidapbc_core::plant_file::shipped(name)
-                .and_then(|file| UnderPlant::from_file(file).ok())
-                .unwrap_or_else(UnderPlant::inertia_wheel),
-        }
+        nidapbc_core::plant_file::shipped(self.file)
+            .and_then(|file| UnderPlant::from_file(file).ok())
+            .unwrap_or_else(UnderPlant::inertia_wheel)
     }
 
     /// The preset a link fragment (with or without `#`) names with

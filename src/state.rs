@@ -17,7 +17,7 @@ use nidapbc_core::export::{c_export, CExport, CExportOptions, Precision};
 use nidapbc_core::family::AnyModel;
 use nidapbc_core::model::TrainedModel;
 use nidapbc_core::plant::System;
-use nidapbc_core::plant_file::{shipped, FilePlant};
+use nidapbc_core::plant_file::FilePlant;
 use nidapbc_core::train::config::{Optimizer, TrainConfig};
 use nidapbc_core::weights;
 use nidapbc_session::engine::Engine;
@@ -860,10 +860,7 @@ impl ExplorerState {
     /// fields; the paper's plants as their shipped files).
     pub fn open_plant_editor(&mut self) {
         let file = match (self.session.mode.under(), &self.settings.system) {
-            (Some(under), _) => match &under.plant {
-                UnderPlant::File { plant } => Some(plant.file().clone()),
-                UnderPlant::InertiaWheel(_) => shipped("inertia_wheel").map(|p| p.file().clone()),
-            },
+            (Some(under), _) => Some(under.plant.file_plant().file().clone()),
             (None, system) => Some(system.file_plant().file().clone()),
         };
         if let Some(file) = file {

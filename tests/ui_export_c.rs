@@ -114,6 +114,8 @@ fn export_c_gives_the_model_on_screen_in_both_modes() {
 
     harness.get_by_label("Inertia-wheel pendulum").click();
     harness.run_steps(2);
+    // Until training ends: a model that still changes could be replaced
+    // between the export and the evaluation it is compared with.
     let start = std::time::Instant::now();
     while harness
         .state()
@@ -121,10 +123,10 @@ fn export_c_gives_the_model_on_screen_in_both_modes() {
         .session
         .mode
         .under()
-        .is_none_or(|under| under.model.is_none())
+        .is_none_or(|under| under.model.is_none() || !under.is_done())
     {
         harness.run_steps(2);
-        assert!(start.elapsed().as_secs() < 60, "the wheel has a model");
+        assert!(start.elapsed().as_secs() < 180, "the wheel is trained");
     }
     harness.get_by_label("Export C").click();
     harness.run_steps(2);

@@ -8,6 +8,7 @@ use egui::{Color32, Painter, Pos2, Rect, Stroke, Ui, Vec2};
 use egui_plot::{Line, LineStyle, Plot, PlotPoints};
 
 use nidapbc_core::closed_loop::Controller;
+use nidapbc_core::under::design::UnderDesign;
 use nidapbc_core::under::model::controller_label;
 use nidapbc_core::under::plant::UnderPlant;
 
@@ -61,10 +62,8 @@ impl Geometry {
             },
             // A cart on a rail: the rail spans the domain's q1.
             UnderDrawing::CartPole { .. } => {
-                let reach = plant.file_plant().map_or(1.0, |file| {
-                    let (q_min, q_max) = file.q_range();
-                    q_min[0].abs().max(q_max[0].abs()).max(1e-3)
-                });
+                let (q_min, q_max) = plant.file_plant().q_range();
+                let reach = q_min[0].abs().max(q_max[0].abs()).max(1e-3);
                 Self {
                     pivot: rect.center() + Vec2::new(0.0, 0.2 * rect.height()),
                     scale: 0.42 * rect.width() / reach as f32,
@@ -182,11 +181,7 @@ fn draw(
         UnderDrawing::BallBeam => draw_ball_beam(painter, g, q, color, ghost),
         UnderDrawing::CartPole { pole_m } => draw_cart_pole(painter, g, pole_m, q, color, ghost),
         UnderDrawing::Arm { links } => draw_arm(painter, g, &links, q, color, ghost),
-        UnderDrawing::Bars => {
-            if let Some(file) = plant.file_plant() {
-                draw_bars(painter, g, file, q, color, ghost);
-            }
-        }
+        UnderDrawing::Bars => draw_bars(painter, g, plant.file_plant(), q, color, ghost),
     }
 }
 
@@ -202,11 +197,7 @@ enum UnderDrawing {
 impl UnderDrawing {
     fn of(plant: &UnderPlant) -> Self {
         use nidapbc_core::plant_file::DrawingKind;
-        let Some(file) = plant.file_plant() else {
-            // The wheel, written out in the core.
-            return UnderDrawing::Wheel;
-        };
-        match file.drawing() {
+        match plant.file_plant().drawing() {
             (DrawingKind::InertiaWheel, _) => UnderDrawing::Wheel,
             (DrawingKind::BallBeam, _) => UnderDrawing::BallBeam,
             (DrawingKind::CartPole, links) => UnderDrawing::CartPole {
@@ -323,8 +314,8 @@ fn state_from_pointer(
 }
 
 /// The baseline's name over its drawing.
-fn baseline_title(plant: &UnderPlant) -> &'static str {
-    if plant.baseline_is_lqr() {
+fn baseline_title(plant: &UnderPlant, design: &UnderDesign) -> &'static str {
+    if design.baseline_is_lqr(plant) {
         "LQR"
     } else {
         "Analytic IDA-PBC"
@@ -334,7 +325,7 @@ fn baseline_title(plant: &UnderPlant) -> &'static str {
 /// The title, Restart and Record.
 fn header_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnimationView) {
     ui.horizontal_wrapped(|ui| {
-        let baseline = controller_label(&under.plant, Controller::Baseline);
+        let baseline = controller_label(&under.plant, &under.design, Controller::Baseline);
         ui.strong(format!("Closed loop: neural against {baseline}")).on_hover_text(
             "The real plant under each controller, simulated live (the core's RK4, dt = 0.01 s) from the same state. Left: the IDA-PBC controller of the learnt V_d; right: the analytic solution's. Grey: q* = 0",
         );
@@ -389,7 +380,11 @@ pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnim
     let plant = under.plant.clone();
     let runs: [(&UnderRun, &str, Color32); 2] = [
         (&loop_state.neural, "Neural IDA-PBC", NEURAL_COLOR),
-        (&loop_state.analytic, baseline_title(&plant), ANALYTIC_COLOR),
+        (
+            &loop_state.analytic,
+            baseline_title(&plant, &under.design),
+            ANALYTIC_COLOR,
+        ),
     ];
     for ((run, title, color), half) in runs.iter().zip(halves) {
         let g = Geometry::new(half, &plant);
@@ -462,7 +457,8 @@ pub fn time_plots_ui(ui: &mut Ui, under: &UnderExplorer) {
         .show(ui, |ui| {
             for (k, (title, pick)) in plots.iter().enumerate() {
                 ui.vertical(|ui| {
-                    let baseline = controller_label(&under.plant, Controller::Baseline);
+                    let baseline =
+                        controller_label(&under.plant, &under.design, Controller::Baseline);
                     ui.small(format!("{title}: neural solid, {baseline} dashed"));
                     let plot = Plot::new(("under_time_plot", k))
                         .show_background(false)
@@ -476,8 +472,10 @@ pub fn time_plots_ui(ui: &mut Ui, under: &UnderExplorer) {
                                 let run = under.closed_loop.run(controller);
                                 let points: PlotPoints<'_> =
                                     run.samples.iter().map(|s| [s.t_s, pick(s)]).collect();
-                                let line =
-                                    Line::new(controller_label(&under.plant, controller), points);
+                                let line = Line::new(
+                                    controller_label(&under.plant, &under.design, controller),
+                                    points,
+                                );
                                 plot_ui.line(match controller {
                                     Controller::Neural => line.color(NEURAL_COLOR),
                                     Controller::Baseline => {

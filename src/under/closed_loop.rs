@@ -226,7 +226,7 @@ impl UnderClosedLoop {
                     let label = self
                         .model
                         .as_ref()
-                        .map_or("", |m| controller_label(&m.plant, controller));
+                        .map_or("", |m| controller_label(&m.plant, &m.design, controller));
                     self.message = Some(format!(
                         "the {label} closed loop blew up at t = {:.1} s: both restarted from the start",
                         self.t_s

@@ -145,10 +145,11 @@ fn design_ui(ui: &mut Ui, under: &mut UnderExplorer) {
     let mut design = under.draft_design.clone();
     let plant = under.draft_plant.clone();
     inertia_ui(ui, &plant, &mut design.inertia);
-    if plant.baseline_is_lqr() {
+    if design.learns_inertia() && plant.file_plant().baseline().is_none() {
         ui.label("M_d(q) = L L^T + εI and J2 learned, from the linearised start M_d0")
             .on_hover_text("The baseline is the LQR at x* (Q = I, R = 1)");
     }
+    let closed_form = design.closed_form(&plant);
     ui.horizontal_wrapped(|ui| {
         number_ui(
             ui,
@@ -164,9 +165,9 @@ fn design_ui(ui: &mut Ui, under: &mut UnderExplorer) {
             0.005,
             "Required smallest eigenvalue of Hess V_d(q*): how strict the minimum must be",
         );
-        // Only the wheel's analytic V_d has a free gain in the design; a
-        // plant file's known V_d takes its gains from the file's parameters.
-        if matches!(plant, UnderPlant::InertiaWheel(_)) {
+        // Only a closed-form V_d has a free gain in the design; a plant
+        // file's known V_d takes its gains from the file's parameters.
+        if closed_form.is_some() {
             number_ui(
                 ui,
                 "k",
@@ -176,10 +177,18 @@ fn design_ui(ui: &mut Ui, under: &mut UnderExplorer) {
             );
         }
     });
-    if let Some(gamma2) = design.wheel_gamma2(&plant) {
+    if let Some(closed_form) = &closed_form {
+        let names = plant.file_plant().coordinates();
+        let i = closed_form.coordinate;
         ui.small(format!(
-            "γ2 = {gamma2:.3}: the analytic V_d depends on z = q2 + γ2 q1"
-        ));
+            "γ = {:.3}: the analytic V_d depends on z = {} + γ {}",
+            closed_form.z_grad[i],
+            names[1 - i],
+            names[i]
+        ))
+        .on_hover_text(
+            "V is of one coordinate and M, M_d are constant, so the potential PDE has the closed-form solution V_d = s (V − V(q*)) + (k/2) z², the baseline (docs/METHOD.md §9)",
+        );
     }
     if let Some(error) = &under.design_error {
         ui.label(
@@ -193,46 +202,73 @@ fn design_ui(ui: &mut Ui, under: &mut UnderExplorer) {
     }
 }
 
-/// How `M_d` is obtained, as the plant allows: the wheel's constant `M_d`,
-/// a plant file's known one (the ball and beam's), or a learned one.
+/// How `M_d` is obtained, as the plant file allows: a constant `M_d` (the
+/// file's suggested one, as the wheel's), the file's known `M_d(q)`, `J2`
+/// (the ball and beam's), or a learned one; a choice only where there is
+/// more than one.
 fn inertia_ui(ui: &mut Ui, plant: &UnderPlant, inertia: &mut InertiaDesign) {
-    match (plant, inertia) {
-        (UnderPlant::InertiaWheel(_), InertiaDesign::Constant { a1, a2, a3 }) => {
-            ui.label("M_d = [[a1, a2], [a2, a3]] (constant, J2 = 0)").on_hover_text(
-                "The desired inertia: the closed loop moves as if its mass matrix were M_d. Needs a1 > 0, a1·a3 > a2² (positive definite) and a1 + a2 < 0 (else no V_d has a minimum upright)",
-            );
-            ui.horizontal(|ui| {
-                number_ui(ui, "a1", a1, 0.01, "M_d[1,1]: must be > 0");
-                number_ui(ui, "a2", a2, 0.01, "M_d[1,2]: a1 + a2 < 0");
-                number_ui(ui, "a3", a3, 0.01, "M_d[2,2]: a1·a3 > a2²");
-            });
-        }
-        (UnderPlant::File { plant: file }, inertia) if file.baseline().is_some() => {
-            let known = matches!(inertia, InertiaDesign::FileBaseline);
-            if ui
-                .radio(known, "the file's M_d, J2")
-                .on_hover_text(
-                    "The known solution the plant file gives ([baseline]): its M_d(q) and J2(q, p); the network learns V_d from the potential PDE. The file's V_d is the baseline",
-                )
-                .clicked()
-                && !known
-            {
-                *inertia = InertiaDesign::FileBaseline;
-            }
-            if ui
-                .radio(!known, "learned M_d, J2")
-                .on_hover_text(
-                    "M_d = L L^T + εI and J2 learned too, from both PDEs, starting from the file's M_d at q* with M_d11(q*) held there (the scale matching leaves free); the file's known solution stays the baseline. Slower: for the ball and beam an iteration takes ~70 ms natively and it passed the check after 240 of them (about 17 s natively, minutes in the browser), then settles about twice as slowly as the file's design",
-                )
-                .clicked()
-                && known
-            {
-                if let Some(learned) = InertiaDesign::learned_for(plant) {
-                    *inertia = learned;
+    let file = plant.file_plant();
+    let constant = file.design_inertia().map(|m_d| InertiaDesign::Constant {
+        a1: m_d[(0, 0)],
+        a2: m_d[(0, 1)],
+        a3: m_d[(1, 1)],
+    });
+    let learned = InertiaDesign::learned_for(plant);
+    let start = if file.baseline().is_some() {
+        "the file's M_d at q*"
+    } else {
+        "the linearised start M_d0"
+    };
+    let learned_hover = format!(
+        "M_d = L L^T + εI and J2 learned too, from both PDEs, starting from {start} with M_d11(q*) held there (the scale matching leaves free). Slower: for the ball and beam an iteration takes ~70 ms natively and it passed the check after 240 of them (about 17 s natively, minutes in the browser)"
+    );
+    let choices: Vec<(bool, &str, String, InertiaDesign)> = [
+        constant.map(|c| {
+            (
+                matches!(inertia, InertiaDesign::Constant { .. }),
+                "constant M_d",
+                "A constant M_d with J2 = 0 (the file's [design]): the kinetic PDE holds identically and the network learns V_d from the potential PDE".to_owned(),
+                c,
+            )
+        }),
+        file.baseline().map(|_| {
+            (
+                matches!(inertia, InertiaDesign::FileBaseline),
+                "the file's M_d, J2",
+                "The known solution the plant file gives ([baseline]): its M_d(q) and J2(q, p); the network learns V_d from the potential PDE. The file's V_d is the baseline".to_owned(),
+                InertiaDesign::FileBaseline,
+            )
+        }),
+        learned.map(|l| {
+            (
+                matches!(inertia, InertiaDesign::Learned { .. }),
+                "learned M_d, J2",
+                learned_hover,
+                l,
+            )
+        }),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    if choices.len() > 1 {
+        ui.horizontal_wrapped(|ui| {
+            for (selected, label, hover, choice) in choices {
+                if ui.radio(selected, label).on_hover_text(hover).clicked() && !selected {
+                    *inertia = choice;
                 }
             }
-        }
-        _ => {}
+        });
+    }
+    if let InertiaDesign::Constant { a1, a2, a3 } = inertia {
+        ui.label("M_d = [[a1, a2], [a2, a3]] (constant, J2 = 0)").on_hover_text(
+            "The desired inertia: the closed loop moves as if its mass matrix were M_d. Needs a1 > 0, a1·a3 > a2² (positive definite) and G_perp M_d M^-1 Hess V G_perp^T > 0 at q* (else no V_d has a minimum there; for the wheel: a1 + a2 < 0)",
+        );
+        ui.horizontal(|ui| {
+            number_ui(ui, "a1", a1, 0.01, "M_d[1,1]: must be > 0");
+            number_ui(ui, "a2", a2, 0.01, "M_d[1,2]: for the wheel a1 + a2 < 0");
+            number_ui(ui, "a3", a3, 0.01, "M_d[2,2]: a1·a3 > a2²");
+        });
     }
 }
 
@@ -240,43 +276,29 @@ fn plant_ui(ui: &mut Ui, under: &mut UnderExplorer) {
     ui.label(RichText::new("Physical parameters").strong())
         .on_hover_text("The plant itself; a change retrains from the seed");
     let mut plant = under.draft_plant.clone();
-    ui.horizontal_wrapped(|ui| match &mut plant {
-        UnderPlant::InertiaWheel(w) => {
-            number_ui(
-                ui,
-                "I1",
-                &mut w.i1,
-                0.005,
-                "Pendulum inertia about the pivot, kg·m²",
-            );
-            number_ui(ui, "I2", &mut w.i2, 0.005, "Wheel inertia, kg·m²");
-            number_ui(ui, "m3", &mut w.m3, 0.05, "Gravity torque scale m g l, N·m");
-        }
-        UnderPlant::File { plant: file } => {
-            // The plant's own parameters first, then the known solution's
-            // gains (parameters no formula of the plant names).
-            let (own, gains): (Vec<_>, Vec<_>) = file
-                .parameters()
-                .iter()
-                .map(|(name, value)| (name.clone(), *value, file.enters_plant(name)))
-                .partition(|(_, _, enters)| *enters);
-            for (name, value, enters) in own.into_iter().chain(gains) {
-                let mut edited = value;
-                let (label, hover) = if enters {
-                    (name.clone(), "A parameter of the plant file")
-                } else {
-                    (
-                        format!("{name} (known solution)"),
-                        "A gain of the file's known solution ([baseline]): it changes the baseline's V_d, not the plant",
-                    )
-                };
-                number_ui(ui, &label, &mut edited, 0.01, hover);
-                if edited != value {
-                    // A value the file refuses is not taken.
-                    if let Ok(changed) = file.with_parameter(&name, edited) {
-                        **file = changed;
-                    }
-                }
+    // The plant's own parameters first, then the known solution's gains
+    // (parameters no formula of the plant names).
+    let (own, gains): (Vec<_>, Vec<_>) = plant
+        .file_plant()
+        .parameters()
+        .iter()
+        .map(|(name, value)| (name.clone(), *value, plant.file_plant().enters_plant(name)))
+        .partition(|(_, _, enters)| *enters);
+    ui.horizontal_wrapped(|ui| {
+        for (name, value, enters) in own.into_iter().chain(gains) {
+            let mut edited = value;
+            let (label, hover) = if enters {
+                (name.clone(), "A parameter of the plant file")
+            } else {
+                (
+                    format!("{name} (known solution)"),
+                    "A gain of the file's known solution ([baseline]): it changes the baseline's V_d, not the plant",
+                )
+            };
+            number_ui(ui, &label, &mut edited, 0.01, hover);
+            // A value the file refuses is not taken.
+            if edited != value {
+                plant.set_param(&name, edited);
             }
         }
     });

@@ -88,19 +88,16 @@ pub fn display_text(text: &str) -> String {
         .replace('⊥', "_perp")
 }
 
-/// The animation's start for each plant: a wide swing of the pendulum; a
-/// plant file's first check state (the ball and beam's: the ball well off
-/// centre).
+/// The animation's start: the plant file's first check state (the
+/// wheel's a wide swing of the pendulum, the ball and beam's the ball well
+/// off centre).
 pub fn default_start(plant: &UnderPlant) -> Vec<f64> {
-    match plant {
-        UnderPlant::InertiaWheel(_) => vec![1.5, 0.0, 0.0, 0.0],
-        // A plant file: its check's first initial state.
-        UnderPlant::File { plant } => plant
-            .check_states()
-            .into_iter()
-            .next()
-            .unwrap_or_else(|| vec![0.0; 4]),
-    }
+    plant
+        .file_plant()
+        .check_states()
+        .into_iter()
+        .next()
+        .unwrap_or_else(|| vec![0.0; 4])
 }
 
 impl UnderExplorer {
@@ -335,7 +332,7 @@ impl UnderExplorer {
     /// The mode's part of the status JSON.
     pub fn status(&self) -> serde_json::Value {
         serde_json::json!({
-            "plant": self.plant.name(),
+            "plant": self.plant.title(),
             "iterations": self.iterations(),
             "loss": self.loss(),
             "first_loss": self.first_loss(),
@@ -387,7 +384,7 @@ mod tests {
         assert!(missing.is_empty(), "no glyph for {missing:?}");
         let errors = [
             UnderDesignError::NotPositiveDefinite { a1: 1.0, det: -1.0 },
-            UnderDesignError::NoMinimum { sum: 0.5 },
+            UnderDesignError::NoLinearisedMinimum { margin: -0.5 },
             UnderDesignError::NotFinite,
             UnderDesignError::Positive {
                 name: "K_v",

@@ -482,7 +482,7 @@ try {
   check(
     'the inertia-wheel preset trains in its worker to a passed check',
     wheel.under !== null &&
-      wheel.under.plant === 'inertia_wheel' &&
+      wheel.under.plant === 'Inertia-wheel pendulum' &&
       wheel.under.training_on === 'worker' &&
       wheel.under.check_passed === true,
     `${wheelS.toFixed(1)} s from the link: ${JSON.stringify(wheel.under)}`,

@@ -151,22 +151,27 @@ pub struct TrainArgs {
     /// --system.
     #[arg(long, value_name = "FILE")]
     pub plant: Option<PathBuf>,
-    /// M_d of the inertia-wheel pendulum, a1,a2,a3 for [[a1, a2], [a2, a3]]
-    /// (default: the paper's 1,-1.5,6; needs a1 > 0, a1·a3 > a2², a1 + a2 < 0).
+    /// A constant M_d of an underactuated plant with constant M(q), a1,a2,a3
+    /// for [[a1, a2], [a2, a3]] (the inertia-wheel pendulum's default is the
+    /// paper's 1,-1.5,6, its file's `[design]`; needs a1 > 0, a1·a3 > a2² and,
+    /// for the wheel, a1 + a2 < 0).
     #[arg(long, allow_hyphen_values = true, value_delimiter = ',')]
     pub m_d: Option<Vec<f64>>,
-    /// The analytic baseline's gain of an underactuated plant: k of (k/2)z²
-    /// (wheel, default 0.1) or k_p (ball and beam, default 5).
+    /// The closed-form baseline's gain of a constant M_d: k of (k/2)z²
+    /// (the wheel's default 0.1; the ball and beam's k_p is its file's
+    /// parameter kp, --param kp=5).
     #[arg(long, allow_negative_numbers = true)]
     pub baseline_gain: Option<f64>,
-    /// Ball and beam: learn M_d(q) = L Lᵀ + εI and J2 too (experimental;
-    /// default: Ortega et al.'s analytic M_d, J2).
+    /// Learn M_d(q) = L Lᵀ + εI and J2 too (the default of a plant file
+    /// without a known solution or a `[design]`; for the ball and beam
+    /// instead of Ortega et al.'s M_d, J2, for the wheel instead of its
+    /// constant M_d).
     #[arg(long)]
     pub learn_inertia: bool,
     /// A physical parameter, name=value, repeatable: of a plant file (any
     /// name in its `[parameters]` table, e.g. k=3 for plants/torsion_pendulum.toml)
     /// or of an underactuated plant: i1, i2, m3 (wheel; default 0.1, 0.2,
-    /// 10) or l, g (ball and beam; 5, 9.81).
+    /// 10) or l, g, kp (ball and beam; 5, 9.81, 5).
     #[arg(long = "param", value_name = "NAME=VALUE")]
     pub params: Vec<String>,
     /// With --learn-inertia: M_d11(q*), which fixes the scale (default √(2L²)).

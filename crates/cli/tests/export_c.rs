@@ -73,10 +73,6 @@ fn models() -> Vec<(&'static str, AnyModel)> {
             "ball_beam_learned",
             under_model(UnderPlant::ball_beam(), true),
         ),
-        (
-            "inertia_wheel_file",
-            under_model(file_under("inertia_wheel"), false),
-        ),
         ("cart_pole_file", under_model(file_under("cart_pole"), true)),
     ]
 }

@@ -43,7 +43,7 @@ fn the_wheel_trains_until_solved_and_check_figures_read_the_file() {
         text(&checked.stderr)
     );
     assert!(
-        stdout.contains("inertia-wheel pendulum") && stdout.contains("PASS overall"),
+        stdout.contains("Inertia-wheel pendulum") && stdout.contains("PASS overall"),
         "{stdout}"
     );
     assert!(
@@ -180,7 +180,7 @@ fn flags_that_do_not_apply_and_infeasible_designs_are_refused() {
         ),
         (
             vec!["--system", "inertia-wheel", "--m-d", "1,1,6"],
-            "a1 + a2",
+            "no V_d has a minimum",
         ),
         (
             vec!["--system", "inertia-wheel", "--m-d", "1,2"],
@@ -192,8 +192,8 @@ fn flags_that_do_not_apply_and_infeasible_designs_are_refused() {
             "underactuated",
         ),
         (
-            vec!["--system", "inertia-wheel", "--learn-inertia"],
-            "ball and beam",
+            vec!["--system", "inertia-wheel", "--m-d11", "2"],
+            "needs --learn-inertia",
         ),
     ] {
         let mut all = vec!["train"];

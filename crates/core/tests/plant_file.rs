@@ -7,7 +7,6 @@ use nidapbc_core::expr::{Binding, Formula};
 use nidapbc_core::nn::rng::{seeded_rng, uniform01};
 use nidapbc_core::plant::MechanicalSystem;
 use nidapbc_core::plant_file::{shipped, FilePlant, PlantFileError, SHIPPED};
-use nidapbc_core::under::plant::InertiaWheel;
 
 /// The simple pendulum written out by hand (the reference for
 /// `plants/pendulum.toml`): `M = m l²`, `U = m g₀ l (1 - cos q)`.
@@ -57,6 +56,67 @@ impl MechanicalSystem for Pendulum {
     }
     fn damping(&self) -> &DMatrix<f64> {
         &self.damping
+    }
+}
+
+/// The inertia-wheel pendulum written out by hand (SPEC §9; the reference
+/// for `plants/inertia_wheel.toml`): `q1` the pendulum from upright, `q2`
+/// the wheel, `M = diag(I1, I2)`, `V = m3 (cos q1 − 1)`.
+struct InertiaWheel {
+    i1: f64,
+    i2: f64,
+    m3: f64,
+    damping: DMatrix<f64>,
+}
+
+impl Default for InertiaWheel {
+    fn default() -> Self {
+        Self {
+            i1: 0.1,
+            i2: 0.2,
+            m3: 10.0,
+            damping: DMatrix::zeros(2, 2),
+        }
+    }
+}
+
+impl MechanicalSystem for InertiaWheel {
+    fn dof(&self) -> usize {
+        2
+    }
+    fn mass_matrix(&self, _q: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_row_slice(2, 2, &[self.i1, 0.0, 0.0, self.i2])
+    }
+    fn mass_matrix_grad(&self, _q: &[f64]) -> Vec<DMatrix<f64>> {
+        vec![DMatrix::zeros(2, 2); 2]
+    }
+    fn mass_matrix_hess(&self, _q: &[f64]) -> Vec<DMatrix<f64>> {
+        vec![DMatrix::zeros(2, 2); 4]
+    }
+    fn potential(&self, q: &[f64]) -> f64 {
+        self.m3 * (q[0].cos() - 1.0)
+    }
+    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
+        DVector::from_column_slice(&[-self.m3 * q[0].sin(), 0.0])
+    }
+    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_row_slice(2, 2, &[-self.m3 * q[0].cos(), 0.0, 0.0, 0.0])
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        &self.damping
+    }
+    fn input_count(&self) -> usize {
+        1
+    }
+    fn input_matrix(&self) -> DMatrix<f64> {
+        DMatrix::from_column_slice(2, 1, &[-1.0, 1.0])
+    }
+    fn input_force(&self, u: &[f64], i: usize) -> f64 {
+        if i == 0 {
+            -u[0]
+        } else {
+            u[0]
+        }
     }
 }
 

@@ -339,7 +339,7 @@ fn infeasible_designs_are_refused_with_the_reason() {
     let plant = UnderPlant::inertia_wheel();
     let mut design = UnderDesign::default_for(&plant);
     for ((a1, a2, a3), phrase) in [
-        ((1.0, 1.0, 6.0), "a1 + a2"),
+        ((1.0, 1.0, 6.0), "no V_d has a minimum"),
         ((1.0, -1.5, 2.0), "positive definite"),
         ((-1.0, -1.5, 6.0), "positive definite"),
         ((f64::NAN, -1.5, 6.0), "non-finite"),
@@ -458,4 +458,47 @@ fn the_fully_learned_ball_and_beam_matches_and_passes() {
         (at_2[1][1] - at_0[1][1]).abs() > 0.05 * at_0[1][1],
         "{at_0:?} {at_2:?}"
     );
+}
+
+/// A weights file of the wheel from before it was a plant file (`system`
+/// named `inertia_wheel` with `i1`, `i2`, `m3`, no `plant`) loads as the
+/// shipped file with those numbers: the same plant, design and controller.
+#[test]
+fn a_wheel_weights_file_from_before_its_plant_file_loads_to_the_same_controller() {
+    let mut wheel = UnderPlant::inertia_wheel();
+    assert!(wheel.set_param("m3", 8.0) && wheel.set_param("i1", 0.12));
+    let design = UnderDesign::default_for(&wheel);
+    let model = untrained(wheel, design);
+    let mut old: serde_json::Value = serde_json::from_str(&file::to_json(&model)).expect("JSON");
+    let system = old["system"].as_object_mut().expect("a system");
+    assert_eq!(system["name"], "file");
+    system.insert("name".into(), "inertia_wheel".into());
+    system
+        .remove("plant")
+        .expect("the new file embeds its plant");
+    let back = match weights::from_json_any(&old.to_string()).expect("reads") {
+        AnyModel::Under(back) => *back,
+        AnyModel::Full(_) => panic!("read as a fully actuated model"),
+    };
+    assert_eq!(back.plant, model.plant);
+    assert_eq!(back.design, model.design);
+    let states: Vec<f64> = [[0.3, -1.0, 0.2, 0.1], [-2.0, 0.5, -0.4, 0.0]].concat();
+    for controller in [Controller::Neural, Controller::Baseline] {
+        let (mut ev, mut ev_back) = (model.evaluator(), back.evaluator());
+        let ours = model.controls(&mut ev, controller, &states);
+        let theirs = back.controls(&mut ev_back, controller, &states);
+        for (a, b) in ours.iter().zip(&theirs) {
+            // The networks' weights go through JSON text (as in
+            // weights_files_round_trip_and_old_files_still_load).
+            assert!(
+                (a.0 - b.0).abs() <= 1e-12 * (1.0 + a.0.abs())
+                    && (a.1 - b.1).abs() <= 1e-12 * (1.0 + a.1.abs()),
+                "{controller:?}: {a:?} against {b:?}"
+            );
+        }
+    }
+    // A parameter the wheel's file refuses is named.
+    old["system"]["params"]["i2"] = serde_json::json!(-1.0);
+    let error = weights::from_json_any(&old.to_string()).expect_err("I2 < 0");
+    assert!(error.to_string().contains("i2"), "{error}");
 }

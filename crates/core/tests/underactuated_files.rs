@@ -68,7 +68,7 @@ fn dynamics(plant: &dyn MechanicalSystem, x: &[f64], u: &[f64]) -> DVector<f64> 
 #[test]
 fn the_lqr_is_the_exact_linearisation_s_riccati_solution_and_stabilises_the_real_plant() {
     let plant = cart_pole();
-    let file = plant.file_plant().expect("a file").clone();
+    let file = plant.file_plant().clone();
     let (q_weight, r_weight) = lqr::default_weights(4, 1);
     let design = lqr::Lqr::design(&file, &[0.0, 0.0], q_weight.clone(), r_weight.clone())
         .expect("the cart-pole is stabilisable");
@@ -214,23 +214,40 @@ fn files_the_method_cannot_take_are_refused_with_the_reason() {
     assert!(error.contains("drawing.links"), "{error}");
 }
 
-/// The general path reproduces a known result: the inertia wheel from its
-/// plant file, with the paper's constant `M_d` (SPEC §9), trains to a pass
-/// of the solved check against the LQR, as the hand-written wheel does.
+/// A user's wheel: the shipped file without its `[design]` (nothing in it
+/// names the wheel's solution), given the paper's constant `M_d` (SPEC §9),
+/// finds the closed-form `V_d` from its formulas (constant `M`, `V` of `q1`
+/// alone) as its baseline and trains through the general method to a pass
+/// of the solved check, as the shipped wheel does with its `[design]`.
 #[test]
-fn the_wheel_from_its_file_trains_to_a_pass_through_the_general_method() {
+fn a_wheel_file_without_its_design_finds_the_closed_form_baseline_and_passes() {
     use nidapbc_core::check::under::check;
-    use nidapbc_core::under::design::InertiaDesign;
+    use nidapbc_core::under::design::{InertiaDesign, UnderWeights};
 
-    let plant =
-        UnderPlant::from_file(shipped("inertia_wheel").expect("shipped")).expect("the method");
+    let mut text = shipped("inertia_wheel").expect("shipped").file().clone();
+    text.design = None;
+    text.name = "My wheel".into();
+    let plant = UnderPlant::from_file(FilePlant::new(text).expect("valid")).expect("the method");
     let mut design = UnderDesign::default_for(&plant);
+    assert!(design.learns_inertia(), "without [design] M_d is learned");
+    assert!(
+        design.baseline_is_lqr(&plant),
+        "and the baseline is the LQR"
+    );
     design.inertia = InertiaDesign::Constant {
         a1: 1.0,
         a2: -1.5,
         a3: 6.0,
     };
     design.k_v = 10.0;
+    design.baseline_gain = 0.1;
+    design.weights = UnderWeights::default();
+    assert_eq!(
+        design,
+        UnderDesign::default_for(&UnderPlant::inertia_wheel()),
+        "the shipped file's [design] is this design"
+    );
+    assert!(!design.baseline_is_lqr(&plant), "a closed form exists");
     design.validate(&plant).expect("the paper's M_d is valid");
     let mut config = UnderTrainConfig::default_for(&design);
     config.max_iterations = 80;
@@ -238,7 +255,7 @@ fn the_wheel_from_its_file_trains_to_a_pass_through_the_general_method() {
     trainer.run();
     let report = check(&trainer.model(), &UnderCheckConfig::default_for(&plant));
     assert!(report.passed, "{}", report.lines().join("\n"));
-    assert_eq!(report.baseline, "LQR (Q = I, R = 1)");
+    assert_eq!(report.baseline, "analytic");
     assert_eq!(report.cases.len(), 9, "the file's [check] states");
 
     // A constant M_d cannot match the cart-pole's kinetic equation.
@@ -262,6 +279,123 @@ fn the_wheel_from_its_file_trains_to_a_pass_through_the_general_method() {
         error.to_string().contains("no V_d has a minimum"),
         "{error}"
     );
+}
+
+/// The wheel's analytic solution as it was written out by hand (SPEC §9):
+/// `V_d = I1 m3 / (a1 + a2) (cos q1 − 1) + (k/2) z²`, `z = q2 + γ2 q1`,
+/// `γ2 = −I1 (a2 + a3) / (I2 (a1 + a2))`, with its gradient and Hessian.
+fn wheel_v_d_by_hand(
+    [i1, i2, m3]: [f64; 3],
+    [a1, a2, a3]: [f64; 3],
+    k: f64,
+    q: [f64; 2],
+) -> (f64, [f64; 2], [[f64; 2]; 2], f64) {
+    let gamma2 = -i1 * (a2 + a3) / (i2 * (a1 + a2));
+    let amp = i1 * m3 / (a1 + a2);
+    let z = q[1] + gamma2 * q[0];
+    let (s, c) = q[0].sin_cos();
+    (
+        amp * (c - 1.0) + 0.5 * k * z * z,
+        [-amp * s + k * z * gamma2, k * z],
+        [
+            [-amp * c + k * gamma2 * gamma2, k * gamma2],
+            [k * gamma2, k],
+        ],
+        gamma2,
+    )
+}
+
+/// The closed-form `V_d` found from a plant file's formulas is the wheel's
+/// analytic solution written out by hand, for the paper's and other `M_d`,
+/// parameters and gains, to 1e-12 at 1,000 points of Ω; its equilibria are
+/// the wheel's family `(2πj, −2πjγ2)`. A potential of `q1` that is not
+/// periodic (a torsion spring added) keeps the closed form, which still
+/// solves the potential PDE, with `q*` its one equilibrium; a potential of
+/// both coordinates has none (the LQR is then the baseline).
+#[test]
+fn the_closed_form_v_d_of_a_plant_file_is_the_wheel_s_analytic_solution() {
+    use nidapbc_core::under::design::InertiaDesign;
+    use nidapbc_core::under::shaping::{analytic_v_d, fixed_shaping, potential_residual, PlantAt};
+
+    let mut rng = nidapbc_core::nn::rng::seeded_rng(11);
+    let mut uniform =
+        |lo: f64, hi: f64| lo + (hi - lo) * nidapbc_core::nn::rng::uniform01(&mut rng);
+    for (params, m_d, k) in [
+        ([0.1, 0.2, 10.0], [1.0, -1.5, 6.0], 0.1),
+        ([0.1, 0.2, 10.0], [2.0, -3.0, 6.0], 0.5),
+        ([0.3, 0.05, 4.0], [1.0, -2.0, 8.0], 2.0),
+    ] {
+        let mut plant = UnderPlant::inertia_wheel();
+        for (name, value) in ["i1", "i2", "m3"].iter().zip(params) {
+            assert!(plant.set_param(name, value), "{name}");
+        }
+        let mut design = UnderDesign::default_for(&plant);
+        design.inertia = InertiaDesign::Constant {
+            a1: m_d[0],
+            a2: m_d[1],
+            a3: m_d[2],
+        };
+        design.baseline_gain = k;
+        design.validate(&plant).expect("valid");
+        let closed_form = design.closed_form(&plant).expect("a closed form");
+        let mut worst: f64 = 0.0;
+        let mut gamma2 = f64::NAN;
+        for _ in 0..1000 {
+            let q = [uniform(-3.1, 3.1), uniform(-12.0, 12.0)];
+            let (v, grad, hess) = analytic_v_d(&plant, &design, &q).expect("V_d");
+            let (v_ref, grad_ref, hess_ref, g2) = wheel_v_d_by_hand(params, m_d, k, q);
+            gamma2 = g2;
+            let scale = 1.0 + v_ref.abs();
+            worst = worst.max((v - v_ref).abs() / scale);
+            for i in 0..2 {
+                worst = worst.max((grad[i] - grad_ref[i]).abs() / scale);
+                for j in 0..2 {
+                    worst = worst.max((hess[(i, j)] - hess_ref[i][j]).abs() / scale);
+                }
+            }
+        }
+        assert!(worst < 1e-12, "{params:?} {m_d:?}: {worst:e}");
+        assert!((closed_form.z_grad[0] - gamma2).abs() < 1e-12 * gamma2.abs());
+        for turns in [-2.0, -1.0, 0.0, 1.0, 3.0] {
+            let q1 = turns * std::f64::consts::TAU;
+            let [e1, e2] = closed_form.nearest_equilibrium(&plant, &[q1 + 0.4, 5.0]);
+            assert!(
+                (e1 - q1).abs() < 1e-12 && (e2 + gamma2 * q1).abs() < 1e-9,
+                "{turns}"
+            );
+        }
+    }
+
+    // The wheel on a torsion spring: V of q1 alone, not periodic.
+    let with_potential = |potential: &str| {
+        let mut text = shipped("inertia_wheel").expect("shipped").file().clone();
+        text.parameters.0.push(("ks".into(), 2.0));
+        text.energy.potential = potential.into();
+        UnderPlant::from_file(FilePlant::new(text).expect("valid")).expect("the method")
+    };
+    let spring = with_potential("m3*(cos(q1) - 1) + ks*q1^2/2");
+    let design = UnderDesign::default_for(&spring);
+    let closed_form = design.closed_form(&spring).expect("V is of q1 alone");
+    assert_eq!(
+        closed_form.nearest_equilibrium(&spring, &[6.5, 1.0]),
+        [0.0, 0.0]
+    );
+    let mut worst: f64 = 0.0;
+    for _ in 0..200 {
+        let q = [uniform(-3.1, 3.1), uniform(-12.0, 12.0)];
+        let at = PlantAt::new(&spring, &q);
+        let shaping = fixed_shaping(&spring, &design, &q).expect("constant M_d");
+        let (_, grad, _) = analytic_v_d(&spring, &design, &q).expect("V_d");
+        worst = worst.max(
+            potential_residual(&at, &shaping, [grad[0], grad[1]]).abs() / (1.0 + at.v_grad.norm()),
+        );
+    }
+    assert!(worst < 1e-12, "the closed form solves the PDE: {worst:e}");
+    // V of both coordinates: no closed form, the LQR.
+    let coupled = with_potential("m3*(cos(q1) - 1) + ks*(q1 - q2)^2/2");
+    let design = UnderDesign::default_for(&coupled);
+    assert!(design.closed_form(&coupled).is_none());
+    assert!(design.baseline_is_lqr(&coupled));
 }
 
 /// The acrobot file (torque at the elbow): the method takes it, its

@@ -12,8 +12,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use nidapbc_core::closed_loop::Controller;
 use nidapbc_core::family::AnyModel;
 use nidapbc_core::plant_file::{DrawingKind, FilePlant};
-use nidapbc_core::under::model::controller_label;
-use nidapbc_core::under::plant::UnderPlant;
+use nidapbc_core::under::model::{controller_label, UnderModel};
 
 use super::plot::{draw_error, ensure_font, FigureError, FAMILY};
 
@@ -136,11 +135,8 @@ impl Scene {
                 model.system.title(),
             ),
             AnyModel::Under(model) => (
-                match &model.plant {
-                    UnderPlant::InertiaWheel(_) => Shape::Wheel,
-                    UnderPlant::File { plant } => Shape::of_file(plant),
-                },
-                under_baseline_title(&model.plant),
+                Shape::of_file(model.plant.file_plant()),
+                under_baseline_title(model),
                 model.plant.title(),
             ),
         };
@@ -153,9 +149,10 @@ impl Scene {
     }
 }
 
-/// An underactuated plant's baseline by name: a plant file's is its LQR.
-fn under_baseline_title(plant: &UnderPlant) -> String {
-    match controller_label(plant, Controller::Baseline) {
+/// An underactuated model's baseline by name: its analytic solution or
+/// its LQR.
+fn under_baseline_title(model: &UnderModel) -> String {
+    match controller_label(&model.plant, &model.design, Controller::Baseline) {
         "analytic" => "Analytic IDA-PBC".to_string(),
         label => label.to_string(),
     }

@@ -14,7 +14,6 @@ use crate::check::verdict::{
 };
 use crate::closed_loop::{self, settling_time, Controller};
 use crate::job::{run_to_end, Job};
-use crate::plant_file::FilePlant;
 use crate::sim::{distance, BatchSimulation, SimConfig, Trajectory};
 use crate::under::design::check_initial_states;
 use crate::under::model::{analytic_linearisation, nearest_equilibrium, UnderModel};
@@ -39,16 +38,13 @@ impl UnderCheckConfig {
     /// slow mode along `z`); for the ball and beam states along the beam
     /// and tilts, `T = 40 s` (docs/METHOD.md §9).
     pub fn default_for(plant: &UnderPlant) -> Self {
-        let t_end_s = match plant {
-            UnderPlant::InertiaWheel(_) => 60.0,
-            UnderPlant::File { plant } => plant.check_horizon_s().unwrap_or(40.0),
-        };
+        let t_end_s = plant.file_plant().check_horizon_s().unwrap_or(40.0);
         Self {
             grid_per_axis: 61,
             sim: SimConfig {
                 dt_s: 0.01,
                 t_end_s,
-                torque_limit: plant.file_plant().and_then(FilePlant::check_input_limit),
+                torque_limit: plant.file_plant().check_input_limit(),
                 record_every: 5,
             },
             initial_states: check_initial_states(plant),
@@ -398,9 +394,9 @@ impl Job for UnderCheckJob {
         let closed_loop_ok = !cases.is_empty() && cases.iter().all(|c| c.passed);
         UnderCheckReport {
             plant: model.plant.name().to_string(),
-            baseline: if model.plant.baseline_is_lqr() {
+            baseline: if model.design.baseline_is_lqr(&model.plant) {
                 "LQR (Q = I, R = 1)".into()
-            } else if model.plant.file_plant().is_some() {
+            } else if model.plant.file_plant().baseline().is_some() {
                 "known solution".into()
             } else {
                 analytic_label()

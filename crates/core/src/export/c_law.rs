@@ -11,15 +11,14 @@ use crate::export::options::{CExport, CExportOptions, ExportError, Precision};
 use crate::family::AnyModel;
 use crate::model::TrainedModel;
 use crate::nn::networks::R2_EPSILON;
-use crate::plant_file::{shipped, FilePlant};
+use crate::plant_file::FilePlant;
 use crate::under::design::{InertiaDesign, M_D_EPSILON};
 use crate::under::model::UnderModel;
-use crate::under::plant::UnderPlant;
 
 pub(crate) fn export(model: &AnyModel, options: &CExportOptions) -> Result<CExport, ExportError> {
     let (formulas, inputs) = match model {
         AnyModel::Full(m) => (m.system.file_plant().clone(), m.dof()),
-        AnyModel::Under(m) => (under_formulas(&m.plant)?, 1),
+        AnyModel::Under(m) => (m.plant.file_plant().clone(), 1),
     };
     let states = 2 * formulas.coordinates().len();
     let limit = options.input_limit.or(formulas.check_input_limit());
@@ -320,13 +319,16 @@ fn shaping_code(c: &mut CText, model: &UnderModel, duals: &mut Duals) -> Result<
 "
             ));
         }
-        (InertiaDesign::FileBaseline, UnderPlant::File { plant: file }, _) => {
-            let baseline = file.baseline().ok_or_else(|| ExportError::Formulas {
+        (InertiaDesign::FileBaseline, plant, _) => {
+            let baseline =
+                plant.file_plant().baseline().ok_or_else(|| {
+                    ExportError::Formulas {
                 plant: model.plant.title(),
                 why:
                     "its design keeps the plant file's known solution, which the file does not give"
                         .into(),
-            })?;
+            }
+                })?;
             baseline_shaping(c, duals, baseline, signature);
         }
         (InertiaDesign::Constant { a1, a2, a3 }, _, _) => {
@@ -424,36 +426,6 @@ double nidapbc_desired_energy(const double *x)
 "
     ));
     Ok(())
-}
-
-fn under_formulas(plant: &UnderPlant) -> Result<FilePlant, ExportError> {
-    if let Some(file) = plant.file_plant() {
-        return Ok(file.clone());
-    }
-    // The wheel (the one plant still written out) through its shipped file.
-    with_values(
-        "inertia_wheel",
-        &plant.title(),
-        &plant.params(),
-        plant.plant().damping(),
-    )
-}
-
-fn with_values(
-    short: &str,
-    title: &str,
-    params: &[(String, f64)],
-    damping: &DMatrix<f64>,
-) -> Result<FilePlant, ExportError> {
-    let fail = |why: String| ExportError::Formulas {
-        plant: title.to_owned(),
-        why: format!("its shipped plant file would not take the parameters: {why}"),
-    };
-    let plant = shipped(short).ok_or_else(|| fail(format!("no shipped file {short}")))?;
-    plant
-        .with_parameters(params)
-        .and_then(|plant| plant.with_damping(damping))
-        .map_err(|e| fail(e.to_string()))
 }
 
 /// SHA-256 of `bytes`, lower-case hex.

@@ -133,6 +133,30 @@ pub struct BaselineSection {
     pub k_v: Option<Vec<Vec<Entry>>>,
 }
 
+/// `[design]` of an underactuated plant: optional; the design the tool
+/// starts from when the file is opened (each key left out: the method's
+/// default). A constant `inertia` asks for the design of a constant `M_d`
+/// with `J2 = 0` (the inertia-wheel pendulum's, SPEC §9), where the network
+/// learns `V_d` alone and, for a plant with constant `M` whose `V` is of one
+/// coordinate, the closed-form `V_d` is the baseline (docs/METHOD.md §9).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DesignSection {
+    /// A constant `M_d`, n × n formulas of the parameters, symmetric
+    /// positive definite.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inertia: Option<Vec<Vec<Entry>>>,
+    /// Damping injection gain `K_v`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_v: Option<f64>,
+    /// The required `λ_min(∇²V_d(q*))`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub c: Option<f64>,
+    /// The closed-form `V_d`'s free gain `k` of `(k/2) z²`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gain: Option<f64>,
+}
+
 /// How the explorer draws the plant.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -202,6 +226,8 @@ pub struct PlantFile {
     pub domain: DomainSection,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub baseline: Option<BaselineSection>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub design: Option<DesignSection>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drawing: Option<DrawingSection>,
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -16,8 +16,8 @@ mod scope;
 
 pub use baseline::{BaselineAt, BaselineLawAt, FileBaseline};
 pub use description::{
-    BaselineSection, CheckSection, DomainSection, DrawingKind, DrawingSection, EnergySection,
-    Entry, Parameters, PlantFile,
+    BaselineSection, CheckSection, DesignSection, DomainSection, DrawingKind, DrawingSection,
+    EnergySection, Entry, Parameters, PlantFile,
 };
 pub use scope::PlantFileError;
 
@@ -48,6 +48,8 @@ pub struct FilePlant {
     links: Vec<f64>,
     /// `[baseline]`, compiled and validated.
     baseline: Option<FileBaseline>,
+    /// `[design]`'s constant `M_d`, evaluated and validated.
+    design_inertia: Option<DMatrix<f64>>,
 }
 
 impl PartialEq for FilePlant {
@@ -186,6 +188,7 @@ impl FilePlant {
             )?),
             None => None,
         };
+        let design_inertia = design_inertia_of(&scope, &file, n, m)?;
 
         let plant = Self {
             n,
@@ -200,6 +203,7 @@ impl FilePlant {
             p_max,
             links,
             baseline,
+            design_inertia,
             file,
         };
         plant.validate_over_domain(&mass_lower)?;
@@ -476,6 +480,30 @@ impl FilePlant {
                 .any(&names)
     }
 
+    /// The design the file suggests (`[design]`), if it gives one.
+    pub fn suggested_design(&self) -> Option<&DesignSection> {
+        self.file.design.as_ref()
+    }
+
+    /// `[design]`'s constant `M_d`, if the file gives one.
+    pub fn design_inertia(&self) -> Option<&DMatrix<f64>> {
+        self.design_inertia.as_ref()
+    }
+
+    /// Whether `M(q)` is constant (no formula of it reads a coordinate).
+    pub fn has_constant_mass(&self) -> bool {
+        self.mass.iter().all(|entry| !entry.reads_any())
+    }
+
+    /// The one coordinate `V(q)` depends on, if it reads exactly one.
+    pub fn potential_coordinate(&self) -> Option<usize> {
+        let mut read = (0..self.n).filter(|i| self.potential.reads(*i));
+        match (read.next(), read.next()) {
+            (Some(i), None) => Some(i),
+            _ => None,
+        }
+    }
+
     /// The file's known solution (`[baseline]`), if it gives one.
     pub fn baseline(&self) -> Option<&FileBaseline> {
         self.baseline.as_ref()
@@ -683,6 +711,53 @@ fn damping_of(
     }
 
     Ok(damping)
+}
+
+/// `[design]`: for an underactuated plant only; `K_v`, `c` and the gain
+/// positive, the constant `M_d` (if given) symmetric positive definite.
+fn design_inertia_of(
+    scope: &Scope<'_>,
+    file: &PlantFile,
+    n: usize,
+    m: usize,
+) -> Result<Option<DMatrix<f64>>, PlantFileError> {
+    let Some(design) = &file.design else {
+        return Ok(None);
+    };
+    if m == n {
+        return Err(PlantFileError::new(
+            "design",
+            "a suggested design is for underactuated plants; a fully actuated plant's design is set in the tool",
+        ));
+    }
+    for (key, value) in [("k_v", design.k_v), ("c", design.c), ("gain", design.gain)] {
+        if let Some(value) = value {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(PlantFileError::new(
+                    format!("design.{key}"),
+                    format!("must be a positive number, got {value}"),
+                ));
+            }
+        }
+    }
+    let Some(rows) = &design.inertia else {
+        return Ok(None);
+    };
+    let m_d = scope.constant_matrix("design.inertia", rows, (n, Some(n)), "a constant M_d")?;
+    if (&m_d - m_d.transpose()).amax() > 1e-12 * m_d.amax().max(1.0) {
+        return Err(PlantFileError::new(
+            "design.inertia",
+            "M_d must be symmetric",
+        ));
+    }
+    let min_eig = m_d.clone().symmetric_eigenvalues().min();
+    if min_eig <= 0.0 {
+        return Err(PlantFileError::new(
+            "design.inertia",
+            format!("M_d must be positive definite (smallest eigenvalue {min_eig:.3e})"),
+        ));
+    }
+    Ok(Some(m_d))
 }
 
 /// `G`: constant, full column rank; the identity when fully actuated.

@@ -64,15 +64,13 @@ impl NominalPlant<'_> {
         let n = self.plant().dof();
         let mut kinds = vec![CoordinateKind::Angle; n];
         let file = match self {
-            NominalPlant::Full(system) => Some(system.file_plant()),
+            NominalPlant::Full(system) => system.file_plant(),
             NominalPlant::Under(plant) => plant.file_plant(),
         };
-        if file.is_some_and(|file| {
-            matches!(
-                file.drawing().0,
-                DrawingKind::CartPole | DrawingKind::BallBeam
-            )
-        }) {
+        if matches!(
+            file.drawing().0,
+            DrawingKind::CartPole | DrawingKind::BallBeam
+        ) {
             kinds[0] = CoordinateKind::Linear;
         }
         kinds
@@ -149,21 +147,8 @@ impl NominalPlant<'_> {
                 Ok(RealPlant::Full(real))
             }
             NominalPlant::Under(under) => {
-                let mut real = match under {
-                    UnderPlant::File { plant: file } => {
-                        UnderPlant::from_file(file_with(file, &scaled)?)
-                            .map_err(|e| plant(e.to_string()))?
-                    }
-                    other => {
-                        let mut real = (*other).clone();
-                        for (name, value) in &scaled {
-                            if !real.set_param(name, *value) {
-                                return Err(plant(format!("cannot set {name} = {value}")));
-                            }
-                        }
-                        real
-                    }
-                };
+                let mut real = UnderPlant::from_file(file_with(under.file_plant(), &scaled)?)
+                    .map_err(|e| plant(e.to_string()))?;
                 if let Some(extra) = damping {
                     let total = real.plant().damping() + extra;
                     real.set_damping(total).map_err(|e| plant(e.to_string()))?;

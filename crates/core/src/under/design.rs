@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::plant::{MechanicalSystem, SystemError};
+use crate::under::closed_form::ClosedFormVd;
 use crate::under::plant::UnderPlant;
 
 /// How `M_d` (and `J2`) are obtained.
@@ -38,8 +39,7 @@ pub enum InertiaDesign {
 impl InertiaDesign {
     /// The learned `M_d` at the scale of its start (`learned_start_m_d`:
     /// for the ball and beam Ortega et al.'s `M_d11(q*) = √(2L²)`); `None`
-    /// for the wheel, whose `M_d` is the user's constant, and for a file
-    /// with no start.
+    /// for a file with no start.
     pub fn learned_for(plant: &UnderPlant) -> Option<Self> {
         learned_start_m_d(plant).map(|m_d0| InertiaDesign::Learned {
             m_d11_star: m_d0[(0, 0)],
@@ -50,9 +50,9 @@ impl InertiaDesign {
 /// Where a learned `M_d` starts (a constant): a plant file's known
 /// `M_d(q*)` when it gives one (`[baseline]`; the ball and beam's
 /// Ortega et al. design), else the linearised start `M_d0`
-/// ([`crate::under::start`]); `None` for the wheel or without a start.
+/// ([`crate::under::start`]); `None` without a start.
 pub(crate) fn learned_start_m_d(plant: &UnderPlant) -> Option<nalgebra::Matrix2<f64>> {
-    let file = plant.file_plant()?;
+    let file = plant.file_plant();
     match file.baseline() {
         Some(known) => Some(known.at(&[0.0, 0.0]).m_d),
         None => crate::under::start::linearised_start(plant, M_D_EPSILON).ok(),
@@ -119,67 +119,66 @@ fn default_p_max() -> Vec<f64> {
 pub(crate) const M_D_EPSILON: f64 = 1e-2;
 
 impl UnderDesign {
-    /// The defaults of each plant: the paper values for the wheel
-    /// (`a = (1, −1.5, 6)`, `k = 0.1`, `K_v = 10`, SPEC §9); a plant file's
-    /// known `M_d`, `J2` with its `K_v` where it gives them (the ball and
-    /// beam: Ortega et al.'s, `K_v = 150` and `k_p = 5` measured to converge,
-    /// docs/METHOD.md §9), else a learned `M_d` from the linearised start.
+    /// The defaults of a plant file: its suggested design (`[design]`: the
+    /// wheel's is the paper's constant `M_d = (1, −1.5, 6)`, `k = 0.1`,
+    /// `K_v = 10`, SPEC §9, with every loss weight 1); else its known `M_d`,
+    /// `J2` with its `K_v` where it gives them (the ball and beam:
+    /// Ortega et al.'s, `K_v = 150` and `k_p = 5` measured to converge,
+    /// docs/METHOD.md §9); else a learned `M_d` from the linearised start.
+    /// `[design]`'s `k_v`, `c` and `gain` apply to each of these.
     pub fn default_for(plant: &UnderPlant) -> Self {
-        match plant {
-            UnderPlant::InertiaWheel(_) => Self {
-                inertia: InertiaDesign::Constant {
-                    a1: 1.0,
-                    a2: -1.5,
-                    a3: 6.0,
+        let file = plant.file_plant();
+        let (q_min, q_max) = file.q_range();
+        let (inertia, k_v, weights) = match (file.design_inertia(), file.baseline()) {
+            // M_d given: the kinetic matching holds identically and the
+            // network learns V_d, every term weighted alike (SPEC §9).
+            (Some(m_d), _) => (
+                InertiaDesign::Constant {
+                    a1: m_d[(0, 0)],
+                    a2: m_d[(0, 1)],
+                    a3: m_d[(1, 1)],
                 },
-                k_v: 10.0,
-                c: 0.05,
-                baseline_gain: 0.1,
-                q_min: vec![-std::f64::consts::PI, -12.0],
-                q_max: vec![std::f64::consts::PI, 12.0],
-                p_max: vec![1.0, 1.0],
-                weights: UnderWeights::default(),
-            },
-            UnderPlant::File { plant: file } => {
-                let (q_min, q_max) = file.q_range();
-                let (inertia, k_v, weights) = match file.baseline() {
-                    // As the hand-written ball and beam: the known M_d, J2,
-                    // the network learns V_d, the equilibrium rows weighted.
-                    Some(known) => (
-                        InertiaDesign::FileBaseline,
-                        known.k_v().unwrap_or(1.0),
-                        UnderWeights {
-                            eq: 100.0,
-                            ..UnderWeights::default()
-                        },
-                    ),
-                    // Without a start there is nothing to train; validate
-                    // then says why.
-                    None => (
-                        InertiaDesign::learned_for(plant)
-                            .unwrap_or(InertiaDesign::Learned { m_d11_star: 0.0 }),
-                        1.0,
-                        UnderWeights {
-                            eq: 100.0,
-                            lyap: 100.0,
-                            linear: 100.0,
-                            // M_d(q*) held at the start (see under::train).
-                            scale: 100.0,
-                            ..UnderWeights::default()
-                        },
-                    ),
-                };
-                Self {
-                    inertia,
-                    k_v,
-                    c: 0.05,
-                    baseline_gain: 1.0,
-                    q_min: q_min.to_vec(),
-                    q_max: q_max.to_vec(),
-                    p_max: file.p_max().to_vec(),
-                    weights,
-                }
-            }
+                1.0,
+                UnderWeights::default(),
+            ),
+            // As the hand-written ball and beam: the known M_d, J2, the
+            // network learns V_d, the equilibrium rows weighted.
+            (None, Some(known)) => (
+                InertiaDesign::FileBaseline,
+                known.k_v().unwrap_or(1.0),
+                UnderWeights {
+                    eq: 100.0,
+                    ..UnderWeights::default()
+                },
+            ),
+            // Without a start there is nothing to train; validate then
+            // says why.
+            (None, None) => (
+                InertiaDesign::learned_for(plant)
+                    .unwrap_or(InertiaDesign::Learned { m_d11_star: 0.0 }),
+                1.0,
+                UnderWeights {
+                    eq: 100.0,
+                    lyap: 100.0,
+                    linear: 100.0,
+                    // M_d(q*) held at the start (see under::train).
+                    scale: 100.0,
+                    ..UnderWeights::default()
+                },
+            ),
+        };
+        let suggested = file.suggested_design();
+        let suggested =
+            |key: fn(&crate::plant_file::DesignSection) -> Option<f64>| suggested.and_then(key);
+        Self {
+            inertia,
+            k_v: suggested(|d| d.k_v).unwrap_or(k_v),
+            c: suggested(|d| d.c).unwrap_or(0.05),
+            baseline_gain: suggested(|d| d.gain).unwrap_or(1.0),
+            q_min: q_min.to_vec(),
+            q_max: q_max.to_vec(),
+            p_max: file.p_max().to_vec(),
+            weights,
         }
     }
 
@@ -207,15 +206,22 @@ impl UnderDesign {
             .collect()
     }
 
-    /// `γ2` of the wheel's analytic `V_d` (`z = q2 + γ2 q1`), if `M_d` is
-    /// constant and the plant is the wheel.
-    pub fn wheel_gamma2(&self, plant: &UnderPlant) -> Option<f64> {
-        match (plant, &self.inertia) {
-            (UnderPlant::InertiaWheel(w), InertiaDesign::Constant { a1, a2, a3 }) => {
-                Some(-w.i1 * (a2 + a3) / (w.i2 * (a1 + a2)))
+    /// The closed-form `V_d` of a constant `M_d` on this plant, where it
+    /// exists (the wheel's: `z = q2 + γ2 q1`).
+    pub fn closed_form(&self, plant: &UnderPlant) -> Option<ClosedFormVd> {
+        match self.inertia {
+            InertiaDesign::Constant { a1, a2, a3 } => {
+                ClosedFormVd::of(plant, [a1, a2, a3], self.baseline_gain)
             }
             _ => None,
         }
+    }
+
+    /// Whether the baseline is the LQR at `x*`: neither a known solution
+    /// in the plant file (`[baseline]`) nor a closed-form `V_d` of this
+    /// design.
+    pub fn baseline_is_lqr(&self, plant: &UnderPlant) -> bool {
+        plant.file_plant().baseline().is_none() && self.closed_form(plant).is_none()
     }
 
     /// Checks the design against the plant; each error says what to change.
@@ -257,19 +263,12 @@ impl UnderDesign {
                 return Err(UnderDesignError::Weight { name, value });
             }
         }
-        match (plant, &self.inertia) {
-            (UnderPlant::InertiaWheel(_), InertiaDesign::Constant { a1, a2, a3 }) => {
-                let (a1, a2, a3) = (*a1, *a2, *a3);
-                validate_positive_definite([a1, a2, a3])?;
-                // With M_d positive definite and a1 + a2 < 0, a2 + a3 > 0
-                // follows (a1·a3 > a2² > a1·(−a2)): the wheel always enters
-                // V_d through z = q2 + γ2 q1.
-                if a1 + a2 >= 0.0 {
-                    return Err(UnderDesignError::NoMinimum { sum: a1 + a2 });
-                }
-                Ok(())
+        let file = plant.file_plant();
+        match &self.inertia {
+            InertiaDesign::Constant { a1, a2, a3 } => {
+                validate_file_constant(plant, file, [*a1, *a2, *a3])
             }
-            (UnderPlant::File { plant: file }, InertiaDesign::FileBaseline) => {
+            InertiaDesign::FileBaseline => {
                 if file.baseline().is_none() {
                     return Err(UnderDesignError::NoFileBaseline {
                         plant: plant.title(),
@@ -277,19 +276,13 @@ impl UnderDesign {
                 }
                 Ok(())
             }
-            (UnderPlant::File { plant: file }, InertiaDesign::Constant { a1, a2, a3 }) => {
-                validate_file_constant(plant, file, [*a1, *a2, *a3])
-            }
-            (UnderPlant::File { plant: file }, InertiaDesign::Learned { .. }) => {
+            InertiaDesign::Learned { .. } => {
                 if file.baseline().is_none() {
                     crate::under::start::linearised_start(plant, M_D_EPSILON)
                         .map_err(|why| UnderDesignError::NoStart { why })?;
                 }
                 self.validate_scale()
             }
-            (plant, _) => Err(UnderDesignError::Unsupported {
-                plant: plant.title(),
-            }),
         }
     }
 
@@ -381,17 +374,6 @@ pub enum UnderDesignError {
          closed loop's kinetic energy)"
     )]
     NotPositiveDefinite { a1: f64, det: f64 },
-    #[error(
-        "a1 + a2 = {sum} must be < 0: matching forces wᵀ∇²V_d(q*) w = −m3 (a1 + a2) / I1 along \
-         w = (1, 1) M_d M⁻¹, so no V_d has a minimum at the upright position otherwise"
-    )]
-    NoMinimum { sum: f64 },
-    #[error(
-        "a2 + a3 = 0 leaves the wheel angle out of V_d (γ2 = 0): nothing brings the wheel back"
-    )]
-    WheelUncoupled,
-    #[error("this inertia design does not apply to the {plant}")]
-    Unsupported { plant: String },
     #[error("{why}")]
     NoStart { why: String },
     #[error(
@@ -411,23 +393,10 @@ pub enum UnderDesignError {
     NoLinearisedMinimum { margin: f64 },
 }
 
-/// The solved check's initial states `(q1, q2, p1, p2)`: for the wheel
-/// SPEC §9's, with the swing-up from `q1 = 3` mirrored (nine); for a plant
-/// file its `[check]` states (the ball and beam's: the ball off centre
-/// either way, the beam tilted, both, and a push).
+/// The solved check's initial states `(q1, q2, p1, p2)`: the plant file's
+/// `[check]` states (the wheel's are SPEC §9's with the swing-up from
+/// `q1 = 3` mirrored; the ball and beam's the ball off centre either way,
+/// the beam tilted, both, and a push).
 pub fn check_initial_states(plant: &UnderPlant) -> Vec<Vec<f64>> {
-    match plant {
-        UnderPlant::InertiaWheel(_) => vec![
-            vec![0.5, 0.0, 0.0, 0.0],
-            vec![-0.5, 0.0, 0.0, 0.0],
-            vec![1.5, 0.0, 0.0, 0.0],
-            vec![-1.5, 0.0, 0.0, 0.0],
-            vec![3.0, 0.0, 0.0, 0.0],
-            vec![0.0, 0.0, 0.3, 0.0],
-            vec![0.5, 2.0, 0.0, 0.0],
-            vec![-1.0, -3.0, 0.0, 0.0],
-            vec![-3.0, 0.0, 0.0, 0.0],
-        ],
-        UnderPlant::File { plant } => plant.check_states(),
-    }
+    plant.file_plant().check_states()
 }

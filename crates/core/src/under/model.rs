@@ -176,10 +176,14 @@ pub struct Landscape {
 /// How the underactuated views name a controller: the baseline is the
 /// analytic IDA-PBC solution (a plant file's known one too), or the LQR
 /// of a plant file that gives none.
-pub fn controller_label(plant: &UnderPlant, controller: Controller) -> &'static str {
+pub fn controller_label(
+    plant: &UnderPlant,
+    design: &UnderDesign,
+    controller: Controller,
+) -> &'static str {
     match controller {
         Controller::Neural => "neural",
-        Controller::Baseline if plant.baseline_is_lqr() => "LQR",
+        Controller::Baseline if design.baseline_is_lqr(plant) => "LQR",
         Controller::Baseline => "analytic",
     }
 }
@@ -205,7 +209,7 @@ impl UnderModel {
     /// (`None` for the plants with an analytic baseline, or if the
     /// Riccati equation has no stabilising solution).
     pub fn lqr(&self) -> Option<Lqr> {
-        if !self.plant.baseline_is_lqr() {
+        if !self.design.baseline_is_lqr(&self.plant) {
             return None;
         }
         let (q_weight, r_weight) = default_weights(4, 1);
@@ -333,7 +337,7 @@ impl UnderModel {
                     })
                     .collect()
             }
-            Controller::Baseline if self.plant.baseline_is_lqr() => states
+            Controller::Baseline if self.design.baseline_is_lqr(&self.plant) => states
                 .iter()
                 .map(|x| match &ev.lqr {
                     Some(lqr) => {
@@ -397,14 +401,15 @@ fn baseline_control(plant: &UnderPlant, baseline: &UnderDesign, x: &[f64]) -> (f
     }
 }
 
-/// The closed-loop equilibrium a state belongs to: for the wheel the
-/// family `(2πj, −2πjγ2, 0, 0)` (SPEC §9), nearest in `q1`; else `x*`.
+/// The closed-loop equilibrium a state belongs to: where the design has a
+/// closed-form `V_d` of a `2π`-periodic potential, the family
+/// `q_i = 2πj`, `z = 0` nearest in `q_i` (the wheel's
+/// `(2πj, −2πjγ2, 0, 0)`, SPEC §9); else `x*`.
 pub(crate) fn nearest_equilibrium(model: &UnderModel, x: &[f64]) -> Vec<f64> {
-    match model.design.wheel_gamma2(&model.plant) {
-        Some(gamma2) => {
-            let turns = (x[0] / std::f64::consts::TAU).round();
-            let q1 = turns * std::f64::consts::TAU;
-            vec![q1, -q1 * gamma2, 0.0, 0.0]
+    match model.design.closed_form(&model.plant) {
+        Some(closed_form) => {
+            let [q1, q2] = closed_form.nearest_equilibrium(&model.plant, x);
+            vec![q1, q2, 0.0, 0.0]
         }
         None => model.design.x_star(),
     }
@@ -488,7 +493,8 @@ pub(crate) fn analytic_linearisation(
     plant: &UnderPlant,
     design: &UnderDesign,
 ) -> nalgebra::Matrix4<f64> {
-    if let Some(file) = plant.file_plant().filter(|_| plant.baseline_is_lqr()) {
+    if design.baseline_is_lqr(plant) {
+        let file = plant.file_plant();
         let (q_weight, r_weight) = default_weights(4, 1);
         return match Lqr::design(file, &design.q_star(), q_weight, r_weight) {
             Ok(lqr) => nalgebra::Matrix4::from_iterator(lqr.closed_loop().iter().copied()),

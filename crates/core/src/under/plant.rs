@@ -1,99 +1,53 @@
 //! The underactuated plants of SPEC §9: two degrees of freedom, one input.
 //!
-//! Each implements [`MechanicalSystem`] (so `H`, `∇H`, `∇²H` come exactly
-//! from `M(q)`, `V(q)` and their derivatives, and the closed loop is
-//! integrated by the project's one RK4) and adds its input matrix `G` and
-//! its left annihilator `G⊥` (`G⊥ G = 0`). The ball and beam, the
-//! cart-pole and the acrobot are plant files (`plants/`); the
-//! inertia-wheel pendulum is still written out here.
+//! Each is a plant file (`plants/`: the inertia-wheel pendulum, the ball
+//! and beam, the cart-pole, the acrobot, or a user's), a
+//! [`MechanicalSystem`] (so `H`, `∇H`, `∇²H` come exactly from `M(q)`,
+//! `V(q)` and their derivatives, and the closed loop is integrated by the
+//! project's one RK4), with its input matrix `G` and its left annihilator
+//! `G⊥` (`G⊥ G = 0`).
 
-use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
+use nalgebra::{DMatrix, Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
-use crate::plant::{named_params, validate_damping, MechanicalSystem, SystemError};
+use crate::plant::{validate_damping, MechanicalSystem, SystemError};
 use crate::plant_file::FilePlant;
 
-/// Inertia-wheel pendulum: `q1` pendulum angle from upright, `q2` wheel
-/// angle; the motor between them gives `G = (−1, 1)ᵀ`.
+/// An underactuated plant: a plant file with two coordinates, one input
+/// (constant `G`) and `q* = 0` ([`UnderPlant::from_file`] checks). Written
+/// as `{"name": "file", "plant": {…}}`, the shape of the enum it was when
+/// some plants were hand-written.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct InertiaWheel {
-    /// Pendulum (with the wheel's mass) inertia about the pivot, kg·m².
-    pub i1: f64,
-    /// Wheel inertia, kg·m².
-    pub i2: f64,
-    /// Gravity torque scale `m g l` of the pendulum, N·m (`V = m3 (cos q1 − 1)`).
-    pub m3: f64,
-    /// Natural damping `D` (2 × 2), N·m·s.
-    pub damping: DMatrix<f64>,
+#[serde(from = "UnderPlantRepr", into = "UnderPlantRepr")]
+pub struct UnderPlant {
+    plant: Box<FilePlant>,
 }
 
-impl Default for InertiaWheel {
-    /// The paper values of SPEC §9.
-    fn default() -> Self {
-        Self {
-            i1: 0.1,
-            i2: 0.2,
-            m3: 10.0,
-            damping: DMatrix::zeros(2, 2),
-        }
-    }
-}
-
-impl MechanicalSystem for InertiaWheel {
-    fn dof(&self) -> usize {
-        2
-    }
-    fn mass_matrix(&self, _q: &[f64]) -> DMatrix<f64> {
-        DMatrix::from_row_slice(2, 2, &[self.i1, 0.0, 0.0, self.i2])
-    }
-    fn mass_matrix_grad(&self, _q: &[f64]) -> Vec<DMatrix<f64>> {
-        vec![DMatrix::zeros(2, 2); 2]
-    }
-    fn mass_matrix_hess(&self, _q: &[f64]) -> Vec<DMatrix<f64>> {
-        vec![DMatrix::zeros(2, 2); 4]
-    }
-    fn potential(&self, q: &[f64]) -> f64 {
-        self.m3 * (q[0].cos() - 1.0)
-    }
-    fn potential_grad(&self, q: &[f64]) -> DVector<f64> {
-        DVector::from_column_slice(&[-self.m3 * q[0].sin(), 0.0])
-    }
-    fn potential_hess(&self, q: &[f64]) -> DMatrix<f64> {
-        DMatrix::from_row_slice(2, 2, &[-self.m3 * q[0].cos(), 0.0, 0.0, 0.0])
-    }
-    fn damping(&self) -> &DMatrix<f64> {
-        &self.damping
-    }
-    fn input_count(&self) -> usize {
-        1
-    }
-    fn input_matrix(&self) -> DMatrix<f64> {
-        DMatrix::from_column_slice(2, 1, &[-1.0, 1.0])
-    }
-    fn input_force(&self, u: &[f64], i: usize) -> f64 {
-        if i == 0 {
-            -u[0]
-        } else {
-            u[0]
-        }
-    }
-}
-
-/// The underactuated plants, as one serialisable value.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// [`UnderPlant`]'s JSON: tagged by `name`, whose one value is `file`.
+#[derive(Serialize, Deserialize)]
 #[serde(tag = "name", rename_all = "snake_case")]
-pub enum UnderPlant {
-    InertiaWheel(InertiaWheel),
-    /// A plant file with two coordinates, one input (constant `G`) and
-    /// `q* = 0` ([`UnderPlant::from_file`] checks).
-    File {
-        plant: Box<FilePlant>,
-    },
+enum UnderPlantRepr {
+    File { plant: Box<FilePlant> },
+}
+
+impl From<UnderPlantRepr> for UnderPlant {
+    fn from(repr: UnderPlantRepr) -> Self {
+        let UnderPlantRepr::File { plant } = repr;
+        Self { plant }
+    }
+}
+
+impl From<UnderPlant> for UnderPlantRepr {
+    fn from(plant: UnderPlant) -> Self {
+        UnderPlantRepr::File { plant: plant.plant }
+    }
 }
 
 impl UnderPlant {
+    /// The inertia-wheel pendulum of SPEC §9 (`plants/inertia_wheel.toml`,
+    /// with the paper's constant `M_d` as its suggested design).
     pub fn inertia_wheel() -> Self {
-        UnderPlant::InertiaWheel(InertiaWheel::default())
+        Self::shipped("inertia_wheel")
     }
     /// The ball and beam of SPEC §9 (`plants/ball_beam.toml`, with Ortega
     /// et al.'s solution as its known baseline).
@@ -138,54 +92,30 @@ impl UnderPlant {
         {
             return refuse("its q_range must contain q* = 0 inside every interval".into());
         }
-        Ok(UnderPlant::File {
+        Ok(UnderPlant {
             plant: Box::new(plant),
         })
     }
-    /// The name used in files (`file` for a plant file; [`Self::title`] is
+    /// The name used in files: `file` (a plant file; [`Self::title`] is
     /// its own name).
     pub fn name(&self) -> &'static str {
-        match self {
-            UnderPlant::InertiaWheel(_) => "inertia_wheel",
-            UnderPlant::File { .. } => "file",
-        }
+        "file"
     }
-    /// The name used on the command line and in the explorer.
+    /// The name used on the command line and in the explorer: the file's.
     pub fn title(&self) -> String {
-        match self {
-            UnderPlant::InertiaWheel(_) => "inertia-wheel pendulum".into(),
-            UnderPlant::File { plant } => plant.name().to_owned(),
-        }
+        self.plant.name().to_owned()
     }
     pub fn plant(&self) -> &dyn MechanicalSystem {
-        match self {
-            UnderPlant::InertiaWheel(p) => p,
-            UnderPlant::File { plant } => plant.as_ref(),
-        }
+        self.plant.as_ref()
     }
-    /// Whether the baseline is the LQR at `x*`: a plant file that gives no
-    /// known solution (`[baseline]`); the other plants have an analytic one.
-    pub fn baseline_is_lqr(&self) -> bool {
-        self.file_plant()
-            .is_some_and(|file| file.baseline().is_none())
-    }
-
-    /// The plant file, for a file's plant.
-    pub fn file_plant(&self) -> Option<&FilePlant> {
-        match self {
-            UnderPlant::File { plant } => Some(plant),
-            _ => None,
-        }
+    /// The plant file.
+    pub fn file_plant(&self) -> &FilePlant {
+        &self.plant
     }
     /// `G` as a 2-vector (`m = 1`).
     pub fn g(&self) -> Vector2<f64> {
-        match self {
-            UnderPlant::InertiaWheel(_) => Vector2::new(-1.0, 1.0),
-            UnderPlant::File { plant } => {
-                let g = plant.input_matrix();
-                Vector2::new(g[(0, 0)], g[(1, 0)])
-            }
-        }
+        let g = self.plant.input_matrix();
+        Vector2::new(g[(0, 0)], g[(1, 0)])
     }
     /// `G⊥` (1 × 2, `G⊥ G = 0`) as a 2-vector: `(G₂, −G₁)`.
     pub fn g_perp(&self) -> Vector2<f64> {
@@ -215,62 +145,54 @@ impl UnderPlant {
     }
     /// Physical parameters by name, as written to the weights file.
     pub fn params(&self) -> Vec<(String, f64)> {
-        match self {
-            UnderPlant::InertiaWheel(p) => {
-                named_params(&[("i1", p.i1), ("i2", p.i2), ("m3", p.m3)])
-            }
-            UnderPlant::File { plant } => plant.parameters().to_vec(),
-        }
+        self.plant.parameters().to_vec()
     }
-    /// Sets a physical parameter by its file name; false if unknown (or,
-    /// for a plant file, if the file refuses the value).
+    /// Sets a physical parameter by its file name; false if unknown or if
+    /// the file refuses the value.
     pub fn set_param(&mut self, name: &str, value: f64) -> bool {
-        if let UnderPlant::File { plant } = self {
-            return match plant.with_parameter(name, value) {
-                Ok(changed) => {
-                    **plant = changed;
-                    true
-                }
-                Err(_) => false,
-            };
-        }
-        let slot = match (self, name) {
-            (UnderPlant::InertiaWheel(p), "i1") => &mut p.i1,
-            (UnderPlant::InertiaWheel(p), "i2") => &mut p.i2,
-            (UnderPlant::InertiaWheel(p), "m3") => &mut p.m3,
-            _ => return false,
-        };
-        *slot = value;
-        true
-    }
-    /// Sets the natural damping `D` (2 × 2); a plant file refuses one that
-    /// is not symmetric positive semidefinite.
-    pub fn set_damping(&mut self, damping: DMatrix<f64>) -> Result<(), SystemError> {
-        match self {
-            UnderPlant::InertiaWheel(p) => p.damping = damping,
-            UnderPlant::File { plant } => {
-                **plant = plant
-                    .with_damping(&damping)
-                    .map_err(|e| SystemError::File(e.to_string()))?;
+        match self.plant.with_parameter(name, value) {
+            Ok(changed) => {
+                *self.plant = changed;
+                true
             }
+            Err(_) => false,
         }
+    }
+    /// Sets the natural damping `D` (2 × 2); the file refuses one that is
+    /// not symmetric positive semidefinite.
+    pub fn set_damping(&mut self, damping: DMatrix<f64>) -> Result<(), SystemError> {
+        *self.plant = self
+            .plant
+            .with_damping(&damping)
+            .map_err(|e| SystemError::File(e.to_string()))?;
         Ok(())
     }
-    /// Every parameter finite and positive, `D` 2×2 symmetric PSD (a plant
-    /// file was validated when it was read: its parameters may be of any
-    /// sign).
+    /// `D` 2×2 symmetric PSD (the file was validated when it was read: its
+    /// parameters may be of any sign).
     pub fn validate(&self) -> Result<(), SystemError> {
-        if self.file_plant().is_some() {
-            return validate_damping(self.plant().damping(), 2);
-        }
-        for (name, value) in self.params() {
-            if !value.is_finite() || value <= 0.0 {
-                return Err(SystemError::Parameter {
-                    name: name.to_owned(),
-                    value,
-                });
-            }
-        }
         validate_damping(self.plant().damping(), 2)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The JSON shape of the enum it was (`{"name": "file", "plant": …}`),
+    /// which the engine's messages and shared state carry, reads back to
+    /// the same plant; another name is refused.
+    #[test]
+    fn an_underactuated_plant_is_written_as_a_named_plant_file() {
+        let mut wheel = UnderPlant::inertia_wheel();
+        assert!(wheel.set_param("m3", 7.5));
+        let json = serde_json::to_value(&wheel).expect("writes");
+        assert_eq!(json["name"], "file");
+        assert_eq!(json["plant"]["name"], "Inertia-wheel pendulum");
+        let back: UnderPlant = serde_json::from_value(json.clone()).expect("reads");
+        assert_eq!(back, wheel);
+        assert_eq!(back.params(), wheel.params());
+        let mut other = json;
+        other["name"] = "inertia_wheel".into();
+        assert!(serde_json::from_value::<UnderPlant>(other).is_err());
     }
 }

@@ -184,8 +184,8 @@ pub fn fixed_shaping(plant: &UnderPlant, design: &UnderDesign, q: &[f64]) -> Opt
             j2_coef: [0.0; 2],
         }),
         // First order: the law and the residuals need M_d, ∂M_d and J2.
-        (InertiaDesign::FileBaseline, UnderPlant::File { plant }) => {
-            Some(file_shaping(&plant.baseline()?.law_at(q)))
+        (InertiaDesign::FileBaseline, plant) => {
+            Some(file_shaping(&plant.file_plant().baseline()?.law_at(q)))
         }
         _ => None,
     }
@@ -212,10 +212,8 @@ pub(crate) fn baseline_at(
     baseline: &UnderDesign,
     q: &[f64],
 ) -> Option<(Shaping<f64>, PotentialAt)> {
-    if let (InertiaDesign::FileBaseline, UnderPlant::File { plant: file }) =
-        (&baseline.inertia, plant)
-    {
-        let at = file.baseline()?.at(q);
+    if let InertiaDesign::FileBaseline = baseline.inertia {
+        let at = plant.file_plant().baseline()?.at(q);
         return Some((file_shaping(&at.law()), (at.v_d, at.v_d_grad, at.v_d_hess)));
     }
     Some((
@@ -232,10 +230,8 @@ pub(crate) fn baseline_law_at(
     baseline: &UnderDesign,
     q: &[f64],
 ) -> Option<(Shaping<f64>, f64, Vector2<f64>)> {
-    if let (InertiaDesign::FileBaseline, UnderPlant::File { plant: file }) =
-        (&baseline.inertia, plant)
-    {
-        let at = file.baseline()?.law_at(q);
+    if let InertiaDesign::FileBaseline = baseline.inertia {
+        let at = plant.file_plant().baseline()?.law_at(q);
         return Some((file_shaping(&at), at.v_d, at.v_d_grad));
     }
     let (shaping, (v_d, v_d_grad, _)) = baseline_at(plant, baseline, q)?;
@@ -243,31 +239,22 @@ pub(crate) fn baseline_law_at(
 }
 
 /// `V_d`, `∇V_d`, `∇²V_d` of a plant's analytic baseline at `q`
-/// (`V_d(q*) = 0`), or `None` where the design has none (a learned `M_d`:
-/// a file's baseline is then its known solution, see `baseline_design`).
+/// (`V_d(q*) = 0`): a constant `M_d`'s closed form (`UnderDesign::closed_form`) or a
+/// plant file's known `V_d`; `None` where the design has none (a learned
+/// `M_d`: a file's baseline is then its known solution, see
+/// `baseline_design`, or the LQR).
 pub fn analytic_v_d(
     plant: &UnderPlant,
     design: &UnderDesign,
     q: &[f64],
 ) -> Option<(f64, Vector2<f64>, Matrix2<f64>)> {
-    let k = design.baseline_gain;
-    match (plant, &design.inertia) {
-        (UnderPlant::InertiaWheel(w), InertiaDesign::Constant { a1, a2, .. }) => {
-            let gamma2 = design.wheel_gamma2(plant)?;
-            let amp = w.i1 * w.m3 / (a1 + a2);
-            let z = q[1] + gamma2 * q[0];
-            let (s, c) = q[0].sin_cos();
-            Some((
-                amp * (c - 1.0) + 0.5 * k * z * z,
-                Vector2::new(-amp * s + k * z * gamma2, k * z),
-                Matrix2::new(-amp * c + k * gamma2 * gamma2, k * gamma2, k * gamma2, k),
-            ))
-        }
-        (UnderPlant::File { plant }, InertiaDesign::FileBaseline) => {
-            let at = plant.baseline()?.at(q);
+    match &design.inertia {
+        InertiaDesign::Constant { .. } => Some(design.closed_form(plant)?.at(plant, q)),
+        InertiaDesign::FileBaseline => {
+            let at = plant.file_plant().baseline()?.at(q);
             Some((at.v_d, at.v_d_grad, at.v_d_hess))
         }
-        _ => None,
+        InertiaDesign::Learned { .. } => None,
     }
 }
 
@@ -309,11 +296,7 @@ pub(crate) fn linearised_residual<D: DualNum<f64> + Copy>(
 /// without a known solution has the LQR instead).
 pub(crate) fn baseline_design(plant: &UnderPlant, design: &UnderDesign) -> UnderDesign {
     let mut baseline = design.clone();
-    if plant
-        .file_plant()
-        .and_then(|file| file.baseline())
-        .is_some()
-    {
+    if plant.file_plant().baseline().is_some() {
         // The design's K_v (by default the file's): the K_v slider moves
         // both controllers, which are then compared at the same damping.
         baseline.inertia = InertiaDesign::FileBaseline;

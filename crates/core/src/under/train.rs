@@ -249,8 +249,8 @@ impl UnderTrainer {
         let m_d_star = match (&model.plant, &model.design.inertia) {
             // A file with a known solution starts from its M_d(q*) and
             // holds M_d11 alone, as the ball and beam always did (§9).
-            (UnderPlant::File { plant }, InertiaDesign::Learned { m_d11_star })
-                if plant.baseline().is_none() =>
+            (plant, InertiaDesign::Learned { m_d11_star })
+                if plant.file_plant().baseline().is_none() =>
             {
                 crate::under::start::linearised_start(&model.plant, M_D_EPSILON)
                     .ok()

@@ -6,7 +6,6 @@
 //! given), all as plain layers on unscaled `q`, and the training record
 //! every family writes.
 
-use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
@@ -14,7 +13,7 @@ use crate::family::Family;
 use crate::plant_file::PlantFile;
 use crate::under::design::{UnderDesign, M_D_EPSILON};
 use crate::under::model::{UnderModel, UnderNetworks, UnderRecord, UnderTerms, SHAPE_OUTPUTS};
-use crate::under::plant::{InertiaWheel, UnderPlant};
+use crate::under::plant::UnderPlant;
 use crate::weights::common::{
     check_network, family_of, file_plant_of, invalid, matrix_from_rows, param, read_header,
     rows_from_matrix, FileNetwork, FileTraining, WeightsError, FORMAT, VERSION,
@@ -115,7 +114,7 @@ pub fn to_json(model: &UnderModel) -> String {
             params,
             damping: rows_from_matrix(model.plant.plant().damping()),
             input_matrix: vec![vec![g[0]], vec![g[1]]],
-            plant: model.plant.file_plant().map(|plant| plant.file().clone()),
+            plant: Some(model.plant.file_plant().file().clone()),
         },
         design: FileDesign {
             q_star: Some(model.design.q_star().to_vec()),
@@ -194,6 +193,23 @@ fn ball_beam_before_its_file(
     Ok(plant)
 }
 
+/// The inertia-wheel pendulum of a file written when it was hand-written
+/// (`name` = `inertia_wheel`, parameters `i1`, `i2`, `m3`): its shipped
+/// file with those numbers.
+fn wheel_before_its_file(params: &Map<String, Value>) -> Result<UnderPlant, WeightsError> {
+    let mut plant = UnderPlant::inertia_wheel();
+    for name in ["i1", "i2", "m3"] {
+        let value = param(params, name)?;
+        if !plant.set_param(name, value) {
+            return Err(invalid(
+                &format!("system.params.{name}"),
+                format!("{value} is refused by the inertia-wheel pendulum's file"),
+            ));
+        }
+    }
+    Ok(plant)
+}
+
 /// [`from_json`] of a document whose header has been read.
 pub(crate) fn from_value(mut value: Value) -> Result<UnderModel, WeightsError> {
     upgrade_old_training(&mut value);
@@ -207,12 +223,7 @@ pub(crate) fn from_value(mut value: Value) -> Result<UnderModel, WeightsError> {
     }
     let p = &file.system.params;
     let mut plant = match file.system.name.as_str() {
-        "inertia_wheel" => UnderPlant::InertiaWheel(InertiaWheel {
-            i1: param(p, "i1")?,
-            i2: param(p, "i2")?,
-            m3: param(p, "m3")?,
-            damping: DMatrix::zeros(2, 2),
-        }),
+        "inertia_wheel" => wheel_before_its_file(p)?,
         "ball_beam" => ball_beam_before_its_file(p, file.design.design.baseline_gain)?,
         "file" => UnderPlant::from_file(file_plant_of(file.system.plant.as_ref(), p)?)
             .map_err(|e| invalid("system.plant", e.to_string()))?,
