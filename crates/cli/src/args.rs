@@ -249,7 +249,8 @@ pub struct TrainArgs {
     #[arg(long, value_enum)]
     pub optimizer: Option<OptimizerArg>,
     /// Gauss-Newton iterations at most (default: 300 for the pendulum, 250
-    /// for the double pendulum).
+    /// for the double pendulum and other two-coordinate plants, 400 for
+    /// three or four coordinates).
     #[arg(long)]
     pub max_gn_iterations: Option<u64>,
     /// Adam warm-up steps before Gauss-Newton (default: 100 for the

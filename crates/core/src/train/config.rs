@@ -42,6 +42,11 @@ impl Optimizer {
 /// 0.12 % (seed 0, J1 = diag(-0.5)); SPEC §7 holds after 130.
 const MAX_GN_ITERATIONS_DOUBLE: u64 = 250;
 
+/// Three or four coordinates: the triple pendulum's seed 2 passed the
+/// solved check after 257 (seeds 0, 1 and 3 within 250; 250 left seed 2
+/// unsolved at 4.6 % held-out matching, docs/MEASUREMENTS.md).
+const MAX_GN_ITERATIONS_MANY: u64 = 400;
+
 fn default_gn_adam_steps() -> u64 {
     300
 }
@@ -198,10 +203,10 @@ impl TrainConfig {
                 } else {
                     default_gn_adam_steps()
                 },
-                max_gn_iterations: if n == 1 {
-                    default_max_gn_iterations()
-                } else {
-                    MAX_GN_ITERATIONS_DOUBLE
+                max_gn_iterations: match n {
+                    1 => default_max_gn_iterations(),
+                    2 => MAX_GN_ITERATIONS_DOUBLE,
+                    _ => MAX_GN_ITERATIONS_MANY,
                 },
                 min_adam_steps: 500,
                 max_adam_steps: if n == 1 { 3000 } else { 2000 },
