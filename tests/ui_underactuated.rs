@@ -53,7 +53,7 @@ fn the_underactuated_plants_train_from_their_presets() {
 
     harness.get_by_label("Inertia-wheel pendulum").click();
     harness.run_steps(2);
-    assert_eq!(under(&harness).plant.name(), "inertia_wheel");
+    assert_eq!(under(&harness).plant.title(), "Inertia-wheel pendulum");
     let first_loss = under(&harness).first_loss();
     assert!(
         harness
@@ -85,7 +85,7 @@ fn the_underactuated_plants_train_from_their_presets() {
         wheel.loss()
     );
     let wheel_status = &status(&harness)["under"];
-    assert_eq!(wheel_status["plant"], "inertia_wheel");
+    assert_eq!(wheel_status["plant"], "Inertia-wheel pendulum");
     assert_eq!(wheel_status["check_passed"], true);
     assert!(wheel_status["seconds_to_pass"]
         .as_f64()

@@ -66,7 +66,10 @@ fn an_infeasible_start_is_reported_not_trained() {
     ));
     assert_eq!(engine.work_slice(), Outcome::Idle);
     let snapshot = engine.snapshot();
-    assert!(snapshot.error.expect("an error").contains("a1 + a2"));
+    assert!(snapshot
+        .error
+        .expect("an error")
+        .contains("no V_d has a minimum"));
     // Garbage on the wire is an error too, not a panic.
     engine.handle(UnderCommand::Start {
         generation: 2,
