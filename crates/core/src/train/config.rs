@@ -42,9 +42,9 @@ impl Optimizer {
 /// 0.12 % (seed 0, J1 = diag(-0.5)); SPEC §7 holds after 130.
 const MAX_GN_ITERATIONS_DOUBLE: u64 = 250;
 
-/// Three or four coordinates: the triple pendulum's seed 2 passed the
-/// solved check after 257 (seeds 0, 1 and 3 within 250; 250 left seed 2
-/// unsolved at 4.6 % held-out matching, docs/MEASUREMENTS.md).
+/// Three or four coordinates: the triple pendulum's seeds 0–4 pass the
+/// solved check after 205–292 iterations (seed 4: 292; the double
+/// pendulum's 250 once left seed 2 unsolved, docs/MEASUREMENTS.md).
 const MAX_GN_ITERATIONS_MANY: u64 = 400;
 
 fn default_gn_adam_steps() -> u64 {
