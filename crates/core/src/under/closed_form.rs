@@ -69,6 +69,15 @@ impl ClosedFormVd {
 
     /// `V_d`, `∇V_d`, `∇²V_d` at `q` (`V_d(q*) = 0`).
     pub fn at(&self, plant: &UnderPlant, q: &[f64]) -> (f64, Vector2<f64>, Matrix2<f64>) {
+        let (v_d, v_d_grad) = self.law_at(plant, q);
+        let hess = plant.potential_hess(q) * self.potential_scale
+            + self.z_grad * self.z_grad.transpose() * self.gain;
+        (v_d, v_d_grad, hess)
+    }
+
+    /// `V_d` and `∇V_d` at `q`: what the control law needs at every RK4
+    /// stage, without the Hessian's second-order evaluation of `V`.
+    pub fn law_at(&self, plant: &UnderPlant, q: &[f64]) -> (f64, Vector2<f64>) {
         let s = self.potential_scale;
         let k = self.gain;
         let z = self.z_grad[0] * q[0] + self.z_grad[1] * q[1];
@@ -76,7 +85,6 @@ impl ClosedFormVd {
         (
             s * (v - self.v_star) + 0.5 * k * z * z,
             plant.potential_grad(q) * s + self.z_grad * (k * z),
-            plant.potential_hess(q) * s + self.z_grad * self.z_grad.transpose() * k,
         )
     }
 

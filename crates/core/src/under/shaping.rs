@@ -234,8 +234,8 @@ pub(crate) fn baseline_law_at(
         let at = plant.file_plant().baseline()?.law_at(q);
         return Some((file_shaping(&at), at.v_d, at.v_d_grad));
     }
-    let (shaping, (v_d, v_d_grad, _)) = baseline_at(plant, baseline, q)?;
-    Some((shaping, v_d, v_d_grad))
+    let (v_d, v_d_grad) = baseline.closed_form(plant)?.law_at(plant, q);
+    Some((fixed_shaping(plant, baseline, q)?, v_d, v_d_grad))
 }
 
 /// `V_d`, `∇V_d`, `∇²V_d` of a plant's analytic baseline at `q`
