@@ -291,14 +291,15 @@ pub const LESSONS: [Lesson; 10] = [
             input for two joints the controller cannot add just any energy: the closed-loop energy \
             H_d = ½ p^T M_d(q)^-1 p + V_d(q) must solve the matching PDEs along the direction the motor \
             cannot push, and nobody writes their solution down for the acrobot. The network learns M_d(q) \
-            and V_d(q). The baseline is LQR on the plant linearised at x*. Measured (docs/MEASUREMENTS.md): \
-            both hold the upright from small offsets, but LQR settles in about 2 s and the neural law in 17 \
-            to 30 s, and LQR's basin is larger (6 % of the q-plane at rest against 2 %). What the network \
-            buys is not speed: H_d is a Lyapunov function of the nonlinear plant (it falls along every run, \
-            and its sublevel sets bound where a run can go), the law is passive with a damping K_v an \
-            engineer can read, and the design does not rest on a linearisation. Whether that is worth a \
-            slower loop is the engineer's question.",
-        look_at: "Training (Gauss-Newton) takes about half a minute natively, longer in the browser; the \
+            and V_d(q). The baseline is LQR on the plant linearised at x*. Training starts from the one \
+            constant M_d, curvature of V_d at x* and damping K_v whose law linearises to LQR's closed loop, \
+            and holds them there: near x* the two controllers are the same, and both settle from small \
+            offsets in about 2 s. Away from it they differ. Measured (docs/MEASUREMENTS.md): the neural law \
+            brings 10 to 11 % of the q-plane at rest to x*, LQR 6 %. That is what the network buys: H_d is \
+            a Lyapunov function of the nonlinear plant (it falls along every run, and its sublevel sets \
+            bound where a run can go), the law is passive with a damping K_v an engineer can read, and the \
+            design does not rest on the linearisation alone.",
+        look_at: "Training (Gauss-Newton) takes one to two minutes natively, longer in the browser; the \
             check runs when it stops. Solved check (right): the linearised closed loop's slowest mode, max \
             Re λ, neural against LQR, and each run's settling time for both. The maps: V_d over q (left), \
             the smallest eigenvalue of the learned M_d (middle: it must stay positive), and with \"basins\" \

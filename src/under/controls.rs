@@ -217,7 +217,7 @@ fn inertia_ui(ui: &mut Ui, plant: &UnderPlant, inertia: &mut InertiaDesign) {
     let start = if file.baseline().is_some() {
         "the file's M_d at q*"
     } else {
-        "the linearised start M_d0"
+        "the start whose law linearises to LQR's loop"
     };
     let learned_hover = format!(
         "M_d = L L^T + εI and J2 learned too, from both PDEs, starting from {start} with M_d11(q*) held there (the scale matching leaves free). Slower: for the ball and beam an iteration takes ~70 ms natively and it passed the check after 240 of them (about 17 s natively, minutes in the browser)"

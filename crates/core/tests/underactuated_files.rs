@@ -240,6 +240,8 @@ fn a_wheel_file_without_its_design_finds_the_closed_form_baseline_and_passes() {
         a3: 6.0,
     };
     design.k_v = 10.0;
+    // The learned design's c is half the curvature its start holds.
+    design.c = 0.05;
     design.baseline_gain = 0.1;
     design.weights = UnderWeights::default();
     assert_eq!(

@@ -29,7 +29,8 @@ pub enum InertiaDesign {
     FileBaseline,
     /// `M_d(q) = L(q) L(q)ᵀ + εI` and `J2 = [[0, j], [−j, 0]]`,
     /// `j = j(q)·p`, learned with `V_d`; `M_d11(q*)` is held at
-    /// `m_d11_star` because `(αM_d, αV_d)` matches whenever `(M_d, V_d)` does.
+    /// `m_d11_star` because `(αM_d, αJ2, V_d/α)` matches whenever
+    /// `(M_d, J2, V_d)` does.
     /// Training starts from the file's known `M_d(q*)` (Ortega et al.'s for
     /// the ball and beam) or else the linearised start, scaled to that
     /// value (a constant; see `under::train` for the starts measured).
@@ -129,6 +130,14 @@ impl UnderDesign {
     pub fn default_for(plant: &UnderPlant) -> Self {
         let file = plant.file_plant();
         let (q_min, q_max) = file.q_range();
+        let start_design = (file.design_inertia().is_none() && file.baseline().is_none())
+            .then(|| crate::under::start::linearised_design(plant, M_D_EPSILON).ok())
+            .flatten();
+        // Where the start holds ∇²V_d(q*), c only guards the minimum:
+        // half the held curvature.
+        let start_c = start_design
+            .and_then(|d| d.v_d_hess)
+            .map(|k| 0.5 * k.symmetric_eigenvalues().min());
         let (inertia, k_v, weights) = match (file.design_inertia(), file.baseline()) {
             // M_d given: the kinetic matching holds identically and the
             // network learns V_d, every term weighted alike (SPEC §9).
@@ -153,11 +162,20 @@ impl UnderDesign {
             ),
             // Without a start there is nothing to train; validate then
             // says why.
+            // The start's K_v makes the learned loop's linearisation the
+            // LQR's where the start matches it (under::start).
             (None, None) => (
                 InertiaDesign::learned_for(plant)
                     .unwrap_or(InertiaDesign::Learned { m_d11_star: 0.0 }),
-                1.0,
+                start_design.and_then(|d| d.k_v).unwrap_or(1.0),
                 UnderWeights {
+                    // With the LQR's fast loop held at q*, the kinetic
+                    // residual lagged the potential one (the acrobot,
+                    // seed 0, 400 iterations: 2.9 % against 0.36 % at
+                    // weight 1; 1.4 % at 10; seeds 0-3 at 800: 2 of 4
+                    // pass at 10, 2 at 100, the others' kinetic closer to
+                    // 1 % at 100: 1.04-1.19 % against 1.6-2.5 %).
+                    kinetic: 100.0,
                     eq: 100.0,
                     lyap: 100.0,
                     linear: 100.0,
@@ -173,7 +191,7 @@ impl UnderDesign {
         Self {
             inertia,
             k_v: suggested(|d| d.k_v).unwrap_or(k_v),
-            c: suggested(|d| d.c).unwrap_or(0.05),
+            c: suggested(|d| d.c).or(start_c).unwrap_or(0.05),
             baseline_gain: suggested(|d| d.gain).unwrap_or(1.0),
             q_min: q_min.to_vec(),
             q_max: q_max.to_vec(),

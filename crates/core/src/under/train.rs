@@ -63,7 +63,10 @@ impl UnderTrainConfig {
             network: UnderNetworkConfig::default(),
             points: if learned { 768 } else { 512 },
             seed: 0,
-            max_iterations: if learned { 400 } else { 200 },
+            // A learned M_d from the start that linearises to the LQR
+            // passed the acrobot's check after 360-580 iterations (seeds
+            // 0-3; 400 had been the budget for the eigen start).
+            max_iterations: if learned { 800 } else { 200 },
         }
     }
 }
@@ -111,6 +114,12 @@ pub struct UnderTrainer {
     /// `M_d(q*)` leave the cone where a `V_d` with a minimum can match
     /// (the cart-pole, docs/MEASUREMENTS.md).
     m_d_star: Option<[f64; 3]>,
+    /// Where the start matches the LQR's linearised loop
+    /// ([`crate::under::start::linearised_design`]): its `∇²V_d(q*)`
+    /// (`[K11, K12, K22]` at the design's scale), held by the Lyapunov rows
+    /// instead of the hinge on `c`, so that the learned loop's
+    /// linearisation is the LQR's.
+    v_d_hess_star: Option<[f64; 3]>,
     damping: Damping,
     linearised: Option<Linearised>,
     iterations: u64,
@@ -246,21 +255,28 @@ impl UnderTrainer {
         let q_star = model.design.q_star();
         let at_star = PlantAt::new(&model.plant, &q_star);
         let v_hess_star = model.plant.potential_hess(&q_star);
-        let m_d_star = match (&model.plant, &model.design.inertia) {
+        let start = match (&model.plant, &model.design.inertia) {
             // A file with a known solution starts from its M_d(q*) and
             // holds M_d11 alone, as the ball and beam always did (§9).
             (plant, InertiaDesign::Learned { m_d11_star })
                 if plant.file_plant().baseline().is_none() =>
             {
-                crate::under::start::linearised_start(&model.plant, M_D_EPSILON)
+                crate::under::start::linearised_design(&model.plant, M_D_EPSILON)
                     .ok()
-                    .map(|m_d0| {
-                        let k = m_d11_star / m_d0[(0, 0)];
-                        [*m_d11_star, k * m_d0[(0, 1)], k * m_d0[(1, 1)]]
-                    })
+                    .map(|start| (start, m_d11_star / start.m_d[(0, 0)]))
             }
             _ => None,
         };
+        // At the design's scale: M_d by k, V_d by 1/k.
+        let m_d_star = start.map(|(start, k)| {
+            let m_d = start.m_d * k;
+            [m_d[(0, 0)], m_d[(0, 1)], m_d[(1, 1)]]
+        });
+        let v_d_hess_star = start.and_then(|(start, k)| {
+            start
+                .v_d_hess
+                .map(|h| [h[(0, 0)] / k, h[(0, 1)] / k, h[(1, 1)] / k])
+        });
         let mut trainer = Self {
             model,
             config,
@@ -270,6 +286,7 @@ impl UnderTrainer {
             at_star,
             v_hess_star,
             m_d_star,
+            v_d_hess_star,
             damping: Damping::default(),
             linearised: None,
             iterations: 0,
@@ -379,7 +396,14 @@ impl UnderTrainer {
             _ => 0.0,
         };
         let eq = star.grad[0].powi(2) + star.grad[1].powi(2) + star.value.powi(2);
-        let lyap = (self.model.design.c - star.lambda_min).max(0.0);
+        let lyap = match self.v_d_hess_star {
+            Some(target) => lyapunov_hold_rows(star.hess, target)
+                .iter()
+                .map(|(r, _)| r * r)
+                .sum::<f64>()
+                .sqrt(),
+            None => (self.model.design.c - star.lambda_min).max(0.0),
+        };
         let linear = match (star.l, w.linear > 0.0) {
             (Some(l), true) => {
                 let r = linearised_residual(&self.at_star, &self.v_hess_star, l, star.hess);
@@ -476,9 +500,27 @@ impl UnderTrainer {
             nets.v_d
                 .backward(theta_v, ws_v, &adj, &mut jacobian[start..start + p_v]);
         }
-        // The Lyapunov row √w_l max{0, c − λ_min}; d λ_min = vᵀ dH v.
         let s_l = w.lyap.sqrt();
-        let gap = (self.model.design.c - star.lambda_min).max(0.0);
+        if let Some(target) = self.v_d_hess_star {
+            // √w_l (∇²V_d(q*) − K0), entry by entry.
+            for (value, d_hess) in lyapunov_hold_rows(star.hess, target) {
+                residuals.push(s_l * value);
+                let mut adj = vec![0.0; channels];
+                adj[hessian_channel(2, 0, 0)] = s_l * d_hess[0];
+                adj[hessian_channel(2, 0, 1)] = s_l * d_hess[1];
+                adj[hessian_channel(2, 1, 1)] = s_l * d_hess[2];
+                let start = jacobian.len();
+                jacobian.resize(start + params, 0.0);
+                nets.v_d
+                    .backward(theta_v, ws_v, &adj, &mut jacobian[start..start + p_v]);
+            }
+        }
+        // The Lyapunov row √w_l max{0, c − λ_min}; d λ_min = vᵀ dH v.
+        let gap = if self.v_d_hess_star.is_some() {
+            0.0
+        } else {
+            (self.model.design.c - star.lambda_min).max(0.0)
+        };
         residuals.push(s_l * gap);
         let start = jacobian.len();
         jacobian.resize(start + params, 0.0);
@@ -745,6 +787,21 @@ impl UnderTrainer {
         while self.step() && started.elapsed() < budget {}
         self.iterations - before
     }
+}
+
+/// The rows holding `∇²V_d(q*) = K0` (`[K11, K12, K22]`), each with its
+/// derivative with respect to `[H11, H12, H22]` of `∇²V_d(q*)`.
+/// Relative to `‖K0‖` (the held curvature is small at a large `M_d`
+/// scale: the cart-pole's `K0` is of order 1e-3 at `M_d11 ≈ 1600`).
+fn lyapunov_hold_rows(hess: [f64; 3], target: [f64; 3]) -> [(f64, [f64; 3]); 3] {
+    let norm = (target[0] * target[0] + 2.0 * target[1] * target[1] + target[2] * target[2])
+        .sqrt()
+        .max(f64::MIN_POSITIVE);
+    [
+        ((hess[0] - target[0]) / norm, [1.0 / norm, 0.0, 0.0]),
+        ((hess[1] - target[1]) / norm, [0.0, 1.0 / norm, 0.0]),
+        ((hess[2] - target[2]) / norm, [0.0, 0.0, 1.0 / norm]),
+    ]
 }
 
 /// `M_d(q*) − M_d*` entry by entry (`11, 12, 22`) and each entry's
