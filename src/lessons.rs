@@ -299,7 +299,7 @@ pub const LESSONS: [Lesson; 10] = [
             a Lyapunov function of the nonlinear plant (it falls along every run, and its sublevel sets \
             bound where a run can go), the law is passive with a damping K_v an engineer can read, and the \
             design does not rest on the linearisation alone.",
-        look_at: "Training (Gauss-Newton) takes one to two minutes natively, longer in the browser; the \
+        look_at: "Training (Gauss-Newton) takes one to four minutes natively, longer in the browser; the \
             check runs when it stops. Solved check (right): the linearised closed loop's slowest mode, max \
             Re λ, neural against LQR, and each run's settling time for both. The maps: V_d over q (left), \
             the smallest eigenvalue of the learned M_d (middle: it must stay positive), and with \"basins\" \

@@ -172,9 +172,10 @@ impl UnderDesign {
                     // With the LQR's fast loop held at q*, the kinetic
                     // residual lagged the potential one (the acrobot,
                     // seed 0, 400 iterations: 2.9 % against 0.36 % at
-                    // weight 1; 1.4 % at 10; seeds 0-3 at 800: 2 of 4
-                    // pass at 10, 2 at 100, the others' kinetic closer to
-                    // 1 % at 100: 1.04-1.19 % against 1.6-2.5 %).
+                    // weight 1; 1.4 % at 10; seeds 0-3 at 800 iterations:
+                    // 2 of 4 pass at 10, 2 at 100, the others' kinetic
+                    // closer to 1 % at 100: 1.04-1.19 % against 1.6-2.5 %;
+                    // at 100 all four pass within 1,500 iterations).
                     kinetic: 100.0,
                     eq: 100.0,
                     lyap: 100.0,

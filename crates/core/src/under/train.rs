@@ -64,9 +64,10 @@ impl UnderTrainConfig {
             points: if learned { 768 } else { 512 },
             seed: 0,
             // A learned M_d from the start that linearises to the LQR
-            // passed the acrobot's check after 360-580 iterations (seeds
-            // 0-3; 400 had been the budget for the eigen start).
-            max_iterations: if learned { 800 } else { 200 },
+            // passed the acrobot's check after 360, 1,360, 580 and 840
+            // iterations (seeds 0-3; 400 had been the budget for the
+            // eigen start).
+            max_iterations: if learned { 1500 } else { 200 },
         }
     }
 }
