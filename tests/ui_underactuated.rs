@@ -209,7 +209,8 @@ fn a_link_names_an_underactuated_plant() {
 
 /// An underactuated plant file dropped on the window (the cart-pole) opens
 /// the underactuated mode on it, not the (fully actuated) plant editor: it
-/// trains, its loss falls, and the check compares with the LQR.
+/// trains, its loss falls, and the closed loop compares with the file's
+/// known solution (its check shows the LQR too).
 #[test]
 fn a_dropped_underactuated_plant_file_trains_in_the_underactuated_mode() {
     use nidapbc_explorer::inbox::IncomingFile;
@@ -228,9 +229,9 @@ fn a_dropped_underactuated_plant_file_trains_in_the_underactuated_mode() {
     assert_eq!(under(&harness).plant.title(), "Cart-pole");
     assert!(
         harness
-            .query_by_label("Closed loop: neural against LQR")
+            .query_by_label("Closed loop: neural against analytic")
             .is_some(),
-        "a plant file's baseline is its LQR"
+        "the cart-pole file's baseline is its known solution"
     );
     let mut frames = 0;
     while under(&harness).iterations() < 5 && frames < 2000 {
@@ -244,21 +245,25 @@ fn a_dropped_underactuated_plant_file_trains_in_the_underactuated_mode() {
 }
 
 /// The cart-pole and the acrobot open from their preset buttons (shipped
-/// plant files), train, and are drawn (a cart on a rail, an arm) with LQR
-/// as the baseline.
+/// plant files), train, and are drawn (a cart on a rail, an arm) beside
+/// their baselines: the cart-pole's known solution (`V_d` learned), the
+/// acrobot's LQR (`M_d` learned too).
 #[test]
 fn the_cart_pole_and_the_acrobot_open_from_their_presets() {
     let mut harness = harness(paused());
     harness.run_steps(1);
-    for (label, title) in [("Cart-pole", "Cart-pole"), ("Acrobot", "Acrobot")] {
+    for (label, title, baseline, learned_m_d) in [
+        ("Cart-pole", "Cart-pole", "analytic", false),
+        ("Acrobot", "Acrobot", "LQR", true),
+    ] {
         harness.get_by_label(label).click();
         harness.run_steps(2);
         assert_eq!(under(&harness).plant.title(), title);
         assert!(
             harness
-                .query_by_label("Closed loop: neural against LQR")
+                .query_by_label(&format!("Closed loop: neural against {baseline}"))
                 .is_some(),
-            "{label}: the animation with LQR as its baseline"
+            "{label}: the animation with its baseline"
         );
         let first = under(&harness).iterations();
         let start = std::time::Instant::now();
@@ -274,7 +279,15 @@ fn the_cart_pole_and_the_acrobot_open_from_their_presets() {
             assert!(start.elapsed().as_secs() < 120, "{label}: maps");
         }
         let maps = under(&harness).maps.as_ref().expect("maps");
-        assert!(maps.learned_m_d, "{label}");
+        assert_eq!(maps.learned_m_d, learned_m_d, "{label}");
+        if !learned_m_d {
+            // The known M_d is positive definite on Ω (det = k3 cos³θ).
+            assert!(
+                maps.m_d_min_eig.iter().all(|v| v.is_finite() && *v > 0.0),
+                "{label}: λ_min M_d"
+            );
+            continue;
+        }
         assert!(
             maps.m_d_min_eig
                 .iter()

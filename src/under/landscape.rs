@@ -177,13 +177,16 @@ fn titles(under: &UnderExplorer, view: &UnderLandscapeView) -> [String; 3] {
         .as_ref()
         .and_then(|c| {
             let fractions = (c.report.basin_fraction?, c.report.analytic_basin_fraction?);
-            Some((fractions, &c.report.baseline))
+            Some((fractions, &c.report.baseline, c.report.lqr_basin_fraction))
         })
         .map_or(
             "basins (after the first check)".to_string(),
-            |((n, a), baseline)| {
+            |((n, a), baseline, lqr)| {
+                // Beside a known solution the LQR's share too (the map's
+                // colours stay neural against the known solution).
+                let lqr = lqr.map_or(String::new(), |l| format!(", LQR {:.0} %", 100.0 * l));
                 format!(
-                    "basins: neural {:.0} %, {baseline} {:.0} %",
+                    "basins: neural {:.0} %, {baseline} {:.0} %{lqr}",
                     100.0 * n,
                     100.0 * a
                 )

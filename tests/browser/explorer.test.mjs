@@ -568,6 +568,37 @@ try {
     }
   }
 
+  // The cart-pole (docs/METHOD.md §11) from its link: V_d learned beside
+  // the file's exact M_d, J2 in its worker, to a passed check whose report
+  // shows the LQR beside the known solution (the issue's target: 5 min).
+  const tCart = Date.now();
+  await page.setViewportSize({ width: 1440, height: 900 });
+  await page.goto('about:blank');
+  await page.goto(`${url}#system=cart-pole`, { waitUntil: 'load' });
+  await waitForApp(page, START_TIMEOUT_MS);
+  try {
+    await page.waitForFunction(
+      () => {
+        const s = JSON.parse(window.wasmBindings.status());
+        return s.under !== null && s.under.check_passed !== null;
+      },
+      null,
+      { timeout: 300_000, polling: 500 },
+    );
+  } catch {
+    // Reported below with what the status says.
+  }
+  const cart = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+  const cartS = (Date.now() - tCart) / 1000;
+  check(
+    'the cart-pole preset trains in its worker to a passed check',
+    cart.under !== null &&
+      cart.under.plant === 'Cart-pole' &&
+      cart.under.training_on === 'worker' &&
+      cart.under.check_passed === true,
+    `${cartS.toFixed(1)} s from the link: ${JSON.stringify(cart.under)}`,
+  );
+
   check('no page errors', errors.length === 0, errors.slice(0, 3).join(' | '));
 
   const measurements = {
@@ -590,6 +621,8 @@ try {
     inertia_wheel_seconds_to_pass: wheel?.under?.seconds_to_pass ?? null,
     inertia_wheel_main_thread_cpu_ms: wheelCpu,
     inertia_wheel_animation: wheelAnimation,
+    cart_pole_pass_s_from_link: Number(cartS.toFixed(1)),
+    cart_pole_seconds_to_pass: cart?.under?.seconds_to_pass ?? null,
     layouts,
     live_design: {
       pendulum_cold_to_pass_s: pendulumColdS,

@@ -292,6 +292,13 @@ fn numpy_loader_agrees_with_nidapbc_eval() {
                 .expect("the underactuated method takes it"),
             false,
         ),
+        // The cart-pole's known M_d, J2 (Acosta et al.'s, with tan, asinh
+        // and J2 linear in p), evaluated by the script from its formulas.
+        under_case(
+            UnderPlant::from_file(nidapbc_core::plant_file::shipped("cart_pole").expect("shipped"))
+                .expect("the underactuated method takes it"),
+            false,
+        ),
         // An underactuated plant file (M_d and J2 learned, the plant's
         // formulas evaluated by the script).
         under_case(

@@ -144,6 +144,14 @@ impl<M: ClosedLoop> BasinJob<M> {
         }
     }
 
+    /// The baseline's runs alone (the map's `neural` stays empty): the
+    /// underactuated check's LQR column beside an analytic baseline.
+    pub fn baseline_only(model: M, config: BasinConfig) -> Self {
+        let mut job = Self::new(model, config);
+        job.neural.clear();
+        job
+    }
+
     /// Advances every chunk of `controller`'s runs by up to `max_steps`
     /// (natively in parallel); whether all have finished.
     fn advance_chunks(&mut self, controller: Controller, max_steps: usize) -> bool {
@@ -193,6 +201,9 @@ impl<M: ClosedLoop> Job for BasinJob<M> {
         let mean = |chunks: &[BatchSimulation]| {
             chunks.iter().map(BatchSimulation::progress).sum::<f64>() / chunks.len().max(1) as f64
         };
+        if self.neural.is_empty() {
+            return mean(&self.baseline);
+        }
         0.5 * (mean(&self.neural) + mean(&self.baseline))
     }
 

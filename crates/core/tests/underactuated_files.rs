@@ -20,8 +20,116 @@ use nidapbc_core::under::plant::UnderPlant;
 use nidapbc_core::under::train::{UnderTrainConfig, UnderTrainer};
 use nidapbc_core::weights;
 
+fn shipped_text(name: &str) -> &'static str {
+    SHIPPED
+        .iter()
+        .find(|(file, _)| *file == name)
+        .expect("shipped")
+        .1
+}
+
+/// The cart-pole as a file without a known solution (its `[baseline]`
+/// cut out): the plant the learned `M_d` and the LQR baseline are for.
 fn cart_pole() -> UnderPlant {
-    UnderPlant::from_file(shipped("cart_pole").expect("shipped")).expect("the method takes it")
+    let text = shipped_text("cart_pole");
+    let (head, rest) = text.split_once("[baseline]").expect("a known solution");
+    let tail = &rest[rest.find("[check]").expect("a [check] after it")..];
+    let file = FilePlant::from_toml(&format!("{head}{tail}")).expect("a valid file");
+    assert!(file.baseline().is_none(), "the known solution is cut out");
+    UnderPlant::from_file(file).expect("the method takes it")
+}
+
+/// The shipped cart-pole's known solution (Acosta et al.'s construction,
+/// docs/METHOD.md §11) solves both matching equations exactly: on 1,000
+/// points of Ω both residuals vanish to rounding, while without its J2 the
+/// kinetic one does not; `M_d` is positive definite there, and the check's
+/// runs from every published state reach `x*` under it without a force
+/// limit, but not the ±1.0 rad ones under the basins' 20 N.
+#[test]
+fn the_cart_pole_s_known_solution_solves_the_matching_equations() {
+    use nidapbc_core::under::design::InertiaDesign;
+    use nidapbc_core::under::shaping::{
+        analytic_v_d, fixed_shaping, kinetic_residual, potential_residual, PlantAt,
+    };
+    use rand_chacha::rand_core::{RngCore, SeedableRng};
+
+    let plant = UnderPlant::from_file(shipped("cart_pole").expect("shipped")).expect("m = 1");
+    let design = UnderDesign::default_for(&plant);
+    assert_eq!(design.inertia, InertiaDesign::FileBaseline);
+    assert_eq!(design.k_v, 1250.0, "the file's K_v");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(25);
+    let mut uniform =
+        |lo: f64, hi: f64| lo + (hi - lo) * (rng.next_u64() >> 11) as f64 / (1_u64 << 53) as f64;
+    let mut worst_without_j2 = 0.0_f64;
+    for _ in 0..1000 {
+        let q = [uniform(-2.0, 2.0), uniform(-1.2, 1.2)];
+        let at = PlantAt::new(&plant, &q);
+        let shaping = fixed_shaping(&plant, &design, &q).expect("the file's shaping");
+        let eig = nalgebra::Matrix2::from_fn(|i, j| shaping.m_d[i][j]).symmetric_eigenvalues();
+        assert!(eig.min() > 0.0, "M_d at {q:?}: {eig}");
+        let (_, v_d_grad, _) = analytic_v_d(&plant, &design, &q).expect("the file's V_d");
+        let potential = potential_residual(&at, &shaping, [v_d_grad[0], v_d_grad[1]]);
+        let scale = 1.0 + at.v_grad.norm();
+        assert!(
+            potential.abs() < 1e-12 * scale,
+            "potential {potential:e} at {q:?}"
+        );
+        let mut without_j2 = shaping;
+        without_j2.j2_coef = [0.0, 0.0];
+        for p in [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]] {
+            let kinetic = kinetic_residual(&at, &shaping, p);
+            assert!(
+                kinetic.abs() < 1e-9,
+                "kinetic {kinetic:e} at {q:?}, p {p:?}"
+            );
+            worst_without_j2 = worst_without_j2.max(kinetic_residual(&at, &without_j2, p).abs());
+        }
+    }
+    assert!(
+        worst_without_j2 > 1.0,
+        "J2 does the work: {worst_without_j2}"
+    );
+
+    // The floor rows' exact gradient (the random V_d is below its floor
+    // at most points).
+    let mut trainer = small_trainer(plant.clone());
+    assert!(
+        trainer.model().design.weights.floor > 0.0,
+        "the floor is on"
+    );
+    trainer.step();
+    assert!(trainer.last_terms().floor > 0.0, "the floor is active");
+    let worst = common::worst_under_gradient_error(&mut trainer);
+    assert!(worst < 1e-4, "worst relative gradient error {worst:e}");
+
+    let model = trainer.model();
+    let config = UnderCheckConfig::default_for(&plant);
+    let states = config.initial_states.clone();
+    assert_eq!(states.len(), 12);
+    for (x0, run) in states
+        .iter()
+        .zip(simulate(&model, Controller::Baseline, &states, &config.sim))
+    {
+        let end = run.x.last().expect("a state");
+        assert!(
+            end.iter().map(|v| v * v).sum::<f64>().sqrt() < FINAL_STATE_TOLERANCE,
+            "from {x0:?} the known solution ends at {end:?}"
+        );
+    }
+    let mut limited = config.sim.clone();
+    limited.torque_limit = config.basin_torque_limit;
+    let far: Vec<Vec<f64>> = states
+        .iter()
+        .filter(|x| x[1].abs() > 0.9)
+        .cloned()
+        .collect();
+    assert_eq!(far.len(), 4);
+    for run in simulate(&model, Controller::Baseline, &far, &limited) {
+        let end = run.x.last().expect("a state");
+        let reached = run.failure.is_none()
+            && end.iter().map(|v| v * v).sum::<f64>().sqrt() < FINAL_STATE_TOLERANCE;
+        assert!(!reached, "20 N cannot catch the pole at 1.0 rad: {end:?}");
+    }
 }
 
 fn small_trainer(plant: UnderPlant) -> UnderTrainer {
@@ -50,6 +158,49 @@ fn the_cart_pole_file_trains_with_exact_gradients() {
         "the loss falls: {first:e} → {:e}",
         trainer.last_terms().total
     );
+}
+
+/// The shipped cart-pole trains to a pass of the solved check: `V_d`
+/// learned beside the known `M_d`, `J2` (seed 0 passes after 240
+/// Gauss–Newton iterations), every published state brought to `x*`, and
+/// the check reports the LQR beside the known solution.
+#[test]
+fn the_cart_pole_trains_beside_its_known_solution_to_a_pass() {
+    use nidapbc_core::check::under::passes;
+
+    let plant = UnderPlant::from_file(shipped("cart_pole").expect("shipped")).expect("m = 1");
+    let design = UnderDesign::default_for(&plant);
+    let config = UnderTrainConfig::default_for(&design);
+    let budget = config.max_iterations;
+    let mut trainer = UnderTrainer::new(plant.clone(), design, config).expect("valid");
+    let check_config = UnderCheckConfig {
+        basin_grid: 3,
+        ..UnderCheckConfig::default_for(&plant)
+    };
+    let report = loop {
+        let more = (0..20).all(|_| trainer.step());
+        if let Some(report) = passes(&trainer.model(), &check_config) {
+            break report;
+        }
+        assert!(more, "no pass within {budget} iterations");
+    };
+    assert_eq!(report.baseline, "known solution");
+    assert_eq!(report.cases.len(), 12);
+    assert!(report
+        .cases
+        .iter()
+        .all(|c| c.passed && c.analytic_settling_time_s.is_some() && c.lqr_peak_input.is_some()));
+    let lqr = report.lqr_max_real_eig.expect("the LQR's slowest mode");
+    assert!((lqr + 0.8175).abs() < 1e-3, "LQR {lqr}");
+    assert!(report.lqr_basin_fraction.is_some() && report.basin_lqr.len() == 9);
+    // The LQR misses the states at 1.0 rad (it asks for 160 N and loses
+    // the pole); the learned and the known solution bring them back.
+    let far: Vec<_> = report
+        .cases
+        .iter()
+        .filter(|c| c.x0[1].abs() > 0.9)
+        .collect();
+    assert!(far.iter().all(|c| c.lqr_settling_time_s.is_none()));
 }
 
 /// `ẋ = f(x, u)` of the plant: `q̇ = ∂H/∂p`, `ṗ = −∂H/∂q − D ∂H/∂p + G u`.
@@ -173,11 +324,7 @@ fn a_plant_file_model_round_trips_through_the_weights_file() {
 }
 
 fn cart_pole_with(find: &str, replace: &str) -> Result<FilePlant, String> {
-    let text = SHIPPED
-        .iter()
-        .find(|(name, _)| *name == "cart_pole")
-        .expect("shipped")
-        .1;
+    let text = shipped_text("cart_pole");
     assert!(text.contains(find), "{find}");
     FilePlant::from_toml(&text.replace(find, replace)).map_err(|e| e.to_string())
 }
@@ -203,12 +350,28 @@ fn files_the_method_cannot_take_are_refused_with_the_reason() {
     assert!(error.contains("inside domain.q_range"), "{error}");
     let error = cart_pole_with("horizon_s = 30.0", "horizon_s = -1.0").expect_err("negative");
     assert!(error.contains("check.horizon_s"), "{error}");
-    let error = cart_pole_with("input_limit = 20.0", "input_limit = 0.0").expect_err("zero");
+    let error =
+        cart_pole_with("basin_input_limit = 20.0", "basin_input_limit = 0.0").expect_err("zero");
+    assert!(error.contains("check.basin_input_limit"), "{error}");
+    let error =
+        cart_pole_with("basin_input_limit = 20.0", "input_limit = -1.0").expect_err("negative");
     assert!(error.contains("check.input_limit"), "{error}");
+    let config = UnderCheckConfig::default_for(&cart_pole());
     assert_eq!(
-        UnderCheckConfig::default_for(&cart_pole()).sim.torque_limit,
+        config.sim.torque_limit, None,
+        "the runs report their peak force"
+    );
+    assert_eq!(
+        config.basin_torque_limit,
         Some(20.0),
-        "the file's force limit is the check's"
+        "the file's force limit is the basins'"
+    );
+    let limited =
+        cart_pole_with("basin_input_limit = 20.0", "input_limit = 15.0").expect("a valid file");
+    assert_eq!(
+        limited.check_basin_input_limit(),
+        Some(15.0),
+        "without its own key the basins take the runs' limit"
     );
     let error = cart_pole_with(r#"links = ["l"]"#, r#"links = ["l", "l"]"#).expect_err("two links");
     assert!(error.contains("drawing.links"), "{error}");
@@ -477,7 +640,9 @@ fn the_ball_and_beam_from_its_file_trains_beside_its_known_solution_to_a_pass() 
         close("∇²V_d", hess.as_slice(), reference.v_d_hess.as_flattened());
     }
 
-    let config = UnderTrainConfig::default_for(&design);
+    let mut config = UnderTrainConfig::default_for(&design);
+    // The budget it passed with before a file's known M_d had 600.
+    config.max_iterations = 200;
     let mut trainer = UnderTrainer::new(plant.clone(), design, config).expect("valid");
     trainer.run();
     let report = check(&trainer.model(), &UnderCheckConfig::default_for(&plant));

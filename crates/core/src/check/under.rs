@@ -12,8 +12,11 @@ use crate::basin::{BasinConfig, BasinJob, BasinMap};
 use crate::check::verdict::{
     mark, Criterion, Verdict, FINAL_STATE_TOLERANCE, GRADIENT_TOLERANCE, MATCHING_TOLERANCE,
 };
-use crate::closed_loop::{self, settling_time, Controller};
+use crate::closed_loop::{
+    self, settling_time, BatchLaw, ClosedLoop, Controller, EnergyAndControls,
+};
 use crate::job::{run_to_end, Job};
+use crate::lqr::Lqr;
 use crate::sim::{distance, BatchSimulation, SimConfig, Trajectory};
 use crate::under::design::check_initial_states;
 use crate::under::model::{analytic_linearisation, nearest_equilibrium, UnderModel};
@@ -31,6 +34,10 @@ pub struct UnderCheckConfig {
     pub initial_states: Vec<Vec<f64>>,
     /// Basin grid per q-axis (0: no basins).
     pub basin_grid: usize,
+    /// The input limit of the basins' runs (the plant file's
+    /// `basin_input_limit`, else the runs' limit).
+    #[serde(default)]
+    pub basin_torque_limit: Option<f64>,
 }
 
 impl UnderCheckConfig {
@@ -49,6 +56,7 @@ impl UnderCheckConfig {
             },
             initial_states: check_initial_states(plant),
             basin_grid: 9,
+            basin_torque_limit: plant.file_plant().check_basin_input_limit(),
         }
     }
 
@@ -57,7 +65,10 @@ impl UnderCheckConfig {
         BasinConfig {
             axes: (0, 1),
             per_axis: self.basin_grid,
-            sim: self.sim.clone(),
+            sim: SimConfig {
+                torque_limit: self.basin_torque_limit,
+                ..self.sim.clone()
+            },
             tolerance: FINAL_STATE_TOLERANCE,
             stop_on_arrival: false,
         }
@@ -86,6 +97,12 @@ pub struct UnderCase {
     pub analytic_settling_time_s: Option<f64>,
     pub analytic_final_error: f64,
     pub analytic_peak_input: f64,
+    /// The plant's LQR from the same state, where the baseline is an
+    /// analytic one (LQR is every underactuated plant's reference).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lqr_settling_time_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lqr_peak_input: Option<f64>,
     pub passed: bool,
 }
 
@@ -122,6 +139,14 @@ pub struct UnderCheckReport {
     pub basin_grid: usize,
     pub basin_neural: Vec<bool>,
     pub basin_analytic: Vec<bool>,
+    /// The LQR beside an analytic baseline: its linearisation's slowest
+    /// mode, its share of the basin grid and its cells (as `basin_neural`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lqr_max_real_eig: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lqr_basin_fraction: Option<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub basin_lqr: Vec<bool>,
     pub matching_ok: bool,
     pub minimum_ok: bool,
     pub m_d_ok: bool,
@@ -219,6 +244,72 @@ fn static_metrics(model: &UnderModel, config: &UnderCheckConfig) -> StaticMetric
     }
 }
 
+/// The plant under its LQR alone: the check's LQR column beside an
+/// analytic baseline. Both controller slots are the LQR (the check runs
+/// the baseline's).
+#[derive(Clone)]
+struct LqrLoop {
+    model: UnderModel,
+    lqr: Lqr,
+}
+
+impl LqrLoop {
+    /// `None` where the baseline is the LQR already, or the plant has none.
+    fn beside(model: &UnderModel) -> Option<Self> {
+        if model.design.baseline_is_lqr(&model.plant) {
+            return None;
+        }
+        model.plant_lqr().map(|lqr| Self {
+            model: model.clone(),
+            lqr,
+        })
+    }
+}
+
+struct LqrLaw(Lqr);
+
+impl BatchLaw for LqrLaw {
+    fn controls(&mut self, xs: &[f64]) -> Vec<nalgebra::DVector<f64>> {
+        xs.chunks_exact(4).map(|x| self.0.control(x)).collect()
+    }
+    fn energies(&mut self, xs: &[f64]) -> Vec<f64> {
+        xs.chunks_exact(4)
+            .map(|x| self.0.value_and_grad(x).0)
+            .collect()
+    }
+    fn energy_and_controls(&mut self, xs: &[f64]) -> EnergyAndControls {
+        let mut out = EnergyAndControls::default();
+        for x in xs.chunks_exact(4) {
+            let (value, grad) = self.0.value_and_grad(x);
+            out.h_d.push(value);
+            out.h_d_grad.push(grad);
+            out.controls.push(self.0.control(x));
+        }
+        out
+    }
+}
+
+impl ClosedLoop for LqrLoop {
+    fn plant(&self) -> &dyn crate::plant::MechanicalSystem {
+        self.model.plant()
+    }
+    fn x_star(&self) -> Vec<f64> {
+        self.model.x_star()
+    }
+    fn state_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.model.state_bounds()
+    }
+    fn initial_states(&self) -> Vec<Vec<f64>> {
+        self.model.initial_states()
+    }
+    fn law(&self, _controller: Controller) -> Box<dyn BatchLaw> {
+        Box::new(LqrLaw(self.lqr.clone()))
+    }
+    fn equilibrium_near(&self, x: &[f64]) -> Vec<f64> {
+        self.model.equilibrium_near(x)
+    }
+}
+
 /// The check in pieces, so the explorer can spread it over frames; run to
 /// its end it gives exactly [`check`]'s report: the static metrics, the
 /// runs from the initial states (neural, then analytic), then the basins.
@@ -229,13 +320,22 @@ pub struct UnderCheckJob {
     neural_runs: BatchSimulation,
     analytic_runs: BatchSimulation,
     basin: Option<BasinJob<UnderModel>>,
+    /// The LQR's runs and basin beside an analytic baseline.
+    lqr: Option<(LqrLoop, BatchSimulation, Option<BasinJob<LqrLoop>>)>,
 }
 
 impl UnderCheckJob {
     pub fn new(model: UnderModel, config: UnderCheckConfig) -> Self {
         let basin =
             (config.basin_grid >= 2).then(|| BasinJob::new(model.clone(), config.basin_config()));
+        let lqr = LqrLoop::beside(&model).map(|lqr| {
+            let runs = BatchSimulation::new(&config.initial_states, &config.sim);
+            let basin = (config.basin_grid >= 2)
+                .then(|| BasinJob::baseline_only(lqr.clone(), config.basin_config()));
+            (lqr, runs, basin)
+        });
         Self {
+            lqr,
             neural_runs: BatchSimulation::new(&config.initial_states, &config.sim),
             analytic_runs: BatchSimulation::new(&config.initial_states, &config.sim),
             model,
@@ -289,9 +389,14 @@ impl Job for UnderCheckJob {
         let cells = self.basin.as_ref().map_or(0.0, |_| {
             (self.config.basin_grid * self.config.basin_grid) as f64
         });
-        let done = runs * (self.neural_runs.progress() + self.analytic_runs.progress())
+        let mut done = runs * (self.neural_runs.progress() + self.analytic_runs.progress())
             + 2.0 * cells * self.basin.as_ref().map_or(0.0, Job::progress);
-        let total = 2.0 * (runs + cells);
+        let mut total = 2.0 * (runs + cells);
+        if let Some((_, lqr_runs, lqr_basin)) = &self.lqr {
+            done +=
+                runs * lqr_runs.progress() + cells * lqr_basin.as_ref().map_or(0.0, Job::progress);
+            total += runs + cells;
+        }
         if total > 0.0 {
             (done / total).clamp(0.0, 1.0)
         } else {
@@ -324,9 +429,23 @@ impl Job for UnderCheckJob {
             );
             return false;
         }
-        self.basin
+        if let Some((lqr, lqr_runs, _)) = &mut self.lqr {
+            if !lqr_runs.is_finished() {
+                closed_loop::advance(&*lqr, Controller::Baseline, lqr_runs, max_steps);
+                return false;
+            }
+        }
+        if !self
+            .basin
             .as_mut()
             .is_none_or(|basin| basin.advance(max_steps))
+        {
+            return false;
+        }
+        match &mut self.lqr {
+            Some((_, _, Some(lqr_basin))) => lqr_basin.advance(max_steps),
+            _ => true,
+        }
     }
 
     /// The report (what is not done yet counts as failed).
@@ -353,38 +472,39 @@ impl Job for UnderCheckJob {
                 })
                 .collect()
         };
-        let (neural, analytic) = (finished(&self.neural_runs), finished(&self.analytic_runs));
-        let cases: Vec<UnderCase> = self
-            .config
-            .initial_states
-            .iter()
-            .zip(neural.iter().zip(&analytic))
-            .map(|(x0, (n, a))| {
-                let settling = settling_time(model, n, FINAL_STATE_TOLERANCE);
-                UnderCase {
-                    x0: x0.clone(),
-                    settling_time_s: settling,
-                    final_error: final_error(n),
-                    peak_input: n.peak_torque(),
-                    analytic_settling_time_s: settling_time(model, a, FINAL_STATE_TOLERANCE),
-                    analytic_final_error: final_error(a),
-                    analytic_peak_input: a.peak_torque(),
-                    passed: settling.is_some(),
-                }
-            })
-            .collect();
+        let runs = [&self.neural_runs, &self.analytic_runs].map(finished);
+        let lqr_runs = self.lqr.as_ref().map(|(_, runs, _)| finished(runs));
+        let cases = cases_of(
+            model,
+            &self.config.initial_states,
+            &runs,
+            lqr_runs.as_deref(),
+            final_error,
+        );
         let basin: Option<BasinMap> = self.basin.map(Job::finish);
+        let (lqr_max_real_eig, lqr_basin) = match self.lqr {
+            Some((lqr, _, lqr_basin)) => (
+                Some(max_real(&nalgebra::Matrix4::from_iterator(
+                    lqr.lqr.closed_loop().iter().copied(),
+                ))),
+                lqr_basin.map(Job::finish),
+            ),
+            None => (None, None),
+        };
         // The report lists the cells `q1` outer (as [`q_grid`]); the map
         // is row-major in `q2`.
-        let cells = |times: fn(&BasinMap) -> &Vec<Option<f64>>| -> Vec<bool> {
-            basin.as_ref().map_or(Vec::new(), |map| {
-                let per_axis = map.per_axis;
-                (0..per_axis * per_axis)
-                    .map(|k| times(map)[(k % per_axis) * per_axis + k / per_axis].is_some())
-                    .collect()
-            })
-        };
+        let cells_of =
+            |basin: Option<&BasinMap>, times: fn(&BasinMap) -> &Vec<Option<f64>>| -> Vec<bool> {
+                basin.map_or(Vec::new(), |map| {
+                    let per_axis = map.per_axis;
+                    (0..per_axis * per_axis)
+                        .map(|k| times(map)[(k % per_axis) * per_axis + k / per_axis].is_some())
+                        .collect()
+                })
+            };
+        let cells = |times: fn(&BasinMap) -> &Vec<Option<f64>>| cells_of(basin.as_ref(), times);
         let (basin_neural, basin_analytic) = (cells(|m| &m.neural), cells(|m| &m.baseline));
+        let basin_lqr = cells_of(lqr_basin.as_ref(), |m| &m.baseline);
         let fractions = basin.as_ref().map(BasinMap::fractions);
         let matching_ok = metrics.potential < MATCHING_TOLERANCE
             && metrics.kinetic.is_none_or(|k| k < MATCHING_TOLERANCE);
@@ -395,7 +515,7 @@ impl Job for UnderCheckJob {
         UnderCheckReport {
             plant: model.plant.name().to_string(),
             baseline: if model.design.baseline_is_lqr(&model.plant) {
-                "LQR (Q = I, R = 1)".into()
+                LQR_LABEL.into()
             } else if model.plant.file_plant().baseline().is_some() {
                 "known solution".into()
             } else {
@@ -415,6 +535,9 @@ impl Job for UnderCheckJob {
             basin_grid: basin.as_ref().map_or(0, |map| map.per_axis),
             basin_neural,
             basin_analytic,
+            lqr_max_real_eig,
+            lqr_basin_fraction: lqr_basin.as_ref().map(|map| map.fractions().1),
+            basin_lqr,
             matching_ok,
             minimum_ok,
             m_d_ok,
@@ -424,6 +547,42 @@ impl Job for UnderCheckJob {
         }
     }
 }
+
+/// One case per initial state from the runs of each controller (neural,
+/// baseline, and the LQR where it is shown beside the baseline).
+fn cases_of(
+    model: &UnderModel,
+    initial_states: &[Vec<f64>],
+    [neural, analytic]: &[Vec<Trajectory>; 2],
+    lqr_runs: Option<&[Trajectory]>,
+    final_error: impl Fn(&Trajectory) -> f64,
+) -> Vec<UnderCase> {
+    initial_states
+        .iter()
+        .zip(neural.iter().zip(analytic))
+        .enumerate()
+        .map(|(k, (x0, (n, a)))| {
+            let settling = settling_time(model, n, FINAL_STATE_TOLERANCE);
+            let lqr = lqr_runs.and_then(|runs| runs.get(k));
+            UnderCase {
+                x0: x0.clone(),
+                settling_time_s: settling,
+                final_error: final_error(n),
+                peak_input: n.peak_torque(),
+                analytic_settling_time_s: settling_time(model, a, FINAL_STATE_TOLERANCE),
+                analytic_final_error: final_error(a),
+                analytic_peak_input: a.peak_torque(),
+                lqr_settling_time_s: lqr
+                    .and_then(|run| settling_time(model, run, FINAL_STATE_TOLERANCE)),
+                lqr_peak_input: lqr.map(Trajectory::peak_torque),
+                passed: settling.is_some(),
+            }
+        })
+        .collect()
+}
+
+/// How the check names the plant's LQR.
+const LQR_LABEL: &str = "LQR (Q = I, R = 1)";
 
 fn analytic_label() -> String {
     "analytic".into()
@@ -482,8 +641,12 @@ impl UnderCheckReport {
                 "hurwitz",
                 self.hurwitz_ok,
                 format!(
-                    "linearised closed loop at x*: max Re λ = {:.4} ({} {:.4})",
-                    self.max_real_eig, self.baseline, self.analytic_max_real_eig
+                    "linearised closed loop at x*: max Re λ = {:.4} ({} {:.4}{})",
+                    self.max_real_eig,
+                    self.baseline,
+                    self.analytic_max_real_eig,
+                    self.lqr_max_real_eig
+                        .map_or(String::new(), |re| format!(", {LQR_LABEL} {re:.4}"))
                 ),
             ),
             (
@@ -507,8 +670,14 @@ impl UnderCheckReport {
             .map(|(_, passed, line)| format!("{} {line}", mark(passed)))
             .collect();
         for case in &self.cases {
+            let lqr = case.lqr_peak_input.map_or(String::new(), |peak| {
+                format!(
+                    ", {LQR_LABEL} {} (|u| ≤ {peak:.1})",
+                    time(case.lqr_settling_time_s)
+                )
+            });
             lines.push(format!(
-                "     x0 = {:?}: neural settles {} (|u| ≤ {:.1}), {} {} (|u| ≤ {:.1})",
+                "     x0 = {:?}: neural settles {} (|u| ≤ {:.1}), {} {} (|u| ≤ {:.1}){lqr}",
                 case.x0,
                 time(case.settling_time_s),
                 case.peak_input,
@@ -518,8 +687,11 @@ impl UnderCheckReport {
             ));
         }
         if let (Some(n), Some(a)) = (self.basin_fraction, self.analytic_basin_fraction) {
+            let lqr = self.lqr_basin_fraction.map_or(String::new(), |l| {
+                format!(", {LQR_LABEL} {:.0} %", 100.0 * l)
+            });
             lines.push(format!(
-                "     basin over the q-plane at p = 0: neural {:.0} %, {} {:.0} %",
+                "     basin over the q-plane at p = 0: neural {:.0} %, {} {:.0} %{lqr}",
                 100.0 * n,
                 self.baseline,
                 100.0 * a

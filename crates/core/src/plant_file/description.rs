@@ -206,6 +206,11 @@ pub struct CheckSection {
     /// both controllers (left out: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub input_limit: Option<f64>,
+    /// The limit in the check's basins map (left out: `input_limit`). The
+    /// cart-pole's runs from ±1.0 rad need more than its 20 N from any
+    /// controller while its basin is judged at 20 N (issue 25).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub basin_input_limit: Option<f64>,
 }
 
 /// A plant file: its name, coordinates, parameters, energy, domain and

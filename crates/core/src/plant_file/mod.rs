@@ -239,10 +239,13 @@ impl FilePlant {
                 return Err(PlantFileError::new(key, "q must lie inside domain.q_range"));
             }
         }
-        if let Some(limit) = check.input_limit {
-            if !(limit.is_finite() && limit > 0.0) {
+        for (key, limit) in [
+            ("check.input_limit", check.input_limit),
+            ("check.basin_input_limit", check.basin_input_limit),
+        ] {
+            if let Some(limit) = limit.filter(|l| !(l.is_finite() && *l > 0.0)) {
                 return Err(PlantFileError::new(
-                    "check.input_limit",
+                    key,
                     format!("must be a positive number, got {limit}"),
                 ));
             }
@@ -294,6 +297,13 @@ impl FilePlant {
     /// The check's input limit, if the file gives one.
     pub fn check_input_limit(&self) -> Option<f64> {
         self.file.check.as_ref().and_then(|c| c.input_limit)
+    }
+
+    /// The input limit of the check's basins map: `basin_input_limit`, else
+    /// `input_limit`.
+    pub fn check_basin_input_limit(&self) -> Option<f64> {
+        let check = self.file.check.as_ref()?;
+        check.basin_input_limit.or(check.input_limit)
     }
 
     /// `M(q)` symmetric positive definite and every formula finite at

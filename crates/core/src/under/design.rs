@@ -75,6 +75,14 @@ pub struct UnderWeights {
     /// (0 for the shipped designs of the wheel and the ball and beam).
     #[serde(default)]
     pub linear: f64,
+    /// `V_d(q) ≥ ½c‖q − q*‖²` at the collocation points, the Lyapunov
+    /// margin over Ω and not only at `q*`: the potential matching leaves a
+    /// function of the characteristic coordinate free, and on the
+    /// cart-pole's known `M_d` the network's went negative a metre from
+    /// `q*` while matching to 0.3 % (docs/METHOD.md §11). Weighted where
+    /// `M_d` is given (a known solution satisfies it); 0 for a learned one.
+    #[serde(default)]
+    pub floor: f64,
 }
 
 impl Default for UnderWeights {
@@ -86,6 +94,7 @@ impl Default for UnderWeights {
             lyap: 1.0,
             scale: 1.0,
             linear: 0.0,
+            floor: 0.0,
         }
     }
 }
@@ -157,6 +166,7 @@ impl UnderDesign {
                 known.k_v().unwrap_or(1.0),
                 UnderWeights {
                     eq: 100.0,
+                    floor: 1.0,
                     ..UnderWeights::default()
                 },
             ),

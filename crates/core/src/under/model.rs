@@ -114,6 +114,10 @@ pub struct UnderTerms {
     /// `q*` (0 unless `M_d` is learned and the term weighted).
     #[serde(default)]
     pub linear: f64,
+    /// The mean squared `max{0, ½c‖q − q*‖² − V_d(q)}` over the points
+    /// (0 unless the term is weighted).
+    #[serde(default)]
+    pub floor: f64,
     pub total: f64,
 }
 
@@ -126,6 +130,7 @@ impl UnderTerms {
             self.lyap,
             self.scale,
             self.linear,
+            self.floor,
             self.total,
         ]
         .iter()
@@ -212,6 +217,13 @@ impl UnderModel {
         if !self.design.baseline_is_lqr(&self.plant) {
             return None;
         }
+        self.plant_lqr()
+    }
+
+    /// The plant's LQR at `x*` with `Q = I`, `R = 1`, whatever the
+    /// baseline: the check shows it beside an analytic one too (`None` if
+    /// the Riccati equation has no stabilising solution).
+    pub fn plant_lqr(&self) -> Option<Lqr> {
         let (q_weight, r_weight) = default_weights(4, 1);
         Lqr::design(
             self.plant.plant(),

@@ -9,6 +9,8 @@
 //! - at `q*`: `√w_e ∇V_d(q*)`, `√w_e V_d(q*)`, and with a learned `M_d`
 //!   the scale row `√w_s (M_d11(q*) − m_d11_star)`.
 //!
+//! - the floor, per point (where weighted):
+//!   `√(w_f/N) max{0, ½c‖q − q*‖² − V_d(q)}`, squared like the hinge below;
 //! - the Lyapunov row `√w_l max{0, c − λ_min(∇²V_d(q*))}`: squared, unlike
 //!   the fully actuated trainer's first-order hinge. Measured on the ball
 //!   and beam (`k_p = 5`, `K_v = 150`, `c = 0.05`): with the hinge taken to
@@ -67,7 +69,13 @@ impl UnderTrainConfig {
             // passed the acrobot's check after 360, 1,360, 580 and 840
             // iterations (seeds 0-3; 400 had been the budget for the
             // eigen start).
-            max_iterations: if learned { 1500 } else { 200 },
+            // A known M_d from a plant file: the cart-pole's V_d passed
+            // after 180-320 (seeds 0-3); the ball and beam's within 200.
+            max_iterations: match design.inertia {
+                _ if learned => 1500,
+                InertiaDesign::FileBaseline => 600,
+                _ => 200,
+            },
         }
     }
 }
@@ -357,6 +365,7 @@ impl UnderTrainer {
 
     /// The loss terms at `theta` (values only, one batched pass).
     pub fn terms(&mut self, theta: &[f64]) -> UnderTerms {
+        let floors = self.floors();
         let nets = &self.model.nets;
         let (theta_v, theta_s) = nets.split(theta);
         let [ws_v, ws_s] = &mut self.ws;
@@ -366,9 +375,14 @@ impl UnderTrainer {
             shape.forward(theta_s, &self.points, Order::Gradient, ws_s);
         }
         let n = self.at.len();
-        let (mut potential, mut kinetic) = (0.0, 0.0);
+        let (mut potential, mut kinetic, mut floor) = (0.0, 0.0, 0.0);
         for k in 0..n {
             let v_grad = [ws_v.output(1, k, 0), ws_v.output(2, k, 0)];
+            if let Some(floors) = &floors {
+                floor += (floors[k] - ws_v.output(VALUE_CHANNEL, k, 0))
+                    .max(0.0)
+                    .powi(2);
+            }
             let shaping = match &nets.shape {
                 Some(_) => shaping_from_outputs(ws_s, k),
                 None => match self.fixed[k] {
@@ -387,6 +401,7 @@ impl UnderTrainer {
         }
         potential /= n.max(1) as f64;
         kinetic /= (3 * n).max(1) as f64;
+        floor /= n.max(1) as f64;
         let star = self.star_values(theta);
         let w = self.weights().clone();
         let scale = match (self.m_d_star, star.l, self.m_d11_target(), star.m_d11) {
@@ -419,13 +434,34 @@ impl UnderTrainer {
             lyap,
             scale,
             linear,
+            floor,
             total: w.potential * potential
                 + w.kinetic * kinetic
                 + w.eq * eq
                 + w.lyap * lyap * lyap
                 + w.scale * scale
-                + w.linear * linear,
+                + w.linear * linear
+                + w.floor * floor,
         }
+    }
+
+    /// The floor `½c‖q − q*‖²` at each collocation point, where the term is
+    /// weighted.
+    fn floors(&self) -> Option<Vec<f64>> {
+        let design = &self.model.design;
+        if self.weights().floor <= 0.0 {
+            return None;
+        }
+        let q_star = design.q_star();
+        Some(
+            self.points
+                .chunks_exact(2)
+                .map(|q| {
+                    let d = [q[0] - q_star[0], q[1] - q_star[1]];
+                    0.5 * design.c * (d[0] * d[0] + d[1] * d[1])
+                })
+                .collect(),
+        )
     }
 
     fn star_values(&mut self, theta: &[f64]) -> StarValues {
@@ -480,6 +516,7 @@ impl UnderTrainer {
         for k in 0..n {
             self.push_point_rows(k, &nets, theta, [s_p, s_k], &mut residuals, &mut jacobian);
         }
+        self.push_floor_rows(&nets, theta_v, &mut residuals, &mut jacobian);
         // Rows at q*, then the hinge.
         let star = self.star_values(theta);
         let target = self.m_d11_target();
@@ -564,6 +601,38 @@ impl UnderTrainer {
             residuals,
             jacobian,
             params,
+        }
+    }
+
+    /// The floor rows ([`Self::floors`]), one per point,
+    /// `√(w_f/N) max{0, floor − V_d(q_k)}`, and their Jacobian (appended):
+    /// zero, value and derivative, where `V_d` is above its floor.
+    fn push_floor_rows(
+        &mut self,
+        nets: &UnderNetworks,
+        theta_v: &[f64],
+        residuals: &mut Vec<f64>,
+        jacobian: &mut Vec<f64>,
+    ) {
+        let Some(floors) = self.floors() else {
+            return;
+        };
+        let s_f = (self.weights().floor / floors.len().max(1) as f64).sqrt();
+        let (params, p_v) = (nets.param_count(), nets.v_d.param_count());
+        for (k, floor) in floors.iter().enumerate() {
+            let q = &self.points[2 * k..2 * k + 2];
+            let ws_v = &mut self.ws[0];
+            nets.v_d.forward(theta_v, q, Order::Value, ws_v);
+            let gap = (floor - ws_v.output(VALUE_CHANNEL, 0, 0)).max(0.0);
+            residuals.push(s_f * gap);
+            let start = jacobian.len();
+            jacobian.resize(start + params, 0.0);
+            if gap > 0.0 {
+                let mut adj = vec![0.0; 1];
+                adj[VALUE_CHANNEL] = -s_f;
+                nets.v_d
+                    .backward(theta_v, ws_v, &adj, &mut jacobian[start..start + p_v]);
+            }
         }
     }
 
@@ -839,6 +908,7 @@ fn nan_terms() -> UnderTerms {
         lyap: f64::NAN,
         scale: f64::NAN,
         linear: f64::NAN,
+        floor: f64::NAN,
         total: f64::NAN,
     }
 }

@@ -41,6 +41,8 @@ struct FileTerms {
     scale: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     linear: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    floor: Option<f64>,
     total: Option<f64>,
 }
 
@@ -56,6 +58,9 @@ impl FileTerms {
             linear: (terms.linear != 0.0)
                 .then_some(terms.linear)
                 .filter(|v| v.is_finite()),
+            floor: (terms.floor != 0.0)
+                .then_some(terms.floor)
+                .filter(|v| v.is_finite()),
             total: finite(terms.total),
         }
     }
@@ -69,6 +74,7 @@ impl FileTerms {
             lyap: value(self.lyap),
             scale: value(self.scale),
             linear: self.linear.unwrap_or(0.0),
+            floor: self.floor.unwrap_or(0.0),
             total: value(self.total),
         }
     }
