@@ -74,6 +74,11 @@ fn models() -> Vec<(&'static str, AnyModel)> {
             under_model(UnderPlant::ball_beam(), true),
         ),
         ("cart_pole_file", under_model(file_under("cart_pole"), true)),
+        // The file's known M_d, J2 (tan, asinh, J2 linear in p) as C.
+        (
+            "cart_pole_known",
+            under_model(file_under("cart_pole"), false),
+        ),
     ]
 }
 

@@ -473,3 +473,40 @@ fn after_a_design_change_the_first_check_is_of_a_new_step() {
     let paused_at = engine.trainer().expect("a trainer").steps();
     assert_eq!(first_check_after(&mut engine, Duration::ZERO), paused_at);
 }
+
+/// An underactuated check report crosses the wire unchanged with the LQR
+/// beside a known solution (the cart-pole) and without (the acrobot,
+/// whose baseline is the LQR): a field skipped when empty would shift the
+/// ones after it, and the page took the trainer worker for dead.
+#[test]
+fn underactuated_check_reports_cross_the_wire() {
+    use nidapbc_core::check::under::{check, UnderCheckConfig, UnderCheckReport};
+    use nidapbc_core::plant_file::shipped;
+    use nidapbc_core::under::design::UnderDesign;
+    use nidapbc_core::under::plant::UnderPlant;
+    use nidapbc_core::under::train::{UnderTrainConfig, UnderTrainer};
+
+    for (name, lqr_beside) in [("cart_pole", true), ("acrobot", false)] {
+        let plant = UnderPlant::from_file(shipped(name).expect("shipped")).expect("m = 1");
+        let design = UnderDesign::default_for(&plant);
+        let mut config = UnderTrainConfig::default_for(&design);
+        config.points = 16;
+        config.network.hidden = vec![4];
+        let model = UnderTrainer::new(plant.clone(), design, config)
+            .expect("valid")
+            .model();
+        let mut check_config = UnderCheckConfig {
+            basin_grid: 2,
+            grid_per_axis: 5,
+            ..UnderCheckConfig::default_for(&plant)
+        };
+        check_config.sim.t_end_s = 0.2;
+        let report = check(&model, &check_config);
+        assert_eq!(report.lqr_max_real_eig.is_some(), lqr_beside, "{name}");
+        let bytes = encode(&report).expect("encodes");
+        let back: UnderCheckReport = decode(&bytes).expect("decodes");
+        // Bit for bit (NaN included): the same bytes again.
+        assert_eq!(encode(&back).expect("encodes"), bytes, "{name}");
+        assert_eq!(back.cases.len(), report.cases.len(), "{name}");
+    }
+}

@@ -98,10 +98,12 @@ pub struct UnderCase {
     pub analytic_final_error: f64,
     pub analytic_peak_input: f64,
     /// The plant's LQR from the same state, where the baseline is an
-    /// analytic one (LQR is every underactuated plant's reference).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// analytic one (LQR is every underactuated plant's reference). Never
+    /// skipped when empty: the report crosses to the page as postcard,
+    /// which does not describe itself.
+    #[serde(default)]
     pub lqr_settling_time_s: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub lqr_peak_input: Option<f64>,
     pub passed: bool,
 }
@@ -141,11 +143,11 @@ pub struct UnderCheckReport {
     pub basin_analytic: Vec<bool>,
     /// The LQR beside an analytic baseline: its linearisation's slowest
     /// mode, its share of the basin grid and its cells (as `basin_neural`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub lqr_max_real_eig: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub lqr_basin_fraction: Option<f64>,
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[serde(default)]
     pub basin_lqr: Vec<bool>,
     pub matching_ok: bool,
     pub minimum_ok: bool,
