@@ -20,7 +20,7 @@ use crate::lqr::Lqr;
 use crate::sim::{distance, BatchSimulation, SimConfig, Trajectory};
 use crate::under::design::check_initial_states;
 use crate::under::model::{analytic_linearisation, nearest_equilibrium, UnderModel};
-use crate::under::plant::UnderPlant;
+use crate::under::plant::{lqr_closed_loop, UnderPlant};
 use crate::under::shaping::{
     kinetic_residual, kinetic_scale, potential_residual, PlantAt, KINETIC_MOMENTA,
 };
@@ -486,9 +486,7 @@ impl Job for UnderCheckJob {
         let basin: Option<BasinMap> = self.basin.map(Job::finish);
         let (lqr_max_real_eig, lqr_basin) = match self.lqr {
             Some((lqr, _, lqr_basin)) => (
-                Some(max_real(&nalgebra::Matrix4::from_iterator(
-                    lqr.lqr.closed_loop().iter().copied(),
-                ))),
+                Some(max_real(&lqr_closed_loop(&lqr.lqr))),
                 lqr_basin.map(Job::finish),
             ),
             None => (None, None),

@@ -7,11 +7,11 @@ use nalgebra::{DVector, Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::closed_loop::{BatchLaw, ClosedLoop, Controller, EnergyAndControls};
-use crate::lqr::{default_weights, Lqr};
+use crate::lqr::Lqr;
 use crate::nn::kernel::{hessian_channel, Mlp, Order, Workspace, VALUE_CHANNEL};
 use crate::nn::rng::seeded_rng;
 use crate::under::design::{check_initial_states, UnderDesign};
-use crate::under::plant::UnderPlant;
+use crate::under::plant::{lqr_closed_loop, UnderPlant};
 use crate::under::shaping::{
     analytic_v_d, baseline_at, baseline_design, baseline_law_at, control_law_and_grad,
     fixed_shaping, learned_shaping, linearisation, potential_residual, PlantAt, Shaping,
@@ -224,14 +224,7 @@ impl UnderModel {
     /// baseline: the check shows it beside an analytic one too (`None` if
     /// the Riccati equation has no stabilising solution).
     pub fn plant_lqr(&self) -> Option<Lqr> {
-        let (q_weight, r_weight) = default_weights(4, 1);
-        Lqr::design(
-            self.plant.plant(),
-            &self.design.q_star(),
-            q_weight,
-            r_weight,
-        )
-        .ok()
+        self.plant.lqr().ok()
     }
 
     /// `V_d`, `∇V_d` and the shaping at each `q` (`points × 2`).
@@ -506,10 +499,8 @@ pub(crate) fn analytic_linearisation(
     design: &UnderDesign,
 ) -> nalgebra::Matrix4<f64> {
     if design.baseline_is_lqr(plant) {
-        let file = plant.file_plant();
-        let (q_weight, r_weight) = default_weights(4, 1);
-        return match Lqr::design(file, &design.q_star(), q_weight, r_weight) {
-            Ok(lqr) => nalgebra::Matrix4::from_iterator(lqr.closed_loop().iter().copied()),
+        return match plant.lqr() {
+            Ok(lqr) => lqr_closed_loop(&lqr),
             Err(_) => nalgebra::Matrix4::from_element(f64::NAN),
         };
     }

@@ -117,6 +117,14 @@ impl UnderPlant {
         let g = self.plant.input_matrix();
         Vector2::new(g[(0, 0)], g[(1, 0)])
     }
+    /// The plant's LQR at `x* = 0` with the check's weights `Q = I`,
+    /// `R = 1` (docs/METHOD.md §11): the baseline of a plant file without a
+    /// known solution, shown beside an analytic one, and the loop the
+    /// learned `M_d`'s start linearises to.
+    pub fn lqr(&self) -> Result<crate::lqr::Lqr, crate::lqr::LqrError> {
+        let (q_weight, r_weight) = crate::lqr::default_weights(4, 1);
+        crate::lqr::Lqr::design(self.plant(), &[0.0, 0.0], q_weight, r_weight)
+    }
     /// `G⊥` (1 × 2, `G⊥ G = 0`) as a 2-vector: `(G₂, −G₁)`.
     pub fn g_perp(&self) -> Vector2<f64> {
         let g = self.g();
@@ -172,6 +180,11 @@ impl UnderPlant {
     pub fn validate(&self) -> Result<(), SystemError> {
         validate_damping(self.plant().damping(), 2)
     }
+}
+
+/// An underactuated LQR's closed loop `A − BK` (4 × 4).
+pub fn lqr_closed_loop(lqr: &crate::lqr::Lqr) -> nalgebra::Matrix4<f64> {
+    nalgebra::Matrix4::from_iterator(lqr.closed_loop().iter().copied())
 }
 
 #[cfg(test)]

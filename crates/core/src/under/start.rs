@@ -27,7 +27,7 @@ use std::cell::RefCell;
 
 use nalgebra::{Matrix2, SymmetricEigen};
 
-use crate::under::plant::UnderPlant;
+use crate::under::plant::{lqr_closed_loop, UnderPlant};
 
 /// `C = sym(M⁻¹ ∇²V G⊥ᵀ G⊥)` at `q* = 0`.
 fn margin_matrix(plant: &UnderPlant) -> Option<Matrix2<f64>> {
@@ -232,9 +232,7 @@ pub fn lqr_matched(plant: &UnderPlant) -> Option<LinearisedDesign> {
 
 /// [`lqr_matched`]'s search, uncached.
 fn search_lqr_match(plant: &UnderPlant) -> Option<LinearisedDesign> {
-    let (q_weight, r_weight) = crate::lqr::default_weights(4, 1);
-    let lqr = crate::lqr::Lqr::design(plant.plant(), &[0.0, 0.0], q_weight, r_weight).ok()?;
-    let target = nalgebra::Matrix4::from_iterator(lqr.closed_loop().iter().copied());
+    let target = lqr_closed_loop(&plant.lqr().ok()?);
     let problem = LqrMismatch { plant, target };
     let mut best = (f64::INFINITY, vec![0.0; 4]);
     // M_d12 over quarter decades of either sign: the cone wᵀb > 0 can be
@@ -394,9 +392,7 @@ mod tests {
             let w = plant.mass(&q).try_inverse().expect("invertible") * design.m_d * g_perp;
             let b = plant.potential_hess(&q) * g_perp;
             assert!((k * w - b).norm() < 1e-9 * b.norm(), "{name}: K w = b");
-            let (q_weight, r_weight) = crate::lqr::default_weights(4, 1);
-            let lqr = crate::lqr::Lqr::design(plant.plant(), &q, q_weight, r_weight).expect("LQR");
-            let target = nalgebra::Matrix4::from_iterator(lqr.closed_loop().iter().copied());
+            let target = lqr_closed_loop(&plant.lqr().expect("LQR"));
             let a = linear_closed_loop(&plant, &design.m_d, &k, k_v);
             assert!(
                 (a - target).norm() < 1e-6 * target.norm(),
