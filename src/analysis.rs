@@ -18,6 +18,9 @@ pub struct AnalysisView {
     /// Whether the live check runs (the engine is told so).
     pub metrics_enabled: bool,
     progress: Option<f64>,
+    /// The step of the engine's last finished live check: past `metrics`'
+    /// when a newer snapshot failed and the passing check stayed.
+    pub checked_step: Option<u64>,
 }
 
 impl Default for AnalysisView {
@@ -31,6 +34,7 @@ impl Default for AnalysisView {
             robustness_progress: None,
             metrics_enabled: true,
             progress: None,
+            checked_step: None,
         }
     }
 }
@@ -41,6 +45,7 @@ impl AnalysisView {
         self.map = None;
         self.metrics = None;
         self.progress = None;
+        self.checked_step = None;
         self.region = None;
         self.region_progress = None;
         self.robustness = None;
@@ -56,6 +61,7 @@ impl AnalysisView {
             self.metrics = Some(metrics.clone());
         }
         self.progress = snapshot.metrics_progress;
+        self.checked_step = snapshot.checked_step;
         if let Some(region) = &snapshot.region {
             self.region = Some(region.clone());
         }

@@ -228,6 +228,17 @@ fn live_check_ui(ui: &mut Ui, state: &mut ExplorerState) {
     .on_hover_text(
         "Which snapshot of the model these results are from; a newer one is checked next",
     );
+    if let Some(newer) = state
+        .session
+        .analysis
+        .checked_step
+        .filter(|step| m.passed && *step > live.at_step)
+    {
+        ui.small(format!(
+            "Newer snapshots (to step {newer}) did not pass again: the design stays solved by this one, which the animation runs"
+        ))
+        .on_hover_text("Training polishes on after a pass, and a criterion near its bound (|grad H_d(x*)| near 1e-3) may cross it and back: a passing check stays until a newer one passes");
+    }
     mark(
         ui,
         m.matching_ok,
@@ -260,17 +271,26 @@ fn live_check_ui(ui: &mut Ui, state: &mut ExplorerState) {
         "H_d is a Lyapunov function for x* when x* is its strict minimum: every other grid point higher, and the Hessian of H_d at x* positive definite. Where H_d is convex is shown but not required",
     );
     let t_end_s = CheckConfig::default_for(state.dof()).sim.t_end_s;
-    mark(
-        ui,
-        m.closed_loop_ok,
-        format!(
-            "Closed loop reaches x* (within {FINAL_STATE_TOLERANCE} after {t_end_s:.0} s): {}/{} runs",
-            m.closed_loop.iter().filter(|c| c.passed).count(),
-            m.closed_loop.len()
-        ),
-        "The real plant under u(x), from initial states spread over Ω (the table below), must end close to x*. This is what the other three criteria promise, checked directly",
-    );
-    settling_ui(ui, m);
+    if m.closed_loop_skipped {
+        mark(
+            ui,
+            false,
+            format!("Closed loop reaches x* (within {FINAL_STATE_TOLERANCE} after {t_end_s:.0} s): not run for this snapshot"),
+            "A criterion above fails, so the closed-loop runs could not make this snapshot pass: they are skipped while training, and the next snapshot is checked sooner. They run as soon as the three criteria above pass",
+        );
+    } else {
+        mark(
+            ui,
+            m.closed_loop_ok,
+            format!(
+                "Closed loop reaches x* (within {FINAL_STATE_TOLERANCE} after {t_end_s:.0} s): {}/{} runs",
+                m.closed_loop.iter().filter(|c| c.passed).count(),
+                m.closed_loop.len()
+            ),
+            "The real plant under u(x), from initial states spread over Ω (the table below), must end close to x*. This is what the other three criteria promise, checked directly",
+        );
+        settling_ui(ui, m);
+    }
     let verdict = if m.passed {
         RichText::new("All criteria of the solved check pass")
             .color(PASS)

@@ -29,6 +29,9 @@ pub fn status_json(state: &ExplorerState) -> String {
             "lyapunov_ok": m.lyapunov_ok,
             "closed_loop_ok": m.closed_loop_ok,
             "passed": m.passed,
+            "closed_loop_skipped": m.closed_loop_skipped,
+            // The last snapshot checked (newer when a passing check stayed).
+            "checked_step": state.session.analysis.checked_step,
         })
     });
     let analysis = &state.session.analysis;

@@ -127,9 +127,15 @@ fn the_wheel_animates_the_model_its_check_passed() {
 fn the_pendulum_animates_the_model_of_the_live_check() {
     let mut harness = harness(paused());
     harness.run_steps(1);
-    // No check has judged the untrained model: the neural pendulum waits.
-    let animation = &harness.state().state.session.animation;
-    assert_eq!(animation.checked_at_step, None, "no check yet");
+    // The neural pendulum runs the model of the check there is (a check of
+    // the untrained model fails on its grid and ends within a frame or
+    // two): none before one.
+    let state = &harness.state().state;
+    assert_eq!(
+        state.session.animation.checked_at_step,
+        state.session.analysis.metrics.as_ref().map(|m| m.at_step),
+        "the animation follows the check"
+    );
     harness.state_mut().state.set_running(true);
     let start = Instant::now();
     loop {
@@ -150,13 +156,15 @@ fn the_pendulum_animates_the_model_of_the_live_check() {
         );
     }
     harness.state_mut().state.set_running(false);
-    // The check of the final model arrives; the animation follows it.
+    // The final model is checked (its check replaces the passing one if it
+    // passes too); the animation follows the check shown.
     let start = Instant::now();
     loop {
         harness.run_steps(2);
         let state = &harness.state().state;
         let at_step = state.session.analysis.metrics.as_ref().map(|m| m.at_step);
-        if at_step == Some(steps(&harness)) && state.session.animation.checked_at_step == at_step {
+        let final_checked = state.session.analysis.checked_step == Some(steps(&harness));
+        if final_checked && state.session.animation.checked_at_step == at_step {
             break;
         }
         assert!(

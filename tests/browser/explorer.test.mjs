@@ -320,8 +320,9 @@ try {
     `3 steps in ${((Date.now() - tRestart) / 1000).toFixed(1)} s: ${JSON.stringify(restarted && { steps: restarted.steps, training_on: restarted.training_on, error: restarted.error })}`,
   );
 
-  // Lesson 7 (a link): the basins map and the region estimate, computed in
-  // the worker, reach the page.
+  // Lesson 7 (a link): the basins map and the region estimate of the solved
+  // model (of the passing check's step or later), computed in the worker,
+  // reach the page.
   const tLesson = Date.now();
   // (A hash-only change would not reload the page.)
   await page.goto('about:blank');
@@ -332,7 +333,8 @@ try {
     await page.waitForFunction(
       () => {
         const s = JSON.parse(window.wasmBindings.status());
-        return s.basin !== null && s.region !== null;
+        const solved = (r) => r !== null && s.check?.passed === true && r.at_step >= s.check.at_step;
+        return solved(s.basin) && solved(s.region);
       },
       null,
       { timeout: 420_000, polling: 500 },
@@ -343,15 +345,19 @@ try {
   }
   const reachS = (Date.now() - tLesson) / 1000;
   check(
-    'lesson 7 shows the basins and the region estimate (computed in the worker)',
+    'lesson 7 shows the basins and the region estimate of the solved model (computed in the worker)',
     reach.map_kind === 'Basin' &&
+      reach.check?.passed === true &&
       reach.basin !== null &&
+      reach.basin.at_step >= reach.check.at_step &&
+      reach.basin.neural_fraction > 0.5 &&
       reach.basin.cells > 100 &&
       reach.basin.baseline_fraction > 0.5 &&
       reach.region !== null &&
+      reach.region.at_step >= reach.check.at_step &&
       reach.region.baseline.limited_by === 'boundary' &&
       reach.region.neural.volume_fraction > 0,
-    `${reachS.toFixed(1)} s: ${JSON.stringify({ basin: reach.basin, region: reach.region })}`,
+    `${reachS.toFixed(1)} s: ${JSON.stringify({ check_at_step: reach.check?.at_step, basin: reach.basin, region: reach.region })}`,
   );
   // Lesson 10 (a link): the closed loop on a real plant, and the
   // robustness sweep of its loop, computed in the worker once the live

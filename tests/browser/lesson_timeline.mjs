@@ -7,7 +7,9 @@
 //
 // Prints one JSON line per change and a "timeline:" summary line with the
 // seconds from the page's load to the first passing check, the first basins
-// map, the first region estimate and the first robustness sweep.
+// map, the first region estimate and the first robustness sweep, and to the
+// first basins map and region estimate of the solved model (of the passing
+// check's step or later: those before are of a model still training).
 
 import { launchChromium, waitForApp } from './chromium.mjs';
 import { mkdtempSync, rmSync } from 'node:fs';
@@ -25,7 +27,15 @@ if (!url) {
 
 const work = mkdtempSync(join(tmpdir(), 'nidapbc-timeline-'));
 let context;
-const first = { passed_s: null, basin_s: null, region_s: null, robustness_s: null };
+const first = {
+  passed_s: null,
+  basin_s: null,
+  region_s: null,
+  robustness_s: null,
+  solved_basin_s: null,
+  solved_region_s: null,
+};
+let passedAt = null;
 try {
   context = await launchChromium(join(work, 'profile'));
   const page = context.pages()[0] ?? (await context.newPage());
@@ -49,7 +59,13 @@ try {
       region: s.region && { at_step: s.region.at_step },
       robustness: s.robustness && { at_step: s.robustness.at_step, error: s.robustness.error },
     };
-    if (s.check && s.check.passed && first.passed_s === null) first.passed_s = t;
+    if (s.check && s.check.passed && first.passed_s === null) {
+      first.passed_s = t;
+      passedAt = s.check.at_step;
+    }
+    const solved = (result) => passedAt !== null && result && result.at_step >= passedAt;
+    if (solved(s.basin) && first.solved_basin_s === null) first.solved_basin_s = t;
+    if (solved(s.region) && first.solved_region_s === null) first.solved_region_s = t;
     if (s.basin && first.basin_s === null) first.basin_s = t;
     if (s.region && first.region_s === null) first.region_s = t;
     if (s.robustness && first.robustness_s === null) first.robustness_s = t;
@@ -62,9 +78,9 @@ try {
     const wantsRobustness = s.real_plant !== null;
     if (
       first.passed_s !== null &&
-      (!wantsBasin || first.basin_s !== null) &&
+      (!wantsBasin || first.solved_basin_s !== null) &&
       (!wantsRobustness || first.robustness_s !== null) &&
-      first.region_s !== null
+      first.solved_region_s !== null
     ) {
       break;
     }

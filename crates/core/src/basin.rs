@@ -183,13 +183,14 @@ impl<M: ClosedLoop> BasinJob<M> {
         }
         #[cfg(target_arch = "wasm32")]
         {
-            // Every chunk steps: no short-circuit.
-            chunks
-                .iter_mut()
-                .map(step)
-                .collect::<Vec<bool>>()
-                .into_iter()
-                .all(|done| done)
+            // One chunk per piece, the first unfinished: a piece of every
+            // chunk at once (25 ms for 289 cells) outlasted the analysis
+            // slice it ran in, and the live check beside it starved. The
+            // chunks are independent, so the map is the same.
+            if let Some(chunk) = chunks.iter_mut().find(|c| !c.is_finished()) {
+                let _: bool = step(chunk);
+            }
+            chunks.iter().all(BatchSimulation::is_finished)
         }
     }
 }

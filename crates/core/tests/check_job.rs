@@ -132,3 +132,44 @@ fn the_check_reports_the_closed_loop_rate_at_x_star() {
         .iter()
         .any(|l| l.contains("closed-loop rate at x*")));
 }
+
+/// The explorer's live check ends after the grid once one of its criteria
+/// fails (the runs could not make it pass) and says so; a model that
+/// passes the grid gets the whole check, identical to `check`'s.
+#[test]
+fn a_live_check_skips_the_runs_once_its_grid_fails() {
+    use nidapbc_core::job::run_to_end;
+    let config = CheckConfig {
+        grid_per_axis: 21,
+        ..CheckConfig::default_for(1)
+    };
+    let barely = common::trained_steps(System::pendulum(), 64, 2);
+    let whole = check(&barely, &config);
+    assert!(!(whole.matching_ok && whole.equilibrium_ok && whole.lyapunov_ok));
+    assert!(!whole.closed_loop_skipped);
+    assert_eq!(whole.closed_loop.len(), config.initial_offsets.len());
+    let live = run_to_end(CheckJob::live(barely, config.clone()));
+    assert!(live.closed_loop_skipped);
+    assert!(live.closed_loop.is_empty());
+    assert!(!live.closed_loop_ok && !live.passed);
+    // The grid's part is the same check.
+    assert_eq!(live.matching_relative_rms, whole.matching_relative_rms);
+    assert_eq!(live.grad_norm_at_star, whole.grad_norm_at_star);
+    assert_eq!(live.points_not_above_star, whole.points_not_above_star);
+    assert_eq!(
+        (live.matching_ok, live.equilibrium_ok, live.lyapunov_ok),
+        (whole.matching_ok, whole.equilibrium_ok, whole.lyapunov_ok)
+    );
+    assert!(live.lines().iter().any(|l| l.contains("not run")));
+    assert!(!live.verdict().passed);
+
+    // Solved (by the default check, whose settings these are: the step it
+    // stops at depends on the check's timing).
+    let mut trainer = common::default_trainer(System::pendulum(), 1024);
+    assert!(common::solve_within(&mut trainer, 200).passed);
+    let solved = trainer.model();
+    let config = CheckConfig::default_for(1);
+    let live = run_to_end(CheckJob::live(solved.clone(), config.clone()));
+    assert!(live.passed && !live.closed_loop_skipped);
+    assert_eq!(live, check(&solved, &config));
+}

@@ -189,7 +189,8 @@ pub struct Analysis {
     pub basin_wanted: bool,
     pub region: Option<LiveRegion>,
     region_job: Option<RunningRegion>,
-    region_started: Option<Instant>,
+    /// When the last region estimate started or finished.
+    region_at: Option<Instant>,
     /// Region estimates finished so far.
     pub regions_finished: u64,
     /// The view on screen (the map, its basins, the region estimate drawn
@@ -202,6 +203,8 @@ pub struct Analysis {
     /// change while training: the weights at it are the old design's, and
     /// their check would fail and hold the next one back).
     pub check_from_step: Option<u64>,
+    /// The step of the last live check finished (kept or not).
+    checked_step: Option<u64>,
 }
 
 impl Default for Analysis {
@@ -219,18 +222,20 @@ impl Default for Analysis {
             basin_wanted: false,
             region: None,
             region_job: None,
-            region_started: None,
+            region_at: None,
             regions_finished: 0,
             view_first: false,
             robustness: Robustness::default(),
             check_from_step: None,
+            checked_step: None,
         }
     }
 }
 
 /// Time between map refreshes while training, s.
 const MAP_REFRESH_S: f64 = 0.6;
-/// Least time between the starts of two region estimates, s.
+/// Least time from a region estimate's start to the next one's, and from
+/// its end, s.
 const REGION_REFRESH_S: f64 = 3.0;
 
 impl Analysis {
@@ -245,6 +250,20 @@ impl Analysis {
         self.region = None;
         self.robustness.invalidate();
         self.check_from_step = None;
+        self.checked_step = None;
+    }
+
+    /// The design is solved and the view comes first from now on: a map,
+    /// its basins or a region estimate under way of an older model (they
+    /// take seconds in the browser) start again with the solved model, at
+    /// once.
+    pub fn view_solved(&mut self) {
+        if !self.view_first {
+            self.view_first = true;
+            self.refresh_map();
+            self.region_job = None;
+            self.region_at = None;
+        }
     }
 
     /// Forces the map to be recomputed soon (a new slice was chosen, a
@@ -265,15 +284,22 @@ impl Analysis {
         budget: Duration,
     ) {
         let start = Instant::now();
+        let deciding = self.check_deciding();
         // The robustness sweep takes a quarter first, and what the others
         // leave at the end (once the live check has passed).
-        self.robustness
-            .advance(&model, step, budget / 4, self.check_passed());
+        if !deciding {
+            self.robustness
+                .advance(&model, step, budget / 4, self.check_passed());
+        }
         let due = self
             .map_started
             .is_none_or(|t| t.elapsed().as_secs_f64() >= MAP_REFRESH_S);
         let stale = self.map_outdated || self.map.as_ref().is_none_or(|m| m.at_step != step);
-        if self.map_job.is_none() && due && stale {
+        // Solved, a map of a newer polish step waits for the region
+        // estimate under way (both take seconds in the browser; the map on
+        // screen is of the solved model already).
+        let region_first = self.view_first && self.region_job.is_some() && !self.map_outdated;
+        if self.map_job.is_none() && due && stale && !region_first {
             self.map_outdated = false;
             self.map_job = Some(MapJob::new(
                 model(),
@@ -300,26 +326,42 @@ impl Analysis {
         // quarters to the map); measured in time rather than pieces (a map
         // piece costs several check pieces); what one leaves, the other
         // gets.
+        // A deciding check takes it all.
         let map_until = match (
             self.metrics_job.is_some() || self.region_job.is_some(),
             self.view_first,
         ) {
+            _ if deciding => Duration::ZERO,
             (false, _) => budget,
             (true, false) => budget / 4,
             (true, true) => budget * 3 / 4,
         };
         self.advance_map_until(start, map_until);
-        while start.elapsed() < budget {
+        // Until solved, the check gets at least one piece per slice, even
+        // when a map piece outlasted the map's share.
+        let mut check_pieces = 0;
+        while start.elapsed() < budget || (check_pieces == 0 && !self.view_first) {
+            check_pieces += 1;
             let Some(running) = self.metrics_job.as_mut() else {
                 break;
             };
             if running.job.advance(SIM_PIECE_STEPS) {
-                self.metrics = self.metrics_job.take().map(|running| LiveCheck {
-                    at_step: running.at_step,
-                    took_s: running.started.elapsed().as_secs_f64(),
-                    theta: running.job.model().theta.clone(),
-                    report: running.job.finish(),
-                });
+                if let Some(running) = self.metrics_job.take() {
+                    self.checked_step = Some(running.at_step);
+                    let check = LiveCheck {
+                        at_step: running.at_step,
+                        took_s: running.started.elapsed().as_secs_f64(),
+                        theta: running.job.model().theta.clone(),
+                        report: running.job.finish(),
+                    };
+                    // A passing check stays until a newer one passes: the
+                    // polish after it may cross a threshold back and forth
+                    // (|∇H_d(x*)| near its bound), and the design is solved
+                    // by the model it judged, which the explorer animates.
+                    if check.report.passed || !self.check_passed() {
+                        self.metrics = Some(check);
+                    }
+                }
             }
         }
         while self.metrics_job.is_none() && start.elapsed() < budget {
@@ -329,6 +371,11 @@ impl Analysis {
             if let Some(region) = running.advance() {
                 self.region = Some(region);
                 self.region_job = None;
+                // The next waits from here: an estimate longer than the
+                // refresh time would otherwise follow another at once,
+                // and a solved model's live check (which waits for it)
+                // would never run again.
+                self.region_at = Some(Instant::now());
                 self.regions_finished += 1;
             }
         }
@@ -341,26 +388,44 @@ impl Analysis {
         }
     }
 
+    /// Whether a live check is past its grid with every criterion there
+    /// passing: its closed-loop runs decide whether the design is solved,
+    /// so they come before training and the view (a second or so).
+    pub fn check_deciding(&self) -> bool {
+        self.metrics_job
+            .as_ref()
+            .is_some_and(|running| running.job.passed_on_grid())
+    }
+
+    /// The step of the last live check finished, kept or not.
+    pub fn checked_step(&self) -> Option<u64> {
+        self.checked_step
+    }
+
     /// Whether the latest live check passed.
     fn check_passed(&self) -> bool {
         self.metrics.as_ref().is_some_and(|m| m.report.passed)
     }
 
-    /// Starts a live check of the model at `step` if none (nor a region
-    /// estimate) runs and the last is of an older step.
+    /// Starts a live check of the model at `step` if none runs and the last
+    /// is of an older step. Until solved, a region estimate under way
+    /// waits for it (the check says when the design is solved, and a
+    /// failing one ends after its grid); once the view comes first, the
+    /// check waits for the estimate.
     fn start_check(&mut self, model: &impl Fn() -> TrainedModel, step: u64) {
-        if !self.metrics_enabled || self.metrics_job.is_some() || self.region_job.is_some() {
+        let region_first = self.view_first && self.region_job.is_some();
+        if !self.metrics_enabled || self.metrics_job.is_some() || region_first {
             return;
         }
         if self.check_from_step.is_some_and(|from| step <= from) {
             return;
         }
         self.check_from_step = None;
-        if self.metrics.as_ref().is_none_or(|m| m.at_step != step) {
+        if self.checked_step != Some(step) {
             let model = model();
             let config = CheckConfig::default_for(model.dof());
             self.metrics_job = Some(RunningCheck {
-                job: CheckJob::new(model, config),
+                job: CheckJob::live(model, config),
                 at_step: step,
                 started: Instant::now(),
             });
@@ -370,13 +435,13 @@ impl Analysis {
     /// Starts a region estimate of the model at `step` if no job of the
     /// check's runs nor waits (`check_from_step`: the check comes first),
     /// the last estimate is of another step or torque limit,
-    /// and `REGION_REFRESH_S` has passed since the last start (at once for a
-    /// new torque limit).
+    /// and `REGION_REFRESH_S` has passed since the last one started or
+    /// finished (at once for a new torque limit).
     fn start_region(&mut self, model: &impl Fn() -> TrainedModel, step: u64) {
         let region_due = self.region.as_ref().is_none_or(|r| {
             r.torque_limit != self.torque_limit
                 || self
-                    .region_started
+                    .region_at
                     .is_none_or(|t| t.elapsed().as_secs_f64() >= REGION_REFRESH_S)
         });
         if self.metrics_enabled
@@ -387,7 +452,7 @@ impl Analysis {
             && region_due
             && nidapbc_core::region::affordable(2 * model().dof()).is_ok()
         {
-            self.region_started = Some(Instant::now());
+            self.region_at = Some(Instant::now());
             self.region_job = Some(RunningRegion::new(&model(), step, self.torque_limit));
         }
     }
@@ -419,9 +484,8 @@ impl Analysis {
     pub fn is_idle(&self, step: u64) -> bool {
         let map_current =
             !self.map_outdated && self.map.as_ref().is_some_and(|m| m.at_step == step);
-        let metrics_current = !self.metrics_enabled
-            || (self.metrics.as_ref().is_some_and(|m| m.at_step == step)
-                && self.region_current(step));
+        let metrics_current =
+            !self.metrics_enabled || (self.checked_step == Some(step) && self.region_current(step));
         self.map_job.is_none()
             && self.metrics_job.is_none()
             && self.region_job.is_none()

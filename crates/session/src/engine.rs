@@ -275,7 +275,11 @@ impl Engine {
     /// on screen come first.
     fn set_quiet(&mut self, quiet: bool) {
         self.quiet = quiet;
-        self.analysis.view_first = quiet;
+        if quiet {
+            self.analysis.view_solved();
+        } else {
+            self.analysis.view_first = false;
+        }
     }
 
     /// The model's design or configuration changed: old analyses go, and
@@ -552,6 +556,12 @@ impl Engine {
         if due {
             self.last_analysis = Some(start);
         }
+        // A live check that passed its grid decides whether the design is
+        // solved: training waits for its runs (a second or so in wasm), so
+        // the page says "solved" at once rather than a few steps later.
+        if self.analysis.check_deciding() {
+            return (Duration::ZERO, EnginePace::ANALYSIS_IDLE);
+        }
         // Steps asked for (`train_steps`) run at full pace, solved or not.
         let polishing = self.quiet && self.steps_request.is_none();
         match (polishing, due) {
@@ -646,6 +656,7 @@ impl Engine {
             map,
             metrics,
             metrics_progress: self.analysis.metrics_progress(),
+            checked_step: self.analysis.checked_step(),
             region,
             region_progress: self.analysis.region_progress(),
             robustness,

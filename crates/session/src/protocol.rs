@@ -182,6 +182,9 @@ pub struct Snapshot {
     pub metrics: Option<LiveCheck>,
     /// Progress of the running live check in [0, 1].
     pub metrics_progress: Option<f64>,
+    /// The step of the last live check finished: newer than `metrics`'
+    /// when a passing check stayed and a newer one failed.
+    pub checked_step: Option<u64>,
     /// A Lyapunov region estimate finished since the last snapshot.
     #[serde(default)]
     pub region: Option<LiveRegion>,

@@ -511,3 +511,59 @@ fn underactuated_check_reports_cross_the_wire() {
         assert_eq!(back.cases.len(), report.cases.len(), "{name}");
     }
 }
+
+/// A passing live check stays until a newer one passes: the polish after
+/// a pass may cross a bound back and forth (`|∇H_d(x*)|` near its
+/// threshold), and the explorer animates the model the check judged. A
+/// check past its grid decides (training waits for its runs); a failing
+/// grid ends the check without them, and a step is checked once.
+#[test]
+fn a_passing_live_check_stays_until_a_newer_one_passes() {
+    use nidapbc_session::analysis::Analysis;
+    use nidapbc_session::slice::Slice;
+    let (system, design, mut config) = setup();
+    config.points = 1024;
+    let mut trainer = Trainer::new(ValidDesign::new(system, design).expect("valid"), config);
+    let outcome = nidapbc_core::solve::train_until_solved(
+        &mut trainer,
+        &nidapbc_core::check::full::CheckConfig::default_for(1),
+        nidapbc_core::solve::CheckCadence::default(),
+        f64::INFINITY,
+        |t| t.gn_iterations() < 300,
+    );
+    assert!(outcome.passed, "the pendulum solves");
+    let solved = trainer.model();
+    let unsolved = direct(24);
+    let mut analysis = Analysis::default();
+    // Checks `model` as `step` in small slices: whether a check ran, and
+    // whether it was ever past its grid (deciding).
+    let check = |analysis: &mut Analysis, model: &TrainedModel, step: u64| {
+        let (mut ran, mut decided) = (false, false);
+        let start = Instant::now();
+        loop {
+            analysis.advance(
+                || model.clone(),
+                step,
+                Slice::Q1Q2,
+                Duration::from_millis(1),
+            );
+            decided |= analysis.check_deciding();
+            if analysis.metrics_progress().is_none() {
+                return (ran, decided);
+            }
+            ran = true;
+            assert!(start.elapsed() < Duration::from_secs(120), "no check");
+        }
+    };
+    assert_eq!(check(&mut analysis, &solved, 1), (true, true));
+    let first = analysis.metrics.clone().expect("a check");
+    assert!(first.at_step == 1 && first.report.passed);
+    // A failing newer step is checked (its grid alone), and the pass stays.
+    assert_eq!(check(&mut analysis, &unsolved, 2), (true, false));
+    assert_eq!(analysis.metrics.as_ref(), Some(&first));
+    assert_eq!(check(&mut analysis, &unsolved, 2), (false, false), "once");
+    // A newer pass replaces it.
+    assert_eq!(check(&mut analysis, &solved, 3), (true, true));
+    let newer = analysis.metrics.as_ref().expect("a check");
+    assert!(newer.at_step == 3 && newer.report.passed);
+}

@@ -58,6 +58,10 @@ pub struct ClosedLoopCase {
     pub passed: bool,
 }
 
+/// What a live check whose grid failed says of its closed loop.
+pub const SKIPPED_RUNS: &str =
+    "not run: a criterion on the grid fails, so the runs could not make the check pass";
+
 /// States of the sampled check (n ≥ 3).
 pub const CHECK_SAMPLE_POINTS: usize = 20_000;
 
@@ -88,6 +92,10 @@ pub struct CheckReport {
     /// Fraction of the grid where `∇²H_d ⪰ 0` (reported, not required).
     pub psd_fraction: f64,
     pub closed_loop: Vec<ClosedLoopCase>,
+    /// A live check whose grid failed: the closed-loop runs, which could
+    /// not make it pass, were not made (`closed_loop` is empty).
+    #[serde(default)]
+    pub closed_loop_skipped: bool,
     /// `max Re σ(F_d(x*) ∇²H_d(x*))`, s⁻¹: the slowest mode of the closed
     /// loop linearised at `x*` (what the optional rate residual bounds);
     /// reported, not required.
@@ -235,6 +243,8 @@ pub struct CheckJob {
     baseline_runs: BatchSimulation,
     rate_at_star: f64,
     baseline_rate_at_star: f64,
+    /// Ends after the grid when one of its criteria fails ([`CheckJob::live`]).
+    skip_runs_after_failing_grid: bool,
 }
 
 /// The slowest linearised mode at `x*`, s⁻¹, of the neural closed loop and
@@ -296,11 +306,29 @@ impl CheckJob {
             baseline_runs: BatchSimulation::new(&x0s, &config.sim),
             model,
             config,
+            skip_runs_after_failing_grid: false,
+        }
+    }
+
+    /// The check as the explorer runs it while training: once a criterion
+    /// of the grid fails, the job ends without the closed-loop runs (they
+    /// could not make it pass, and they are most of its cost), and its
+    /// report says they were skipped. The next snapshot is checked sooner.
+    pub fn live(model: TrainedModel, config: CheckConfig) -> Self {
+        Self {
+            skip_runs_after_failing_grid: true,
+            ..Self::new(model, config)
         }
     }
 
     pub fn model(&self) -> &TrainedModel {
         &self.model
+    }
+
+    /// Whether the grid is done and all its criteria pass: what is left
+    /// are the closed-loop runs, which decide the check.
+    pub fn passed_on_grid(&self) -> bool {
+        self.cursor >= self.grid_points() && !self.failed_on_grid()
     }
 
     fn grid_points(&self) -> usize {
@@ -424,16 +452,7 @@ struct GridCriteria {
 /// as a criterion fails (the closed-loop runs are skipped when the grid
 /// fails already, so a failing check costs a fraction of a whole one).
 pub fn passes(model: &TrainedModel, config: &CheckConfig) -> Option<CheckReport> {
-    let mut job = CheckJob::new(model.clone(), config.clone());
-    loop {
-        if job.failed_on_grid() {
-            return None;
-        }
-        if job.advance(usize::MAX) {
-            break;
-        }
-    }
-    let report = job.finish();
+    let report = run_to_end(CheckJob::live(model.clone(), config.clone()));
     report.passed.then_some(report)
 }
 
@@ -452,6 +471,9 @@ impl Job for CheckJob {
         if self.cursor < self.grid_points() {
             self.advance_grid();
             return false;
+        }
+        if self.skip_runs_after_failing_grid && self.failed_on_grid() {
+            return true;
         }
         if !self.neural_runs.is_finished() {
             closed_loop::advance(
@@ -476,6 +498,7 @@ impl Job for CheckJob {
         let x_star = self.model.design.x_star();
         let points = self.grid_points();
         let grid = self.grid_criteria();
+        let closed_loop_skipped = self.skip_runs_after_failing_grid && self.failed_on_grid();
         let closed_loop: Vec<ClosedLoopCase> = self
             .neural_runs
             .runs()
@@ -489,6 +512,7 @@ impl Job for CheckJob {
                 case.passed &= finished;
                 case
             })
+            .filter(|_| !closed_loop_skipped)
             .collect();
         let GridCriteria {
             matching_relative_rms,
@@ -498,7 +522,7 @@ impl Job for CheckJob {
             equilibrium_ok,
             lyapunov_ok,
         } = grid;
-        let closed_loop_ok = closed_loop.iter().all(|c| c.passed);
+        let closed_loop_ok = !closed_loop_skipped && closed_loop.iter().all(|c| c.passed);
         CheckReport {
             grid_points: points,
             matching_relative_rms,
@@ -511,6 +535,7 @@ impl Job for CheckJob {
             hessian_min_eig_at_star: self.hessian_min_eig_at_star,
             psd_fraction: self.psd_count as f64 / points.max(1) as f64,
             closed_loop,
+            closed_loop_skipped,
             rate_at_star: self.rate_at_star,
             baseline_rate_at_star: self.baseline_rate_at_star,
             matching_ok,
@@ -574,10 +599,14 @@ impl CheckReport {
             Criterion {
                 name: "closed loop".into(),
                 passed: self.closed_loop_ok,
-                detail: format!(
-                    "{runs_passed} of {} runs reach x* (|x(T) − x*| < {FINAL_STATE_TOLERANCE:.0e})",
-                    self.closed_loop.len()
-                ),
+                detail: if self.closed_loop_skipped {
+                    SKIPPED_RUNS.to_string()
+                } else {
+                    format!(
+                        "{runs_passed} of {} runs reach x* (|x(T) − x*| < {FINAL_STATE_TOLERANCE:.0e})",
+                        self.closed_loop.len()
+                    )
+                },
             },
         ]);
         verdict.passed = self.passed;
@@ -622,6 +651,9 @@ impl CheckReport {
                 case.baseline_peak_torque,
                 if case.blew_up { " — simulation blew up" } else { "" }
             ));
+        }
+        if self.closed_loop_skipped {
+            lines.push(format!("{} closed loop: {SKIPPED_RUNS}", mark(false)));
         }
         lines.push(format!(
             "     closed-loop rate at x* (slowest linearised mode, max Re σ(F_d ∇²H_d)): {:.3} s⁻¹ (baseline {:.3} s⁻¹); reported, not required",
