@@ -99,7 +99,59 @@ fn train_then_check_passes_spec_section_7_and_simulate_reaches_x_star() {
     }
 
     basin_covers_the_plane(&weights, &dir);
+    a_warm_start_solves_a_new_design(&weights, &dir);
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `train --init`: from the trained file, a new `J1` of the same plant is
+/// solved again (its check passes), and another plant's run refuses the
+/// file by name.
+fn a_warm_start_solves_a_new_design(weights: &std::path::Path, dir: &std::path::Path) {
+    let warm = dir.join("pendulum-j1-0.8.json");
+    let train = nidapbc()
+        .args([
+            "train",
+            "--system",
+            "pendulum",
+            "--j1",
+            "0.8",
+            "--until-solved",
+        ])
+        .arg("--init")
+        .arg(weights)
+        .arg("--out")
+        .arg(&warm)
+        .output()
+        .expect("run train");
+    let stderr = String::from_utf8_lossy(&train.stderr);
+    assert!(train.status.success(), "warm train failed: {stderr}");
+    assert!(stderr.contains("the solved check passed after"), "{stderr}");
+    let check = nidapbc()
+        .arg("check")
+        .arg("--weights")
+        .arg(&warm)
+        .output()
+        .expect("run check");
+    let stdout = String::from_utf8_lossy(&check.stdout);
+    assert!(check.status.success(), "check failed:\n{stdout}");
+    let text = std::fs::read_to_string(&warm).expect("the warm file");
+    let json: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+    assert_eq!(
+        json["design"]["j1"],
+        serde_json::json!([[0.8]]),
+        "{}",
+        json["design"]
+    );
+    let refused = nidapbc()
+        .args(["train", "--system", "double-pendulum", "--init"])
+        .arg(weights)
+        .arg("--out")
+        .arg(dir.join("never.json"))
+        .output()
+        .expect("run train");
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success(), "another plant is refused");
+    assert!(stderr.contains("another plant"), "{stderr}");
 }
 
 /// `nidapbc basin` on the trained pendulum: over the (q, p) plane of Ω,

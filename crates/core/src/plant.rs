@@ -52,13 +52,32 @@ impl PaperPlant {
 /// A fully actuated plant (`G = I`, n ≤ 4): a plant file, either one of
 /// the paper's two (shipped in `plants/`, named as before in the weights
 /// file) or any other file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(try_from = "SystemRepr", into = "SystemRepr")]
 pub struct System {
     /// Which of the paper's plants this is (its parameters and damping may
     /// differ from the shipped values); `None` for any other file.
     paper: Option<PaperPlant>,
     plant: Box<FilePlant>,
+}
+
+/// The same plant as a weights file tells it: one of the paper's by its
+/// parameters and damping (its file text may differ: a damping read back
+/// from a weights file is the number `0.0` where the shipped file says
+/// `"0"`, and `nidapbc train --init` refused its own files), any other by
+/// its file.
+impl PartialEq for System {
+    fn eq(&self, other: &Self) -> bool {
+        match (self.paper, other.paper) {
+            (Some(a), Some(b)) => {
+                a == b
+                    && self.plant.parameters() == other.plant.parameters()
+                    && self.damping() == other.damping()
+            }
+            (None, None) => self.plant == other.plant,
+            _ => false,
+        }
+    }
 }
 
 impl System {
@@ -405,6 +424,30 @@ mod tests {
         }
         let back: System = serde_json::from_value(written).expect("reads back");
         assert_eq!(back, double, "the double pendulum reads back");
+    }
+
+    /// A plant read back from a weights file is the plant it was written
+    /// from (`nidapbc train --init` refused its own files once: the paper
+    /// plant rebuilt from the file's values compared unequal).
+    #[test]
+    fn every_shipped_plant_reads_back_as_itself() {
+        for system in [System::pendulum(), System::double_pendulum()] {
+            let written = serde_json::to_string(&system).expect("serialises");
+            let back: System = serde_json::from_str(&written).expect("reads back");
+            assert_eq!(back, system, "{written}");
+        }
+        let triple =
+            System::from_file(crate::plant_file::shipped("triple_pendulum").expect("shipped"))
+                .expect("a plant");
+        let back: System =
+            serde_json::from_str(&serde_json::to_string(&triple).expect("serialises"))
+                .expect("reads back");
+        assert_eq!(back, triple);
+        assert_ne!(
+            System::pendulum().with_parameter("m", 1.5).expect("valid"),
+            System::pendulum(),
+            "another mass is another plant"
+        );
     }
 
     #[test]
