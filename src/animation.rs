@@ -150,6 +150,8 @@ pub struct Animation {
     /// The training step of the live check whose model the neural run
     /// is (`None`: no check yet; the neural pendulum waits).
     pub checked_at_step: Option<u64>,
+    /// Whether that check passed.
+    pub checked_passed: bool,
     /// The live check is off: the latest model runs, unchecked.
     pub unchecked: bool,
     /// Where both runs started, `(q, p)`.
@@ -170,14 +172,16 @@ impl Animation {
     pub fn wait_for_check(&mut self, model: &TrainedModel, x0: &[f64]) {
         self.set_model(model);
         self.checked_at_step = None;
+        self.checked_passed = false;
         self.restart_from(x0);
     }
 
     /// The model the live check of step `at_step` judged: both restart
     /// from `x0` with it.
-    pub fn show_checked(&mut self, model: &TrainedModel, at_step: u64, x0: &[f64]) {
+    pub fn show_checked(&mut self, model: &TrainedModel, at_step: u64, passed: bool, x0: &[f64]) {
         self.set_model(model);
         self.checked_at_step = Some(at_step);
+        self.checked_passed = passed;
         self.unchecked = false;
         self.restart_from(x0);
     }

@@ -1100,9 +1100,13 @@ impl ExplorerState {
     }
 
     /// The animation runs the model the live check judged: a newer check
-    /// restarts it with that check's weights; with the live check off,
-    /// the latest model runs, unchecked.
+    /// restarts it with that check's weights (the first passing one at
+    /// once, others once the run on screen has played a few seconds); with
+    /// the live check off, the latest model runs, unchecked.
     fn follow_checked_model(&mut self) {
+        /// Animated seconds a checked model plays before a newer check's
+        /// replaces it (the first passing one replaces it at once).
+        const NEWER_CHECK_AFTER_S: f64 = 4.0;
         let Some(view) = &self.session.trainer else {
             return;
         };
@@ -1118,11 +1122,19 @@ impl ExplorerState {
             return;
         };
         let theta_fits = check.theta.len() == view.model_ref().theta.len();
-        if animation.checked_at_step != Some(check.at_step) && theta_fits {
+        // A newer check takes over once the run on screen has played a
+        // while: checks that fail on their grid come a few tenths of a
+        // second apart, and so do passing ones while a solved model is
+        // polished; the pendulum would restart before it moved. The first
+        // pass takes over at once.
+        let takes_over = (check.report.passed && !animation.checked_passed)
+            || animation.checked_at_step.is_none()
+            || animation.t_s >= NEWER_CHECK_AFTER_S;
+        if animation.checked_at_step != Some(check.at_step) && theta_fits && takes_over {
             let mut model = view.model();
             model.theta.clone_from(&check.theta);
             let x0 = self.settings.initial_state.clone();
-            animation.show_checked(&model, check.at_step, &x0);
+            animation.show_checked(&model, check.at_step, check.report.passed, &x0);
         }
     }
 
