@@ -792,19 +792,47 @@ impl ExplorerState {
         }
     }
 
-    /// The weights file of the model on screen.
+    /// The model the exports write: while training goes on after a live
+    /// check of this design has passed, the model it judged (the one
+    /// animated): the polish may cross a criterion's bound and back
+    /// (docs/METHOD.md §7), and the latest could fail `nidapbc check`
+    /// beside "solved". Paused (after `train_steps` too), or before a
+    /// pass, the latest model.
+    pub fn export_model(&self) -> Option<AnyModel> {
+        if self.session.mode.under().is_none() && self.settings.running {
+            let passed = self
+                .session
+                .analysis
+                .metrics
+                .as_ref()
+                .filter(|check| check.report.passed);
+            if let (Some(check), Some(mut model)) = (passed, self.model()) {
+                if check.theta.len() == model.theta.len() {
+                    model.theta.clone_from(&check.theta);
+                    return Some(AnyModel::Full(Box::new(model)));
+                }
+            }
+        }
+        self.any_model()
+    }
+
+    /// The weights file of [`Self::export_model`].
     pub fn export_weights(&mut self) -> Option<String> {
-        let text = self.any_model().map(|model| weights::to_json_any(&model))?;
+        let text = self
+            .export_model()
+            .map(|model| weights::to_json_any(&model))?;
         self.session.last_export = Some(text.clone());
         Some(text)
     }
 
-    /// The model on screen as a C controller (`controller.c` with the
+    /// [`Self::export_model`] as a C controller (`controller.c` with the
     /// interface in it, and `controller.h`); its header records the hash
     /// of the weights file "Export weights" gives for the same model, and
     /// the torque limit set for the closed loop (or the plant file's).
     pub fn export_c(&mut self) -> Result<CExport, String> {
-        let model = self.any_model().ok_or("Nothing to export: no model yet")?;
+        let model = self
+            .export_model()
+            .ok_or("Nothing to export: no model yet")?;
         let input_limit = match model {
             AnyModel::Full(_) => self.settings.torque_limit,
             AnyModel::Under(_) => None,

@@ -155,6 +155,15 @@ fn the_pendulum_animates_the_model_of_the_live_check() {
             "the live check passes"
         );
     }
+    // Exported while training polishes on: the model the check passed.
+    let state = &harness.state().state;
+    let passed = state.session.analysis.metrics.clone().expect("a check");
+    match state.export_model() {
+        Some(nidapbc_core::family::AnyModel::Full(model)) => {
+            assert_eq!(model.theta, passed.theta, "the export is the checked model");
+        }
+        _ => panic!("a full-actuated model to export"),
+    }
     harness.state_mut().state.set_running(false);
     // The final model is checked (its check replaces the passing one if it
     // passes too); the animation follows the check shown.

@@ -75,7 +75,7 @@ fn assert_same_law(harness: &Harness<'_, ExplorerApp>, name: &str, x: &[f64]) {
     let model = harness
         .state()
         .state
-        .any_model()
+        .export_model()
         .expect("a model on screen");
     let rust = model.evaluate(x).u;
     let c = u_from_c(&export, name, x);

@@ -5,10 +5,11 @@
 //   NIDAPBC=path/to/nidapbc [PRESET=double_pendulum_j1_neg0.5]
 //     [OPTIMIZER=gauss-newton] node time_to_check.mjs http://127.0.0.1:PORT/
 //
-// Loads the preset, exports the weights every CHECK_EVERY_S seconds of
-// wall time and runs the native checker on the file (SPEC §7); stops at
-// the first pass or after CAP_S. Prints one "time to check:" JSON line and
-// exits 0 only if the check passed.
+// Loads the preset, exports the weights as soon as the page's live check
+// passes (and every CHECK_EVERY_S seconds of wall time besides) and runs
+// the native checker on the file (SPEC §7's verdict: no region estimate,
+// no margin); stops at the first pass or after CAP_S. Prints one "time to
+// check:" JSON line and exits 0 only if the check passed.
 
 import { launchChromium, waitForApp } from './chromium.mjs';
 import { execFileSync } from 'node:child_process';
@@ -18,7 +19,7 @@ import { join } from 'node:path';
 
 const url = process.argv[2];
 const checker = process.env.NIDAPBC;
-const CHECK_EVERY_S = Number(process.env.CHECK_EVERY_S || 5);
+const CHECK_EVERY_S = Number(process.env.CHECK_EVERY_S || 10);
 const CAP_S = Number(process.env.CAP_S || 300);
 // Which preset, and which optimiser after Adam (empty: the page's default).
 const PRESET = process.env.PRESET || 'pendulum_j1_1.0';
@@ -47,15 +48,24 @@ try {
   let last = {};
   let checks = 0;
   let fpsSum = 0;
+  let nextExportS = CHECK_EVERY_S;
+  let triedLivePass = null;
   while ((Date.now() - t0) / 1000 < CAP_S) {
-    await page.waitForTimeout(CHECK_EVERY_S * 1000);
+    await page.waitForTimeout(250);
     const status = JSON.parse(await page.evaluate(() => window.wasmBindings.status()));
+    const livePass = status.check?.passed === true ? status.check.at_step : null;
+    const wallS = (Date.now() - t0) / 1000;
+    if ((livePass === null || livePass === triedLivePass) && wallS < nextExportS) continue;
+    triedLivePass = livePass;
+    nextExportS = wallS + CHECK_EVERY_S;
     writeFileSync(weights, await page.evaluate(() => window.wasmBindings.export_weights()));
     checks += 1;
     fpsSum += status.fps;
     let verdict = '';
     try {
-      verdict = execFileSync(checker, ['check', '--weights', weights], { encoding: 'utf8' });
+      verdict = execFileSync(checker, ['check', '--no-region', '--no-margin', '--weights', weights], {
+        encoding: 'utf8',
+      });
       passed = true;
     } catch (e) {
       verdict = String(e.stdout || e.message);
@@ -67,8 +77,10 @@ try {
       training_s: Number(status.elapsed_s.toFixed(2)),
       steps: status.steps,
       phase: status.phase,
+      live_check_passed_at_step: livePass,
       fps: Number(status.fps.toFixed(1)),
       matching: (verdict.match(/matching[^\n]*/) || [''])[0].trim(),
+      failing: verdict.split('\n').filter((l) => l.startsWith('FAIL')).map((l) => l.slice(0, 120)),
     };
     console.log(`check ${checks}: ${passed ? 'PASSED' : 'not yet'} ${JSON.stringify(last)}`);
     if (passed) break;

@@ -205,6 +205,10 @@ pub struct Analysis {
     pub check_from_step: Option<u64>,
     /// The step of the last live check finished (kept or not).
     checked_step: Option<u64>,
+    /// Whether the model is training (set by the engine): a passing check
+    /// then stays until a newer one passes; paused, the check of the
+    /// step there is replaces it whatever it says.
+    pub training: bool,
 }
 
 impl Default for Analysis {
@@ -228,6 +232,7 @@ impl Default for Analysis {
             robustness: Robustness::default(),
             check_from_step: None,
             checked_step: None,
+            training: false,
         }
     }
 }
@@ -354,11 +359,13 @@ impl Analysis {
                         theta: running.job.model().theta.clone(),
                         report: running.job.finish(),
                     };
-                    // A passing check stays until a newer one passes: the
-                    // polish after it may cross a threshold back and forth
-                    // (|∇H_d(x*)| near its bound), and the design is solved
-                    // by the model it judged, which the explorer animates.
-                    if check.report.passed || !self.check_passed() {
+                    // While training, a passing check stays until a newer
+                    // one passes: the polish after it may cross a bound
+                    // back and forth (|∇H_d(x*)| near 1e-3), and the design
+                    // is solved by the model it judged, which the explorer
+                    // animates and exports. Paused, the model there is is
+                    // the one to judge.
+                    if check.report.passed || !self.check_passed() || !self.training {
                         self.metrics = Some(check);
                     }
                 }

@@ -341,6 +341,7 @@ impl Engine {
                 self.running = false;
             }
         }
+        self.analysis.training = self.is_training();
         if let (false, Some(trainer)) = (analysis.is_zero(), self.trainer.as_ref()) {
             self.analysis
                 .advance(|| trainer.model(), trainer.steps(), self.slice, analysis);

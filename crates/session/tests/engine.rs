@@ -512,11 +512,12 @@ fn underactuated_check_reports_cross_the_wire() {
     }
 }
 
-/// A passing live check stays until a newer one passes: the polish after
-/// a pass may cross a bound back and forth (`|∇H_d(x*)|` near its
-/// threshold), and the explorer animates the model the check judged. A
-/// check past its grid decides (training waits for its runs); a failing
-/// grid ends the check without them, and a step is checked once.
+/// While training, a passing live check stays until a newer one passes:
+/// the polish after a pass may cross a bound back and forth (`|∇H_d(x*)|`
+/// near its threshold), and the explorer animates the model the check
+/// judged; paused, the step there is replaces it. A check past its grid
+/// decides (training waits for its runs); a failing grid ends the check
+/// without them, and a step is checked once.
 #[test]
 fn a_passing_live_check_stays_until_a_newer_one_passes() {
     use nidapbc_session::analysis::Analysis;
@@ -535,6 +536,7 @@ fn a_passing_live_check_stays_until_a_newer_one_passes() {
     let solved = trainer.model();
     let unsolved = direct(24);
     let mut analysis = Analysis::default();
+    analysis.training = true;
     // Checks `model` as `step` in small slices: whether a check ran, and
     // whether it was ever past its grid (deciding).
     let check = |analysis: &mut Analysis, model: &TrainedModel, step: u64| {
@@ -566,4 +568,9 @@ fn a_passing_live_check_stays_until_a_newer_one_passes() {
     assert_eq!(check(&mut analysis, &solved, 3), (true, true));
     let newer = analysis.metrics.as_ref().expect("a check");
     assert!(newer.at_step == 3 && newer.report.passed);
+    // Paused, the model there is is judged, pass or fail.
+    analysis.training = false;
+    assert_eq!(check(&mut analysis, &unsolved, 4), (true, false));
+    let paused = analysis.metrics.as_ref().expect("a check");
+    assert!(paused.at_step == 4 && !paused.report.passed);
 }
