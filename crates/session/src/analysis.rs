@@ -439,8 +439,9 @@ impl Analysis {
         }
     }
 
-    /// Starts a region estimate of the model at `step` if no job of the
-    /// check's runs nor waits (`check_from_step`: the check comes first),
+    /// Starts a region estimate of the model at `step` if the design is
+    /// solved or training paused, no job of the check's runs nor waits
+    /// (`check_from_step`: the check comes first),
     /// the last estimate is of another step or torque limit,
     /// and `REGION_REFRESH_S` has passed since the last one started or
     /// finished (at once for a new torque limit).
@@ -451,7 +452,13 @@ impl Analysis {
                     .region_at
                     .is_none_or(|t| t.elapsed().as_secs_f64() >= REGION_REFRESH_S)
         });
+        // While unsolved training goes on, no estimate: it is of a model
+        // that will not stay, and its pieces of an untrained model (the
+        // runs from every point where H_d rises, thousands) took seconds
+        // each in wasm and stalled the training beside them.
+        let wanted = self.view_first || !self.training;
         if self.metrics_enabled
+            && wanted
             && self.metrics_job.is_none()
             && self.region_job.is_none()
             && self.check_from_step.is_none()

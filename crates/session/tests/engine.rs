@@ -574,3 +574,35 @@ fn a_passing_live_check_stays_until_a_newer_one_passes() {
     let paused = analysis.metrics.as_ref().expect("a check");
     assert!(paused.at_step == 4 && !paused.report.passed);
 }
+
+/// No region estimate of a model still training towards its first pass:
+/// it would not stay, and its pieces of an untrained model (the runs from
+/// every point where `H_d` rises) stalled the training beside them in
+/// wasm. Paused, or solved, it comes.
+#[test]
+fn the_region_estimate_waits_for_a_solved_or_paused_model() {
+    use nidapbc_session::analysis::Analysis;
+    use nidapbc_session::slice::Slice;
+    let model = direct(24);
+    let mut analysis = Analysis::default();
+    analysis.training = true;
+    // One step (a long Gauss–Newton iteration): its check done, the
+    // analyses' time would go to the estimate.
+    for _ in 0..40 {
+        analysis.advance(|| model.clone(), 1, Slice::Q1Q2, Duration::from_millis(5));
+        assert!(
+            analysis.region_progress().is_none(),
+            "no estimate while training"
+        );
+    }
+    assert!(analysis.metrics.is_some(), "the live check ran meanwhile");
+    analysis.training = false;
+    let start = Instant::now();
+    while analysis.region_progress().is_none() {
+        analysis.advance(|| model.clone(), 1, Slice::Q1Q2, Duration::from_millis(5));
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "paused, the estimate starts"
+        );
+    }
+}
