@@ -806,11 +806,9 @@ impl ExplorerState {
                 .metrics
                 .as_ref()
                 .filter(|check| check.report.passed);
-            if let (Some(check), Some(mut model)) = (passed, self.model()) {
-                if check.theta.len() == model.theta.len() {
-                    model.theta.clone_from(&check.theta);
-                    return Some(AnyModel::Full(Box::new(model)));
-                }
+            let checked = passed.zip(self.session.trainer.as_ref());
+            if let Some(model) = checked.and_then(|(check, view)| view.model_with(&check.theta)) {
+                return Some(AnyModel::Full(Box::new(model)));
             }
         }
         self.any_model()
@@ -1149,7 +1147,6 @@ impl ExplorerState {
         let Some(check) = &self.session.analysis.metrics else {
             return;
         };
-        let theta_fits = check.theta.len() == view.model_ref().theta.len();
         // A newer check takes over once the run on screen has played a
         // while: checks that fail on their grid come a few tenths of a
         // second apart, and so do passing ones while a solved model is
@@ -1158,11 +1155,11 @@ impl ExplorerState {
         let takes_over = (check.report.passed && !animation.checked_passed)
             || animation.checked_at_step.is_none()
             || animation.t_s >= NEWER_CHECK_AFTER_S;
-        if animation.checked_at_step != Some(check.at_step) && theta_fits && takes_over {
-            let mut model = view.model();
-            model.theta.clone_from(&check.theta);
-            let x0 = self.settings.initial_state.clone();
-            animation.show_checked(&model, check.at_step, check.report.passed, &x0);
+        if animation.checked_at_step != Some(check.at_step) && takes_over {
+            if let Some(model) = view.model_with(&check.theta) {
+                let x0 = self.settings.initial_state.clone();
+                animation.show_checked(&model, check.at_step, check.report.passed, &x0);
+            }
         }
     }
 

@@ -127,4 +127,13 @@ impl TrainerView {
     pub fn model(&self) -> TrainedModel {
         self.status.model.0.clone()
     }
+    /// The model with the weights `theta` of a live check's snapshot
+    /// (`None` if they do not fit its networks: a check of another run).
+    pub fn model_with(&self, theta: &[f64]) -> Option<TrainedModel> {
+        (theta.len() == self.model_ref().theta.len()).then(|| {
+            let mut model = self.model();
+            model.theta = theta.to_vec();
+            model
+        })
+    }
 }
