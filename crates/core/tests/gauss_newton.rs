@@ -301,6 +301,34 @@ mod trained {
         assert!(check(&trainer.model(), &CheckConfig::default_for(1)).passed);
     }
 
+    /// Gauss–Newton holds `∇H_d(x*)` at zero (the constrained step and
+    /// its corrections, docs/METHOD.md §4): from the shipped defaults
+    /// (seed 0, where the plain step left it at 1.4e-3–7e-3 from iteration
+    /// 28 to 44 and the check waited for iteration 48), once the first
+    /// steps are in it is far below the check's 1e-3 while the matching
+    /// error is still falling.
+    #[test]
+    fn gauss_newton_holds_the_equilibrium_at_every_step() {
+        let mut trainer = gn_trainer(0, TrainConfig::default_for(&System::pendulum()).points);
+        let config = CheckConfig::default_for(1);
+        let mut worst: f64 = 0.0;
+        while trainer.gn_iterations() < 30 {
+            assert!(trainer.step(), "training ended early");
+            let iterations = trainer.gn_iterations();
+            if iterations >= 8
+                && iterations % 4 == 0
+                && trainer.phase_kind() == PhaseKind::GaussNewton
+            {
+                let report = check(&trainer.model(), &config);
+                worst = worst.max(report.grad_norm_at_star);
+            }
+        }
+        assert!(
+            worst < 1e-4,
+            "|∇H_d(x*)| reached {worst:.3e} after 8 iterations"
+        );
+    }
+
     fn short_run(threads: usize) -> String {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)

@@ -42,9 +42,18 @@
 //! Marquardt's `diag(JᵀJ)`), and is accepted by the gain ratio of the actual to the
 //! predicted reduction of the loss; `μ` follows Nielsen's schedule. A
 //! failed factorisation raises `μ`; nothing here panics.
+//!
+//! The `2n` rows of `∇H_d(x*)` are held at zero besides being in the sum
+//! ([`solve_step`]; not in a robust run, which weighs them against its
+//! rest-point rows): the step is the one of least model value with
+//! `r_e + A δ = 0` (KKT, through the same Cholesky factor and a `2n × 2n`
+//! system), then corrected at the trial weights until those rows stop
+//! shrinking ([`corrected`], at most six forward passes at `x*`). The
+//! check's `|∇H_d(x*)| < 1e-3` then holds at every accepted step instead
+//! of wandering between 1e-3 and 1e-2 while the matching error falls.
 
 use faer::linalg::solvers::Solve;
-use faer::{Col, ColRef, Mat, Side};
+use faer::{Col, ColRef, Mat, MatRef, Side};
 use nalgebra::DMatrix;
 
 use crate::nn::kernel::{gradient_channel, Mlp, Order, Workspace, VALUE_CHANNEL};
@@ -402,6 +411,18 @@ fn star_point_rows(
 /// `JᵀJ` (`params × params`, symmetric, both triangles filled).
 pub struct Gram {
     matrix: Mat<f64>,
+    /// The rows `∇H_d(x*)` (residuals, and their Jacobian row-major), which
+    /// [`solve`] satisfies to first order; empty: an unconstrained step.
+    equilibrium: EquilibriumRows,
+}
+
+/// The `2n` rows `√w_e ∇H_d(x*)` of a [`Gram`]: the step keeps them at
+/// zero to first order.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EquilibriumRows {
+    pub residuals: Vec<f64>,
+    /// `residuals.len() × params`, row-major.
+    pub jacobian: Vec<f64>,
 }
 
 impl Gram {
@@ -490,7 +511,11 @@ impl GramBuild {
                 }
             }
         }
-        GramPart { params: p, lower }
+        GramPart {
+            params: p,
+            lower,
+            equilibrium: EquilibriumRows::default(),
+        }
     }
 
     /// The symmetric matrix from the blocks (all of them: see [`Self::is_done`]).
@@ -506,7 +531,10 @@ impl GramBuild {
                 }
             }
         }
-        Gram { matrix }
+        Gram {
+            matrix,
+            equilibrium: EquilibriumRows::default(),
+        }
     }
 }
 
@@ -517,6 +545,8 @@ impl GramBuild {
 pub struct GramPart {
     pub params: usize,
     pub lower: Vec<f64>,
+    /// The part at `x*`: its `∇H_d(x*)` rows (empty in the others).
+    pub equilibrium: EquilibriumRows,
 }
 
 /// Column block `c0` of `JᵀJ`: rows `c0..p`, columns `c0..c0 + width`.
@@ -594,7 +624,20 @@ pub(crate) fn gram_part(loss: &Loss, theta_h: &[f64], part: usize) -> GramPart {
     let rows = build.finish();
     let mut gram = GramBuild::new(rows.params);
     gram.advance(&rows, usize::MAX);
-    gram.packed_lower()
+    let mut part_out = gram.packed_lower();
+    if part >= blocks && rows.count() > 0 && loss.rest_targets().is_empty() {
+        // The star part's rows start with the 2n of ∇H_d(x*). Not for a
+        // robust run: it trades them against the rest-point rows (the
+        // equilibrium weighed 10, docs/METHOD.md §12), and held at zero its
+        // pendulum rested only 1.16× closer to x* than the nominal law
+        // (tests/robust_training.rs asks 1.5×).
+        let d = 2 * loss.system().dof();
+        part_out.equilibrium = EquilibriumRows {
+            residuals: rows.residuals[..d].to_vec(),
+            jacobian: rows.jacobian[..d * rows.params].to_vec(),
+        };
+    }
+    part_out
 }
 
 /// Offset of column `j`'s diagonal entry in a packed lower triangle.
@@ -607,6 +650,7 @@ fn packed_offset(p: usize, j: usize) -> usize {
 pub(crate) struct GramSum {
     params: usize,
     lower: Vec<f64>,
+    equilibrium: EquilibriumRows,
 }
 
 impl GramSum {
@@ -614,6 +658,7 @@ impl GramSum {
         Self {
             params,
             lower: vec![0.0; params * (params + 1) / 2],
+            equilibrium: EquilibriumRows::default(),
         }
     }
 
@@ -621,6 +666,9 @@ impl GramSum {
     pub fn add(&mut self, part: &GramPart) {
         for (sum, v) in self.lower.iter_mut().zip(&part.lower) {
             *sum += v;
+        }
+        if !part.equilibrium.residuals.is_empty() {
+            self.equilibrium = part.equilibrium.clone();
         }
     }
 
@@ -635,7 +683,10 @@ impl GramSum {
                 matrix[(j, j + k)] = v;
             }
         }
-        Gram { matrix }
+        Gram {
+            matrix,
+            equilibrium: self.equilibrium,
+        }
     }
 }
 
@@ -690,17 +741,167 @@ pub fn damping_scale(gram: &Gram) -> f64 {
 
 /// `δ` solving `(JᵀJ + μ·scale·I) δ = −g/2` (`g` the loss gradient) by
 /// dense Cholesky, or `None` if the factorisation fails or the step is not
-/// finite.
+/// finite. No constraint (see [`solve_step`]).
 pub fn solve(gram: &Gram, scale: f64, grad: &[f64], mu: f64) -> Option<Vec<f64>> {
+    let (_, unconstrained) = factor_and_solve(gram, scale, grad, mu)?;
+    finite(unconstrained)
+}
+
+/// A Gauss–Newton step: the one constrained to the equilibrium rows where
+/// the [`Gram`] carries them, and the unconstrained one.
+pub struct Step {
+    pub delta: Vec<f64>,
+    pub unconstrained: Vec<f64>,
+    /// `None` without equilibrium rows, or if `A K⁻¹ Aᵀ` is singular.
+    pub projection: Option<Projection>,
+}
+
+/// `r ↦ −Y (A Y)⁻¹ r`, `Y = K⁻¹Aᵀ` (`K = JᵀJ + μ s I`, `A` the equilibrium
+/// rows' Jacobian): the change of the weights that moves those rows by
+/// `−r` to first order at the least cost in the step's model.
+pub struct Projection {
+    y: Mat<f64>,
+    s_llt: faer::linalg::solvers::Llt<f64>,
+}
+
+impl Projection {
+    /// The change that cancels the rows' residuals `r` to first order.
+    pub fn correction(&self, r: &[f64]) -> Vec<f64> {
+        let nu = self.s_llt.solve(Col::<f64>::from_fn(r.len(), |i| r[i]));
+        let change = &self.y * &nu;
+        change.iter().map(|v| -v).collect()
+    }
+}
+
+fn finite(delta: Vec<f64>) -> Option<Vec<f64>> {
+    delta.iter().all(|v| v.is_finite()).then_some(delta)
+}
+
+fn factor_and_solve(
+    gram: &Gram,
+    scale: f64,
+    grad: &[f64],
+    mu: f64,
+) -> Option<(faer::linalg::solvers::Llt<f64>, Vec<f64>)> {
     let mut system = gram.matrix.clone();
     for i in 0..system.nrows() {
         system[(i, i)] += mu * scale;
     }
     let llt = system.llt(Side::Lower).ok()?;
     let rhs = Col::<f64>::from_fn(grad.len(), |i| -0.5 * grad[i]);
-    let delta = llt.solve(&rhs);
-    let delta: Vec<f64> = delta.iter().copied().collect();
-    delta.iter().all(|v| v.is_finite()).then_some(delta)
+    let delta = llt.solve(&rhs).iter().copied().collect();
+    Some((llt, delta))
+}
+
+/// The step of least model value `gᵀδ + δᵀJᵀJδ + μ s |δ|²` with the
+/// equilibrium rows held at zero to first order, `r_e + A δ = 0` (KKT:
+/// `δ = δ₀ − Y ν`, `(A Y) ν = A δ₀ + r_e`), and the unconstrained `δ₀`;
+/// `None` if the factorisation fails or `δ₀` is not finite.
+///
+/// Why: the check asks `|∇H_d(x*)| < 1e-3` while the loss only weighs it
+/// against the matching error, so the unconstrained steps let it wander
+/// between 1e-3 and 1e-2 long after matching passes (the pendulum `J1 =
+/// 1`, seed 0: 48 iterations to the check, 25 with the constraint).
+pub fn solve_step(gram: &Gram, scale: f64, grad: &[f64], mu: f64) -> Option<Step> {
+    let (llt, unconstrained) = factor_and_solve(gram, scale, grad, mu)?;
+    let unconstrained = finite(unconstrained)?;
+    let eq = &gram.equilibrium;
+    let (k, p) = (eq.residuals.len(), grad.len());
+    let projection = (k > 0 && eq.jacobian.len() == k * p)
+        .then(|| {
+            let a = MatRef::from_row_major_slice(&eq.jacobian, k, p);
+            let y = llt.solve(a.transpose().to_owned());
+            let s = a * &y;
+            s.llt(Side::Lower).ok().map(|s_llt| Projection { y, s_llt })
+        })
+        .flatten();
+    let delta = match &projection {
+        Some(projection) => {
+            let a = MatRef::from_row_major_slice(&eq.jacobian, k, p);
+            let a_delta = a * ColRef::from_slice(&unconstrained);
+            let r: Vec<f64> = (0..k).map(|i| a_delta[i] + eq.residuals[i]).collect();
+            let change = projection.correction(&r);
+            unconstrained
+                .iter()
+                .zip(&change)
+                .map(|(d, c)| d + c)
+                .collect()
+        }
+        None => unconstrained.clone(),
+    };
+    Some(Step {
+        delta: finite(delta).unwrap_or_else(|| unconstrained.clone()),
+        unconstrained,
+        projection,
+    })
+}
+
+/// Second-order corrections of a constrained step at most: each takes
+/// the equilibrium rows at the trial weights (one forward pass at `x*`)
+/// and cancels them again with the step's [`Projection`].
+const SECOND_ORDER_CORRECTIONS: usize = 6;
+
+/// The step to try from `theta_h`: the constrained one with second-order
+/// corrections (kept while they shrink the equilibrium rows at the trial
+/// weights, which the linearisation alone leaves at 1e-3–1e-2 after a
+/// large step), or the unconstrained one where the constrained one's
+/// model predicts no reduction.
+pub(crate) fn corrected(
+    loss: &Loss,
+    theta_h: &[f64],
+    step: Step,
+    gram: &Gram,
+    grad: &[f64],
+) -> Vec<f64> {
+    let Some(projection) = &step.projection else {
+        return step.delta;
+    };
+    let norm = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let at = |delta: &[f64]| -> Vec<f64> {
+        let trial: Vec<f64> = theta_h.iter().zip(delta).map(|(t, d)| t + d).collect();
+        equilibrium_residuals(loss, &trial)
+    };
+    let mut delta = step.delta;
+    let mut r = at(&delta);
+    for _ in 0..SECOND_ORDER_CORRECTIONS {
+        let r_norm = norm(&r);
+        if !r_norm.is_finite() || r_norm < 1e-12 {
+            break;
+        }
+        let candidate: Vec<f64> = delta
+            .iter()
+            .zip(projection.correction(&r))
+            .map(|(d, c)| d + c)
+            .collect();
+        let r_candidate = at(&candidate);
+        if !(norm(&r_candidate) < r_norm) {
+            break;
+        }
+        delta = candidate;
+        r = r_candidate;
+    }
+    if predicted_reduction(gram, grad, &delta) > 0.0 {
+        delta
+    } else {
+        step.unconstrained
+    }
+}
+
+/// `√w_e ∇H_d(x*)` at `theta_h`: the residuals of the equilibrium rows
+/// (one forward pass at `x*`; empty without them).
+pub(crate) fn equilibrium_residuals(loss: &Loss, theta_h: &[f64]) -> Vec<f64> {
+    let Some(star) = loss.residual_sets().1 else {
+        return Vec::new();
+    };
+    let d = 2 * loss.system().dof();
+    let eq_scale = loss.term_weights.eq.max(0.0).sqrt();
+    let mut ws = Workspace::default();
+    loss.nets()
+        .h_a
+        .forward(theta_h, &star.x[..d], Order::Gradient, &mut ws);
+    (0..d)
+        .map(|row| eq_scale * (star.h_grad[row] + ws.output(gradient_channel(row), 0, 0)))
+        .collect()
 }
 
 /// The model's predicted reduction `−(gᵀδ + δᵀJᵀJδ)`.
@@ -718,6 +919,68 @@ pub fn predicted_reduction(gram: &Gram, grad: &[f64], delta: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The constrained step is the KKT solution of the damped model with
+    /// the equilibrium rows held, `[K Aᵀ; A 0] [δ; ν] = [−g/2; −r_e]`
+    /// (solved here by nalgebra's LU, an independent route), and it moves
+    /// those rows to zero to first order.
+    #[test]
+    fn the_constrained_step_solves_the_kkt_system() {
+        let (m, p, k) = (40, 9, 2);
+        let value = |i: usize| ((i * 7919 + 17) % 1013) as f64 / 1013.0 - 0.5;
+        let rows = Rows {
+            residuals: (0..m).map(|i| value(3 * i + 1)).collect(),
+            jacobian: (0..m * p).map(value).collect(),
+            params: p,
+        };
+        let mut jtj = gram(&rows);
+        let residuals: Vec<f64> = (0..k).map(|i| value(5 * i + 2)).collect();
+        let a_rows: Vec<f64> = (0..k * p).map(|i| value(11 * i + 3)).collect();
+        jtj.equilibrium = EquilibriumRows {
+            residuals: residuals.clone(),
+            jacobian: a_rows.clone(),
+        };
+        let grad: Vec<f64> = rows.jt_r().iter().map(|v| 2.0 * v).collect();
+        let (scale, mu) = (damping_scale(&jtj), 0.3);
+        let step = solve_step(&jtj, scale, &grad, mu).expect("a step");
+        let unconstrained = solve(&jtj, scale, &grad, mu).expect("a step");
+        assert_eq!(step.unconstrained, unconstrained);
+        let mut kkt = DMatrix::<f64>::zeros(p + k, p + k);
+        let mut rhs = nalgebra::DVector::<f64>::zeros(p + k);
+        for i in 0..p {
+            for j in 0..p {
+                kkt[(i, j)] = jtj.get(i, j) + if i == j { mu * scale } else { 0.0 };
+            }
+            rhs[i] = -0.5 * grad[i];
+        }
+        for r in 0..k {
+            for j in 0..p {
+                kkt[(p + r, j)] = a_rows[r * p + j];
+                kkt[(j, p + r)] = a_rows[r * p + j];
+            }
+            rhs[p + r] = -residuals[r];
+        }
+        let reference = kkt.lu().solve(&rhs).expect("KKT solvable");
+        for i in 0..p {
+            assert!(
+                (step.delta[i] - reference[i]).abs() <= 1e-10 * (1.0 + reference[i].abs()),
+                "δ[{i}]: {} against {}",
+                step.delta[i],
+                reference[i]
+            );
+        }
+        for r in 0..k {
+            let moved: f64 = (0..p).map(|j| a_rows[r * p + j] * step.delta[j]).sum();
+            assert!((residuals[r] + moved).abs() < 1e-12, "row {r}");
+        }
+        // The projection cancels any residuals of the rows to first order.
+        let projection = step.projection.expect("A K⁻¹ Aᵀ is regular here");
+        let change = projection.correction(&[0.25, -0.5]);
+        for (r, want) in [-0.25, 0.5].iter().enumerate() {
+            let moved: f64 = (0..p).map(|j| a_rows[r * p + j] * change[j]).sum();
+            assert!((moved - want).abs() < 1e-12, "row {r}: {moved}");
+        }
+    }
 
     /// The wasm32 block (strided GEMM over the row-major Jacobian) is the
     /// native one (faer's matmul) to rounding, for every block of a

@@ -986,8 +986,15 @@ impl Trainer {
                 });
             }
             GnWork::Solve(model) => {
-                match gn::solve(&model.gram, model.scale, &model.grad, state.damping.mu) {
-                    Some(delta) => {
+                match gn::solve_step(&model.gram, model.scale, &model.grad, state.damping.mu) {
+                    Some(step) => {
+                        let delta = gn::corrected(
+                            &self.loss(),
+                            &self.weights.theta[..n_h],
+                            step,
+                            &model.gram,
+                            &model.grad,
+                        );
                         let predicted = gn::predicted_reduction(&model.gram, &model.grad, &delta);
                         state.work = GnWork::Trial {
                             model,
