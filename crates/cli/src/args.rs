@@ -295,7 +295,8 @@ pub struct TrainArgs {
     #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
     pub hidden: Option<Vec<usize>>,
     /// Stop as soon as `nidapbc check` passes (the solved check, checked
-    /// whenever the training time has grown 15 %) and exit 0 only then.
+    /// whenever the running phase's steps have grown 15 %, so a seed stops
+    /// at the same step on any machine) and exit 0 only then.
     /// Without it a run also stops once solved, unless a budget
     /// (--max-steps, --max-gn-iterations, --max-adam-steps,
     /// --max-lbfgs-iterations) or --schedule paper asks for the whole

@@ -177,9 +177,10 @@ pub fn run(options: &BenchOptions) {
     }
     let cadence = CheckCadence::default();
     println!(
-        "# time to a working controller (the solved check, docs/METHOD.md §7): training seconds, checks excluded; a check whenever training time grew {:.0} % (≥ {:.2} s); cap {SOLVE_CAP_S:.0} s; peak = the process's resident high-water mark during the row",
+        "# time to a working controller (the solved check, docs/METHOD.md §7): training seconds, checks excluded; a check whenever the phase's steps grew {:.0} % (≥ {} iteration, ≥ {} Adam steps; none in Gauss–Newton's Adam warm-up); cap {SOLVE_CAP_S:.0} s; peak = the process's resident high-water mark during the row",
         (cadence.growth - 1.0) * 100.0,
-        cadence.min_interval_s
+        cadence.min_steps,
+        cadence.min_adam_steps
     );
     for system in &options.systems {
         for j1 in [-0.5, 1.0] {

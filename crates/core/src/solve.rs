@@ -1,43 +1,86 @@
 //! Train until the solved check holds: the trainer runs, and the check
-//! runs between steps on a cadence of training time, so "time to a working
+//! runs between steps on a cadence of trainer steps, so "time to a working
 //! controller" is measured the same way by `nidapbc train` (which stops
 //! there by default), the solve rows of `nidapbc bench` and the tests. A
 //! check that fails on its grid skips its closed-loop runs ([`passes`]).
 //!
 //! Checks are not training: their cost is in the wall time, not in
-//! [`SolveOutcome::training_s`]. A check runs once the training time has
-//! grown by [`CheckCadence::growth`] since the last one (at least
-//! [`CheckCadence::min_interval_s`] later), so the training time reported
-//! is at most that factor above the first time the weights passed, and
-//! the checks cost a bounded share of the run.
+//! [`SolveOutcome::training_s`]. The cadence counts the running phase's
+//! own steps (Adam steps, L-BFGS or Gauss–Newton iterations), never
+//! seconds, so a seed stops at the same step, with the same weights, on
+//! any machine and under any load (a cadence in training time made the
+//! same `nidapbc train` stop at steps 148–152 over three runs). A check
+//! runs once the phase's step count has grown by [`CheckCadence::growth`]
+//! since the last one (at least [`CheckCadence::min_steps`] later), so
+//! the steps taken are at most that factor above the first passing step
+//! of the phase, and the checks are a logarithmic number. The Adam
+//! warm-up of Gauss–Newton is not checked: it is a fixed start for the
+//! iterations, not a solver.
 
 use web_time::Instant;
 
 use crate::check::full::{check, passes, CheckConfig, CheckReport};
+use crate::train::config::Optimizer;
+use crate::train::events::PhaseKind;
 use crate::train::trainer::Trainer;
 
 /// When [`train_until_solved`] runs the check.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CheckCadence {
-    /// Training seconds between two checks, at least.
-    pub min_interval_s: f64,
-    /// The next check when the training time has grown by this factor.
+    /// Steps of a second-order phase (L-BFGS, Gauss–Newton) between two
+    /// checks, at least.
+    pub min_steps: u64,
+    /// Adam steps between two checks, at least (an Adam step costs a small
+    /// fraction of an iteration).
+    pub min_adam_steps: u64,
+    /// The next check when the phase's step count has grown by this factor.
     pub growth: f64,
 }
 
 impl Default for CheckCadence {
     fn default() -> Self {
         Self {
-            min_interval_s: 0.05,
+            min_steps: 1,
+            min_adam_steps: 25,
             growth: 1.15,
         }
     }
 }
 
 impl CheckCadence {
-    /// The training time of the check after one at `training_s`.
-    pub(crate) fn next_after(&self, training_s: f64) -> f64 {
-        (training_s * self.growth.max(1.0)).max(training_s + self.min_interval_s.max(0.0))
+    /// The phase step count of the check after one at `steps` (steps of
+    /// the phase `kind`).
+    pub fn next_after(&self, kind: PhaseKind, steps: u64) -> u64 {
+        let min = match kind {
+            PhaseKind::Adam => self.min_adam_steps,
+            _ => self.min_steps,
+        }
+        .max(1);
+        let grown = (steps as f64 * self.growth.max(1.0)).ceil() as u64;
+        grown.max(steps.saturating_add(min))
+    }
+}
+
+/// The running phase and its own step count, or `None` where no check
+/// runs: the Adam warm-up of Gauss–Newton, and a robust run before
+/// Adam and Gauss–Newton are over (its goal is the rest-point residual's
+/// optimum, not the first weights that pass: the pendulum passes after
+/// about 40 Gauss–Newton iterations, before that residual has stiffened
+/// `H_d` at all).
+fn checked_phase(trainer: &Trainer) -> Option<(PhaseKind, u64)> {
+    let kind = trainer.phase_kind();
+    let robust = trainer.config().robust.is_some();
+    match kind {
+        PhaseKind::Adam
+            if robust || trainer.config().schedule.optimizer == Optimizer::GaussNewton =>
+        {
+            None
+        }
+        PhaseKind::GaussNewton if robust => None,
+        PhaseKind::Adam => Some((kind, trainer.adam_steps())),
+        PhaseKind::Lbfgs => Some((kind, trainer.lbfgs_iterations())),
+        PhaseKind::GaussNewton => Some((kind, trainer.gn_iterations())),
+        PhaseKind::Done => Some((kind, trainer.steps())),
     }
 }
 
@@ -58,19 +101,6 @@ pub struct SolveOutcome {
     pub report: CheckReport,
 }
 
-/// Whether a passing check may end the run yet. A robust run's goal is
-/// the rest-point residual's optimum, not the first weights that pass
-/// (the pendulum passes after about 40 Gauss–Newton iterations, before
-/// that residual has stiffened `H_d` at all), so it is checked only once
-/// Adam and Gauss–Newton are over (the budget spent or the steps stalled).
-fn settled(trainer: &Trainer) -> bool {
-    trainer.config().robust.is_none()
-        || !matches!(
-            trainer.phase_kind(),
-            crate::train::events::PhaseKind::Adam | crate::train::events::PhaseKind::GaussNewton
-        )
-}
-
 /// Steps `trainer` until [`check`] passes (a robust run: once it has
 /// stalled Gauss–Newton), training ends, or the training time reaches `training_cap_s`; `after_step` sees the trainer after every
 /// step (progress output) and returns `false` to stop there. The trainer is left at the weights of the last
@@ -84,18 +114,32 @@ pub fn train_until_solved(
 ) -> SolveOutcome {
     let start = Instant::now();
     let mut checks = 0;
-    let mut next_check = cadence.next_after(trainer.elapsed_s());
+    // The phase and its step count at which the next check runs.
+    let mut next_check: Option<(PhaseKind, u64)> = None;
     loop {
         let more = trainer.step() && after_step(trainer);
         let training_s = trainer.elapsed_s();
         let capped = training_s >= training_cap_s;
-        if (training_s < next_check || !settled(trainer)) && more && !capped {
+        let due = match checked_phase(trainer) {
+            None => false,
+            Some((kind, steps)) => match next_check {
+                Some((next_kind, next_steps)) if next_kind == kind => steps >= next_steps,
+                // A new phase: its schedule starts at its first step.
+                _ => {
+                    next_check = Some((kind, cadence.next_after(kind, 0)));
+                    steps >= cadence.next_after(kind, 0)
+                }
+            },
+        };
+        if !due && more && !capped {
             continue;
+        }
+        if let Some((kind, steps)) = checked_phase(trainer) {
+            next_check = Some((kind, cadence.next_after(kind, steps)));
         }
         let model = trainer.model();
         let passed = passes(&model, check_config);
         checks += 1;
-        next_check = cadence.next_after(training_s);
         if passed.is_some() || !more || capped {
             // A failed run ends with its whole report.
             let report = passed.unwrap_or_else(|| check(&model, check_config));

@@ -316,7 +316,7 @@ mod trained {
             assert!(trainer.step(), "training ended early");
             let iterations = trainer.gn_iterations();
             if iterations >= 8
-                && iterations % 4 == 0
+                && iterations.is_multiple_of(4)
                 && trainer.phase_kind() == PhaseKind::GaussNewton
             {
                 let report = check(&trainer.model(), &config);
@@ -326,6 +326,51 @@ mod trained {
         assert!(
             worst < 1e-4,
             "|∇H_d(x*)| reached {worst:.3e} after 8 iterations"
+        );
+    }
+
+    /// The solve stops where the step cadence says, whatever the clock:
+    /// at the first scheduled Gauss–Newton count whose check passes, with
+    /// the weights a plain run has there. (The cadence was in training
+    /// seconds: the same `nidapbc train` stopped at steps 148–152.)
+    #[test]
+    fn the_solve_stops_at_the_first_scheduled_passing_step() {
+        use nidapbc_core::check::full::passes;
+        use nidapbc_core::solve::CheckCadence;
+        let points = TrainConfig::default_for(&System::pendulum()).points;
+        let mut solved = gn_trainer(1, points);
+        let outcome = super::common::solve_within(&mut solved, 200);
+        assert!(outcome.passed, "seed 1 solves");
+        let cadence = CheckCadence::default();
+        let mut plain = gn_trainer(1, points);
+        let config = CheckConfig::default_for(1);
+        let mut next = cadence.next_after(PhaseKind::GaussNewton, 0);
+        let mut scheduled = Vec::new();
+        loop {
+            assert!(plain.step(), "training ended before the solve's stop");
+            if plain.phase_kind() != PhaseKind::GaussNewton || plain.gn_iterations() < next {
+                continue;
+            }
+            scheduled.push(plain.gn_iterations());
+            next = cadence.next_after(PhaseKind::GaussNewton, plain.gn_iterations());
+            if passes(&plain.model(), &config).is_some() {
+                break;
+            }
+        }
+        assert_eq!(
+            plain.steps(),
+            outcome.steps,
+            "checked at GN iterations {scheduled:?}"
+        );
+        assert_eq!(
+            outcome.checks as usize,
+            scheduled.len(),
+            "one check per scheduled count"
+        );
+        assert_eq!(
+            plain.model().theta,
+            solved.model().theta,
+            "the same weights"
         );
     }
 

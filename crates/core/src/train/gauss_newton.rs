@@ -48,7 +48,7 @@
 //! rest-point rows): the step is the one of least model value with
 //! `r_e + A δ = 0` (KKT, through the same Cholesky factor and a `2n × 2n`
 //! system), then corrected at the trial weights until those rows stop
-//! shrinking ([`corrected`], at most six forward passes at `x*`). The
+//! shrinking (`corrected`, at most six forward passes at `x*`). The
 //! check's `|∇H_d(x*)| < 1e-3` then holds at every accepted step instead
 //! of wandering between 1e-3 and 1e-2 while the matching error falls.
 
@@ -874,7 +874,9 @@ pub(crate) fn corrected(
             .map(|(d, c)| d + c)
             .collect();
         let r_candidate = at(&candidate);
-        if !(norm(&r_candidate) < r_norm) {
+        // Kept only while the rows shrink (a NaN norm stops too).
+        let shrinks = norm(&r_candidate) < r_norm;
+        if !shrinks {
             break;
         }
         delta = candidate;
