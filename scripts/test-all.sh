@@ -3,7 +3,7 @@
 # missing (rustfmt/clippy, the wasm32 target, numpy, Trunk,
 # wasm-bindgen-cli, Chromium, playwright-core), then runs formatting, lints
 # (natively and for wasm32, rustdoc's too), the check that the core and the
-# session depend on no UI crate, `cargo test` over the workspace (gradient
+# session depend on no UI crate, the workspace's tests (gradient
 # checks, training in closed loop, weights file, CLI, egui_kittest UI tests)
 # and the real browser test of the explorer. Prints each step's minutes and
 # the total at the end (docs/MEASUREMENTS.md keeps a row per release).
@@ -88,8 +88,19 @@ for crate in nidapbc-core nidapbc-session; do
         exit 1
     fi
 done
-step "cargo test (core, session, CLI and explorer)"
-cargo test
+# The same tests as `cargo test`, by cargo-nextest where the machine has
+# it: every test in its own process, both cores kept busy across the test
+# binaries (`cargo test` runs the binaries one after the other: 318 s of
+# runs against nextest's 261 s, docs/MEASUREMENTS.md). Doc tests, which
+# nextest does not run, after it.
+if cargo nextest --version >/dev/null 2>&1; then
+    step "cargo nextest run --workspace, then cargo test --doc (core, session, CLI and explorer)"
+    cargo nextest run --workspace --no-fail-fast
+    cargo test --workspace --doc
+else
+    step "cargo test (core, session, CLI and explorer)"
+    cargo test
+fi
 step "web tools (waiting for the background install)"
 if ! wait "$web_pid"; then
     cat "$web_log" >&2
