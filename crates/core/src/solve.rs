@@ -120,21 +120,19 @@ pub fn train_until_solved(
         let more = trainer.step() && after_step(trainer);
         let training_s = trainer.elapsed_s();
         let capped = training_s >= training_cap_s;
-        let due = match checked_phase(trainer) {
-            None => false,
-            Some((kind, steps)) => match next_check {
-                Some((next_kind, next_steps)) if next_kind == kind => steps >= next_steps,
-                // A new phase: its schedule starts at its first step.
-                _ => {
-                    next_check = Some((kind, cadence.next_after(kind, 0)));
-                    steps >= cadence.next_after(kind, 0)
-                }
-            },
-        };
+        let phase = checked_phase(trainer);
+        // A new phase's schedule starts at its first step.
+        let due = phase.is_some_and(|(kind, steps)| {
+            let next = match next_check {
+                Some((next_kind, next_steps)) if next_kind == kind => next_steps,
+                _ => cadence.next_after(kind, 0),
+            };
+            steps >= next
+        });
         if !due && more && !capped {
             continue;
         }
-        if let Some((kind, steps)) = checked_phase(trainer) {
+        if let Some((kind, steps)) = phase {
             next_check = Some((kind, cadence.next_after(kind, steps)));
         }
         let model = trainer.model();

@@ -344,6 +344,23 @@ fn point_rows(
     }
 }
 
+/// The network output of equilibrium row `row` at `x*` (`d = 2n`
+/// states): `∂H_d/∂x_row` for `row < d`, then `H_d(x*)`.
+fn equilibrium_channel(row: usize, d: usize) -> usize {
+    if row < d {
+        gradient_channel(row)
+    } else {
+        VALUE_CHANNEL
+    }
+}
+
+/// Equilibrium row `row` at `x*` (the one point of `star`) from a forward
+/// pass there: `√w_e ∂H_d/∂x_row` for `row < d`, then `√w_e H_d(x*)`.
+fn equilibrium_row(eq_scale: f64, star: &PointSet, d: usize, ws: &Workspace, row: usize) -> f64 {
+    let plant = if row < d { star.h_grad[row] } else { star.h[0] };
+    eq_scale * (plant + ws.output(equilibrium_channel(row, d), 0, 0))
+}
+
 /// The `2n + 1` rows at `x*`.
 fn star_point_rows(
     ctx: &RowContext<'_>,
@@ -363,14 +380,9 @@ fn star_point_rows(
     };
     ctx.net.forward(theta_h, &star.x[..d], order, &mut ws);
     for row in 0..=d {
-        let (channel, plant) = if row < d {
-            (gradient_channel(row), star.h_grad[row])
-        } else {
-            (VALUE_CHANNEL, star.h[0])
-        };
-        res[row] = ctx.eq_scale * (plant + ws.output(channel, 0, 0));
+        res[row] = equilibrium_row(ctx.eq_scale, star, d, &ws, row);
         clear(&mut adj, ws.out.len());
-        adj[ws.output_index(channel, 0, 0)] = ctx.eq_scale;
+        adj[ws.output_index(equilibrium_channel(row, d), 0, 0)] = ctx.eq_scale;
         adjoint_row(
             ctx.net,
             theta_h,
@@ -807,17 +819,15 @@ pub fn solve_step(gram: &Gram, scale: f64, grad: &[f64], mu: f64) -> Option<Step
     let unconstrained = finite(unconstrained)?;
     let eq = &gram.equilibrium;
     let (k, p) = (eq.residuals.len(), grad.len());
-    let projection = (k > 0 && eq.jacobian.len() == k * p)
-        .then(|| {
-            let a = MatRef::from_row_major_slice(&eq.jacobian, k, p);
-            let y = llt.solve(a.transpose().to_owned());
-            let s = a * &y;
-            s.llt(Side::Lower).ok().map(|s_llt| Projection { y, s_llt })
-        })
-        .flatten();
-    let delta = match &projection {
-        Some(projection) => {
-            let a = MatRef::from_row_major_slice(&eq.jacobian, k, p);
+    let a = (k > 0 && eq.jacobian.len() == k * p)
+        .then(|| MatRef::from_row_major_slice(&eq.jacobian, k, p));
+    let projection = a.and_then(|a| {
+        let y = llt.solve(a.transpose().to_owned());
+        let s = a * &y;
+        s.llt(Side::Lower).ok().map(|s_llt| Projection { y, s_llt })
+    });
+    let delta = match (&projection, a) {
+        (Some(projection), Some(a)) => {
             let a_delta = a * ColRef::from_slice(&unconstrained);
             let r: Vec<f64> = (0..k).map(|i| a_delta[i] + eq.residuals[i]).collect();
             let change = projection.correction(&r);
@@ -827,7 +837,7 @@ pub fn solve_step(gram: &Gram, scale: f64, grad: &[f64], mu: f64) -> Option<Step
                 .map(|(d, c)| d + c)
                 .collect()
         }
-        None => unconstrained.clone(),
+        _ => unconstrained.clone(),
     };
     Some(Step {
         delta: finite(delta).unwrap_or_else(|| unconstrained.clone()),
@@ -902,7 +912,7 @@ pub(crate) fn equilibrium_residuals(loss: &Loss, theta_h: &[f64]) -> Vec<f64> {
         .h_a
         .forward(theta_h, &star.x[..d], Order::Gradient, &mut ws);
     (0..d)
-        .map(|row| eq_scale * (star.h_grad[row] + ws.output(gradient_channel(row), 0, 0)))
+        .map(|row| equilibrium_row(eq_scale, star, d, &ws, row))
         .collect()
 }
 
