@@ -209,6 +209,9 @@ pub struct Analysis {
     /// then stays until a newer one passes; paused, the check of the
     /// step there is replaces it whatever it says.
     pub training: bool,
+    /// Whether a region estimate can be made for the checked model's
+    /// system (set as a live check starts).
+    region_affordable: bool,
 }
 
 impl Default for Analysis {
@@ -233,6 +236,7 @@ impl Default for Analysis {
             check_from_step: None,
             checked_step: None,
             training: false,
+            region_affordable: true,
         }
     }
 }
@@ -290,16 +294,29 @@ impl Analysis {
     ) {
         let start = Instant::now();
         let deciding = self.check_deciding();
+        // Solved while training polishes on, the view (map, basins, region
+        // estimate, robustness sweep) is of the model the passing check
+        // judged, which the explorer animates and exports; the live check
+        // goes on with the latest step.
+        let judged = self.judged_view().map(|m| (m.at_step, m.theta.clone()));
+        let view_step = judged.as_ref().map_or(step, |(at_step, _)| *at_step);
+        let view_model = || {
+            let mut view = model();
+            if let Some((_, theta)) = &judged {
+                view.theta.clone_from(theta);
+            }
+            view
+        };
         // The robustness sweep takes a quarter first, and what the others
         // leave at the end (once the live check has passed).
         if !deciding {
             self.robustness
-                .advance(&model, step, budget / 4, self.check_passed());
+                .advance(&view_model, view_step, budget / 4, self.check_passed());
         }
         let due = self
             .map_started
             .is_none_or(|t| t.elapsed().as_secs_f64() >= MAP_REFRESH_S);
-        let stale = self.map_outdated || self.map.as_ref().is_none_or(|m| m.at_step != step);
+        let stale = self.map_outdated || self.map.as_ref().is_none_or(|m| m.at_step != view_step);
         // Solved, a map of a newer polish step waits for the region
         // estimate under way (both take seconds in the browser; the map on
         // screen is of the solved model already).
@@ -307,8 +324,8 @@ impl Analysis {
         if self.map_job.is_none() && due && stale && !region_first {
             self.map_outdated = false;
             self.map_job = Some(MapJob::new(
-                model(),
-                step,
+                view_model(),
+                view_step,
                 slice,
                 self.torque_limit,
                 self.basin_wanted,
@@ -322,10 +339,10 @@ impl Analysis {
         // polished on would otherwise start a check at every new step and
         // never leave the region its turn.
         if self.view_first {
-            self.start_region(&model, step);
+            self.start_region(&view_model, view_step);
         }
         self.start_check(&model, step);
-        self.start_region(&model, step);
+        self.start_region(&view_model, view_step);
         // Until solved the live check comes first (three quarters of the
         // time: it says when the design is solved), then the view (three
         // quarters to the map); measured in time rather than pieces (a map
@@ -391,7 +408,7 @@ impl Analysis {
         let left = budget.saturating_sub(start.elapsed());
         if !left.is_zero() {
             self.robustness
-                .advance(&model, step, left, self.check_passed());
+                .advance(&view_model, view_step, left, self.check_passed());
         }
     }
 
@@ -409,6 +426,22 @@ impl Analysis {
         self.checked_step
     }
 
+    /// The passing check whose model the view is of: set once solved
+    /// while training polishes on (paused, the view is of the model there
+    /// is, as the check is).
+    fn judged_view(&self) -> Option<&LiveCheck> {
+        let judged = self.view_first && self.training;
+        self.metrics.as_ref().filter(|m| judged && m.report.passed)
+    }
+
+    /// Whether the map and, where one can be estimated, the region
+    /// estimate are of the model at `step` (of the current torque limit).
+    fn view_whole(&self, step: u64) -> bool {
+        let map_current =
+            !self.map_outdated && self.map.as_ref().is_some_and(|m| m.at_step == step);
+        map_current && (self.region_current(step) || !self.region_affordable)
+    }
+
     /// Whether the latest live check passed.
     fn check_passed(&self) -> bool {
         self.metrics.as_ref().is_some_and(|m| m.report.passed)
@@ -418,11 +451,19 @@ impl Analysis {
     /// is of an older step. Until solved, a region estimate under way
     /// waits for it (the check says when the design is solved, and a
     /// failing one ends after its grid); once the view comes first, the
-    /// check waits for the estimate.
+    /// check waits for the estimate, and while the view is of a judged
+    /// model, for that view to be whole: a newer pass
+    /// would otherwise restart the map and the estimate before they
+    /// reached the screen (lesson 7 chased passes for 31 s in one run).
     fn start_check(&mut self, model: &impl Fn() -> TrainedModel, step: u64) {
         let region_first = self.view_first && self.region_job.is_some();
         if !self.metrics_enabled || self.metrics_job.is_some() || region_first {
             return;
+        }
+        if let Some(judged_step) = self.judged_view().map(|m| m.at_step) {
+            if !self.view_whole(judged_step) {
+                return;
+            }
         }
         if self.check_from_step.is_some_and(|from| step <= from) {
             return;
@@ -430,6 +471,7 @@ impl Analysis {
         self.check_from_step = None;
         if self.checked_step != Some(step) {
             let model = model();
+            self.region_affordable = nidapbc_core::region::affordable(2 * model.dof()).is_ok();
             let config = CheckConfig::default_for(model.dof());
             self.metrics_job = Some(RunningCheck {
                 job: CheckJob::live(model, config),

@@ -575,6 +575,78 @@ fn a_passing_live_check_stays_until_a_newer_one_passes() {
     assert!(paused.at_step == 4 && !paused.report.passed);
 }
 
+/// Solved while training polishes on, the map and the region estimate are
+/// of the model the passing check judged (the one animated and exported),
+/// not of the latest step, and the next live check waits until both are
+/// whole: a newer pass restarting them before they reached the screen
+/// kept lesson 7's basins from the page for 31 s in one CI run.
+#[test]
+fn solved_the_view_is_of_the_judged_model_and_the_next_check_waits_for_it() {
+    use nidapbc_session::analysis::Analysis;
+    use nidapbc_session::slice::Slice;
+    let (system, design, mut config) = setup();
+    config.points = 1024;
+    let mut trainer = Trainer::new(ValidDesign::new(system, design).expect("valid"), config);
+    let outcome = nidapbc_core::solve::train_until_solved(
+        &mut trainer,
+        &nidapbc_core::check::full::CheckConfig::default_for(1),
+        nidapbc_core::solve::CheckCadence::default(),
+        f64::INFINITY,
+        |t| t.gn_iterations() < 300,
+    );
+    assert!(outcome.passed, "the pendulum solves");
+    let solved = trainer.model();
+    let latest = direct(24);
+    let advance = |analysis: &mut Analysis, model: &TrainedModel, step: u64| {
+        analysis.advance(
+            || model.clone(),
+            step,
+            Slice::Q1Q2,
+            Duration::from_millis(2),
+        );
+    };
+    // The map of the solved model itself (paused, at its step).
+    let mut reference = Analysis::default();
+    let start = Instant::now();
+    while reference.map.is_none() {
+        advance(&mut reference, &solved, 1);
+        assert!(start.elapsed() < Duration::from_secs(120), "no map");
+    }
+    let mut analysis = Analysis::default();
+    analysis.training = true;
+    let start = Instant::now();
+    while analysis.metrics.is_none() {
+        advance(&mut analysis, &solved, 1);
+        assert!(start.elapsed() < Duration::from_secs(120), "no check");
+    }
+    assert!(analysis.metrics.as_ref().is_some_and(|m| m.report.passed));
+    analysis.view_solved();
+    // Training moves on (another model at a later step): the view is
+    // made of the judged one, and no check starts before it is whole.
+    let start = Instant::now();
+    while analysis.checked_step() == Some(1) {
+        advance(&mut analysis, &latest, 30);
+        if analysis.metrics_progress().is_some() {
+            let map = analysis.map.as_ref().expect("a map before the check");
+            let region = analysis.region.as_ref().expect("a region before the check");
+            assert_eq!((map.at_step, region.at_step), (1, 1), "of the judged step");
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(180),
+            "the next check never came"
+        );
+    }
+    let map = analysis.map.as_ref().expect("a map");
+    let reference_map = reference.map.as_ref().expect("a map");
+    assert_eq!(map.h_d, reference_map.h_d, "the judged model's map");
+    assert_eq!(map.trajectories, reference_map.trajectories);
+    assert_eq!(
+        analysis.checked_step(),
+        Some(30),
+        "the latest step is checked next"
+    );
+}
+
 /// No region estimate of a model still training towards its first pass:
 /// it would not stay, and its pieces of an untrained model (the runs from
 /// every point where `H_d` rises) stalled the training beside them in
