@@ -229,7 +229,7 @@ fn a_dropped_underactuated_plant_file_trains_in_the_underactuated_mode() {
     assert_eq!(under(&harness).plant.title(), "Cart-pole");
     assert!(
         harness
-            .query_by_label("Closed loop: neural against analytic")
+            .query_by_label("Closed loop: neural against known solution")
             .is_some(),
         "the cart-pole file's baseline is its known solution"
     );
@@ -253,7 +253,7 @@ fn the_cart_pole_and_the_acrobot_open_from_their_presets() {
     let mut harness = harness(paused());
     harness.run_steps(1);
     for (label, title, baseline, learned_m_d) in [
-        ("Cart-pole", "Cart-pole", "analytic", false),
+        ("Cart-pole", "Cart-pole", "known solution", false),
         ("Acrobot", "Acrobot", "LQR", true),
     ] {
         harness.get_by_label(label).click();

@@ -8,8 +8,7 @@ use egui::{Color32, Painter, Pos2, Rect, Stroke, Ui, Vec2};
 use egui_plot::{Line, LineStyle, Plot, PlotPoints};
 
 use nidapbc_core::closed_loop::Controller;
-use nidapbc_core::under::design::UnderDesign;
-use nidapbc_core::under::model::controller_label;
+use nidapbc_core::under::model::{baseline_title, controller_label};
 use nidapbc_core::under::plant::UnderPlant;
 
 use super::super::widgets::outline_plot;
@@ -313,21 +312,12 @@ fn state_from_pointer(
     vec![q1, q2, 0.0, 0.0]
 }
 
-/// The baseline's name over its drawing.
-fn baseline_title(plant: &UnderPlant, design: &UnderDesign) -> &'static str {
-    if design.baseline_is_lqr(plant) {
-        "LQR"
-    } else {
-        "Analytic IDA-PBC"
-    }
-}
-
 /// The title, Restart and Record.
 fn header_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnimationView) {
     ui.horizontal_wrapped(|ui| {
         let baseline = controller_label(&under.plant, &under.design, Controller::Baseline);
         ui.strong(format!("Closed loop: neural against {baseline}")).on_hover_text(
-            "The real plant under each controller, simulated live (the core's RK4, dt = 0.01 s) from the same state. Left: the IDA-PBC controller of the learnt V_d; right: the analytic solution's. Grey: q* = 0",
+            format!("The real plant under each controller, simulated live (the core's RK4, dt = 0.01 s) from the same state. Left: the IDA-PBC controller of the learnt V_d; right: the {baseline} baseline. Grey: q* = 0"),
         );
         if ui.button("Restart").on_hover_text("Both from the start again").clicked() {
             under.closed_loop.restart();
@@ -347,7 +337,8 @@ pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnim
     let loop_state = &under.closed_loop;
     let drag = match UnderDrawing::of(&under.plant) {
         UnderDrawing::BallBeam => "tilt the beam, or move the ball".to_owned(),
-        UnderDrawing::Wheel | UnderDrawing::Arm { .. } => "swing the pendulum".to_owned(),
+        UnderDrawing::Wheel => "swing the pendulum".to_owned(),
+        UnderDrawing::Arm { .. } => "swing the first link".to_owned(),
         UnderDrawing::CartPole { .. } | UnderDrawing::Bars => format!(
             "move {} sideways",
             super::landscape::coordinate_names(under).0

@@ -572,6 +572,14 @@ fn the_acrobot_file_has_a_start_and_its_lqr_balances_it_from_the_check_s_states(
     let plant = UnderPlant::from_file(shipped("acrobot").expect("shipped")).expect("m = 1");
     let design = UnderDesign::default_for(&plant);
     assert!(design.learns_inertia(), "M(q) varies: M_d is learned");
+    // Drawn as a two-link arm standing on its shoulder, of its links.
+    assert_eq!(
+        plant.file_plant().drawing(),
+        (
+            nidapbc_core::plant_file::DrawingKind::UprightChain,
+            &[1.0, 1.0][..]
+        )
+    );
     let model = small_trainer(plant.clone()).model();
     let config = UnderCheckConfig::default_for(&plant);
     assert_eq!(config.sim.t_end_s, 30.0, "the file's horizon");

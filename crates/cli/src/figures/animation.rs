@@ -9,10 +9,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use nidapbc_core::closed_loop::Controller;
 use nidapbc_core::family::AnyModel;
 use nidapbc_core::plant_file::{DrawingKind, FilePlant};
-use nidapbc_core::under::model::{controller_label, UnderModel};
+use nidapbc_core::under::model::{baseline_title, UnderModel};
 
 use super::plot::{draw_error, ensure_font, FigureError, FAMILY};
 
@@ -149,13 +148,10 @@ impl Scene {
     }
 }
 
-/// An underactuated model's baseline by name: its analytic solution or
-/// its LQR.
+/// An underactuated model's baseline by name: its analytic solution, the
+/// file's known solution or its LQR.
 fn under_baseline_title(model: &UnderModel) -> String {
-    match controller_label(&model.plant, &model.design, Controller::Baseline) {
-        "analytic" => "Analytic IDA-PBC".to_string(),
-        label => label.to_string(),
-    }
+    baseline_title(&model.plant, &model.design).to_string()
 }
 
 /// One controller's run at a frame's time.

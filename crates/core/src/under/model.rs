@@ -189,7 +189,18 @@ pub fn controller_label(
     match controller {
         Controller::Neural => "neural",
         Controller::Baseline if design.baseline_is_lqr(plant) => "LQR",
+        Controller::Baseline if plant.file_plant().baseline().is_some() => "known solution",
         Controller::Baseline => "analytic",
+    }
+}
+
+/// The baseline's title over its drawing (the check and the panels name
+/// it by [`controller_label`]).
+pub fn baseline_title(plant: &UnderPlant, design: &UnderDesign) -> &'static str {
+    match controller_label(plant, design, Controller::Baseline) {
+        "LQR" => "LQR",
+        "known solution" => "Known IDA-PBC solution",
+        _ => "Analytic IDA-PBC",
     }
 }
 
