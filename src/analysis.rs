@@ -21,6 +21,8 @@ pub struct AnalysisView {
     /// The step of the engine's last finished live check: past `metrics`'
     /// when a newer snapshot failed and the passing check stayed.
     pub checked_step: Option<u64>,
+    /// A newer passing check's step, shown once its view is whole.
+    pub pending_step: Option<u64>,
 }
 
 impl Default for AnalysisView {
@@ -35,6 +37,7 @@ impl Default for AnalysisView {
             metrics_enabled: true,
             progress: None,
             checked_step: None,
+            pending_step: None,
         }
     }
 }
@@ -46,6 +49,7 @@ impl AnalysisView {
         self.metrics = None;
         self.progress = None;
         self.checked_step = None;
+        self.pending_step = None;
         self.region = None;
         self.region_progress = None;
         self.robustness = None;
@@ -62,6 +66,7 @@ impl AnalysisView {
         }
         self.progress = snapshot.metrics_progress;
         self.checked_step = snapshot.checked_step;
+        self.pending_step = snapshot.pending_step;
         if let Some(region) = &snapshot.region {
             self.region = Some(region.clone());
         }

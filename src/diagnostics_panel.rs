@@ -6,7 +6,9 @@ use egui::{Color32, RichText, Ui};
 use nidapbc_core::check::full::{CheckConfig, CheckReport};
 use nidapbc_core::check::verdict::{FINAL_STATE_TOLERANCE, GRADIENT_TOLERANCE, MATCHING_TOLERANCE};
 use nidapbc_core::region::RegionLimit;
+use nidapbc_session::analysis::LiveCheck;
 
+use super::analysis::AnalysisView;
 use super::notices::Level;
 use super::state::ExplorerState;
 use super::widgets::plain;
@@ -200,6 +202,25 @@ fn feasibility_ui(ui: &mut Ui, state: &ExplorerState) {
 
 /// The solved check (docs/METHOD.md §7), computed live, criterion by
 /// criterion, each named in words.
+/// What became of the snapshots after a passing one: a newer pass waiting
+/// for its view, or newer checks that failed.
+fn newer_snapshots_ui(ui: &mut Ui, analysis: &AnalysisView, live: &LiveCheck) {
+    if !live.report.passed {
+        return;
+    }
+    if let Some(pending) = analysis.pending_step {
+        ui.small(format!(
+            "A newer snapshot (step {pending}) passed too: it takes over with its maps and region estimate"
+        ))
+        .on_hover_text("Training polishes on after a pass; a newer passing model replaces this one once the view on screen is computed for it, so that the check, the animation, the exports and the maps are of one model");
+    } else if let Some(newer) = analysis.checked_step.filter(|step| *step > live.at_step) {
+        ui.small(format!(
+            "Newer snapshots (to step {newer}) did not pass again: the design stays solved by this one, which the animation runs"
+        ))
+        .on_hover_text("Training polishes on after a pass, and a criterion near its bound (|grad H_d(x*)| near 1e-3) may cross it and back: a passing check stays until a newer one passes");
+    }
+}
+
 fn live_check_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.horizontal(|ui| {
         ui.strong("Solved check (live)").on_hover_text(
@@ -228,17 +249,7 @@ fn live_check_ui(ui: &mut Ui, state: &mut ExplorerState) {
     .on_hover_text(
         "Which snapshot of the model these results are from; a newer one is checked next",
     );
-    if let Some(newer) = state
-        .session
-        .analysis
-        .checked_step
-        .filter(|step| m.passed && *step > live.at_step)
-    {
-        ui.small(format!(
-            "Newer snapshots (to step {newer}) did not pass again: the design stays solved by this one, which the animation runs"
-        ))
-        .on_hover_text("Training polishes on after a pass, and a criterion near its bound (|grad H_d(x*)| near 1e-3) may cross it and back: a passing check stays until a newer one passes");
-    }
+    newer_snapshots_ui(ui, &state.session.analysis, live);
     mark(
         ui,
         m.matching_ok,

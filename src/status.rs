@@ -5,6 +5,9 @@ use nalgebra::DMatrix;
 
 use nidapbc_core::train::loss::Residual;
 
+use nidapbc_session::analysis::LiveCheck;
+
+use super::analysis::AnalysisView;
 use super::driver::Place;
 use super::state::ExplorerState;
 use super::trainer_view::TrainerView;
@@ -20,21 +23,11 @@ pub fn status_json(state: &ExplorerState) -> String {
         .collect();
     loss.insert("transient".into(), serde_json::json!(terms.transient));
     loss.insert("total".into(), serde_json::json!(terms.total));
-    let metrics = state.session.analysis.metrics.as_ref().map(|live| {
-        let m = &live.report;
-        serde_json::json!({
-            "at_step": live.at_step,
-            "matching_relative_rms": m.matching_relative_rms,
-            "grad_norm_at_star": m.grad_norm_at_star,
-            "lyapunov_ok": m.lyapunov_ok,
-            "closed_loop_ok": m.closed_loop_ok,
-            "passed": m.passed,
-            "closed_loop_skipped": m.closed_loop_skipped,
-            // The last snapshot checked (newer when a passing check stayed).
-            "checked_step": state.session.analysis.checked_step,
-        })
-    });
     let analysis = &state.session.analysis;
+    let metrics = analysis
+        .metrics
+        .as_ref()
+        .map(|live| live_check_json(live, analysis));
     let basin = analysis.map.as_ref().and_then(|map| {
         map.basin.as_ref().map(|basin| {
             let (neural, baseline) = basin.fractions();
@@ -173,5 +166,23 @@ fn robustness_json(state: &ExplorerState) -> serde_json::Value {
         "neural_margin": report.neural_margin,
         "baseline_margin": report.baseline_margin,
         "points": points,
+    })
+}
+
+/// The live check shown, and the steps checked past it.
+fn live_check_json(live: &LiveCheck, analysis: &AnalysisView) -> serde_json::Value {
+    let m = &live.report;
+    serde_json::json!({
+        "at_step": live.at_step,
+        "matching_relative_rms": m.matching_relative_rms,
+        "grad_norm_at_star": m.grad_norm_at_star,
+        "lyapunov_ok": m.lyapunov_ok,
+        "closed_loop_ok": m.closed_loop_ok,
+        "passed": m.passed,
+        "closed_loop_skipped": m.closed_loop_skipped,
+        // The last snapshot checked (newer when a passing check stayed).
+        "checked_step": analysis.checked_step,
+        // A newer pass waiting for its maps before it is shown.
+        "pending_step": analysis.pending_step,
     })
 }

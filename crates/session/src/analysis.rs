@@ -173,6 +173,11 @@ pub struct Analysis {
     map_job: Option<MapJob>,
     map_started: Option<Instant>,
     pub metrics: Option<LiveCheck>,
+    /// A newer passing check while the view is of an older one: it
+    /// replaces `metrics` once its own view (map, basins, region estimate)
+    /// is whole, so that the check, the animation, the exports and the view
+    /// on screen are of one model.
+    pending: Option<LiveCheck>,
     metrics_job: Option<RunningCheck>,
     /// Whether the live check runs (it costs a little every frame).
     pub metrics_enabled: bool,
@@ -221,6 +226,7 @@ impl Default for Analysis {
             map_job: None,
             map_started: None,
             metrics: None,
+            pending: None,
             metrics_job: None,
             metrics_enabled: true,
             torque_limit: None,
@@ -254,6 +260,7 @@ impl Analysis {
         self.metrics_job = None;
         self.map = None;
         self.metrics = None;
+        self.pending = None;
         self.map_started = None;
         self.region_job = None;
         self.region = None;
@@ -294,10 +301,12 @@ impl Analysis {
     ) {
         let start = Instant::now();
         let deciding = self.check_deciding();
+        self.promote_pending();
         // Solved while training polishes on, the view (map, basins, region
         // estimate, robustness sweep) is of the model the passing check
-        // judged, which the explorer animates and exports; the live check
-        // goes on with the latest step.
+        // judged, which the explorer animates and exports (or of a newer
+        // pass, until its view is whole); the live check goes on with the
+        // latest step.
         let judged = self.judged_view().map(|m| (m.at_step, m.theta.clone()));
         let view_step = judged.as_ref().map_or(step, |(at_step, _)| *at_step);
         let view_model = || {
@@ -381,8 +390,11 @@ impl Analysis {
                     // back and forth (|∇H_d(x*)| near 1e-3), and the design
                     // is solved by the model it judged, which the explorer
                     // animates and exports. Paused, the model there is is
-                    // the one to judge.
-                    if check.report.passed || !self.check_passed() || !self.training {
+                    // the one to judge. A newer pass after the first waits
+                    // for its view (`pending`).
+                    if check.report.passed && self.judged_view().is_some() {
+                        self.pending = Some(check);
+                    } else if check.report.passed || !self.check_passed() || !self.training {
                         self.metrics = Some(check);
                     }
                 }
@@ -405,6 +417,7 @@ impl Analysis {
         }
         // A finished check leaves time the map can use.
         self.advance_map_until(start, budget);
+        self.promote_pending();
         let left = budget.saturating_sub(start.elapsed());
         if !left.is_zero() {
             self.robustness
@@ -426,12 +439,29 @@ impl Analysis {
         self.checked_step
     }
 
+    /// The step of a newer passing check waiting for its view.
+    pub fn pending_step(&self) -> Option<u64> {
+        self.pending.as_ref().map(|pending| pending.at_step)
+    }
+
     /// The passing check whose model the view is of: set once solved
     /// while training polishes on (paused, the view is of the model there
     /// is, as the check is).
     fn judged_view(&self) -> Option<&LiveCheck> {
         let judged = self.view_first && self.training;
-        self.metrics.as_ref().filter(|m| judged && m.report.passed)
+        let shown = self.metrics.as_ref().filter(|m| m.report.passed);
+        self.pending.as_ref().or(shown).filter(|_| judged)
+    }
+
+    /// A pending pass replaces the check shown once its view is whole, or
+    /// at once when training stops or the view no longer comes first.
+    fn promote_pending(&mut self) {
+        let ready = self.pending.as_ref().is_some_and(|pending| {
+            !self.training || !self.view_first || self.view_whole(pending.at_step)
+        });
+        if ready {
+            self.metrics = self.pending.take();
+        }
     }
 
     /// Whether the map and, where one can be estimated, the region
@@ -458,6 +488,9 @@ impl Analysis {
     fn start_check(&mut self, model: &impl Fn() -> TrainedModel, step: u64) {
         let region_first = self.view_first && self.region_job.is_some();
         if !self.metrics_enabled || self.metrics_job.is_some() || region_first {
+            return;
+        }
+        if self.pending.is_some() {
             return;
         }
         if let Some(judged_step) = self.judged_view().map(|m| m.at_step) {
@@ -544,6 +577,7 @@ impl Analysis {
             !self.metrics_enabled || (self.checked_step == Some(step) && self.region_current(step));
         self.map_job.is_none()
             && self.metrics_job.is_none()
+            && self.pending.is_none()
             && self.region_job.is_none()
             && map_current
             && metrics_current

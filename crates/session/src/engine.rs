@@ -658,6 +658,7 @@ impl Engine {
             metrics,
             metrics_progress: self.analysis.metrics_progress(),
             checked_step: self.analysis.checked_step(),
+            pending_step: self.analysis.pending_step(),
             region,
             region_progress: self.analysis.region_progress(),
             robustness,

@@ -185,6 +185,10 @@ pub struct Snapshot {
     /// The step of the last live check finished: newer than `metrics`'
     /// when a passing check stayed and a newer one failed.
     pub checked_step: Option<u64>,
+    /// The step of a newer passing check waiting for its view (maps,
+    /// region estimate) before it replaces `metrics`.
+    #[serde(default)]
+    pub pending_step: Option<u64>,
     /// A Lyapunov region estimate finished since the last snapshot.
     #[serde(default)]
     pub region: Option<LiveRegion>,

@@ -579,7 +579,8 @@ fn a_passing_live_check_stays_until_a_newer_one_passes() {
 /// of the model the passing check judged (the one animated and exported),
 /// not of the latest step, and the next live check waits until both are
 /// whole: a newer pass restarting them before they reached the screen
-/// kept lesson 7's basins from the page for 31 s in one CI run.
+/// kept lesson 7's basins from the page for 31 s in one CI run. A newer
+/// pass replaces the check shown only with its own view whole.
 #[test]
 fn solved_the_view_is_of_the_judged_model_and_the_next_check_waits_for_it() {
     use nidapbc_session::analysis::Analysis;
@@ -644,6 +645,25 @@ fn solved_the_view_is_of_the_judged_model_and_the_next_check_waits_for_it() {
         analysis.checked_step(),
         Some(30),
         "the latest step is checked next"
+    );
+    // It failed (an unsolved model): the pass shown stays. A newer passing
+    // model is shown with its view, never before it.
+    let start = Instant::now();
+    while analysis.metrics.as_ref().is_some_and(|m| m.at_step == 1) {
+        advance(&mut analysis, &solved, 40);
+        assert!(
+            start.elapsed() < Duration::from_secs(180),
+            "the newer pass was never shown"
+        );
+    }
+    let shown = analysis.metrics.as_ref().expect("a check");
+    assert!(shown.at_step == 40 && shown.report.passed);
+    let map = analysis.map.as_ref().expect("a map");
+    let region = analysis.region.as_ref().expect("a region");
+    assert_eq!(
+        (map.at_step, region.at_step),
+        (40, 40),
+        "shown with its view"
     );
 }
 
