@@ -42,7 +42,7 @@ fn term_meaning(term: Option<Residual>) -> &'static str {
             "oscillation left in the closed loop (imaginary parts of the eigenvalues of F_d)"
         }
         Some(Residual::Eq) => {
-            "x* not a stationary point of H_d with H_d(x*) = 0, or H_d negative somewhere"
+            "H_d(x*)² + |∇H_d(x*)|² + H_d below zero somewhere: x* not a stationary point of H_d at level zero. The solved check asks only |∇H_d(x*)| < 1e-3 (Diagnostics), so this curve may stay near 1e-4 (H_d(x*)²) at a pass"
         }
         Some(Residual::Lyap) => {
             "eigenvalues of the Hessian of H_d below c: H_d not convex enough for x* to be a strict minimum"
