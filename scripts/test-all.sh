@@ -77,16 +77,8 @@ step "cargo fmt --check"
 cargo fmt --all --check
 step "cargo clippy --all-targets -- -D warnings (every crate, native)"
 cargo clippy --all-targets -- -D warnings
-# The wasm32 lints in the release build the browser test then serves
-# (scripts/web-tools.sh, with_clippy): the explorer's and the session's
-# libraries and their two binaries, the targets of a `cargo clippy -p
-# nidapbc-explorer -p nidapbc-session --lib --bins --target wasm32`, with
-# every dependency compiled once for both.
-step "clippy of the explorer and the session for wasm32 (the web-only code), in the release build"
-# shellcheck source=scripts/web-tools.sh
-source scripts/web-tools.sh
-clippy_driver_denies_lints
-with_clippy prebuild_wasm
+step "clippy of the explorer and the session for wasm32 (the web-only code)"
+cargo clippy -p nidapbc-explorer -p nidapbc-session --lib --bins --target wasm32-unknown-unknown -- -D warnings
 step "cargo doc -D warnings (rustdoc's lints)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet
 step "the core and the session depend on no egui, plotters or clap"
@@ -117,5 +109,5 @@ if ! wait "$web_pid"; then
 fi
 cat "$web_log"
 step "browser test (trunk build --release, headless Chromium)"
-WASM_CLIPPY=1 bash tests/browser/run.sh
+bash tests/browser/run.sh
 summary "all tests passed"

@@ -36,42 +36,6 @@ web_tools_present() {
         [ "$(wasm-bindgen --version | awk '{print $2}')" = "$(wasm_bindgen_version)" ]
 }
 
-# Runs "$@" with clippy-driver as the compiler of the workspace's own
-# crates and their lints denied, as `cargo clippy -- -D warnings` does (it
-# sets the same two variables and runs `cargo check`): a build that lints
-# the project's code while it compiles it. scripts/test-all.sh lints the
-# wasm32 code in the very release build Trunk then finds done, instead of a
-# `cargo clippy --target wasm32-unknown-unknown` that checked every
-# dependency once more (about 3 minutes of a bare machine's 2 cores,
-# docs/MEASUREMENTS.md). The dependencies build with plain rustc, and the
-# artifacts are kept apart from a plain build's (cargo hashes the wrapper).
-with_clippy() {
-    RUSTC_WORKSPACE_WRAPPER="$(rustc --print sysroot)/bin/clippy-driver" \
-        CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__" "$@"
-}
-
-# Fails unless clippy-driver given CLIPPY_ARGS as above refuses a snippet
-# with a lint: proof that `with_clippy` lints on this toolchain, before a
-# build relies on it.
-clippy_driver_denies_lints() {
-    local dir
-    dir="$(mktemp -d -t nidapbc-clippy.XXXXXX)"
-    printf 'fn main() {\n    let v: Vec<u8> = Vec::new();\n    println!("{}", v.len() == 0);\n}\n' >"$dir/lint.rs"
-    if with_clippy "$(rustc --print sysroot)/bin/clippy-driver" --edition 2021 \
-        --out-dir "$dir" "$dir/lint.rs" >"$dir/log" 2>&1; then
-        echo "error: clippy-driver compiled a snippet with a lint denied (CLIPPY_ARGS ignored?)" >&2
-        rm -rf "$dir"
-        return 1
-    fi
-    if ! grep -q 'len_zero\|len-zero' "$dir/log"; then
-        cat "$dir/log" >&2
-        echo "error: clippy-driver failed on the snippet, but not on its lint" >&2
-        rm -rf "$dir"
-        return 1
-    fi
-    rm -rf "$dir"
-}
-
 # The two wasm builds Trunk runs for index.html (the explorer, the training
 # worker), as Trunk runs them, so that its own build then finds them done.
 prebuild_wasm() {

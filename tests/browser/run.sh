@@ -15,13 +15,7 @@ install_web_tools
 install_browser
 
 build_start=$(date +%s)
-# WASM_CLIPPY=1 (scripts/test-all.sh): the build its wasm32 lint step made,
-# with clippy as the workspace's compiler (scripts/web-tools.sh).
-if [ "${WASM_CLIPPY:-}" = 1 ]; then
-    with_clippy trunk build --release
-else
-    trunk build --release
-fi
+trunk build --release
 echo "trunk build --release took $(( $(date +%s) - build_start )) s"
 wasm_file=$(ls dist/*.wasm | head -1)
 wasm_bytes=$(stat -c %s "$wasm_file")
