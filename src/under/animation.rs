@@ -69,11 +69,15 @@ impl Geometry {
                 }
             }
             // An arm standing on a pivot below the centre; `scale` is
-            // pixels per metre of link.
-            UnderDrawing::Arm { links } => Self {
-                pivot: rect.center() + Vec2::new(0.0, 0.3 * rect.height()),
-                scale: 0.36 * size / links.iter().map(|l| l.abs()).sum::<f64>().max(1e-6) as f32,
-            },
+            // pixels per metre of link: the arm stretched out reaches the
+            // half's side or 0.7 of its height above the pivot.
+            UnderDrawing::Arm { links } => {
+                let reach = (0.46 * rect.width()).min(0.7 * rect.height());
+                Self {
+                    pivot: rect.center() + Vec2::new(0.0, 0.3 * rect.height()),
+                    scale: reach / links.iter().map(|l| l.abs()).sum::<f64>().max(1e-6) as f32,
+                }
+            }
             // Bars across the middle; `scale` is the half bar.
             UnderDrawing::Bars => Self {
                 pivot: rect.center(),

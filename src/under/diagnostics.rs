@@ -10,7 +10,7 @@ const FAIL_COLOR: Color32 = Color32::from_rgb(255, 120, 100);
 
 pub fn diagnostics_ui(ui: &mut Ui, under: &UnderExplorer) {
     ui.heading("Solved check").on_hover_text(
-        "What \"solved\" means here (docs/METHOD.md §9): matching on a held-out grid, a strict minimum at q*, M_d positive definite, a Hurwitz linearisation, and the real plant brought to x* from published initial states, beside the analytic baseline. It runs when training stops",
+        "What \"solved\" means here (docs/METHOD.md §9): matching on a held-out grid, a strict minimum at q*, M_d positive definite, a Hurwitz linearisation, and the real plant brought to x* from published initial states, beside the baseline. While training, the model is checked every 20 iterations and training stops at the first pass; a run that never passes is checked once more at its end",
     );
     if let Some(error) = &under.design_error {
         ui.label(
@@ -29,7 +29,9 @@ pub fn diagnostics_ui(ui: &mut Ui, under: &UnderExplorer) {
     }
     let Some(checked) = &under.report else {
         if !under.check_running() {
-            ui.label("No check yet: it runs when training stops.");
+            ui.label(
+                "No pass yet: the model is checked every 20 iterations while it trains (training stops at the first pass), and once more when training ends.",
+            );
         }
         return;
     };
