@@ -58,7 +58,9 @@ install_web_tools() {
         echo "installing trunk 0.22.1 from source"
         local start
         start=$(date +%s)
-        cheap_install 0 --locked --ignore-rust-version trunk --version 0.22.1
+        # --force: as for wasm-bindgen-cli below, cargo's record may list
+        # a Trunk whose binary is gone.
+        cheap_install 0 --force --locked --ignore-rust-version trunk --version 0.22.1
         echo "trunk installed in $(( $(date +%s) - start )) s"
     fi
     local wanted
