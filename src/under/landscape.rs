@@ -8,6 +8,8 @@ use egui_plot::{HoverPosition, MarkerShape, Plot, PlotImage, PlotPoint, Points};
 use super::super::landscape_panel::{basin_cell_color, magma, viridis};
 use super::super::widgets::outline_plot;
 use nidapbc_core::check::under::UnderCheckReport;
+use nidapbc_core::closed_loop::Controller;
+use nidapbc_core::under::model::controller_label;
 
 use super::maps::UnderMaps;
 use super::UnderExplorer;
@@ -197,7 +199,12 @@ fn titles(under: &UnderExplorer, view: &UnderLandscapeView) -> [String; 3] {
             "λ_min M_d (learned): {:.3} to {:.3}",
             view.m_d_scale.0, view.m_d_scale.1
         ),
-        _ => "analytic V_d".to_string(),
+        // The baseline's own V_d (a closed form or the file's known
+        // solution), named as the check names it; an LQR has none.
+        _ => match controller_label(&under.plant, &under.design, Controller::Baseline) {
+            "LQR" => "no V_d of the baseline (LQR)".to_string(),
+            label => format!("{label} V_d"),
+        },
     };
     [
         "neural V_d".to_string(),
