@@ -51,6 +51,23 @@ fn direct(steps: u64) -> TrainedModel {
     trainer.model()
 }
 
+/// The pendulum's default design on 1,024 points, trained until the solved
+/// check passes.
+fn solved_pendulum() -> TrainedModel {
+    let (system, design, mut config) = setup();
+    config.points = 1024;
+    let mut trainer = Trainer::new(ValidDesign::new(system, design).expect("valid"), config);
+    let outcome = nidapbc_core::solve::train_until_solved(
+        &mut trainer,
+        &nidapbc_core::check::full::CheckConfig::default_for(1),
+        nidapbc_core::solve::CheckCadence::default(),
+        f64::INFINITY,
+        |t| t.gn_iterations() < 300,
+    );
+    assert!(outcome.passed, "the pendulum solves");
+    trainer.model()
+}
+
 fn model_of(snapshot: &Snapshot) -> TrainedModel {
     snapshot
         .trainer
@@ -522,18 +539,7 @@ fn underactuated_check_reports_cross_the_wire() {
 fn a_passing_live_check_stays_until_a_newer_one_passes() {
     use nidapbc_session::analysis::Analysis;
     use nidapbc_session::slice::Slice;
-    let (system, design, mut config) = setup();
-    config.points = 1024;
-    let mut trainer = Trainer::new(ValidDesign::new(system, design).expect("valid"), config);
-    let outcome = nidapbc_core::solve::train_until_solved(
-        &mut trainer,
-        &nidapbc_core::check::full::CheckConfig::default_for(1),
-        nidapbc_core::solve::CheckCadence::default(),
-        f64::INFINITY,
-        |t| t.gn_iterations() < 300,
-    );
-    assert!(outcome.passed, "the pendulum solves");
-    let solved = trainer.model();
+    let solved = solved_pendulum();
     let unsolved = direct(24);
     let mut analysis = Analysis::default();
     analysis.training = true;
@@ -585,18 +591,7 @@ fn a_passing_live_check_stays_until_a_newer_one_passes() {
 fn solved_the_view_is_of_the_judged_model_and_the_next_check_waits_for_it() {
     use nidapbc_session::analysis::Analysis;
     use nidapbc_session::slice::Slice;
-    let (system, design, mut config) = setup();
-    config.points = 1024;
-    let mut trainer = Trainer::new(ValidDesign::new(system, design).expect("valid"), config);
-    let outcome = nidapbc_core::solve::train_until_solved(
-        &mut trainer,
-        &nidapbc_core::check::full::CheckConfig::default_for(1),
-        nidapbc_core::solve::CheckCadence::default(),
-        f64::INFINITY,
-        |t| t.gn_iterations() < 300,
-    );
-    assert!(outcome.passed, "the pendulum solves");
-    let solved = trainer.model();
+    let solved = solved_pendulum();
     let latest = direct(24);
     let advance = |analysis: &mut Analysis, model: &TrainedModel, step: u64| {
         analysis.advance(
