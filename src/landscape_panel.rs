@@ -270,7 +270,15 @@ fn map_plot_ui(
         .show_background(false)
         .width(cell.width())
         .height((cell.bottom() - ui.cursor().top()).max(80.0))
-        .legend(Legend::default().position(egui_plot::Corner::LeftTop))
+        // Seven entries over the map: small text on a see-through
+        // background, so the map shows through it (at 1280×720 the body
+        // text's legend hid a third of it).
+        .legend(
+            Legend::default()
+                .position(egui_plot::Corner::LeftTop)
+                .text_style(egui::TextStyle::Small)
+                .background_alpha(0.45),
+        )
         .x_axis_label(names.0.clone())
         .y_axis_label(names.1.clone())
         .allow_scroll(false)
