@@ -43,7 +43,7 @@ fi
 restored=0
 if [ ! -f "$record" ] || [ ! -f "$seal" ]; then
     echo "keep-mtimes: no sealed record of a last run: file times left as they are"
-elif [ -n "$(find "$target_dir" -newer "$seal" ! -path "$record" -print -quit)" ]; then
+elif [ -n "$(find "$target_dir" -newer "$seal" -print -quit)" ]; then
     echo "keep-mtimes: something was built in $target_dir after the last run: file times left as they are"
 else
     # "blob mtime path" per line, from the last run.

@@ -200,8 +200,6 @@ fn feasibility_ui(ui: &mut Ui, state: &ExplorerState) {
     }
 }
 
-/// The solved check (docs/METHOD.md §7), computed live, criterion by
-/// criterion, each named in words.
 /// What became of the snapshots after a passing one: a newer pass waiting
 /// for its view, or newer checks that failed.
 fn newer_snapshots_ui(ui: &mut Ui, analysis: &AnalysisView, live: &LiveCheck) {
@@ -221,6 +219,8 @@ fn newer_snapshots_ui(ui: &mut Ui, analysis: &AnalysisView, live: &LiveCheck) {
     }
 }
 
+/// The solved check (docs/METHOD.md §7), computed live, criterion by
+/// criterion, each named in words.
 fn live_check_ui(ui: &mut Ui, state: &mut ExplorerState) {
     ui.horizontal(|ui| {
         ui.strong("Solved check (live)").on_hover_text(

@@ -8,7 +8,7 @@ use egui::{Color32, Painter, Pos2, Rect, Stroke, Ui, Vec2};
 use egui_plot::{Line, LineStyle, Plot, PlotPoints};
 
 use nidapbc_core::closed_loop::Controller;
-use nidapbc_core::under::model::{baseline_title, controller_label};
+use nidapbc_core::under::model::{controller_label, BaselineKind};
 use nidapbc_core::under::plant::UnderPlant;
 
 use super::super::widgets::outline_plot;
@@ -380,7 +380,7 @@ pub fn animation_ui(ui: &mut Ui, under: &mut UnderExplorer, view: &mut UnderAnim
         (&loop_state.neural, "Neural IDA-PBC", NEURAL_COLOR),
         (
             &loop_state.analytic,
-            baseline_title(&plant, &under.design),
+            BaselineKind::of(&plant, &under.design).title(),
             ANALYTIC_COLOR,
         ),
     ];

@@ -8,8 +8,7 @@ use egui_plot::{HoverPosition, MarkerShape, Plot, PlotImage, PlotPoint, Points};
 use super::super::landscape_panel::{basin_cell_color, magma, viridis};
 use super::super::widgets::outline_plot;
 use nidapbc_core::check::under::UnderCheckReport;
-use nidapbc_core::closed_loop::Controller;
-use nidapbc_core::under::model::controller_label;
+use nidapbc_core::under::model::BaselineKind;
 
 use super::maps::UnderMaps;
 use super::UnderExplorer;
@@ -201,9 +200,9 @@ fn titles(under: &UnderExplorer, view: &UnderLandscapeView) -> [String; 3] {
         ),
         // The baseline's own V_d (a closed form or the file's known
         // solution), named as the check names it; an LQR has none.
-        _ => match controller_label(&under.plant, &under.design, Controller::Baseline) {
-            "LQR" => "no V_d of the baseline (LQR)".to_string(),
-            label => format!("{label} V_d"),
+        _ => match BaselineKind::of(&under.plant, &under.design) {
+            BaselineKind::Lqr => "no V_d of the baseline (LQR)".to_string(),
+            kind => format!("{} V_d", kind.label()),
         },
     };
     [

@@ -11,7 +11,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use nidapbc_core::family::AnyModel;
 use nidapbc_core::plant_file::{DrawingKind, FilePlant};
-use nidapbc_core::under::model::{baseline_title, UnderModel};
+use nidapbc_core::under::model::{BaselineKind, UnderModel};
 
 use super::plot::{draw_error, ensure_font, FigureError, FAMILY};
 
@@ -151,7 +151,9 @@ impl Scene {
 /// An underactuated model's baseline by name: its analytic solution, the
 /// file's known solution or its LQR.
 fn under_baseline_title(model: &UnderModel) -> String {
-    baseline_title(&model.plant, &model.design).to_string()
+    BaselineKind::of(&model.plant, &model.design)
+        .title()
+        .to_string()
 }
 
 /// One controller's run at a frame's time.

@@ -19,9 +19,7 @@ use crate::job::{run_to_end, Job};
 use crate::lqr::Lqr;
 use crate::sim::{distance, BatchSimulation, SimConfig, Trajectory};
 use crate::under::design::check_initial_states;
-use crate::under::model::{
-    analytic_linearisation, controller_label, nearest_equilibrium, UnderModel,
-};
+use crate::under::model::{analytic_linearisation, nearest_equilibrium, BaselineKind, UnderModel};
 use crate::under::plant::{lqr_closed_loop, UnderPlant};
 use crate::under::shaping::{
     kinetic_residual, kinetic_scale, potential_residual, PlantAt, KINETIC_MOMENTA,
@@ -540,10 +538,9 @@ impl Job for UnderCheckJob {
         let closed_loop_ok = !cases.is_empty() && cases.iter().all(|c| c.passed);
         UnderCheckReport {
             plant: model.plant.name().to_string(),
-            baseline: if model.design.baseline_is_lqr(&model.plant) {
-                LQR_LABEL.into()
-            } else {
-                controller_label(&model.plant, &model.design, Controller::Baseline).into()
+            baseline: match BaselineKind::of(&model.plant, &model.design) {
+                BaselineKind::Lqr => LQR_LABEL.into(),
+                kind => kind.label().into(),
             },
             potential_relative_rms: metrics.potential,
             kinetic_relative_rms: metrics.kinetic,

@@ -178,9 +178,49 @@ pub struct Landscape {
     pub m_d_min_eig: Vec<f64>,
 }
 
-/// How the underactuated views name a controller: the baseline is the
-/// analytic IDA-PBC solution (a plant file's known one too), or the LQR
-/// of a plant file that gives none.
+/// The baseline an underactuated design is judged against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BaselineKind {
+    /// The LQR of a plant file that gives no IDA-PBC solution.
+    Lqr,
+    /// The plant file's known solution (`[baseline]`).
+    Known,
+    /// The closed-form solution of a constant `M_d` (the wheel's).
+    Analytic,
+}
+
+impl BaselineKind {
+    pub fn of(plant: &UnderPlant, design: &UnderDesign) -> Self {
+        if design.baseline_is_lqr(plant) {
+            BaselineKind::Lqr
+        } else if plant.file_plant().baseline().is_some() {
+            BaselineKind::Known
+        } else {
+            BaselineKind::Analytic
+        }
+    }
+
+    /// Its name in the check and the panels.
+    pub fn label(self) -> &'static str {
+        match self {
+            BaselineKind::Lqr => "LQR",
+            BaselineKind::Known => "known solution",
+            BaselineKind::Analytic => "analytic",
+        }
+    }
+
+    /// Its title over its drawing.
+    pub fn title(self) -> &'static str {
+        match self {
+            BaselineKind::Lqr => "LQR",
+            BaselineKind::Known => "Known IDA-PBC solution",
+            BaselineKind::Analytic => "Analytic IDA-PBC",
+        }
+    }
+}
+
+/// How the underactuated views name a controller (the baseline by its
+/// [`BaselineKind`]).
 pub fn controller_label(
     plant: &UnderPlant,
     design: &UnderDesign,
@@ -188,19 +228,7 @@ pub fn controller_label(
 ) -> &'static str {
     match controller {
         Controller::Neural => "neural",
-        Controller::Baseline if design.baseline_is_lqr(plant) => "LQR",
-        Controller::Baseline if plant.file_plant().baseline().is_some() => "known solution",
-        Controller::Baseline => "analytic",
-    }
-}
-
-/// The baseline's title over its drawing (the check and the panels name
-/// it by [`controller_label`]).
-pub fn baseline_title(plant: &UnderPlant, design: &UnderDesign) -> &'static str {
-    match controller_label(plant, design, Controller::Baseline) {
-        "LQR" => "LQR",
-        "known solution" => "Known IDA-PBC solution",
-        _ => "Analytic IDA-PBC",
+        Controller::Baseline => BaselineKind::of(plant, design).label(),
     }
 }
 
